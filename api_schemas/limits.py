@@ -1,0 +1,102 @@
+"""Allowed ranges and defaults of every request number, as named module-level constants.
+
+One place for them so that the request models, the service's limit checks and the docs
+all read the same numbers. A `Range` turns into pydantic bounds (`gt`/`ge`, `le`) and a
+human-readable interval for Field descriptions and error messages.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from pydantic import Field
+
+
+@dataclass(frozen=True)
+class Range:
+    """A closed (or left-open) interval [low, high] with its unit, e.g. `[1e-05, 0.5] m`."""
+
+    low: float
+    high: float
+    unit: str = ""
+    low_exclusive: bool = False
+
+    def bounds(self) -> dict[str, float]:
+        """Keyword arguments for pydantic's `Field`."""
+        return {("gt" if self.low_exclusive else "ge"): self.low, "le": self.high}
+
+    def contains(self, value: float) -> bool:
+        above = value > self.low if self.low_exclusive else value >= self.low
+        return above and value <= self.high
+
+    def text(self) -> str:
+        left = "(" if self.low_exclusive else "["
+        return f"{left}{self.low:g}, {self.high:g}]" + (f" {self.unit}" if self.unit else "")
+
+
+def bounded(allowed: Range, description: str, default: Any = ..., **kwargs: Any) -> Any:
+    """A pydantic Field whose bounds and description both come from `allowed`."""
+    return Field(default, description=f"{description} Allowed: {allowed.text()}.",
+                 **allowed.bounds(), **kwargs)
+
+
+# --- scene -----------------------------------------------------------------------------
+CHANNEL_LENGTH_M = Range(0.01, 100.0, "m")
+CHANNEL_WIDTH_M = Range(0.001, 10.0, "m")
+CHANNEL_HEIGHT_M = Range(0.001, 10.0, "m")
+RESERVOIR_LENGTH_M = Range(0.001, 100.0, "m")  # and below the channel length
+DENSITY_KG_M3 = Range(1.0, 25000.0, "kg/m^3")
+RADIUS_M = Range(1e-5, 0.5, "m")
+PSD_TABLE_POINTS = Range(2, 1000, "points")
+CUMULATIVE_FRACTION = Range(0.0, 1.0)
+PARTICLE_COUNT = Range(1, 2_000_000, "particles")
+TOTAL_MASS_KG = Range(0.0, 1e6, "kg", low_exclusive=True)
+STIFFNESS_N_M = Range(1.0, 1e10, "N/m")
+DAMPING_N_S_M = Range(0.0, 1e6, "N s/m")
+FRICTION = Range(0.0, 10.0)
+GRAVITY_M_S2 = Range(0.0, 100.0, "m/s^2", low_exclusive=True)
+
+# Solid fraction of a random loose-to-close packing of spheres, used only to estimate the
+# settled column height V_particles / (phi * reservoir_length * width) when a request is
+# validated. The seed's a = 1.1 column (500 spheres of 1 cm, 0.165 m high) corresponds to
+# phi ~ 0.56; 0.58 is the usual random packing value and errs towards a shorter column, so
+# the check only refuses columns that certainly do not fit.
+PACKING_FRACTION_ESTIMATE = 0.58
+
+# --- run control -----------------------------------------------------------------------
+END_TIME_S = Range(0.0, 100.0, "s", low_exclusive=True)
+DT_FRACTION_OF_TC = Range(0.0, 1.0, low_exclusive=True)
+DT_S = Range(0.0, 0.1, "s", low_exclusive=True)
+OUTPUT_INTERVAL_S = Range(0.0, 100.0, "s", low_exclusive=True)
+TRAJECTORY_INTERVAL_S = Range(0.0, 100.0, "s", low_exclusive=True)
+SEED = Range(0, 2**32 - 1)
+ENSEMBLE_SEEDS = Range(0, 32, "extra seeds")
+KINETIC_ENERGY_RATIO = Range(0.0, 1.0, low_exclusive=True)
+SETTLING_MIN_TIME_S = Range(0.0, 100.0, "s")
+SETTLING_MAX_TIME_S = Range(0.0, 100.0, "s", low_exclusive=True)
+
+DEFAULT_DT_FRACTION_OF_TC = 0.02  # t_c / 50, the seed's engine default
+DEFAULT_KINETIC_ENERGY_RATIO = 1e-4
+DEFAULT_SETTLING_MIN_TIME_S = 0.2
+DEFAULT_SETTLING_MAX_TIME_S = 10.0
+
+# --- observables -----------------------------------------------------------------------
+GRID_SPACING_M = Range(1e-5, 1.0, "m")
+KERNEL_WIDTH_M = Range(1e-5, 1.0, "m")
+CUTOFF_MULTIPLE = Range(1.0, 10.0, "kernel widths")
+BIN_WIDTH_M = Range(1e-5, 1.0, "m")
+MASS_FRACTION = Range(0.0, 1.0, low_exclusive=True)
+
+DEFAULT_CUTOFF_MULTIPLE = 3.0
+DEFAULT_MASS_FRACTION = 0.95  # the seed's run-out definition
+
+# --- studies ---------------------------------------------------------------------------
+STUDY_LEVELS = Range(2, 8, "levels")
+STUDY_SEEDS = Range(1, 32, "seeds")
+DEFAULT_STUDY_LEVELS_DT_FRACTION_OF_TC = (0.1, 0.05, 0.02, 0.01)
+
+RANGES: dict[str, Range] = {
+    name: value for name, value in globals().items() if isinstance(value, Range)
+}
+"""Every range above by constant name, for docs and the service's limit tables."""

@@ -1,0 +1,116 @@
+"""`SimulationRequest`: the body of `POST /v1/simulations` and, unchanged, a scene file.
+
+```
+{"scene": {...}, "run": {...}, "outputs": [...], "observables": {...}}
+```
+`outputs` decides what is computed and stored (issue 3). Run-out and the numerics
+summary are always in the result, so "runout" may be left out. "peaks" needs the
+coarse-grained fields, so "peaks" alone computes them internally; they are only STORED
+(result.h5 `fields/`, velocity-map plots) when "fields" is listed. "particles" stores
+trajectories every `run.trajectory_interval_s`. The optional `observables` object tunes
+the requested outputs (see api_schemas.observables).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import Field, model_validator
+
+from .base import RequestModel
+from .errors import Problem, raise_problems
+from .observables import FieldGrid, Observables
+from .run import RunControl
+from .scene import Scene
+
+Output = Literal["runout", "profiles", "fields", "peaks", "particles"]
+DEFAULT_OUTPUTS: tuple[Output, ...] = ("runout", "profiles", "fields", "peaks")
+
+
+def _preset_examples(schema: dict[str, Any]) -> None:
+    """Put the seed's four cases into the JSON schema (imported late: presets need us)."""
+    from .presets import PRESETS
+
+    schema["examples"] = [request.as_json() for request in PRESETS.values()]
+
+
+class SimulationRequest(RequestModel):
+    """One column-collapse simulation: the scene, how to run it, and what to return."""
+
+    model_config = RequestModel.model_config | {"json_schema_extra": _preset_examples}
+
+    scene: Scene
+    run: RunControl
+    outputs: list[Output] = Field(
+        default_factory=lambda: list(DEFAULT_OUTPUTS),
+        description='What to compute and store: "runout", "profiles", "fields", "peaks", '
+        '"particles"; distinct. Run-out is always computed; "peaks" computes the fields '
+        'internally but they are stored only when "fields" is listed.')
+    observables: Observables = Field(default_factory=Observables)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> SimulationRequest:
+        raise_problems("SimulationRequest", self._output_problems() + self._grid_problems())
+        return self
+
+    def _output_problems(self) -> list[Problem]:
+        problems = [
+            Problem(("outputs", i), "duplicate", f'outputs[{i}] = "{name}" is listed twice', name)
+            for i, name in enumerate(self.outputs) if name in self.outputs[:i]]
+        unused = [
+            (("run", "trajectory_interval_s"), self.run.trajectory_interval_s, '"particles"',
+             "particles" not in self.outputs),
+            (("observables", "fields"), self.observables.fields, '"fields" or "peaks"',
+             not self.computes_fields),
+            (("observables", "profiles"), self.observables.profiles, '"profiles"',
+             "profiles" not in self.outputs),
+        ]
+        problems += [
+            Problem(loc, "unused_parameter",
+                    f"{'.'.join(loc)} only applies when outputs contains {needed}; add it to "
+                    "outputs or remove this parameter", value)
+            for loc, value, needed, not_requested in unused if value is not None and not_requested]
+        return problems
+
+    def _grid_problems(self) -> list[Problem]:
+        channel = self.scene.channel
+        grid = self.observables.fields
+        if grid is None or grid.spacing_m is None or grid.spacing_m < min(channel.length_m, channel.height_m):
+            return []
+        return [Problem(
+            ("observables", "fields", "spacing_m"), "geometry",
+            f"observables.fields.spacing_m = {grid.spacing_m:g} m must be below the channel's "
+            f"length and height (scene.channel.height_m = {channel.height_m:g} m)", grid.spacing_m)]
+
+    # --- resolved views, so that every consumer applies the defaults the same way --------
+
+    @property
+    def computes_fields(self) -> bool:
+        """Fields are computed for "fields" and for "peaks"."""
+        return "fields" in self.outputs or "peaks" in self.outputs
+
+    def field_grid(self) -> FieldGrid:
+        """The field grid with scene-dependent defaults (largest radius) filled in."""
+        grid = self.observables.fields or FieldGrid()
+        r_max = self.scene.particles.psd.max_radius_m
+        return grid.model_copy(update={
+            "spacing_m": grid.spacing_m if grid.spacing_m is not None else r_max,
+            "kernel_width_m": grid.kernel_width_m if grid.kernel_width_m is not None else r_max})
+
+    def profile_bin_width_m(self) -> float:
+        """Profile bin width, default the largest particle diameter, m."""
+        bins = self.observables.profiles
+        if bins is not None and bins.bin_width_m is not None:
+            return bins.bin_width_m
+        return 2.0 * self.scene.particles.psd.max_radius_m
+
+    def trajectory_interval_s(self) -> float | None:
+        """Trajectory sampling interval, default output_interval_s; None without "particles"."""
+        if "particles" not in self.outputs:
+            return None
+        return self.run.trajectory_interval_s or self.run.output_interval_s
+
+    def as_json(self) -> dict[str, Any]:
+        """The request as a JSON-ready scene file / request body. Nulls are left out (null
+        means "default" or "off" everywhere), so `model_validate(as_json())` is equal."""
+        return self.model_dump(mode="json", exclude_none=True)

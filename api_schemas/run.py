@@ -1,0 +1,121 @@
+"""Run control: time stepping, output cadence, seeds, settling criterion, error estimates."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from pydantic import Field, model_validator
+
+from . import limits as L
+from .base import RequestModel
+from .errors import Problem, raise_problems
+
+
+SeedValue = Annotated[int, Field(**L.SEED.bounds())]
+
+
+class Settling(RequestModel):
+    """When the filled column counts as settled (then the gate opens and t = 0).
+
+    Settled means: kinetic energy (translational + rotational) below
+    `kinetic_energy_ratio` x M g d_mean, with M the total mass, g gravity and d_mean the
+    number-mean diameter, i.e. every grain moving about as if it fell a fraction of its
+    own size; checked only after `min_time_s`; at `max_time_s` the column is released
+    anyway and the result carries a warning.
+    """
+
+    kinetic_energy_ratio: float = L.bounded(
+        L.KINETIC_ENERGY_RATIO, "Kinetic-energy threshold relative to M g d_mean (dimensionless).",
+        L.DEFAULT_KINETIC_ENERGY_RATIO)
+    min_time_s: float = L.bounded(L.SETTLING_MIN_TIME_S, "Settle at least this long, s.",
+                                  L.DEFAULT_SETTLING_MIN_TIME_S)
+    max_time_s: float = L.bounded(L.SETTLING_MAX_TIME_S, "Settle at most this long, s.",
+                                  L.DEFAULT_SETTLING_MAX_TIME_S)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Settling:
+        if self.min_time_s > self.max_time_s:
+            raise_problems("Settling", [Problem(
+                ("min_time_s",), "interval",
+                f"run.settling.min_time_s = {self.min_time_s:g} s must not exceed "
+                f"run.settling.max_time_s = {self.max_time_s:g} s", self.min_time_s)])
+        return self
+
+
+class RunControl(RequestModel):
+    """How long, how fine and how often.
+
+    The time step is either `dt_fraction_of_tc` (a fraction of the collision time t_c of
+    the stiffest/lightest contact present, default 0.02 = t_c/50) or an absolute `dt_s`,
+    never both. Either way the service refuses a dt above the integrator's stable limit.
+    """
+
+    end_time_s: float = L.bounded(L.END_TIME_S, "Simulated time after the gate opens, s.")
+    dt_fraction_of_tc: float | None = L.bounded(
+        L.DT_FRACTION_OF_TC, "Time step as a fraction of the collision time t_c "
+        f"(dimensionless); {L.DEFAULT_DT_FRACTION_OF_TC} when dt_s is not given.", None)
+    dt_s: float | None = L.bounded(L.DT_S, "Absolute time step, s; replaces dt_fraction_of_tc.", None)
+    output_interval_s: float = L.bounded(
+        L.OUTPUT_INTERVAL_S, "Interval between outputs (run-out, profiles, fields), below end_time_s, s.")
+    seed: int = L.bounded(L.SEED, "Seed of the random fill (radii and insertion positions).")
+    settling: Settling = Field(default_factory=Settling)
+    trajectory_interval_s: float | None = L.bounded(
+        L.TRAJECTORY_INTERVAL_S, "Interval between particle trajectory samples, s; only with "
+        'the "particles" output; between output_interval_s and end_time_s; '
+        "default output_interval_s.", None)
+    companion_run: bool = Field(
+        False, description="Also run a cheap companion at twice the time step; the difference "
+        "is the result's time-step error estimate.")
+    seeds: list[SeedValue] = Field(
+        default_factory=list, max_length=int(L.ENSEMBLE_SEEDS.high),
+        description="Extra seeds for an ensemble (the run-to-run spread is the result's "
+        f"packing error estimate); distinct, without `seed`; at most {int(L.ENSEMBLE_SEEDS.high)}.")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _default_dt(cls, data: Any) -> Any:
+        if isinstance(data, dict) and data.get("dt_s") is None and data.get("dt_fraction_of_tc") is None:
+            return {**data, "dt_fraction_of_tc": L.DEFAULT_DT_FRACTION_OF_TC}
+        return data
+
+    @model_validator(mode="after")
+    def _consistent(self) -> RunControl:
+        problems: list[Problem] = []
+        if self.dt_s is not None and self.dt_fraction_of_tc is not None:
+            problems.append(Problem(("dt_s",), "mutually_exclusive",
+                                    "give at most one of run.dt_s and run.dt_fraction_of_tc", self.dt_s))
+        if self.output_interval_s >= self.end_time_s:
+            problems.append(Problem(
+                ("output_interval_s",), "interval",
+                f"run.output_interval_s = {self.output_interval_s:g} s must be below "
+                f"run.end_time_s = {self.end_time_s:g} s", self.output_interval_s))
+        if self.dt_s is not None and self.dt_s > self.output_interval_s:
+            problems.append(Problem(
+                ("dt_s",), "interval",
+                f"run.dt_s = {self.dt_s:g} s must not exceed run.output_interval_s = "
+                f"{self.output_interval_s:g} s", self.dt_s))
+        t = self.trajectory_interval_s
+        if t is not None and not (self.output_interval_s <= t <= self.end_time_s):
+            problems.append(Problem(
+                ("trajectory_interval_s",), "interval",
+                f"run.trajectory_interval_s = {t:g} s must lie in [run.output_interval_s, "
+                f"run.end_time_s] = [{self.output_interval_s:g}, {self.end_time_s:g}] s", t))
+        problems += self._seed_problems()
+        raise_problems("RunControl", problems)
+        return self
+
+    def _seed_problems(self) -> list[Problem]:
+        problems = []
+        seen = {self.seed}
+        for i, s in enumerate(self.seeds):
+            if s in seen:
+                problems.append(Problem(("seeds", i), "duplicate",
+                                        f"run.seeds[{i}] = {s} repeats run.seed or an earlier entry; "
+                                        "ensemble seeds must be distinct", s))
+            seen.add(s)
+        return problems
+
+    @property
+    def all_seeds(self) -> list[int]:
+        """`seed` followed by the ensemble's extra seeds."""
+        return [self.seed, *self.seeds]

@@ -1,0 +1,189 @@
+"""The seed paper's scene: fill the closed reservoir, settle, open the gate, collapse.
+
+Time is measured from the release (t = 0 when the gate is removed); settling runs at
+negative times. Observables and files hang off triggers fired between chunks, never
+inside the step loop.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .contact_law import ContactLaw
+from .errors import SimulationFailed
+from .fill import fill_box
+from .simulation import ChunkReport, Simulation, Snapshot
+from .walls import channel_walls
+
+
+@dataclass(frozen=True)
+class Channel:
+    length_m: float = 2.150
+    width_m: float = 0.150
+    height_m: float = 0.350
+    reservoir_length_m: float = 0.150
+
+
+@dataclass(frozen=True)
+class SettlingCriterion:
+    """Settled when E_kin < kinetic_energy_ratio * M g d_mean, after min_time_s.
+
+    M g d_mean is the energy to lift the whole column by one mean diameter: the ratio
+    says how far from rest the packing is, independent of its size.
+    """
+
+    kinetic_energy_ratio: float = 1e-4
+    min_time_s: float = 0.2
+    max_time_s: float = 10.0
+    check_interval_s: float = 0.01
+
+
+@dataclass(frozen=True)
+class ColumnScene:
+    channel: Channel
+    radius_m: np.ndarray  # sampled radii, one per particle
+    density_kg_m3: float
+    law: ContactLaw
+    dt_s: float
+    wall_law: ContactLaw | None = None
+    gravity_m_s2: float = 9.81
+
+
+@dataclass
+class SettlingReport:
+    settled: bool
+    settling_time_s: float
+    steps: int
+    kinetic_energy_j: float
+    kinetic_energy_ratio: float
+    criterion: SettlingCriterion
+
+
+@dataclass
+class PreparedColumn:
+    sim: Simulation
+    settling: SettlingReport
+    height_m: float
+    aspect_ratio: float
+    max_overlap_ratio: float  # in the settled column
+
+
+@dataclass(frozen=True)
+class Trigger:
+    """Call `action(snapshot)` every `period_s` of simulated time from the release."""
+
+    period_s: float
+    action: Callable[[Snapshot], None]
+
+
+def column_height_m(sim: Simulation) -> float:
+    """Top of the highest particle."""
+    return float(np.max(sim.pos[:, 2] + sim.rad))
+
+
+def domain_guard(channel: Channel, tolerance: float = 0.5) -> Callable[[Simulation], None]:
+    """Fail when a particle leaves the channel (through a wall) by more than tolerance*r."""
+
+    def check(sim: Simulation) -> None:
+        slack = tolerance * sim.rad
+        p = sim.pos
+        bad = ((p[:, 0] < -slack) | (p[:, 0] > channel.width_m + slack)
+               | (p[:, 1] < -slack) | (p[:, 1] > channel.length_m + slack) | (p[:, 2] < -slack))
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise SimulationFailed(
+                f"particle {i} left the channel at t={sim.time_s:.6g} s "
+                f"(position {p[i].tolist()} m): a wall was crossed, the time step is too large "
+                f"for the impact speed or the contact is too soft",
+                quantity="position", time_s=sim.time_s, particle=i,
+                diagnostics={"position_m": p[i].tolist(), "velocity_m_s": sim.vel[i].tolist()})
+
+    return check
+
+
+def build_column(scene: ColumnScene, rng: np.random.Generator) -> Simulation:
+    """Insert the particles in the closed reservoir (see engine.fill for the method)."""
+    ch = scene.channel
+    pos, rad = fill_box(scene.radius_m, (0.0, ch.width_m), (0.0, ch.reservoir_length_m), rng)
+    walls = channel_walls(ch.length_m, ch.width_m, ch.reservoir_length_m)
+    return Simulation(pos, rad, scene.density_kg_m3, scene.law, walls, scene.dt_s,
+                      wall_law=scene.wall_law, gravity_m_s2=scene.gravity_m_s2)
+
+
+def settle(
+    sim: Simulation,
+    criterion: SettlingCriterion,
+    *,
+    on_chunk: Callable[[ChunkReport], None] | None = None,
+    should_cancel: Callable[[], bool] | None = None,
+    check: Callable[[Simulation], None] | None = None,
+) -> SettlingReport:
+    """Step until the kinetic-energy criterion holds (or max_time_s passes)."""
+    mean_diameter = 2.0 * float(np.mean(sim.rad))
+    scale = float(sim.mass.sum()) * abs(sim.gravity_m_s2) * mean_diameter
+    steps_per_check = max(1, int(round(criterion.check_interval_s / sim.dt_s)))
+    start_steps, start_time = sim.steps, sim.time_s
+    while True:
+        sim.run(steps_per_check, on_chunk=on_chunk, should_cancel=should_cancel, check=check)
+        elapsed = sim.time_s - start_time
+        ke = sim.kinetic_energy_j()
+        ratio = ke / scale if scale > 0 else 0.0
+        if elapsed >= criterion.min_time_s and ratio < criterion.kinetic_energy_ratio:
+            return SettlingReport(True, elapsed, sim.steps - start_steps, ke, ratio, criterion)
+        if elapsed >= criterion.max_time_s:
+            return SettlingReport(False, elapsed, sim.steps - start_steps, ke, ratio, criterion)
+
+
+def prepare_column(
+    scene: ColumnScene,
+    seed: int,
+    criterion: SettlingCriterion = SettlingCriterion(),
+    *,
+    on_chunk: Callable[[ChunkReport], None] | None = None,
+    should_cancel: Callable[[], bool] | None = None,
+) -> PreparedColumn:
+    """Fill, settle with the gate closed, measure H, then release: t = 0 from here on."""
+    rng = np.random.default_rng(seed)
+    sim = build_column(scene, rng)
+    report = settle(sim, criterion, on_chunk=on_chunk, should_cancel=should_cancel,
+                    check=domain_guard(scene.channel))
+    height = column_height_m(sim)
+    overlap = sim.current_max_overlap_ratio()
+    sim.remove_wall("gate")
+    sim.time_s = 0.0
+    return PreparedColumn(sim, report, height, height / scene.channel.reservoir_length_m, overlap)
+
+
+def run_collapse(
+    column: PreparedColumn,
+    channel: Channel,
+    end_time_s: float,
+    triggers: list[Trigger] | None = None,
+    *,
+    on_chunk: Callable[[ChunkReport], None] | None = None,
+    should_cancel: Callable[[], bool] | None = None,
+) -> None:
+    """Run from the release to end_time_s, firing triggers at their periods (and at t=0)."""
+    sim = column.sim
+    dt = sim.dt_s
+    total = int(math.ceil(end_time_s / dt - 1e-9))
+    triggers = triggers or []
+    periods = [max(1, int(round(t.period_s / dt))) for t in triggers]
+    check = domain_guard(channel)
+    snap = sim.snapshot()
+    for t in triggers:
+        t.action(snap)
+    done = 0
+    while done < total:
+        nxt = min([total] + [((done // p) + 1) * p for p in periods])
+        sim.run(nxt - done, on_chunk=on_chunk, should_cancel=should_cancel, check=check)
+        done = nxt
+        due = [t for t, p in zip(triggers, periods) if done % p == 0 or done == total]
+        if due:
+            snap = sim.snapshot()
+            for t in due:
+                t.action(snap)

@@ -1,0 +1,70 @@
+"""Scene-specialised numba kernels.
+
+`load_variant(features)` returns a module compiled from `template.py` with the friction
+flags fixed as constants. Each variant is written once to the kernel cache directory
+(RUNOUT_CACHE_DIR, default ~/.cache/runout) and compiled with numba's on-disk cache, so a
+second process loads machine code instead of compiling.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import re
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+
+_TEMPLATE = Path(__file__).with_name("template.py")
+_FLAG = re.compile(r"^(SLIDING|ROLLING|TORSION) = (True|False)  # FLAG$", re.M)
+_loaded: dict[tuple, ModuleType] = {}
+
+
+@dataclass(frozen=True)
+class Features:
+    """Which friction modes a scene needs (any contact type, pair or wall)."""
+
+    sliding: bool
+    rolling: bool
+    torsion: bool
+
+    @property
+    def tag(self) -> str:
+        return "".join(k[0].upper() if v else "-" for k, v in
+                       (("sliding", self.sliding), ("rolling", self.rolling), ("torsion", self.torsion)))
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("RUNOUT_CACHE_DIR") or os.path.join(Path.home(), ".cache", "runout")
+    return Path(root) / "kernels"
+
+
+def variant_source(features: Features) -> str:
+    values = {"SLIDING": features.sliding, "ROLLING": features.rolling, "TORSION": features.torsion}
+    source = _TEMPLATE.read_text()
+    return _FLAG.sub(lambda m: f"{m.group(1)} = {values[m.group(1)]}  # FLAG", source)
+
+
+def load_variant(features: Features) -> ModuleType:
+    """Import (writing on first use) the kernel module specialised for these features."""
+    key = (features.sliding, features.rolling, features.torsion)
+    if key in _loaded:
+        return _loaded[key]
+    source = variant_source(features)
+    digest = hashlib.sha256(source.encode()).hexdigest()[:12]
+    name = f"runout_kernel_{features.tag.replace('-', 'x')}_{digest}"
+    directory = cache_dir()
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / f"{name}.py"
+    if not path.exists():  # never rewrite: numba's cache is keyed on the file's mtime
+        tmp = path.with_suffix(f".tmp{os.getpid()}")
+        tmp.write_text(source)
+        os.replace(tmp, path)
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    _loaded[key] = module
+    return module

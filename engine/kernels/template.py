@@ -1,0 +1,519 @@
+"""Force and time-step kernels, specialised per scene by compile-time flags.
+
+This file is a template: `engine.kernels.load_variant` writes a copy with the three
+flags below replaced by constants and imports it, so numba folds every `if SLIDING:`
+away and an absent friction mode costs nothing (shared/reference/numba-performance.md).
+Helpers take and return scalars or tuples only (no arrays), which keeps reference
+counting out of the pair loop.
+
+Contact conventions: shared/reference/contact-law.md (MercuryDPM). History row layout
+per contact: [xi_t (3), xi_r (3), xi_o (3)].
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+SLIDING = True  # FLAG
+ROLLING = True  # FLAG
+TORSION = True  # FLAG
+
+# law vector indices (engine.contact_law.LAW_*)
+KN, GN, KT, GT, MUT, KR, GR, MUR, KO, GO, MUO = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10
+
+# stats vector indices
+ST_MAX_OVERLAP_RATIO = 0
+ST_REBUILDS = 1
+ST_STEPS = 2
+ST_SIZE = 4
+
+# advance() status codes
+DONE = 0
+OVERFLOW = 1
+
+
+@njit(inline="always", cache=True)
+def cross(ax, ay, az, bx, by, bz):
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+@njit(inline="always", cache=True)
+def capped_spring(xx, xy, xz, vx, vy, vz, k, g, mu, fn_abs):
+    """Trial f = -k xi - g v; beyond mu |f_n| slide: cap f, reset xi to match (Luding 2008)."""
+    fx = -k * xx - g * vx
+    fy = -k * xy - g * vy
+    fz = -k * xz - g * vz
+    f_sq = fx * fx + fy * fy + fz * fz
+    cap = mu * fn_abs
+    if f_sq > cap * cap:
+        scale = cap / math.sqrt(f_sq)
+        fx *= scale
+        fy *= scale
+        fz *= scale
+        if k > 0.0:
+            xx = -(fx + g * vx) / k
+            xy = -(fy + g * vy) / k
+            xz = -(fz + g * vz) / k
+    return xx, xy, xz, fx, fy, fz
+
+
+@njit(inline="always", cache=True)
+def turn_with_contact(xx, xy, xz, nx, ny, nz, dvx, dvy, dvz, dt_over_d):
+    """MercuryDPM's first-order rotation of a spring into the new tangent plane."""
+    s = (xx * dvx + xy * dvy + xz * dvz) * dt_over_d
+    return xx - s * nx, xy - s * ny, xz - s * nz
+
+
+@njit(cache=True)
+def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist,
+                   w_axis, w_pos, w_sign, whist, law, wlaw, gravity_z, dt, stats):
+    """Forces and torques at the current positions with the (half-step) velocities."""
+    n = pos.shape[0]
+    for i in range(n):
+        frc[i, 0] = 0.0
+        frc[i, 1] = 0.0
+        frc[i, 2] = mass[i] * gravity_z
+        trq[i, 0] = 0.0
+        trq[i, 1] = 0.0
+        trq[i, 2] = 0.0
+    kn = law[KN]
+    gn = law[GN]
+    max_ratio = stats[ST_MAX_OVERLAP_RATIO]
+    for i in range(n):
+        xi0 = pos[i, 0]
+        xi1 = pos[i, 1]
+        xi2 = pos[i, 2]
+        ri = rad[i]
+        for p in range(nb_start[i], nb_start[i + 1]):
+            j = nb_j[p]
+            dx = xi0 - pos[j, 0]
+            dy = xi1 - pos[j, 1]
+            dz = xi2 - pos[j, 2]
+            rsum = ri + rad[j]
+            d_sq = dx * dx + dy * dy + dz * dz
+            if d_sq >= rsum * rsum:
+                if SLIDING or ROLLING or TORSION:
+                    for c in range(9):
+                        hist[p, c] = 0.0
+                continue
+            d = math.sqrt(d_sq)
+            delta = rsum - d
+            nx = dx / d
+            ny = dy / d
+            nz = dz / d
+            rj = rad[j]
+            ratio = delta / min(ri, rj)
+            if ratio > max_ratio:
+                max_ratio = ratio
+            ai = ri - 0.5 * delta
+            aj = rj - 0.5 * delta
+            # relative velocity at the contact point: v_P(c) - v_I(c)
+            wix, wiy, wiz = cross(omg[i, 0], omg[i, 1], omg[i, 2], nx, ny, nz)
+            wjx, wjy, wjz = cross(omg[j, 0], omg[j, 1], omg[j, 2], nx, ny, nz)
+            dvx = vel[i, 0] - vel[j, 0]
+            dvy = vel[i, 1] - vel[j, 1]
+            dvz = vel[i, 2] - vel[j, 2]
+            vrx = dvx - ai * wix - aj * wjx
+            vry = dvy - ai * wiy - aj * wjy
+            vrz = dvz - ai * wiz - aj * wjz
+            vn = vrx * nx + vry * ny + vrz * nz
+            fn = kn * delta - gn * vn
+            fx = fn * nx
+            fy = fn * ny
+            fz = fn * nz
+            if SLIDING or ROLLING or TORSION:
+                fn_abs = abs(fn)
+                dt_over_d = dt / d
+            if SLIDING:
+                vtx = vrx - vn * nx
+                vty = vry - vn * ny
+                vtz = vrz - vn * nz
+                sx, sy, sz = turn_with_contact(hist[p, 0], hist[p, 1], hist[p, 2],
+                                               nx, ny, nz, dvx, dvy, dvz, dt_over_d)
+                sx, sy, sz, ftx, fty, ftz = capped_spring(
+                    sx + vtx * dt, sy + vty * dt, sz + vtz * dt, vtx, vty, vtz,
+                    law[KT], law[GT], law[MUT], fn_abs)
+                hist[p, 0] = sx
+                hist[p, 1] = sy
+                hist[p, 2] = sz
+                fx += ftx
+                fy += fty
+                fz += ftz
+                cx, cy, cz = cross(nx, ny, nz, ftx, fty, ftz)
+                trq[i, 0] -= ai * cx
+                trq[i, 1] -= ai * cy
+                trq[i, 2] -= ai * cz
+                trq[j, 0] -= aj * cx
+                trq[j, 1] -= aj * cy
+                trq[j, 2] -= aj * cz
+            if ROLLING or TORSION:
+                d_eff = 2.0 * ri * rj / rsum
+                dwx = omg[i, 0] - omg[j, 0]
+                dwy = omg[i, 1] - omg[j, 1]
+                dwz = omg[i, 2] - omg[j, 2]
+            if ROLLING:
+                ux, uy, uz = cross(nx, ny, nz, dwx, dwy, dwz)
+                vrlx = -d_eff * ux
+                vrly = -d_eff * uy
+                vrlz = -d_eff * uz
+                sx, sy, sz = turn_with_contact(hist[p, 3], hist[p, 4], hist[p, 5],
+                                               nx, ny, nz, dvx, dvy, dvz, dt_over_d)
+                sx, sy, sz, frx, fry, frz = capped_spring(
+                    sx + vrlx * dt, sy + vrly * dt, sz + vrlz * dt, vrlx, vrly, vrlz,
+                    law[KR], law[GR], law[MUR], fn_abs)
+                hist[p, 3] = sx
+                hist[p, 4] = sy
+                hist[p, 5] = sz
+                cx, cy, cz = cross(nx, ny, nz, frx, fry, frz)
+                trq[i, 0] += d_eff * cx
+                trq[i, 1] += d_eff * cy
+                trq[i, 2] += d_eff * cz
+                trq[j, 0] -= d_eff * cx
+                trq[j, 1] -= d_eff * cy
+                trq[j, 2] -= d_eff * cz
+            if TORSION:
+                wn = d_eff * (dwx * nx + dwy * ny + dwz * nz)
+                von_x = wn * nx
+                von_y = wn * ny
+                von_z = wn * nz
+                s = (hist[p, 6] + von_x * dt) * nx + (hist[p, 7] + von_y * dt) * ny \
+                    + (hist[p, 8] + von_z * dt) * nz
+                sx, sy, sz, fox, foy, foz = capped_spring(
+                    s * nx, s * ny, s * nz, von_x, von_y, von_z,
+                    law[KO], law[GO], law[MUO], fn_abs)
+                hist[p, 6] = sx
+                hist[p, 7] = sy
+                hist[p, 8] = sz
+                trq[i, 0] += d_eff * fox
+                trq[i, 1] += d_eff * foy
+                trq[i, 2] += d_eff * foz
+                trq[j, 0] -= d_eff * fox
+                trq[j, 1] -= d_eff * foy
+                trq[j, 2] -= d_eff * foz
+            frc[i, 0] += fx
+            frc[i, 1] += fy
+            frc[i, 2] += fz
+            frc[j, 0] -= fx
+            frc[j, 1] -= fy
+            frc[j, 2] -= fz
+    nw = w_axis.shape[0]
+    if nw > 0:
+        max_ratio = wall_forces(pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whist,
+                                wlaw, dt, max_ratio)
+    stats[ST_MAX_OVERLAP_RATIO] = max_ratio
+
+
+@njit(cache=True)
+def wall_forces(pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whist, law, dt, max_ratio):
+    """Planar axis-aligned walls: R_eff = r, m_eff = m, d_eff = 2r; n fixed, so no turning."""
+    n = pos.shape[0]
+    nw = w_axis.shape[0]
+    kn = law[KN]
+    gn = law[GN]
+    for i in range(n):
+        ri = rad[i]
+        for w in range(nw):
+            ax = w_axis[w]
+            sg = w_sign[w]
+            dist = sg * (pos[i, ax] - w_pos[w])
+            if dist >= ri:
+                if SLIDING or ROLLING or TORSION:
+                    for c in range(9):
+                        whist[i, w, c] = 0.0
+                continue
+            delta = ri - dist
+            ratio = delta / ri
+            if ratio > max_ratio:
+                max_ratio = ratio
+            nx = sg if ax == 0 else 0.0
+            ny = sg if ax == 1 else 0.0
+            nz = sg if ax == 2 else 0.0
+            a = ri - 0.5 * delta
+            wx, wy, wz = cross(omg[i, 0], omg[i, 1], omg[i, 2], nx, ny, nz)
+            vrx = vel[i, 0] - a * wx
+            vry = vel[i, 1] - a * wy
+            vrz = vel[i, 2] - a * wz
+            vn = vrx * nx + vry * ny + vrz * nz
+            fn = kn * delta - gn * vn
+            fx = fn * nx
+            fy = fn * ny
+            fz = fn * nz
+            if SLIDING or ROLLING or TORSION:
+                fn_abs = abs(fn)
+            if SLIDING:
+                vtx = vrx - vn * nx
+                vty = vry - vn * ny
+                vtz = vrz - vn * nz
+                sx, sy, sz, ftx, fty, ftz = capped_spring(
+                    whist[i, w, 0] + vtx * dt, whist[i, w, 1] + vty * dt,
+                    whist[i, w, 2] + vtz * dt, vtx, vty, vtz,
+                    law[KT], law[GT], law[MUT], fn_abs)
+                whist[i, w, 0] = sx
+                whist[i, w, 1] = sy
+                whist[i, w, 2] = sz
+                fx += ftx
+                fy += fty
+                fz += ftz
+                cx, cy, cz = cross(nx, ny, nz, ftx, fty, ftz)
+                trq[i, 0] -= a * cx
+                trq[i, 1] -= a * cy
+                trq[i, 2] -= a * cz
+            if ROLLING or TORSION:
+                d_eff = 2.0 * ri
+            if ROLLING:
+                ux, uy, uz = cross(nx, ny, nz, omg[i, 0], omg[i, 1], omg[i, 2])
+                vrlx = -d_eff * ux
+                vrly = -d_eff * uy
+                vrlz = -d_eff * uz
+                sx, sy, sz, frx, fry, frz = capped_spring(
+                    whist[i, w, 3] + vrlx * dt, whist[i, w, 4] + vrly * dt,
+                    whist[i, w, 5] + vrlz * dt, vrlx, vrly, vrlz,
+                    law[KR], law[GR], law[MUR], fn_abs)
+                whist[i, w, 3] = sx
+                whist[i, w, 4] = sy
+                whist[i, w, 5] = sz
+                cx, cy, cz = cross(nx, ny, nz, frx, fry, frz)
+                trq[i, 0] += d_eff * cx
+                trq[i, 1] += d_eff * cy
+                trq[i, 2] += d_eff * cz
+            if TORSION:
+                wn = d_eff * (omg[i, 0] * nx + omg[i, 1] * ny + omg[i, 2] * nz)
+                von_x = wn * nx
+                von_y = wn * ny
+                von_z = wn * nz
+                s = (whist[i, w, 6] + von_x * dt) * nx + (whist[i, w, 7] + von_y * dt) * ny \
+                    + (whist[i, w, 8] + von_z * dt) * nz
+                sx, sy, sz, fox, foy, foz = capped_spring(
+                    s * nx, s * ny, s * nz, von_x, von_y, von_z,
+                    law[KO], law[GO], law[MUO], fn_abs)
+                whist[i, w, 6] = sx
+                whist[i, w, 7] = sy
+                whist[i, w, 8] = sz
+                trq[i, 0] += d_eff * fox
+                trq[i, 1] += d_eff * foy
+                trq[i, 2] += d_eff * foz
+            frc[i, 0] += fx
+            frc[i, 1] += fy
+            frc[i, 2] += fz
+    return max_ratio
+
+
+@njit(cache=True)
+def half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt):
+    n = vel.shape[0]
+    for i in range(n):
+        a = half_dt * inv_mass[i]
+        b = half_dt * inv_inertia[i]
+        for c in range(3):
+            vel[i, c] += a * frc[i, c]
+            omg[i, c] += b * trq[i, c]
+
+
+@njit(cache=True)
+def drift(pos, vel, pos_ref, dt):
+    """x += v dt; returns the largest squared displacement since the last list build."""
+    n = pos.shape[0]
+    worst = 0.0
+    for i in range(n):
+        s = 0.0
+        for c in range(3):
+            pos[i, c] += dt * vel[i, c]
+            e = pos[i, c] - pos_ref[i, c]
+            s += e * e
+        if s > worst:
+            worst = s
+    return worst
+
+
+@njit(cache=True)
+def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mass, inv_inertia,
+            pos_ref, nb_start, nb_j, hist, scratch_start, scratch_j, scratch_hist,
+            w_axis, w_pos, w_sign, whist, law, wlaw, gravity_z, dt, skin, stats):
+    """Velocity Verlet for n_steps: half kick, drift, [rebuild], forces, half kick.
+
+    Returns (status, steps_done). On OVERFLOW the current step is half done (kicked and
+    drifted, list not rebuilt): the caller grows the list buffers, rebuilds, and calls
+    again with resume_midstep=True.
+    """
+    half_dt = 0.5 * dt
+    limit_sq = (0.5 * skin) ** 2
+    done = 0
+    while done < n_steps:
+        if not resume_midstep:
+            half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt)
+            worst = drift(pos, vel, pos_ref, dt)
+        else:
+            worst = limit_sq + 1.0
+            resume_midstep = False
+        if worst > limit_sq:
+            count = rebuild(pos, rad, skin, nb_start, nb_j, hist, scratch_start, scratch_j,
+                            scratch_hist, pos_ref)
+            if count < 0:
+                return OVERFLOW, done
+            stats[ST_REBUILDS] += 1.0
+        compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist,
+                       w_axis, w_pos, w_sign, whist, law, wlaw, gravity_z, dt, stats)
+        half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt)
+        done += 1
+        stats[ST_STEPS] += 1.0
+    return DONE, done
+
+
+@njit(cache=True)
+def build_pairs(pos, rad, skin, out_start, out_j):
+    """Verlet list i<j with d < r_i + r_j + skin from a cell list; per-i lists sorted by j.
+
+    Cells have the edge 2 r_max + skin, so every candidate is in the 27 surrounding
+    cells for any size ratio. Returns the pair count, or -(needed) if out_j is too small.
+    """
+    n = pos.shape[0]
+    if n == 0:
+        out_start[0] = 0
+        return 0
+    r_max = 0.0
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for c in range(3):
+        lo[c] = pos[0, c]
+        hi[c] = pos[0, c]
+    for i in range(n):
+        if rad[i] > r_max:
+            r_max = rad[i]
+        for c in range(3):
+            if pos[i, c] < lo[c]:
+                lo[c] = pos[i, c]
+            if pos[i, c] > hi[c]:
+                hi[c] = pos[i, c]
+    h = 2.0 * r_max + skin
+    dims = np.empty(3, dtype=np.int64)
+    # keep the grid within memory even if a particle flies far away
+    while True:
+        total = 1
+        for c in range(3):
+            dims[c] = max(1, int((hi[c] - lo[c]) / h) + 1)
+            total *= dims[c]
+        if total <= 4 * n + 64:
+            break
+        h *= 1.5
+    head = np.full(total, -1, dtype=np.int64)
+    nxt = np.empty(n, dtype=np.int64)
+    cell = np.empty((n, 3), dtype=np.int64)
+    for i in range(n - 1, -1, -1):
+        for c in range(3):
+            cell[i, c] = min(dims[c] - 1, int((pos[i, c] - lo[c]) / h))
+        k = (cell[i, 0] * dims[1] + cell[i, 1]) * dims[2] + cell[i, 2]
+        nxt[i] = head[k]
+        head[k] = i
+    cap = out_j.shape[0]
+    count = 0
+    buf = np.empty(64, dtype=np.int64)
+    for i in range(n):
+        out_start[i] = count
+        m = 0
+        for ox in range(max(0, cell[i, 0] - 1), min(dims[0], cell[i, 0] + 2)):
+            for oy in range(max(0, cell[i, 1] - 1), min(dims[1], cell[i, 1] + 2)):
+                for oz in range(max(0, cell[i, 2] - 1), min(dims[2], cell[i, 2] + 2)):
+                    j = head[(ox * dims[1] + oy) * dims[2] + oz]
+                    while j >= 0:
+                        if j > i:
+                            dx = pos[i, 0] - pos[j, 0]
+                            dy = pos[i, 1] - pos[j, 1]
+                            dz = pos[i, 2] - pos[j, 2]
+                            cut = rad[i] + rad[j] + skin
+                            if dx * dx + dy * dy + dz * dz < cut * cut:
+                                if m == buf.shape[0]:
+                                    bigger = np.empty(2 * m, dtype=np.int64)
+                                    bigger[:m] = buf
+                                    buf = bigger
+                                buf[m] = j
+                                m += 1
+                        j = nxt[j]
+        # insertion sort: lists are short
+        for a in range(1, m):
+            v = buf[a]
+            b = a - 1
+            while b >= 0 and buf[b] > v:
+                buf[b + 1] = buf[b]
+                b -= 1
+            buf[b + 1] = v
+        for a in range(m):
+            if count < cap:
+                out_j[count] = buf[a]
+            count += 1
+    out_start[n] = count
+    return count if count <= cap else -count
+
+
+@njit(cache=True)
+def carry_history(old_start, old_j, old_hist, new_start, new_j, new_hist):
+    """Copy each surviving pair's springs into the new list (both lists sorted per i)."""
+    n = new_start.shape[0] - 1
+    for i in range(n):
+        a = old_start[i]
+        a_end = old_start[i + 1]
+        for p in range(new_start[i], new_start[i + 1]):
+            j = new_j[p]
+            while a < a_end and old_j[a] < j:
+                a += 1
+            if a < a_end and old_j[a] == j:
+                for c in range(9):
+                    new_hist[p, c] = old_hist[a, c]
+            else:
+                for c in range(9):
+                    new_hist[p, c] = 0.0
+
+
+@njit(cache=True)
+def rebuild(pos, rad, skin, nb_start, nb_j, hist, scratch_start, scratch_j, scratch_hist,
+            pos_ref):
+    """New Verlet list with history carried over; -1 if the buffers are too small."""
+    count = build_pairs(pos, rad, skin, scratch_start, scratch_j)
+    if count < 0:
+        return -1
+    carry_history(nb_start, nb_j, hist, scratch_start, scratch_j, scratch_hist)
+    n = pos.shape[0]
+    for i in range(n + 1):
+        nb_start[i] = scratch_start[i]
+    for p in range(count):
+        nb_j[p] = scratch_j[p]
+        for c in range(9):
+            hist[p, c] = scratch_hist[p, c]
+    for i in range(n):
+        for c in range(3):
+            pos_ref[i, c] = pos[i, c]
+    return count
+
+
+@njit(cache=True)
+def contact_energy(pos, rad, nb_start, nb_j, hist, w_axis, w_pos, w_sign, whist, law, wlaw):
+    """Elastic energy stored in all springs (normal, sliding, rolling, torsion), in J."""
+    e = 0.0
+    n = pos.shape[0]
+    for i in range(n):
+        for p in range(nb_start[i], nb_start[i + 1]):
+            j = nb_j[p]
+            d = math.sqrt((pos[i, 0] - pos[j, 0]) ** 2 + (pos[i, 1] - pos[j, 1]) ** 2
+                          + (pos[i, 2] - pos[j, 2]) ** 2)
+            delta = rad[i] + rad[j] - d
+            if delta > 0.0:
+                e += 0.5 * law[KN] * delta * delta
+                e += _spring_energy(hist, p, law)
+        for w in range(w_axis.shape[0]):
+            delta = rad[i] - w_sign[w] * (pos[i, w_axis[w]] - w_pos[w])
+            if delta > 0.0:
+                e += 0.5 * wlaw[KN] * delta * delta
+                e += _spring_energy(whist[i], w, wlaw)
+    return e
+
+
+@njit(inline="always", cache=True)
+def _spring_energy(h, p, law):
+    e = 0.0
+    if SLIDING:
+        e += 0.5 * law[KT] * (h[p, 0] ** 2 + h[p, 1] ** 2 + h[p, 2] ** 2)
+    if ROLLING:
+        e += 0.5 * law[KR] * (h[p, 3] ** 2 + h[p, 4] ** 2 + h[p, 5] ** 2)
+    if TORSION:
+        e += 0.5 * law[KO] * (h[p, 6] ** 2 + h[p, 7] ** 2 + h[p, 8] ** 2)
+    return e

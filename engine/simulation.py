@@ -1,0 +1,257 @@
+"""Simulation: the particle state plus chunked stepping on the specialised kernels.
+
+The whole time loop runs inside compiled code (`advance`); this class drives it in
+chunks of bounded wall time, so that progress, cancellation, guards and snapshots happen
+between chunks and never inside the step loop.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .contact_law import ContactLaw
+from .errors import Cancelled, SimulationFailed
+from .kernels import Features, load_variant
+from .walls import Wall, wall_arrays
+
+HISTORY_WIDTH = 9  # [xi_t, xi_r, xi_o]
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """Particle state at one instant (copies; safe to keep)."""
+
+    time_s: float
+    step: int
+    position_m: np.ndarray
+    velocity_m_s: np.ndarray
+    angular_velocity_rad_s: np.ndarray
+    radius_m: np.ndarray
+    mass_kg: np.ndarray
+
+
+@dataclass(frozen=True)
+class ChunkReport:
+    """Handed to the progress callback after each chunk."""
+
+    time_s: float
+    steps: int  # steps done by this Simulation so far
+    wall_time_s: float  # stepping wall time so far (compilation excluded)
+
+
+def features_of(law: ContactLaw, wall_law: ContactLaw | None) -> Features:
+    """A friction mode is compiled in when any contact type (pair or wall) uses it."""
+    laws = [law] + ([wall_law] if wall_law is not None else [])
+    return Features(
+        sliding=any(lw.sliding.active for lw in laws),
+        rolling=any(lw.rolling.active for lw in laws),
+        torsion=any(lw.torsion.active for lw in laws),
+    )
+
+
+class Simulation:
+    """Spheres, walls and one contact law (walls may have their own), stepped with Verlet."""
+
+    def __init__(
+        self,
+        position_m: np.ndarray,
+        radius_m: np.ndarray,
+        density_kg_m3: float,
+        law: ContactLaw,
+        walls: list[Wall],
+        dt_s: float,
+        *,
+        wall_law: ContactLaw | None = None,
+        gravity_m_s2: float = 9.81,
+        velocity_m_s: np.ndarray | None = None,
+        angular_velocity_rad_s: np.ndarray | None = None,
+        skin_m: float | None = None,
+        time_s: float = 0.0,
+    ):
+        n = len(radius_m)
+        self.rad = np.ascontiguousarray(radius_m, dtype=np.float64)
+        self.pos = np.array(position_m, dtype=np.float64, order="C").reshape(n, 3)
+        self.vel = (np.zeros((n, 3)) if velocity_m_s is None
+                    else np.array(velocity_m_s, dtype=np.float64, order="C").reshape(n, 3))
+        self.omg = (np.zeros((n, 3)) if angular_velocity_rad_s is None
+                    else np.array(angular_velocity_rad_s, dtype=np.float64, order="C").reshape(n, 3))
+        self.mass = 4.0 / 3.0 * math.pi * self.rad**3 * density_kg_m3
+        self.inv_mass = 1.0 / self.mass
+        self.inv_inertia = 1.0 / (0.4 * self.mass * self.rad**2)
+        self.density_kg_m3 = density_kg_m3
+        self.law = law
+        self.wall_law = wall_law
+        self._law = law.as_array()
+        self._wlaw = (wall_law or law).as_array()
+        self.gravity_m_s2 = gravity_m_s2
+        self.dt_s = float(dt_s)
+        self.skin_m = float(skin_m if skin_m is not None else 0.5 * self.rad.min()) if n else 0.0
+        self.time_s = float(time_s)
+        self.steps = 0
+        self.stepping_wall_s = 0.0
+        self.features = features_of(law, wall_law)
+        self.k = load_variant(self.features)
+        self.walls: list[Wall] = []
+        self.frc = np.zeros((n, 3))
+        self.trq = np.zeros((n, 3))
+        self.pos_ref = self.pos.copy()
+        self.stats = np.zeros(self.k.ST_SIZE)
+        self._alloc_pairs(max(64, 16 * n))
+        self.whist = np.zeros((n, 0, HISTORY_WIDTH))
+        self.set_walls(walls)
+        self._rebuild()
+        self._compute_forces()
+
+    # -- set-up -----------------------------------------------------------------------
+    def _alloc_pairs(self, capacity: int) -> None:
+        n = len(self.rad)
+        old = getattr(self, "nb_j", None)
+        self.nb_start = getattr(self, "nb_start", np.zeros(n + 1, dtype=np.int64))
+        new_j = np.zeros(capacity, dtype=np.int64)
+        new_hist = np.zeros((capacity, HISTORY_WIDTH))
+        if old is not None:
+            m = self.nb_start[-1]
+            new_j[:m] = old[:m]
+            new_hist[:m] = self.hist[:m]
+        self.nb_j, self.hist = new_j, new_hist
+        self.scratch_start = np.zeros(n + 1, dtype=np.int64)
+        self.scratch_j = np.zeros(capacity, dtype=np.int64)
+        self.scratch_hist = np.zeros((capacity, HISTORY_WIDTH))
+
+    def _rebuild(self) -> None:
+        while self.k.rebuild(self.pos, self.rad, self.skin_m, self.nb_start, self.nb_j, self.hist,
+                             self.scratch_start, self.scratch_j, self.scratch_hist,
+                             self.pos_ref) < 0:
+            self._alloc_pairs(2 * len(self.nb_j))
+
+    def set_walls(self, walls: list[Wall]) -> None:
+        """Replace the wall set; history of walls that stay is kept, of removed ones deleted."""
+        old = {w.name: idx for idx, w in enumerate(self.walls)}
+        whist = np.zeros((len(self.rad), len(walls), HISTORY_WIDTH))
+        for idx, w in enumerate(walls):
+            if w.name in old:
+                whist[:, idx] = self.whist[:, old[w.name]]
+        self.walls = list(walls)
+        self.whist = whist
+        self.w_axis, self.w_pos, self.w_sign = wall_arrays(self.walls)
+
+    def remove_wall(self, name: str) -> None:
+        """Instantaneous removal (the gate at release): forces are recomputed without it."""
+        self.set_walls([w for w in self.walls if w.name != name])
+        self._compute_forces()
+
+    def _compute_forces(self) -> None:
+        """Forces at the current state without advancing any spring (dt = 0 in the update)."""
+        self.k.compute_forces(self.pos, self.vel, self.omg, self.rad, self.mass, self.frc,
+                              self.trq, self.nb_start, self.nb_j, self.hist, self.w_axis,
+                              self.w_pos, self.w_sign, self.whist, self._law, self._wlaw,
+                              -self.gravity_m_s2, 0.0, self.stats)
+
+    # -- stepping ---------------------------------------------------------------------
+    def step(self, n_steps: int) -> None:
+        """Exactly n_steps of velocity Verlet inside compiled code."""
+        t0 = time.perf_counter()
+        remaining = int(n_steps)
+        resume = False
+        while remaining > 0:
+            status, done = self.k.advance(
+                remaining, resume, self.pos, self.vel, self.omg, self.frc, self.trq, self.rad,
+                self.mass, self.inv_mass, self.inv_inertia, self.pos_ref, self.nb_start,
+                self.nb_j, self.hist, self.scratch_start, self.scratch_j, self.scratch_hist,
+                self.w_axis, self.w_pos, self.w_sign, self.whist, self._law, self._wlaw,
+                -self.gravity_m_s2, self.dt_s, self.skin_m, self.stats)
+            remaining -= done
+            if status == self.k.OVERFLOW:
+                self._alloc_pairs(2 * len(self.nb_j))
+                resume = True  # the interrupted step is kicked and drifted, not finished
+        self.steps += int(n_steps)
+        self.time_s += n_steps * self.dt_s
+        self.stepping_wall_s += time.perf_counter() - t0
+
+    def run(
+        self,
+        n_steps: int,
+        *,
+        chunk_wall_s: float = 1.0,
+        on_chunk: Callable[[ChunkReport], None] | None = None,
+        should_cancel: Callable[[], bool] | None = None,
+        check: Callable[["Simulation"], None] | None = None,
+    ) -> None:
+        """n_steps in chunks of about chunk_wall_s; callbacks and guards between chunks."""
+        chunk = 50
+        remaining = int(n_steps)
+        while remaining > 0:
+            this = min(chunk, remaining)
+            t0 = time.perf_counter()
+            self.step(this)
+            elapsed = time.perf_counter() - t0
+            remaining -= this
+            self.check_finite()
+            if check is not None:
+                check(self)
+            if on_chunk is not None:
+                on_chunk(ChunkReport(self.time_s, self.steps, self.stepping_wall_s))
+            if should_cancel is not None and should_cancel():
+                raise Cancelled(f"cancelled at t={self.time_s:.4g} s")
+            rate = this / max(elapsed, 1e-6)
+            chunk = int(min(max(50, rate * chunk_wall_s), 4 * this + 50))
+
+    # -- diagnostics ------------------------------------------------------------------
+    def check_finite(self) -> None:
+        """Fail loudly on NaN/inf rather than carry garbage forward."""
+        for name, arr in (("position", self.pos), ("velocity", self.vel),
+                          ("angular velocity", self.omg)):
+            bad = ~np.isfinite(arr).all(axis=1)
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise SimulationFailed(
+                    f"non-finite {name} of particle {i} at t={self.time_s:.6g} s",
+                    quantity=name, time_s=self.time_s, particle=i,
+                    diagnostics={"dt_s": self.dt_s, "steps": self.steps})
+
+    @property
+    def max_overlap_ratio(self) -> float:
+        """Largest overlap / smaller radius seen in any contact so far."""
+        return float(self.stats[self.k.ST_MAX_OVERLAP_RATIO])
+
+    def reset_overlap_record(self) -> None:
+        self.stats[self.k.ST_MAX_OVERLAP_RATIO] = 0.0
+
+    @property
+    def rebuilds(self) -> int:
+        return int(self.stats[self.k.ST_REBUILDS])
+
+    def current_max_overlap_ratio(self) -> float:
+        """Largest overlap / smaller radius in the current configuration."""
+        saved = self.stats[self.k.ST_MAX_OVERLAP_RATIO]
+        self.stats[self.k.ST_MAX_OVERLAP_RATIO] = 0.0
+        self._compute_forces()
+        value = float(self.stats[self.k.ST_MAX_OVERLAP_RATIO])
+        self.stats[self.k.ST_MAX_OVERLAP_RATIO] = max(saved, value)
+        return value
+
+    def kinetic_energy_j(self) -> float:
+        inertia = 0.4 * self.mass * self.rad**2
+        return float(0.5 * (self.mass @ (self.vel**2).sum(axis=1))
+                     + 0.5 * (inertia @ (self.omg**2).sum(axis=1)))
+
+    def potential_energy_j(self) -> float:
+        return float(self.gravity_m_s2 * (self.mass @ self.pos[:, 2]))
+
+    def elastic_energy_j(self) -> float:
+        return float(self.k.contact_energy(self.pos, self.rad, self.nb_start, self.nb_j, self.hist,
+                                           self.w_axis, self.w_pos, self.w_sign, self.whist,
+                                           self._law, self._wlaw))
+
+    def snapshot(self) -> Snapshot:
+        return Snapshot(self.time_s, self.steps, self.pos.copy(), self.vel.copy(),
+                        self.omg.copy(), self.rad.copy(), self.mass.copy())
+
+    @property
+    def particle_count(self) -> int:
+        return len(self.rad)

@@ -1,0 +1,189 @@
+"""The one job driver: claim a job, run the pipeline, publish exactly one outcome.
+
+Used unchanged by the Celery task and the embedded local runner. The engine runs in
+chunks, so between chunks (through the pipeline's progress and should_cancel callbacks)
+the driver renews its lease, writes progress at a bounded rate, reads the cancel flag and
+checks its time budget. A result is written into `<artifacts>/<id>.tmp-<attempt>`, moved
+into place by one rename and published with `succeeded` only while the lease is held.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from engine.errors import Cancelled as EngineCancelled
+from engine.errors import SimulationFailed
+from runout.writers.jsonable import to_jsonable
+from service import artifacts
+from service.store import Job, JobStore
+
+log = logging.getLogger(__name__)
+
+PROGRESS_FIELDS = ("fraction", "simulated_time_s", "end_time_s", "steps", "wall_time_s", "eta_s", "phase")
+SUMMARY_MAX_LIST = 16  # lists longer than this (time series) stay in result.json only
+
+PROBLEM_BASE = "urn:runout:problem:"
+
+
+def problem(kind: str, title: str, detail: str, **extra: Any) -> dict:
+    """A problem object (RFC 9457 members) as stored on a failed job."""
+    return {"type": PROBLEM_BASE + kind, "title": title, "status": 500 if kind == "internal" else 422,
+            "detail": detail, **to_jsonable(extra)}
+
+
+def progress_dict(progress: Any) -> dict:
+    """The stored progress: the pipeline's Progress (dataclass, model or mapping) as JSON."""
+    if dataclasses.is_dataclass(progress):
+        values = dataclasses.asdict(progress)
+    elif hasattr(progress, "model_dump"):
+        values = progress.model_dump()
+    else:
+        values = dict(progress)
+    return to_jsonable({name: values.get(name) for name in PROGRESS_FIELDS})
+
+
+def summarize(result: dict) -> dict:
+    """The result.json tree without its long series, kept in the job record."""
+
+    def prune(value):
+        if isinstance(value, dict):
+            return {k: prune(v) for k, v in value.items()
+                    if not (isinstance(v, list) and len(v) > SUMMARY_MAX_LIST)}
+        return value
+
+    return prune(to_jsonable(result))
+
+
+class _Lease:
+    """Renews the lease and carries progress / cancel / budget between the callbacks.
+
+    Store writes happen at most every `interval_s` from the callbacks, plus a background
+    renewal every lease_s / 3 that covers long stretches without callbacks (compilation,
+    file writing)."""
+
+    def __init__(self, store: JobStore, job: Job, worker_id: str, lease_s: float,
+                 interval_s: float, deadline_s: float | None):
+        self.store, self.job, self.worker_id = store, job, worker_id
+        self.lease_s, self.interval_s = lease_s, interval_s
+        self.deadline = None if deadline_s is None else time.monotonic() + deadline_s
+        self.deadline_s = deadline_s
+        self.cancel_requested = False
+        self.lost = False
+        self.timed_out = False
+        self._last_beat = time.monotonic()
+        self._pending: dict | None = None
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._renew_loop, name=f"lease-{job.id}", daemon=True)
+
+    def __enter__(self) -> "_Lease":
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join(timeout=self.lease_s)
+
+    def beat(self) -> None:
+        with self._lock:
+            pending, self._pending = self._pending, None
+            reply = self.store.heartbeat(self.job.id, self.worker_id, self.job.attempt, self.lease_s,
+                                         progress=pending)
+            self._last_beat = time.monotonic()
+            self.lost = self.lost or not reply.held
+            self.cancel_requested = self.cancel_requested or reply.cancel_requested
+
+    def _due(self) -> bool:
+        return time.monotonic() - self._last_beat >= self.interval_s
+
+    def _renew_loop(self) -> None:
+        while not self._stop.wait(self.lease_s / 3.0):
+            try:
+                self.beat()
+            except Exception:  # a store hiccup: the next beat retries before the lease ends
+                log.exception("lease renewal of job %s failed", self.job.id)
+
+    def on_progress(self, progress: Any) -> None:
+        self._pending = progress_dict(progress)
+        if self._due():
+            self.beat()
+
+    def should_cancel(self) -> bool:
+        if self.deadline is not None and time.monotonic() > self.deadline:
+            self.timed_out = True
+        if self._due():
+            self.beat()
+        return self.cancel_requested or self.lost or self.timed_out
+
+
+def _pipeline():
+    from runout import pipeline  # imported late: workers load numba code once, at start
+
+    return pipeline
+
+
+def execute_job(store: JobStore, job_id: str, artifacts_dir: Path, worker_id: str, *,
+                lease_s: float = 30.0, max_attempts: int = 3, progress_interval_s: float = 0.5) -> None:
+    """Claim `job_id` and run it to one final state; a job not claimable is left alone."""
+    job = store.claim(job_id, worker_id, lease_s, max_attempts)
+    if job is None:
+        log.info("job %s not claimable (already running, finished, cancelled or unknown)", job_id)
+        return
+    run_claimed(store, job, artifacts_dir, worker_id, lease_s=lease_s, progress_interval_s=progress_interval_s)
+
+
+def run_claimed(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, *,
+                lease_s: float = 30.0, progress_interval_s: float = 0.5) -> str | None:
+    """Run a job this worker holds; returns the final state published, or None if the
+    lease was lost (someone else owns the job now and publishes instead)."""
+    pipeline = _pipeline()
+    cancelled_types = tuple({getattr(pipeline, "Cancelled", EngineCancelled), EngineCancelled})
+    artifacts_dir = Path(artifacts_dir)
+    artifacts.remove_attempts(artifacts_dir, job.id)
+    out_dir = artifacts.attempt_dir(artifacts_dir, job.id, job.attempt)
+    deadline_s = (job.cost or {}).get("soft_time_limit_s")
+    finish = lambda state, **kw: store.finish(job.id, worker_id, job.attempt, state, **kw)  # noqa: E731
+
+    with _Lease(store, job, worker_id, lease_s, progress_interval_s, deadline_s) as lease:
+        try:
+            out_dir.mkdir(parents=True)
+            from api_schemas import SimulationRequest
+
+            request = SimulationRequest.model_validate(job.request)
+            result = pipeline.run_request(request, out_dir, progress=lease.on_progress,
+                                          should_cancel=lease.should_cancel)
+            lease.beat()
+            if lease.lost:
+                raise cancelled_types[0]("lease lost")
+            artifacts.publish(artifacts_dir, job.id, job.attempt)
+            done = finish("succeeded", result=summarize(result), warnings=to_jsonable(result.get("warnings")),
+                          progress={**(lease._pending or {}), "fraction": 1.0, "eta_s": 0.0})
+            return "succeeded" if done else None
+        except cancelled_types:
+            if lease.lost:
+                log.warning("job %s attempt %d lost its lease; result discarded", job.id, job.attempt)
+                return None
+            if lease.timed_out:
+                finish("failed", error=problem(
+                    "time-limit", "Time limit exceeded",
+                    f"the job ran past its time limit of {deadline_s:g} s (derived from its cost estimate)",
+                    time_limit_s=deadline_s))
+                return "failed"
+            finish("cancelled")
+            return "cancelled"
+        except SimulationFailed as exc:
+            log.info("job %s failed: %s", job.id, exc.reason)
+            finish("failed", error=problem("simulation-failed", "Simulation failed", exc.reason, **exc.as_dict()))
+            return "failed"
+        except Exception as exc:  # a bug, a disk-full, a soft time limit: fail cleanly, with the reason
+            log.exception("job %s failed unexpectedly", job.id)
+            finish("failed", error=problem("internal", "Job failed", f"{type(exc).__name__}: {exc}",
+                                           exception=type(exc).__name__))
+            return "failed"
+        finally:
+            artifacts.remove_attempts(artifacts_dir, job.id)

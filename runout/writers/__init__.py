@@ -1,0 +1,40 @@
+"""Result files of a run: result.h5, plots, the ParaView sidecar, and result.json.
+
+Every file is written atomically (`runout.writers.atomic`), and result.json is written
+last, so its presence means every other artifact of the run is complete.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from runout.record import RunRecord
+from runout.writers.h5md import read_result_h5, write_result_h5
+from runout.writers.plots import write_plots
+from runout.writers.result_json import write_result_json
+from runout.writers.vtk import write_vtk
+
+RESULT_JSON = "result.json"
+RESULT_H5 = "result.h5"
+
+__all__ = ["read_result_h5", "write_all", "write_plots", "write_result_h5",
+           "write_result_json", "write_vtk"]
+
+
+def write_all(record: RunRecord, out_dir: str | os.PathLike) -> dict[str, str]:
+    """Write every artifact the record allows; return {artifact: path relative to out_dir}.
+
+    Keys: "result_h5", "plot_<name>" per plot (`plots/<name>.png`), "paraview_pvd" when
+    trajectories exist, and "result_json" (written last).
+    """
+    out = Path(out_dir)
+    record.validate()
+    artifacts = {"result_h5": write_result_h5(out / RESULT_H5, record).relative_to(out).as_posix()}
+    for relative in write_plots(record, out):
+        artifacts[f"plot_{Path(relative).stem}"] = relative
+    if record.trajectories is not None:
+        artifacts["paraview_pvd"] = write_vtk(record.trajectories, out)[-1]
+    write_result_json(out / RESULT_JSON, record.summary)
+    artifacts["result_json"] = RESULT_JSON
+    return artifacts

@@ -1,0 +1,237 @@
+"""PNG plots of a run: run-out against time, lateral profiles, peak velocity maps.
+
+The profiles and velocity maps follow the seed paper's Figures 3-4 and 5-6. Figures are
+built with `matplotlib.figure.Figure` and rendered by the Agg canvas directly, never
+through pyplot: no GUI backend is touched, no global figure state leaks between jobs in
+a long-running worker, and the host process's own matplotlib backend is left alone.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import os
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+from matplotlib.cm import ScalarMappable
+from matplotlib.colors import ListedColormap, Normalize
+from matplotlib.figure import Figure
+
+from runout.record import FieldSeries, RunRecord
+from runout.writers.atomic import atomic_write
+
+PLOTS_DIR = "plots"
+DPI = 130
+#: Grid cells with density below this fraction of the series' maximum are masked white.
+MIN_DENSITY_FRACTION = 0.05
+#: Number of profiles drawn (evenly spaced output times, first and last included).
+PROFILE_COUNT = 11
+
+TIME_LABEL = "time since release t [s]"
+DISTANCE_LABEL = "distance from back wall [m]"
+# viridis without its pale-yellow end, which vanishes on a white background
+_TIME_CMAP = ListedColormap(
+    matplotlib.colormaps["viridis"](np.linspace(0.0, 0.88, 256)), name="time"
+)
+
+
+def _save(fig: Figure, path: str | os.PathLike) -> Path:
+    """Render `fig` to a PNG at `path` atomically."""
+    return atomic_write(path, lambda temp: fig.savefig(temp, dpi=DPI, format="png"))
+
+
+def _reservoir_length_m(record: RunRecord) -> float | None:
+    """The gate position from the request, when the request names it."""
+    try:
+        return float(record.request["channel"]["reservoir_length_m"])
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def _mass_fraction(record: RunRecord) -> float | None:
+    try:
+        return float(record.summary["runout"]["mass_fraction"])
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def plot_runout(record: RunRecord, path: str | os.PathLike) -> Path:
+    """Run-out L(t), the connected front and the furthest surface against time."""
+    fig = Figure(figsize=(8.0, 4.5), layout="constrained")
+    ax = fig.add_subplot()
+    fraction = _mass_fraction(record)
+    quantile = f" ({fraction:.0%} of mass)" if fraction is not None else ""
+    ax.plot(record.times_s, record.runout_m, color="C0", lw=2.2, label=f"run-out L{quantile}")
+    ax.plot(record.times_s, record.front_m, color="C1", lw=1.5, ls="--",
+            label="front of connected mass")
+    ax.plot(record.times_s, record.furthest_m, color="C2", lw=1.2, ls=":",
+            label="furthest particle surface")
+    gate_m = _reservoir_length_m(record)
+    if gate_m is not None:
+        ax.axhline(gate_m, color="0.5", lw=0.8, ls="-.", label=f"gate ({gate_m:g} m)")
+    if len(record.runout_m):
+        ax.annotate(
+            f"final L = {record.runout_m[-1]:.3f} m",
+            xy=(record.times_s[-1], record.runout_m[-1]),
+            xytext=(-8, -16), textcoords="offset points", ha="right", color="C0",
+        )
+    ax.set_xlabel(TIME_LABEL)
+    ax.set_ylabel(DISTANCE_LABEL)
+    ax.set_ylim(bottom=0.0)
+    ax.set_title("Run-out against time")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    return _save(fig, path)
+
+
+def _profile_indices(times_s: np.ndarray) -> np.ndarray:
+    """Evenly spaced output indices from release on (all times if none after release)."""
+    candidates = np.flatnonzero(times_s >= 0.0)
+    if candidates.size == 0:
+        candidates = np.arange(len(times_s))
+    picks = np.linspace(0, candidates.size - 1, min(PROFILE_COUNT, candidates.size))
+    return candidates[np.unique(np.round(picks).astype(int))]
+
+
+def plot_profiles(record: RunRecord, path: str | os.PathLike) -> Path:
+    """Width-averaged free-surface profiles h(y) at a selection of times (seed Figs. 3-4)."""
+    profiles = record.profiles
+    if profiles is None:
+        raise ValueError("record has no profiles")
+    indices = _profile_indices(record.times_s)
+    heights = profiles.height_m[indices]
+    occupied = np.nan_to_num(heights) > 0.0
+    y_max = profiles.y_m[np.any(occupied, axis=0)].max(initial=profiles.y_m[-1])
+    y_max = min(1.08 * y_max, profiles.y_m[-1]) if np.any(occupied) else profiles.y_m[-1]
+    h_max = 1.12 * float(np.nanmax(heights, initial=0.0)) or 1.0
+    # true geometry (equal aspect), with the figure's height following the data's shape
+    width_in = 10.0
+    height_in = float(np.clip(0.78 * width_in * h_max / max(y_max, 1e-12) + 1.3, 2.6, 7.0))
+    fig = Figure(figsize=(width_in, height_in), layout="constrained")
+    ax = fig.add_subplot()
+    times = record.times_s[indices]
+    norm = Normalize(vmin=float(times.min()), vmax=float(times.max()) or 1.0)
+    for t, h in zip(times, heights, strict=True):
+        ax.plot(profiles.y_m, h, color=_TIME_CMAP(norm(t)), lw=1.6)
+    gate_m = _reservoir_length_m(record)
+    if gate_m is not None:
+        ax.axvline(gate_m, color="0.5", lw=0.8, ls="-.")
+        ax.annotate("gate", xy=(gate_m, h_max), xytext=(3, -12), textcoords="offset points",
+                    color="0.4")
+    ax.set_xlim(0.0, y_max)
+    ax.set_ylim(0.0, h_max)
+    ax.set_aspect("equal")
+    ax.set_xlabel("y [m]")
+    ax.set_ylabel("h [m]")
+    ax.set_title("Lateral profiles h(y), width-averaged")
+    ax.grid(alpha=0.3)
+    colorbar = fig.colorbar(ScalarMappable(norm=norm, cmap=_TIME_CMAP), ax=ax, pad=0.01,
+                            fraction=0.04, aspect=15)
+    colorbar.set_label("t [s]")
+    return _save(fig, path)
+
+
+def _cell_edges(centres: np.ndarray) -> np.ndarray:
+    """Cell edges for pcolormesh from (possibly uneven) cell centres."""
+    if centres.size == 1:
+        return np.array([centres[0] - 0.5, centres[0] + 0.5])
+    middle = 0.5 * (centres[1:] + centres[:-1])
+    return np.concatenate(
+        [[2 * centres[0] - middle[0]], middle, [2 * centres[-1] - middle[-1]]]
+    )
+
+
+def _velocity_map(
+    fields: FieldSeries, peak: dict, component: str, path: str | os.PathLike
+) -> Path:
+    """One coarse-grained velocity map at the output time closest to the peak's time."""
+    frame = int(np.argmin(np.abs(fields.times_s - peak["time_s"])))
+    series = fields.vy_m_s if component == "vy" else fields.vz_m_s
+    negligible = fields.density_kg_m3[frame] < MIN_DENSITY_FRACTION * fields.density_kg_m3.max()
+    values = np.ma.masked_array(series[frame], mask=negligible | ~np.isfinite(series[frame]))
+    symbol = "v_y" if component == "vy" else "v_z"
+    if component == "vz":  # diverging, centred on zero: up and down read at a glance
+        limit = float(np.ma.max(np.ma.abs(values))) if values.count() else 1.0
+        cmap, norm = "RdBu_r", Normalize(vmin=-limit, vmax=limit)
+    else:
+        cmap = "viridis"
+        norm = Normalize(vmin=float(values.min()), vmax=float(values.max())) \
+            if values.count() else Normalize(0.0, 1.0)
+    cmap = matplotlib.colormaps[cmap].with_extremes(bad="white")
+
+    occupied_y = fields.y_m[np.any(~negligible, axis=0)]
+    occupied_z = fields.z_m[np.any(~negligible, axis=1)]
+    y_max = float(occupied_y.max(initial=fields.y_m[-1])) * 1.08 + 1e-3
+    z_max = float(occupied_z.max(initial=fields.z_m[-1])) * 1.15 + 1e-3
+    width_in = 10.0
+    height_in = float(np.clip(0.78 * width_in * z_max / y_max + 1.4, 2.8, 7.5))
+    fig = Figure(figsize=(width_in, height_in), layout="constrained")
+    ax = fig.add_subplot()
+    y_edges, z_edges = _cell_edges(fields.y_m), _cell_edges(fields.z_m)
+    mesh = ax.pcolormesh(y_edges, z_edges, values, cmap=cmap, norm=norm, shading="flat")
+    ax.plot(peak["y_m"], peak["z_m"], marker="*", ms=16, mfc="gold", mec="black", ls="none",
+            label=f"peak {symbol} = {peak['value_m_s']:.3f} m/s at "
+                  f"(y, z) = ({peak['y_m']:.3f}, {peak['z_m']:.3f}) m")
+    ax.set_xlim(max(0.0, y_edges[0]), min(y_max, y_edges[-1]))
+    ax.set_ylim(max(0.0, z_edges[0]), min(z_max, z_edges[-1]))
+    ax.set_aspect("equal")
+    ax.set_facecolor("white")
+    ax.set_xlabel("y [m]")
+    ax.set_ylabel("z [m]")
+    ax.set_title(f"Coarse-grained {symbol} at t = {fields.times_s[frame]:.3f} s "
+                 f"(time of peak {symbol})")
+    ax.legend(loc="upper right", fontsize="small", framealpha=0.9)
+    colorbar = fig.colorbar(mesh, ax=ax, pad=0.01, fraction=0.04, aspect=15)
+    colorbar.set_label(f"{symbol} [m/s]")
+    return _save(fig, path)
+
+
+def plot_velocity_maps(
+    record: RunRecord, peaks: dict, path_vy: str | os.PathLike, path_vz: str | os.PathLike
+) -> list[Path]:
+    """v_y at the time of peak v_y and v_z at the time of peak v_z (seed Figs. 5-6).
+
+    `peaks` is the peak table (`{"vy": {value_m_s, time_s, y_m, z_m}, "vz": {...}}`);
+    a component whose peak is missing or undefined (null/NaN) is skipped.
+    """
+    if record.fields is None:
+        raise ValueError("record has no fields")
+    written = []
+    for component, path in (("vy", path_vy), ("vz", path_vz)):
+        if _peak_defined(peaks, component):
+            written.append(_velocity_map(record.fields, peaks[component], component, path))
+    return written
+
+
+def _peak_defined(peaks: dict | None, component: str) -> bool:
+    peak = (peaks or {}).get(component)
+    if not isinstance(peak, dict):
+        return False
+    keys = ("value_m_s", "time_s", "y_m", "z_m")
+    return all(
+        isinstance(peak.get(k), numbers.Real) and not isinstance(peak[k], bool)
+        and math.isfinite(peak[k])
+        for k in keys
+    )
+
+
+def write_plots(record: RunRecord, out_dir: str | os.PathLike) -> list[str]:
+    """Write the plots the record's outputs allow; return their paths relative to out_dir.
+
+    run-out always; profiles when present; velocity maps when fields are present and the
+    summary carries a defined peak table (`summary["peaks"]`).
+    """
+    out = Path(out_dir)
+    written = [plot_runout(record, out / PLOTS_DIR / "runout.png")]
+    if record.profiles is not None:
+        written.append(plot_profiles(record, out / PLOTS_DIR / "profiles.png"))
+    if record.fields is not None:
+        written += plot_velocity_maps(
+            record,
+            record.summary.get("peaks"),
+            out / PLOTS_DIR / "velocity_vy.png",
+            out / PLOTS_DIR / "velocity_vz.png",
+        )
+    return [path.relative_to(out).as_posix() for path in written]

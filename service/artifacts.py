@@ -1,0 +1,68 @@
+"""Where a job's result files live: `<artifacts>/<job uuid>/` on a shared filesystem.
+
+Paths are built only from validated job ids and from file names matched against fixed
+patterns, so no request text ever reaches the filesystem unchecked.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+from pathlib import Path
+
+from .store import parse_job_id
+
+RESULT_JSON = "result.json"
+RESULT_H5 = "result.h5"
+PLOTS_DIR = "plots"
+PLOT_NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
+
+
+def _checked(job_id: str) -> str:
+    canonical = parse_job_id(job_id)
+    if canonical is None:
+        raise ValueError(f"not a job id: {job_id!r}")
+    return canonical
+
+
+def job_dir(artifacts_dir: Path, job_id: str) -> Path:
+    """The published result directory of a job."""
+    return Path(artifacts_dir) / _checked(job_id)
+
+
+def attempt_dir(artifacts_dir: Path, job_id: str, attempt: int) -> Path:
+    """Where attempt `attempt` writes before it is published by one rename."""
+    return Path(artifacts_dir) / f"{_checked(job_id)}.tmp-{int(attempt)}"
+
+
+def plot_path(artifacts_dir: Path, job_id: str, name: str) -> Path | None:
+    """plots/<name>.png of a job, or None if the name is not a plot name."""
+    if not PLOT_NAME.fullmatch(name):
+        return None
+    return job_dir(artifacts_dir, job_id) / PLOTS_DIR / f"{name}.png"
+
+
+def plot_names(artifacts_dir: Path, job_id: str) -> list[str]:
+    """Names of the published plots, sorted."""
+    folder = job_dir(artifacts_dir, job_id) / PLOTS_DIR
+    if not folder.is_dir():
+        return []
+    return sorted(p.stem for p in folder.glob("*.png") if PLOT_NAME.fullmatch(p.stem))
+
+
+def remove_attempts(artifacts_dir: Path, job_id: str) -> None:
+    """Delete leftovers of earlier attempts (a worker that died mid-write)."""
+    for stale in Path(artifacts_dir).glob(f"{_checked(job_id)}.tmp-*"):
+        shutil.rmtree(stale, ignore_errors=True)
+
+
+def publish(artifacts_dir: Path, job_id: str, attempt: int) -> Path:
+    """Move an attempt's directory into place; an unpublished leftover is replaced."""
+    source = attempt_dir(artifacts_dir, job_id, attempt)
+    target = job_dir(artifacts_dir, job_id)
+    if target.exists():
+        stale = Path(artifacts_dir) / f"{_checked(job_id)}.stale-{int(attempt)}"
+        target.rename(stale)
+        shutil.rmtree(stale, ignore_errors=True)
+    source.rename(target)
+    return target

@@ -1,0 +1,88 @@
+"""Every knob of the service, read once from `RUNOUT_*` environment variables.
+
+One object so that the API, the Celery worker, the local runner and the CLI agree on the
+store, the broker and the limits; docs/service.md lists every field.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """Service configuration; field `x` is read from `RUNOUT_X`."""
+
+    model_config = SettingsConfigDict(env_prefix="RUNOUT_", extra="ignore", frozen=True)
+
+    # Where things live.
+    data_dir: Path = Field(Path(".runout"), description="Embedded default home (relative to the working directory).")
+    store_url: str | None = Field(
+        None, description="sqlite:///PATH or postgresql://...; unset = SQLite file data_dir/jobs.sqlite3."
+    )
+    store_schema: str | None = Field(
+        None, pattern=r"^[a-z_][a-z0-9_]{0,62}$", description="PostgreSQL schema for the tables (created if missing)."
+    )
+    broker_url: str | None = Field(None, description="redis://... switches to Celery; unset = embedded local runner.")
+    queue_name: str = Field("runout", pattern=r"^[A-Za-z0-9_.-]{1,100}$", description="Celery queue of simulation jobs.")
+    artifacts_dir: Path | None = Field(None, description="Shared result files; unset = data_dir/artifacts.")
+
+    # Who may call.
+    allow_anonymous: bool = Field(False, description="Accept requests without an API key (tenant 'anonymous').")
+
+    # Limits checked before a job is queued.
+    max_particles: int = Field(200_000, ge=1)
+    max_end_time_s: float = Field(60.0, gt=0)
+    max_steps: int = Field(50_000_000, ge=1, description="Time steps per job (settling + collapse).")
+    max_particle_steps: float = Field(2.0e11, gt=0, description="Particles x steps per job.")
+    max_active_jobs_per_tenant: int = Field(20, ge=1, description="Queued + running jobs per tenant (429 beyond).")
+    max_body_bytes: int = Field(1_000_000, ge=1024, description="Request body size limit (413 beyond).")
+    retry_after_s: int = Field(10, ge=1, description="Retry-After sent with 429.")
+
+    # Workers.
+    worker_concurrency: int = Field(1, ge=1, description="Worker processes per `runout worker` / `runout serve`.")
+    lease_s: float = Field(30.0, gt=0, description="A claimed job is re-queued if its lease is not renewed in this time.")
+    max_attempts: int = Field(3, ge=1, description="Claims per job before it is failed as lost.")
+    progress_interval_s: float = Field(0.5, gt=0, description="Least time between progress writes / cancel checks.")
+    poll_interval_s: float = Field(0.5, gt=0, description="Local runner: idle wait between looks at the queue.")
+    reconcile_interval_s: float = Field(5.0, gt=0, description="Time between reconciler passes over expired leases.")
+
+    # Time limits derived from the cost estimate.
+    assumed_particle_steps_per_s: float = Field(
+        2.0e6, gt=0, description="Throughput used to turn a cost estimate into a time limit (conservative)."
+    )
+    time_limit_factor: float = Field(4.0, ge=1, description="Soft time limit = factor x estimated wall time ...")
+    min_time_limit_s: float = Field(120.0, gt=0, description="... but at least this ...")
+    max_time_limit_s: float = Field(6 * 3600.0, gt=0, description="... and at most this (longest job).")
+    hard_time_limit_grace_s: float = Field(60.0, gt=0, description="Hard limit = soft limit + grace.")
+
+    @property
+    def resolved_store_url(self) -> str:
+        return self.store_url or f"sqlite:///{self.data_dir / 'jobs.sqlite3'}"
+
+    @property
+    def resolved_artifacts_dir(self) -> Path:
+        return self.artifacts_dir or self.data_dir / "artifacts"
+
+    @property
+    def local_key_path(self) -> Path:
+        return self.data_dir / "local-api-key"
+
+    @property
+    def embedded(self) -> bool:
+        """No broker: the job store is the queue and the local runner drains it."""
+        return not self.broker_url
+
+    @property
+    def visibility_timeout_s(self) -> float:
+        """Redis redelivers an unacknowledged message after this; longer than any hard limit."""
+        return 1.5 * (self.max_time_limit_s + self.hard_time_limit_grace_s)
+
+
+@lru_cache
+def get_settings() -> Settings:
+    """The process-wide settings (FastAPI dependency; overridden in tests)."""
+    return Settings()

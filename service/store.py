@@ -1,0 +1,247 @@
+"""The job store: the one source of truth for jobs, leases and API keys.
+
+Celery's result backend cannot tell a queued job from a lost one, so the store keeps the
+state, and a job is run only by the worker that holds its lease: claiming bumps the
+attempt counter, heartbeats renew the lease, and a result is published together with
+`succeeded` only while the caller still holds it, so two workers never both publish.
+Two backends implement this interface: SQLite in WAL mode (embedded, one machine) and
+PostgreSQL (API and workers on several machines).
+"""
+
+from __future__ import annotations
+
+import abc
+import uuid
+from dataclasses import dataclass
+from typing import Any
+
+STATES = ("queued", "running", "succeeded", "failed", "cancelled")
+ACTIVE_STATES = ("queued", "running")
+FINAL_STATES = ("succeeded", "failed", "cancelled")
+KINDS = ("simulation", "study")
+
+
+class TooManyActiveJobs(Exception):
+    """The tenant already has its limit of queued + running jobs."""
+
+    def __init__(self, active: int, limit: int):
+        super().__init__(f"{active} queued or running jobs, limit {limit}")
+        self.active = active
+        self.limit = limit
+
+
+class IdempotencyConflict(Exception):
+    """The Idempotency-Key was used before with a different request body."""
+
+    def __init__(self, job: "Job"):
+        super().__init__(f"Idempotency-Key already used for job {job.id} with another body")
+        self.job = job
+
+
+@dataclass(frozen=True)
+class Job:
+    """One row of the jobs table; times are seconds since the epoch (UTC)."""
+
+    id: str
+    tenant: str
+    kind: str
+    state: str
+    request: dict
+    created_at: float
+    progress: dict | None = None
+    cost: dict | None = None
+    started_at: float | None = None
+    finished_at: float | None = None
+    attempt: int = 0
+    lease_owner: str | None = None
+    lease_expires_at: float | None = None
+    error: dict | None = None
+    result: dict | None = None
+    warnings: list | None = None
+    idempotency_key: str | None = None
+    cancel_requested: bool = False
+    parent_id: str | None = None
+
+
+@dataclass(frozen=True)
+class Heartbeat:
+    """Answer to a lease renewal: still ours, and whether a cancel was asked for."""
+
+    held: bool
+    cancel_requested: bool = False
+
+
+@dataclass(frozen=True)
+class ReconcileReport:
+    """What one reconciler pass did to jobs whose lease expired."""
+
+    requeued: tuple[str, ...] = ()
+    failed: tuple[str, ...] = ()
+    cancelled: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class ApiKey:
+    id: str
+    tenant: str
+    created_at: float
+    revoked_at: float | None = None
+
+
+def parse_job_id(text: str) -> str | None:
+    """The canonical form of a UUID4 job id, or None: nothing else names a job or a path."""
+    try:
+        value = uuid.UUID(text)
+    except (ValueError, TypeError, AttributeError):
+        return None
+    if value.version != 4 or str(value) != text.lower():
+        return None
+    return str(value)
+
+
+def new_job_id() -> str:
+    return str(uuid.uuid4())
+
+
+# Columns in table order; both backends read rows by these names.
+JOB_COLUMNS = (
+    "id", "tenant", "kind", "state", "request", "progress", "cost", "created_at", "started_at",
+    "finished_at", "attempt", "lease_owner", "lease_expires_at", "error", "result", "warnings",
+    "idempotency_key", "cancel_requested", "parent_id",
+)
+JSON_COLUMNS = ("request", "progress", "cost", "error", "result", "warnings")
+
+LOST_ERROR_TYPE = "urn:runout:problem:worker-lost"
+
+
+def lost_problem(attempts: int) -> dict:
+    """The error stored on a job whose workers vanished `attempts` times."""
+    return {
+        "type": LOST_ERROR_TYPE,
+        "title": "Worker lost",
+        "status": 500,
+        "detail": f"the job's lease expired after {attempts} attempt(s) without a result "
+        "(worker killed, out of memory or past its hard time limit)",
+    }
+
+
+class JobStore(abc.ABC):
+    """Backend-neutral operations; every state change is one atomic statement or transaction."""
+
+    # -- jobs, API side ----------------------------------------------------------------
+    @abc.abstractmethod
+    def create_job(
+        self,
+        tenant: str,
+        request: dict,
+        *,
+        kind: str = "simulation",
+        cost: dict | None = None,
+        idempotency_key: str | None = None,
+        parent_id: str | None = None,
+        max_active: int | None = None,
+        now: float | None = None,
+    ) -> tuple[Job, bool]:
+        """Insert a queued job; (existing job, False) on a repeated idempotency key.
+
+        Raises TooManyActiveJobs (checked in the same transaction as the insert) and
+        IdempotencyConflict (same key, different request)."""
+
+    @abc.abstractmethod
+    def get_job(self, job_id: str, tenant: str | None = None) -> Job | None:
+        """The job, or None if unknown or (with tenant) someone else's."""
+
+    @abc.abstractmethod
+    def list_jobs(
+        self, tenant: str, *, state: str | None = None, kind: str | None = None,
+        limit: int = 20, before: tuple[float, str] | None = None,
+    ) -> list[Job]:
+        """Newest first; `before` = (created_at, id) of the last job of the previous page."""
+
+    @abc.abstractmethod
+    def count_active(self, tenant: str) -> int:
+        """Queued + running jobs of the tenant."""
+
+    @abc.abstractmethod
+    def request_cancel(self, job_id: str, tenant: str | None = None, now: float | None = None) -> Job | None:
+        """Queued -> cancelled at once; running -> cancel_requested; final states unchanged."""
+
+    @abc.abstractmethod
+    def children(self, parent_id: str) -> list[Job]:
+        """Jobs of a study, oldest first."""
+
+    # -- jobs, worker side -------------------------------------------------------------
+    @abc.abstractmethod
+    def claim(self, job_id: str, worker_id: str, lease_s: float, max_attempts: int,
+              now: float | None = None) -> Job | None:
+        """Take a queued job (or one whose lease expired) with attempt + 1; None if not claimable."""
+
+    @abc.abstractmethod
+    def claim_next(self, worker_id: str, lease_s: float, max_attempts: int,
+                   now: float | None = None) -> Job | None:
+        """Claim the oldest queued simulation job, or None when the queue is empty."""
+
+    @abc.abstractmethod
+    def heartbeat(self, job_id: str, worker_id: str, attempt: int, lease_s: float,
+                  progress: dict | None = None, now: float | None = None) -> Heartbeat:
+        """Renew the lease (and store progress) if still held."""
+
+    @abc.abstractmethod
+    def finish(self, job_id: str, worker_id: str, attempt: int, state: str, *,
+               result: dict | None = None, error: dict | None = None,
+               warnings: list | None = None, progress: dict | None = None,
+               now: float | None = None) -> bool:
+        """Move a held job to a final state; False (and no change) if the lease is lost."""
+
+    @abc.abstractmethod
+    def reconcile(self, max_attempts: int, now: float | None = None) -> ReconcileReport:
+        """Jobs whose lease expired: cancel if asked, fail after max_attempts, else re-queue."""
+
+    # -- API keys ----------------------------------------------------------------------
+    @abc.abstractmethod
+    def add_api_key(self, key_id: str, tenant: str, key_hash: str, now: float | None = None) -> None: ...
+
+    @abc.abstractmethod
+    def tenant_for_key_hash(self, key_hash: str) -> str | None:
+        """Tenant of an unrevoked key, or None."""
+
+    @abc.abstractmethod
+    def revoke_api_key(self, *, key_id: str | None = None, key_hash: str | None = None,
+                       now: float | None = None) -> bool:
+        """Revoke by id or by hash; False if no unrevoked key matched."""
+
+    @abc.abstractmethod
+    def list_api_keys(self, tenant: str | None = None) -> list[ApiKey]: ...
+
+    # -- housekeeping ------------------------------------------------------------------
+    @abc.abstractmethod
+    def ping(self) -> None:
+        """Raise if the store cannot answer."""
+
+    @abc.abstractmethod
+    def close(self) -> None: ...
+
+
+def row_to_job(row: dict[str, Any], decode) -> Job:
+    """Build a Job from a row mapping; `decode` turns a stored JSON column into Python."""
+    values = dict(row)
+    for name in JSON_COLUMNS:
+        values[name] = decode(values.get(name))
+    values["id"] = str(values["id"])
+    if values.get("parent_id") is not None:
+        values["parent_id"] = str(values["parent_id"])
+    values["cancel_requested"] = bool(values["cancel_requested"])
+    return Job(**{name: values[name] for name in JOB_COLUMNS})
+
+
+def open_store(url: str, *, schema: str | None = None) -> JobStore:
+    """The backend named by the URL scheme (sqlite:/// or postgresql://)."""
+    if url.startswith("sqlite:///"):
+        from .store_sqlite import SqliteStore
+
+        return SqliteStore(url.removeprefix("sqlite:///"))
+    if url.startswith(("postgresql://", "postgres://")):
+        from .store_postgres import PostgresStore
+
+        return PostgresStore(url, schema=schema)
+    raise ValueError(f"unsupported store URL {url.split(':', 1)[0]!r}: use sqlite:///PATH or postgresql://")

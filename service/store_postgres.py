@@ -1,0 +1,109 @@
+"""PostgreSQL job store (psycopg 3) for the API and workers on several machines.
+
+Row-level guards in single UPDATE statements make claims and publications atomic;
+`FOR UPDATE SKIP LOCKED` lets many local runners take different jobs at once; a
+transaction-scoped advisory lock per tenant makes the active-jobs limit exact.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+
+import psycopg
+from psycopg import sql as pgsql
+from psycopg.rows import dict_row
+from psycopg.types.json import Jsonb
+
+from .store_sql import SqlJobStore
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS jobs (
+    id UUID PRIMARY KEY,
+    tenant TEXT NOT NULL,
+    kind TEXT NOT NULL CHECK (kind IN ('simulation', 'study')),
+    state TEXT NOT NULL CHECK (state IN ('queued', 'running', 'succeeded', 'failed', 'cancelled')),
+    request JSONB NOT NULL,
+    progress JSONB,
+    cost JSONB,
+    created_at DOUBLE PRECISION NOT NULL,
+    started_at DOUBLE PRECISION,
+    finished_at DOUBLE PRECISION,
+    attempt INTEGER NOT NULL DEFAULT 0,
+    lease_owner TEXT,
+    lease_expires_at DOUBLE PRECISION,
+    error JSONB,
+    result JSONB,
+    warnings JSONB,
+    idempotency_key TEXT,
+    cancel_requested BOOLEAN NOT NULL DEFAULT FALSE,
+    parent_id UUID REFERENCES jobs (id),
+    UNIQUE (tenant, idempotency_key)
+);
+CREATE INDEX IF NOT EXISTS jobs_tenant_created ON jobs (tenant, created_at DESC, id DESC);
+CREATE INDEX IF NOT EXISTS jobs_state_created ON jobs (state, created_at);
+CREATE INDEX IF NOT EXISTS jobs_parent ON jobs (parent_id);
+CREATE TABLE IF NOT EXISTS api_keys (
+    id TEXT PRIMARY KEY,
+    tenant TEXT NOT NULL,
+    key_hash TEXT NOT NULL UNIQUE,
+    created_at DOUBLE PRECISION NOT NULL,
+    revoked_at DOUBLE PRECISION
+);
+"""
+
+
+class PostgresStore(SqlJobStore):
+    """A JobStore in PostgreSQL, optionally in its own schema; a connection per thread."""
+
+    next_queued_sql = SqlJobStore.next_queued_sql + " FOR UPDATE SKIP LOCKED"
+
+    def __init__(self, url: str, *, schema: str | None = None, connect_timeout_s: int = 5):
+        self.url = url
+        self.schema = schema
+        self.connect_timeout_s = connect_timeout_s
+        self._local = threading.local()
+        self._connections: list[psycopg.Connection] = []
+        self._lock = threading.Lock()
+        conn = self._conn()
+        with conn.transaction():
+            conn.execute("SELECT pg_advisory_xact_lock(hashtext('runout-schema'))")
+            for statement in filter(str.strip, _SCHEMA.split(";")):
+                conn.execute(statement)
+
+    def _conn(self) -> psycopg.Connection:
+        conn = getattr(self._local, "conn", None)
+        if conn is None or conn.closed:
+            conn = psycopg.connect(self.url, autocommit=True, row_factory=dict_row,
+                                   connect_timeout=self.connect_timeout_s)
+            if self.schema:
+                conn.execute(pgsql.SQL("CREATE SCHEMA IF NOT EXISTS {}").format(pgsql.Identifier(self.schema)))
+                conn.execute(pgsql.SQL("SET search_path TO {}").format(pgsql.Identifier(self.schema)))
+            self._local.conn = conn
+            with self._lock:
+                self._connections.append(conn)
+        return conn
+
+    def _query(self, sql, params=None):
+        cursor = self._conn().execute(sql, params or {})
+        return cursor.fetchall() if cursor.description else []
+
+    @contextlib.contextmanager
+    def _transaction(self, tenant):
+        conn = self._conn()
+        with conn.transaction():
+            conn.execute("SELECT pg_advisory_xact_lock(hashtext(%(tenant)s))", {"tenant": tenant})
+            yield
+
+    def _encode_json(self, value):
+        return None if value is None else Jsonb(value)
+
+    def _decode_json(self, value):
+        return value
+
+    def close(self):
+        with self._lock:
+            for conn in self._connections:
+                conn.close()
+            self._connections.clear()
+        self._local = threading.local()

@@ -1,0 +1,236 @@
+"""The JobStore operations written once in the SQL that SQLite and PostgreSQL share.
+
+Each backend supplies a connection per thread, a transaction with a per-tenant lock, and
+its JSON and placeholder conventions; every state change here is a single
+UPDATE ... WHERE <guard> RETURNING statement, so a guard (queued, lease holder, attempt)
+and its change are atomic on both.
+"""
+
+from __future__ import annotations
+
+import abc
+import contextlib
+import json
+import time
+from typing import Any
+
+from .store import (
+    ACTIVE_STATES, FINAL_STATES, JOB_COLUMNS, ApiKey, Heartbeat, IdempotencyConflict, Job,
+    JobStore, ReconcileReport, TooManyActiveJobs, lost_problem, new_job_id, row_to_job,
+)
+
+_ACTIVE = "(" + ", ".join(f"'{s}'" for s in ACTIVE_STATES) + ")"
+
+
+def _now(now: float | None) -> float:
+    return time.time() if now is None else now
+
+
+def canonical_json(value: Any) -> str:
+    """Key-sorted JSON: two equal requests give equal text (idempotency comparison)."""
+    return json.dumps(value, sort_keys=True, separators=(",", ":"))
+
+
+class SqlJobStore(JobStore):
+    """Shared SQL; subclasses implement the four hooks below."""
+
+    # claim_next's subquery; PostgreSQL adds FOR UPDATE SKIP LOCKED.
+    next_queued_sql = (
+        "SELECT id FROM jobs WHERE state = 'queued' AND kind = 'simulation' "
+        "AND NOT cancel_requested AND attempt < %(max_attempts)s ORDER BY created_at, id LIMIT 1"
+    )
+
+    @abc.abstractmethod
+    def _query(self, sql: str, params: dict | None = None) -> list[dict]:
+        """Run one statement (autocommit unless inside _transaction); rows as dicts."""
+
+    @abc.abstractmethod
+    def _transaction(self, tenant: str) -> contextlib.AbstractContextManager[None]:
+        """A transaction that serialises writers of the same tenant."""
+
+    @abc.abstractmethod
+    def _encode_json(self, value: Any) -> Any: ...
+
+    @abc.abstractmethod
+    def _decode_json(self, value: Any) -> Any: ...
+
+    # -- helpers -----------------------------------------------------------------------
+    def _jobs(self, sql: str, params: dict | None = None) -> list[Job]:
+        return [row_to_job(row, self._decode_json) for row in self._query(sql, params)]
+
+    def _one(self, sql: str, params: dict | None = None) -> Job | None:
+        jobs = self._jobs(sql, params)
+        return jobs[0] if jobs else None
+
+    # -- jobs, API side ----------------------------------------------------------------
+    def create_job(self, tenant, request, *, kind="simulation", cost=None, idempotency_key=None,
+                   parent_id=None, max_active=None, now=None):
+        row = {
+            "id": new_job_id(), "tenant": tenant, "kind": kind, "state": "queued",
+            "request": self._encode_json(request), "progress": None, "cost": self._encode_json(cost),
+            "created_at": _now(now), "started_at": None, "finished_at": None, "attempt": 0,
+            "lease_owner": None, "lease_expires_at": None, "error": None, "result": None,
+            "warnings": None, "idempotency_key": idempotency_key, "cancel_requested": False,
+            "parent_id": parent_id,
+        }
+        with self._transaction(tenant):
+            if idempotency_key is not None:
+                first = self._one(
+                    "SELECT * FROM jobs WHERE tenant = %(tenant)s AND idempotency_key = %(key)s",
+                    {"tenant": tenant, "key": idempotency_key},
+                )
+                if first is not None:
+                    if canonical_json(first.request) != canonical_json(request):
+                        raise IdempotencyConflict(first)
+                    return first, False
+            if max_active is not None:
+                active = self.count_active(tenant)
+                if active >= max_active:
+                    raise TooManyActiveJobs(active, max_active)
+            names = ", ".join(JOB_COLUMNS)
+            values = ", ".join(f"%({name})s" for name in JOB_COLUMNS)
+            job = self._one(f"INSERT INTO jobs ({names}) VALUES ({values}) RETURNING *", row)
+        return job, True
+
+    def get_job(self, job_id, tenant=None):
+        if tenant is None:
+            return self._one("SELECT * FROM jobs WHERE id = %(id)s", {"id": job_id})
+        return self._one("SELECT * FROM jobs WHERE id = %(id)s AND tenant = %(tenant)s",
+                         {"id": job_id, "tenant": tenant})
+
+    def list_jobs(self, tenant, *, state=None, kind=None, limit=20, before=None):
+        where = ["tenant = %(tenant)s"]
+        params: dict[str, Any] = {"tenant": tenant, "limit": int(limit)}
+        if state is not None:
+            where.append("state = %(state)s")
+            params["state"] = state
+        if kind is not None:
+            where.append("kind = %(kind)s")
+            params["kind"] = kind
+        if before is not None:
+            where.append("(created_at < %(b_time)s OR (created_at = %(b_time)s AND id < %(b_id)s))")
+            params["b_time"], params["b_id"] = before
+        sql = (f"SELECT * FROM jobs WHERE {' AND '.join(where)} "
+               "ORDER BY created_at DESC, id DESC LIMIT %(limit)s")
+        return self._jobs(sql, params)
+
+    def count_active(self, tenant):
+        rows = self._query(f"SELECT COUNT(*) AS n FROM jobs WHERE tenant = %(tenant)s AND state IN {_ACTIVE}",
+                           {"tenant": tenant})
+        return int(rows[0]["n"])
+
+    def request_cancel(self, job_id, tenant=None, now=None):
+        params = {"id": job_id, "tenant": tenant, "now": _now(now)}
+        owner = "" if tenant is None else " AND tenant = %(tenant)s"
+        job = self._one(
+            "UPDATE jobs SET state = 'cancelled', finished_at = %(now)s, cancel_requested = TRUE "
+            f"WHERE id = %(id)s AND state = 'queued'{owner} RETURNING *", params)
+        if job is None:
+            job = self._one(
+                "UPDATE jobs SET cancel_requested = TRUE "
+                f"WHERE id = %(id)s AND state = 'running'{owner} RETURNING *", params)
+        return job or self.get_job(job_id, tenant)
+
+    def children(self, parent_id):
+        return self._jobs("SELECT * FROM jobs WHERE parent_id = %(id)s ORDER BY created_at, id",
+                          {"id": parent_id})
+
+    # -- jobs, worker side -------------------------------------------------------------
+    _claim_set = (
+        "UPDATE jobs SET state = 'running', attempt = attempt + 1, lease_owner = %(owner)s, "
+        "lease_expires_at = %(expires)s, started_at = %(now)s, progress = NULL "
+    )
+
+    def claim(self, job_id, worker_id, lease_s, max_attempts, now=None):
+        t = _now(now)
+        return self._one(
+            self._claim_set
+            + "WHERE id = %(id)s AND NOT cancel_requested AND attempt < %(max_attempts)s AND "
+            "(state = 'queued' OR (state = 'running' AND lease_expires_at < %(now)s)) RETURNING *",
+            {"id": job_id, "owner": worker_id, "expires": t + lease_s, "now": t, "max_attempts": max_attempts},
+        )
+
+    def claim_next(self, worker_id, lease_s, max_attempts, now=None):
+        t = _now(now)
+        return self._one(
+            self._claim_set + f"WHERE id = ({self.next_queued_sql}) AND state = 'queued' RETURNING *",
+            {"owner": worker_id, "expires": t + lease_s, "now": t, "max_attempts": max_attempts},
+        )
+
+    def heartbeat(self, job_id, worker_id, attempt, lease_s, progress=None, now=None):
+        rows = self._query(
+            "UPDATE jobs SET lease_expires_at = %(expires)s, progress = COALESCE(%(progress)s, progress) "
+            "WHERE id = %(id)s AND state = 'running' AND lease_owner = %(owner)s AND attempt = %(attempt)s "
+            "RETURNING cancel_requested",
+            {"id": job_id, "owner": worker_id, "attempt": attempt, "expires": _now(now) + lease_s,
+             "progress": self._encode_json(progress)},
+        )
+        if not rows:
+            return Heartbeat(held=False)
+        return Heartbeat(held=True, cancel_requested=bool(rows[0]["cancel_requested"]))
+
+    def finish(self, job_id, worker_id, attempt, state, *, result=None, error=None, warnings=None,
+               progress=None, now=None):
+        if state not in FINAL_STATES:
+            raise ValueError(f"not a final state: {state!r}")
+        rows = self._query(
+            "UPDATE jobs SET state = %(state)s, finished_at = %(now)s, lease_owner = NULL, "
+            "lease_expires_at = NULL, result = %(result)s, error = %(error)s, warnings = %(warnings)s, "
+            "progress = COALESCE(%(progress)s, progress) "
+            "WHERE id = %(id)s AND state = 'running' AND lease_owner = %(owner)s AND attempt = %(attempt)s "
+            "RETURNING id",
+            {"id": job_id, "owner": worker_id, "attempt": attempt, "state": state, "now": _now(now),
+             "result": self._encode_json(result), "error": self._encode_json(error),
+             "warnings": self._encode_json(warnings), "progress": self._encode_json(progress)},
+        )
+        return bool(rows)
+
+    def reconcile(self, max_attempts, now=None):
+        t = _now(now)
+        expired = "state = 'running' AND lease_expires_at < %(now)s"
+        cleared = "lease_owner = NULL, lease_expires_at = NULL"
+        params = {"now": t, "max_attempts": max_attempts}
+        cancelled = self._query(
+            f"UPDATE jobs SET state = 'cancelled', finished_at = %(now)s, {cleared} "
+            f"WHERE {expired} AND cancel_requested RETURNING id", params)
+        failed = []
+        for row in self._query(f"SELECT id, attempt FROM jobs WHERE {expired} AND attempt >= %(max_attempts)s",
+                               params):
+            done = self._query(
+                f"UPDATE jobs SET state = 'failed', finished_at = %(now)s, error = %(error)s, {cleared} "
+                f"WHERE id = %(id)s AND {expired} RETURNING id",
+                {**params, "id": row["id"], "error": self._encode_json(lost_problem(row["attempt"]))})
+            failed.extend(done)
+        requeued = self._query(
+            f"UPDATE jobs SET state = 'queued', {cleared} WHERE {expired} RETURNING id", params)
+        ids = lambda rows: tuple(str(r["id"]) for r in rows)  # noqa: E731
+        return ReconcileReport(requeued=ids(requeued), failed=ids(failed), cancelled=ids(cancelled))
+
+    # -- API keys ----------------------------------------------------------------------
+    def add_api_key(self, key_id, tenant, key_hash, now=None):
+        self._query(
+            "INSERT INTO api_keys (id, tenant, key_hash, created_at) VALUES (%(id)s, %(tenant)s, %(hash)s, %(now)s)",
+            {"id": key_id, "tenant": tenant, "hash": key_hash, "now": _now(now)})
+
+    def tenant_for_key_hash(self, key_hash):
+        rows = self._query("SELECT tenant FROM api_keys WHERE key_hash = %(hash)s AND revoked_at IS NULL",
+                           {"hash": key_hash})
+        return rows[0]["tenant"] if rows else None
+
+    def revoke_api_key(self, *, key_id=None, key_hash=None, now=None):
+        if (key_id is None) == (key_hash is None):
+            raise ValueError("give exactly one of key_id, key_hash")
+        column, value = ("id", key_id) if key_id is not None else ("key_hash", key_hash)
+        rows = self._query(
+            f"UPDATE api_keys SET revoked_at = %(now)s WHERE {column} = %(value)s AND revoked_at IS NULL RETURNING id",
+            {"now": _now(now), "value": value})
+        return bool(rows)
+
+    def list_api_keys(self, tenant=None):
+        where, params = ("WHERE tenant = %(tenant)s", {"tenant": tenant}) if tenant else ("", {})
+        rows = self._query(f"SELECT id, tenant, created_at, revoked_at FROM api_keys {where} ORDER BY created_at",
+                           params)
+        return [ApiKey(**row) for row in rows]
+
+    def ping(self):
+        self._query("SELECT 1 AS one")
