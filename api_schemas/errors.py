@@ -41,3 +41,17 @@ def raise_problems(title: str, problems: list[Problem]) -> None:
         for p in problems
     ]
     raise ValidationError.from_exception_data(title, details)
+
+
+def without_union_tag(error: ValidationError, tags: set[str]) -> ValidationError:
+    """The same errors with a leading discriminated-union tag removed from each `loc`, so
+    that paths follow the JSON (`psd.radius_m`, not pydantic's `psd.table.radius_m`)."""
+    details = [
+        InitErrorDetails(
+            type=PydanticCustomError(e["type"], e["msg"], e.get("ctx")),
+            loc=e["loc"][1:] if e["loc"] and e["loc"][0] in tags else e["loc"],
+            input=e["input"],
+        )
+        for e in error.errors(include_url=False)
+    ]
+    return ValidationError.from_exception_data(error.title, details)

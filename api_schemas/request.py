@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import Field, model_validator
+from pydantic import ConfigDict, Field, model_validator
 
 from .base import RequestModel
 from .errors import Problem, raise_problems
@@ -37,7 +37,7 @@ def _preset_examples(schema: dict[str, Any]) -> None:
 class SimulationRequest(RequestModel):
     """One column-collapse simulation: the scene, how to run it, and what to return."""
 
-    model_config = RequestModel.model_config | {"json_schema_extra": _preset_examples}
+    model_config = ConfigDict(json_schema_extra=_preset_examples)
 
     scene: Scene
     run: RunControl
@@ -75,12 +75,13 @@ class SimulationRequest(RequestModel):
     def _grid_problems(self) -> list[Problem]:
         channel = self.scene.channel
         grid = self.observables.fields
-        if grid is None or grid.spacing_m is None or grid.spacing_m < min(channel.length_m, channel.height_m):
+        smallest_m = min(channel.length_m, channel.height_m)
+        if grid is None or grid.spacing_m is None or grid.spacing_m < smallest_m:
             return []
         return [Problem(
             ("observables", "fields", "spacing_m"), "geometry",
-            f"observables.fields.spacing_m = {grid.spacing_m:g} m must be below the channel's "
-            f"length and height (scene.channel.height_m = {channel.height_m:g} m)", grid.spacing_m)]
+            f"observables.fields.spacing_m = {grid.spacing_m:g} m must be below the smaller of "
+            f"scene.channel.length_m and scene.channel.height_m ({smallest_m:g} m)", grid.spacing_m)]
 
     # --- resolved views, so that every consumer applies the defaults the same way --------
 

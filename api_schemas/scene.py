@@ -9,13 +9,13 @@ reservoir, the settled column fits under the lid) run here, before anything is q
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal, Union
+from typing import Annotated, Any, Literal, Union
 
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationError, ValidatorFunctionWrapHandler, field_validator, model_validator
 
 from . import limits as L
 from .base import RequestModel
-from .errors import Problem, raise_problems
+from .errors import Problem, raise_problems, without_union_tag
 from .psd_moments import Basis, sphere_volume_m3, table_number_moment
 
 
@@ -136,6 +136,14 @@ class Particles(RequestModel):
         L.TOTAL_MASS_KG, "Total particle mass, kg; the count follows from the PSD's mean "
         f"particle mass and must lie in {L.PARTICLE_COUNT.text()}.", None)
 
+    @field_validator("psd", mode="wrap")
+    @classmethod
+    def _json_paths(cls, value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
+        try:
+            return handler(value)
+        except ValidationError as error:
+            raise without_union_tag(error, {"monodisperse", "table"}) from None
+
     @model_validator(mode="after")
     def _count_or_mass(self) -> Particles:
         if self.count is not None and self.total_mass_kg is not None:
@@ -226,17 +234,18 @@ class Scene(RequestModel):
 
     def _grain_problems(self) -> list[Problem]:
         diameter_m = 2.0 * self.particles.psd.max_radius_m
-        loc = ("particles", "psd", "radius_m")
+        too_small = [f"scene.channel.{name} = {size_m:g} m"
+                     for name, size_m in (("width_m", self.channel.width_m),
+                                          ("reservoir_length_m", self.channel.reservoir_length_m))
+                     if diameter_m >= size_m]
+        if not too_small:
+            return []
+        loc: tuple[str | int, ...] = ("particles", "psd", "radius_m")
         if isinstance(self.particles.psd, TablePsd):
             loc += (len(self.particles.psd.radius_m) - 1,)
-        return [
-            Problem(loc, "geometry",
-                    f"the largest particle diameter {diameter_m:g} m (2 x scene.particles.psd.radius_m) "
-                    f"must be below scene.channel.{name} = {size_m:g} m",
-                    self.particles.psd.max_radius_m, {"limit_m": size_m})
-            for name, size_m in (("width_m", self.channel.width_m),
-                                 ("reservoir_length_m", self.channel.reservoir_length_m))
-            if diameter_m >= size_m]
+        return [Problem(loc, "geometry",
+                        f"the largest particle diameter {diameter_m:g} m (2 x scene.particles.psd.radius_m) "
+                        f"must be below {' and '.join(too_small)}", self.particles.psd.max_radius_m)]
 
     def _column_problems(self) -> list[Problem]:
         given = "count" if self.particles.count is not None else "total_mass_kg"

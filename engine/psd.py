@@ -136,6 +136,8 @@ def _quantile(psd: TablePSD, fraction: float, n: int) -> float:
 
 def cumulative_fraction(psd: PSD, radius_m: np.ndarray, basis: Basis = "number") -> np.ndarray:
     """Exact cumulative distribution (number or mass fraction with radius <= radius_m)."""
+    if basis not in ("number", "mass"):
+        raise ValueError(f"basis must be 'number' or 'mass', got {basis!r}")
     r = np.asarray(radius_m, dtype=np.float64)
     if isinstance(psd, Monodisperse):
         return (r >= psd.radius_m).astype(np.float64)

@@ -17,6 +17,7 @@ import numpy as np
 from .contact_law import ContactLaw
 from .errors import Cancelled, SimulationFailed
 from .kernels import Features, load_variant
+from .observables.energy import kinetic_energy_j, sphere_inertia_kg_m2
 from .walls import Wall, wall_arrays
 
 HISTORY_WIDTH = 9  # [xi_t, xi_r, xi_o]
@@ -68,6 +69,7 @@ class Simulation:
         *,
         wall_law: ContactLaw | None = None,
         gravity_m_s2: float = 9.81,
+        gravity_vector_m_s2: np.ndarray | None = None,
         velocity_m_s: np.ndarray | None = None,
         angular_velocity_rad_s: np.ndarray | None = None,
         skin_m: float | None = None,
@@ -88,7 +90,10 @@ class Simulation:
         self.wall_law = wall_law
         self._law = law.as_array()
         self._wlaw = (wall_law or law).as_array()
-        self.gravity_m_s2 = gravity_m_s2
+        # gravity is -gravity_m_s2 along z unless a full vector is given (tilted tests)
+        self.gravity = (np.array([0.0, 0.0, -gravity_m_s2]) if gravity_vector_m_s2 is None
+                        else np.asarray(gravity_vector_m_s2, dtype=np.float64).reshape(3))
+        self.gravity_m_s2 = float(-self.gravity[2])
         self.dt_s = float(dt_s)
         self.skin_m = float(skin_m if skin_m is not None else 0.5 * self.rad.min()) if n else 0.0
         self.time_s = float(time_s)
@@ -150,7 +155,7 @@ class Simulation:
         self.k.compute_forces(self.pos, self.vel, self.omg, self.rad, self.mass, self.frc,
                               self.trq, self.nb_start, self.nb_j, self.hist, self.w_axis,
                               self.w_pos, self.w_sign, self.whist, self._law, self._wlaw,
-                              -self.gravity_m_s2, 0.0, self.stats)
+                              self.gravity, 0.0, self.stats)
 
     # -- stepping ---------------------------------------------------------------------
     def step(self, n_steps: int) -> None:
@@ -164,7 +169,7 @@ class Simulation:
                 self.mass, self.inv_mass, self.inv_inertia, self.pos_ref, self.nb_start,
                 self.nb_j, self.hist, self.scratch_start, self.scratch_j, self.scratch_hist,
                 self.w_axis, self.w_pos, self.w_sign, self.whist, self._law, self._wlaw,
-                -self.gravity_m_s2, self.dt_s, self.skin_m, self.stats)
+                self.gravity, self.dt_s, self.skin_m, self.stats)
             remaining -= done
             if status == self.k.OVERFLOW:
                 self._alloc_pairs(2 * len(self.nb_j))
@@ -236,12 +241,11 @@ class Simulation:
         return value
 
     def kinetic_energy_j(self) -> float:
-        inertia = 0.4 * self.mass * self.rad**2
-        return float(0.5 * (self.mass @ (self.vel**2).sum(axis=1))
-                     + 0.5 * (inertia @ (self.omg**2).sum(axis=1)))
+        return kinetic_energy_j(self.mass, self.vel, sphere_inertia_kg_m2(self.mass, self.rad), self.omg)
 
     def potential_energy_j(self) -> float:
-        return float(self.gravity_m_s2 * (self.mass @ self.pos[:, 2]))
+        """-sum m g.x: the potential of the (possibly tilted) gravity field."""
+        return float(-(self.mass @ (self.pos @ self.gravity)))
 
     def elastic_energy_j(self) -> float:
         return float(self.k.contact_energy(self.pos, self.rad, self.nb_start, self.nb_j, self.hist,

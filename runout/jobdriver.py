@@ -77,6 +77,7 @@ class _Lease:
         self.timed_out = False
         self._last_beat = time.monotonic()
         self._pending: dict | None = None
+        self.last_progress: dict = {}
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._renew_loop, name=f"lease-{job.id}", daemon=True)
@@ -109,7 +110,7 @@ class _Lease:
                 log.exception("lease renewal of job %s failed", self.job.id)
 
     def on_progress(self, progress: Any) -> None:
-        self._pending = progress_dict(progress)
+        self._pending = self.last_progress = progress_dict(progress)
         if self._due():
             self.beat()
 
@@ -162,7 +163,7 @@ def run_claimed(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, 
                 raise cancelled_types[0]("lease lost")
             artifacts.publish(artifacts_dir, job.id, job.attempt)
             done = finish("succeeded", result=summarize(result), warnings=to_jsonable(result.get("warnings")),
-                          progress={**(lease._pending or {}), "fraction": 1.0, "eta_s": 0.0})
+                          progress={**lease.last_progress, "fraction": 1.0, "eta_s": 0.0})
             return "succeeded" if done else None
         except cancelled_types:
             if lease.lost:

@@ -167,6 +167,10 @@ class JobStore(abc.ABC):
         """Queued -> cancelled at once; running -> cancel_requested; final states unchanged."""
 
     @abc.abstractmethod
+    def fail_queued(self, job_id: str, error: dict, now: float | None = None) -> bool:
+        """Queued -> failed with `error` (the job could not be handed to a worker)."""
+
+    @abc.abstractmethod
     def children(self, parent_id: str) -> list[Job]:
         """Jobs of a study, oldest first."""
 

@@ -131,6 +131,13 @@ class SqlJobStore(JobStore):
                 f"WHERE id = %(id)s AND state = 'running'{owner} RETURNING *", params)
         return job or self.get_job(job_id, tenant)
 
+    def fail_queued(self, job_id, error, now=None):
+        rows = self._query(
+            "UPDATE jobs SET state = 'failed', finished_at = %(now)s, error = %(error)s "
+            "WHERE id = %(id)s AND state = 'queued' RETURNING id",
+            {"id": job_id, "now": _now(now), "error": self._encode_json(error)})
+        return bool(rows)
+
     def children(self, parent_id):
         return self._jobs("SELECT * FROM jobs WHERE parent_id = %(id)s ORDER BY created_at, id",
                           {"id": parent_id})

@@ -67,13 +67,13 @@ def turn_with_contact(xx, xy, xz, nx, ny, nz, dvx, dvy, dvz, dt_over_d):
 
 @njit(cache=True)
 def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist,
-                   w_axis, w_pos, w_sign, whist, law, wlaw, gravity_z, dt, stats):
+                   w_axis, w_pos, w_sign, whist, law, wlaw, gravity, dt, stats):
     """Forces and torques at the current positions with the (half-step) velocities."""
     n = pos.shape[0]
     for i in range(n):
-        frc[i, 0] = 0.0
-        frc[i, 1] = 0.0
-        frc[i, 2] = mass[i] * gravity_z
+        frc[i, 0] = mass[i] * gravity[0]
+        frc[i, 1] = mass[i] * gravity[1]
+        frc[i, 2] = mass[i] * gravity[2]
         trq[i, 0] = 0.0
         trq[i, 1] = 0.0
         trq[i, 2] = 0.0
@@ -329,7 +329,7 @@ def drift(pos, vel, pos_ref, dt):
 @njit(cache=True)
 def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mass, inv_inertia,
             pos_ref, nb_start, nb_j, hist, scratch_start, scratch_j, scratch_hist,
-            w_axis, w_pos, w_sign, whist, law, wlaw, gravity_z, dt, skin, stats):
+            w_axis, w_pos, w_sign, whist, law, wlaw, gravity, dt, skin, stats):
     """Velocity Verlet for n_steps: half kick, drift, [rebuild], forces, half kick.
 
     Returns (status, steps_done). On OVERFLOW the current step is half done (kicked and
@@ -353,7 +353,7 @@ def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mas
                 return OVERFLOW, done
             stats[ST_REBUILDS] += 1.0
         compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist,
-                       w_axis, w_pos, w_sign, whist, law, wlaw, gravity_z, dt, stats)
+                       w_axis, w_pos, w_sign, whist, law, wlaw, gravity, dt, stats)
         half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt)
         done += 1
         stats[ST_STEPS] += 1.0

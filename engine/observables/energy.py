@@ -21,7 +21,8 @@ def kinetic_energy_j(
 
 def potential_energy_j(mass_kg: np.ndarray, z_m: np.ndarray, gravity_m_s2: float) -> float:
     """sum m g z, with z the height above the floor and g the magnitude of gravity."""
-    return float(gravity_m_s2 * np.dot(np.asarray(mass_kg, dtype=np.float64), np.asarray(z_m, dtype=np.float64)))
+    m = np.asarray(mass_kg, dtype=np.float64)
+    return float(gravity_m_s2 * np.dot(m, np.asarray(z_m, dtype=np.float64)))
 
 
 def sphere_inertia_kg_m2(mass_kg: np.ndarray, radius_m: np.ndarray) -> np.ndarray:

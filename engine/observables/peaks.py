@@ -40,7 +40,8 @@ def peak_table(
     y = np.asarray(y_m, dtype=np.float64)
     z = np.asarray(z_m, dtype=np.float64)
     shape = (times.size, z.size, y.size)
-    for name, series in (("vy_series", vy_series), ("vz_series", vz_series), ("density_series", density_series)):
+    named = (("vy_series", vy_series), ("vz_series", vz_series), ("density_series", density_series))
+    for name, series in named:
         if np.shape(series) != shape:
             raise ValueError(f"{name} must be shaped (T, Nz, Ny) = {shape}, got {np.shape(series)}")
     dense = np.asarray(density_series) > min_density_kg_m3

@@ -30,6 +30,8 @@ def write_all(record: RunRecord, out_dir: str | os.PathLike) -> dict[str, str]:
     """
     out = Path(out_dir)
     record.validate()
+    # a result.json left by an earlier attempt must not vouch for this one's files
+    (out / RESULT_JSON).unlink(missing_ok=True)
     artifacts = {"result_h5": write_result_h5(out / RESULT_H5, record).relative_to(out).as_posix()}
     for relative in write_plots(record, out):
         artifacts[f"plot_{Path(relative).stem}"] = relative

@@ -10,6 +10,7 @@ has a dimension):
     /observables/<name>/{time, value}    run-out, front, furthest, energies (T,);
                                          all `time` datasets are hard links to one
     /particles/all/{position, velocity, angular_velocity}/{step, time, value (S,N,3)}
+                                         (step and time hard-linked to position's)
     /particles/all/{radius, mass} (N,)   time-independent
     /particles/all/box      attrs: dimension = 3, boundary = ["none"]*3; edges (3,) = the
                             channel's (width, length, height) when the request names them
@@ -102,15 +103,21 @@ def _time_series(
     *,
     time_s=None,
     step=None,
-    shared_time: h5py.Dataset | None = None,
+    like: h5py.Group | None = None,
 ) -> h5py.Group:
-    """An H5MD time-dependent element: a group with `value`, `time` and optional `step`."""
+    """An H5MD time-dependent element: a group with `value`, `time` and optional `step`.
+
+    With `like`, the element shares that element's `time` (and `step`) through hard
+    links, as H5MD allows for elements sampled at the same times.
+    """
     element = parent.create_group(name)
     _dataset(element, "value", value, units)
-    if shared_time is not None:
-        element["time"] = shared_time  # hard link: one copy of the output times
-    else:
-        _dataset(element, "time", time_s, "s")
+    if like is not None:
+        for axis in ("time", "step"):
+            if axis in like:
+                element[axis] = like[axis]
+        return element
+    _dataset(element, "time", time_s, "s")
     if step is not None:
         _dataset(element, "step", step, DIMENSIONLESS)
     return element
@@ -131,14 +138,11 @@ def _write_observables(root: h5py.File, record: RunRecord) -> None:
     """Run-out, fronts and energies as time series sharing one `time` dataset."""
     observables = root.create_group("observables")
     first = _time_series(observables, "runout_m", record.runout_m, "m", time_s=record.times_s)
-    shared_time = first["time"]
     for name, (attribute, units) in _TRACKED_OBSERVABLES.items():
         if name != "runout_m":
-            _time_series(
-                observables, name, getattr(record, attribute), units, shared_time=shared_time
-            )
+            _time_series(observables, name, getattr(record, attribute), units, like=first)
     for key, values in record.energies.items():
-        _time_series(observables, ENERGY_OBSERVABLES[key], values, "J", shared_time=shared_time)
+        _time_series(observables, ENERGY_OBSERVABLES[key], values, "J", like=first)
 
 
 def channel_edges_m(request: dict) -> np.ndarray | None:
@@ -161,15 +165,18 @@ def _write_particles(root: h5py.File, trajectories: TrajectorySeries, request: d
     edges = channel_edges_m(request)
     if edges is not None:
         _dataset(box, "edges", edges, "m")
+    first = None
     for name, (attribute, units) in _PARTICLE_SERIES.items():
-        _time_series(
+        element = _time_series(
             particles,
             name,
             getattr(trajectories, attribute),
             units,
             time_s=trajectories.time_s,
             step=trajectories.step,
+            like=first,
         )
+        first = first or element
     _dataset(particles, "radius", trajectories.radius_m, "m")
     _dataset(particles, "mass", trajectories.mass_kg, "kg")
 

@@ -16,8 +16,9 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 from matplotlib.cm import ScalarMappable
-from matplotlib.colors import ListedColormap, Normalize
+from matplotlib.colors import BoundaryNorm, ListedColormap, Normalize
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from runout.record import FieldSeries, RunRecord
 from runout.writers.atomic import atomic_write
@@ -26,7 +27,7 @@ PLOTS_DIR = "plots"
 DPI = 130
 #: Grid cells with density below this fraction of the series' maximum are masked white.
 MIN_DENSITY_FRACTION = 0.05
-#: Number of profiles drawn (evenly spaced output times, first and last included).
+#: Most profiles drawn (evenly spaced in profile change, first and last included).
 PROFILE_COUNT = 11
 
 TIME_LABEL = "time since release t [s]"
@@ -38,8 +39,29 @@ _TIME_CMAP = ListedColormap(
 
 
 def _save(fig: Figure, path: str | os.PathLike) -> Path:
-    """Render `fig` to a PNG at `path` atomically."""
-    return atomic_write(path, lambda temp: fig.savefig(temp, dpi=DPI, format="png"))
+    """Render `fig` to a PNG at `path` atomically, cropped to its contents."""
+    return atomic_write(
+        path,
+        lambda temp: fig.savefig(temp, dpi=DPI, format="png", bbox_inches="tight",
+                                 pad_inches=0.12),
+    )
+
+
+def _colorbar(fig: Figure, ax, mappable, label: str, **options):
+    """A colour bar exactly as tall as `ax` (which may be shrunk by an equal aspect)."""
+    colorbar = fig.colorbar(mappable, cax=ax.inset_axes([1.015, 0.0, 0.022, 1.0]), **options)
+    colorbar.set_label(label)
+    return colorbar
+
+
+def _geometry_figure(extent_y_m: float, extent_z_m: float) -> tuple[Figure, object]:
+    """A wide figure whose single axes shows (y, z) at true scale (long thin channel)."""
+    width_in = 10.0
+    ratio = extent_z_m / max(extent_y_m, 1e-12)
+    fig = Figure(figsize=(width_in, float(np.clip(0.8 * width_in * ratio + 1.2, 2.4, 7.5))))
+    ax = fig.add_subplot()
+    ax.set_aspect("equal")
+    return fig, ax
 
 
 def _reservoir_length_m(record: RunRecord) -> float | None:
@@ -86,35 +108,49 @@ def plot_runout(record: RunRecord, path: str | os.PathLike) -> Path:
     return _save(fig, path)
 
 
-def _profile_indices(times_s: np.ndarray) -> np.ndarray:
-    """Evenly spaced output indices from release on (all times if none after release)."""
+def _profile_indices(times_s: np.ndarray, height_m: np.ndarray) -> np.ndarray:
+    """Output indices from release on, evenly spaced in how much the profile has changed.
+
+    Spacing by the accumulated change |h_k - h_(k-1)| rather than by time puts most curves
+    in the collapse (the first second) instead of on top of the settled deposit; the first
+    and last profiles are always included.
+    """
     candidates = np.flatnonzero(times_s >= 0.0)
     if candidates.size == 0:
         candidates = np.arange(len(times_s))
-    picks = np.linspace(0, candidates.size - 1, min(PROFILE_COUNT, candidates.size))
-    return candidates[np.unique(np.round(picks).astype(int))]
+    heights = np.nan_to_num(height_m[candidates])
+    change = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(heights, axis=0)).sum(axis=1))])
+    count = min(PROFILE_COUNT, candidates.size)
+    if change[-1] > 0.0:
+        picks = np.searchsorted(change, np.linspace(0.0, change[-1], count))
+    else:
+        picks = np.round(np.linspace(0, candidates.size - 1, count)).astype(int)
+    picks = np.unique(np.concatenate([[0], np.minimum(picks, candidates.size - 1),
+                                      [candidates.size - 1]]))
+    return candidates[picks]
 
 
 def plot_profiles(record: RunRecord, path: str | os.PathLike) -> Path:
-    """Width-averaged free-surface profiles h(y) at a selection of times (seed Figs. 3-4)."""
+    """Width-averaged free-surface profiles h(y) at a selection of times (seed Figs. 3-4).
+
+    Each curve has its own colour from a discrete time colour bar, so every drawn time
+    can be read off even when the selection is dense early in the collapse.
+    """
     profiles = record.profiles
     if profiles is None:
         raise ValueError("record has no profiles")
-    indices = _profile_indices(record.times_s)
-    heights = profiles.height_m[indices]
-    occupied = np.nan_to_num(heights) > 0.0
-    y_max = profiles.y_m[np.any(occupied, axis=0)].max(initial=profiles.y_m[-1])
-    y_max = min(1.08 * y_max, profiles.y_m[-1]) if np.any(occupied) else profiles.y_m[-1]
+    indices = _profile_indices(record.times_s, profiles.height_m)
+    heights, times = profiles.height_m[indices], record.times_s[indices]
+    occupied_y = profiles.y_m[np.any(np.nan_to_num(heights) > 0.0, axis=0)]
+    y_max = min(1.1 * occupied_y.max(), profiles.y_m[-1]) if occupied_y.size else profiles.y_m[-1]
     h_max = 1.12 * float(np.nanmax(heights, initial=0.0)) or 1.0
-    # true geometry (equal aspect), with the figure's height following the data's shape
-    width_in = 10.0
-    height_in = float(np.clip(0.78 * width_in * h_max / max(y_max, 1e-12) + 1.3, 2.6, 7.0))
-    fig = Figure(figsize=(width_in, height_in), layout="constrained")
-    ax = fig.add_subplot()
-    times = record.times_s[indices]
-    norm = Normalize(vmin=float(times.min()), vmax=float(times.max()) or 1.0)
-    for t, h in zip(times, heights, strict=True):
-        ax.plot(profiles.y_m, h, color=_TIME_CMAP(norm(t)), lw=1.6)
+    fig, ax = _geometry_figure(y_max, h_max)
+
+    colours = _TIME_CMAP.resampled(len(times))
+    boundaries = _cell_edges(np.arange(len(times), dtype=float))
+    norm = BoundaryNorm(boundaries, colours.N)
+    for rank, h in enumerate(heights):
+        ax.plot(profiles.y_m, h, color=colours(rank), lw=1.6)
     gate_m = _reservoir_length_m(record)
     if gate_m is not None:
         ax.axvline(gate_m, color="0.5", lw=0.8, ls="-.")
@@ -122,14 +158,13 @@ def plot_profiles(record: RunRecord, path: str | os.PathLike) -> Path:
                     color="0.4")
     ax.set_xlim(0.0, y_max)
     ax.set_ylim(0.0, h_max)
-    ax.set_aspect("equal")
     ax.set_xlabel("y [m]")
     ax.set_ylabel("h [m]")
-    ax.set_title("Lateral profiles h(y), width-averaged")
+    ax.set_title("Lateral profiles $h(y)$, width-averaged")
     ax.grid(alpha=0.3)
-    colorbar = fig.colorbar(ScalarMappable(norm=norm, cmap=_TIME_CMAP), ax=ax, pad=0.01,
-                            fraction=0.04, aspect=15)
-    colorbar.set_label("t [s]")
+    colorbar = _colorbar(fig, ax, ScalarMappable(norm=norm, cmap=colours), "t [s]",
+                         ticks=np.arange(len(times)))
+    colorbar.set_ticklabels([f"{t:.2f}" for t in times])
     return _save(fig, path)
 
 
@@ -149,42 +184,46 @@ def _velocity_map(
     """One coarse-grained velocity map at the output time closest to the peak's time."""
     frame = int(np.argmin(np.abs(fields.times_s - peak["time_s"])))
     series = fields.vy_m_s if component == "vy" else fields.vz_m_s
-    negligible = fields.density_kg_m3[frame] < MIN_DENSITY_FRACTION * fields.density_kg_m3.max()
+    threshold = MIN_DENSITY_FRACTION * float(np.nanmax(fields.density_kg_m3))
+    negligible = ~(fields.density_kg_m3[frame] >= threshold)
     values = np.ma.masked_array(series[frame], mask=negligible | ~np.isfinite(series[frame]))
-    symbol = "v_y" if component == "vy" else "v_z"
+    symbol = "$v_y$" if component == "vy" else "$v_z$"
     if component == "vz":  # diverging, centred on zero: up and down read at a glance
         limit = float(np.ma.max(np.ma.abs(values))) if values.count() else 1.0
         cmap, norm = "RdBu_r", Normalize(vmin=-limit, vmax=limit)
     else:
         cmap = "viridis"
-        norm = Normalize(vmin=float(values.min()), vmax=float(values.max())) \
-            if values.count() else Normalize(0.0, 1.0)
+        norm = Normalize(float(values.min()), float(values.max())) if values.count() else None
     cmap = matplotlib.colormaps[cmap].with_extremes(bad="white")
 
     occupied_y = fields.y_m[np.any(~negligible, axis=0)]
     occupied_z = fields.z_m[np.any(~negligible, axis=1)]
-    y_max = float(occupied_y.max(initial=fields.y_m[-1])) * 1.08 + 1e-3
-    z_max = float(occupied_z.max(initial=fields.z_m[-1])) * 1.15 + 1e-3
-    width_in = 10.0
-    height_in = float(np.clip(0.78 * width_in * z_max / y_max + 1.4, 2.8, 7.5))
-    fig = Figure(figsize=(width_in, height_in), layout="constrained")
-    ax = fig.add_subplot()
     y_edges, z_edges = _cell_edges(fields.y_m), _cell_edges(fields.z_m)
+    y_max = min(1.1 * occupied_y.max(), y_edges[-1]) if occupied_y.size else y_edges[-1]
+    z_max = min(1.2 * occupied_z.max(), z_edges[-1]) if occupied_z.size else z_edges[-1]
+    fig, ax = _geometry_figure(y_max, z_max)
     mesh = ax.pcolormesh(y_edges, z_edges, values, cmap=cmap, norm=norm, shading="flat")
-    ax.plot(peak["y_m"], peak["z_m"], marker="*", ms=16, mfc="gold", mec="black", ls="none",
-            label=f"peak {symbol} = {peak['value_m_s']:.3f} m/s at "
-                  f"(y, z) = ({peak['y_m']:.3f}, {peak['z_m']:.3f}) m")
-    ax.set_xlim(max(0.0, y_edges[0]), min(y_max, y_edges[-1]))
-    ax.set_ylim(max(0.0, z_edges[0]), min(z_max, z_edges[-1]))
-    ax.set_aspect("equal")
+    # outline of the material, since near-zero velocities are nearly white too
+    if fields.y_m.size > 1 and fields.z_m.size > 1 and 0 < values.count() < values.size:
+        ax.contour(fields.y_m, fields.z_m, fields.density_kg_m3[frame], levels=[threshold],
+                   colors="0.35", linewidths=0.8)
+    (marker,) = ax.plot(
+        peak["y_m"], peak["z_m"], marker="*", ms=16, mfc="gold", mec="black", ls="none",
+        label=f"peak {symbol} = {peak['value_m_s']:.3f} m/s at "
+              f"(y, z) = ({peak['y_m']:.3f}, {peak['z_m']:.3f}) m",
+    )
+    outline = Line2D([], [], color="0.35", lw=0.8,
+                     label=f"density = {MIN_DENSITY_FRACTION:.0%} of max (white: below)")
+    ax.set_xlim(max(0.0, y_edges[0]), y_max)
+    ax.set_ylim(max(0.0, z_edges[0]), z_max)
     ax.set_facecolor("white")
     ax.set_xlabel("y [m]")
     ax.set_ylabel("z [m]")
     ax.set_title(f"Coarse-grained {symbol} at t = {fields.times_s[frame]:.3f} s "
                  f"(time of peak {symbol})")
-    ax.legend(loc="upper right", fontsize="small", framealpha=0.9)
-    colorbar = fig.colorbar(mesh, ax=ax, pad=0.01, fraction=0.04, aspect=15)
-    colorbar.set_label(f"{symbol} [m/s]")
+    ax.legend(handles=[marker, outline], loc="upper center", bbox_to_anchor=(0.5, -0.16), ncols=2,
+              fontsize="small", frameon=False)
+    _colorbar(fig, ax, mesh, f"{symbol} [m/s]")
     return _save(fig, path)
 
 

@@ -129,7 +129,8 @@ def test_statistics_of_seed_mass_uniform_psd_by_hand():
 def test_sample_statistics_converge_to_the_analytic_ones():
     exact = psd_statistics(SEED_NUMBER)
     drawn = sample_statistics(sample_radii(SEED_NUMBER, 20000, np.random.default_rng(4)))
-    for name in ("d10_m", "d60_m", "number_d10_m", "number_mean_radius_m", "mass_mean_radius_m", "mean_volume_m3"):
+    names = ("d10_m", "d60_m", "number_d10_m", "number_mean_radius_m", "mass_mean_radius_m", "mean_volume_m3")
+    for name in names:
         assert getattr(drawn, name) == pytest.approx(getattr(exact, name), rel=0.02), name
 
 

@@ -53,28 +53,31 @@ def test_furthest_surface():
     assert furthest_surface(at_y([0.1, 0.5, 0.45]), np.array([0.01, 0.01, 0.08])) == pytest.approx(0.53)
 
 
+TOUCH = 1e-9  # "touching" up to round-off of the hand-built positions
+
+
 def test_connected_front_ignores_detached_grains():
     r = 0.01
     chain = [r + 2 * r * k for k in range(5)]  # touching chain from the back wall
     pos = at_y(chain + [0.2, 0.5])  # two detached grains ahead
     radius = np.full(7, r)
-    assert connected_front(pos, radius, 0.0) == pytest.approx(chain[-1] + r)
+    assert connected_front(pos, radius, TOUCH) == pytest.approx(chain[-1] + r)
     assert furthest_surface(pos, radius) == pytest.approx(0.51)
-    assert connected_mask(pos, radius, 0.0).tolist() == [True] * 5 + [False] * 2
+    assert connected_mask(pos, radius, TOUCH).tolist() == [True] * 5 + [False] * 2
 
 
 def test_connected_front_tolerance_bridges_small_gaps():
     r = 0.01
     pos = at_y([r, 3 * r + 0.001, 5 * r + 0.002])  # 1 mm gaps
     radius = np.full(3, r)
-    assert connected_front(pos, radius, 0.0) == pytest.approx(2 * r)
+    assert connected_front(pos, radius, TOUCH) == pytest.approx(2 * r)
     assert connected_front(pos, radius, 0.0011) == pytest.approx(6 * r + 0.002)
 
 
 def test_connected_front_seeds_at_the_rearmost_particle_when_none_touches_the_wall():
     r = 0.01
     pos = at_y([0.30, 0.32, 0.34, 0.60])
-    assert connected_front(pos, np.full(4, r), 0.0) == pytest.approx(0.35)
+    assert connected_front(pos, np.full(4, r), TOUCH) == pytest.approx(0.35)
 
 
 def test_connected_front_includes_every_cluster_touching_the_back_wall():
@@ -82,7 +85,7 @@ def test_connected_front_includes_every_cluster_touching_the_back_wall():
     # a low cluster and a separate high one, both against the wall; the high one is longer
     pos = np.array([[0.05, r, r], [0.05, 3 * r, r],
                     [0.05, r, 0.2], [0.05, 3 * r, 0.2], [0.05, 5 * r, 0.2]])
-    assert connected_front(pos, np.full(5, r), 0.0) == pytest.approx(6 * r)
+    assert connected_front(pos, np.full(5, r), TOUCH) == pytest.approx(6 * r)
 
 
 def brute_force_cluster(pos, r, tol):
@@ -102,7 +105,7 @@ def brute_force_cluster(pos, r, tol):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_connected_cluster_matches_brute_force_on_polydisperse_sets(seed):
     rng = np.random.default_rng(seed)
-    n = 400
+    n = 600
     r = rng.uniform(0.001, 0.01, n)  # size ratio 10
     pos = np.column_stack([rng.uniform(0, 0.1, n), rng.uniform(0, 0.3, n), rng.uniform(0, 0.05, n)])
     tol = 0.003

@@ -76,7 +76,8 @@ def _fields(times_s: np.ndarray) -> FieldSeries:
     for t in times_s:
         h = heap_height_m(y_m, t)[None, :]
         front = max(y_m[h[0] > 0].max(), 1e-3)
-        density.append(BULK_DENSITY_KG_M3 * 0.5 * (1.0 + np.tanh((h - zz) / 0.008)))
+        smooth_surface = 0.5 * (1.0 + np.tanh((h - zz) / 0.008))
+        density.append(BULK_DENSITY_KG_M3 * smooth_surface * (h > 0.0))
         surge = t / 0.3 * np.exp(1.0 - t / 0.3)
         slump = t / 0.2 * np.exp(1.0 - t / 0.2)
         depth = np.clip(zz / np.maximum(h, 1e-3), 0.0, 1.0)
@@ -92,10 +93,9 @@ def _peaks(fields: FieldSeries) -> dict:
     """Peak table of the synthetic field, by brute force over the occupied cells."""
     occupied = fields.density_kg_m3 >= 0.05 * BULK_DENSITY_KG_M3
     table = {}
-    for key, series, pick in (("vy", fields.vy_m_s, np.argmax), ("vz", fields.vz_m_s, np.argmin)):
-        masked = np.where(occupied, series, np.nan if pick is np.argmax else np.inf)
-        masked = np.where(np.isnan(masked), -np.inf, masked)
-        t, iz, iy = np.unravel_index(pick(masked), series.shape)
+    for key, series, sign in (("vy", fields.vy_m_s, 1.0), ("vz", fields.vz_m_s, -1.0)):
+        flat = np.argmax(np.where(occupied, sign * series, -np.inf))
+        t, iz, iy = np.unravel_index(flat, series.shape)
         table[key] = {"value_m_s": float(series[t, iz, iy]), "time_s": float(fields.times_s[t]),
                       "y_m": float(fields.y_m[iy]), "z_m": float(fields.z_m[iz])}
     return table

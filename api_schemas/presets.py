@@ -1,0 +1,67 @@
+"""The seed paper's four cases as built-in scenes (`runout presets`, `GET /v1/presets`).
+
+All share the seed's channel (2.150 x 0.150 x 0.350 m, gate at 0.150 m), density
+2000 kg/m^3, Table 1's contact law for particles and walls, g = 9.81 m/s^2, a 2.5 s
+collapse at dt = t_c/50 and seed 1. The polydisperse PSD interpolates the radius linearly
+between 5e-3 and 1.5e-2 m by number (the seed's Figure 2); the seed keeps the total mass
+of the monodisperse columns, so it uses 405 and 809 particles instead of 500 and 1000.
+Outputs are every 0.02 s so that the peak-velocity times of Table 2 are resolved.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .request import SimulationRequest
+
+
+def _seed_request(psd: dict[str, Any], count: int) -> SimulationRequest:
+    friction = {"stiffness_n_m": 2.0e3, "damping_n_s_m": 0.1}
+    return SimulationRequest.model_validate({
+        "scene": {
+            "channel": {"length_m": 2.15, "width_m": 0.15, "height_m": 0.35, "reservoir_length_m": 0.15},
+            "material": {"density_kg_m3": 2000.0},
+            "particles": {"psd": psd, "count": count},
+            "contact": {
+                "normal": {"stiffness_n_m": 2.0e4, "damping_n_s_m": 0.5},
+                "tangential": {**friction, "friction": 0.5},
+                "rolling": {**friction, "friction": 0.05},
+                "torsion": {**friction, "friction": 0.05},
+            },
+            "gravity_m_s2": 9.81,
+        },
+        "run": {"end_time_s": 2.5, "dt_fraction_of_tc": 0.02, "output_interval_s": 0.02, "seed": 1},
+        "outputs": ["runout", "profiles", "fields", "peaks"],
+    })
+
+
+_MONO = {"kind": "monodisperse", "radius_m": 0.01}
+_POLY = {"kind": "table", "radius_m": [5.0e-3, 1.5e-2], "cumulative_fraction": [0.0, 1.0], "basis": "number"}
+
+PRESETS: dict[str, SimulationRequest] = {
+    "paper-mono-a1.1": _seed_request(_MONO, 500),
+    "paper-poly-a1.1": _seed_request(_POLY, 405),
+    "paper-mono-a2.2": _seed_request(_MONO, 1000),
+    "paper-poly-a2.2": _seed_request(_POLY, 809),
+}
+"""Preset name -> validated request (frozen: share them, copy them to change them)."""
+
+PRESET_DESCRIPTIONS: dict[str, str] = {
+    "paper-mono-a1.1": "Seed case a = 1.1: 500 monodisperse spheres, R = 0.01 m (paper: H = 0.165 m, L = 0.387 m).",
+    "paper-poly-a1.1": "Seed case a = 1.1: 405 polydisperse spheres, R 5-15 mm (paper: H = 0.167 m, L = 0.418 m).",
+    "paper-mono-a2.2": "Seed case a = 2.2: 1000 monodisperse spheres, R = 0.01 m (paper: H = 0.336 m, L = 0.572 m).",
+    "paper-poly-a2.2": "Seed case a = 2.2: 809 polydisperse spheres, R 5-15 mm (paper: H = 0.326 m, L = 0.603 m).",
+}
+
+
+def preset_names() -> list[str]:
+    """Names of the built-in scenes, in the seed's order."""
+    return list(PRESETS)
+
+
+def get_preset(name: str) -> SimulationRequest:
+    """The built-in scene `name`; KeyError naming the known presets otherwise."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise KeyError(f"unknown preset {name!r}; known presets: {', '.join(PRESETS)}") from None

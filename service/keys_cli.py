@@ -1,0 +1,65 @@
+"""Key management as the CLI uses it (`runout keys create|revoke|list`, `runout serve`)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from . import auth
+from .settings import Settings
+from .store import ApiKey, JobStore, open_store
+
+LOCAL_TENANT = "local"
+
+
+def store_for(settings: Settings) -> JobStore:
+    """The job store the settings name (the one place that opens it from settings)."""
+    return open_store(settings.resolved_store_url, schema=settings.store_schema)
+
+
+def create_key(settings: Settings, tenant: str) -> str:
+    """A new key for `tenant` (printed once; only its hash is stored)."""
+    store = store_for(settings)
+    try:
+        return auth.issue_key(store, tenant)
+    finally:
+        store.close()
+
+
+def revoke_key(settings: Settings, key_or_id: str) -> bool:
+    """Revoke a key given whole or by its id (the 12 hex digits after `rk_`)."""
+    store = store_for(settings)
+    try:
+        return auth.revoke(store, key_or_id)
+    finally:
+        store.close()
+
+
+def list_keys(settings: Settings, tenant: str | None = None) -> list[ApiKey]:
+    store = store_for(settings)
+    try:
+        return store.list_api_keys(tenant)
+    finally:
+        store.close()
+
+
+def ensure_local_key(settings: Settings) -> tuple[str, bool]:
+    """The embedded default's key in data_dir/local-api-key, created on first start.
+
+    Returns (key, created). A key file whose key was revoked is replaced."""
+    path: Path = settings.local_key_path
+    store = store_for(settings)
+    try:
+        if path.is_file():
+            key = path.read_text().strip()
+            if auth.tenant_of(store, f"Bearer {key}", allow_anonymous=False) is not None:
+                return key, False
+        key = auth.issue_key(store, LOCAL_TENANT)
+    finally:
+        store.close()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path.with_suffix(".tmp"), os.O_CREAT | os.O_WRONLY | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(key + "\n")
+    os.replace(path.with_suffix(".tmp"), path)
+    return key, True

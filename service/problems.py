@@ -1,0 +1,163 @@
+"""RFC 9457 problem details: every error the API returns is `application/problem+json`.
+
+Validation errors keep the failing field's path in the request's own terms
+(`scene.particles.psd.radius_m[1]`; the discriminator tag of a union is not part of the
+path) and the field's allowed range, so that a client can point at the input to fix.
+"""
+
+from __future__ import annotations
+
+import logging
+from http import HTTPStatus
+import types
+import typing
+from typing import Any, Union
+
+from annotated_types import Ge, Gt, Le, Lt
+from fastapi import Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel
+from pydantic.fields import FieldInfo
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+log = logging.getLogger(__name__)
+
+MEDIA_TYPE = "application/problem+json"
+TYPE_BASE = "urn:runout:problem:"
+
+
+class ProblemException(Exception):
+    """Raised by endpoints; turned into a problem+json response by the handler below."""
+
+    def __init__(self, status: int, title: str, detail: str, *, kind: str | None = None,
+                 headers: dict[str, str] | None = None, **extra: Any):
+        super().__init__(detail)
+        self.status, self.title, self.detail = status, title, detail
+        self.kind, self.headers, self.extra = kind, headers or {}, extra
+
+
+def problem_response(request: Request, status: int, title: str, detail: str, *, kind: str | None = None,
+                     headers: dict[str, str] | None = None, **extra: Any) -> JSONResponse:
+    body = {"type": TYPE_BASE + kind if kind else "about:blank", "title": title, "status": status,
+            "detail": detail, "instance": request.url.path, **extra}
+    return JSONResponse(body, status_code=status, media_type=MEDIA_TYPE, headers=headers)
+
+
+# --- field paths and allowed ranges ------------------------------------------------------
+
+def _unwrap(annotation: Any) -> tuple[Any, list]:
+    """Strip Annotated[...] layers, collecting their metadata."""
+    metadata: list = []
+    while typing.get_origin(annotation) is typing.Annotated:
+        args = typing.get_args(annotation)
+        annotation, metadata = args[0], metadata + [m for m in args[1:] if not isinstance(m, FieldInfo)]
+        metadata += [m for a in args[1:] if isinstance(a, FieldInfo) for m in a.metadata]
+    return annotation, metadata
+
+
+def _members(annotation: Any) -> list:
+    if typing.get_origin(annotation) in (Union, types.UnionType):
+        return [a for a in typing.get_args(annotation) if a is not type(None)]
+    return [annotation]
+
+
+def _tagged_member(members: list, tag: Any) -> Any:
+    for member in members:
+        kind = getattr(member, "model_fields", {}).get("kind")
+        if kind is not None and kind.default == tag:
+            return member
+    return None
+
+
+def resolve_field(model: type[BaseModel] | None, loc: tuple) -> tuple[str, list]:
+    """('scene', 'particles', 'psd', 'table', 'radius_m', 1) -> ('scene.particles.psd.radius_m[1]',
+    constraints of that value)."""
+    path = ""
+    current: Any = model
+    metadata: list = []
+    for part in loc:
+        members = [m for m in _members(current) if m is not None]
+        if isinstance(part, int):
+            path += f"[{part}]"
+            items = [typing.get_args(m)[0] for m in members if typing.get_origin(m) in (list, tuple)
+                     and typing.get_args(m)]
+            current, metadata = _unwrap(items[0]) if items else (None, [])
+            continue
+        tagged = _tagged_member(members, part) if len(members) > 1 else None
+        if tagged is not None:
+            current = tagged
+            continue
+        path += f".{part}" if path else str(part)
+        fields = next((m.model_fields for m in members if isinstance(m, type) and issubclass(m, BaseModel)), {})
+        info = fields.get(part)
+        if info is None:
+            current, metadata = None, []
+            continue
+        current, metadata = _unwrap(info.annotation)
+        metadata = list(info.metadata) + metadata
+    return path, metadata
+
+
+def allowed_range(metadata: list) -> str | None:
+    """'[1e-05, 0.5]', '(0, 100]' ... from annotated-types bounds, or None without bounds."""
+    low = next((("[", m.ge) for m in metadata if isinstance(m, Ge)), None) or \
+        next((("(", m.gt) for m in metadata if isinstance(m, Gt)), None)
+    high = next(((m.le, "]") for m in metadata if isinstance(m, Le)), None) or \
+        next(((m.lt, ")") for m in metadata if isinstance(m, Lt)), None)
+    if low is None and high is None:
+        return None
+    left = f"{low[0]}{low[1]:g}" if low else "(-inf"
+    right = f"{high[0]:g}{high[1]}" if high else "inf)"
+    return f"{left}, {right}"
+
+
+def field_errors(errors: list[dict], body_model: type[BaseModel] | None) -> list[dict]:
+    """pydantic / FastAPI errors as problem `errors` entries: field, in, message, type."""
+    out = []
+    for error in errors:
+        loc = tuple(error.get("loc", ()))
+        where = loc[0] if loc and loc[0] in ("body", "query", "path", "header") else "body"
+        rest = loc[1:] if loc and loc[0] == where else loc
+        model = body_model if where == "body" else None
+        path, metadata = resolve_field(model, rest)
+        message = error.get("msg", "invalid value")
+        entry = {"field": path or where, "in": where, "message": message, "type": error.get("type")}
+        allowed = allowed_range(metadata)
+        if allowed is not None:
+            entry["allowed"] = allowed
+            if allowed not in message:
+                entry["message"] = f"{message} (allowed range {allowed})"
+        out.append(entry)
+    return out
+
+
+# --- handlers ------------------------------------------------------------------------
+
+def install_handlers(app, body_model: type[BaseModel] | None) -> None:
+    """problem+json for endpoint problems, validation, HTTP errors and anything unexpected."""
+
+    @app.exception_handler(ProblemException)
+    async def _problem(request: Request, exc: ProblemException):
+        return problem_response(request, exc.status, exc.title, exc.detail, kind=exc.kind,
+                                headers=exc.headers, **exc.extra)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(request: Request, exc: RequestValidationError):
+        errors = field_errors(list(exc.errors()), body_model)
+        first = errors[0] if errors else {"field": "body", "message": "invalid request"}
+        detail = f"{len(errors)} invalid field(s); first: {first['field']}: {first['message']}"
+        return problem_response(request, 422, "Request validation failed", detail,
+                                kind="validation-error", errors=errors)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException):
+        title = HTTPStatus(exc.status_code).phrase
+        return problem_response(request, exc.status_code, title, str(exc.detail), headers=exc.headers)
+
+    @app.exception_handler(Exception)
+    async def _internal(request: Request, exc: Exception):
+        log.exception("unhandled error on %s %s", request.method, request.url.path)
+        return problem_response(request, 500, "Internal Server Error",
+                                "the server failed to answer this request; the error was logged",
+                                kind="internal")

@@ -1,0 +1,63 @@
+"""The job resource: what `GET /v1/simulations/{id}` answers, built from a store row."""
+
+from __future__ import annotations
+
+from datetime import datetime, timezone
+from pathlib import Path
+
+from . import artifacts
+from .store import Job
+
+SIMULATIONS = "/v1/simulations"
+
+
+def iso(t: float | None) -> str | None:
+    """Epoch seconds as RFC 3339 UTC (`2026-01-02T03:04:05.678Z`)."""
+    if t is None:
+        return None
+    return datetime.fromtimestamp(t, tz=timezone.utc).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+def progress_view(job: Job) -> dict:
+    stored = job.progress or {}
+    fraction = 1.0 if job.state == "succeeded" else float(stored.get("fraction") or 0.0)
+    return {
+        "fraction": min(max(fraction, 0.0), 1.0),
+        "simulated_time_s": stored.get("simulated_time_s"),
+        "end_time_s": stored.get("end_time_s", (job.request.get("run") or {}).get("end_time_s")),
+        "eta_s": 0.0 if job.state == "succeeded" else stored.get("eta_s"),
+        "phase": stored.get("phase"),
+        "steps": stored.get("steps"),
+        "wall_time_s": stored.get("wall_time_s"),
+    }
+
+
+def links(job: Job, artifacts_dir: Path) -> dict:
+    base = f"{SIMULATIONS}/{job.id}"
+    out: dict = {"self": base}
+    if job.state == "succeeded":
+        out["result"] = f"{base}/result"
+        out["result_h5"] = f"{base}/result.h5"
+        out["plots"] = {name: f"{base}/plots/{name}.png" for name in artifacts.plot_names(artifacts_dir, job.id)}
+    elif job.state in ("queued", "running"):
+        out["cancel"] = base
+    return out
+
+
+def job_resource(job: Job, artifacts_dir: Path) -> dict:
+    return {
+        "id": job.id,
+        "kind": job.kind,
+        "state": job.state,
+        "progress": progress_view(job),
+        "created_at": iso(job.created_at),
+        "started_at": iso(job.started_at),
+        "finished_at": iso(job.finished_at),
+        "attempt": job.attempt,
+        "cancel_requested": job.cancel_requested,
+        "error": job.error,
+        "warnings": job.warnings or [],
+        "cost": job.cost,
+        "summary": job.result if job.state == "succeeded" else None,
+        "links": links(job, artifacts_dir),
+    }

@@ -1,0 +1,200 @@
+"""`/v1/simulations`: submit, inspect, list, download and cancel simulation jobs.
+
+Every lookup is by (id, tenant): someone else's job and a malformed id both answer 404,
+so a caller learns nothing about ids it does not own. Files are served only from paths
+built by service.artifacts out of a validated id and a plot name matching a fixed pattern.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import json
+from pathlib import Path
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Header, Query, Response
+from fastapi.responses import FileResponse, JSONResponse
+
+from api_schemas import SimulationRequest
+
+from . import artifacts, cost
+from .deps import DispatcherDep, SettingsDep, StoreDep, TenantDep
+from .problems import MEDIA_TYPE, ProblemException
+from .resources import SIMULATIONS, job_resource
+from .store import IdempotencyConflict, Job, JobStore, TooManyActiveJobs, parse_job_id
+
+router = APIRouter(prefix=SIMULATIONS, tags=["simulations"])
+
+State = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+IDEMPOTENCY_KEY_MAX = 255
+PROBLEM = {"content": {MEDIA_TYPE: {}}, "description": "problem details (RFC 9457)"}
+ERRORS = {status: PROBLEM for status in (401, 404, 409, 413, 422, 429, 503)}
+
+
+def _not_found(job_id: str) -> ProblemException:
+    return ProblemException(404, "Not Found", f"no simulation {job_id!r} for this API key", kind="not-found")
+
+
+def owned_job(store: JobStore, job_id: str, tenant: str) -> Job:
+    """The caller's job or 404 (unknown, someone else's, or not a UUID4)."""
+    canonical = parse_job_id(job_id)
+    job = store.get_job(canonical, tenant) if canonical else None
+    if job is None or job.kind != "simulation":
+        raise _not_found(job_id)
+    return job
+
+
+def succeeded_dir(store: JobStore, settings, job_id: str, tenant: str) -> tuple[Job, Path]:
+    """The result directory of a succeeded job; 409 with the state before that."""
+    job = owned_job(store, job_id, tenant)
+    if job.state != "succeeded":
+        raise ProblemException(409, "Result not available",
+                               f"simulation {job.id} is {job.state}; results exist once it has succeeded",
+                               kind="result-not-ready", state=job.state)
+    return job, artifacts.job_dir(settings.resolved_artifacts_dir, job.id)
+
+
+def _file(path: Path, **kwargs) -> FileResponse:
+    if not path.is_file():
+        raise ProblemException(404, "Not Found", f"no file {path.name!r} in this simulation's results",
+                               kind="not-found")
+    return FileResponse(path, **kwargs)
+
+
+def _cost_or_422(request: SimulationRequest, settings) -> cost.CostEstimate:
+    try:
+        estimate = cost.estimate(request, settings)
+    except cost.TimeStepTooLarge as exc:
+        raise ProblemException(
+            422, "Time step too large", str(exc), kind="unstable-time-step",
+            errors=[{"field": cost.dt_field(request), "in": "body", "message": str(exc),
+                     "type": "unstable_time_step", "max_dt_s": exc.max_dt_s,
+                     "limiting_contact": exc.limiting_mode}]) from None
+    broken = cost.exceeded_limits(request, estimate, settings)
+    if broken:
+        raise ProblemException(
+            422, "Job too large", "; ".join(b.message for b in broken), kind="limits-exceeded",
+            estimate=estimate.as_dict(),
+            errors=[{"field": b.field, "in": "body", "message": b.message, "type": "limit_exceeded",
+                     "value": b.value, "limit": b.limit} for b in broken])
+    return estimate
+
+
+@router.post("", status_code=202, responses=ERRORS, summary="Submit a simulation")
+def submit(
+    body: SimulationRequest,
+    response: Response,
+    settings: SettingsDep,
+    store: StoreDep,
+    dispatcher: DispatcherDep,
+    tenant: TenantDep,
+    idempotency_key: Annotated[str | None, Header(max_length=IDEMPOTENCY_KEY_MAX, pattern=r"^[\x21-\x7e]+$",
+                                                  description="Repeat a POST safely: same key, same job")] = None,
+) -> dict:
+    """Validate, estimate the cost, store and queue; 202 with the job resource."""
+    estimate = _cost_or_422(body, settings)
+    try:
+        job, created = store.create_job(tenant, body.as_json(), cost=estimate.as_dict(),
+                                        idempotency_key=idempotency_key,
+                                        max_active=settings.max_active_jobs_per_tenant)
+    except TooManyActiveJobs as exc:
+        raise ProblemException(
+            429, "Too many active jobs",
+            f"this tenant has {exc.active} queued or running jobs (limit {exc.limit}); retry later",
+            kind="too-many-jobs", headers={"Retry-After": str(settings.retry_after_s)},
+            active=exc.active, limit=exc.limit) from None
+    except IdempotencyConflict as exc:
+        raise ProblemException(
+            422, "Idempotency-Key reused", f"{exc}; use a new key for a different request",
+            kind="idempotency-key-reused", job_id=exc.job.id) from None
+    if created:
+        try:
+            dispatcher.dispatch(job)
+        except Exception as exc:
+            store.fail_queued(job.id, {"type": "urn:runout:problem:broker-unavailable",
+                                       "title": "Broker unavailable", "status": 503, "detail": str(exc)})
+            raise ProblemException(503, "Broker unavailable", "the job could not be queued; retry later",
+                                   kind="broker-unavailable", headers={"Retry-After": "5"}) from None
+    else:
+        response.headers["Idempotent-Replayed"] = "true"
+    response.headers["Location"] = f"{SIMULATIONS}/{job.id}"
+    return job_resource(job, settings.resolved_artifacts_dir)
+
+
+def _encode_cursor(job: Job) -> str:
+    return base64.urlsafe_b64encode(json.dumps([job.created_at, job.id]).encode()).decode().rstrip("=")
+
+
+def _decode_cursor(cursor: str) -> tuple[float, str]:
+    try:
+        created_at, job_id = json.loads(base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)))
+        if parse_job_id(job_id) is None:
+            raise ValueError(job_id)
+        return float(created_at), job_id
+    except (ValueError, TypeError, binascii.Error, json.JSONDecodeError):
+        raise ProblemException(422, "Request validation failed", "cursor is not one this API returned",
+                               kind="validation-error",
+                               errors=[{"field": "cursor", "in": "query", "message": "invalid cursor",
+                                        "type": "cursor"}]) from None
+
+
+@router.get("", responses=ERRORS, summary="The caller's simulations, newest first")
+def list_simulations(
+    settings: SettingsDep,
+    store: StoreDep,
+    tenant: TenantDep,
+    limit: Annotated[int, Query(ge=1, le=100)] = 20,
+    cursor: Annotated[str | None, Query(max_length=200, description="next_cursor of the previous page")] = None,
+    state: State | None = None,
+) -> dict:
+    before = _decode_cursor(cursor) if cursor else None
+    jobs = store.list_jobs(tenant, state=state, kind="simulation", limit=limit + 1, before=before)
+    page, more = jobs[:limit], len(jobs) > limit
+    next_cursor = _encode_cursor(page[-1]) if more else None
+    query = f"limit={limit}" + (f"&state={state}" if state else "")
+    return {
+        "items": [job_resource(job, settings.resolved_artifacts_dir) for job in page],
+        "next_cursor": next_cursor,
+        "links": {"next": f"{SIMULATIONS}?{query}&cursor={next_cursor}" if more else None},
+    }
+
+
+@router.get("/{job_id}", responses=ERRORS, summary="One simulation: state, progress, error")
+def get_simulation(job_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep) -> dict:
+    return job_resource(owned_job(store, job_id, tenant), settings.resolved_artifacts_dir)
+
+
+@router.get("/{job_id}/result", responses=ERRORS, summary="result.json")
+def get_result(job_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
+    _, folder = succeeded_dir(store, settings, job_id, tenant)
+    return _file(folder / artifacts.RESULT_JSON, media_type="application/json")
+
+
+@router.get("/{job_id}/result.h5", responses=ERRORS, summary="result.h5 (HDF5, H5MD layout)",
+            response_class=FileResponse)
+def get_result_h5(job_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
+    job, folder = succeeded_dir(store, settings, job_id, tenant)
+    return _file(folder / artifacts.RESULT_H5, media_type="application/x-hdf5", filename=f"runout-{job.id}.h5")
+
+
+@router.get("/{job_id}/plots/{name}.png", responses=ERRORS, summary="A plot of the result",
+            response_class=FileResponse)
+def get_plot(job_id: str, name: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
+    job, _ = succeeded_dir(store, settings, job_id, tenant)
+    path = artifacts.plot_path(settings.resolved_artifacts_dir, job.id, name)
+    if path is None:
+        raise ProblemException(404, "Not Found", f"no plot {name!r}", kind="not-found")
+    return _file(path, media_type="image/png")
+
+
+@router.delete("/{job_id}", responses=ERRORS, summary="Cancel a simulation")
+def cancel_simulation(job_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
+    """Queued: cancelled at once (200). Running: stops within seconds (202). Finished: 409."""
+    job = owned_job(store, job_id, tenant)
+    if job.state in ("succeeded", "failed"):
+        raise ProblemException(409, "Already finished", f"simulation {job.id} has {job.state}",
+                               kind="already-finished", state=job.state)
+    job = store.request_cancel(job.id, tenant) or job
+    status = 202 if job.state == "running" else 200
+    return JSONResponse(job_resource(job, settings.resolved_artifacts_dir), status_code=status)

@@ -1,0 +1,73 @@
+"""Plots: valid PNGs, and only those the record's outputs allow."""
+
+import math
+
+import pytest
+
+from runout.writers.plots import plot_velocity_maps, write_plots
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _assert_png(path):
+    data = path.read_bytes()
+    assert data[:8] == PNG_MAGIC
+    assert len(data) > 10_000  # a rendered figure, not an empty canvas
+
+
+def test_all_plots_for_a_full_record(make_record, tmp_path):
+    written = write_plots(make_record(trajectories=False), tmp_path)
+    assert written == ["plots/runout.png", "plots/profiles.png",
+                       "plots/velocity_vy.png", "plots/velocity_vz.png"]
+    for relative in written:
+        _assert_png(tmp_path / relative)
+    assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == sorted(
+        r.split("/")[1] for r in written)  # nothing else (no temporary files)
+
+
+def test_only_runout_when_nothing_else_was_requested(make_record, tmp_path):
+    written = write_plots(make_record(profiles=False, fields=False, trajectories=False), tmp_path)
+    assert written == ["plots/runout.png"]
+    assert [p.name for p in (tmp_path / "plots").iterdir()] == ["runout.png"]
+
+
+def test_fields_without_peak_table_give_no_velocity_maps(make_record, tmp_path):
+    record = make_record(profiles=False, trajectories=False)
+    del record.summary["peaks"]
+    assert write_plots(record, tmp_path) == ["plots/runout.png"]
+
+
+def test_undefined_peak_component_is_skipped(make_record, tmp_path):
+    record = make_record(profiles=False, trajectories=False)
+    peaks = {"vy": record.summary["peaks"]["vy"],
+             "vz": {"value_m_s": math.nan, "time_s": None, "y_m": None, "z_m": None}}
+    written = plot_velocity_maps(record, peaks, tmp_path / "vy.png", tmp_path / "vz.png")
+    assert written == [tmp_path / "vy.png"]
+    _assert_png(tmp_path / "vy.png")
+    assert not (tmp_path / "vz.png").exists()
+
+
+def test_velocity_maps_need_fields(make_record, tmp_path):
+    record = make_record(fields=False, trajectories=False)
+    with pytest.raises(ValueError, match="fields"):
+        plot_velocity_maps(record, {}, tmp_path / "vy.png", tmp_path / "vz.png")
+
+
+def test_degenerate_records_still_plot(make_record, tmp_path):
+    """One output time, an empty channel, settling-only times: no crash, valid PNGs."""
+    record = make_record(trajectories=False)
+    keep = [0]
+    record.times_s = record.times_s[keep] - 0.1  # before release
+    for name in ("runout_m", "front_m", "furthest_m"):
+        setattr(record, name, getattr(record, name)[keep])
+    record.energies = {}
+    record.profiles.height_m = record.profiles.height_m[keep] * 0.0
+    fields = record.fields
+    fields.times_s = fields.times_s[keep]
+    for name in ("density_kg_m3", "vy_m_s", "vz_m_s"):
+        setattr(fields, name, getattr(fields, name)[keep])
+    record.summary["peaks"]["vy"]["time_s"] = record.summary["peaks"]["vz"]["time_s"] = 0.0
+    written = write_plots(record.validate(), tmp_path)
+    assert len(written) == 4
+    for relative in written:
+        assert (tmp_path / relative).read_bytes()[:8] == PNG_MAGIC
