@@ -1,30 +1,35 @@
 """`RunResult`: the tree of result.json (and of `GET /v1/simulations/{id}/result`).
 
 The paths of issue 3 are the public contract; every other key is declared here too, and
-unknown keys are refused, so that a writer and a reader can never silently disagree.
+unknown keys are refused, so that a writer and a reader can never silently disagree
+(`RunResult.model_validate(summary)` before writing catches a drifting writer).
 Layout (blocks present only when noted):
 
 ```
 schema_version            1
 column.*                  particle_count, total_mass_kg, height_m, aspect_ratio,
-                          estimated_height_m, psd.{d10_m, ..., max_radius_m}
-settling.*                criterion, kinetic_energy_ratio_threshold, kinetic_energy_ratio,
-                          time_s, steps, converged
-contact.*                 collision_time_s, restitution, limiting_contact, stable_dt_s, ...
+                          psd.{d10_m, d50_m, d60_m, uniformity_coefficient, ...},
+                          settling.{settled, settling_time_s, kinetic_energy_ratio,
+                          criterion.{kinetic_energy_ratio, min_time_s, max_time_s}, fill_method},
+                          settled_max_overlap_ratio, estimated_height_m
+contact.*                 collision_time_s, restitution, limiting_contact, stable_dt_s, limiting_mode
 numerics.*                dt_s, dt_fraction_of_tc, steps, settling_steps, collapse_steps,
-                          max_overlap_ratio, max_energy_error_ratio, integrator
-runout.*                  mass_fraction, final_m, time_s[], length_m[], front_m[],
-                          furthest_m[], final_front_m, final_furthest_m
-profiles.*    (outputs has "profiles")  definition, bin_width_m, y_m[], final_height_m[],
-                          final_back_wall_height_m, final_slope_angle_deg
-fields.*      ("fields" or "peaks")     grid actually used; stored says whether in result.h5
+                          max_overlap_ratio, neighbour_rebuilds, integrator, kernel_variant
+runout.*                  final_m, time_s[], length_m[], mass_fraction, front_final_m,
+                          furthest_final_m, front_m[], furthest_m[], definition
+profiles.*    (outputs has "profiles")  bin_width_m, deposit_height_at_back_wall_m,
+                          final_slope_angle_deg, definition, y_m[], final_height_m[]
+fields.*      ("fields" or "peaks")     the grid used; stored says whether in result.h5
 peaks.vy|vz.* ("peaks")   value_m_s, time_s, y_m, z_m
-cost.*                    wall_time_s, particle_steps, particle_steps_per_s, compile_time_s, ...
-accuracy.*                dt_fraction_of_tc, dt_s, seeds[], estimates.{runout_m,
-                          peak_vy_m_s, peak_vz_m_s}.{method, absolute_error, samples, note}
-warnings[]                human-readable warnings (settling not reached, large overlaps...)
+cost.*                    wall_time_s, particle_steps, particle_steps_per_s, compile_time_s,
+                          stepping_wall_time_s, runs
+accuracy.*                dt_s, dt_fraction_of_tc, estimates.{time_step, seed_spread, study}
+                          .{method, runout_m, peak_vy_m_s, peak_vz_m_s, seeds} or null, note
+warnings[]                human-readable warnings (settling not reached, soft contacts...)
 ```
-Times in the series are since the gate opened (t = 0 at release).
+Series times are since the gate opened (t = 0 at release). Over-damped contacts have no
+collision time (null). A peak with no dense enough grid node is null (or NaN, written
+as null).
 """
 
 from __future__ import annotations
@@ -37,21 +42,41 @@ from .base import ResultModel
 
 
 class PsdSummary(ResultModel):
-    """Grading of the particles actually inserted. d*_m are DIAMETERS by mass (sieve
-    convention), number_d*_m by count; uniformity_coefficient = d60_m / d10_m."""
+    """Grading of the particles actually inserted (engine.psd statistics). d*_m are
+    DIAMETERS by mass (sieve convention), number_d*_m by count;
+    uniformity_coefficient = d60_m / d10_m."""
 
     d10_m: float
     d50_m: float
     d60_m: float
     uniformity_coefficient: float
-    number_d10_m: float
-    number_d50_m: float
-    number_d60_m: float
     number_mean_radius_m: float
     mass_mean_radius_m: float
-    mean_volume_m3: float
     min_radius_m: float
     max_radius_m: float
+    number_d10_m: float | None = None
+    number_d50_m: float | None = None
+    number_d60_m: float | None = None
+    mean_volume_m3: float | None = None
+
+
+class SettlingCriterion(ResultModel):
+    """The request's run.settling as applied: KE < kinetic_energy_ratio x M g d_mean,
+    checked after min_time_s, release at max_time_s at the latest."""
+
+    kinetic_energy_ratio: float = Field(gt=0.0)
+    min_time_s: float = Field(ge=0.0)
+    max_time_s: float = Field(gt=0.0)
+
+
+class SettlingSummary(ResultModel):
+    """How the column was prepared before release."""
+
+    settled: bool = Field(description="False when max_time_s came first (then a warning).")
+    settling_time_s: float = Field(ge=0.0, description="Settling time before release, s.")
+    kinetic_energy_ratio: float = Field(ge=0.0, description="KE / (M g d_mean) at release.")
+    criterion: SettlingCriterion
+    fill_method: str | None = Field(None, description="How the reservoir was filled (deterministic).")
 
 
 class ColumnSummary(ResultModel):
@@ -62,20 +87,12 @@ class ColumnSummary(ResultModel):
     total_mass_kg: float = Field(gt=0.0)
     height_m: float = Field(gt=0.0)
     aspect_ratio: float = Field(gt=0.0)
+    psd: PsdSummary
+    settling: SettlingSummary
+    settled_max_overlap_ratio: float | None = Field(
+        None, ge=0.0, description="Largest overlap / smaller radius in the settled column.")
     estimated_height_m: float | None = Field(
         None, description="The request-time estimate V / (phi A), m, for comparison.")
-    psd: PsdSummary
-
-
-class SettlingSummary(ResultModel):
-    """How the column was settled before release."""
-
-    criterion: str = Field(description="Human-readable criterion, e.g. 'KE < 1e-4 M g d_mean after 0.2 s'.")
-    kinetic_energy_ratio_threshold: float = Field(gt=0.0)
-    kinetic_energy_ratio: float = Field(ge=0.0, description="KE / (M g d_mean) at release.")
-    time_s: float = Field(ge=0.0, description="Settling time, s.")
-    steps: int = Field(ge=0)
-    converged: bool = Field(description="False when max_time_s was reached first (then a warning).")
 
 
 class ContactSummary(ResultModel):
@@ -84,10 +101,9 @@ class ContactSummary(ResultModel):
     collision_time_s: float | None = Field(
         gt=0.0, description="Contact duration t_c, s; null when the contact is over-damped.")
     restitution: float = Field(ge=0.0, le=1.0, description="Normal restitution coefficient.")
-    limiting_contact: str | None = Field(None, description='e.g. "particle-wall normal".')
+    limiting_contact: str | None = Field(None, description='"particle-particle" or "particle-wall".')
     stable_dt_s: float | None = Field(None, gt=0.0, description="Largest stable dt, s.")
-    reference_time_s: float | None = Field(
-        None, gt=0.0, description="Time dt fractions refer to: t_c, or pi/omega when over-damped, s.")
+    limiting_mode: str | None = Field(None, description='The spring that limits dt, e.g. "particle-wall normal".')
 
 
 class NumericsSummary(ResultModel):
@@ -95,14 +111,16 @@ class NumericsSummary(ResultModel):
     largest overlap over the smaller radius of its contact during the whole run."""
 
     dt_s: float = Field(gt=0.0)
-    dt_fraction_of_tc: float | None = Field(None, gt=0.0, description="dt / reference_time_s.")
+    dt_fraction_of_tc: float | None = Field(None, gt=0.0, description="dt / reference time (t_c).")
     steps: int = Field(ge=0)
     settling_steps: int = Field(ge=0)
     collapse_steps: int = Field(ge=0)
     max_overlap_ratio: float = Field(ge=0.0)
+    neighbour_rebuilds: int | None = Field(None, ge=0)
     max_energy_error_ratio: float | None = Field(
         None, ge=0.0, description="Largest |energy balance error| / initial energy.")
     integrator: str | None = Field(None, description='e.g. "velocity Verlet".')
+    kernel_variant: str | None = Field(None, description="Which specialised kernel ran.")
 
     @model_validator(mode="after")
     def _steps_add_up(self) -> NumericsSummary:
@@ -122,14 +140,15 @@ class RunoutSummary(ResultModel):
     """Run-out L(t): distance from the back wall within which mass_fraction of the mass
     lies; front: furthest surface of the main connected mass; furthest: max(y + r)."""
 
-    mass_fraction: float = Field(gt=0.0, le=1.0)
     final_m: float = Field(ge=0.0)
     time_s: list[float]
     length_m: list[float]
+    mass_fraction: float = Field(gt=0.0, le=1.0)
+    front_final_m: float | None = Field(None, ge=0.0)
+    furthest_final_m: float | None = Field(None, ge=0.0)
     front_m: list[float] | None = None
     furthest_m: list[float] | None = None
-    final_front_m: float | None = Field(None, ge=0.0)
-    final_furthest_m: float | None = Field(None, ge=0.0)
+    definition: str | None = Field(None, description="The exact quantile definition used.")
 
     @model_validator(mode="after")
     def _series(self) -> RunoutSummary:
@@ -139,14 +158,14 @@ class RunoutSummary(ResultModel):
 
 
 class ProfilesSummary(ResultModel):
-    """Free-surface profile along the channel (full h(y, t) is in result.h5)."""
+    """Free-surface profile along the channel (the full h(y, t) is in result.h5)."""
 
-    definition: str = Field(description="How the free surface is defined from the particles.")
     bin_width_m: float = Field(gt=0.0)
-    y_m: list[float] = Field(description="Bin centres, m.")
-    final_height_m: list[float] = Field(description="h(y) at the last output time, m.")
-    final_back_wall_height_m: float = Field(ge=0.0)
+    deposit_height_at_back_wall_m: float = Field(ge=0.0)
     final_slope_angle_deg: float | None = Field(None, description="Slope of the final deposit, degrees.")
+    definition: str | None = Field(None, description="How the free surface is defined.")
+    y_m: list[float] | None = Field(None, description="Bin centres, m.")
+    final_height_m: list[float] | None = Field(None, description="h(y) at the last output time, m.")
 
     @model_validator(mode="after")
     def _series(self) -> ProfilesSummary:
@@ -167,12 +186,13 @@ class FieldsSummary(ResultModel):
 
 
 class Peak(ResultModel):
-    """Extreme of one coarse-grained velocity component over space and time."""
+    """Extreme of one coarse-grained velocity component over space and time; all null
+    when no grid node was dense enough."""
 
-    value_m_s: float
-    time_s: float
-    y_m: float
-    z_m: float
+    value_m_s: float | None
+    time_s: float | None
+    y_m: float | None
+    z_m: float | None
 
 
 class PeaksSummary(ResultModel):
@@ -181,65 +201,64 @@ class PeaksSummary(ResultModel):
     vy: Peak
     vz: Peak
     min_density_kg_m3: float | None = Field(
-        None, ge=0.0, description="Grid cells below this density were not considered.")
+        None, ge=0.0, description="Grid nodes at or below this density were not considered.")
 
 
 class CostSummary(ResultModel):
-    """particle_steps counts settling and collapse; particle_steps_per_s divides it by the
-    wall time spent stepping (compilation excluded)."""
+    """particle_steps counts settling and collapse (of every run of the job: main,
+    companion, ensemble); particle_steps_per_s divides it by stepping_wall_time_s, the wall
+    time spent stepping (compilation excluded); null when nothing was stepped."""
 
     wall_time_s: float = Field(ge=0.0)
     particle_steps: int = Field(ge=0)
-    particle_steps_per_s: float = Field(ge=0.0)
+    particle_steps_per_s: float | None = Field(ge=0.0)
     compile_time_s: float = Field(ge=0.0)
-    settling_wall_time_s: float | None = Field(None, ge=0.0)
-    collapse_wall_time_s: float | None = Field(None, ge=0.0)
+    stepping_wall_time_s: float | None = Field(None, ge=0.0)
+    runs: int | None = Field(None, ge=1, description="Engine runs in this job (main + companion + seeds).")
 
 
 class ErrorEstimate(ResultModel):
-    """Estimated absolute error of one quantity, in the unit its key names. Never
-    invented: without a source, method and absolute_error are null and note says why."""
+    """Absolute error estimates from one source, in the units their keys name."""
 
-    method: Literal["study", "seed_ensemble", "companion_run"] | None
-    absolute_error: float | None = Field(ge=0.0)
-    samples: int | None = Field(None, ge=1, description="Runs the estimate is based on.")
-    note: str | None = None
-
-    @model_validator(mode="after")
-    def _honest(self) -> ErrorEstimate:
-        if (self.method is None) != (self.absolute_error is None):
-            raise ValueError("method and absolute_error are null together or given together")
-        if self.method is None and not self.note:
-            raise ValueError("an estimate that is not available needs a note saying so")
-        return self
-
-    @classmethod
-    def unavailable(cls, note: str) -> ErrorEstimate:
-        return cls(method=None, absolute_error=None, note=note)
+    method: str = Field(min_length=1, description="How it was estimated, human-readable.")
+    runout_m: float = Field(ge=0.0)
+    peak_vy_m_s: float | None = Field(None, ge=0.0, description="Null when peaks were not requested.")
+    peak_vz_m_s: float | None = Field(None, ge=0.0, description="Null when peaks were not requested.")
+    seeds: int | None = Field(None, ge=2, description="Runs behind a seed spread.")
 
 
 class ErrorEstimates(ResultModel):
-    runout_m: ErrorEstimate
-    peak_vy_m_s: ErrorEstimate
-    peak_vz_m_s: ErrorEstimate
+    """By source: a companion run at 2 dt (time step), an ensemble of seeds (packing), or a
+    study of the same scene. Only sources that were actually run appear."""
+
+    time_step: ErrorEstimate | None = None
+    seed_spread: ErrorEstimate | None = None
+    study: ErrorEstimate | None = None
 
 
 class AccuracySummary(ResultModel):
-    """The time-step level the run used and what is known about its error (issue 5)."""
+    """The time-step level the run used and what is known about its error (issue 5).
+    Never invented: without any source `estimates` is null and `note` says so."""
 
-    dt_fraction_of_tc: float | None = Field(gt=0.0, description="null when an absolute dt_s was given "
-                                            "and t_c is undefined (over-damped).")
     dt_s: float = Field(gt=0.0)
-    seeds: list[int] = Field(default_factory=list, description="Seeds run: main seed, then the ensemble.")
-    estimates: ErrorEstimates
+    dt_fraction_of_tc: float | None = Field(gt=0.0, description="dt / t_c.")
+    estimates: ErrorEstimates | None
+    note: str | None = None
+
+    @model_validator(mode="after")
+    def _honest(self) -> AccuracySummary:
+        empty = self.estimates is None or not self.estimates.model_dump(exclude_none=True)
+        if empty and not self.note:
+            raise ValueError("accuracy without estimates needs a note saying that none is available")
+        return self
 
 
 class RunResult(ResultModel):
-    """The whole result.json. Blocks for outputs that were not requested are null."""
+    """The whole result.json. Blocks for outputs that were not requested are absent/null;
+    run-out, numerics and cost are always there."""
 
     schema_version: Literal[1] = 1
     column: ColumnSummary
-    settling: SettlingSummary
     contact: ContactSummary
     numerics: NumericsSummary
     runout: RunoutSummary

@@ -158,6 +158,19 @@ def prepare_column(
     return PreparedColumn(sim, report, height, height / scene.channel.reservoir_length_m, overlap)
 
 
+def output_steps(period_s: float, dt_s: float, total_steps: int) -> np.ndarray:
+    """Steps at which a trigger of this period fires: 0, round(k period/dt), and the end.
+
+    An output closer than half a period to the end is moved onto the end, so the last
+    output is always the final state and no two outputs nearly coincide.
+    """
+    period = max(1, int(round(period_s / dt_s)))
+    steps = np.arange(0, total_steps + 1, period)
+    if total_steps - steps[-1] < 0.5 * period and steps.size > 1:
+        steps = steps[:-1]
+    return np.append(steps[steps < total_steps], total_steps)
+
+
 def run_collapse(
     column: PreparedColumn,
     channel: Channel,
@@ -167,23 +180,22 @@ def run_collapse(
     on_chunk: Callable[[ChunkReport], None] | None = None,
     should_cancel: Callable[[], bool] | None = None,
 ) -> None:
-    """Run from the release to end_time_s, firing triggers at their periods (and at t=0)."""
+    """Run from the release to end_time_s, firing each trigger on its schedule (t = 0 included)."""
     sim = column.sim
-    dt = sim.dt_s
-    total = int(math.ceil(end_time_s / dt - 1e-9))
+    total = int(math.ceil(end_time_s / sim.dt_s - 1e-9))
     triggers = triggers or []
-    periods = [max(1, int(round(t.period_s / dt))) for t in triggers]
+    schedules = [set(output_steps(t.period_s, sim.dt_s, total).tolist()) for t in triggers]
+    stops = sorted(set().union(*schedules)) if schedules else [total]
     check = domain_guard(channel)
-    snap = sim.snapshot()
-    for t in triggers:
-        t.action(snap)
     done = 0
-    while done < total:
-        nxt = min([total] + [((done // p) + 1) * p for p in periods])
-        sim.run(nxt - done, on_chunk=on_chunk, should_cancel=should_cancel, check=check)
-        done = nxt
-        due = [t for t, p in zip(triggers, periods) if done % p == 0 or done == total]
+    for stop in stops:
+        if stop > done:
+            sim.run(stop - done, on_chunk=on_chunk, should_cancel=should_cancel, check=check)
+            done = stop
+        due = [t for t, s in zip(triggers, schedules) if stop in s]
         if due:
             snap = sim.snapshot()
             for t in due:
                 t.action(snap)
+    if done < total:
+        sim.run(total - done, on_chunk=on_chunk, should_cancel=should_cancel, check=check)

@@ -31,9 +31,11 @@ __all__ = ["Cancelled", "SimulationFailed", "Progress", "Plan", "plan", "run_req
 
 # Overlap (relative to the smaller radius) above which a result carries a physics warning:
 # the contact is soft for the load and the column compresses visibly.
-SOFT_CONTACT_WARNING_RATIO = 0.05
+SOFT_CONTACT_WARNING_RATIO = 0.10
 # Expected settling duration used only for progress before the criterion is met.
 SETTLING_GUESS_S = 0.8
+# Progress callbacks are rate-limited to one per this many seconds of wall time.
+PROGRESS_INTERVAL_S = 0.25
 
 
 @dataclass(frozen=True)
@@ -113,18 +115,14 @@ def plan(request: SimulationRequest, dt_scale: float = 1.0) -> Plan:
 
 
 def warm_up() -> float:
-    """Compile (or load from cache) every kernel a run can use; returns seconds spent."""
-    from engine.kernels import Features, load_variant
+    """Compile (or load from cache) the seed law's kernels and every observable; seconds spent.
 
+    Workers call this at start so the first job does not pay for compilation. Other
+    kernel variants (scenes without some friction mode) load on first use.
+    """
     t0 = time.perf_counter()
-    law = ContactLaw(1e3, 0.1, FrictionSpring(1e2, 0.0, 0.5), FrictionSpring(1e2, 0.0, 0.1),
-                     FrictionSpring(1e2, 0.0, 0.1))
-    for flags in range(8):
-        load_variant(Features(bool(flags & 1), bool(flags & 2), bool(flags & 4)))
-    req = _tiny_request()
     with _null_dir() as out:
-        run_request(req, out, write_files=False)
-    del law
+        run_request(_tiny_request(), out, write_files=False)
     return time.perf_counter() - t0
 
 
@@ -306,16 +304,19 @@ def run_request(
     total_steps = sum(p.collapse_steps + int(SETTLING_GUESS_S / p.dt_s) for _, _, p in jobs)
     done_before = [0]
     stepping_wall = [0.0]
+    last_report = [-math.inf]
 
     def on_chunk(report: ChunkReport, phase: str) -> None:
-        if progress is None:
+        now = time.monotonic()
+        if progress is None or now - last_report[0] < PROGRESS_INTERVAL_S:
             return
+        last_report[0] = now
         steps = done_before[0] + report.steps
         wall = stepping_wall[0] + report.wall_time_s
         est_total = max(total_steps, steps + 1)
         rate = steps / wall if wall > 0 else 0.0  # cumulative average: no jitter
         eta = (est_total - steps) / rate if rate > 0 else None
-        sim_t = report.time_s if phase == "collapse" else min(report.time_s, 0.0)
+        sim_t = report.time_s  # settling counts from the fill, collapse from the release
         progress(Progress(min(steps / est_total, 0.999), sim_t, request.run.end_time_s, steps, wall,
                           eta, phase))
 
@@ -344,7 +345,7 @@ def run_request(
 
 
 def _load_kernels(request: SimulationRequest) -> float:
-    """Time to load (or compile) this scene's kernel variant: cost.compile_time_s."""
+    """Time to load (or compile) this scene's kernels and the observables: cost.compile_time_s."""
     from engine.kernels import load_variant
 
     sc = request.scene
@@ -352,7 +353,19 @@ def _load_kernels(request: SimulationRequest) -> float:
     wall_law = engine_law(sc.contact.walls) if sc.contact.walls is not None else None
     t0 = time.perf_counter()
     load_variant(features_of(law, wall_law))
+    _touch_observables()
     return time.perf_counter() - t0
+
+
+def _touch_observables() -> None:
+    """Call each numba observable once on two particles so its machine code is loaded."""
+    pos = np.array([[0.01, 0.01, 0.01], [0.01, 0.03, 0.01]])
+    rad = np.array([0.01, 0.01])
+    mass = np.ones(2)
+    runout.connected_front(pos, rad, 1e-3)
+    profiles.free_surface_profile(pos, rad, np.array([0.0, 0.02, 0.04]), 0.02)
+    grid = np.linspace(0.0, 0.05, 6)
+    coarse_grain.gaussian_fields(pos, np.zeros((2, 3)), mass, grid, grid, 0.02, 0.01)
 
 
 def _record(request: SimulationRequest, main: Outcome, summary: dict) -> RunRecord:
@@ -418,8 +431,9 @@ def _summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: float,
             f"column did not meet the settling criterion within run.settling.max_time_s = "
             f"{main.settling.criterion.max_time_s:g} s (kinetic energy ratio "
             f"{main.settling.kinetic_energy_ratio:.3g}); released anyway")
+    warnings += [w for w in getattr(sim, "warnings", []) if w not in warnings]  # guards' own
     max_overlap = max(main.settled_overlap_ratio, sim.max_overlap_ratio)
-    if max_overlap > SOFT_CONTACT_WARNING_RATIO:
+    if max_overlap > SOFT_CONTACT_WARNING_RATIO and not any("soft contact" in w for w in warnings):
         warnings.append(
             f"soft contact: the largest overlap reached {100 * max_overlap:.1f}% of the smaller "
             f"radius (above {100 * SOFT_CONTACT_WARNING_RATIO:.0f}%): the contact stiffness is low "

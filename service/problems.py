@@ -70,13 +70,22 @@ def _tagged_member(members: list, tag: Any) -> Any:
     return None
 
 
+def _field_of(members: list, name: str, indexed: bool) -> FieldInfo | None:
+    """Field `name` of the model members of a union; a list-typed one when an index follows
+    (FastAPI drops the discriminator tag from `loc`, so the member is not named)."""
+    found = [m.model_fields[name] for m in members
+             if isinstance(m, type) and issubclass(m, BaseModel) and name in m.model_fields]
+    listed = [f for f in found if typing.get_origin(_unwrap(f.annotation)[0]) in (list, tuple)]
+    return (listed if indexed and listed else found or [None])[0]
+
+
 def resolve_field(model: type[BaseModel] | None, loc: tuple) -> tuple[str, list]:
     """('scene', 'particles', 'psd', 'table', 'radius_m', 1) -> ('scene.particles.psd.radius_m[1]',
     constraints of that value)."""
     path = ""
     current: Any = model
     metadata: list = []
-    for part in loc:
+    for i, part in enumerate(loc):
         members = [m for m in _members(current) if m is not None]
         if isinstance(part, int):
             path += f"[{part}]"
@@ -89,8 +98,7 @@ def resolve_field(model: type[BaseModel] | None, loc: tuple) -> tuple[str, list]
             current = tagged
             continue
         path += f".{part}" if path else str(part)
-        fields = next((m.model_fields for m in members if isinstance(m, type) and issubclass(m, BaseModel)), {})
-        info = fields.get(part)
+        info = _field_of(members, part, indexed=i + 1 < len(loc) and isinstance(loc[i + 1], int))
         if info is None:
             current, metadata = None, []
             continue

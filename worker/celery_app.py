@@ -13,34 +13,18 @@ from __future__ import annotations
 
 import logging
 import os
-import socket
 import threading
-import uuid
 
 from celery import Celery, signals
 
 from service.keys_cli import store_for
 from service.settings import Settings, get_settings
 
+from .process import warm_up, worker_id
+
 log = logging.getLogger(__name__)
 
 TASK_NAME = "runout.run_job"
-
-
-def worker_id() -> str:
-    """Unique per process; host and pid let an operator (and the crash test) find it."""
-    return f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
-
-
-def warm_up() -> None:
-    """Compile (or load from cache) the numba kernels before the first job."""
-    try:
-        from runout import pipeline
-    except ImportError:
-        log.warning("runout.pipeline not importable; no warm-up")
-        return
-    if hasattr(pipeline, "warm_up"):
-        pipeline.warm_up()
 
 
 def make_celery(settings: Settings) -> Celery:

@@ -1,0 +1,92 @@
+"""The FastAPI application: `create_app(settings)` wires store, dispatcher, routes, errors.
+
+The API never runs a simulation: it validates, estimates the cost, stores the job and
+hands it to the dispatcher (a Celery message, or nothing when the embedded local
+runner polls the store).
+"""
+
+from __future__ import annotations
+
+from contextlib import asynccontextmanager
+
+from fastapi import APIRouter, FastAPI
+from fastapi.responses import JSONResponse
+
+from api_schemas import PRESET_DESCRIPTIONS, SimulationRequest, get_preset, preset_names
+
+from .deps import DispatcherDep, StoreDep, TenantDep
+from .dispatch import dispatcher_for
+from .keys_cli import store_for
+from .limits import BodySizeLimit
+from .problems import ProblemException, install_handlers
+from .settings import Settings, get_settings
+from .simulations import ERRORS
+from .simulations import router as simulations_router
+
+presets_router = APIRouter(prefix="/v1/presets", tags=["presets"])
+health_router = APIRouter(tags=["health"])
+
+
+@presets_router.get("", responses=ERRORS, summary="The built-in scenes")
+def list_presets(tenant: TenantDep) -> dict:
+    return {"items": [{"name": name, "description": PRESET_DESCRIPTIONS.get(name),
+                       "links": {"self": f"/v1/presets/{name}"}} for name in preset_names()]}
+
+
+@presets_router.get("/{name}", responses=ERRORS, summary="One built-in scene, as a request body")
+def show_preset(name: str, tenant: TenantDep) -> dict:
+    if name not in preset_names():
+        raise ProblemException(404, "Not Found", f"no preset {name!r}; known: {', '.join(preset_names())}",
+                               kind="not-found")
+    return get_preset(name).as_json()
+
+
+@health_router.get("/healthz", summary="Liveness")
+def healthz() -> dict:
+    return {"status": "ok"}
+
+
+@health_router.get("/readyz", summary="Readiness: the store and the broker answer")
+def readyz(store: StoreDep, dispatcher: DispatcherDep):
+    checks, ready = {}, True
+    for name, ping in (("store", store.ping), ("broker", dispatcher.ping)):
+        try:
+            ping()
+            checks[name] = "ok"
+        except Exception as exc:  # report, do not raise: readiness is an answer, not an error
+            checks[name] = f"unavailable: {type(exc).__name__}"
+            ready = False
+    checks["queue"] = dispatcher.name
+    if ready:
+        return {"status": "ready", "checks": checks}
+    return JSONResponse({"type": "urn:runout:problem:not-ready", "title": "Not ready", "status": 503,
+                         "detail": "a dependency does not answer", "instance": "/readyz", "checks": checks},
+                        status_code=503, media_type="application/problem+json")
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """A configured app; the store is opened here and closed at shutdown."""
+    settings = settings or get_settings()
+    store = store_for(settings)
+    settings.resolved_artifacts_dir.mkdir(parents=True, exist_ok=True)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        yield
+        store.close()
+
+    app = FastAPI(
+        title="runout",
+        version="1",
+        summary="Granular column collapse (DEM) as a REST simulation service",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.store = store
+    app.state.dispatcher = dispatcher_for(settings)
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    install_handlers(app, body_model=SimulationRequest)
+    app.include_router(simulations_router)
+    app.include_router(presets_router)
+    app.include_router(health_router)
+    return app

@@ -1,0 +1,64 @@
+"""The Verlet list against brute force, and contact history across rebuilds."""
+
+import numpy as np
+import pytest
+
+from engine.contact_law import seed_table1_law
+from engine.kernels import Features, load_variant
+from engine.simulation import Simulation
+
+K = load_variant(Features(True, True, True))
+
+
+def brute_pairs(pos, rad, skin):
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+    cut = rad[:, None] + rad[None] + skin
+    i, j = np.nonzero(np.triu(d < cut, k=1))
+    return set(zip(i.tolist(), j.tolist()))
+
+
+@pytest.mark.parametrize("seed,ratio", [(1, 1.0), (2, 3.0), (3, 10.0)])
+def test_cell_list_matches_brute_force_for_polydisperse_sets(seed, ratio):
+    rng = np.random.default_rng(seed)
+    n = 600
+    rad = 0.002 * (1.0 + (ratio - 1.0) * rng.random(n) ** 3)
+    pos = rng.random((n, 3)) * np.array([0.2, 0.1, 0.15])
+    skin = 0.001
+    start = np.zeros(n + 1, dtype=np.int64)
+    nb = np.zeros(50 * n, dtype=np.int64)
+    count = K.build_pairs(pos, rad, skin, start, nb)
+    assert count > 0
+    got = {(i, int(nb[p])) for i in range(n) for p in range(start[i], start[i + 1])}
+    assert got == brute_pairs(pos, rad, skin)
+    for i in range(n):  # per-particle lists are sorted (history carry-over relies on it)
+        assert np.all(np.diff(nb[start[i]:start[i + 1]]) > 0)
+
+
+def test_too_small_buffer_reports_the_needed_size():
+    rng = np.random.default_rng(0)
+    pos = rng.random((200, 3)) * 0.05
+    rad = np.full(200, 0.004)
+    start = np.zeros(201, dtype=np.int64)
+    need = K.build_pairs(pos, rad, 0.001, start, np.zeros(10_000, dtype=np.int64))
+    small = K.build_pairs(pos, rad, 0.001, start, np.zeros(10, dtype=np.int64))
+    assert small == -need
+
+
+def granular_jet(skin):
+    """Spheres in a loose cloud falling onto each other, with friction and rolling."""
+    rng = np.random.default_rng(7)
+    g = np.stack(np.meshgrid(np.arange(4), np.arange(4), np.arange(4), indexing="ij"), -1).reshape(-1, 3)
+    pos = 0.021 * g + 0.002 * rng.random(g.shape) + 0.02
+    vel = rng.normal(0, 0.3, g.shape)
+    return Simulation(pos, np.full(len(pos), 0.01), 2000.0, seed_table1_law(), [], 2e-5,
+                      gravity_m_s2=0.0, velocity_m_s=vel, skin_m=skin)
+
+
+def test_history_survives_rebuilds_bitwise():
+    few = granular_jet(skin=0.02)   # large skin: few rebuilds
+    many = granular_jet(skin=1e-5)  # tiny skin: a rebuild almost every step
+    few.step(3000)
+    many.step(3000)
+    assert many.rebuilds > 20 * max(few.rebuilds, 1)
+    np.testing.assert_array_equal(few.pos, many.pos)
+    np.testing.assert_array_equal(few.omg, many.omg)

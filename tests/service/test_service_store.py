@@ -1,0 +1,156 @@
+"""The JobStore contract on both backends: claims, leases, publication, reconciler, keys."""
+
+from __future__ import annotations
+
+import threading
+
+import pytest
+
+from service.store import IdempotencyConflict, TooManyActiveJobs, parse_job_id
+
+REQ = {"scene": {"x": 1}}
+
+
+def test_created_job_is_queued_with_a_uuid4_and_the_request(store):
+    job, created = store.create_job("team-a", REQ, cost={"steps": 10}, now=100.0)
+    assert created and job.state == "queued" and job.attempt == 0
+    assert parse_job_id(job.id) == job.id
+    again = store.get_job(job.id)
+    assert again.request == REQ and again.cost == {"steps": 10} and again.created_at == 100.0
+
+
+def test_another_tenant_cannot_see_or_cancel_a_job(store):
+    job, _ = store.create_job("team-a", REQ)
+    assert store.get_job(job.id, "team-b") is None
+    assert store.request_cancel(job.id, "team-b") is None
+    assert store.list_jobs("team-b") == []
+    assert store.get_job(job.id, "team-a").state == "queued"
+
+
+def test_idempotency_key_returns_the_first_job_and_refuses_another_body(store):
+    first, created = store.create_job("team-a", REQ, idempotency_key="abc")
+    again, created_again = store.create_job("team-a", dict(REQ), idempotency_key="abc")
+    assert created and not created_again and again.id == first.id
+    other_tenant, created_other = store.create_job("team-b", REQ, idempotency_key="abc")
+    assert created_other and other_tenant.id != first.id
+    with pytest.raises(IdempotencyConflict):
+        store.create_job("team-a", {"scene": {"x": 2}}, idempotency_key="abc")
+
+
+def test_active_job_limit_counts_queued_and_running_only(store):
+    a, _ = store.create_job("t", REQ, max_active=2)
+    store.create_job("t", REQ, max_active=2)
+    with pytest.raises(TooManyActiveJobs) as refused:
+        store.create_job("t", REQ, max_active=2)
+    assert refused.value.active == 2
+    store.request_cancel(a.id, "t")  # queued -> cancelled frees a slot
+    store.create_job("t", REQ, max_active=2)
+    assert store.count_active("t") == 2
+
+
+def test_list_is_newest_first_and_pages_without_overlap(store):
+    ids = [store.create_job("t", REQ, now=float(i))[0].id for i in range(5)]
+    first = store.list_jobs("t", limit=2)
+    assert [j.id for j in first] == [ids[4], ids[3]]
+    second = store.list_jobs("t", limit=2, before=(first[-1].created_at, first[-1].id))
+    assert [j.id for j in second] == [ids[2], ids[1]]
+    store.request_cancel(ids[0], "t")
+    assert [j.id for j in store.list_jobs("t", state="cancelled")] == [ids[0]]
+
+
+def test_a_job_is_claimed_by_exactly_one_of_many_concurrent_workers(store):
+    jobs = [store.create_job("t", REQ)[0].id for _ in range(6)]
+    claimed: list[tuple[str, str]] = []
+    lock = threading.Lock()
+
+    def worker(name):
+        while True:
+            job = store.claim_next(name, lease_s=60, max_attempts=3)
+            if job is None:
+                return
+            with lock:
+                claimed.append((job.id, name))
+
+    threads = [threading.Thread(target=worker, args=(f"w{i}",)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert sorted(j for j, _ in claimed) == sorted(jobs)  # each once, none twice
+    assert all(store.get_job(j).attempt == 1 for j in jobs)
+
+
+def test_claim_by_id_only_when_queued_or_lease_expired(store):
+    job, _ = store.create_job("t", REQ)
+    held = store.claim(job.id, "w1", lease_s=10, max_attempts=3, now=1000.0)
+    assert held.state == "running" and held.lease_owner == "w1" and held.lease_expires_at == 1010.0
+    assert store.claim(job.id, "w2", lease_s=10, max_attempts=3, now=1005.0) is None  # lease live
+    taken = store.claim(job.id, "w2", lease_s=10, max_attempts=3, now=1011.0)  # lease expired
+    assert taken.lease_owner == "w2" and taken.attempt == 2
+
+
+def test_only_the_lease_holder_renews_and_publishes(store):
+    job, _ = store.create_job("t", REQ)
+    store.claim(job.id, "w1", lease_s=10, max_attempts=3, now=0.0)
+    assert store.heartbeat(job.id, "w1", 1, 10, progress={"fraction": 0.25}, now=5.0).held
+    assert store.get_job(job.id).lease_expires_at == 15.0
+    store.claim(job.id, "w2", lease_s=10, max_attempts=3, now=20.0)  # w1's lease expired
+    assert not store.heartbeat(job.id, "w1", 1, 10, now=21.0).held
+    assert not store.finish(job.id, "w1", 1, "succeeded", result={"by": "w1"})
+    assert store.finish(job.id, "w2", 2, "succeeded", result={"by": "w2"}, warnings=["w"])
+    final = store.get_job(job.id)
+    assert final.state == "succeeded" and final.result == {"by": "w2"} and final.warnings == ["w"]
+    assert not store.finish(job.id, "w2", 2, "failed")  # a final state is final
+
+
+def test_cancel_queued_at_once_running_by_flag(store):
+    queued, _ = store.create_job("t", REQ)
+    assert store.request_cancel(queued.id, "t").state == "cancelled"
+    running, _ = store.create_job("t", REQ)
+    store.claim(running.id, "w", 30, 3)
+    flagged = store.request_cancel(running.id, "t")
+    assert flagged.state == "running" and flagged.cancel_requested
+    assert store.heartbeat(running.id, "w", 1, 30).cancel_requested
+
+
+def test_reconciler_requeues_expired_leases_and_fails_after_max_attempts(store):
+    job, _ = store.create_job("t", REQ)
+    store.claim(job.id, "w1", lease_s=10, max_attempts=2, now=0.0)
+    assert store.reconcile(max_attempts=2, now=5.0).requeued == ()  # lease still live
+    assert store.reconcile(max_attempts=2, now=11.0).requeued == (job.id,)
+    again = store.get_job(job.id)
+    assert again.state == "queued" and again.lease_owner is None
+    store.claim(job.id, "w2", lease_s=10, max_attempts=2, now=12.0)
+    report = store.reconcile(max_attempts=2, now=30.0)
+    assert report.failed == (job.id,)
+    lost = store.get_job(job.id)
+    assert lost.state == "failed" and "2 attempt" in lost.error["detail"]
+
+
+def test_reconciler_cancels_an_expired_job_whose_cancel_was_requested(store):
+    job, _ = store.create_job("t", REQ)
+    store.claim(job.id, "w", lease_s=1, max_attempts=3, now=0.0)
+    store.request_cancel(job.id, "t")
+    assert store.reconcile(max_attempts=3, now=2.0).cancelled == (job.id,)
+    assert store.get_job(job.id).state == "cancelled"
+
+
+def test_api_keys_map_to_tenants_until_revoked(store):
+    store.add_api_key("abc123abc123", "team-a", "h" * 64)
+    assert store.tenant_for_key_hash("h" * 64) == "team-a"
+    assert store.tenant_for_key_hash("x" * 64) is None
+    assert store.revoke_api_key(key_id="abc123abc123")
+    assert store.tenant_for_key_hash("h" * 64) is None
+    assert not store.revoke_api_key(key_hash="h" * 64)  # already revoked
+    assert [k.tenant for k in store.list_api_keys()] == ["team-a"]
+
+
+@pytest.mark.parametrize("text", ["", "abc", "../../etc/passwd", "00000000-0000-0000-0000-000000000000",
+                                  "a8098c1a-f86e-11da-bd1a-00112444be1e",  # version 1
+                                  "{6f9619ff-8b86-4d11-b42d-00c04fc964ff}", "6f9619ff8b864d11b42d00c04fc964ff"])
+def test_parse_job_id_refuses_anything_but_a_uuid4_in_hyphenated_form(text):
+    assert parse_job_id(text) is None
+
+
+def test_parse_job_id_normalises_case():
+    assert parse_job_id("6F9619FF-8B86-4D11-B42D-00C04FC964FF") == "6f9619ff-8b86-4d11-b42d-00c04fc964ff"
