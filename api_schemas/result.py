@@ -67,6 +67,7 @@ class SettlingCriterion(ResultModel):
     kinetic_energy_ratio: float = Field(gt=0.0)
     min_time_s: float = Field(ge=0.0)
     max_time_s: float = Field(gt=0.0)
+    friction: Literal["scene", "off"] = "scene"
 
 
 class SettlingSummary(ResultModel):

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, model_validator
 
@@ -31,6 +31,11 @@ class Settling(RequestModel):
                                   L.DEFAULT_SETTLING_MIN_TIME_S)
     max_time_s: float = L.bounded(L.SETTLING_MAX_TIME_S, "Settle at most this long, s.",
                                   L.DEFAULT_SETTLING_MAX_TIME_S)
+    friction: Literal["scene", "off"] = Field(
+        "scene", description='"scene": settle with the scene\'s own contact law (a poured, '
+        'looser column); "off": sliding, rolling and torsion friction switched off while '
+        "settling and on at release (a dense column, as if tapped into place). The packing "
+        "density changes H and the run-out: see docs/validation.md.")
 
     @model_validator(mode="after")
     def _ordered(self) -> Settling:

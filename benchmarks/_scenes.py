@@ -98,7 +98,7 @@ def settled_box(n: int, seed: int = 1, layers: int = LAYERS, *, log=print) -> Pa
     rng = np.random.default_rng(seed)
     pos, rad = fill_box(np.full(n, RADIUS_M), (0.0, side), (0.0, side), rng)
     # long enough for the top particle to fall to the floor and the packing to calm down
-    settle_s = math.sqrt(2.0 * float(pos[:, 2].max()) / GRAVITY_M_S2) + 0.15
+    settle_s = math.sqrt(2.0 * float(pos[:, 2].max()) / GRAVITY_M_S2) + 0.3
     dt = SETTLE_DT_FRACTION * collision_time_s()
     sim = Simulation(pos, rad, DENSITY_KG_M3, seed_table1_law(), box_walls(side), dt,
                      gravity_m_s2=GRAVITY_M_S2)

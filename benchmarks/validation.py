@@ -29,6 +29,8 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--presets", nargs="*", default=list(SEED_PAPER))
     ap.add_argument("--json", help="write the raw rows here")
+    ap.add_argument("--settling-friction", choices=["scene", "off"], default="scene",
+                    help="run.settling.friction for every run")
     args = ap.parse_args()
     rows = []
     for name in args.presets:
@@ -36,6 +38,7 @@ def main() -> None:
             body = get_preset(name).as_json()
             body["run"]["seed"] = seed
             body["outputs"] = ["runout"]
+            body["run"].setdefault("settling", {})["friction"] = args.settling_friction
             req = type(get_preset(name)).model_validate(body)
             t0 = time.perf_counter()
             s = run_request(req, "/tmp/unused", write_files=False)

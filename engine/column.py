@@ -143,16 +143,26 @@ def prepare_column(
     seed: int,
     criterion: SettlingCriterion = SettlingCriterion(),
     *,
+    frictionless_settling: bool = False,
     on_chunk: Callable[[ChunkReport], None] | None = None,
     should_cancel: Callable[[], bool] | None = None,
 ) -> PreparedColumn:
-    """Fill, settle with the gate closed, measure H, then release: t = 0 from here on."""
+    """Fill, settle with the gate closed, measure H, then release: t = 0 from here on.
+
+    With frictionless_settling the column settles under the normal law alone (a dense
+    packing) and the scene's full law is switched on at the release.
+    """
     rng = np.random.default_rng(seed)
     sim = build_column(scene, rng)
+    if frictionless_settling:
+        sim.set_law(_normal_only(scene.law),
+                    _normal_only(scene.wall_law) if scene.wall_law is not None else None)
     report = settle(sim, criterion, on_chunk=on_chunk, should_cancel=should_cancel,
                     check=domain_guard(scene.channel))
     height = column_height_m(sim)
     overlap = sim.current_max_overlap_ratio()
+    if frictionless_settling:
+        sim.set_law(scene.law, scene.wall_law)
     sim.remove_wall("gate")
     sim.time_s = 0.0
     return PreparedColumn(sim, report, height, height / scene.channel.reservoir_length_m, overlap)
@@ -169,6 +179,10 @@ def output_steps(period_s: float, dt_s: float, total_steps: int) -> np.ndarray:
     if total_steps - steps[-1] < 0.5 * period and steps.size > 1:
         steps = steps[:-1]
     return np.append(steps[steps < total_steps], total_steps)
+
+
+def _normal_only(law: ContactLaw) -> ContactLaw:
+    return ContactLaw(law.normal_stiffness_n_m, law.normal_damping_n_s_m)
 
 
 def run_collapse(

@@ -145,6 +145,19 @@ class Simulation:
         self.whist = whist
         self.w_axis, self.w_pos, self.w_sign = wall_arrays(self.walls)
 
+    def set_law(self, law: ContactLaw, wall_law: ContactLaw | None = None) -> None:
+        """Switch the contact law (and its kernel variant), keeping every contact's history.
+
+        Used to settle a column without friction and release it with friction: springs of
+        modes that were off are zero, i.e. those contacts start unstretched.
+        """
+        self.law, self.wall_law = law, wall_law
+        self._law = law.as_array()
+        self._wlaw = (wall_law or law).as_array()
+        self.features = features_of(law, wall_law)
+        self.k = load_variant(self.features)
+        self._compute_forces()
+
     def remove_wall(self, name: str) -> None:
         """Instantaneous removal (the gate at release): forces are recomputed without it."""
         self.set_walls([w for w in self.walls if w.name != name])

@@ -16,6 +16,7 @@ from typing import Callable
 import numpy as np
 
 from api_schemas.request import SimulationRequest
+from api_schemas.result import RunResult
 from engine import psd as psd_mod
 from engine.column import Channel, ColumnScene, SettlingCriterion, Trigger, prepare_column, run_collapse
 from engine.contact_law import ContactLaw, FrictionSpring
@@ -263,8 +264,8 @@ def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_s
     def chunk(phase):
         return (lambda report: on_chunk(report, phase)) if on_chunk else None
 
-    column = prepare_column(scene, seed, criterion, on_chunk=chunk("settling"),
-                            should_cancel=should_cancel)
+    column = prepare_column(scene, seed, criterion, frictionless_settling=(st.friction == "off"),
+                            on_chunk=chunk("settling"), should_cancel=should_cancel)
     settling_steps = column.sim.steps
     column.sim.reset_overlap_record()
     fields_needed = request.computes_fields
@@ -332,6 +333,7 @@ def run_request(
                        wall_s=time.perf_counter() - t_start, stepping_wall_s=stepping_wall[0],
                        total_particle_steps=sum(o.sim.steps * o.sim.particle_count
                                                 for v in outcomes.values() for o in v))
+    RunResult.model_validate(summary)  # the contract holds before anything is written
     record = _record(request, main, summary)
     if write_files:
         from .writers import write_all
@@ -454,9 +456,12 @@ def _summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: float,
                          "kinetic_energy_ratio": main.settling.kinetic_energy_ratio,
                          "criterion": {"kinetic_energy_ratio": main.settling.criterion.kinetic_energy_ratio,
                                        "min_time_s": main.settling.criterion.min_time_s,
-                                       "max_time_s": main.settling.criterion.max_time_s},
+                                       "max_time_s": main.settling.criterion.max_time_s,
+                                       "friction": request.run.settling.friction},
                          "fill_method": "random sequential addition in the closed reservoir, "
-                                        "largest first, seeded (engine/fill.py)"},
+                                        "largest first, seeded (engine/fill.py); settled with "
+                                        + ("the scene's contact law" if request.run.settling.friction == "scene"
+                                           else "friction off, switched on at release")},
             "settled_max_overlap_ratio": main.settled_overlap_ratio,
         },
         "contact": {

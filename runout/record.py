@@ -106,6 +106,13 @@ class RunRecord:
     fields: FieldSeries | None = None
     trajectories: TrajectorySeries | None = None
 
+    @property
+    def channel(self) -> dict | None:
+        """The request's `scene.channel` (length_m, width_m, height_m, reservoir_length_m)."""
+        scene = self.request.get("scene") if isinstance(self.request, dict) else None
+        channel = scene.get("channel") if isinstance(scene, dict) else None
+        return channel if isinstance(channel, dict) else None
+
     def validate(self) -> RunRecord:
         """Raise ValueError if any array disagrees with the others; return self."""
         n_times = _check_1d("times_s", self.times_s)

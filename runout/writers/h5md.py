@@ -13,7 +13,7 @@ has a dimension):
                                          (step and time hard-linked to position's)
     /particles/all/{radius, mass} (N,)   time-independent
     /particles/all/box      attrs: dimension = 3, boundary = ["none"]*3; edges (3,) = the
-                            channel's (width, length, height) when the request names them
+                            channel's (width, length, height) from request scene.channel
     /fields/{time_s, z_m, y_m, density_kg_m3, vy_m_s, vz_m_s (T,Nz,Ny)}  dimension scales
     /profiles/{time_s, y_m, height_m (T,B)}                             dimension scales
 
@@ -145,9 +145,8 @@ def _write_observables(root: h5py.File, record: RunRecord) -> None:
         _time_series(observables, ENERGY_OBSERVABLES[key], values, "J", like=first)
 
 
-def channel_edges_m(request: dict) -> np.ndarray | None:
+def channel_edges_m(channel: dict | None) -> np.ndarray | None:
     """The channel's (width, length, height) along (x, y, z), if the request has them."""
-    channel = request.get("channel") if isinstance(request, dict) else None
     try:
         return np.array(
             [channel["width_m"], channel["length_m"], channel["height_m"]], dtype=np.float64
@@ -156,13 +155,15 @@ def channel_edges_m(request: dict) -> np.ndarray | None:
         return None
 
 
-def _write_particles(root: h5py.File, trajectories: TrajectorySeries, request: dict) -> None:
+def _write_particles(
+    root: h5py.File, trajectories: TrajectorySeries, channel: dict | None
+) -> None:
     """The H5MD particle group `all` with its box, time series and fixed properties."""
     particles = root.create_group("particles/all")
     box = particles.create_group("box")
     box.attrs["dimension"] = np.int32(3)
     box.attrs["boundary"] = np.array(["none"] * 3, dtype=h5py.string_dtype())
-    edges = channel_edges_m(request)
+    edges = channel_edges_m(channel)
     if edges is not None:
         _dataset(box, "edges", edges, "m")
     first = None
@@ -221,7 +222,7 @@ def _write_record(path: Path, record: RunRecord) -> None:
         _write_h5md_header(root)
         _write_observables(root, record)
         if record.trajectories is not None:
-            _write_particles(root, record.trajectories, record.request)
+            _write_particles(root, record.trajectories, record.channel)
         if record.fields is not None:
             _write_fields(root, record.fields)
         if record.profiles is not None:

@@ -67,7 +67,7 @@ def _geometry_figure(extent_y_m: float, extent_z_m: float) -> tuple[Figure, obje
 def _reservoir_length_m(record: RunRecord) -> float | None:
     """The gate position from the request, when the request names it."""
     try:
-        return float(record.request["channel"]["reservoir_length_m"])
+        return float(record.channel["reservoir_length_m"])
     except (KeyError, TypeError, ValueError):
         return None
 
@@ -97,14 +97,14 @@ def plot_runout(record: RunRecord, path: str | os.PathLike) -> Path:
         ax.annotate(
             f"final L = {record.runout_m[-1]:.3f} m",
             xy=(record.times_s[-1], record.runout_m[-1]),
-            xytext=(-8, -16), textcoords="offset points", ha="right", color="C0",
+            xytext=(-8, 7), textcoords="offset points", ha="right", color="C0",
         )
     ax.set_xlabel(TIME_LABEL)
     ax.set_ylabel(DISTANCE_LABEL)
     ax.set_ylim(bottom=0.0)
     ax.set_title("Run-out against time")
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right")
+    ax.legend(loc="best")
     return _save(fig, path)
 
 

@@ -86,3 +86,12 @@ def test_seed_column_settles_quietly():
 ])
 def test_kernel_variant_follows_the_law(law, tag):
     assert features_of(law, None).tag == tag
+
+
+def test_frictionless_settling_packs_denser_and_releases_with_the_full_law():
+    heights = {}
+    for frictionless in (False, True):
+        column = prepare_column(small_scene(n=150), seed=4, frictionless_settling=frictionless)
+        heights[frictionless] = column.height_m
+        assert column.sim.features.tag == "SRT"  # the scene's law runs the collapse
+    assert heights[True] < 0.97 * heights[False]

@@ -37,8 +37,9 @@ def synthetic_record(*, profiles=True, fields=True, trajectories=True) -> RunRec
     kinetic_j = 3.0 * times_s * np.exp(-times_s / 0.2)
     record = RunRecord(
         request={
-            "channel": {"length_m": 2.15, "width_m": 0.15, "height_m": 0.35,
-                        "reservoir_length_m": 0.15},
+            "scene": {"channel": {"length_m": 2.15, "width_m": 0.15, "height_m": 0.35,
+                                  "reservoir_length_m": 0.15},
+                      "material": {"density_kg_m3": 2000.0}},
             "run": {"end_time_s": 2.5, "output_interval_s": 0.05, "seed": 1},
             "outputs": ["runout", "profiles", "fields", "peaks", "particles"],
             "note": "unicode µ and NaN-free",

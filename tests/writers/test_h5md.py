@@ -149,7 +149,7 @@ def test_request_json_round_trips_with_nan_as_null(make_record, tmp_path):
 
 def test_box_without_channel_in_request_has_no_edges(make_record, tmp_path):
     record = make_record(profiles=False, fields=False)
-    del record.request["channel"]
+    del record.request["scene"]["channel"]
     path = write_result_h5(tmp_path / "result.h5", record)
     with h5py.File(path, "r") as root:
         assert "edges" not in root["particles/all/box"]

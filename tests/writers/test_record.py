@@ -42,3 +42,12 @@ def test_optional_parts_default_to_none(make_record):
     assert (record.profiles, record.fields, record.trajectories) == (None, None, None)
     fields = {f.name: f.default for f in dataclasses.fields(record)}
     assert fields["profiles"] is fields["fields"] is fields["trajectories"] is None
+
+
+def test_channel_comes_from_the_request_scene(make_record):
+    record = make_record(profiles=False, fields=False, trajectories=False)
+    assert record.channel["reservoir_length_m"] == 0.15
+    record.request = {"scene": {}}
+    assert record.channel is None
+    record.request = {}
+    assert record.channel is None

@@ -1,0 +1,378 @@
+"""Error against run time (issue 5): one scene on a ladder of time steps, several seeds.
+
+A study answers "how much accuracy does each extra second buy?". It runs the scene at every
+`levels_dt_fraction_of_tc` (coarse to fine) for every seed, and tabulates per level the
+cost (dt, steps, particle-steps, wall time) and the answer (run-out, peak v_y, peak v_z),
+each with
+
+- its error against the finest level: |mean over seeds - mean at the finest level|, both
+  means over the same seeds. DEM packings are chaotic: a change of dt changes the packing
+  of a given seed as much as a change of seed does, so the time-step error is a
+  systematic shift of the seed mean, not a per-seed difference (which would never drop
+  below the packing scatter);
+- its seed spread: the sample standard deviation over seeds (null with one seed);
+- a Richardson-style estimate of the finest level's remaining error from the observed
+  order p of the three finest levels, assuming value(dt) = value* + C dt^p;
+- `dominant_error`: whether that remaining time-step error or the seed spread is larger.
+
+`level_requests` and `assemble_study` are pure (no engine, no files), so the service's
+`POST /v1/studies` fans the level requests out as ordinary jobs and assembles the same
+study.json from their summaries; `run_study_locally` is the CLI's sequential driver.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import brentq
+
+from api_schemas.request import SimulationRequest
+from api_schemas.study import StudyRequest, StudyResult
+from runout.writers.atomic import atomic_path, atomic_write_bytes
+from runout.writers.jsonable import dumps_json
+
+__all__ = ["STUDY_JSON", "STUDY_H5", "WORK_PRECISION_PNG", "level_requests", "assemble_study",
+           "observed_order", "richardson_estimate", "run_study_locally", "write_study_h5"]
+
+STUDY_JSON = "study.json"
+STUDY_H5 = "study.h5"
+WORK_PRECISION_PNG = "work_precision.png"
+#: Outputs every level runs: run-out is always computed, peaks need the fields internally.
+STUDY_OUTPUTS = ["runout", "peaks"]
+#: A difference between two level means counts as resolved when it exceeds this many
+#: standard errors of that difference (seed noise); below it no order is claimed.
+NOISE_SIGMAS = 2.0
+#: Orders searched for the observed convergence order (|p| beyond this is not believable).
+MAX_ORDER = 10.0
+
+# value column -> (error column, seed-spread column, unit, how to read it from a summary)
+_QUANTITIES: dict[str, tuple[str, str, str, Callable[[dict], float | None]]] = {
+    "runout_m": ("runout_error_m", "runout_seed_spread_m", "m",
+                 lambda s: s["runout"]["final_m"]),
+    "peak_vy_m_s": ("peak_vy_error_m_s", "peak_vy_seed_spread_m_s", "m/s",
+                    lambda s: s.get("peaks", {}).get("vy", {}).get("value_m_s")),
+    "peak_vz_m_s": ("peak_vz_error_m_s", "peak_vz_seed_spread_m_s", "m/s",
+                    lambda s: s.get("peaks", {}).get("vz", {}).get("value_m_s")),
+}
+
+
+# --- the ladder ---------------------------------------------------------------------
+
+
+def level_requests(study: StudyRequest) -> list[tuple[float, int, SimulationRequest]]:
+    """One ordinary SimulationRequest per (level, seed), coarse to fine, seeds in order.
+
+    Each is the study's scene at `dt_fraction_of_tc = level` with a single seed and the
+    outputs a study reads (run-out and peaks); trajectories and profiles are dropped, they
+    would only cost time.
+    """
+    body = study.as_json()
+    body.pop("levels_dt_fraction_of_tc", None)
+    body.pop("seeds", None)
+    body["outputs"] = list(STUDY_OUTPUTS)
+    body.get("observables", {}).pop("profiles", None)
+    run = body["run"]
+    for key in ("dt_s", "companion_run", "trajectory_interval_s", "seeds"):
+        run.pop(key, None)
+    requests = []
+    for fraction in study.levels_dt_fraction_of_tc:
+        for seed in study.study_seeds():
+            level_body = {**body, "run": {**run, "dt_fraction_of_tc": fraction, "seed": seed}}
+            requests.append((fraction, seed, SimulationRequest.model_validate(level_body)))
+    return requests
+
+
+# --- convergence order and Richardson extrapolation ---------------------------------
+
+
+def observed_order(h_m: Sequence[float], values: Sequence[float]) -> float | None:
+    """Order p with value(h) = value* + C h^p through three points (h fine to coarse).
+
+    Solves (v3 - v2) / (v2 - v1) = (h3^p - h2^p) / (h2^p - h1^p), which for a geometric
+    ladder h3/h2 = h2/h1 = r is p = log((v3 - v2)/(v2 - v1)) / log(r). The right side
+    increases monotonically in p, so the root is unique. None when the differences vanish,
+    change sign (non-monotone: the model does not hold) or p lies outside +-MAX_ORDER.
+    """
+    h1, h2, h3 = map(float, h_m)
+    v1, v2, v3 = map(float, values)
+    d21, d32 = v2 - v1, v3 - v2
+    if d21 == 0.0 or d32 == 0.0 or (d21 > 0.0) != (d32 > 0.0):
+        return None
+    q = d32 / d21
+    a, b = h2 / h1, h3 / h1
+    if math.isclose(b / a, a, rel_tol=1e-9):
+        p = math.log(q) / math.log(a)
+        return p if abs(p) <= MAX_ORDER else None
+
+    def mismatch(p: float) -> float:
+        if abs(p) < 1e-12:  # the p -> 0 limit
+            return math.log(b / a) / math.log(a) - q
+        return (b ** p - a ** p) / (a ** p - 1.0) - q
+
+    lo, hi = mismatch(-MAX_ORDER), mismatch(MAX_ORDER)
+    if lo > 0.0 or hi < 0.0:
+        return None
+    return float(brentq(mismatch, -MAX_ORDER, MAX_ORDER, xtol=1e-14, rtol=1e-14))
+
+
+def richardson_estimate(h_m: Sequence[float], values: Sequence[float],
+                        noise: Sequence[float | None] | None = None) -> dict:
+    """The RichardsonEstimate block for the three finest levels (h fine to coarse).
+
+    `noise[i]` is the standard error of the difference values[i+1] - values[i] from the
+    seed spread (None when unknown, e.g. one seed). With order p > 0 the finest level's
+    remaining error is |v2 - v1| / ((h2/h1)^p - 1) and the extrapolated value
+    v1 - (v2 - v1) / ((h2/h1)^p - 1). Every null comes with the reason in `note`.
+    """
+    def none(note: str, order: float | None = None) -> dict:
+        return {"observed_order": order, "remaining_error": None, "extrapolated_value": None,
+                "note": note}
+
+    if len(h_m) < 3:
+        return none("needs at least three levels to observe a convergence order")
+    if len(h_m) > 3 or len(values) != 3:
+        raise ValueError("richardson_estimate takes the three finest levels")
+    v1, v2, v3 = map(float, values)
+    diffs = (v2 - v1, v3 - v2)
+    notes = []
+    if noise is not None and all(n is not None for n in noise):
+        for d, n, pair in zip(diffs, noise, ("two finest", "next coarser two")):
+            if abs(d) <= NOISE_SIGMAS * n:
+                return none(f"not resolved: the difference between the {pair} levels "
+                            f"({abs(d):.3g}) is within {NOISE_SIGMAS:g} standard errors of the "
+                            f"seed noise ({NOISE_SIGMAS * n:.3g}); run more seeds or coarser levels")
+    else:
+        notes.append("one seed: differences could not be checked against the packing scatter")
+    p = observed_order(h_m, values)
+    if p is None:
+        return none("convergence is not monotone over the three finest levels "
+                    "(or the differences vanish): no order can be observed")
+    if p <= 0.0:
+        return none(f"observed order {p:.3g} <= 0: the value does not converge as dt shrinks", p)
+    factor = (float(h_m[1]) / float(h_m[0])) ** p - 1.0
+    remaining = abs(diffs[0]) / factor
+    return {"observed_order": p, "remaining_error": remaining,
+            "extrapolated_value": v1 - diffs[0] / factor, "note": "; ".join(notes) or None}
+
+
+# --- the table ----------------------------------------------------------------------
+
+
+def _finite(value) -> float | None:
+    return float(value) if value is not None and math.isfinite(float(value)) else None
+
+
+def _spread(values: list[float]) -> float | None:
+    """Sample standard deviation over seeds; None with one seed."""
+    return float(np.std(values, ddof=1)) if len(values) >= 2 else None
+
+
+def _group(study: StudyRequest, runs) -> dict[float, dict[int, dict]]:
+    """{fraction: {seed: summary}}, checking that every (level, seed) is there once."""
+    grouped: dict[float, dict[int, dict]] = {f: {} for f in study.levels_dt_fraction_of_tc}
+    for fraction, seed, summary in runs:
+        if fraction not in grouped:
+            raise ValueError(f"run at dt_fraction_of_tc = {fraction:g} is not a level of the study")
+        if seed in grouped[fraction]:
+            raise ValueError(f"two runs for level {fraction:g}, seed {seed}")
+        grouped[fraction][seed] = summary
+    seeds = set(study.study_seeds())
+    for fraction, by_seed in grouped.items():
+        if set(by_seed) != seeds:
+            raise ValueError(f"level {fraction:g} lacks seeds {sorted(seeds - set(by_seed))}")
+    return grouped
+
+
+def _level_row(fraction: float, seeds: list[int], by_seed: dict[int, dict]) -> dict:
+    """Costs per run (mean over seeds) and the per-seed values of one level."""
+    summaries = [by_seed[s] for s in seeds]
+    # One-off kernel loading (cost.compile_time_s) is not a cost of the time step.
+    wall = [s["cost"]["wall_time_s"] - (s["cost"].get("compile_time_s") or 0.0) for s in summaries]
+    row = {
+        "dt_fraction_of_tc": fraction,
+        "dt_s": float(summaries[0]["numerics"]["dt_s"]),
+        "steps": int(round(np.mean([s["numerics"]["steps"] for s in summaries]))),
+        "particle_steps": int(round(np.mean([s["cost"]["particle_steps"] for s in summaries]))),
+        "wall_time_s": max(float(np.mean(wall)), 0.0),
+        "seeds": list(seeds),
+    }
+    for key, (*_, read) in _QUANTITIES.items():
+        per_seed = [_finite(read(s)) for s in summaries]
+        row[key] = None if None in per_seed else per_seed
+    return row
+
+
+def _fill_errors(rows: list[dict], key: str) -> list[float | None] | None:
+    """Replace the per-seed list under `key` by its mean and add the error and seed-spread
+    columns; returns the spreads (None when a seed lacks the value: all columns null)."""
+    error_key, spread_key, *_ = _QUANTITIES[key]
+    per_seed = [row[key] for row in rows]
+    if any(v is None for v in per_seed):
+        for row in rows:
+            row.update({key: None, error_key: None, spread_key: None})
+        return None
+    means = [float(np.mean(v)) for v in per_seed]
+    spreads = [_spread(v) for v in per_seed]
+    for i, row in enumerate(rows):
+        row[key] = means[i]
+        row[error_key] = abs(means[i] - means[-1]) if i < len(rows) - 1 else None
+        row[spread_key] = spreads[i]
+    return spreads
+
+
+def _difference_noise(spread_a: float | None, spread_b: float | None, n_seeds: int) -> float | None:
+    """Standard error of the difference of two level means from their seed spreads."""
+    if spread_a is None or spread_b is None:
+        return None
+    return math.sqrt((spread_a ** 2 + spread_b ** 2) / n_seeds)
+
+
+def _dominant(rows: list[dict], richardson: dict, n_seeds: int) -> tuple[str | None, str]:
+    """Which error is larger at the finest level, for run-out, and why (human-readable)."""
+    finest = rows[-1]
+    est = richardson["runout_m"]
+    if est["remaining_error"] is not None:
+        dt_error, how = est["remaining_error"], "Richardson estimate of the finest level's error"
+    else:
+        dt_error = rows[-2]["runout_error_m"]
+        how = ("difference between the two finest levels, an upper bound of the finest level's "
+               "error while it converges at order >= 1 with a level ratio >= 2")
+    spread = finest["runout_seed_spread_m"]
+    if spread is None:
+        return None, (f"time-step error of run-out at the finest level: {dt_error:.3g} m ({how}); "
+                      "one seed, so the packing spread is unknown: add seeds to compare")
+    verdict = "time_step" if dt_error > spread else "seed"
+    text = (f"dominant error: {verdict}. Run-out time-step error at the finest level "
+            f"{dt_error:.3g} m ({how}) against a seed spread of {spread:.3g} m (sample std over {n_seeds} seeds)")
+    if verdict == "seed":
+        text += ("; the time-step error is below the packing scatter: a finer dt does not make a "
+                 "single run more accurate, more seeds do")
+    else:
+        text += "; refine dt (add a finer level) before adding seeds"
+    return verdict, text
+
+
+def assemble_study(study: StudyRequest, runs: Sequence[tuple[float, int, dict]]) -> dict:
+    """study.json from the level runs' result summaries (pure: no engine, no files).
+
+    `runs` holds (dt_fraction_of_tc, seed, result.json tree) for every pair of
+    `level_requests(study)`, in any order. Returns the StudyResult tree (validated), with
+    `work_precision_plot` null: the writer that draws it sets the file name.
+    """
+    seeds = study.study_seeds()
+    grouped = _group(study, runs)
+    fractions = list(study.levels_dt_fraction_of_tc)  # coarse to fine
+    rows = [_level_row(f, seeds, grouped[f]) for f in fractions]
+    for row in rows:
+        row["runout_by_seed_m"] = list(row["runout_m"])
+    h = [row["dt_s"] for row in rows][::-1]  # fine to coarse
+    richardson = {}
+    for key in _QUANTITIES:
+        spreads = _fill_errors(rows, key)
+        if spreads is None:
+            continue
+        values = [row[key] for row in rows][::-1]
+        spreads = spreads[::-1]
+        noise = [_difference_noise(spreads[i], spreads[i + 1], len(seeds))
+                 for i in range(min(2, len(rows) - 1))]
+        richardson[key] = richardson_estimate(h[:3], values[:3], noise)
+    dominant, dominant_text = _dominant(rows, richardson, len(seeds))
+    warnings = [dominant_text] + _run_warnings(grouped)
+    result = {"schema_version": 1, "levels": rows, "richardson": richardson,
+              "dominant_error": dominant, "work_precision_plot": None, "warnings": warnings}
+    return StudyResult.model_validate(result).model_dump(mode="json")
+
+
+def _run_warnings(grouped: dict[float, dict[int, dict]]) -> list[str]:
+    """The level runs' own warnings, each naming its level and seed."""
+    return [f"level t_c*{fraction:g}, seed {seed}: {w}"
+            for fraction, by_seed in grouped.items() for seed, summary in by_seed.items()
+            for w in summary.get("warnings", [])]
+
+
+# --- the local driver ---------------------------------------------------------------
+
+
+def write_study_h5(path: str | Path, result: dict) -> Path:
+    """study.h5: `/levels/<column>` one dataset per table column (NaN for null) with a
+    `units` attribute, `/levels/runout_by_seed_m (levels, seeds)`, and the whole study as
+    JSON in the root attribute `study`."""
+    import h5py
+
+    from runout.writers.h5md import DIMENSIONLESS
+
+    rows = result["levels"]
+    units = {"dt_fraction_of_tc": DIMENSIONLESS, "dt_s": "s", "steps": DIMENSIONLESS,
+             "particle_steps": DIMENSIONLESS, "wall_time_s": "s"}
+    for key, (error_key, spread_key, unit, _) in _QUANTITIES.items():
+        units.update({key: unit, error_key: unit, spread_key: unit})
+    with atomic_path(path) as temp, h5py.File(temp, "w") as root:
+        root.attrs["study"] = dumps_json(result)
+        group = root.create_group("levels")
+        for column, unit in units.items():
+            data = np.array([np.nan if row[column] is None else row[column] for row in rows],
+                            dtype=np.int64 if column in ("steps", "particle_steps") else np.float64)
+            group.create_dataset(column, data=data).attrs["units"] = unit
+        group.create_dataset("seeds", data=np.array(rows[0]["seeds"], dtype=np.int64)).attrs["units"] = DIMENSIONLESS
+        by_seed = group.create_dataset("runout_by_seed_m",
+                                       data=np.array([row["runout_by_seed_m"] for row in rows]))
+        by_seed.attrs["units"] = "m"
+    return Path(path)
+
+
+class _StudyProgress:
+    """Adapts one run's Progress to the whole study, weighting runs by estimated steps."""
+
+    def __init__(self, progress, weights: list[float]):
+        self.progress = progress
+        self.weights = np.asarray(weights, dtype=float) / max(sum(weights), 1e-300)
+        self.index = 0
+        self.steps_before = 0
+        self.wall_before = 0.0
+
+    def __call__(self, p) -> None:
+        from runout.pipeline import Progress
+
+        done = float(self.weights[: self.index].sum() + self.weights[self.index] * p.fraction)
+        wall = self.wall_before + p.wall_time_s
+        eta = wall * (1.0 - done) / done if done > 0 else None  # cumulative average rate
+        self.progress(Progress(min(done, 0.999), p.simulated_time_s, p.end_time_s,
+                               self.steps_before + p.steps, wall, eta, p.phase))
+
+    def next_run(self, summary: dict) -> None:
+        self.index += 1
+        self.steps_before += int(summary["numerics"]["steps"])
+        self.wall_before += float(summary["cost"].get("stepping_wall_time_s") or 0.0)
+
+
+def run_study_locally(study: StudyRequest, out_dir: Path, progress=None) -> dict:
+    """Run every level request sequentially, then write study.h5, work_precision.png and
+    study.json (last, atomically) into `out_dir`; return the study.json tree."""
+    from runout.pipeline import Progress, plan, run_request
+    from runout.writers.result_json import write_result_json
+    from runout.writers.study_plot import write_work_precision_plot
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    jobs = level_requests(study)
+    tracker = None
+    if progress is not None:
+        tracker = _StudyProgress(progress, [plan(r).particle_steps_estimate for _, _, r in jobs])
+    runs = []
+    for fraction, seed, request in jobs:
+        summary = run_request(request, out_dir, progress=tracker, write_files=False)
+        runs.append((fraction, seed, summary))
+        if tracker is not None:
+            tracker.next_run(summary)
+    result = assemble_study(study, runs)
+    write_work_precision_plot(out_dir / WORK_PRECISION_PNG, result)
+    result["work_precision_plot"] = WORK_PRECISION_PNG
+    write_study_h5(out_dir / STUDY_H5, result)
+    write_result_json(out_dir / STUDY_JSON, result)
+    if progress is not None:
+        last = jobs[-1][2].run.end_time_s
+        progress(Progress(1.0, last, last, tracker.steps_before, tracker.wall_before, 0.0, "collapse"))
+    return result
