@@ -24,7 +24,9 @@ class Channel(RequestModel):
 
     length_m: float = L.bounded(L.CHANNEL_LENGTH_M, "Channel length along y, back wall to end wall, m.")
     width_m: float = L.bounded(L.CHANNEL_WIDTH_M, "Channel width along x (between the side walls), m.")
-    height_m: float = L.bounded(L.CHANNEL_HEIGHT_M, "Channel height along z (floor to lid), m.")
+    height_m: float = L.bounded(
+        L.CHANNEL_HEIGHT_M, "Channel (side-wall) height along z, m; the channel is open at the top "
+        "(no lid): a column estimated taller is refused, one that settles taller gets a warning.")
     reservoir_length_m: float = L.bounded(
         L.RESERVOIR_LENGTH_M,
         "Gate position along y: the reservoir spans 0..reservoir_length_m; must be below length_m, m.")

@@ -90,36 +90,46 @@ def bench_presets(quick: bool) -> list[dict]:
             rows.append(_one_preset(name, quick, pipeline.run_request, at_release))
     finally:
         pipeline.run_collapse = original
-        n = s["column"]["particle_count"]
-        num, cost = s["numerics"], s["cost"]
-        collapse_wall = cost["stepping_wall_time_s"] - settle_wall[0]
-        row = {
-            "preset": name, "N": n, "dt_s": num["dt_s"], "kernel": num["kernel_variant"],
-            "settling_s": s["column"]["settling"]["settling_time_s"],
-            "settling_steps": num["settling_steps"], "collapse_steps": num["collapse_steps"],
-            "settling_wall_s": settle_wall[0], "collapse_wall_s": collapse_wall,
-            "settling_rate": S.rate(n, num["settling_steps"], settle_wall[0]),
-            "collapse_rate": S.rate(n, num["collapse_steps"], collapse_wall),
-            "stepping_rate": cost["particle_steps_per_s"],
-            "request_wall_s": cost["wall_time_s"], "request_cpu_s": cpu,
-            "compile_or_load_s": cost["compile_time_s"], "rebuilds": num["neighbour_rebuilds"],
-            "runout_m": s["runout"]["final_m"],
-        }
-        rows.append(row)
-        print(f"  {name}: N={n} settle {row['settling_wall_s']:.1f} s wall, collapse "
-              f"{collapse_wall:.1f} s wall, {fmt_rate(row['stepping_rate'])} particle-steps/s",
-              flush=True)
     base = rows[0]["stepping_rate"]
     print(table(
         ["preset", "N", "dt [s]", "settling sim [s]", "settling steps", "settling wall [s]",
          "collapse steps", "collapse wall [s]", "particle-steps/s settling", "collapse",
-         "overall", f"ratio to {rows[0]['preset']}", "request wall [s]", "kernel load [s]"],
+         "overall", f"ratio to {rows[0]['preset']}", "request wall [s]", "request CPU [s]",
+         "particle-steps/CPU-s (whole request)", "kernel load [s]"],
         [[r["preset"], r["N"], f"{r['dt_s']:.3g}", f"{r['settling_s']:.3f}", r["settling_steps"],
           f"{r['settling_wall_s']:.2f}", r["collapse_steps"], f"{r['collapse_wall_s']:.2f}",
           fmt_rate(r["settling_rate"]), fmt_rate(r["collapse_rate"]), fmt_rate(r["stepping_rate"]),
           f"{r['stepping_rate'] / base:.2f}", f"{r['request_wall_s']:.2f}",
+          f"{r['request_cpu_s']:.2f}", fmt_rate(r["request_cpu_rate"]),
           f"{r['compile_or_load_s']:.3f}"] for r in rows]))
     return rows
+
+
+def _one_preset(name: str, quick: bool, run_request, at_release: dict) -> dict:
+    request = preset_request(name, quick)
+    c0 = time.process_time()
+    s = run_request(request, Path(tempfile.gettempdir()), write_files=False)
+    cpu = time.process_time() - c0
+    n = s["column"]["particle_count"]
+    num, cost = s["numerics"], s["cost"]
+    settle_wall = at_release["settling_wall_s"]
+    collapse_wall = cost["stepping_wall_time_s"] - settle_wall
+    row = {
+        "preset": name, "N": n, "dt_s": num["dt_s"], "kernel": num["kernel_variant"],
+        "settling_s": s["column"]["settling"]["settling_time_s"],
+        "settling_steps": num["settling_steps"], "collapse_steps": num["collapse_steps"],
+        "settling_wall_s": settle_wall, "collapse_wall_s": collapse_wall,
+        "settling_rate": S.rate(n, num["settling_steps"], settle_wall),
+        "collapse_rate": S.rate(n, num["collapse_steps"], collapse_wall),
+        "stepping_rate": cost["particle_steps_per_s"],
+        "request_wall_s": cost["wall_time_s"], "request_cpu_s": cpu,
+        "request_cpu_rate": S.rate(n, num["settling_steps"] + num["collapse_steps"], cpu),
+        "compile_or_load_s": cost["compile_time_s"], "rebuilds": num["neighbour_rebuilds"],
+        "runout_m": s["runout"]["final_m"],
+    }
+    print(f"  {name}: N={n} settle {settle_wall:.1f} s wall, collapse {collapse_wall:.1f} s wall, "
+          f"{fmt_rate(row['stepping_rate'])} particle-steps/s", flush=True)
+    return row
 
 
 def bench_compile() -> dict:
@@ -178,7 +188,7 @@ def ladder_steps(n: int, particle_steps: float) -> int:
     return max(20, int(particle_steps / n))
 
 
-def bench_ladder(sizes: list[int], particle_steps: float) -> list[dict]:
+def bench_ladder(sizes: list[int], particle_steps: float, repeats: int) -> list[dict]:
     rows = []
     for n in sizes:
         packing = S.settled_box(n)
@@ -187,7 +197,7 @@ def bench_ladder(sizes: list[int], particle_steps: float) -> list[dict]:
         sim.step(5)
         rss1 = S.rss_bytes()
         steps = ladder_steps(n, particle_steps)
-        wall, cpu = S.timed_steps(sim, steps)
+        cpu, wall = min(S.timed_steps(sim, steps)[::-1] for _ in range(repeats))
         rows.append({"N": n, "steps": steps, "box_m": packing.side_m,
                      "contacts_per_particle": S.contacts_per_particle(sim),
                      "cpu_s": cpu, "wall_s": wall, "rate_cpu": S.rate(n, steps, cpu),
@@ -199,7 +209,7 @@ def bench_ladder(sizes: list[int], particle_steps: float) -> list[dict]:
               flush=True)
         del sim
     base = rows[0]["rate_cpu"]
-    print(table(["N", "box side [m]", "steps", "contacts/particle", "CPU [s]", "wall [s]",
+    print(table(["N", "box side [m]", f"steps (best of {repeats})", "contacts/particle", "CPU [s]", "wall [s]",
                  "particle-steps/CPU-s", "particle-steps/wall-s", f"ratio to N={rows[0]['N']}",
                  "rebuilds", "array bytes/particle", "RSS delta bytes/particle"],
                 [[r["N"], f"{r['box_m']:.3f}", r["steps"], f"{r['contacts_per_particle']:.2f}",
@@ -232,8 +242,8 @@ def main() -> None:
         out["features"] = (bench_features(500, 200, 2) if args.quick else bench_features(2000, 1000, 3))
     if "ladder" in sections:
         print("\n## scale ladder (seed law, box settling, single thread)")
-        out["ladder"] = (bench_ladder([1000, 3000], 1e6) if args.quick
-                         else bench_ladder([1000, 10000, 100000], 5e6))
+        out["ladder"] = (bench_ladder([1000, 3000], 1e6, 2) if args.quick
+                         else bench_ladder([1000, 10000, 100000], 3e6, 3))
     out["load_average_after"] = S.load_average()
     print(f"\nload average after: {out['load_average_after']}")
     if args.json:

@@ -14,8 +14,8 @@ from typing import Callable
 import numpy as np
 
 from .contact_law import ContactLaw
-from .errors import SimulationFailed
 from .fill import fill_box
+from .guards import domain_guard, make_guards  # noqa: F401  (domain_guard: moved, re-exported)
 from .simulation import ChunkReport, Simulation, Snapshot
 from .walls import channel_walls
 
@@ -85,26 +85,6 @@ def column_height_m(sim: Simulation) -> float:
     return float(np.max(sim.pos[:, 2] + sim.rad))
 
 
-def domain_guard(channel: Channel, tolerance: float = 0.5) -> Callable[[Simulation], None]:
-    """Fail when a particle leaves the channel (through a wall) by more than tolerance*r."""
-
-    def check(sim: Simulation) -> None:
-        slack = tolerance * sim.rad
-        p = sim.pos
-        bad = ((p[:, 0] < -slack) | (p[:, 0] > channel.width_m + slack)
-               | (p[:, 1] < -slack) | (p[:, 1] > channel.length_m + slack) | (p[:, 2] < -slack))
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise SimulationFailed(
-                f"particle {i} left the channel at t={sim.time_s:.6g} s "
-                f"(position {p[i].tolist()} m): a wall was crossed, the time step is too large "
-                f"for the impact speed or the contact is too soft",
-                quantity="position", time_s=sim.time_s, particle=i,
-                diagnostics={"position_m": p[i].tolist(), "velocity_m_s": sim.vel[i].tolist()})
-
-    return check
-
-
 def build_column(scene: ColumnScene, rng: np.random.Generator) -> Simulation:
     """Insert the particles in the closed reservoir (see engine.fill for the method)."""
     ch = scene.channel
@@ -158,7 +138,7 @@ def prepare_column(
         sim.set_law(_normal_only(scene.law),
                     _normal_only(scene.wall_law) if scene.wall_law is not None else None)
     report = settle(sim, criterion, on_chunk=on_chunk, should_cancel=should_cancel,
-                    check=domain_guard(scene.channel))
+                    check=make_guards(scene.channel, sim=sim))
     height = column_height_m(sim)
     overlap = sim.current_max_overlap_ratio()
     if frictionless_settling:
@@ -200,7 +180,7 @@ def run_collapse(
     triggers = triggers or []
     schedules = [set(output_steps(t.period_s, sim.dt_s, total).tolist()) for t in triggers]
     stops = sorted(set().union(*schedules)) if schedules else [total]
-    check = domain_guard(channel)
+    check = make_guards(channel, sim=sim)
     done = 0
     for stop in stops:
         if stop > done:

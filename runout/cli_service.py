@@ -123,7 +123,11 @@ def cmd_keys(args) -> int:
 
     settings = _settings()
     if args.keys_command == "create":
-        key = keys_cli.create_key(settings, args.tenant)
+        try:
+            key = keys_cli.create_key(settings, args.tenant)
+        except ValueError as exc:
+            print(f"runout: error: {exc}", file=sys.stderr)
+            return 2
         print(f"created a key for tenant {args.tenant!r}; it is shown only once:")
         print(key)
         return 0

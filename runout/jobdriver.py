@@ -10,6 +10,7 @@ into place by one rename and published with `succeeded` only while the lease is 
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import threading
 import time
@@ -130,18 +131,37 @@ def _pipeline():
 
 def execute_job(store: JobStore, job_id: str, artifacts_dir: Path, worker_id: str, *,
                 lease_s: float = 30.0, max_attempts: int = 3, progress_interval_s: float = 0.5) -> None:
-    """Claim `job_id` and run it to one final state; a job not claimable is left alone."""
+    """Claim `job_id` and run it to one final state; a job not claimable is left alone.
+
+    A study is claimed only once all its simulations have ended; it is then assembled."""
+    current = store.get_job(job_id)
+    if current is not None and current.kind == "study" and job_id not in store.ready_studies():
+        return
     job = store.claim(job_id, worker_id, lease_s, max_attempts)
     if job is None:
         log.info("job %s not claimable (already running, finished, cancelled or unknown)", job_id)
         return
-    run_claimed(store, job, artifacts_dir, worker_id, lease_s=lease_s, progress_interval_s=progress_interval_s)
+    if job.kind == "study":
+        assemble_claimed_study(store, job, artifacts_dir, worker_id, lease_s=lease_s)
+        return
+    run_claimed(store, job, artifacts_dir, worker_id, lease_s=lease_s, max_attempts=max_attempts,
+                progress_interval_s=progress_interval_s)
 
 
 def run_claimed(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, *,
-                lease_s: float = 30.0, progress_interval_s: float = 0.5) -> str | None:
+                lease_s: float = 30.0, max_attempts: int = 3, progress_interval_s: float = 0.5) -> str | None:
     """Run a job this worker holds; returns the final state published, or None if the
-    lease was lost (someone else owns the job now and publishes instead)."""
+    lease was lost (someone else owns the job now and publishes instead). The last
+    simulation of a study to end assembles the study."""
+    state = _run_simulation(store, job, artifacts_dir, worker_id, lease_s=lease_s,
+                            progress_interval_s=progress_interval_s)
+    if state is not None and job.parent_id is not None:
+        execute_job(store, job.parent_id, artifacts_dir, worker_id, lease_s=lease_s, max_attempts=max_attempts)
+    return state
+
+
+def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, *,
+                    lease_s: float, progress_interval_s: float) -> str | None:
     pipeline = _pipeline()
     cancelled_types = tuple({getattr(pipeline, "Cancelled", EngineCancelled), EngineCancelled})
     artifacts_dir = Path(artifacts_dir)
@@ -184,6 +204,56 @@ def run_claimed(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, 
         except Exception as exc:  # a bug, a disk-full, a soft time limit: fail cleanly, with the reason
             log.exception("job %s failed unexpectedly", job.id)
             finish("failed", error=problem("internal", "Job failed", f"{type(exc).__name__}: {exc}",
+                                           exception=type(exc).__name__))
+            return "failed"
+        finally:
+            artifacts.remove_attempts(artifacts_dir, job.id)
+
+
+def assemble_claimed_study(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, *,
+                           lease_s: float = 30.0) -> str | None:
+    """Build study.json, study.h5 and work_precision.png from the study's ended simulations
+    (runout.study.assemble_study), publish them with `succeeded`; `failed` naming the
+    levels that did not succeed."""
+    from api_schemas import StudyRequest
+    from runout.study import STUDY_H5, STUDY_JSON, WORK_PRECISION_PNG, assemble_study, write_study_h5
+    from runout.writers.result_json import write_result_json
+    from runout.writers.study_plot import write_work_precision_plot
+
+    artifacts_dir = Path(artifacts_dir)
+    finish = lambda state, **kw: store.finish(job.id, worker_id, job.attempt, state, **kw)  # noqa: E731
+    children = store.children(job.id)
+    broken = [c for c in children if c.state != "succeeded"]
+    if broken:
+        detail = "; ".join(f"level job {c.id} {c.state}" + (f": {c.error.get('detail')}" if c.error else "")
+                           for c in broken)
+        finish("failed", error=problem("study-level-failed", "Study level failed", detail,
+                                       jobs=[{"id": c.id, "state": c.state} for c in broken]))
+        return "failed"
+    out_dir = artifacts.attempt_dir(artifacts_dir, job.id, job.attempt)
+    with _Lease(store, job, worker_id, lease_s, lease_s / 3.0, None) as lease:
+        try:
+            runs = []
+            for child in children:
+                path = artifacts.job_dir(artifacts_dir, child.id) / artifacts.RESULT_JSON
+                runs.append((child.request["run"]["dt_fraction_of_tc"], child.request["run"]["seed"],
+                             json.loads(path.read_text())))
+            result = assemble_study(StudyRequest.model_validate(job.request), runs)
+            out_dir.mkdir(parents=True, exist_ok=True)
+            write_work_precision_plot(out_dir / WORK_PRECISION_PNG, result)
+            result["work_precision_plot"] = WORK_PRECISION_PNG
+            write_study_h5(out_dir / STUDY_H5, result)
+            write_result_json(out_dir / STUDY_JSON, result)
+            lease.beat()
+            if lease.lost:
+                return None
+            artifacts.publish(artifacts_dir, job.id, job.attempt)
+            done = finish("succeeded", result=summarize(result), warnings=result.get("warnings"),
+                          progress={"fraction": 1.0, "eta_s": 0.0})
+            return "succeeded" if done else None
+        except Exception as exc:
+            log.exception("study %s could not be assembled", job.id)
+            finish("failed", error=problem("internal", "Study failed", f"{type(exc).__name__}: {exc}",
                                            exception=type(exc).__name__))
             return "failed"
         finally:

@@ -433,6 +433,11 @@ def _summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: float,
             f"column did not meet the settling criterion within run.settling.max_time_s = "
             f"{main.settling.criterion.max_time_s:g} s (kinetic energy ratio "
             f"{main.settling.kinetic_energy_ratio:.3g}); released anyway")
+    if main.height_m > sc.channel.height_m:
+        warnings.append(
+            f"the settled column (H = {main.height_m:.3f} m) stands above the channel's side walls "
+            f"(scene.channel.height_m = {sc.channel.height_m:g} m); the channel has no lid, so this "
+            "only matters if the real equipment has one")
     warnings += [w for w in getattr(sim, "warnings", []) if w not in warnings]  # guards' own
     max_overlap = max(main.settled_overlap_ratio, sim.max_overlap_ratio)
     if max_overlap > SOFT_CONTACT_WARNING_RATIO and not any("soft contact" in w for w in warnings):

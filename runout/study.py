@@ -35,7 +35,7 @@ from runout.writers.atomic import atomic_path, atomic_write_bytes
 from runout.writers.jsonable import dumps_json
 
 __all__ = ["STUDY_JSON", "STUDY_H5", "WORK_PRECISION_PNG", "level_requests", "assemble_study",
-           "observed_order", "richardson_estimate", "run_study_locally", "write_study_h5"]
+           "observed_order", "richardson_estimate", "difference_standard_error", "run_study_locally", "write_study_h5"]
 
 STUDY_JSON = "study.json"
 STUDY_H5 = "study.h5"
@@ -223,30 +223,45 @@ def _fill_errors(rows: list[dict], key: str) -> list[float | None] | None:
     return spreads
 
 
-def _difference_noise(spread_a: float | None, spread_b: float | None, n_seeds: int) -> float | None:
+def difference_standard_error(spread_a: float | None, spread_b: float | None, n_seeds: int) -> float | None:
     """Standard error of the difference of two level means from their seed spreads."""
     if spread_a is None or spread_b is None:
         return None
     return math.sqrt((spread_a ** 2 + spread_b ** 2) / n_seeds)
 
 
-def _dominant(rows: list[dict], richardson: dict, n_seeds: int) -> tuple[str | None, str]:
-    """Which error is larger at the finest level, for run-out, and why (human-readable)."""
+def _dominant(rows: list[dict], richardson: dict, noise_m: float | None,
+              n_seeds: int) -> tuple[str | None, str]:
+    """Which error is larger at the finest level, for run-out, and why (human-readable).
+
+    `noise_m` is the standard error of the difference between the two finest levels' means.
+    A difference within NOISE_SIGMAS of it is not a measured time-step error: the verdict
+    is then "seed", said as "not resolved", never "time_step".
+    """
     finest = rows[-1]
-    est = richardson["runout_m"]
-    if est["remaining_error"] is not None:
-        dt_error, how = est["remaining_error"], "Richardson estimate of the finest level's error"
+    spread = finest["runout_seed_spread_m"]
+    difference = rows[-2]["runout_error_m"]
+    remaining = richardson["runout_m"]["remaining_error"]
+    if remaining is not None:
+        dt_error, how = remaining, "Richardson estimate of the finest level's error"
     else:
-        dt_error = rows[-2]["runout_error_m"]
+        dt_error = difference
         how = ("difference between the two finest levels, an upper bound of the finest level's "
                "error while it converges at order >= 1 with a level ratio >= 2")
-    spread = finest["runout_seed_spread_m"]
     if spread is None:
-        return None, (f"time-step error of run-out at the finest level: {dt_error:.3g} m ({how}); "
-                      "one seed, so the packing spread is unknown: add seeds to compare")
+        return None, (f"dominant error unknown (one seed): run-out time-step error at the finest "
+                      f"level {dt_error:.3g} m ({how}); add seeds to compare with the packing spread")
+    if remaining is None and noise_m is not None and difference <= NOISE_SIGMAS * noise_m:
+        return "seed", (
+            f"dominant error: seed. The time-step error of run-out is not resolved at these levels: "
+            f"the two finest levels differ by {difference:.3g} m, within {NOISE_SIGMAS:g} standard "
+            f"errors ({NOISE_SIGMAS * noise_m:.3g} m) of the seed noise, while one run scatters by "
+            f"{spread:.3g} m (sample std over {n_seeds} seeds); more seeds, not a finer dt, sharpen "
+            "the answer (and would resolve the time-step error)")
     verdict = "time_step" if dt_error > spread else "seed"
     text = (f"dominant error: {verdict}. Run-out time-step error at the finest level "
-            f"{dt_error:.3g} m ({how}) against a seed spread of {spread:.3g} m (sample std over {n_seeds} seeds)")
+            f"{dt_error:.3g} m ({how}) against a seed spread of {spread:.3g} m (sample std over "
+            f"{n_seeds} seeds)")
     if verdict == "seed":
         text += ("; the time-step error is below the packing scatter: a finer dt does not make a "
                  "single run more accurate, more seeds do")
@@ -269,17 +284,18 @@ def assemble_study(study: StudyRequest, runs: Sequence[tuple[float, int, dict]])
     for row in rows:
         row["runout_by_seed_m"] = list(row["runout_m"])
     h = [row["dt_s"] for row in rows][::-1]  # fine to coarse
-    richardson = {}
+    richardson, noise_by_key = {}, {}
     for key in _QUANTITIES:
         spreads = _fill_errors(rows, key)
         if spreads is None:
             continue
         values = [row[key] for row in rows][::-1]
         spreads = spreads[::-1]
-        noise = [_difference_noise(spreads[i], spreads[i + 1], len(seeds))
+        noise = [difference_standard_error(spreads[i], spreads[i + 1], len(seeds))
                  for i in range(min(2, len(rows) - 1))]
+        noise_by_key[key] = noise[0]
         richardson[key] = richardson_estimate(h[:3], values[:3], noise)
-    dominant, dominant_text = _dominant(rows, richardson, len(seeds))
+    dominant, dominant_text = _dominant(rows, richardson, noise_by_key["runout_m"], len(seeds))
     warnings = [dominant_text] + _run_warnings(grouped)
     result = {"schema_version": 1, "levels": rows, "richardson": richardson,
               "dominant_error": dominant, "work_precision_plot": None, "warnings": warnings}
@@ -351,13 +367,14 @@ class _StudyProgress:
 def run_study_locally(study: StudyRequest, out_dir: Path, progress=None) -> dict:
     """Run every level request sequentially, then write study.h5, work_precision.png and
     study.json (last, atomically) into `out_dir`; return the study.json tree."""
-    from runout.pipeline import Progress, plan, run_request
+    from runout.pipeline import Progress, plan, run_request, warm_up
     from runout.writers.result_json import write_result_json
     from runout.writers.study_plot import write_work_precision_plot
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     jobs = level_requests(study)
+    warm_up()  # one-off compilation must not inflate the first level's wall time
     tracker = None
     if progress is not None:
         tracker = _StudyProgress(progress, [plan(r).particle_steps_estimate for _, _, r in jobs])

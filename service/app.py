@@ -22,6 +22,7 @@ from .problems import ProblemException, install_handlers
 from .settings import Settings, get_settings
 from .simulations import ERRORS
 from .simulations import router as simulations_router
+from .studies import router as studies_router
 
 presets_router = APIRouter(prefix="/v1/presets", tags=["presets"])
 health_router = APIRouter(tags=["health"])
@@ -87,6 +88,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     install_handlers(app, body_model=SimulationRequest)
     app.include_router(simulations_router)
+    app.include_router(studies_router)
     app.include_router(presets_router)
     app.include_router(health_router)
     return app

@@ -61,3 +61,46 @@ def job_resource(job: Job, artifacts_dir: Path) -> dict:
         "summary": job.result if job.state == "succeeded" else None,
         "links": links(job, artifacts_dir),
     }
+
+
+STUDIES = "/v1/studies"
+COLLECTIONS = {"simulation": SIMULATIONS, "study": STUDIES}
+STUDY_JSON, STUDY_H5, WORK_PRECISION = "study.json", "study.h5", "work_precision"
+
+
+def study_state(study: Job, children: list[Job]) -> str:
+    """A queued study is `running` as soon as one of its simulations has started."""
+    if study.state == "queued" and any(c.state != "queued" for c in children):
+        return "running"
+    return study.state
+
+
+def study_resource(study: Job, children: list[Job], artifacts_dir: Path) -> dict:
+    state = study_state(study, children)
+    fractions = [progress_view(c)["fraction"] for c in children]
+    base = f"{STUDIES}/{study.id}"
+    links: dict = {"self": base}
+    if state == "succeeded":
+        links.update(result=f"{base}/result", result_h5=f"{base}/result.h5",
+                     plots={WORK_PRECISION: f"{base}/plots/{WORK_PRECISION}.png"})
+    elif state in ("queued", "running"):
+        links["cancel"] = base
+    return {
+        "id": study.id,
+        "kind": "study",
+        "state": state,
+        "progress": {"fraction": 1.0 if state == "succeeded" else sum(fractions) / max(len(fractions), 1),
+                     "jobs_total": len(children),
+                     "jobs_succeeded": sum(c.state == "succeeded" for c in children)},
+        "created_at": iso(study.created_at),
+        "started_at": iso(min((c.started_at for c in children if c.started_at), default=None)),
+        "finished_at": iso(study.finished_at),
+        "attempt": study.attempt,
+        "error": study.error,
+        "warnings": study.warnings or [],
+        "cost": study.cost,
+        "jobs": [{"id": c.id, "dt_fraction_of_tc": c.request["run"].get("dt_fraction_of_tc"),
+                  "seed": c.request["run"].get("seed"), "state": c.state,
+                  "links": {"self": f"{SIMULATIONS}/{c.id}"}} for c in children],
+        "links": links,
+    }

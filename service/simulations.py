@@ -21,7 +21,7 @@ from api_schemas import SimulationRequest
 from . import artifacts, cost
 from .deps import DispatcherDep, SettingsDep, StoreDep, TenantDep
 from .problems import MEDIA_TYPE, ProblemException
-from .resources import SIMULATIONS, job_resource
+from .resources import COLLECTIONS, SIMULATIONS, job_resource
 from .store import IdempotencyConflict, Job, JobStore, TooManyActiveJobs, parse_job_id
 
 router = APIRouter(prefix=SIMULATIONS, tags=["simulations"])
@@ -32,37 +32,37 @@ PROBLEM = {"content": {MEDIA_TYPE: {}}, "description": "problem details (RFC 945
 ERRORS = {status: PROBLEM for status in (401, 404, 409, 413, 422, 429, 503)}
 
 
-def _not_found(job_id: str) -> ProblemException:
-    return ProblemException(404, "Not Found", f"no simulation {job_id!r} for this API key", kind="not-found")
-
-
-def owned_job(store: JobStore, job_id: str, tenant: str) -> Job:
-    """The caller's job or 404 (unknown, someone else's, or not a UUID4)."""
+def owned_job(store: JobStore, job_id: str, tenant: str, kind: str = "simulation") -> Job:
+    """The caller's job of this kind or 404 (unknown, someone else's, or not a UUID4)."""
     canonical = parse_job_id(job_id)
     job = store.get_job(canonical, tenant) if canonical else None
-    if job is None or job.kind != "simulation":
-        raise _not_found(job_id)
+    if job is None or job.kind != kind:
+        raise ProblemException(404, "Not Found", f"no {kind} {job_id!r} for this API key", kind="not-found")
     return job
+
+
+def not_ready(job: Job, state: str) -> ProblemException:
+    return ProblemException(409, "Result not available",
+                            f"{job.kind} {job.id} is {state}; results exist once it has succeeded",
+                            kind="result-not-ready", state=state)
 
 
 def succeeded_dir(store: JobStore, settings, job_id: str, tenant: str) -> tuple[Job, Path]:
     """The result directory of a succeeded job; 409 with the state before that."""
     job = owned_job(store, job_id, tenant)
     if job.state != "succeeded":
-        raise ProblemException(409, "Result not available",
-                               f"simulation {job.id} is {job.state}; results exist once it has succeeded",
-                               kind="result-not-ready", state=job.state)
+        raise not_ready(job, job.state)
     return job, artifacts.job_dir(settings.resolved_artifacts_dir, job.id)
 
 
-def _file(path: Path, **kwargs) -> FileResponse:
+def file_response(path: Path, **kwargs) -> FileResponse:
     if not path.is_file():
         raise ProblemException(404, "Not Found", f"no file {path.name!r} in this simulation's results",
                                kind="not-found")
     return FileResponse(path, **kwargs)
 
 
-def _cost_or_422(request: SimulationRequest, settings) -> cost.CostEstimate:
+def cost_or_422(request: SimulationRequest, settings) -> cost.CostEstimate:
     try:
         estimate = cost.estimate(request, settings)
     except cost.TimeStepTooLarge as exc:
@@ -81,23 +81,14 @@ def _cost_or_422(request: SimulationRequest, settings) -> cost.CostEstimate:
     return estimate
 
 
-@router.post("", status_code=202, responses=ERRORS, summary="Submit a simulation")
-def submit(
-    body: SimulationRequest,
-    response: Response,
-    settings: SettingsDep,
-    store: StoreDep,
-    dispatcher: DispatcherDep,
-    tenant: TenantDep,
-    idempotency_key: Annotated[str | None, Header(max_length=IDEMPOTENCY_KEY_MAX, pattern=r"^[\x21-\x7e]+$",
-                                                  description="Repeat a POST safely: same key, same job")] = None,
-) -> dict:
-    """Validate, estimate the cost, store and queue; 202 with the job resource."""
-    estimate = _cost_or_422(body, settings)
+def enqueue(store: JobStore, dispatcher, settings, tenant: str, body: dict, estimate: dict, response: Response,
+            idempotency_key: str | None, *, kind: str = "simulation",
+            children: list[tuple[dict, dict]] | None = None) -> Job:
+    """Store a job (with a study's simulations) and hand the runnable ones to the workers;
+    the 429 / idempotency / broker problems of issue 6. Sets Location and replay headers."""
     try:
-        job, created = store.create_job(tenant, body.as_json(), cost=estimate.as_dict(),
-                                        idempotency_key=idempotency_key,
-                                        max_active=settings.max_active_jobs_per_tenant)
+        job, created = store.create_job(tenant, body, kind=kind, cost=estimate, idempotency_key=idempotency_key,
+                                        max_active=settings.max_active_jobs_per_tenant, children=children)
     except TooManyActiveJobs as exc:
         raise ProblemException(
             429, "Too many active jobs",
@@ -109,24 +100,41 @@ def submit(
             422, "Idempotency-Key reused", f"{exc}; use a new key for a different request",
             kind="idempotency-key-reused", job_id=exc.job.id) from None
     if created:
+        runnable = store.children(job.id) if children else [job]
         try:
-            dispatcher.dispatch(job)
+            for item in runnable:
+                dispatcher.dispatch(item)
         except Exception as exc:
-            store.fail_queued(job.id, {"type": "urn:runout:problem:broker-unavailable",
-                                       "title": "Broker unavailable", "status": 503, "detail": str(exc)})
+            error = {"type": "urn:runout:problem:broker-unavailable", "title": "Broker unavailable",
+                     "status": 503, "detail": str(exc)}
+            for item in [job, *runnable]:
+                store.fail_queued(item.id, error)
             raise ProblemException(503, "Broker unavailable", "the job could not be queued; retry later",
                                    kind="broker-unavailable", headers={"Retry-After": "5"}) from None
     else:
         response.headers["Idempotent-Replayed"] = "true"
-    response.headers["Location"] = f"{SIMULATIONS}/{job.id}"
+    response.headers["Location"] = f"{COLLECTIONS[kind]}/{job.id}"
+    return job
+
+
+IdempotencyKey = Annotated[str | None, Header(max_length=IDEMPOTENCY_KEY_MAX, pattern=r"^[\x21-\x7e]+$",
+                                              description="Repeat a POST safely: same key, same job")]
+
+
+@router.post("", status_code=202, responses=ERRORS, summary="Submit a simulation")
+def submit(body: SimulationRequest, response: Response, settings: SettingsDep, store: StoreDep,
+           dispatcher: DispatcherDep, tenant: TenantDep, idempotency_key: IdempotencyKey = None) -> dict:
+    """Validate, estimate the cost, store and queue; 202 with the job resource."""
+    estimate = cost_or_422(body, settings)
+    job = enqueue(store, dispatcher, settings, tenant, body.as_json(), estimate.as_dict(), response, idempotency_key)
     return job_resource(job, settings.resolved_artifacts_dir)
 
 
-def _encode_cursor(job: Job) -> str:
+def encode_cursor(job: Job) -> str:
     return base64.urlsafe_b64encode(json.dumps([job.created_at, job.id]).encode()).decode().rstrip("=")
 
 
-def _decode_cursor(cursor: str) -> tuple[float, str]:
+def decode_cursor(cursor: str) -> tuple[float, str]:
     try:
         created_at, job_id = json.loads(base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)))
         if parse_job_id(job_id) is None:
@@ -148,10 +156,10 @@ def list_simulations(
     cursor: Annotated[str | None, Query(max_length=200, description="next_cursor of the previous page")] = None,
     state: State | None = None,
 ) -> dict:
-    before = _decode_cursor(cursor) if cursor else None
+    before = decode_cursor(cursor) if cursor else None
     jobs = store.list_jobs(tenant, state=state, kind="simulation", limit=limit + 1, before=before)
     page, more = jobs[:limit], len(jobs) > limit
-    next_cursor = _encode_cursor(page[-1]) if more else None
+    next_cursor = encode_cursor(page[-1]) if more else None
     query = f"limit={limit}" + (f"&state={state}" if state else "")
     return {
         "items": [job_resource(job, settings.resolved_artifacts_dir) for job in page],
@@ -168,14 +176,14 @@ def get_simulation(job_id: str, settings: SettingsDep, store: StoreDep, tenant: 
 @router.get("/{job_id}/result", responses=ERRORS, summary="result.json")
 def get_result(job_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
     _, folder = succeeded_dir(store, settings, job_id, tenant)
-    return _file(folder / artifacts.RESULT_JSON, media_type="application/json")
+    return file_response(folder / artifacts.RESULT_JSON, media_type="application/json")
 
 
 @router.get("/{job_id}/result.h5", responses=ERRORS, summary="result.h5 (HDF5, H5MD layout)",
             response_class=FileResponse)
 def get_result_h5(job_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
     job, folder = succeeded_dir(store, settings, job_id, tenant)
-    return _file(folder / artifacts.RESULT_H5, media_type="application/x-hdf5", filename=f"runout-{job.id}.h5")
+    return file_response(folder / artifacts.RESULT_H5, media_type="application/x-hdf5", filename=f"runout-{job.id}.h5")
 
 
 @router.get("/{job_id}/plots/{name}.png", responses=ERRORS, summary="A plot of the result",
@@ -185,7 +193,7 @@ def get_plot(job_id: str, name: str, settings: SettingsDep, store: StoreDep, ten
     path = artifacts.plot_path(settings.resolved_artifacts_dir, job.id, name)
     if path is None:
         raise ProblemException(404, "Not Found", f"no plot {name!r}", kind="not-found")
-    return _file(path, media_type="image/png")
+    return file_response(path, media_type="image/png")
 
 
 @router.delete("/{job_id}", responses=ERRORS, summary="Cancel a simulation")

@@ -140,11 +140,14 @@ class JobStore(abc.ABC):
         idempotency_key: str | None = None,
         parent_id: str | None = None,
         max_active: int | None = None,
+        children: list[tuple[dict, dict | None]] | None = None,
         now: float | None = None,
     ) -> tuple[Job, bool]:
         """Insert a queued job; (existing job, False) on a repeated idempotency key.
 
-        Raises TooManyActiveJobs (checked in the same transaction as the insert) and
+        `children` (request, cost) pairs become queued simulation jobs of this one (a
+        study's levels), inserted in the same transaction. Raises TooManyActiveJobs
+        (top-level jobs, checked in the same transaction as the insert) and
         IdempotencyConflict (same key, different request)."""
 
     @abc.abstractmethod
@@ -160,7 +163,7 @@ class JobStore(abc.ABC):
 
     @abc.abstractmethod
     def count_active(self, tenant: str) -> int:
-        """Queued + running jobs of the tenant."""
+        """Queued + running top-level jobs of the tenant (a study counts once)."""
 
     @abc.abstractmethod
     def request_cancel(self, job_id: str, tenant: str | None = None, now: float | None = None) -> Job | None:
@@ -172,7 +175,11 @@ class JobStore(abc.ABC):
 
     @abc.abstractmethod
     def children(self, parent_id: str) -> list[Job]:
-        """Jobs of a study, oldest first."""
+        """Jobs of a study, in creation order."""
+
+    @abc.abstractmethod
+    def ready_studies(self) -> list[str]:
+        """Queued studies whose jobs have all ended: ready to be assembled."""
 
     # -- jobs, worker side -------------------------------------------------------------
     @abc.abstractmethod

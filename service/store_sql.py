@@ -63,16 +63,25 @@ class SqlJobStore(JobStore):
         return jobs[0] if jobs else None
 
     # -- jobs, API side ----------------------------------------------------------------
-    def create_job(self, tenant, request, *, kind="simulation", cost=None, idempotency_key=None,
-                   parent_id=None, max_active=None, now=None):
-        row = {
+    def _new_row(self, tenant, kind, request, cost, created_at, idempotency_key=None, parent_id=None) -> dict:
+        return {
             "id": new_job_id(), "tenant": tenant, "kind": kind, "state": "queued",
             "request": self._encode_json(request), "progress": None, "cost": self._encode_json(cost),
-            "created_at": _now(now), "started_at": None, "finished_at": None, "attempt": 0,
+            "created_at": created_at, "started_at": None, "finished_at": None, "attempt": 0,
             "lease_owner": None, "lease_expires_at": None, "error": None, "result": None,
             "warnings": None, "idempotency_key": idempotency_key, "cancel_requested": False,
             "parent_id": parent_id,
         }
+
+    def _insert(self, row: dict) -> Job:
+        names = ", ".join(JOB_COLUMNS)
+        values = ", ".join(f"%({name})s" for name in JOB_COLUMNS)
+        return self._one(f"INSERT INTO jobs ({names}) VALUES ({values}) RETURNING *", row)
+
+    def create_job(self, tenant, request, *, kind="simulation", cost=None, idempotency_key=None,
+                   parent_id=None, max_active=None, children=None, now=None):
+        t = _now(now)
+        row = self._new_row(tenant, kind, request, cost, t, idempotency_key, parent_id)
         with self._transaction(tenant):
             if idempotency_key is not None:
                 first = self._one(
@@ -87,9 +96,11 @@ class SqlJobStore(JobStore):
                 active = self.count_active(tenant)
                 if active >= max_active:
                     raise TooManyActiveJobs(active, max_active)
-            names = ", ".join(JOB_COLUMNS)
-            values = ", ".join(f"%({name})s" for name in JOB_COLUMNS)
-            job = self._one(f"INSERT INTO jobs ({names}) VALUES ({values}) RETURNING *", row)
+            job = self._insert(row)
+            for i, (child_request, child_cost) in enumerate(children or ()):
+                # created_at + i * 1e-6 keeps the children's order (children() sorts by it)
+                self._insert(self._new_row(tenant, "simulation", child_request, child_cost, t + i * 1e-6,
+                                           parent_id=job.id))
         return job, True
 
     def get_job(self, job_id, tenant=None):
@@ -115,8 +126,8 @@ class SqlJobStore(JobStore):
         return self._jobs(sql, params)
 
     def count_active(self, tenant):
-        rows = self._query(f"SELECT COUNT(*) AS n FROM jobs WHERE tenant = %(tenant)s AND state IN {_ACTIVE}",
-                           {"tenant": tenant})
+        rows = self._query("SELECT COUNT(*) AS n FROM jobs WHERE tenant = %(tenant)s AND parent_id IS NULL "
+                           f"AND state IN {_ACTIVE}", {"tenant": tenant})
         return int(rows[0]["n"])
 
     def request_cancel(self, job_id, tenant=None, now=None):
@@ -141,6 +152,13 @@ class SqlJobStore(JobStore):
     def children(self, parent_id):
         return self._jobs("SELECT * FROM jobs WHERE parent_id = %(id)s ORDER BY created_at, id",
                           {"id": parent_id})
+
+    def ready_studies(self):
+        rows = self._query(
+            "SELECT s.id FROM jobs s WHERE s.kind = 'study' AND s.state = 'queued' AND NOT s.cancel_requested "
+            f"AND NOT EXISTS (SELECT 1 FROM jobs c WHERE c.parent_id = s.id AND c.state IN {_ACTIVE}) "
+            "ORDER BY s.created_at")
+        return [str(r["id"]) for r in rows]
 
     # -- jobs, worker side -------------------------------------------------------------
     _claim_set = (

@@ -81,7 +81,9 @@ def reconcile_forever(app: Celery, stop: threading.Event) -> None:
             for job_id in report.requeued:
                 job = store.get_job(job_id)
                 log.warning("job %s lost its worker; re-sent (attempt %d so far)", job_id, job.attempt)
-                dispatch(app, job_id, job.cost)
+                dispatch(app, job_id, None if job.kind == "study" else job.cost)
+            for study_id in store.ready_studies():  # its last job's worker died before assembling it
+                dispatch(app, study_id, None)
         except Exception:
             log.exception("reconciler pass failed")
     store.close()

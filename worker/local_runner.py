@@ -46,6 +46,19 @@ def worker_loop(settings_values: dict, stop: "multiprocessing.synchronize.Event"
     store.close()
 
 
+def reconcile_once(store, settings: Settings, me: str) -> None:
+    """Re-queue expired leases; assemble studies whose jobs have all ended (the worker
+    that ended the last one normally does it; this covers one that died meanwhile)."""
+    from runout.jobdriver import execute_job
+
+    report = store.reconcile(settings.max_attempts)
+    if report.requeued or report.failed:
+        log.warning("reconciler: re-queued %s, failed %s", report.requeued, report.failed)
+    for study_id in store.ready_studies():
+        execute_job(store, study_id, settings.resolved_artifacts_dir, me, lease_s=settings.lease_s,
+                    max_attempts=settings.max_attempts)
+
+
 class LocalRunner:
     """Supervisor of `concurrency` worker processes plus the reconciler."""
 
@@ -57,6 +70,7 @@ class LocalRunner:
         self._halt = threading.Event()
         self.processes: list[multiprocessing.Process] = []
         self._thread: threading.Thread | None = None
+        self._supervisor_id = worker_id()
 
     def _spawn(self, index: int) -> multiprocessing.Process:
         values = self.settings.model_dump(exclude_unset=False)
@@ -82,9 +96,7 @@ class LocalRunner:
             if time.monotonic() >= next_reconcile:
                 next_reconcile = time.monotonic() + self.settings.reconcile_interval_s
                 try:
-                    report = store.reconcile(self.settings.max_attempts)
-                    if report.requeued or report.failed:
-                        log.warning("reconciler: re-queued %s, failed %s", report.requeued, report.failed)
+                    reconcile_once(store, self.settings, self._supervisor_id)
                 except Exception:
                     log.exception("reconciler pass failed")
         store.close()

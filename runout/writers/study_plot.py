@@ -2,7 +2,9 @@
 
 One point per non-finest level (its error against the finest level), labelled with its
 time step as a fraction of t_c, so a designer reads off how much accuracy each extra
-second buys. Run-out [m] and peak velocities [m/s] have different units, so they get one
+second buys. With several seeds each point has a bar of one standard error of the
+difference of the two means; a bar drawn down to a tenth of its point means the error is
+not resolved from the seed noise (consistent with zero). Run-out [m] and peak velocities [m/s] have different units, so they get one
 panel each. The shaded band is the seed spread: errors inside it are hidden by the
 randomness of the packing, and refining dt further buys nothing there. The finest level's
 Richardson estimate of its remaining error, where the study has one, is an open marker.
@@ -11,11 +13,14 @@ Built on `matplotlib.figure.Figure` with the Agg canvas, never pyplot (see plots
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
 from matplotlib.figure import Figure
+from matplotlib.ticker import NullFormatter
 
+from runout.study import difference_standard_error
 from runout.writers.atomic import atomic_write
 from runout.writers.plots import DPI
 
@@ -34,6 +39,13 @@ def level_label(fraction: float) -> str:
     return f"${fraction:g}\\,t_c$"
 
 
+def _difference_noise(levels: list[dict], spread_key: str, fraction: float) -> float | None:
+    """Standard error of (level mean - finest mean) from the two seed spreads."""
+    level = next(lv for lv in levels if lv["dt_fraction_of_tc"] == fraction)
+    return difference_standard_error(level.get(spread_key), levels[-1].get(spread_key),
+                                     len(level["seeds"]))
+
+
 def _panel(ax, result: dict, series, unit: str) -> bool:
     """Draw `series` on `ax`; False when nothing in it could be drawn on log axes."""
     levels = result["levels"]
@@ -45,8 +57,13 @@ def _panel(ax, result: dict, series, unit: str) -> bool:
                   if lv[error_key] is not None and lv[error_key] > 0 and lv["wall_time_s"] > 0]
         if points:
             walls, errors, fractions = zip(*points)
-            ax.plot(walls, errors, marker=marker, color=colour,
-                    label=f"{label}: error against {level_label(levels[-1]['dt_fraction_of_tc'])}")
+            noise = [_difference_noise(levels, spread_key, fraction) for fraction in fractions]
+            bars = None
+            if all(n is not None for n in noise):  # a bar down to e/10: consistent with 0
+                bars = [[min(n, 0.9 * e) for n, e in zip(noise, errors)], noise]
+            ax.errorbar(walls, errors, yerr=bars, marker=marker, color=colour, capsize=3,
+                        label=f"{label}: error against {level_label(levels[-1]['dt_fraction_of_tc'])}"
+                        + (" (bars: 1 standard error from seed noise)" if bars else ""))
             for wall, error, fraction in points:
                 ax.annotate(level_label(fraction), (wall, error), textcoords="offset points",
                             xytext=(5, 4), fontsize=8, color=colour)
@@ -65,6 +82,11 @@ def _panel(ax, result: dict, series, unit: str) -> bool:
             drawn = True
     ax.set_xscale("log")
     ax.set_yscale("log")
+    walls = [lv["wall_time_s"] for lv in levels if lv["wall_time_s"] > 0]
+    if walls:  # at least a decade, so that a major tick is labelled
+        centre, half = math.sqrt(min(walls) * max(walls)), max(math.sqrt(max(walls) / min(walls)) * 1.3, 3.2)
+        ax.set_xlim(centre / half, centre * half)
+        ax.xaxis.set_minor_formatter(NullFormatter())  # crowded on a short wall-time range
     ax.set_xlabel(WALL_LABEL)
     ax.set_ylabel(f"error [{unit}]")
     ax.grid(True, which="both", alpha=0.3)

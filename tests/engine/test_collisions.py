@@ -97,3 +97,13 @@ def test_oblique_spinning_collision_with_full_friction_conserves_momenta():
     assert np.allclose(p1, p0, atol=1e-15)
     assert np.allclose(L1, L0, atol=1e-12 * max(1e-9, np.abs(L0).max()) + 1e-17)
     assert not np.allclose(sim.omg, omega)  # friction did act
+
+
+def test_walls_use_their_own_law_when_given():
+    wall_law = ContactLaw(5e4, 2.0)
+    tc = collision_time_s(5e4, 2.0, M)
+    sim = Simulation(np.array([[0.5, 0.5, R + 1e-6]]), np.array([R]), RHO, ContactLaw(2e4, 0.5), FLOOR,
+                     tc / 200, wall_law=wall_law, gravity_m_s2=0.0, velocity_m_s=np.array([[0, 0, -1.0]]))
+    duration = measure_contact(sim, lambda s: R - s.pos[0, 2])
+    assert duration == pytest.approx(tc, rel=0.01)
+    assert sim.vel[0, 2] == pytest.approx(restitution(5e4, 2.0, M), rel=0.01)

@@ -37,6 +37,40 @@ def tiny_request(end_time_s: float = 0.1, count: int = 30, seed: int = 1) -> dic
     }
 
 
+def assert_problem(response, status: int) -> dict:
+    """An RFC 9457 problem+json answer with this status; its body."""
+    assert response.status_code == status, response.text
+    assert response.headers["content-type"].startswith("application/problem+json")
+    body = response.json()
+    assert body["status"] == status and body["title"] and "detail" in body and body["instance"]
+    return body
+
+
+PNG = b"\x89PNG\r\n\x1a\n" + b"\x00" * 16
+
+
+def play_worker(server, job_id, files=True):
+    """Claim a job and publish a result the way the job driver does."""
+    import json
+
+    import h5py
+
+    from service import artifacts
+
+    store = server.app.state.store
+    root = server.app.state.settings.resolved_artifacts_dir
+    job = store.claim(job_id, "test-worker", lease_s=60, max_attempts=3)
+    out = artifacts.attempt_dir(root, job_id, job.attempt)
+    (out / "plots").mkdir(parents=True)
+    if files:
+        (out / "result.json").write_text(json.dumps({"runout": {"final_m": 0.123}}))
+        with h5py.File(out / "result.h5", "w") as f:
+            f["observables/runout/value"] = [0.1, 0.123]
+        (out / "plots" / "runout.png").write_bytes(PNG)
+    artifacts.publish(root, job_id, job.attempt)
+    assert store.finish(job_id, "test-worker", job.attempt, "succeeded", result={"runout": {"final_m": 0.123}})
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -167,3 +201,84 @@ def http_ready(url: str) -> bool:
 def lease_pid(lease_owner: str) -> int:
     """The pid inside a worker id `host:pid:nonce`."""
     return int(lease_owner.split(":")[1])
+
+
+def medium_request(end_time_s: float, count: int = 100, seed: int = 1) -> dict:
+    """Long enough to be watched, cancelled or killed mid-run (seconds to tens of seconds)."""
+    body = tiny_request(end_time_s=end_time_s, count=count, seed=seed)
+    body["run"]["output_interval_s"] = min(0.05, end_time_s / 2)
+    return body
+
+
+class ServiceProcesses:
+    """`runout serve` (and optionally `runout worker`) as real subprocesses on one data dir."""
+
+    def __init__(self, data_dir: Path, env_overrides: dict | None = None, *, serve_args=(), worker: bool = False):
+        self.data_dir = data_dir
+        self.env = service_env(data_dir, **(env_overrides or {}))
+        self.serve_args = list(serve_args)
+        self.with_worker = worker
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.log = data_dir.parent / "service.log"
+        self.processes: dict[str, subprocess.Popen] = {}
+
+    def start(self, timeout_s: float = 120.0) -> "ServiceProcesses":
+        self.data_dir.mkdir(parents=True, exist_ok=True)
+        self.processes["api"] = start_cli(["serve", "--port", str(self.port), *self.serve_args], self.env, self.log)
+        if self.with_worker:
+            self.start_worker()
+        wait_until(lambda: http_ready(self.url), timeout_s, 0.2, what=f"API at {self.url} (log {self.log})")
+        return self
+
+    def start_worker(self) -> None:
+        self.processes["worker"] = start_cli(["worker", "--concurrency", "1"], self.env, self.log)
+
+    def stop(self) -> None:
+        for process in self.processes.values():
+            stop_process(process)
+        self.processes.clear()
+
+    @property
+    def key(self) -> str:
+        return (self.data_dir / "local-api-key").read_text().strip()
+
+    def client(self):
+        from runout.client import RunoutClient
+
+        return RunoutClient(self.url, self.key)
+
+    def store(self):
+        from service.keys_cli import store_for
+        from service.settings import Settings
+
+        values = {k[len("RUNOUT_"):].lower(): v for k, v in self.env.items() if k.startswith("RUNOUT_")}
+        return store_for(Settings(**values))
+
+    def log_tail(self, lines: int = 60) -> str:
+        return "\n".join(self.log.read_text(errors="replace").splitlines()[-lines:])
+
+
+def watch(client, job_id: str, timeout_s: float = 120.0) -> list[dict]:
+    """Poll a job every 0.1 s until it ends; every resource seen, in order."""
+    seen = []
+
+    def finished():
+        seen.append(client.get(job_id))
+        return seen[-1]["state"] in ("succeeded", "failed", "cancelled")
+
+    wait_until(finished, timeout_s, 0.1, what=f"job {job_id} to finish")
+    return seen
+
+
+def assert_watched_a_rising_run(seen: list[dict]) -> None:
+    """queued -> running -> succeeded in that order, progress never falling, ending at 1."""
+    order = {"queued": 0, "running": 1, "succeeded": 2}
+    states = [j["state"] for j in seen]
+    assert all(s in order for s in states), states
+    assert [order[s] for s in states] == sorted(order[s] for s in states), states
+    assert "running" in states and states[-1] == "succeeded", states
+    fractions = [j["progress"]["fraction"] for j in seen]
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0, fractions
+    running = [j["progress"]["fraction"] for j in seen if j["state"] == "running"]
+    assert any(0.0 < f < 1.0 for f in running), running

@@ -11,22 +11,12 @@ import json
 
 import h5py
 import pytest
-from service_support import LiveServer, tiny_request
+from service_support import PNG, LiveServer, assert_problem, play_worker, tiny_request
 
 from api_schemas import SimulationRequest, preset_names
-from service import artifacts, auth
+from service import auth
 from service.settings import Settings
 
-PROBLEM = "application/problem+json"
-PNG = b"\x89PNG\r\n\x1a\n" + b"\x00" * 16
-
-
-def assert_problem(response, status):
-    assert response.status_code == status, response.text
-    assert response.headers["content-type"].startswith(PROBLEM)
-    body = response.json()
-    assert body["status"] == status and body["title"] and "detail" in body and body["instance"]
-    return body
 
 
 @pytest.fixture
@@ -57,22 +47,6 @@ def submit(client, body=None, **headers):
     response = client.post("/v1/simulations", json=body or tiny_request(), headers=headers)
     assert response.status_code == 202, response.text
     return response.json()
-
-
-def play_worker(server, job_id, files=True):
-    """Claim a job and publish a result the way the job driver does."""
-    store = server.app.state.store
-    root = server.app.state.settings.resolved_artifacts_dir
-    job = store.claim(job_id, "test-worker", lease_s=60, max_attempts=3)
-    out = artifacts.attempt_dir(root, job_id, job.attempt)
-    (out / "plots").mkdir(parents=True)
-    if files:
-        (out / "result.json").write_text(json.dumps({"runout": {"final_m": 0.123}}))
-        with h5py.File(out / "result.h5", "w") as f:
-            f["observables/runout/value"] = [0.1, 0.123]
-        (out / "plots" / "runout.png").write_bytes(PNG)
-    artifacts.publish(root, job_id, job.attempt)
-    assert store.finish(job_id, "test-worker", job.attempt, "succeeded", result={"runout": {"final_m": 0.123}})
 
 
 # --- health, schema --------------------------------------------------------------------

@@ -179,3 +179,19 @@ def test_a_job_that_is_not_claimable_is_left_alone(monkeypatch, store, root):
     store.request_cancel(job.id, "t")
     jobdriver.execute_job(store, job.id, root, "w1")
     assert store.get_job(job.id).state == "cancelled"
+
+
+def test_a_study_is_assembled_only_when_its_jobs_ended_and_fails_naming_a_failed_one(monkeypatch, store, root):
+    study, _ = store.create_job("t", {**tiny_request(), "levels_dt_fraction_of_tc": [0.05, 0.02]}, kind="study",
+                                children=[({"run": {"dt_fraction_of_tc": 0.05, "seed": 1}}, None),
+                                          ({"run": {"dt_fraction_of_tc": 0.02, "seed": 1}}, None)])
+    first, second = store.children(study.id)
+    jobdriver.execute_job(store, study.id, root, "w")
+    assert store.get_job(study.id).state == "queued"  # jobs still queued: not assembled
+    for child, state in ((first, "succeeded"), (second, "failed")):
+        store.claim(child.id, "w", 30, 3)
+        store.finish(child.id, "w", 1, state, error={"detail": "energy grew"} if state == "failed" else None)
+    jobdriver.execute_job(store, study.id, root, "w")
+    failed = store.get_job(study.id)
+    assert failed.state == "failed" and second.id in failed.error["detail"]
+    assert "energy grew" in failed.error["detail"] and first.id not in failed.error["detail"]

@@ -1,0 +1,270 @@
+"""Run-time guards: stop a run whose state can no longer be trusted, warn on doubtful physics.
+
+Called between chunks (Simulation.run(check=...)), never inside the step loop. Nothing
+here clips a force or a velocity: a guard either records, warns or raises.
+
+- non-finite state: Simulation.check_finite (run() calls it before every check);
+- particles outside the channel by more than half a radius (a wall was crossed);
+- overlap / smaller radius: above FAIL_OVERLAP_RATIO the spheres pass through each other
+  (a blow-up, or a contact far too soft for the load) -> fail; above WARN_OVERLAP_RATIO
+  -> a "soft contact" physics warning in sim.warnings;
+- energy: the system is passive, so kinetic + gravitational + elastic energy can only
+  fall. A rise above its running minimum by more than the tolerance of
+  `energy_tolerance_ratio` x the energy scale E_s = M |g| H + E_kin,0 + E_el,0 (H: top of
+  the highest particle at the start) is a numerical instability -> fail. The elastic
+  term counts friction springs only up to their Coulomb cap (recoverable_elastic_energy_j).
+
+Each check appends {time_s, kinetic_j, potential_j, elastic_j, total_j, max_overlap_ratio}
+to sim.energy_log (the first entry of each phase also carries phase_start, energy_scale_j
+and energy_tolerance_ratio); a failure carries the tail of that log in its diagnostics.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+from .errors import SimulationFailed
+
+WARN_OVERLAP_RATIO = 0.10
+FAIL_OVERLAP_RATIO = 0.50
+DOMAIN_TOLERANCE = 0.5  # of the particle radius
+ENERGY_BASE_TOLERANCE = 0.02  # of the energy scale, on top of the Verlet term below
+LOG_TAIL = 20  # energy log entries kept in a failure's diagnostics
+# omega dt at the largest dt check_time_step allows (2 x PACKING_SAFETY): the energy
+# tolerance stops growing there, so a forced larger dt is not excused by it
+MAX_OMEGA_DT = 0.8
+
+
+def energy_tolerance_ratio(omega_max_rad_s: float, dt_s: float,
+                           base: float = ENERGY_BASE_TOLERANCE) -> float:
+    """Allowed rise of the measured energy, as a fraction of the energy scale.
+
+    Verlet conserves a shadow energy, not E = K + V: at full steps E exceeds it by up to
+    (omega dt)^2 / 4 of the energy held in the springs (the leapfrog modified energy
+    0.5 v^2 + 0.5 omega^2 x^2 (1 - (omega dt)^2/4)), and each contact that opens
+    mid-step adds an error of the same order. So the bound grows with (omega_max dt)^2,
+    up to its value at the largest allowed dt.
+    """
+    return base + 0.5 * min(omega_max_rad_s * dt_s, MAX_OMEGA_DT) ** 2
+
+
+def energy_scale_j(sim) -> float:
+    """M |g| H + initial kinetic and elastic energy: what the balance is measured against."""
+    g = float(np.linalg.norm(sim.gravity))
+    top = float(np.max(sim.pos[:, 2] + sim.rad)) if sim.particle_count else 0.0
+    return float(sim.mass.sum()) * g * max(top, 0.0) + sim.kinetic_energy_j() + recoverable_elastic_energy_j(sim)
+
+
+def domain_guard(channel, tolerance: float = DOMAIN_TOLERANCE) -> Callable:
+    """Fail when a particle leaves the channel (through a wall) by more than tolerance*r."""
+
+    def check(sim) -> None:
+        slack = tolerance * sim.rad
+        p = sim.pos
+        bad = ((p[:, 0] < -slack) | (p[:, 0] > channel.width_m + slack)
+               | (p[:, 1] < -slack) | (p[:, 1] > channel.length_m + slack) | (p[:, 2] < -slack))
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise SimulationFailed(
+                f"particle {i} left the channel at t={sim.time_s:.6g} s "
+                f"(position {p[i].tolist()} m): a wall was crossed, the time step is too large "
+                f"for the impact speed or the contact is too soft",
+                quantity="position", time_s=sim.time_s, particle=i,
+                diagnostics=_diagnostics(sim, position_m=p[i].tolist(),
+                                         velocity_m_s=sim.vel[i].tolist()))
+
+    return check
+
+
+def overlap_per_particle(sim) -> np.ndarray:
+    """Largest overlap / smaller radius of each particle's contacts (pairs and walls) now."""
+    n = sim.particle_count
+    worst = np.zeros(n)
+    counts = np.diff(sim.nb_start)
+    i = np.repeat(np.arange(n), counts)
+    j = sim.nb_j[: sim.nb_start[-1]]
+    if len(j):
+        d = np.linalg.norm(sim.pos[i] - sim.pos[j], axis=1)
+        ratio = (sim.rad[i] + sim.rad[j] - d) / np.minimum(sim.rad[i], sim.rad[j])
+        np.maximum.at(worst, i, ratio)
+        np.maximum.at(worst, j, ratio)
+    for axis, pos, sign in zip(sim.w_axis, sim.w_pos, sim.w_sign):
+        ratio = (sim.rad - sign * (sim.pos[:, axis] - pos)) / sim.rad
+        np.maximum(worst, ratio, out=worst)
+    return worst
+
+
+def recoverable_elastic_energy_j(sim) -> float:
+    """Normal springs, plus each friction spring's energy up to its Coulomb cap.
+
+    While a contact slides, the kernels reset the spring to xi = -(f_cap + gamma v)/k
+    (MercuryDPM's convention), so 0.5 k xi^2 holds the dashpot's share too: energy the
+    spring can never give back, since its force stays capped at mu |f_n|. Counting it
+    would show a passive contact as gaining energy; counting each spring at most up to
+    (mu k_n delta)^2 / (2 k) (the static cap) keeps the balance an upper bound on what the
+    springs can return.
+    """
+    e = 0.0
+    n = sim.particle_count
+    counts = np.diff(sim.nb_start)
+    i = np.repeat(np.arange(n), counts)
+    m = sim.nb_start[-1]
+    j = sim.nb_j[:m]
+    if m:
+        delta = sim.rad[i] + sim.rad[j] - np.linalg.norm(sim.pos[i] - sim.pos[j], axis=1)
+        touching = delta > 0
+        e += _springs_energy(sim.law, delta[touching], sim.hist[:m][touching])
+    lw = sim.wall_law or sim.law
+    for w, (axis, pos, sign) in enumerate(zip(sim.w_axis, sim.w_pos, sim.w_sign)):
+        delta = sim.rad - sign * (sim.pos[:, axis] - pos)
+        touching = delta > 0
+        e += _springs_energy(lw, delta[touching], sim.whist[touching, w])
+    return float(e)
+
+
+def _springs_energy(law, delta: np.ndarray, hist: np.ndarray) -> float:
+    kn = law.normal_stiffness_n_m
+    e = 0.5 * kn * float(np.sum(delta**2))
+    for col, spring in ((0, law.sliding), (3, law.rolling), (6, law.torsion)):
+        if spring.stiffness_n_m > 0.0 and spring.active:
+            stored = 0.5 * spring.stiffness_n_m * np.sum(hist[:, col:col + 3] ** 2, axis=1)
+            cap = (spring.friction * kn * delta) ** 2 / (2.0 * spring.stiffness_n_m)
+            e += float(np.sum(np.minimum(stored, cap)))
+    return e
+
+
+def add_warning(sim, text: str, key: str | None = None) -> None:
+    """Add a human-readable warning to sim.warnings (created on first use), once.
+
+    With a key, a warning starting with it is replaced in place (so a growing quantity
+    is reported once, at its latest value).
+    """
+    warnings = getattr(sim, "warnings", None)
+    if warnings is None:
+        warnings = []
+        sim.warnings = warnings
+    if key is not None:
+        for idx, old in enumerate(warnings):
+            if old.startswith(key):
+                warnings[idx] = text
+                return
+    if text not in warnings:
+        warnings.append(text)
+
+
+class RunGuards:
+    """All run-time guards of one phase (settling or collapse), as one check(sim) callable."""
+
+    def __init__(self, channel, *, sim=None, warn_overlap_ratio: float = WARN_OVERLAP_RATIO,
+                 fail_overlap_ratio: float = FAIL_OVERLAP_RATIO,
+                 energy_tolerance: float | None = None, omega_max_rad_s: float | None = None):
+        self.domain = domain_guard(channel) if channel is not None else None
+        self.warn_overlap_ratio = warn_overlap_ratio
+        self.fail_overlap_ratio = fail_overlap_ratio
+        self._fixed_tolerance = energy_tolerance
+        self._omega_max = omega_max_rad_s
+        self.scale_j: float | None = None
+        self.tolerance_ratio: float | None = None
+        self.min_total_j = math.inf
+        self._warned_overlap = 0.0  # the overlap last reported in a warning
+        if sim is not None:
+            self.start(sim)
+
+    def start(self, sim) -> None:
+        """Take the energy reference from the current state (before the phase runs)."""
+        self.scale_j = energy_scale_j(sim)
+        if self._fixed_tolerance is not None:
+            self.tolerance_ratio = self._fixed_tolerance
+        else:
+            omega = self._omega_max if self._omega_max is not None else _omega_max_of(sim)
+            self.tolerance_ratio = energy_tolerance_ratio(omega, sim.dt_s)
+        self.min_total_j = math.inf
+        entry = self._record(sim)
+        entry.update(phase_start=True, energy_scale_j=self.scale_j,
+                     energy_tolerance_ratio=self.tolerance_ratio)
+
+    def __call__(self, sim) -> None:
+        if self.scale_j is None:
+            self.start(sim)
+            return
+        sim.check_finite()
+        if self.domain is not None:
+            self.domain(sim)
+        self._check_overlap(sim)
+        self._check_energy(sim)
+
+    # -- the checks ----------------------------------------------------------------------
+    def _record(self, sim) -> dict:
+        kin, pot, ela = sim.kinetic_energy_j(), sim.potential_energy_j(), recoverable_elastic_energy_j(sim)
+        entry = {"time_s": sim.time_s, "kinetic_j": kin, "potential_j": pot, "elastic_j": ela,
+                 "elastic_stored_j": sim.elastic_energy_j(), "total_j": kin + pot + ela,
+                 "max_overlap_ratio": sim.max_overlap_ratio}
+        log = getattr(sim, "energy_log", None)
+        if log is None:
+            log = []
+            sim.energy_log = log
+        log.append(entry)
+        self.min_total_j = min(self.min_total_j, entry["total_j"])
+        return entry
+
+    def _check_overlap(self, sim) -> None:
+        ratio = sim.max_overlap_ratio  # largest since the run started (not reset here)
+        if ratio > self.fail_overlap_ratio:
+            now = overlap_per_particle(sim)
+            i = int(np.argmax(now))
+            raise SimulationFailed(
+                f"overlap reached {100 * ratio:.0f}% of the smaller radius by t={sim.time_s:.6g} s "
+                f"(limit {100 * self.fail_overlap_ratio:.0f}%; particle {i} now at "
+                f"{100 * now[i]:.0f}%): the spheres pass through each other, either a numerical "
+                f"blow-up or a contact far too soft for the load (raise k_n)",
+                quantity="overlap", time_s=sim.time_s, particle=i,
+                diagnostics=_diagnostics(sim, max_overlap_ratio=ratio,
+                                         particle_overlap_ratio=float(now[i])))
+        if ratio > self.warn_overlap_ratio and ratio > self._warned_overlap:
+            self._warned_overlap = ratio
+            add_warning(sim, key="soft contact", text=(
+                f"soft contact: the largest overlap reached {100 * ratio:.1f}% of the smaller "
+                f"radius (above {100 * self.warn_overlap_ratio:.0f}%) by t={sim.time_s:.4g} s: "
+                f"the normal stiffness is low for this load, so the packing compresses; "
+                f"physics, not numerics"))
+
+    def _check_energy(self, sim) -> None:
+        reference = self.min_total_j
+        entry = self._record(sim)
+        rise = entry["total_j"] - reference
+        allowed = self.tolerance_ratio * self.scale_j
+        if rise > allowed:
+            ke = 0.5 * sim.mass * np.einsum("ij,ij->i", sim.vel, sim.vel)
+            i = int(np.argmax(ke)) if len(ke) else None
+            raise SimulationFailed(
+                f"energy rose by {rise:.4g} J at t={sim.time_s:.6g} s (kinetic + gravitational "
+                f"+ elastic; allowed {allowed:.4g} J = {self.tolerance_ratio:.3g} x the energy "
+                f"scale {self.scale_j:.4g} J): the system is passive, so this is a numerical "
+                f"instability (time step too large for the stiffest mode); particle {i} has "
+                f"the largest kinetic energy",
+                quantity="energy", time_s=sim.time_s, particle=i,
+                diagnostics=_diagnostics(sim, energy_rise_j=rise, energy_allowed_j=allowed,
+                                         energy_scale_j=self.scale_j))
+
+
+def _omega_max_of(sim) -> float:
+    """Highest contact-mode frequency of the simulation's laws and radii."""
+    from .timestep import contact_timing  # local: timestep does not need the guards
+
+    timing = contact_timing(sim.law, sim.wall_law, float(sim.rad.min()), sim.density_kg_m3,
+                            has_walls=len(sim.walls) > 0, max_radius_m=float(sim.rad.max()))
+    return timing.max_omega_rad_s
+
+
+def _diagnostics(sim, **extra) -> dict:
+    log = getattr(sim, "energy_log", None) or []
+    return {"dt_s": sim.dt_s, "steps": sim.steps, "max_overlap_ratio": sim.max_overlap_ratio,
+            "energy_log": [dict(e) for e in log[-LOG_TAIL:]], **extra}
+
+
+def make_guards(channel, *, sim=None, **options) -> RunGuards:
+    """The combined guard for one phase; pass `sim` to take the energy reference now."""
+    return RunGuards(channel, sim=sim, **options)

@@ -1,0 +1,122 @@
+"""`/v1/studies` (issue 5): one scene on a ladder of time steps, run as ordinary jobs.
+
+A study is stored as a `study` job whose simulations (one per level and seed, from
+`runout.study.level_requests`) are inserted with it in one transaction and run on the
+workers like any other; the last one to end has the study assembled
+(runout.jobdriver.assemble_claimed_study) into study.json, study.h5 and
+work_precision.png. A study counts once towards the tenant's active-jobs limit.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Response
+from fastapi.responses import JSONResponse
+
+from api_schemas import StudyRequest
+from runout.study import level_requests
+
+from . import artifacts
+from .deps import DispatcherDep, SettingsDep, StoreDep, TenantDep
+from .problems import ProblemException
+from .resources import STUDIES, STUDY_H5, STUDY_JSON, WORK_PRECISION, study_resource, study_state
+from .simulations import (ERRORS, IdempotencyKey, State, cost_or_422, decode_cursor, encode_cursor, enqueue,
+                          file_response, not_ready, owned_job)
+from .store import Job, JobStore
+
+router = APIRouter(prefix=STUDIES, tags=["studies"])
+
+
+def _resource(store: JobStore, study: Job, settings) -> dict:
+    return study_resource(study, store.children(study.id), settings.resolved_artifacts_dir)
+
+
+def _limits_per_level(body: StudyRequest, settings) -> tuple[list[tuple[dict, dict]], dict]:
+    """Each level's request and cost (checked like a simulation), and the study's total."""
+    children, total = [], {"particle_steps": 0, "estimated_wall_time_s": 0.0, "jobs": 0}
+    for _, _, request in level_requests(body):
+        estimate = cost_or_422(request, settings).as_dict()
+        children.append((request.as_json(), estimate))
+        total["particle_steps"] += estimate["particle_steps"]
+        total["estimated_wall_time_s"] += estimate["estimated_wall_time_s"]
+        total["jobs"] += 1
+    if total["particle_steps"] > settings.max_particle_steps:
+        message = (f"particle-steps of the whole study: estimated {total['particle_steps']:.4g}, "
+                   f"allowed at most {settings.max_particle_steps:.4g}")
+        raise ProblemException(422, "Study too large", message, kind="limits-exceeded", estimate=total,
+                               errors=[{"field": "levels_dt_fraction_of_tc", "in": "body", "message": message,
+                                        "type": "limit_exceeded"}])
+    return children, total
+
+
+@router.post("", status_code=202, responses=ERRORS, summary="Submit an error-against-run-time study")
+def submit_study(body: StudyRequest, response: Response, settings: SettingsDep, store: StoreDep,
+                 dispatcher: DispatcherDep, tenant: TenantDep, idempotency_key: IdempotencyKey = None) -> dict:
+    children, total = _limits_per_level(body, settings)
+    study = enqueue(store, dispatcher, settings, tenant, body.as_json(), total, response, idempotency_key,
+                    kind="study", children=children)
+    return _resource(store, study, settings)
+
+
+@router.get("", responses=ERRORS, summary="The caller's studies, newest first")
+def list_studies(settings: SettingsDep, store: StoreDep, tenant: TenantDep,
+                 limit: Annotated[int, Query(ge=1, le=100)] = 20,
+                 cursor: Annotated[str | None, Query(max_length=200)] = None,
+                 state: State | None = None) -> dict:
+    before = decode_cursor(cursor) if cursor else None
+    stored_state = "queued" if state == "running" else state  # a running study is stored queued
+    jobs = store.list_jobs(tenant, state=stored_state, kind="study", limit=limit + 1, before=before)
+    items = [_resource(store, job, settings) for job in jobs[:limit]]
+    if state is not None:
+        items = [item for item in items if item["state"] == state]
+    more = len(jobs) > limit
+    return {"items": items, "next_cursor": encode_cursor(jobs[limit - 1]) if more else None}
+
+
+@router.get("/{study_id}", responses=ERRORS, summary="One study: state, progress, its jobs")
+def get_study(study_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep) -> dict:
+    return _resource(store, owned_job(store, study_id, tenant, "study"), settings)
+
+
+def _succeeded(store: JobStore, settings, study_id: str, tenant: str):
+    study = owned_job(store, study_id, tenant, "study")
+    if study.state != "succeeded":
+        raise not_ready(study, study_state(study, store.children(study.id)))
+    return study, artifacts.job_dir(settings.resolved_artifacts_dir, study.id)
+
+
+@router.get("/{study_id}/result", responses=ERRORS, summary="study.json")
+def get_study_result(study_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
+    _, folder = _succeeded(store, settings, study_id, tenant)
+    return file_response(folder / STUDY_JSON, media_type="application/json")
+
+
+@router.get("/{study_id}/result.h5", responses=ERRORS, summary="study.h5")
+def get_study_h5(study_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
+    study, folder = _succeeded(store, settings, study_id, tenant)
+    return file_response(folder / STUDY_H5, media_type="application/x-hdf5",
+                         filename=f"runout-study-{study.id}.h5")
+
+
+@router.get("/{study_id}/plots/{name}.png", responses=ERRORS, summary="The work-precision plot")
+def get_study_plot(study_id: str, name: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
+    _, folder = _succeeded(store, settings, study_id, tenant)
+    if name != WORK_PRECISION:
+        raise ProblemException(404, "Not Found", f"no plot {name!r}; a study has {WORK_PRECISION!r}",
+                               kind="not-found")
+    return file_response(folder / f"{WORK_PRECISION}.png", media_type="image/png")
+
+
+@router.delete("/{study_id}", responses=ERRORS, summary="Cancel a study and its jobs")
+def cancel_study(study_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
+    study = owned_job(store, study_id, tenant, "study")
+    if study.state in ("succeeded", "failed"):
+        raise ProblemException(409, "Already finished", f"study {study.id} has {study.state}",
+                               kind="already-finished", state=study.state)
+    store.request_cancel(study.id, tenant)
+    for child in store.children(study.id):
+        store.request_cancel(child.id, tenant)
+    resource = _resource(store, store.get_job(study.id), settings)
+    running = any(j["state"] == "running" for j in resource["jobs"])
+    return JSONResponse(resource, status_code=202 if running else 200)

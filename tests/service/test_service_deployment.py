@@ -1,0 +1,80 @@
+"""docker-compose.yml, Dockerfile and .ci/run are true to the code (no Docker runs here)."""
+
+from __future__ import annotations
+
+import os
+import re
+
+import yaml
+from service_support import REPO
+
+from service.settings import Settings
+
+COMPOSE = REPO / "docker-compose.yml"
+
+
+def compose():
+    return yaml.safe_load(COMPOSE.read_text())
+
+
+def runout_env_vars(doc) -> dict[str, dict]:
+    """service name -> its RUNOUT_* environment."""
+    out = {}
+    for name, service in doc["services"].items():
+        env = service.get("environment") or {}
+        if isinstance(env, list):
+            env = dict(item.split("=", 1) for item in env)
+        out[name] = {k: v for k, v in env.items() if k.startswith("RUNOUT_")}
+    return out
+
+
+def test_compose_has_redis_with_append_only_a_store_api_and_a_scalable_worker():
+    doc = compose()
+    services = doc["services"]
+    assert {"redis", "postgres", "api", "worker"} <= set(services)
+    redis_command = " ".join(services["redis"]["command"])
+    assert "--appendonly yes" in redis_command
+    assert "container_name" not in services["worker"] and "ports" not in services["worker"]  # --scale worker=N
+    assert services["worker"]["command"] == ["runout", "worker"]
+    artifacts = {v for v in services["api"]["volumes"] if v.startswith("artifacts:")}
+    assert artifacts and artifacts <= set(services["worker"]["volumes"])  # shared result files
+
+
+def test_every_runout_variable_in_compose_is_a_setting_and_parses():
+    fields = {f"RUNOUT_{name.upper()}" for name in Settings.model_fields}
+    for service, env in runout_env_vars(compose()).items():
+        if not env:
+            continue
+        assert set(env) <= fields, (service, set(env) - fields)
+        values = {k.removeprefix("RUNOUT_").lower(): v for k, v in env.items()}
+        settings = Settings(**values)
+        assert not settings.embedded and settings.resolved_store_url.startswith("postgresql://")
+        artifacts_mount = next(v for v in compose()["services"][service]["volumes"] if v.startswith("artifacts:"))
+        assert str(settings.resolved_artifacts_dir) == artifacts_mount.split(":", 1)[1]
+
+
+def test_dockerfile_installs_the_package_and_runs_the_cli():
+    text = (REPO / "Dockerfile").read_text()
+    assert re.search(r"pip install .*\.\[postgres\]", text)
+    assert 'CMD ["runout", "serve"' in text
+    for package in ("api_schemas", "engine", "runout", "service", "worker"):
+        assert f"COPY {package} " in text
+
+
+def test_ci_script_is_executable_and_runs_the_test_command():
+    script = REPO / ".ci" / "run"
+    text = script.read_text()
+    assert os.access(script, os.X_OK) and text.startswith("#!/usr/bin/env bash")
+    assert "set -euo pipefail" in text and 'pip install -e ".[test,postgres]"' in text
+    assert "python -m pytest -q" in text and "redis-server" in text
+
+
+def test_visibility_timeout_outlasts_the_longest_hard_time_limit():
+    from worker.celery_app import make_celery
+
+    settings = Settings(broker_url="redis://127.0.0.1:6379/0")
+    app = make_celery(settings)
+    assert app.conf.broker_transport_options["visibility_timeout"] > settings.max_time_limit_s + \
+        settings.hard_time_limit_grace_s
+    assert app.conf.task_acks_late and app.conf.task_reject_on_worker_lost
+    assert app.conf.worker_prefetch_multiplier == 1

@@ -1,0 +1,83 @@
+"""End to end with the scale-out setup: the API (`runout serve --no-worker`) dispatching to
+a real Celery worker process (`runout worker`, prefork pool) over the real Redis at
+127.0.0.1:6379 on a queue of its own, with the job store in PostgreSQL (a fresh schema;
+SQLite when PostgreSQL does not answer)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import uuid
+
+import h5py
+import pytest
+from service_support import (PG_URL, REDIS_URL, ServiceProcesses, assert_watched_a_rising_run, lease_pid,
+                             medium_request, postgres_answers, postgres_schema, redis_answers, wait_until,
+                             watch)
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory):
+    if not redis_answers():
+        pytest.skip(f"Redis does not answer at {REDIS_URL}")
+    env = {"RUNOUT_BROKER_URL": REDIS_URL, "RUNOUT_QUEUE_NAME": f"runout-test-{uuid.uuid4().hex[:10]}"}
+    data_dir = tmp_path_factory.mktemp("celery") / ".runout"
+    if postgres_answers():
+        with postgres_schema() as schema:
+            env.update(RUNOUT_STORE_URL=PG_URL, RUNOUT_STORE_SCHEMA=schema)
+            processes = ServiceProcesses(data_dir, env, serve_args=["--no-worker"], worker=True).start()
+            yield processes
+            processes.stop()
+    else:
+        processes = ServiceProcesses(data_dir, env, serve_args=["--no-worker"], worker=True).start()
+        yield processes
+        processes.stop()
+
+
+def test_readiness_checks_the_broker(service):
+    import httpx
+
+    ready = httpx.get(f"{service.url}/readyz").json()
+    assert ready["checks"] == {"store": "ok", "broker": "ok", "queue": "celery"}
+
+
+def test_submit_watch_and_download_through_celery(service, tmp_path):
+    with service.client() as client:
+        job = client.submit(medium_request(end_time_s=1.0))
+        seen = watch(client, job["id"], timeout_s=180)
+        assert seen[-1]["state"] == "succeeded", service.log_tail()
+        assert_watched_a_rising_run(seen)
+        assert client.result(job["id"])["column"]["particle_count"] == 100
+        with h5py.File(client.download_h5(job["id"], tmp_path / "run.h5")) as f:
+            assert "h5md" in f
+        name = next(iter(seen[-1]["links"]["plots"]))
+        assert client.download_plot(job["id"], name, tmp_path / "p.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cancel_a_running_celery_job(service):
+    with service.client() as client:
+        job = client.submit(medium_request(end_time_s=30.0))
+        wait_until(lambda: client.get(job["id"])["progress"]["fraction"] > 0, 180, 0.1, what="job running")
+        client.cancel(job["id"])
+        assert watch(client, job["id"], timeout_s=30)[-1]["state"] == "cancelled"
+
+
+def test_a_pool_process_killed_mid_run_is_redelivered_and_finishes_once(service):
+    store = service.store()
+    with service.client() as client:
+        job = client.submit(medium_request(end_time_s=2.0, seed=5))
+
+        def running():
+            row = store.get_job(job["id"])
+            return row if row.state == "running" and (row.progress or {}).get("fraction", 0) > 0 else None
+
+        row = wait_until(running, 180, 0.05, what="job running")
+        os.kill(lease_pid(row.lease_owner), signal.SIGKILL)
+        final = watch(client, job["id"], timeout_s=180)[-1]
+    assert final["state"] == "succeeded", service.log_tail()
+    assert final["attempt"] == 2
+    root = service.data_dir / "artifacts"
+    assert sorted(p.name for p in root.iterdir() if p.name.startswith(job["id"])) == [job["id"]]
+    store.close()

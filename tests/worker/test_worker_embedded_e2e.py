@@ -1,0 +1,141 @@
+"""End to end through the embedded default: `runout serve` (API + local runner over SQLite)
+as a real process, the real pipeline on tiny scenes, real HTTP through the client."""
+
+from __future__ import annotations
+
+import os
+import signal
+
+import h5py
+import pytest
+from service_support import (ServiceProcesses, assert_watched_a_rising_run, lease_pid, medium_request,
+                             tiny_request, wait_until, watch)
+
+from service import artifacts
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory):
+    processes = ServiceProcesses(tmp_path_factory.mktemp("embedded") / ".runout").start()
+    yield processes
+    processes.stop()
+
+
+def test_first_start_creates_a_local_key_and_tells_how_to_use_it(service):
+    log = service.log.read_text()
+    assert service.key in log and "curl -H 'Authorization: Bearer" in log
+    assert oct(os.stat(service.data_dir / "local-api-key").st_mode & 0o777) == "0o600"
+
+
+def test_submit_watch_and_download(service, tmp_path):
+    with service.client() as client:
+        job = client.submit(medium_request(end_time_s=1.0))
+        seen = watch(client, job["id"])
+        assert_watched_a_rising_run(seen)
+        summary = client.result(job["id"])
+        assert summary["column"]["particle_count"] == 100
+        assert summary["runout"]["final_m"] > 0.0
+        h5_path = client.download_h5(job["id"], tmp_path / "run.h5")
+        with h5py.File(h5_path) as f:
+            assert "h5md" in f
+        names = seen[-1]["links"]["plots"]
+        assert names, "the pipeline wrote no plots"
+        png = client.download_plot(job["id"], next(iter(names)), tmp_path / "plot.png")
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cancel_a_running_job(service):
+    with service.client() as client:
+        job = client.submit(medium_request(end_time_s=30.0))
+        wait_until(lambda: client.get(job["id"])["progress"]["fraction"] > 0, 120, 0.1, what="job running")
+        assert client.cancel(job["id"])["cancel_requested"]
+        final = watch(client, job["id"], timeout_s=30)[-1]
+        assert final["state"] == "cancelled"
+    assert not artifacts.job_dir(service.data_dir / "artifacts", job["id"]).exists()
+
+
+def test_a_worker_killed_mid_run_is_replaced_and_the_job_finishes_once(service):
+    store = service.store()
+    with service.client() as client:
+        job = client.submit(medium_request(end_time_s=2.0, seed=3))
+
+        def running():
+            row = store.get_job(job["id"])
+            return row if row.state == "running" and (row.progress or {}).get("fraction", 0) > 0 else None
+
+        row = wait_until(running, 120, 0.05, what="job running")
+        os.kill(lease_pid(row.lease_owner), signal.SIGKILL)
+        final = watch(client, job["id"], timeout_s=180)[-1]
+    assert final["state"] == "succeeded", service.log_tail()
+    assert final["attempt"] == 2
+    root = service.data_dir / "artifacts"
+    assert sorted(p.name for p in root.iterdir() if p.name.startswith(job["id"])) == [job["id"]]
+    store.close()
+
+
+def test_jobs_and_results_survive_a_restart(service):
+    with service.client() as client:
+        job = client.submit(tiny_request())
+        done = watch(client, job["id"])[-1]
+        assert done["state"] == "succeeded"
+        before = client.result(job["id"])
+    key = service.key
+    service.stop()
+    service.start()
+    assert service.key == key  # the local key is kept, not re-created
+    with service.client() as client:
+        assert client.get(job["id"])["state"] == "succeeded"
+        assert client.result(job["id"]) == before
+
+
+def test_a_study_runs_its_levels_as_jobs_and_is_assembled(service, tmp_path):
+    body = {**tiny_request(), "levels_dt_fraction_of_tc": [0.05, 0.03, 0.02]}
+    with service.client() as client:
+        response = client.http.post("/v1/studies", json=body)
+        assert response.status_code == 202, response.text
+        study = response.json()
+        assert response.headers["location"] == f"/v1/studies/{study['id']}"
+        assert [j["dt_fraction_of_tc"] for j in study["jobs"]] == [0.05, 0.03, 0.02]
+
+        def ended():
+            current = client.http.get(f"/v1/studies/{study['id']}").json()
+            return current if current["state"] in ("succeeded", "failed", "cancelled") else None
+
+        final = wait_until(ended, 180, 0.2, what="study to end")
+        assert final["state"] == "succeeded", (final, service.log_tail())
+        result = client.http.get(final["links"]["result"]).json()
+        assert [row["dt_fraction_of_tc"] for row in result["levels"]] == [0.05, 0.03, 0.02]
+        assert result["levels"][-1]["runout_error_m"] is None  # the finest level is the reference
+        png = client.http.get(final["links"]["plots"]["work_precision"])
+        assert png.content[:8] == b"\x89PNG\r\n\x1a\n"
+        (tmp_path / "s.h5").write_bytes(client.http.get(final["links"]["result_h5"]).content)
+        with h5py.File(tmp_path / "s.h5") as f:
+            assert list(f["levels/dt_fraction_of_tc"][:]) == [0.05, 0.03, 0.02]
+
+
+def test_runout_submit_waits_and_downloads(service, tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    from service_support import REPO, service_env
+
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps(tiny_request(seed=11)))
+    out = tmp_path / "out"
+    done = subprocess.run([sys.executable, "-m", "runout.cli", "submit", str(scene), "--wait", "--out", str(out),
+                           "--url", service.url], cwd=REPO, env=service_env(service.data_dir),
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    job_id = done.stdout.strip().splitlines()[-1]
+    assert json.loads((out / "result.json").read_text())["column"]["particle_count"] == 30
+    with h5py.File(out / "result.h5") as f:
+        assert "h5md" in f
+    assert (out / "plots" / "runout.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with service.client() as client:
+        assert client.get(job_id)["state"] == "succeeded"
+    bad = subprocess.run([sys.executable, "-m", "runout.cli", "submit", "--preset", "nope", "--url", service.url],
+                         cwd=REPO, env=service_env(service.data_dir), capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "unknown preset" in bad.stderr
