@@ -108,6 +108,7 @@ class Simulation:
         self.stats = np.zeros(self.k.ST_SIZE)
         self._alloc_pairs(max(64, 16 * n))
         self.whist = np.zeros((n, 0, HISTORY_WIDTH))
+        self.wflag = np.zeros((n, 0), dtype=np.uint8)
         self.set_walls(walls)
         self._rebuild()
         self._compute_forces()
@@ -119,30 +120,35 @@ class Simulation:
         self.nb_start = getattr(self, "nb_start", np.zeros(n + 1, dtype=np.int64))
         new_j = np.zeros(capacity, dtype=np.int64)
         new_hist = np.zeros((capacity, HISTORY_WIDTH))
+        new_flag = np.zeros(capacity, dtype=np.uint8)
         if old is not None:
             m = self.nb_start[-1]
             new_j[:m] = old[:m]
             new_hist[:m] = self.hist[:m]
-        self.nb_j, self.hist = new_j, new_hist
+            new_flag[:m] = self.pflag[:m]
+        self.nb_j, self.hist, self.pflag = new_j, new_hist, new_flag
         self.scratch_start = np.zeros(n + 1, dtype=np.int64)
         self.scratch_j = np.zeros(capacity, dtype=np.int64)
         self.scratch_hist = np.zeros((capacity, HISTORY_WIDTH))
+        self.scratch_flag = np.zeros(capacity, dtype=np.uint8)
 
     def _rebuild(self) -> None:
         while self.k.rebuild(self.pos, self.rad, self.skin_m, self.nb_start, self.nb_j, self.hist,
-                             self.scratch_start, self.scratch_j, self.scratch_hist,
-                             self.pos_ref) < 0:
+                             self.pflag, self.scratch_start, self.scratch_j, self.scratch_hist,
+                             self.scratch_flag, self.pos_ref) < 0:
             self._alloc_pairs(2 * len(self.nb_j))
 
     def set_walls(self, walls: list[Wall]) -> None:
         """Replace the wall set; history of walls that stay is kept, of removed ones deleted."""
         old = {w.name: idx for idx, w in enumerate(self.walls)}
         whist = np.zeros((len(self.rad), len(walls), HISTORY_WIDTH))
+        wflag = np.zeros((len(self.rad), len(walls)), dtype=np.uint8)
         for idx, w in enumerate(walls):
             if w.name in old:
                 whist[:, idx] = self.whist[:, old[w.name]]
+                wflag[:, idx] = self.wflag[:, old[w.name]]
         self.walls = list(walls)
-        self.whist = whist
+        self.whist, self.wflag = whist, wflag
         self.w_axis, self.w_pos, self.w_sign = wall_arrays(self.walls)
 
     def set_law(self, law: ContactLaw, wall_law: ContactLaw | None = None) -> None:
@@ -166,8 +172,9 @@ class Simulation:
     def _compute_forces(self) -> None:
         """Forces at the current state without advancing any spring (dt = 0 in the update)."""
         self.k.compute_forces(self.pos, self.vel, self.omg, self.rad, self.mass, self.frc,
-                              self.trq, self.nb_start, self.nb_j, self.hist, self.w_axis,
-                              self.w_pos, self.w_sign, self.whist, self._law, self._wlaw,
+                              self.trq, self.nb_start, self.nb_j, self.hist, self.pflag,
+                              self.w_axis, self.w_pos, self.w_sign, self.whist, self.wflag,
+                              self._law, self._wlaw,
                               self.gravity, 0.0, self.stats)
 
     # -- stepping ---------------------------------------------------------------------
@@ -180,8 +187,9 @@ class Simulation:
             status, done = self.k.advance(
                 remaining, resume, self.pos, self.vel, self.omg, self.frc, self.trq, self.rad,
                 self.mass, self.inv_mass, self.inv_inertia, self.pos_ref, self.nb_start,
-                self.nb_j, self.hist, self.scratch_start, self.scratch_j, self.scratch_hist,
-                self.w_axis, self.w_pos, self.w_sign, self.whist, self._law, self._wlaw,
+                self.nb_j, self.hist, self.pflag, self.scratch_start, self.scratch_j,
+                self.scratch_hist, self.scratch_flag, self.w_axis, self.w_pos, self.w_sign,
+                self.whist, self.wflag, self._law, self._wlaw,
                 self.gravity, self.dt_s, self.skin_m, self.stats)
             remaining -= done
             if status == self.k.OVERFLOW:

@@ -104,11 +104,14 @@ class _Lease:
         return time.monotonic() - self._last_beat >= self.interval_s
 
     def _renew_loop(self) -> None:
-        while not self._stop.wait(self.lease_s / 3.0):
-            try:
-                self.beat()
-            except Exception:  # a store hiccup: the next beat retries before the lease ends
-                log.exception("lease renewal of job %s failed", self.job.id)
+        try:
+            while not self._stop.wait(self.lease_s / 3.0):
+                try:
+                    self.beat()
+                except Exception:  # a store hiccup: the next beat retries before the lease ends
+                    log.exception("lease renewal of job %s failed", self.job.id)
+        finally:
+            self.store.close_thread()  # one thread per job: do not leave its connection behind
 
     def on_progress(self, progress: Any) -> None:
         self._pending = self.last_progress = progress_dict(progress)

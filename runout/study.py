@@ -31,11 +31,12 @@ from scipy.optimize import brentq
 
 from api_schemas.request import SimulationRequest
 from api_schemas.study import StudyRequest, StudyResult
-from runout.writers.atomic import atomic_path, atomic_write_bytes
+from runout.writers.atomic import atomic_path
 from runout.writers.jsonable import dumps_json
 
 __all__ = ["STUDY_JSON", "STUDY_H5", "WORK_PRECISION_PNG", "level_requests", "assemble_study",
-           "observed_order", "richardson_estimate", "difference_standard_error", "run_study_locally", "write_study_h5"]
+           "observed_order", "richardson_estimate", "difference_standard_error",
+           "run_study_locally", "write_study_h5"]
 
 STUDY_JSON = "study.json"
 STUDY_H5 = "study.h5"
@@ -332,7 +333,8 @@ def write_study_h5(path: str | Path, result: dict) -> Path:
             data = np.array([np.nan if row[column] is None else row[column] for row in rows],
                             dtype=np.int64 if column in ("steps", "particle_steps") else np.float64)
             group.create_dataset(column, data=data).attrs["units"] = unit
-        group.create_dataset("seeds", data=np.array(rows[0]["seeds"], dtype=np.int64)).attrs["units"] = DIMENSIONLESS
+        seeds = group.create_dataset("seeds", data=np.array(rows[0]["seeds"], dtype=np.int64))
+        seeds.attrs["units"] = DIMENSIONLESS
         by_seed = group.create_dataset("runout_by_seed_m",
                                        data=np.array([row["runout_by_seed_m"] for row in rows]))
         by_seed.attrs["units"] = "m"

@@ -9,8 +9,7 @@ from __future__ import annotations
 
 from contextlib import asynccontextmanager
 
-from fastapi import APIRouter, FastAPI
-from fastapi.responses import JSONResponse
+from fastapi import APIRouter, FastAPI, Request
 
 from api_schemas import PRESET_DESCRIPTIONS, SimulationRequest, get_preset, preset_names
 
@@ -18,7 +17,7 @@ from .deps import DispatcherDep, StoreDep, TenantDep
 from .dispatch import dispatcher_for
 from .keys_cli import store_for
 from .limits import BodySizeLimit
-from .problems import ProblemException, install_handlers
+from .problems import ProblemException, install_handlers, problem_response
 from .settings import Settings, get_settings
 from .simulations import ERRORS
 from .simulations import router as simulations_router
@@ -48,7 +47,7 @@ def healthz() -> dict:
 
 
 @health_router.get("/readyz", summary="Readiness: the store and the broker answer")
-def readyz(store: StoreDep, dispatcher: DispatcherDep):
+def readyz(request: Request, store: StoreDep, dispatcher: DispatcherDep):
     checks, ready = {}, True
     for name, ping in (("store", store.ping), ("broker", dispatcher.ping)):
         try:
@@ -60,9 +59,8 @@ def readyz(store: StoreDep, dispatcher: DispatcherDep):
     checks["queue"] = dispatcher.name
     if ready:
         return {"status": "ready", "checks": checks}
-    return JSONResponse({"type": "urn:runout:problem:not-ready", "title": "Not ready", "status": 503,
-                         "detail": "a dependency does not answer", "instance": "/readyz", "checks": checks},
-                        status_code=503, media_type="application/problem+json")
+    return problem_response(request, 503, "Not ready", "a dependency does not answer", kind="not-ready",
+                            checks=checks)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:

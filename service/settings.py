@@ -34,8 +34,8 @@ class Settings(BaseSettings):
     allow_anonymous: bool = Field(False, description="Accept requests without an API key (tenant 'anonymous').")
 
     # Limits checked before a job is queued.
-    max_particles: int = Field(200_000, ge=1)
-    max_end_time_s: float = Field(60.0, gt=0)
+    max_particles: int = Field(200_000, ge=1, description="Particles per job.")
+    max_end_time_s: float = Field(60.0, gt=0, description="Simulated collapse time per job (run.end_time_s).")
     max_steps: int = Field(50_000_000, ge=1, description="Time steps per job (settling + collapse).")
     max_particle_steps: float = Field(2.0e11, gt=0, description="Particles x steps per job.")
     max_active_jobs_per_tenant: int = Field(20, ge=1, description="Queued + running jobs per tenant (429 beyond).")

@@ -232,6 +232,9 @@ class JobStore(abc.ABC):
     @abc.abstractmethod
     def close(self) -> None: ...
 
+    def close_thread(self) -> None:
+        """Close the calling thread's connection (short-lived threads call this at exit)."""
+
 
 def row_to_job(row: dict[str, Any], decode) -> Job:
     """Build a Job from a row mapping; `decode` turns a stored JSON column into Python."""

@@ -101,6 +101,14 @@ class PostgresStore(SqlJobStore):
     def _decode_json(self, value):
         return value
 
+    def close_thread(self):
+        conn = getattr(self._local, "conn", None)
+        if conn is not None:
+            self._local.conn = None
+            with self._lock:
+                self._connections.remove(conn)
+            conn.close()
+
     def close(self):
         with self._lock:
             for conn in self._connections:

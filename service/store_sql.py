@@ -26,6 +26,10 @@ def _now(now: float | None) -> float:
     return time.time() if now is None else now
 
 
+def _ids(rows: list[dict]) -> tuple[str, ...]:
+    return tuple(str(r["id"]) for r in rows)
+
+
 def canonical_json(value: Any) -> str:
     """Key-sorted JSON: two equal requests give equal text (idempotency comparison)."""
     return json.dumps(value, sort_keys=True, separators=(",", ":"))
@@ -228,8 +232,7 @@ class SqlJobStore(JobStore):
             failed.extend(done)
         requeued = self._query(
             f"UPDATE jobs SET state = 'queued', {cleared} WHERE {expired} RETURNING id", params)
-        ids = lambda rows: tuple(str(r["id"]) for r in rows)  # noqa: E731
-        return ReconcileReport(requeued=ids(requeued), failed=ids(failed), cancelled=ids(cancelled))
+        return ReconcileReport(requeued=_ids(requeued), failed=_ids(failed), cancelled=_ids(cancelled))
 
     # -- API keys ----------------------------------------------------------------------
     def add_api_key(self, key_id, tenant, key_hash, now=None):

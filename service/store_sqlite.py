@@ -100,6 +100,14 @@ class SqliteStore(SqlJobStore):
     def _decode_json(self, value):
         return None if value is None else json.loads(value)
 
+    def close_thread(self):
+        conn = getattr(self._local, "conn", None)
+        if conn is not None:
+            self._local.conn = None
+            with self._lock:
+                self._connections.remove(conn)
+            conn.close()
+
     def close(self):
         with self._lock:
             for conn in self._connections:

@@ -7,7 +7,8 @@ Helpers take and return scalars or tuples only (no arrays), which keeps referenc
 counting out of the pair loop.
 
 Contact conventions: shared/reference/contact-law.md (MercuryDPM). History row layout
-per contact: [xi_t (3), xi_r (3), xi_o (3)].
+per contact: [xi_t (3), xi_r (3), xi_o (3)]; a one-byte flag per contact says whether it
+touched last step, so a non-touching pair or wall costs one byte of memory traffic.
 """
 
 import math
@@ -18,6 +19,10 @@ from numba import njit
 SLIDING = True  # FLAG
 ROLLING = True  # FLAG
 TORSION = True  # FLAG
+
+# LLVM may reassociate and contract (fma) in the force loops, but NaN and inf keep their
+# meaning, so a blow-up still surfaces as non-finite state for the guards.
+FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 # law vector indices (engine.contact_law.LAW_*)
 KN, GN, KT, GT, MUT, KR, GR, MUR, KO, GO, MUO = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10
@@ -65,9 +70,9 @@ def turn_with_contact(xx, xy, xz, nx, ny, nz, dvx, dvy, dvz, dt_over_d):
     return xx - s * nx, xy - s * ny, xz - s * nz
 
 
-@njit(cache=True)
-def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist,
-                   w_axis, w_pos, w_sign, whist, law, wlaw, gravity, dt, stats):
+@njit(cache=True, fastmath=FAST)
+def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist, pflag,
+                   w_axis, w_pos, w_sign, whist, wflag, law, wlaw, gravity, dt, stats):
     """Forces and torques at the current positions with the (half-step) velocities."""
     n = pos.shape[0]
     for i in range(n):
@@ -94,8 +99,10 @@ def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist,
             d_sq = dx * dx + dy * dy + dz * dz
             if d_sq >= rsum * rsum:
                 if SLIDING or ROLLING or TORSION:
-                    for c in range(9):
-                        hist[p, c] = 0.0
+                    if pflag[p]:  # the contact just ended: delete its springs
+                        for c in range(9):
+                            hist[p, c] = 0.0
+                        pflag[p] = 0
                 continue
             d = math.sqrt(d_sq)
             delta = rsum - d
@@ -125,6 +132,7 @@ def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist,
             if SLIDING or ROLLING or TORSION:
                 fn_abs = abs(fn)
                 dt_over_d = dt / d
+                pflag[p] = 1
             if SLIDING:
                 vtx = vrx - vn * nx
                 vty = vry - vn * ny
@@ -200,12 +208,13 @@ def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist,
     nw = w_axis.shape[0]
     if nw > 0:
         max_ratio = wall_forces(pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whist,
-                                wlaw, dt, max_ratio)
+                                wflag, wlaw, dt, max_ratio)
     stats[ST_MAX_OVERLAP_RATIO] = max_ratio
 
 
-@njit(cache=True)
-def wall_forces(pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whist, law, dt, max_ratio):
+@njit(cache=True, fastmath=FAST)
+def wall_forces(pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whist, wflag, law, dt,
+                max_ratio):
     """Planar axis-aligned walls: R_eff = r, m_eff = m, d_eff = 2r; n fixed, so no turning."""
     n = pos.shape[0]
     nw = w_axis.shape[0]
@@ -219,8 +228,10 @@ def wall_forces(pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whist, law,
             dist = sg * (pos[i, ax] - w_pos[w])
             if dist >= ri:
                 if SLIDING or ROLLING or TORSION:
-                    for c in range(9):
-                        whist[i, w, c] = 0.0
+                    if wflag[i, w]:
+                        for c in range(9):
+                            whist[i, w, c] = 0.0
+                        wflag[i, w] = 0
                 continue
             delta = ri - dist
             ratio = delta / ri
@@ -241,6 +252,7 @@ def wall_forces(pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whist, law,
             fz = fn * nz
             if SLIDING or ROLLING or TORSION:
                 fn_abs = abs(fn)
+                wflag[i, w] = 1
             if SLIDING:
                 vtx = vrx - vn * nx
                 vty = vry - vn * ny
@@ -328,8 +340,9 @@ def drift(pos, vel, pos_ref, dt):
 
 @njit(cache=True)
 def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mass, inv_inertia,
-            pos_ref, nb_start, nb_j, hist, scratch_start, scratch_j, scratch_hist,
-            w_axis, w_pos, w_sign, whist, law, wlaw, gravity, dt, skin, stats):
+            pos_ref, nb_start, nb_j, hist, pflag, scratch_start, scratch_j, scratch_hist,
+            scratch_flag, w_axis, w_pos, w_sign, whist, wflag, law, wlaw, gravity, dt, skin,
+            stats):
     """Velocity Verlet for n_steps: half kick, drift, [rebuild], forces, half kick.
 
     Returns (status, steps_done). On OVERFLOW the current step is half done (kicked and
@@ -347,13 +360,13 @@ def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mas
             worst = limit_sq + 1.0
             resume_midstep = False
         if worst > limit_sq:
-            count = rebuild(pos, rad, skin, nb_start, nb_j, hist, scratch_start, scratch_j,
-                            scratch_hist, pos_ref)
+            count = rebuild(pos, rad, skin, nb_start, nb_j, hist, pflag, scratch_start,
+                            scratch_j, scratch_hist, scratch_flag, pos_ref)
             if count < 0:
                 return OVERFLOW, done
             stats[ST_REBUILDS] += 1.0
-        compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist,
-                       w_axis, w_pos, w_sign, whist, law, wlaw, gravity, dt, stats)
+        compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist, pflag,
+                       w_axis, w_pos, w_sign, whist, wflag, law, wlaw, gravity, dt, stats)
         half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt)
         done += 1
         stats[ST_STEPS] += 1.0
@@ -446,7 +459,7 @@ def build_pairs(pos, rad, skin, out_start, out_j):
 
 
 @njit(cache=True)
-def carry_history(old_start, old_j, old_hist, new_start, new_j, new_hist):
+def carry_history(old_start, old_j, old_hist, old_flag, new_start, new_j, new_hist, new_flag):
     """Copy each surviving pair's springs into the new list (both lists sorted per i)."""
     n = new_start.shape[0] - 1
     for i in range(n):
@@ -459,24 +472,27 @@ def carry_history(old_start, old_j, old_hist, new_start, new_j, new_hist):
             if a < a_end and old_j[a] == j:
                 for c in range(9):
                     new_hist[p, c] = old_hist[a, c]
+                new_flag[p] = old_flag[a]
             else:
                 for c in range(9):
                     new_hist[p, c] = 0.0
+                new_flag[p] = 0
 
 
 @njit(cache=True)
-def rebuild(pos, rad, skin, nb_start, nb_j, hist, scratch_start, scratch_j, scratch_hist,
-            pos_ref):
+def rebuild(pos, rad, skin, nb_start, nb_j, hist, pflag, scratch_start, scratch_j, scratch_hist,
+            scratch_flag, pos_ref):
     """New Verlet list with history carried over; -1 if the buffers are too small."""
     count = build_pairs(pos, rad, skin, scratch_start, scratch_j)
     if count < 0:
         return -1
-    carry_history(nb_start, nb_j, hist, scratch_start, scratch_j, scratch_hist)
+    carry_history(nb_start, nb_j, hist, pflag, scratch_start, scratch_j, scratch_hist, scratch_flag)
     n = pos.shape[0]
     for i in range(n + 1):
         nb_start[i] = scratch_start[i]
     for p in range(count):
         nb_j[p] = scratch_j[p]
+        pflag[p] = scratch_flag[p]
         for c in range(9):
             hist[p, c] = scratch_hist[p, c]
     for i in range(n):

@@ -4,9 +4,10 @@ One point per non-finest level (its error against the finest level), labelled wi
 time step as a fraction of t_c, so a designer reads off how much accuracy each extra
 second buys. With several seeds each point has a bar of one standard error of the
 difference of the two means; a bar drawn down to a tenth of its point means the error is
-not resolved from the seed noise (consistent with zero). Run-out [m] and peak velocities [m/s] have different units, so they get one
-panel each. The shaded band is the seed spread: errors inside it are hidden by the
-randomness of the packing, and refining dt further buys nothing there. The finest level's
+not resolved from the seed noise (consistent with zero). Run-out [m] and peak velocities
+[m/s] have different units, so they get one panel each. The shaded band is the seed
+spread: errors inside it are hidden by the randomness of the packing, and refining dt
+further buys nothing there. The finest level's
 Richardson estimate of its remaining error, where the study has one, is an open marker.
 Built on `matplotlib.figure.Figure` with the Agg canvas, never pyplot (see plots.py).
 """
@@ -72,7 +73,8 @@ def _panel(ax, result: dict, series, unit: str) -> bool:
         remaining = estimate.get("remaining_error")
         if remaining and remaining > 0 and levels[-1]["wall_time_s"] > 0:
             ax.plot([levels[-1]["wall_time_s"]], [remaining], marker=marker, mfc="none", color=colour,
-                    linestyle="none", label=f"{label}: finest level {level_label(levels[-1]['dt_fraction_of_tc'])}, "
+                    linestyle="none",
+                    label=f"{label}: finest level {level_label(levels[-1]['dt_fraction_of_tc'])}, "
                     f"Richardson estimate (p = {estimate['observed_order']:.2g})")
             drawn = True
         spreads = [lv[spread_key] for lv in levels if lv.get(spread_key)]

@@ -310,3 +310,18 @@ def test_submitted_request_is_stored_as_validated_json(server, a):
     job = submit(a, body)
     stored = server.app.state.store.get_job(job["id"]).request
     assert SimulationRequest.model_validate(stored) == SimulationRequest.model_validate(body)
+
+
+def test_broker_down_fails_the_job_with_503_instead_of_leaving_it_queued(tmp_path):
+    from service_support import free_port
+
+    settings = Settings(data_dir=tmp_path / "d", allow_anonymous=True,
+                        broker_url=f"redis://127.0.0.1:{free_port()}/0")  # nothing listens there
+    with LiveServer(settings) as live, live.client() as anon:
+        response = anon.post("/v1/simulations", json=tiny_request())
+        assert assert_problem(response, 503)["type"].endswith("broker-unavailable")
+        assert response.headers["retry-after"]
+        [job] = live.app.state.store.list_jobs("anonymous")
+        assert job.state == "failed" and job.error["title"] == "Broker unavailable"
+        ready = assert_problem(anon.get("/readyz"), 503)
+        assert ready["checks"]["broker"].startswith("unavailable") and ready["checks"]["store"] == "ok"

@@ -78,3 +78,9 @@ def test_visibility_timeout_outlasts_the_longest_hard_time_limit():
         settings.hard_time_limit_grace_s
     assert app.conf.task_acks_late and app.conf.task_reject_on_worker_lost
     assert app.conf.worker_prefetch_multiplier == 1
+
+
+def test_docs_list_every_setting():
+    text = (REPO / "docs" / "service.md").read_text()
+    missing = [f"RUNOUT_{name.upper()}" for name in Settings.model_fields if f"`RUNOUT_{name.upper()}`" not in text]
+    assert missing == []

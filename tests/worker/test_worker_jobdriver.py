@@ -195,3 +195,12 @@ def test_a_study_is_assembled_only_when_its_jobs_ended_and_fails_naming_a_failed
     failed = store.get_job(study.id)
     assert failed.state == "failed" and second.id in failed.error["detail"]
     assert "energy grew" in failed.error["detail"] and first.id not in failed.error["detail"]
+
+
+def test_the_lease_thread_leaves_no_connection_behind(monkeypatch, store, root):
+    fake_pipeline(monkeypatch, lambda request, out_dir, progress=None, should_cancel=None: {})
+    store.ping()
+    before = len(store._connections)
+    for _ in range(3):
+        jobdriver.execute_job(store, new_job(store).id, root, "w1", lease_s=0.03)
+    assert len(store._connections) == before
