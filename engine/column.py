@@ -15,7 +15,7 @@ import numpy as np
 
 from .contact_law import ContactLaw
 from .fill import fill_box
-from .guards import domain_guard, make_guards  # noqa: F401  (domain_guard: moved, re-exported)
+from .guards import domain_guard, make_guards  # noqa: F401  (domain_guard re-exported)
 from .simulation import ChunkReport, Simulation, Snapshot
 from .walls import channel_walls
 

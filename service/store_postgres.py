@@ -8,7 +8,6 @@ transaction-scoped advisory lock per tenant makes the active-jobs limit exact.
 from __future__ import annotations
 
 import contextlib
-import threading
 
 import psycopg
 from psycopg import sql as pgsql
@@ -62,9 +61,7 @@ class PostgresStore(SqlJobStore):
         self.url = url
         self.schema = schema
         self.connect_timeout_s = connect_timeout_s
-        self._local = threading.local()
-        self._connections: list[psycopg.Connection] = []
-        self._lock = threading.Lock()
+        self._init_connections()
         conn = self._conn()
         with conn.transaction():
             conn.execute("SELECT pg_advisory_xact_lock(hashtext('runout-schema'))")
@@ -72,16 +69,14 @@ class PostgresStore(SqlJobStore):
                 conn.execute(statement)
 
     def _conn(self) -> psycopg.Connection:
-        conn = getattr(self._local, "conn", None)
-        if conn is None or conn.closed:
+        conn = self._thread_connection()
+        if conn is None:
             conn = psycopg.connect(self.url, autocommit=True, row_factory=dict_row,
                                    connect_timeout=self.connect_timeout_s)
             if self.schema:
                 conn.execute(pgsql.SQL("CREATE SCHEMA IF NOT EXISTS {}").format(pgsql.Identifier(self.schema)))
                 conn.execute(pgsql.SQL("SET search_path TO {}").format(pgsql.Identifier(self.schema)))
-            self._local.conn = conn
-            with self._lock:
-                self._connections.append(conn)
+            self._remember(conn)
         return conn
 
     def _query(self, sql, params=None):
@@ -100,18 +95,3 @@ class PostgresStore(SqlJobStore):
 
     def _decode_json(self, value):
         return value
-
-    def close_thread(self):
-        conn = getattr(self._local, "conn", None)
-        if conn is not None:
-            self._local.conn = None
-            with self._lock:
-                self._connections.remove(conn)
-            conn.close()
-
-    def close(self):
-        with self._lock:
-            for conn in self._connections:
-                conn.close()
-            self._connections.clear()
-        self._local = threading.local()

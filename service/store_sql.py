@@ -9,6 +9,7 @@ and its change are atomic on both.
 from __future__ import annotations
 
 import abc
+import threading
 import contextlib
 import json
 import time
@@ -43,6 +44,38 @@ class SqlJobStore(JobStore):
         "SELECT id FROM jobs WHERE state = 'queued' AND kind = 'simulation' "
         "AND NOT cancel_requested AND attempt < %(max_attempts)s ORDER BY created_at, id LIMIT 1"
     )
+
+    # -- one connection per thread, remembered so close() can close them all ----------
+    def _init_connections(self) -> None:
+        self._local = threading.local()
+        self._connections: list = []
+        self._lock = threading.Lock()
+
+    def _thread_connection(self):
+        """This thread's connection, or None (also when it was closed)."""
+        conn = getattr(self._local, "conn", None)
+        return None if conn is None or getattr(conn, "closed", False) else conn
+
+    def _remember(self, conn):
+        self._local.conn = conn
+        with self._lock:
+            self._connections.append(conn)
+        return conn
+
+    def close_thread(self):
+        conn = getattr(self._local, "conn", None)
+        if conn is not None:
+            self._local.conn = None
+            with self._lock:
+                self._connections.remove(conn)
+            conn.close()
+
+    def close(self):
+        with self._lock:
+            for conn in self._connections:
+                conn.close()
+            self._connections.clear()
+        self._local = threading.local()
 
     @abc.abstractmethod
     def _query(self, sql: str, params: dict | None = None) -> list[dict]:

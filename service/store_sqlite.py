@@ -11,7 +11,6 @@ import contextlib
 import json
 import re
 import sqlite3
-import threading
 from pathlib import Path
 
 from .store_sql import SqlJobStore
@@ -60,13 +59,11 @@ class SqliteStore(SqlJobStore):
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._local = threading.local()
-        self._connections: list[sqlite3.Connection] = []
-        self._lock = threading.Lock()
+        self._init_connections()
         self._conn().executescript(_SCHEMA)
 
     def _conn(self) -> sqlite3.Connection:
-        conn = getattr(self._local, "conn", None)
+        conn = self._thread_connection()
         if conn is None:
             conn = sqlite3.connect(self.path, timeout=30.0, isolation_level=None, check_same_thread=False)
             conn.row_factory = sqlite3.Row
@@ -74,9 +71,7 @@ class SqliteStore(SqlJobStore):
             conn.execute("PRAGMA synchronous=FULL")
             conn.execute("PRAGMA foreign_keys=ON")
             conn.execute("PRAGMA busy_timeout=30000")
-            self._local.conn = conn
-            with self._lock:
-                self._connections.append(conn)
+            self._remember(conn)
         return conn
 
     def _query(self, sql, params=None):
@@ -99,18 +94,3 @@ class SqliteStore(SqlJobStore):
 
     def _decode_json(self, value):
         return None if value is None else json.loads(value)
-
-    def close_thread(self):
-        conn = getattr(self._local, "conn", None)
-        if conn is not None:
-            self._local.conn = None
-            with self._lock:
-                self._connections.remove(conn)
-            conn.close()
-
-    def close(self):
-        with self._lock:
-            for conn in self._connections:
-                conn.close()
-            self._connections.clear()
-        self._local = threading.local()

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from engine.contact_law import ContactLaw, FrictionSpring, collision_time_s, restitution, seed_table1_law
+from engine.contact_law import ContactLaw, collision_time_s, restitution, seed_table1_law
 from engine.simulation import Simulation
 
 from .helpers import FLOOR, RHO, R, elastic_law

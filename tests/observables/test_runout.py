@@ -89,7 +89,6 @@ def test_connected_front_includes_every_cluster_touching_the_back_wall():
 
 
 def brute_force_cluster(pos, r, tol):
-    n = r.size
     d = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=2)
     adjacent = d <= r[:, None] + r[None, :] + tol
     back = pos[:, 1] - r

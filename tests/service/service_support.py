@@ -282,3 +282,32 @@ def assert_watched_a_rising_run(seen: list[dict]) -> None:
     assert fractions == sorted(fractions) and fractions[-1] == 1.0, fractions
     running = [j["progress"]["fraction"] for j in seen if j["state"] == "running"]
     assert any(0.0 < f < 1.0 for f in running), running
+
+
+def kill_mid_run_and_watch(service, seed: int, running_timeout_s: float) -> dict:
+    """Submit a job, SIGKILL the process holding its lease once it runs, watch it end.
+
+    Returns the final job resource; asserts it succeeded on attempt 2 with exactly one
+    artifacts directory (no leftover attempt directories).
+    """
+    import signal
+
+    store = service.store()
+    try:
+        with service.client() as client:
+            job = client.submit(medium_request(end_time_s=2.0, seed=seed))
+
+            def running():
+                row = store.get_job(job["id"])
+                return row if row.state == "running" and (row.progress or {}).get("fraction", 0) > 0 else None
+
+            row = wait_until(running, running_timeout_s, 0.05, what="job running")
+            os.kill(lease_pid(row.lease_owner), signal.SIGKILL)
+            final = watch(client, job["id"], timeout_s=180)[-1]
+    finally:
+        store.close()
+    assert final["state"] == "succeeded", service.log_tail()
+    assert final["attempt"] == 2
+    root = service.data_dir / "artifacts"
+    assert sorted(p.name for p in root.iterdir() if p.name.startswith(job["id"])) == [job["id"]]
+    return final

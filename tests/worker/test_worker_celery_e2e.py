@@ -5,13 +5,11 @@ SQLite when PostgreSQL does not answer)."""
 
 from __future__ import annotations
 
-import os
-import signal
 import uuid
 
 import h5py
 import pytest
-from service_support import (PG_URL, REDIS_URL, ServiceProcesses, assert_watched_a_rising_run, lease_pid,
+from service_support import (kill_mid_run_and_watch, PG_URL, REDIS_URL, ServiceProcesses, assert_watched_a_rising_run,
                              medium_request, postgres_answers, postgres_schema, redis_answers, wait_until,
                              watch)
 
@@ -65,19 +63,4 @@ def test_cancel_a_running_celery_job(service):
 
 
 def test_a_pool_process_killed_mid_run_is_redelivered_and_finishes_once(service):
-    store = service.store()
-    with service.client() as client:
-        job = client.submit(medium_request(end_time_s=2.0, seed=5))
-
-        def running():
-            row = store.get_job(job["id"])
-            return row if row.state == "running" and (row.progress or {}).get("fraction", 0) > 0 else None
-
-        row = wait_until(running, 180, 0.05, what="job running")
-        os.kill(lease_pid(row.lease_owner), signal.SIGKILL)
-        final = watch(client, job["id"], timeout_s=180)[-1]
-    assert final["state"] == "succeeded", service.log_tail()
-    assert final["attempt"] == 2
-    root = service.data_dir / "artifacts"
-    assert sorted(p.name for p in root.iterdir() if p.name.startswith(job["id"])) == [job["id"]]
-    store.close()
+    kill_mid_run_and_watch(service, seed=5, running_timeout_s=180)

@@ -4,11 +4,10 @@ as a real process, the real pipeline on tiny scenes, real HTTP through the clien
 from __future__ import annotations
 
 import os
-import signal
 
 import h5py
 import pytest
-from service_support import (ServiceProcesses, assert_watched_a_rising_run, lease_pid, medium_request,
+from service_support import (kill_mid_run_and_watch, ServiceProcesses, assert_watched_a_rising_run, medium_request,
                              tiny_request, wait_until, watch)
 
 from service import artifacts
@@ -57,22 +56,7 @@ def test_cancel_a_running_job(service):
 
 
 def test_a_worker_killed_mid_run_is_replaced_and_the_job_finishes_once(service):
-    store = service.store()
-    with service.client() as client:
-        job = client.submit(medium_request(end_time_s=2.0, seed=3))
-
-        def running():
-            row = store.get_job(job["id"])
-            return row if row.state == "running" and (row.progress or {}).get("fraction", 0) > 0 else None
-
-        row = wait_until(running, 120, 0.05, what="job running")
-        os.kill(lease_pid(row.lease_owner), signal.SIGKILL)
-        final = watch(client, job["id"], timeout_s=180)[-1]
-    assert final["state"] == "succeeded", service.log_tail()
-    assert final["attempt"] == 2
-    root = service.data_dir / "artifacts"
-    assert sorted(p.name for p in root.iterdir() if p.name.startswith(job["id"])) == [job["id"]]
-    store.close()
+    kill_mid_run_and_watch(service, seed=3, running_timeout_s=120)
 
 
 def test_jobs_and_results_survive_a_restart(service):
