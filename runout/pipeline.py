@@ -276,7 +276,8 @@ def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_s
         triggers.append(Trigger(traj_interval, obs.trajectory))
     run_collapse(column, channel, request.run.end_time_s, triggers, on_chunk=chunk("collapse"),
                  should_cancel=should_cancel)
-    table = obs.peak_table(sc.material.density_kg_m3) if "peaks" in request.outputs else None
+    wants_table = "peaks" in request.outputs or ("fields" in request.outputs and outputs_stored)
+    table = obs.peak_table(sc.material.density_kg_m3) if wants_table else None
     return Outcome(obs, column.sim, column.settling, column.height_m, column.aspect_ratio,
                    column.max_overlap_ratio, settling_steps, table, column.sim.rad.copy())
 
@@ -384,7 +385,8 @@ def _record(request: SimulationRequest, main: Outcome, summary: dict) -> RunReco
         request=request.as_json(), summary=summary, times_s=np.array(obs.times),
         runout_m=np.array(obs.runout), front_m=np.array(obs.front), furthest_m=np.array(obs.furthest),
         energies={k: np.array(v) for k, v in obs.energy.items()},
-        profiles=prof, fields=fields, trajectories=traj).validate()
+        profiles=prof, fields=fields, trajectories=traj,
+        steps=np.array(obs.steps, dtype=np.int64), peaks=main.peaks).validate()
 
 
 def _spread(values: list[float]) -> float | None:
@@ -507,7 +509,7 @@ def _summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: float,
             "final_slope_angle_deg": profiles.slope_angle_deg(y_c, final, 0.0, obs.runout[-1]),
             "bin_width_m": float(obs.y_edges[1] - obs.y_edges[0]),
         }
-    if main.peaks is not None:
+    if "peaks" in request.outputs:
         summary["peaks"] = main.peaks
     summary["cost"] = {
         "wall_time_s": wall_s,

@@ -105,6 +105,10 @@ class RunRecord:
     profiles: ProfileSeries | None = None
     fields: FieldSeries | None = None
     trajectories: TrajectorySeries | None = None
+    steps: np.ndarray | None = None  # (T,) step counter at the output times (H5MD `step`)
+    # peak table of the stored fields, for the velocity maps, even when "peaks" was not
+    # asked for (then it is not in the summary)
+    peaks: dict | None = None
 
     @property
     def channel(self) -> dict | None:
@@ -130,4 +134,6 @@ class RunRecord:
             self.fields.validate()
         if self.trajectories is not None:
             self.trajectories.validate()
+        if self.steps is not None:
+            _check_shape("steps", self.steps, (n_times,))
         return self

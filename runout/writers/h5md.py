@@ -137,7 +137,8 @@ def _write_h5md_header(root: h5py.File) -> None:
 def _write_observables(root: h5py.File, record: RunRecord) -> None:
     """Run-out, fronts and energies as time series sharing one `time` dataset."""
     observables = root.create_group("observables")
-    first = _time_series(observables, "runout_m", record.runout_m, "m", time_s=record.times_s)
+    first = _time_series(observables, "runout_m", record.runout_m, "m", time_s=record.times_s,
+                         step=record.steps)
     for name, (attribute, units) in _TRACKED_OBSERVABLES.items():
         if name != "runout_m":
             _time_series(observables, name, getattr(record, attribute), units, like=first)
@@ -280,6 +281,7 @@ def read_result_h5(path: str | os.PathLike) -> RunRecord:
             request=json.loads(root.attrs["request"]),
             summary=json.loads(root.attrs["summary"]),
             times_s=observables["runout_m/time"][()],
+            steps=observables["runout_m/step"][()] if "step" in observables["runout_m"] else None,
             energies=energies,
             profiles=profiles,
             fields=_read_fields(root["fields"]) if "fields" in root else None,

@@ -259,8 +259,8 @@ def _peak_defined(peaks: dict | None, component: str) -> bool:
 def write_plots(record: RunRecord, out_dir: str | os.PathLike) -> list[str]:
     """Write the plots the record's outputs allow; return their paths relative to out_dir.
 
-    run-out always; profiles when present; velocity maps when fields are present and the
-    summary carries a defined peak table (`summary["peaks"]`).
+    run-out always; profiles when present; velocity maps when fields are present and a
+    defined peak table is known (`record.peaks`, else `summary["peaks"]`).
     """
     out = Path(out_dir)
     written = [plot_runout(record, out / PLOTS_DIR / "runout.png")]
@@ -269,7 +269,7 @@ def write_plots(record: RunRecord, out_dir: str | os.PathLike) -> list[str]:
     if record.fields is not None:
         written += plot_velocity_maps(
             record,
-            record.summary.get("peaks"),
+            record.peaks if record.peaks is not None else record.summary.get("peaks"),
             out / PLOTS_DIR / "velocity_vy.png",
             out / PLOTS_DIR / "velocity_vz.png",
         )

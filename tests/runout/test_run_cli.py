@@ -135,3 +135,21 @@ def test_presets_list_and_print(capsys):
     assert main(["presets", "paper-mono-a2.2"]) == 0
     body = json.loads(capsys.readouterr().out)
     assert SimulationRequest.model_validate(body).scene.particles.count == 1000
+
+
+def test_h5_observables_carry_steps_and_times(tiny_run):
+    summary = json.loads((tiny_run / "result.json").read_text())
+    with h5py.File(tiny_run / "result.h5", "r") as h5:
+        step = h5["observables/runout_m/step"][()]
+        time = h5["observables/runout_m/time"][()]
+    assert step[-1] == summary["numerics"]["collapse_steps"] + summary["numerics"]["settling_steps"]
+    np.testing.assert_allclose(time, summary["runout"]["time_s"])
+    assert np.all(np.diff(step) > 0)
+
+
+def test_fields_without_peaks_still_get_their_velocity_maps(tmp_path):
+    summary = run_request(SimulationRequest.model_validate(tiny(outputs=["runout", "fields"])), tmp_path)
+    assert "peaks" not in summary
+    assert (tmp_path / "plots" / "velocity_vy.png").exists()
+    with h5py.File(tmp_path / "result.h5", "r") as h5:
+        assert "fields" in h5
