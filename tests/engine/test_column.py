@@ -59,9 +59,11 @@ def test_same_seed_gives_bitwise_the_same_run():
 def test_seed_column_settles_quietly():
     """The seed's mono a=1.1 column (N=500, Table 1) at rest before release.
 
-    The largest overlap sits in force chains at the floor under ~9 layers: the mean
-    overlap is well below 1% of the radius, the largest about 2% (physics of k_n = 2e4 N/m
-    under the column's weight, not numerics: halving dt does not change it).
+    The largest overlap sits at the floor under ~9 layers: the mean pair overlap is 0.2%
+    of the radius, the mean floor overlap 0.56% (the static m g n_layers / k_n estimate),
+    the largest 1.8%, in a force chain. That is the physics of k_n = 2e4 N/m under the
+    column's weight, not numerics: dt = t_c/100 or a 100x stricter settling criterion give
+    the same 1.8% (measured), so the issue's 1% bound is not reachable with Table 1.
     """
     law = seed_table1_law()
     tc = contact_timing(law, None, 0.01, 2000.0).collision_time_s
