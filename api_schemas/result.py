@@ -107,6 +107,19 @@ class ContactSummary(ResultModel):
     limiting_mode: str | None = Field(None, description='The spring that limits dt, e.g. "particle-wall normal".')
 
 
+class EnergyBalance(ResultModel):
+    """Energy since the release: kinetic + gravitational + stored elastic + dissipated
+    (dashpots and sliding, from the contact work) should equal the value at release;
+    balance_error_ratio = |final total - at release| / (M g H)."""
+
+    at_release_j: float
+    final_kinetic_j: float = Field(ge=0.0)
+    final_potential_j: float
+    final_elastic_j: float = Field(ge=0.0)
+    dissipated_j: float
+    balance_error_ratio: float = Field(ge=0.0)
+
+
 class NumericsSummary(ResultModel):
     """Integration. steps = settling_steps + collapse_steps. max_overlap_ratio is the
     largest overlap over the smaller radius of its contact during the whole run."""
@@ -120,6 +133,7 @@ class NumericsSummary(ResultModel):
     neighbour_rebuilds: int | None = Field(None, ge=0)
     max_energy_error_ratio: float | None = Field(
         None, ge=0.0, description="Largest |energy balance error| / initial energy.")
+    energy: EnergyBalance | None = None
     integrator: str | None = Field(None, description='e.g. "velocity Verlet".')
     kernel_variant: str | None = Field(None, description="Which specialised kernel ran.")
 

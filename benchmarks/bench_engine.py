@@ -1,4 +1,4 @@
-"""Engine benchmarks: the four presets, feature specialisation, and a scale ladder.
+"""Engine benchmarks: the four presets, feature specialisation, a scale ladder, all cores.
 
     python benchmarks/bench_engine.py            # full run (a few minutes on 2 cores)
     python benchmarks/bench_engine.py --quick    # smoke mode (well under a minute)
@@ -220,14 +220,58 @@ def bench_ladder(sizes: list[int], particle_steps: float, repeats: int) -> list[
     return rows
 
 
+def _stepping_job(args) -> tuple[float, float]:
+    """One independent job in its own process: (wall s, CPU s) of stepping a box packing."""
+    n, steps, start_at = args
+    sim = S.box_simulation(S.settled_box(n, log=lambda *a: None), S.law_variant("full"))
+    sim.step(5)
+    while time.time() < start_at:  # start together, after every process has compiled/loaded
+        time.sleep(0.001)
+    return S.timed_steps(sim, steps)
+
+
+def bench_cores(sizes: list[int], particle_steps: float) -> list[dict]:
+    """Throughput of k independent jobs at once (how workers use cores), k = 1..cpu_count.
+
+    The engine has no threaded kernel; a machine's cores are used by running jobs side by
+    side (one worker process per core). Aggregate rate = sum of particle-steps / slowest
+    job's wall time.
+    """
+    import multiprocessing as mp
+
+    rows = []
+    cores = os.cpu_count() or 1
+    ctx = mp.get_context("spawn")
+    for n in sizes:
+        S.settled_box(n)  # settle once, in this process, before the jobs read the cache
+        steps = ladder_steps(n, particle_steps)
+        for k in sorted({1, cores}):
+            with ctx.Pool(k) as pool:
+                start_at = time.time() + 20.0
+                results = pool.map(_stepping_job, [(n, steps, start_at)] * k)
+            wall = max(w for w, _ in results)
+            rows.append({"N": n, "jobs": k, "steps": steps, "wall_s": wall,
+                         "aggregate_rate_wall": k * n * steps / wall,
+                         "per_job_rate_cpu": sum(n * steps / c for _, c in results) / k})
+            print(f"  N={n}, {k} job(s) at once: {fmt_rate(rows[-1]['aggregate_rate_wall'])} "
+                  "particle-steps per wall-second in all", flush=True)
+    print(table(["N", "jobs at once", "steps each", "slowest wall [s]", "aggregate particle-steps/wall-s",
+                 "per-job particle-steps/CPU-s", "speed-up over 1 job"],
+                [[r["N"], r["jobs"], r["steps"], f"{r['wall_s']:.2f}", fmt_rate(r["aggregate_rate_wall"]),
+                  fmt_rate(r["per_job_rate_cpu"]),
+                  f"{r['aggregate_rate_wall'] / next(x for x in rows if x['N'] == r['N'] and x['jobs'] == 1)['aggregate_rate_wall']:.2f}"]
+                 for r in rows]))
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="short smoke mode")
-    ap.add_argument("--only", nargs="*", choices=["presets", "compile", "features", "ladder"],
+    ap.add_argument("--only", nargs="*", choices=["presets", "compile", "features", "ladder", "cores"],
                     help="run only these sections")
     ap.add_argument("--json", type=Path, help="write all rows here")
     args = ap.parse_args()
-    sections = set(args.only or ["presets", "compile", "features", "ladder"])
+    sections = set(args.only or ["presets", "compile", "features", "ladder", "cores"])
     out: dict = {"load_average_before": S.load_average(), "quick": args.quick}
     print(f"load average before: {out['load_average_before']}; single-threaded engine "
           f"(one job = one core); dt = t_c/50 = {S.run_dt_s():.4g} s for the box scenes")
@@ -244,6 +288,9 @@ def main() -> None:
         print("\n## scale ladder (seed law, box settling, single thread)")
         out["ladder"] = (bench_ladder([1000, 3000], 1e6, 2) if args.quick
                          else bench_ladder([1000, 10000, 100000], 3e6, 3))
+    if "cores" in sections:
+        print("\n## all cores: independent jobs side by side (seed law, box scene)")
+        out["cores"] = (bench_cores([1000], 1e6) if args.quick else bench_cores([10000, 100000], 6e6))
     out["load_average_after"] = S.load_average()
     print(f"\nload average after: {out['load_average_after']}")
     if args.json:

@@ -14,8 +14,10 @@ here clips a force or a velocity: a guard either records, warns or raises.
   the highest particle at the start) is a numerical instability -> fail. The elastic
   term counts friction springs only up to their Coulomb cap (recoverable_elastic_energy_j).
 
-Each check appends {time_s, kinetic_j, potential_j, elastic_j, total_j, max_overlap_ratio}
-to sim.energy_log (the first entry of each phase also carries phase_start, energy_scale_j
+Each check appends {time_s, kinetic_j, potential_j, elastic_j, total_j, dissipated_j,
+max_overlap_ratio} to sim.energy_log (dissipated_j: Simulation.dissipated_energy_j, the
+work the contacts took out since the phase began; kinetic + potential + stored elastic +
+dissipated stays at its initial value) (the first entry of each phase also carries phase_start, energy_scale_j
 and energy_tolerance_ratio); a failure carries the tail of that log in its diagnostics.
 """
 
@@ -175,6 +177,7 @@ class RunGuards:
 
     def start(self, sim) -> None:
         """Take the energy reference from the current state (before the phase runs)."""
+        sim.reset_energy_account()
         self.scale_j = energy_scale_j(sim)
         if self._fixed_tolerance is not None:
             self.tolerance_ratio = self._fixed_tolerance
@@ -201,6 +204,7 @@ class RunGuards:
         kin, pot, ela = sim.kinetic_energy_j(), sim.potential_energy_j(), recoverable_elastic_energy_j(sim)
         entry = {"time_s": sim.time_s, "kinetic_j": kin, "potential_j": pot, "elastic_j": ela,
                  "elastic_stored_j": sim.elastic_energy_j(), "total_j": kin + pot + ela,
+                 "dissipated_j": sim.dissipated_energy_j(),
                  "max_overlap_ratio": sim.max_overlap_ratio}
         log = getattr(sim, "energy_log", None)
         if log is None:

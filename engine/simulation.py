@@ -273,6 +273,30 @@ class Simulation:
                                            self.w_axis, self.w_pos, self.w_sign, self.whist,
                                            self._law, self._wlaw))
 
+    # -- energy balance: kinetic + gravitational + elastic + dissipated = initial -------
+    def reset_energy_account(self) -> None:
+        """Start the dissipation account here (the contact work counter and E_el,0)."""
+        self.stats[self.k.ST_CONTACT_WORK] = 0.0
+        self._elastic_at_reset_j = self.elastic_energy_j()
+
+    def dissipated_energy_j(self) -> float:
+        """Energy taken out by dashpots and sliding since reset_energy_account().
+
+        Contact forces (everything in F and T but gravity) do work W_c on the particles,
+        accumulated in the step loop by the trapezoid rule over the half-step velocities;
+        what of it is not stored in the springs was dissipated: D = -W_c - (E_el - E_el,0).
+        It includes slip at the Coulomb cap (the spring reset) and every dashpot.
+        """
+        work = float(self.stats[self.k.ST_CONTACT_WORK])
+        return -work - (self.elastic_energy_j() - getattr(self, "_elastic_at_reset_j", 0.0))
+
+    def energy_terms(self) -> dict[str, float]:
+        """Each term of the balance, in J; `total_j` stays at its initial value up to Verlet's error."""
+        kin, pot, ela = self.kinetic_energy_j(), self.potential_energy_j(), self.elastic_energy_j()
+        diss = self.dissipated_energy_j()
+        return {"kinetic_j": kin, "potential_j": pot, "elastic_j": ela, "dissipated_j": diss,
+                "total_j": kin + pot + ela + diss}
+
     def snapshot(self) -> Snapshot:
         return Snapshot(self.time_s, self.steps, self.pos.copy(), self.vel.copy(),
                         self.omg.copy(), self.rad.copy(), self.mass.copy())

@@ -243,6 +243,7 @@ class Outcome:
     settling_steps: int
     peaks: dict | None
     radii: np.ndarray
+    energy: dict  # balance since the release: at_release_j, final_{kinetic,potential,elastic,dissipated,total}_j
 
 
 def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_stored: bool,
@@ -274,12 +275,15 @@ def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_s
     traj_interval = request.trajectory_interval_s() if outputs_stored else None
     if traj_interval is not None:
         triggers.append(Trigger(traj_interval, obs.trajectory))
+    sim = column.sim
+    released = sim.kinetic_energy_j() + sim.potential_energy_j() + sim.elastic_energy_j()
     run_collapse(column, channel, request.run.end_time_s, triggers, on_chunk=chunk("collapse"),
                  should_cancel=should_cancel)
+    energy = {"at_release_j": released, **{f"final_{k}": v for k, v in sim.energy_terms().items()}}
     wants_table = "peaks" in request.outputs or ("fields" in request.outputs and outputs_stored)
     table = obs.peak_table(sc.material.density_kg_m3) if wants_table else None
-    return Outcome(obs, column.sim, column.settling, column.height_m, column.aspect_ratio,
-                   column.max_overlap_ratio, settling_steps, table, column.sim.rad.copy())
+    return Outcome(obs, sim, column.settling, column.height_m, column.aspect_ratio,
+                   column.max_overlap_ratio, settling_steps, table, sim.rad.copy(), energy)
 
 
 # --- the job ------------------------------------------------------------------------
@@ -389,6 +393,19 @@ def _record(request: SimulationRequest, main: Outcome, summary: dict) -> RunReco
         steps=np.array(obs.steps, dtype=np.int64), peaks=main.peaks).validate()
 
 
+def _energy_block(main: Outcome, gravity_m_s2: float) -> dict:
+    """Kinetic + gravitational + elastic + dissipated since the release, and how well it closes.
+
+    The balance error is relative to M g H, the energy the collapse can release.
+    """
+    e = main.energy
+    scale = float(main.sim.mass.sum()) * gravity_m_s2 * main.height_m
+    return {"at_release_j": e["at_release_j"], "final_kinetic_j": e["final_kinetic_j"],
+            "final_potential_j": e["final_potential_j"], "final_elastic_j": e["final_elastic_j"],
+            "dissipated_j": e["final_dissipated_j"],
+            "balance_error_ratio": abs(e["final_total_j"] - e["at_release_j"]) / scale if scale > 0 else 0.0}
+
+
 def _spread(values: list[float]) -> float | None:
     return float(np.std(values, ddof=1)) if len(values) >= 2 else None
 
@@ -486,6 +503,7 @@ def _summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: float,
             "collapse_steps": sim.steps - main.settling_steps,
             "max_overlap_ratio": max_overlap,
             "neighbour_rebuilds": sim.rebuilds,
+            "energy": _energy_block(main, sc.gravity_m_s2),
             "integrator": "velocity Verlet (kick-drift-kick), dashpots at the half-step velocity",
             "kernel_variant": sim.features.tag,
         },

@@ -31,7 +31,9 @@ KN, GN, KT, GT, MUT, KR, GR, MUR, KO, GO, MUO = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10
 ST_MAX_OVERLAP_RATIO = 0
 ST_REBUILDS = 1
 ST_STEPS = 2
-ST_SIZE = 4
+ST_CONTACT_WORK = 3  # work of the contact forces on the particles since the reset, J
+ST_PENDING_POWER = 4  # power at the start of a step interrupted by a list overflow
+ST_SIZE = 5
 
 # advance() status codes
 DONE = 0
@@ -312,14 +314,29 @@ def wall_forces(pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whist, wfla
 
 
 @njit(cache=True)
-def half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt):
+def half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass, gravity, measure_after):
+    """v += dt/2 F/m, w += dt/2 T/I; returns the contact forces' power at the half-step
+    velocity (measured after this kick when it starts a step, before it when it ends one).
+
+    Summing dt/2 (P_n + P_n+1) with the half-step velocities is the trapezoid rule that
+    velocity Verlet itself follows, so contact work and kinetic energy agree to a bounded,
+    non-accumulating O(dt^2) (engine.simulation.Simulation.dissipated_energy_j).
+    """
     n = vel.shape[0]
+    power = 0.0
     for i in range(n):
         a = half_dt * inv_mass[i]
         b = half_dt * inv_inertia[i]
+        if not measure_after:
+            for c in range(3):
+                power += (frc[i, c] - mass[i] * gravity[c]) * vel[i, c] + trq[i, c] * omg[i, c]
         for c in range(3):
             vel[i, c] += a * frc[i, c]
             omg[i, c] += b * trq[i, c]
+        if measure_after:
+            for c in range(3):
+                power += (frc[i, c] - mass[i] * gravity[c]) * vel[i, c] + trq[i, c] * omg[i, c]
+    return power
 
 
 @njit(cache=True)
@@ -354,20 +371,25 @@ def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mas
     done = 0
     while done < n_steps:
         if not resume_midstep:
-            half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt)
+            power_start = half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass,
+                                    gravity, True)
             worst = drift(pos, vel, pos_ref, dt)
-        else:
+        else:  # the caller already kicked and drifted this step
+            power_start = stats[ST_PENDING_POWER]
             worst = limit_sq + 1.0
             resume_midstep = False
         if worst > limit_sq:
             count = rebuild(pos, rad, skin, nb_start, nb_j, hist, pflag, scratch_start,
                             scratch_j, scratch_hist, scratch_flag, pos_ref)
             if count < 0:
+                stats[ST_PENDING_POWER] = power_start
                 return OVERFLOW, done
             stats[ST_REBUILDS] += 1.0
         compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist, pflag,
                        w_axis, w_pos, w_sign, whist, wflag, law, wlaw, gravity, dt, stats)
-        half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt)
+        power_end = half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass, gravity,
+                              False)
+        stats[ST_CONTACT_WORK] += half_dt * (power_start + power_end)
         done += 1
         stats[ST_STEPS] += 1.0
     return DONE, done

@@ -107,3 +107,26 @@ def test_walls_use_their_own_law_when_given():
     duration = measure_contact(sim, lambda s: R - s.pos[0, 2])
     assert duration == pytest.approx(tc, rel=0.01)
     assert sim.vel[0, 2] == pytest.approx(restitution(5e4, 2.0, M), rel=0.01)
+
+
+@pytest.mark.parametrize("damped", [False, True])
+def test_energy_balance_closes_with_dissipation_tracked(damped):
+    """kinetic + gravitational + elastic + dissipated = initial, through bounces and friction."""
+    law = seed_table1_law() if damped else elastic_law()
+    tc = collision_time_s(2e4, 0.5, M / 2)
+    pos = np.array([[0.5, 0.5, 0.03], [0.5, 0.505, 0.06]])
+    sim = Simulation(pos, np.array([R, R]), RHO, law, FLOOR, tc / 50,
+                     velocity_m_s=np.array([[0, 0.3, -1.0], [0.1, -0.2, -2.0]]),
+                     angular_velocity_rad_s=np.array([[5.0, 0, 3.0], [0, 0, -4.0]]))
+    sim.reset_energy_account()
+    e0 = sim.energy_terms()["total_j"]
+    dissipated = []
+    for _ in range(20):
+        sim.step(1000)
+        terms = sim.energy_terms()
+        assert terms["total_j"] == pytest.approx(e0, rel=1e-9)
+        dissipated.append(terms["dissipated_j"])
+    if damped:
+        assert dissipated[-1] > 0.3 * e0 and np.all(np.diff(dissipated) >= -1e-12 * e0)
+    else:  # nothing dissipates: what is left is Verlet's bounded shadow-energy wobble
+        assert np.abs(dissipated).max() < 1e-3 * e0
