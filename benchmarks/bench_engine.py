@@ -224,7 +224,7 @@ def _stepping_job(args) -> tuple[float, float]:
     """One independent job in its own process: (wall s, CPU s) of stepping a box packing."""
     n, steps, start_at = args
     sim = S.box_simulation(S.settled_box(n, log=lambda *a: None), S.law_variant("full"))
-    sim.step(5)
+    sim.step(max(5, steps // 4))  # touch every buffer once (first-touch page faults) before timing
     while time.time() < start_at:  # start together, after every process has compiled/loaded
         time.sleep(0.001)
     return S.timed_steps(sim, steps)
@@ -247,7 +247,7 @@ def bench_cores(sizes: list[int], particle_steps: float) -> list[dict]:
         steps = ladder_steps(n, particle_steps)
         for k in sorted({1, cores}):
             with ctx.Pool(k) as pool:
-                start_at = time.time() + 20.0
+                start_at = time.time() + 30.0
                 results = pool.map(_stepping_job, [(n, steps, start_at)] * k)
             wall = max(w for w, _ in results)
             rows.append({"N": n, "jobs": k, "steps": steps, "wall_s": wall,
@@ -290,7 +290,7 @@ def main() -> None:
                          else bench_ladder([1000, 10000, 100000], 3e6, 3))
     if "cores" in sections:
         print("\n## all cores: independent jobs side by side (seed law, box scene)")
-        out["cores"] = (bench_cores([1000], 1e6) if args.quick else bench_cores([10000, 100000], 6e6))
+        out["cores"] = (bench_cores([1000], 1e6) if args.quick else bench_cores([10000, 100000], 2e7))
     out["load_average_after"] = S.load_average()
     print(f"\nload average after: {out['load_average_after']}")
     if args.json:
