@@ -82,6 +82,12 @@ def engine_law(block) -> ContactLaw:
                       spring(block.tangential), spring(block.rolling), spring(block.torsion))
 
 
+def scene_laws(request: SimulationRequest) -> tuple[ContactLaw, ContactLaw | None]:
+    """The particle law and the wall override (None: walls use the particle law, as the seed)."""
+    contact = request.scene.contact
+    return engine_law(contact), (engine_law(contact.walls) if contact.walls is not None else None)
+
+
 def engine_psd(block) -> psd_mod.Monodisperse | psd_mod.TablePSD:
     if block.kind == "monodisperse":
         return psd_mod.Monodisperse(block.radius_m)
@@ -100,9 +106,9 @@ def plan(request: SimulationRequest, dt_scale: float = 1.0) -> Plan:
     """Derive dt and the cost; raises engine.timestep.TimeStepTooLarge for an unstable dt."""
     scene = request.scene
     stats = psd_mod.psd_statistics(engine_psd(scene.particles.psd))
-    law = engine_law(scene.contact)
-    wall_law = engine_law(scene.contact.walls) if scene.contact.walls is not None else None
-    timing = contact_timing(law, wall_law, stats.min_radius_m, scene.material.density_kg_m3)
+    law, wall_law = scene_laws(request)
+    timing = contact_timing(law, wall_law, stats.min_radius_m, scene.material.density_kg_m3,
+                            max_radius_m=stats.max_radius_m)
     run = request.run
     if run.dt_s is not None:
         dt = run.dt_s * dt_scale
@@ -255,8 +261,7 @@ def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_s
                       sc.channel.reservoir_length_m)
     rng = np.random.default_rng(seed)
     radii = psd_mod.sample_radii(engine_psd(sc.particles.psd), the_plan.particle_count, rng)
-    law = engine_law(sc.contact)
-    wall_law = engine_law(sc.contact.walls) if sc.contact.walls is not None else None
+    law, wall_law = scene_laws(request)
     scene = ColumnScene(channel, radii, sc.material.density_kg_m3, law, the_plan.dt_s,
                         wall_law=wall_law, gravity_m_s2=sc.gravity_m_s2)
     st = request.run.settling
@@ -355,9 +360,7 @@ def _load_kernels(request: SimulationRequest) -> float:
     """Time to load (or compile) this scene's kernels and the observables: cost.compile_time_s."""
     from engine.kernels import load_variant
 
-    sc = request.scene
-    law = engine_law(sc.contact)
-    wall_law = engine_law(sc.contact.walls) if sc.contact.walls is not None else None
+    law, wall_law = scene_laws(request)
     t0 = time.perf_counter()
     load_variant(features_of(law, wall_law))
     _touch_observables()
