@@ -163,6 +163,30 @@ def run_claimed(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, 
     return state
 
 
+STUDIES_SEARCHED = 50  # newest succeeded studies of the tenant looked at for a matching scene
+
+
+def prior_study(store: JobStore, tenant: str, request, artifacts_dir: Path) -> tuple[str, dict] | None:
+    """(label, study.json) of the tenant's newest succeeded study of the same scene, if any.
+
+    Its level at the request's dt gives the result's `accuracy.estimates.study` (and the
+    seed spread), so a designer who ran a study once gets error bars on every later run.
+    """
+    from api_schemas import StudyRequest
+    from runout.study import STUDY_JSON, scene_fingerprint
+
+    wanted = scene_fingerprint(request)
+    for study in store.list_jobs(tenant, state="succeeded", kind="study", limit=STUDIES_SEARCHED):
+        try:
+            if scene_fingerprint(StudyRequest.model_validate(study.request)) != wanted:
+                continue
+            path = artifacts.job_dir(Path(artifacts_dir), study.id) / STUDY_JSON
+            return f"study {study.id}", json.loads(path.read_text())
+        except (OSError, ValueError) as exc:  # a study whose files are gone is no evidence
+            log.warning("study %s not usable for error estimates: %s", study.id, exc)
+    return None
+
+
 def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, *,
                     lease_s: float, progress_interval_s: float) -> str | None:
     pipeline = _pipeline()
@@ -179,8 +203,9 @@ def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: s
             from api_schemas import SimulationRequest
 
             request = SimulationRequest.model_validate(job.request)
+            prior = None if job.parent_id is not None else prior_study(store, job.tenant, request, artifacts_dir)
             result = pipeline.run_request(request, out_dir, progress=lease.on_progress,
-                                          should_cancel=lease.should_cancel)
+                                          should_cancel=lease.should_cancel, prior_study=prior)
             lease.beat()
             if lease.lost:
                 raise cancelled_types[0]("lease lost")

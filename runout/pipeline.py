@@ -301,8 +301,13 @@ def run_request(
     progress: Callable[[Progress], None] | None = None,
     should_cancel: Callable[[], bool] | None = None,
     write_files: bool = True,
+    prior_study: tuple[str, dict] | None = None,
 ) -> dict:
-    """Run the request (plus companion/ensemble runs it asks for), write files, return summary."""
+    """Run the request (plus companion/ensemble runs it asks for), write files, return summary.
+
+    prior_study: (label, study.json) of a finished study of the same scene
+    (runout.study.scene_fingerprint); the level matching this dt gives error estimates.
+    """
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
     the_plan = plan(request)
@@ -339,7 +344,7 @@ def run_request(
         done_before[0] += outcome.sim.steps
         stepping_wall[0] += outcome.sim.stepping_wall_s
     main = outcomes["main"][0]
-    summary = _summary(request, the_plan, main, outcomes, compile_s,
+    summary = _summary(request, the_plan, main, outcomes, compile_s, prior_study,
                        wall_s=time.perf_counter() - t_start, stepping_wall_s=stepping_wall[0],
                        total_particle_steps=sum(o.sim.steps * o.sim.particle_count
                                                 for v in outcomes.values() for o in v))
@@ -413,10 +418,17 @@ def _spread(values: list[float]) -> float | None:
     return float(np.std(values, ddof=1)) if len(values) >= 2 else None
 
 
-def _accuracy(the_plan: Plan, main: Outcome, outcomes: dict) -> dict:
-    """Error estimates only from runs that were made; never invented."""
+def _accuracy(the_plan: Plan, main: Outcome, outcomes: dict, prior_study=None) -> dict:
+    """Error estimates only from runs that were made (here or in a study); never invented."""
     estimates: dict[str, dict] = {}
     notes = []
+    if prior_study is not None:
+        from .study import study_error_estimates
+
+        label, study_result = prior_study
+        estimates.update(study_error_estimates(study_result, the_plan.dt_s, label))
+        if not estimates:
+            notes.append(f"{label} of this scene has no level at dt_s = {the_plan.dt_s:.4g} s")
     comp = outcomes["companion"]
     if comp:
         c = comp[0]
@@ -442,7 +454,8 @@ def _accuracy(the_plan: Plan, main: Outcome, outcomes: dict) -> dict:
             "estimates": estimates or None, "note": "; ".join(notes) or None}
 
 
-def _summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: float, *, wall_s: float,
+def _summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: float,
+             prior_study: tuple[str, dict] | None, *, wall_s: float,
              stepping_wall_s: float, total_particle_steps: int) -> dict:
     sim = main.sim
     sc = request.scene
@@ -540,6 +553,6 @@ def _summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: float,
         "stepping_wall_time_s": stepping_wall_s,
         "runs": the_plan.runs,
     }
-    summary["accuracy"] = _accuracy(the_plan, main, outcomes)
+    summary["accuracy"] = _accuracy(the_plan, main, outcomes, prior_study)
     summary["warnings"] = warnings
     return summary

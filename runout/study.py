@@ -22,6 +22,7 @@ study.json from their summaries; `run_study_locally` is the CLI's sequential dri
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -395,3 +396,59 @@ def run_study_locally(study: StudyRequest, out_dir: Path, progress=None) -> dict
         last = jobs[-1][2].run.end_time_s
         progress(Progress(1.0, last, last, tracker.steps_before, tracker.wall_before, 0.0, "collapse"))
     return result
+
+
+# --- using a finished study for the accuracy block of ordinary runs -------------------------
+
+
+def scene_fingerprint(request) -> str:
+    """What makes two requests the same physical question, whatever dt and seed they use.
+
+    The scene, the collapse time, the settling protocol and the run-out's mass fraction;
+    a study's level runs share it with any simulation of that scene.
+    """
+    import hashlib
+
+    key = {"scene": request.scene.model_dump(mode="json"),
+           "end_time_s": request.run.end_time_s,
+           "settling": request.run.settling.model_dump(mode="json"),
+           "mass_fraction": request.observables.runout.mass_fraction}
+    return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
+
+
+def study_error_estimates(study_result: dict, dt_s: float, label: str) -> dict[str, dict]:
+    """Error estimates for a run at dt_s from a study of the same scene: {} if no level matches.
+
+    "study": the level's time-step error against the study's finest level (mean over the
+    study's seeds), or for the finest level itself the Richardson remaining error when the
+    study could determine one. "seed_spread": the sample std of the study's seeds at that
+    level. Only what the study measured is reported.
+    """
+    levels = study_result.get("levels") or []
+    match = [row for row in levels if math.isclose(row["dt_s"], dt_s, rel_tol=1e-9)]
+    if not match:
+        return {}
+    row = match[0]
+    n_seeds = len(row.get("seeds") or [])
+    out: dict[str, dict] = {}
+    finest = row is levels[-1]
+    richardson = (study_result.get("richardson") or {}).get("runout_m") or {}
+    error = richardson.get("remaining_error") if finest else row.get("runout_error_m")
+    if error is not None:
+        how = ("Richardson estimate of the remaining error at the finest level" if finest else
+               f"|mean L at dt_fraction_of_tc={row['dt_fraction_of_tc']:g} - mean L at the finest level "
+               f"({levels[-1]['dt_fraction_of_tc']:g})| over {n_seeds} seed(s)")
+        est = {"method": f"{label}: {how}", "runout_m": float(error)}
+        if not finest:
+            for key, src in (("peak_vy_m_s", "peak_vy_error_m_s"), ("peak_vz_m_s", "peak_vz_error_m_s")):
+                if row.get(src) is not None:
+                    est[key] = float(row[src])
+        out["study"] = est
+    if row.get("runout_seed_spread_m") is not None and n_seeds >= 2:
+        est = {"method": f"{label}: sample standard deviation over its {n_seeds} seeds at this dt",
+               "runout_m": float(row["runout_seed_spread_m"]), "seeds": n_seeds}
+        for key, src in (("peak_vy_m_s", "peak_vy_seed_spread_m_s"), ("peak_vz_m_s", "peak_vz_seed_spread_m_s")):
+            if row.get(src) is not None:
+                est[key] = float(row[src])
+        out["seed_spread"] = est
+    return out

@@ -172,3 +172,35 @@ def test_incomplete_or_foreign_runs_are_refused(make_study):
         assemble_study(study, runs + [(0.02, 1, runs[0][2])])
     with pytest.raises(ValueError, match="two runs"):
         assemble_study(study, runs + [runs[0]])
+
+
+def test_a_run_at_a_studied_level_gets_the_study_estimates():
+    from runout.study import study_error_estimates
+
+    study = {"levels": [
+        {"dt_fraction_of_tc": 0.05, "dt_s": 5e-5, "seeds": [1, 2], "runout_error_m": 0.004,
+         "runout_seed_spread_m": 0.01, "peak_vy_error_m_s": 0.02, "peak_vy_seed_spread_m_s": 0.05},
+        {"dt_fraction_of_tc": 0.02, "dt_s": 2e-5, "seeds": [1, 2], "runout_error_m": None,
+         "runout_seed_spread_m": 0.012}],
+        "richardson": {"runout_m": {"observed_order": None, "remaining_error": None}}}
+    coarse = study_error_estimates(study, 5e-5, "study X")
+    assert coarse["study"]["runout_m"] == 0.004 and coarse["study"]["peak_vy_m_s"] == 0.02
+    assert coarse["seed_spread"] == {"method": "study X: sample standard deviation over its 2 seeds at this dt",
+                                     "runout_m": 0.01, "seeds": 2, "peak_vy_m_s": 0.05}
+    finest = study_error_estimates(study, 2e-5, "study X")
+    assert "study" not in finest  # no Richardson estimate: nothing is invented
+    assert finest["seed_spread"]["runout_m"] == 0.012
+    assert study_error_estimates(study, 3e-5, "study X") == {}  # no such level
+
+
+def test_scene_fingerprint_ignores_dt_and_seed_but_not_the_scene():
+    from api_schemas import get_preset
+    from runout.study import scene_fingerprint
+
+    base = get_preset("paper-mono-a1.1")
+    body = base.as_json()
+    body["run"].update(seed=9, dt_fraction_of_tc=0.01)
+    same = type(base).model_validate(body)
+    body["scene"]["particles"]["count"] = 499
+    other = type(base).model_validate(body)
+    assert scene_fingerprint(base) == scene_fingerprint(same) != scene_fingerprint(other)

@@ -98,6 +98,17 @@ def test_a_study_runs_its_levels_as_jobs_and_is_assembled(service, tmp_path):
         with h5py.File(tmp_path / "s.h5") as f:
             assert list(f["levels/dt_fraction_of_tc"][:]) == [0.05, 0.03, 0.02]
 
+        # a later run of the same scene at a studied dt carries the study's error estimate
+        later = tiny_request(seed=7)
+        later["run"]["dt_fraction_of_tc"] = 0.03
+        job = client.submit(later)
+        done = wait_until(lambda: (lambda j: j if j["state"] in ("succeeded", "failed") else None)(
+            client.get(job["id"])), 120, 0.2, what="run of a studied scene")
+        assert done["state"] == "succeeded", done
+        estimate = client.result(job["id"])["accuracy"]["estimates"]["study"]
+        assert estimate["runout_m"] == pytest.approx(result["levels"][1]["runout_error_m"])
+        assert study["id"] in estimate["method"]
+
 
 def test_runout_submit_waits_and_downloads(service, tmp_path):
     import json
