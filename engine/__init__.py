@@ -1,1 +1,5 @@
-"""engine."""
+"""The DEM engine: pure numerics for the seed paper's column collapse.
+
+It imports no web, queue or storage code, so a plain script can build a scene, run it and
+read the particles (engine.column, engine.simulation); see docs/architecture.md.
+"""

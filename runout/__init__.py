@@ -1,1 +1,1 @@
-"""runout."""
+"""The product glue over the engine: pipeline, result files, studies, job driver, client, CLI."""

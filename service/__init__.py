@@ -1,1 +1,1 @@
-"""service."""
+"""The HTTP front end: validation, the job store (the source of truth), auth and limits."""

@@ -1,1 +1,1 @@
-"""worker."""
+"""Workers that run stored jobs: Celery on Redis for scale-out, the local runner embedded."""
