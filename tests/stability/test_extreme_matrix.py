@@ -1,8 +1,8 @@
 """The extreme-case matrix at small size: every case runs within its bounds, is refused, or fails.
 
 Bounds of a run (tests/stability/cases.py, checked independently of the guards): finite
-state, nothing beyond a wall by more than r/2, overlap < 50% of the smaller radius,
-energy rise above its running minimum <= 2% + (omega_max dt)^2/2 of M g H + E_kin,0.
+state, overlap below 50% of the smaller radius, no particle beyond a wall by more than
+half its radius, energy rise above its running minimum <= 2% + (omega_max dt)^2/2 of M g H + E_kin,0.
 """
 
 import pytest
