@@ -1,0 +1,106 @@
+"""What one engine run collects at its output triggers: exactly what the request asked for.
+
+HOOMD-style: the step loop knows nothing of these; `engine.column.run_collapse` fires
+`Observers.output` (and `Observers.trajectory`) on their schedules between chunks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from api_schemas.request import SimulationRequest
+from engine.column import Channel
+from engine.observables import coarse_grain, peaks, profiles, runout
+from engine.observables.energy import kinetic_energy_j, potential_energy_j, sphere_inertia_kg_m2
+from engine.simulation import Simulation, Snapshot
+
+from .record import FieldSeries
+
+
+class Observers:
+    """Collects, at output triggers, exactly what the request asked for."""
+
+    def __init__(self, request: SimulationRequest, sim: Simulation, channel: Channel, fields_needed: bool):
+        self.request = request
+        self.sim = sim
+        self.channel = channel
+        self.mass_fraction = request.observables.runout.mass_fraction
+        self.times: list[float] = []
+        self.steps: list[int] = []
+        self.runout: list[float] = []
+        self.front: list[float] = []
+        self.furthest: list[float] = []
+        self.energy: dict[str, list[float]] = {"kinetic_j": [], "potential_j": [], "elastic_j": []}
+        self.want_profiles = "profiles" in request.outputs
+        self.fields_needed = fields_needed
+        self.profile_heights: list[np.ndarray] = []
+        r_max = float(sim.rad.max())
+        if self.want_profiles:
+            width = request.profile_bin_width_m()
+            self.y_edges = np.arange(0.0, channel.length_m + 0.5 * width, width)
+            if self.y_edges[-1] < channel.length_m:
+                self.y_edges = np.append(self.y_edges, channel.length_m)
+        if fields_needed:
+            grid = request.field_grid()
+            self.grid = grid
+            self.field_y, self.field_z = coarse_grain.default_grid(channel.length_m, channel.height_m,
+                                                                    grid.spacing_m)
+            self.fields: dict[str, list[np.ndarray]] = {"density": [], "vy": [], "vz": []}
+        self.contact_tol = 0.05 * r_max
+        self.inertia = sphere_inertia_kg_m2(sim.mass, sim.rad)
+        self.traj: dict[str, list] = {"step": [], "time": [], "pos": [], "vel": [], "omg": []}
+
+    def output(self, snap: Snapshot) -> None:
+        self.times.append(snap.time_s)
+        self.steps.append(snap.step)
+        self.runout.append(runout.mass_quantile_runout(snap.position_m, snap.radius_m, snap.mass_kg,
+                                                       self.mass_fraction))
+        self.front.append(runout.connected_front(snap.position_m, snap.radius_m, self.contact_tol))
+        self.furthest.append(runout.furthest_surface(snap.position_m, snap.radius_m))
+        g = self.sim.gravity_m_s2
+        self.energy["kinetic_j"].append(kinetic_energy_j(snap.mass_kg, snap.velocity_m_s, self.inertia,
+                                                         snap.angular_velocity_rad_s))
+        self.energy["potential_j"].append(potential_energy_j(snap.mass_kg, snap.position_m[:, 2], g))
+        self.energy["elastic_j"].append(self.sim.elastic_energy_j())
+        if self.want_profiles:
+            self.profile_heights.append(profiles.free_surface_profile(
+                snap.position_m, snap.radius_m, self.y_edges, self.channel.width_m))
+        if self.fields_needed:
+            f = coarse_grain.gaussian_fields(snap.position_m, snap.velocity_m_s, snap.mass_kg,
+                                             self.field_y, self.field_z, self.channel.width_m,
+                                             self.grid.kernel_width_m, self.grid.cutoff_multiple)
+            self.fields["density"].append(f.density_kg_m3)
+            self.fields["vy"].append(f.vy_m_s)
+            self.fields["vz"].append(f.vz_m_s)
+
+    def trajectory(self, snap: Snapshot) -> None:
+        for key, value in (("step", snap.step), ("time", snap.time_s), ("pos", snap.position_m),
+                           ("vel", snap.velocity_m_s), ("omg", snap.angular_velocity_rad_s)):
+            self.traj[key].append(value)
+
+    # -- derived ------------------------------------------------------------------------
+    def field_series(self) -> FieldSeries:
+        return FieldSeries(self.field_y, self.field_z, np.array(self.times),
+                           np.array(self.fields["density"]), np.array(self.fields["vy"]),
+                           np.array(self.fields["vz"]))
+
+    def peak_table(self, density_kg_m3: float) -> dict:
+        fs = self.field_series()
+        return peaks.peak_table(fs.times_s, fs.y_m, fs.z_m, fs.vy_m_s, fs.vz_m_s, fs.density_kg_m3,
+                                peaks.bulk_density_threshold_kg_m3(density_kg_m3))
+
+
+@dataclass
+class Outcome:
+    observers: Observers
+    sim: Simulation
+    settling: object
+    height_m: float
+    aspect_ratio: float
+    settled_overlap_ratio: float
+    settling_steps: int
+    peaks: dict | None
+    radii: np.ndarray
+    energy: dict  # balance since the release: at_release_j, final_{kinetic,potential,elastic,dissipated,total}_j

@@ -1,0 +1,91 @@
+"""A request translated for the engine, and what it will cost, before anything runs.
+
+The service calls `plan()` at submission (cost limits, and the 422 for an unstable time
+step); the pipeline calls it again to run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from api_schemas.request import SimulationRequest
+from engine import psd as psd_mod
+from engine.contact_law import ContactLaw, FrictionSpring
+from engine.timestep import ContactTiming, check_time_step, contact_timing
+
+# Expected settling duration, used for cost estimates and progress before the criterion is met.
+SETTLING_GUESS_S = 0.8
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What a request will run, known before anything runs (for validation and limits)."""
+
+    particle_count: int
+    timing: ContactTiming
+    dt_s: float
+    dt_fraction_of_tc: float
+    collapse_steps: int
+    settling_steps_max: int
+    runs: int  # main + companion + ensemble members
+
+    @property
+    def particle_steps_estimate(self) -> int:
+        settle = int(SETTLING_GUESS_S / self.dt_s)
+        return self.runs * self.particle_count * (self.collapse_steps + settle)
+
+    @property
+    def particle_steps_max(self) -> int:
+        return self.runs * self.particle_count * (self.collapse_steps + self.settling_steps_max)
+
+
+def engine_law(block) -> ContactLaw:
+    """api_schemas ContactLaw -> engine ContactLaw (a null mode is off)."""
+
+    def spring(b) -> FrictionSpring:
+        return FrictionSpring() if b is None else FrictionSpring(b.stiffness_n_m, b.damping_n_s_m, b.friction)
+
+    return ContactLaw(block.normal.stiffness_n_m, block.normal.damping_n_s_m,
+                      spring(block.tangential), spring(block.rolling), spring(block.torsion))
+
+
+def scene_laws(request: SimulationRequest) -> tuple[ContactLaw, ContactLaw | None]:
+    """The particle law and the wall override (None: walls use the particle law, as the seed)."""
+    contact = request.scene.contact
+    return engine_law(contact), (engine_law(contact.walls) if contact.walls is not None else None)
+
+
+def engine_psd(block) -> psd_mod.Monodisperse | psd_mod.TablePSD:
+    if block.kind == "monodisperse":
+        return psd_mod.Monodisperse(block.radius_m)
+    return psd_mod.TablePSD(np.array(block.radius_m), np.array(block.cumulative_fraction), block.basis)
+
+
+def particle_count(request: SimulationRequest) -> int:
+    p = request.scene.particles
+    if p.count is not None:
+        return int(p.count)
+    return psd_mod.count_for_total_mass(engine_psd(p.psd), p.total_mass_kg,
+                                        request.scene.material.density_kg_m3)
+
+
+def plan(request: SimulationRequest, dt_scale: float = 1.0) -> Plan:
+    """Derive dt and the cost; raises engine.timestep.TimeStepTooLarge for an unstable dt."""
+    scene = request.scene
+    stats = psd_mod.psd_statistics(engine_psd(scene.particles.psd))
+    law, wall_law = scene_laws(request)
+    timing = contact_timing(law, wall_law, stats.min_radius_m, scene.material.density_kg_m3,
+                            max_radius_m=stats.max_radius_m)
+    run = request.run
+    if run.dt_s is not None:
+        dt = run.dt_s * dt_scale
+    else:
+        dt = run.dt_fraction_of_tc * timing.reference_time_s * dt_scale
+    check_time_step(dt, timing)
+    runs = 1 + int(run.companion_run) + len(run.seeds)
+    return Plan(particle_count(request), timing, dt, dt / timing.reference_time_s,
+                int(math.ceil(run.end_time_s / dt)), int(math.ceil(run.settling.max_time_s / dt)),
+                runs)

@@ -1,0 +1,175 @@
+"""result.json's tree from one request's engine runs: column, contact, numerics, run-out,
+profiles, peaks, cost, accuracy and warnings (the contract is api_schemas.result)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from engine import psd as psd_mod
+from engine.observables import profiles
+
+from .observers import Outcome
+from .plan import Plan
+
+# Overlap (relative to the smaller radius) above which a result carries a physics warning:
+# the contact is soft for the load and the column compresses visibly.
+SOFT_CONTACT_WARNING_RATIO = 0.10
+
+
+def _energy_block(main: Outcome, gravity_m_s2: float) -> dict:
+    """Kinetic + gravitational + elastic + dissipated since the release, and how well it closes.
+
+    The balance error is relative to M g H, the energy the collapse can release.
+    """
+    e = main.energy
+    scale = float(main.sim.mass.sum()) * gravity_m_s2 * main.height_m
+    return {"at_release_j": e["at_release_j"], "final_kinetic_j": e["final_kinetic_j"],
+            "final_potential_j": e["final_potential_j"], "final_elastic_j": e["final_elastic_j"],
+            "dissipated_j": e["final_dissipated_j"],
+            "balance_error_ratio": abs(e["final_total_j"] - e["at_release_j"]) / scale if scale > 0 else 0.0}
+
+
+def _spread(values: list[float]) -> float | None:
+    return float(np.std(values, ddof=1)) if len(values) >= 2 else None
+
+
+def _accuracy(the_plan: Plan, main: Outcome, outcomes: dict, prior_study=None) -> dict:
+    """Error estimates only from runs that were made (here or in a study); never invented."""
+    estimates: dict[str, dict] = {}
+    notes = []
+    if prior_study is not None:
+        from .study import study_error_estimates
+
+        label, study_result = prior_study
+        estimates.update(study_error_estimates(study_result, the_plan.dt_s, label))
+        if not estimates:
+            notes.append(f"{label} of this scene has no level at dt_s = {the_plan.dt_s:.4g} s")
+    comp = outcomes["companion"]
+    if comp:
+        c = comp[0]
+        est = {"method": "companion run at 2 dt (same seed): |L(dt) - L(2 dt)|",
+               "runout_m": abs(main.observers.runout[-1] - c.observers.runout[-1])}
+        if main.peaks and c.peaks:
+            est["peak_vy_m_s"] = abs(main.peaks["vy"]["value_m_s"] - c.peaks["vy"]["value_m_s"])
+            est["peak_vz_m_s"] = abs(main.peaks["vz"]["value_m_s"] - c.peaks["vz"]["value_m_s"])
+        estimates["time_step"] = est
+    ens = [main] + outcomes["ensemble"]
+    if len(ens) >= 2:
+        est = {"method": f"sample standard deviation over {len(ens)} seeds",
+               "seeds": len(ens),
+               "runout_m": _spread([o.observers.runout[-1] for o in ens])}
+        if all(o.peaks for o in ens):
+            est["peak_vy_m_s"] = _spread([o.peaks["vy"]["value_m_s"] for o in ens])
+            est["peak_vz_m_s"] = _spread([o.peaks["vz"]["value_m_s"] for o in ens])
+        estimates["seed_spread"] = est
+    if not estimates:
+        notes.append("no error estimate available: ask for run.companion_run (time-step error) or "
+                     "run.seeds (packing spread), or run a study (POST /v1/studies)")
+    return {"dt_s": the_plan.dt_s, "dt_fraction_of_tc": the_plan.dt_fraction_of_tc,
+            "estimates": estimates or None, "note": "; ".join(notes) or None}
+
+
+def build_summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: float,
+             prior_study: tuple[str, dict] | None, *, wall_s: float,
+             stepping_wall_s: float, total_particle_steps: int) -> dict:
+    sim = main.sim
+    sc = request.scene
+    obs = main.observers
+    stats = psd_mod.sample_statistics(main.radii)
+    timing = the_plan.timing
+    warnings = []
+    if not main.settling.settled:
+        warnings.append(
+            f"column did not meet the settling criterion within run.settling.max_time_s = "
+            f"{main.settling.criterion.max_time_s:g} s (kinetic energy ratio "
+            f"{main.settling.kinetic_energy_ratio:.3g}); released anyway")
+    if main.height_m > sc.channel.height_m:
+        warnings.append(
+            f"the settled column (H = {main.height_m:.3f} m) stands above the channel's side walls "
+            f"(scene.channel.height_m = {sc.channel.height_m:g} m); the channel has no lid, so this "
+            "only matters if the real equipment has one")
+    warnings += [w for w in getattr(sim, "warnings", []) if w not in warnings]  # guards' own
+    max_overlap = max(main.settled_overlap_ratio, sim.max_overlap_ratio)
+    if max_overlap > SOFT_CONTACT_WARNING_RATIO and not any("soft contact" in w for w in warnings):
+        warnings.append(
+            f"soft contact: the largest overlap reached {100 * max_overlap:.1f}% of the smaller "
+            f"radius (above {100 * SOFT_CONTACT_WARNING_RATIO:.0f}%): the contact stiffness is low "
+            "for this load, so the column compresses; physics, not numerics")
+    summary = {
+        "column": {
+            "particle_count": sim.particle_count,
+            "total_mass_kg": float(sim.mass.sum()),
+            "height_m": main.height_m,
+            "aspect_ratio": main.aspect_ratio,
+            "psd": {"d10_m": stats.d10_m, "d50_m": stats.d50_m, "d60_m": stats.d60_m,
+                    "uniformity_coefficient": stats.uniformity_coefficient,
+                    "number_mean_radius_m": stats.number_mean_radius_m,
+                    "mass_mean_radius_m": stats.mass_mean_radius_m,
+                    "min_radius_m": stats.min_radius_m, "max_radius_m": stats.max_radius_m},
+            "settling": {"settled": main.settling.settled,
+                         "settling_time_s": main.settling.settling_time_s,
+                         "kinetic_energy_ratio": main.settling.kinetic_energy_ratio,
+                         "criterion": {"kinetic_energy_ratio": main.settling.criterion.kinetic_energy_ratio,
+                                       "min_time_s": main.settling.criterion.min_time_s,
+                                       "max_time_s": main.settling.criterion.max_time_s,
+                                       "friction": request.run.settling.friction},
+                         "fill_method": "random sequential addition in the closed reservoir, "
+                                        "largest first, seeded (engine/fill.py); settled with "
+                                        + ("the scene's contact law" if request.run.settling.friction == "scene"
+                                           else "friction off, switched on at release")},
+            "settled_max_overlap_ratio": main.settled_overlap_ratio,
+        },
+        "contact": {
+            "collision_time_s": timing.collision_time_s if math.isfinite(timing.collision_time_s) else None,
+            "restitution": timing.restitution,
+            "limiting_contact": timing.limiting_contact,
+            "stable_dt_s": timing.stable_dt_s,
+            "limiting_mode": timing.limiting_mode.name,
+        },
+        "numerics": {
+            "dt_s": the_plan.dt_s,
+            "dt_fraction_of_tc": the_plan.dt_fraction_of_tc,
+            "steps": sim.steps,
+            "settling_steps": main.settling_steps,
+            "collapse_steps": sim.steps - main.settling_steps,
+            "max_overlap_ratio": max_overlap,
+            "neighbour_rebuilds": sim.rebuilds,
+            "energy": _energy_block(main, sc.gravity_m_s2),
+            "integrator": "velocity Verlet (kick-drift-kick), dashpots at the half-step velocity",
+            "kernel_variant": sim.features.tag,
+        },
+        "runout": {
+            "final_m": obs.runout[-1],
+            "time_s": list(map(float, obs.times)),
+            "length_m": list(map(float, obs.runout)),
+            "mass_fraction": obs.mass_fraction,
+            "front_final_m": obs.front[-1],
+            "furthest_final_m": obs.furthest[-1],
+            "definition": "front surface y + r of the particle at which the cumulative mass, "
+                          "sorted by y + r from the back wall, reaches mass_fraction",
+        },
+    }
+    if obs.want_profiles:
+        y_c = 0.5 * (obs.y_edges[1:] + obs.y_edges[:-1])
+        final = obs.profile_heights[-1]
+        summary["profiles"] = {
+            "deposit_height_at_back_wall_m": profiles.deposit_height_at_back_wall(
+                sim.pos, sim.rad, sc.channel.width_m),
+            "final_slope_angle_deg": profiles.slope_angle_deg(y_c, final, 0.0, obs.runout[-1]),
+            "bin_width_m": float(obs.y_edges[1] - obs.y_edges[0]),
+        }
+    if "peaks" in request.outputs:
+        summary["peaks"] = main.peaks
+    summary["cost"] = {
+        "wall_time_s": wall_s,
+        "particle_steps": int(total_particle_steps),
+        "particle_steps_per_s": total_particle_steps / stepping_wall_s if stepping_wall_s > 0 else None,
+        "compile_time_s": compile_s,
+        "stepping_wall_time_s": stepping_wall_s,
+        "runs": the_plan.runs,
+    }
+    summary["accuracy"] = _accuracy(the_plan, main, outcomes, prior_study)
+    summary["warnings"] = warnings
+    return summary
