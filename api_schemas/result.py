@@ -230,6 +230,9 @@ class CostSummary(ResultModel):
     compile_time_s: float = Field(ge=0.0)
     stepping_wall_time_s: float | None = Field(None, ge=0.0)
     runs: int | None = Field(None, ge=1, description="Engine runs in this job (main + companion + seeds).")
+    resumed_from_checkpoint_at_s: float | None = Field(
+        None, ge=0.0, description="When a redelivered job resumed from a checkpoint: the simulated "
+        "time after release it went on from (wall_time_s is then this attempt's only), s.")
 
 
 class ErrorEstimate(ResultModel):

@@ -137,6 +137,7 @@ def prepare_column(
     if frictionless_settling:
         sim.set_law(_normal_only(scene.law),
                     _normal_only(scene.wall_law) if scene.wall_law is not None else None)
+    sim.reset_energy_account()
     report = settle(sim, criterion, on_chunk=on_chunk, should_cancel=should_cancel,
                     check=make_guards(scene.channel, sim=sim))
     height = column_height_m(sim)
@@ -173,16 +174,27 @@ def run_collapse(
     *,
     on_chunk: Callable[[ChunkReport], None] | None = None,
     should_cancel: Callable[[], bool] | None = None,
+    start_step: int = 0,
+    after_stop: Callable[[int], None] | None = None,
 ) -> None:
-    """Run from the release to end_time_s, firing each trigger on its schedule (t = 0 included)."""
+    """Run from the release to end_time_s, firing each trigger on its schedule (t = 0 included).
+
+    start_step > 0 resumes a restored column at that many steps after the release: the
+    triggers up to and including it have fired already. after_stop(steps since release)
+    is called after each output stop, where the state is complete (a checkpoint point).
+    """
     sim = column.sim
     total = int(math.ceil(end_time_s / sim.dt_s - 1e-9))
     triggers = triggers or []
     schedules = [set(output_steps(t.period_s, sim.dt_s, total).tolist()) for t in triggers]
     stops = sorted(set().union(*schedules)) if schedules else [total]
+    if start_step == 0:
+        sim.reset_energy_account()  # the balance of the collapse starts at the release
     check = make_guards(channel, sim=sim)
-    done = 0
+    done = start_step
     for stop in stops:
+        if start_step > 0 and stop <= start_step:
+            continue
         if stop > done:
             sim.run(stop - done, on_chunk=on_chunk, should_cancel=should_cancel, check=check)
             done = stop
@@ -191,5 +203,7 @@ def run_collapse(
             snap = sim.snapshot()
             for t in due:
                 t.action(snap)
+        if after_stop is not None and done < total:
+            after_stop(done)
     if done < total:
         sim.run(total - done, on_chunk=on_chunk, should_cancel=should_cancel, check=check)

@@ -177,7 +177,6 @@ class RunGuards:
 
     def start(self, sim) -> None:
         """Take the energy reference from the current state (before the phase runs)."""
-        sim.reset_energy_account()
         self.scale_j = energy_scale_j(sim)
         if self._fixed_tolerance is not None:
             self.tolerance_ratio = self._fixed_tolerance

@@ -112,6 +112,17 @@ class Simulation:
         self.set_walls(walls)
         self._rebuild()
         self._compute_forces()
+        self.reset_energy_account()
+
+    # -- checkpoints: the whole state pickles; the compiled kernels are reloaded ----------
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        del state["k"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.k = load_variant(self.features)
 
     # -- set-up -----------------------------------------------------------------------
     def _alloc_pairs(self, capacity: int) -> None:

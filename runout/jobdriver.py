@@ -19,6 +19,7 @@ from typing import Any
 
 from engine.errors import Cancelled as EngineCancelled
 from engine.errors import SimulationFailed
+from runout.checkpoint import Checkpointer
 from runout.writers.jsonable import to_jsonable
 from service import artifacts
 from service.store import Job, JobStore
@@ -132,8 +133,12 @@ def _pipeline():
     return pipeline
 
 
+DEFAULT_CHECKPOINT_INTERVAL_S = 60.0
+
+
 def execute_job(store: JobStore, job_id: str, artifacts_dir: Path, worker_id: str, *,
-                lease_s: float = 30.0, max_attempts: int = 3, progress_interval_s: float = 0.5) -> None:
+                lease_s: float = 30.0, max_attempts: int = 3, progress_interval_s: float = 0.5,
+                checkpoint_interval_s: float = DEFAULT_CHECKPOINT_INTERVAL_S) -> None:
     """Claim `job_id` and run it to one final state; a job not claimable is left alone.
 
     A study is claimed only once all its simulations have ended; it is then assembled."""
@@ -148,16 +153,18 @@ def execute_job(store: JobStore, job_id: str, artifacts_dir: Path, worker_id: st
         assemble_claimed_study(store, job, artifacts_dir, worker_id, lease_s=lease_s)
         return
     run_claimed(store, job, artifacts_dir, worker_id, lease_s=lease_s, max_attempts=max_attempts,
-                progress_interval_s=progress_interval_s)
+                progress_interval_s=progress_interval_s, checkpoint_interval_s=checkpoint_interval_s)
 
 
 def run_claimed(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, *,
-                lease_s: float = 30.0, max_attempts: int = 3, progress_interval_s: float = 0.5) -> str | None:
+                lease_s: float = 30.0, max_attempts: int = 3, progress_interval_s: float = 0.5,
+                checkpoint_interval_s: float = DEFAULT_CHECKPOINT_INTERVAL_S) -> str | None:
     """Run a job this worker holds; returns the final state published, or None if the
     lease was lost (someone else owns the job now and publishes instead). The last
     simulation of a study to end assembles the study."""
     state = _run_simulation(store, job, artifacts_dir, worker_id, lease_s=lease_s,
-                            progress_interval_s=progress_interval_s)
+                            progress_interval_s=progress_interval_s,
+                            checkpoint_interval_s=checkpoint_interval_s)
     if state is not None and job.parent_id is not None:
         execute_job(store, job.parent_id, artifacts_dir, worker_id, lease_s=lease_s, max_attempts=max_attempts)
     return state
@@ -188,7 +195,8 @@ def prior_study(store: JobStore, tenant: str, request, artifacts_dir: Path) -> t
 
 
 def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, *,
-                    lease_s: float, progress_interval_s: float) -> str | None:
+                    lease_s: float, progress_interval_s: float,
+                    checkpoint_interval_s: float = DEFAULT_CHECKPOINT_INTERVAL_S) -> str | None:
     pipeline = _pipeline()
     cancelled_types = tuple({getattr(pipeline, "Cancelled", EngineCancelled), EngineCancelled})
     artifacts_dir = Path(artifacts_dir)
@@ -197,6 +205,7 @@ def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: s
     deadline_s = (job.cost or {}).get("soft_time_limit_s")
     finish = lambda state, **kw: store.finish(job.id, worker_id, job.attempt, state, **kw)  # noqa: E731
 
+    checkpointer = Checkpointer(artifacts.checkpoint_path(artifacts_dir, job.id), checkpoint_interval_s)
     with _Lease(store, job, worker_id, lease_s, progress_interval_s, deadline_s) as lease:
         try:
             out_dir.mkdir(parents=True)
@@ -205,7 +214,8 @@ def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: s
             request = SimulationRequest.model_validate(job.request)
             prior = None if job.parent_id is not None else prior_study(store, job.tenant, request, artifacts_dir)
             result = pipeline.run_request(request, out_dir, progress=lease.on_progress,
-                                          should_cancel=lease.should_cancel, prior_study=prior)
+                                          should_cancel=lease.should_cancel, prior_study=prior,
+                                          checkpoint=checkpointer)
             lease.beat()
             if lease.lost:
                 raise cancelled_types[0]("lease lost")
@@ -236,6 +246,8 @@ def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: s
             return "failed"
         finally:
             artifacts.remove_attempts(artifacts_dir, job.id)
+            if not lease.lost:  # the job has ended here (a lost lease: the new owner needs it)
+                checkpointer.clear()
 
 
 def assemble_claimed_study(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, *,

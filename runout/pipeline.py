@@ -24,6 +24,7 @@ from engine.errors import Cancelled, SimulationFailed
 from engine.observables import coarse_grain, profiles, runout
 from engine.simulation import ChunkReport, features_of
 
+from .checkpoint import Checkpointer, InProgress, JobState
 from .observers import Observers, Outcome
 from .plan import SETTLING_GUESS_S, Plan, engine_law, engine_psd, particle_count, plan, scene_laws
 from .record import ProfileSeries, RunRecord, TrajectorySeries
@@ -90,36 +91,51 @@ class _null_dir:
 
 def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_stored: bool,
              on_chunk: Callable[[ChunkReport, str], None] | None = None,
-             should_cancel: Callable[[], bool] | None = None) -> Outcome:
-    """Fill, settle, release and collapse one column; observers as the request asks."""
+             should_cancel: Callable[[], bool] | None = None,
+             resume: InProgress | None = None,
+             save: Callable[[InProgress], None] | None = None) -> Outcome:
+    """Fill, settle, release and collapse one column; observers as the request asks.
+
+    With `resume`, go on from a checkpointed collapse instead; `save` is offered a
+    complete InProgress at every output stop (the caller decides whether to write it).
+    """
     sc = request.scene
     channel = Channel(sc.channel.length_m, sc.channel.width_m, sc.channel.height_m,
                       sc.channel.reservoir_length_m)
-    rng = np.random.default_rng(seed)
-    radii = psd_mod.sample_radii(engine_psd(sc.particles.psd), the_plan.particle_count, rng)
-    law, wall_law = scene_laws(request)
-    scene = ColumnScene(channel, radii, sc.material.density_kg_m3, law, the_plan.dt_s,
-                        wall_law=wall_law, gravity_m_s2=sc.gravity_m_s2)
-    st = request.run.settling
-    criterion = SettlingCriterion(st.kinetic_energy_ratio, st.min_time_s, st.max_time_s)
 
     def chunk(phase):
         return (lambda report: on_chunk(report, phase)) if on_chunk else None
 
-    column = prepare_column(scene, seed, criterion, frictionless_settling=(st.friction == "off"),
-                            on_chunk=chunk("settling"), should_cancel=should_cancel)
-    settling_steps = column.sim.steps
-    column.sim.reset_overlap_record()
-    fields_needed = request.computes_fields
-    obs = Observers(request, column.sim, channel, fields_needed)
+    if resume is None:
+        rng = np.random.default_rng(seed)
+        radii = psd_mod.sample_radii(engine_psd(sc.particles.psd), the_plan.particle_count, rng)
+        law, wall_law = scene_laws(request)
+        scene = ColumnScene(channel, radii, sc.material.density_kg_m3, law, the_plan.dt_s,
+                            wall_law=wall_law, gravity_m_s2=sc.gravity_m_s2)
+        st = request.run.settling
+        criterion = SettlingCriterion(st.kinetic_energy_ratio, st.min_time_s, st.max_time_s)
+        column = prepare_column(scene, seed, criterion, frictionless_settling=(st.friction == "off"),
+                                on_chunk=chunk("settling"), should_cancel=should_cancel)
+        settling_steps = column.sim.steps
+        column.sim.reset_overlap_record()
+        obs = Observers(request, column.sim, channel, request.computes_fields)
+        sim = column.sim
+        released = sim.kinetic_energy_j() + sim.potential_energy_j() + sim.elastic_energy_j()
+        start_step = 0
+    else:
+        column, obs = resume.column, resume.observers
+        sim, released, settling_steps = column.sim, resume.released_j, resume.settling_steps
+        start_step = resume.steps_since_release
     triggers = [Trigger(request.run.output_interval_s, obs.output)]
     traj_interval = request.trajectory_interval_s() if outputs_stored else None
     if traj_interval is not None:
         triggers.append(Trigger(traj_interval, obs.trajectory))
-    sim = column.sim
-    released = sim.kinetic_energy_j() + sim.potential_energy_j() + sim.elastic_energy_j()
+    def offer(steps_since_release: int) -> None:
+        save(InProgress(column, obs, steps_since_release, released, settling_steps))
+
     run_collapse(column, channel, request.run.end_time_s, triggers, on_chunk=chunk("collapse"),
-                 should_cancel=should_cancel)
+                 should_cancel=should_cancel, start_step=start_step,
+                 after_stop=offer if save is not None else None)
     energy = {"at_release_j": released, **{f"final_{k}": v for k, v in sim.energy_terms().items()}}
     wants_table = "peaks" in request.outputs or ("fields" in request.outputs and outputs_stored)
     table = obs.peak_table(sc.material.density_kg_m3) if wants_table else None
@@ -138,11 +154,14 @@ def run_request(
     should_cancel: Callable[[], bool] | None = None,
     write_files: bool = True,
     prior_study: tuple[str, dict] | None = None,
+    checkpoint: Checkpointer | None = None,
 ) -> dict:
     """Run the request (plus companion/ensemble runs it asks for), write files, return summary.
 
     prior_study: (label, study.json) of a finished study of the same scene
     (runout.study.scene_fingerprint); the level matching this dt gives error estimates.
+    checkpoint: resume from its file if there is one, and write it at output stops at most
+    every checkpoint.interval_s (the caller removes it once the job has ended).
     """
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
@@ -173,15 +192,29 @@ def run_request(
                           eta, phase))
 
     outcomes: dict[str, list[Outcome]] = {"main": [], "companion": [], "ensemble": []}
-    for kind, seed, p in jobs:
+    restored = checkpoint.load() if checkpoint is not None else None
+    first = 0
+    if restored is not None:
+        outcomes, first = restored.outcomes, restored.run_index
+        done_before[0], stepping_wall[0] = restored.steps_before, restored.stepping_wall_before_s
+    for index, (kind, seed, p) in enumerate(jobs):
+        if index < first:
+            continue
+        def save(in_progress: InProgress, index=index) -> None:
+            if checkpoint.due():
+                checkpoint.save(JobState(index, outcomes, done_before[0], stepping_wall[0], in_progress))
+
+        resume = restored.in_progress if restored is not None and index == first else None
         outcome = simulate(request, p, seed, outputs_stored=(kind == "main"), on_chunk=on_chunk,
-                           should_cancel=should_cancel)
+                           should_cancel=should_cancel, resume=resume,
+                           save=save if checkpoint is not None else None)
         outcomes[kind].append(outcome)
         done_before[0] += outcome.sim.steps
         stepping_wall[0] += outcome.sim.stepping_wall_s
     main = outcomes["main"][0]
     summary = build_summary(request, the_plan, main, outcomes, compile_s, prior_study,
-                       wall_s=time.perf_counter() - t_start, stepping_wall_s=stepping_wall[0],
+                            resumed_at_s=_resumed_at(restored),
+                            wall_s=time.perf_counter() - t_start, stepping_wall_s=stepping_wall[0],
                        total_particle_steps=sum(o.sim.steps * o.sim.particle_count
                                                 for v in outcomes.values() for o in v))
     RunResult.model_validate(summary)  # the contract holds before anything is written
@@ -195,6 +228,14 @@ def run_request(
         progress(Progress(1.0, request.run.end_time_s, request.run.end_time_s, done_before[0],
                           stepping_wall[0], 0.0, "collapse"))
     return summary
+
+
+def _resumed_at(restored: JobState | None) -> float | None:
+    """Simulated time since release at which this attempt took over, or None."""
+    if restored is None or restored.in_progress is None:
+        return None
+    sim = restored.in_progress.column.sim
+    return restored.in_progress.steps_since_release * sim.dt_s
 
 
 def _load_kernels(request: SimulationRequest) -> float:

@@ -72,7 +72,8 @@ def _accuracy(the_plan: Plan, main: Outcome, outcomes: dict, prior_study=None) -
 
 
 def build_summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: float,
-             prior_study: tuple[str, dict] | None, *, wall_s: float,
+             prior_study: tuple[str, dict] | None, *, resumed_at_s: float | None = None,
+             wall_s: float,
              stepping_wall_s: float, total_particle_steps: int) -> dict:
     sim = main.sim
     sc = request.scene
@@ -169,6 +170,7 @@ def build_summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: f
         "compile_time_s": compile_s,
         "stepping_wall_time_s": stepping_wall_s,
         "runs": the_plan.runs,
+        "resumed_from_checkpoint_at_s": resumed_at_s,
     }
     summary["accuracy"] = _accuracy(the_plan, main, outcomes, prior_study)
     summary["warnings"] = warnings

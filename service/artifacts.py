@@ -50,6 +50,11 @@ def plot_names(artifacts_dir: Path, job_id: str) -> list[str]:
     return sorted(p.stem for p in folder.glob("*.png") if PLOT_NAME.fullmatch(p.stem))
 
 
+def checkpoint_path(artifacts_dir: Path, job_id: str) -> Path:
+    """Where a running job keeps its checkpoint (beside, not inside, its result directory)."""
+    return Path(artifacts_dir) / f"{_checked(job_id)}.checkpoint"
+
+
 def remove_attempts(artifacts_dir: Path, job_id: str) -> None:
     """Delete leftovers of earlier attempts (a worker that died mid-write)."""
     for stale in Path(artifacts_dir).glob(f"{_checked(job_id)}.tmp-*"):

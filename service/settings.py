@@ -47,6 +47,8 @@ class Settings(BaseSettings):
     lease_s: float = Field(30.0, gt=0, description="A claimed job is re-queued if its lease is not renewed in this time.")
     max_attempts: int = Field(3, ge=1, description="Claims per job before it is failed as lost.")
     progress_interval_s: float = Field(0.5, gt=0, description="Least time between progress writes / cancel checks.")
+    checkpoint_interval_s: float = Field(
+        60.0, gt=0, description="Long jobs write a checkpoint at most this often; a redelivered job resumes from it.")
     poll_interval_s: float = Field(0.5, gt=0, description="Local runner: idle wait between looks at the queue.")
     reconcile_interval_s: float = Field(5.0, gt=0, description="Time between reconciler passes over expired leases.")
 

@@ -41,7 +41,8 @@ def worker_loop(settings_values: dict, stop: "multiprocessing.synchronize.Event"
             continue
         log.info("job %s attempt %d started", job.id, job.attempt)
         state = run_claimed(store, job, settings.resolved_artifacts_dir, me, lease_s=settings.lease_s,
-                            progress_interval_s=settings.progress_interval_s)
+                            progress_interval_s=settings.progress_interval_s,
+                            checkpoint_interval_s=settings.checkpoint_interval_s)
         log.info("job %s attempt %d ended %s", job.id, job.attempt, state)
     store.close()
 

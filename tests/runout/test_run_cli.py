@@ -153,3 +153,49 @@ def test_fields_without_peaks_still_get_their_velocity_maps(tmp_path):
     assert (tmp_path / "plots" / "velocity_vy.png").exists()
     with h5py.File(tmp_path / "result.h5", "r") as h5:
         assert "fields" in h5
+
+
+class Crash(Exception):
+    """Stands for a worker killed mid-run."""
+
+
+def test_a_run_resumed_from_its_checkpoint_equals_an_uninterrupted_one(tmp_path):
+    from runout.checkpoint import Checkpointer
+
+    body = tiny(outputs=["runout", "profiles", "fields", "peaks"])
+    body["run"]["seeds"] = [2]  # two engine runs: the checkpoint must know which one it is in
+    request = SimulationRequest.model_validate(body)
+    whole = run_request(request, tmp_path / "whole", write_files=False)
+
+    ckpt = Checkpointer(tmp_path / "job.checkpoint", interval_s=0.0)  # at every output stop
+
+    def crash_after_a_few_checkpoints():
+        if ckpt.saved >= 6:  # second run (seed 2) is under way: fail between chunks
+            raise Crash
+        return False
+
+    with pytest.raises(Crash):
+        run_request(request, tmp_path / "a", write_files=False, checkpoint=ckpt,
+                    should_cancel=crash_after_a_few_checkpoints)
+    saved = ckpt.load()
+    assert saved is not None and saved.in_progress is not None
+    assert saved.run_index == 1 and len(saved.outcomes["main"]) == 1  # inside the ensemble run
+    resumed = run_request(request, tmp_path / "b", write_files=False,
+                          checkpoint=Checkpointer(ckpt.path, interval_s=3600.0))
+    assert resumed["cost"]["resumed_from_checkpoint_at_s"] > 0.0
+    for key in ("time_s", "length_m", "final_m"):
+        assert resumed["runout"][key] == whole["runout"][key]
+    assert resumed["peaks"] == whole["peaks"]
+    assert resumed["accuracy"]["estimates"] == whole["accuracy"]["estimates"]
+    assert resumed["numerics"]["steps"] == whole["numerics"]["steps"]
+    assert resumed["numerics"]["energy"] == whole["numerics"]["energy"]
+
+
+def test_an_unreadable_checkpoint_is_ignored(tmp_path):
+    from runout.checkpoint import Checkpointer
+
+    path = tmp_path / "job.checkpoint"
+    path.write_bytes(b"not a pickle")
+    summary = run_request(SimulationRequest.model_validate(tiny(outputs=["runout"])), tmp_path,
+                          write_files=False, checkpoint=Checkpointer(path, 3600.0))
+    assert summary["cost"]["resumed_from_checkpoint_at_s"] is None

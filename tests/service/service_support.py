@@ -160,6 +160,7 @@ def service_env(data_dir: Path, **overrides: str) -> dict:
         "RUNOUT_RECONCILE_INTERVAL_S": "0.5",
         "RUNOUT_POLL_INTERVAL_S": "0.2",
         "RUNOUT_PROGRESS_INTERVAL_S": "0.2",
+        "RUNOUT_CHECKPOINT_INTERVAL_S": "0.3",
         "PYTHONUNBUFFERED": "1",
     })
     env.update(overrides)
@@ -285,10 +286,11 @@ def assert_watched_a_rising_run(seen: list[dict]) -> None:
 
 
 def kill_mid_run_and_watch(service, seed: int, running_timeout_s: float) -> dict:
-    """Submit a job, SIGKILL the process holding its lease once it runs, watch it end.
+    """Submit a job, SIGKILL the process holding its lease once it has checkpointed, watch it end.
 
-    Returns the final job resource; asserts it succeeded on attempt 2 with exactly one
-    artifacts directory (no leftover attempt directories).
+    Returns the final job resource; asserts it succeeded on attempt 2, resumed from the
+    checkpoint, with exactly one artifacts directory (no leftover attempt directories) and
+    no checkpoint left behind.
     """
     import signal
 
@@ -297,17 +299,23 @@ def kill_mid_run_and_watch(service, seed: int, running_timeout_s: float) -> dict
         with service.client() as client:
             job = client.submit(medium_request(end_time_s=2.0, seed=seed))
 
+            checkpoint = service.data_dir / "artifacts" / f"{job['id']}.checkpoint"
+
             def running():
                 row = store.get_job(job["id"])
-                return row if row.state == "running" and (row.progress or {}).get("fraction", 0) > 0 else None
+                started = row.state == "running" and (row.progress or {}).get("fraction", 0) > 0
+                return row if started and checkpoint.exists() else None
 
             row = wait_until(running, running_timeout_s, 0.05, what="job running")
             os.kill(lease_pid(row.lease_owner), signal.SIGKILL)
             final = watch(client, job["id"], timeout_s=180)[-1]
+            resumed = client.result(job["id"])["cost"]["resumed_from_checkpoint_at_s"] if \
+                final["state"] == "succeeded" else None
     finally:
         store.close()
     assert final["state"] == "succeeded", service.log_tail()
     assert final["attempt"] == 2
     root = service.data_dir / "artifacts"
     assert sorted(p.name for p in root.iterdir() if p.name.startswith(job["id"])) == [job["id"]]
+    assert resumed is not None and resumed > 0.0  # it went on from the checkpoint, not from zero
     return final

@@ -58,7 +58,7 @@ def new_job(store, **cost):
 
 
 def test_success_publishes_files_summary_and_warnings_once(monkeypatch, store, root):
-    def run(request, out_dir, progress=None, should_cancel=None, prior_study=None):
+    def run(request, out_dir, progress=None, should_cancel=None, prior_study=None, checkpoint=None):
         assert request.scene.particles.count == 30  # the stored JSON, validated again
         for i in range(1, 1001):
             progress(globals()["progress"](i / 1000))
@@ -86,7 +86,7 @@ def test_success_publishes_files_summary_and_warnings_once(monkeypatch, store, r
 def test_progress_reaches_the_store_when_due(monkeypatch, store, root):
     seen = []
 
-    def run(request, out_dir, progress=None, should_cancel=None, prior_study=None):
+    def run(request, out_dir, progress=None, should_cancel=None, prior_study=None, checkpoint=None):
         for i in range(1, 6):
             progress(globals()["progress"](i / 10))
             seen.append(store.get_job(job.id).progress["fraction"])
@@ -99,7 +99,7 @@ def test_progress_reaches_the_store_when_due(monkeypatch, store, root):
 
 
 def test_guard_failure_keeps_reason_and_diagnostics(monkeypatch, store, root):
-    def run(request, out_dir, progress=None, should_cancel=None, prior_study=None):
+    def run(request, out_dir, progress=None, should_cancel=None, prior_study=None, checkpoint=None):
         (out_dir / "result.h5").write_bytes(b"half")
         raise SimulationFailed("overlap above 50% of the radius", quantity="max_overlap_ratio", time_s=0.031,
                                particle=7, diagnostics={"max_overlap_ratio": 0.61})
@@ -116,7 +116,7 @@ def test_guard_failure_keeps_reason_and_diagnostics(monkeypatch, store, root):
 
 
 def test_cancel_flag_stops_the_run(monkeypatch, store, root):
-    def run(request, out_dir, progress=None, should_cancel=None, prior_study=None):
+    def run(request, out_dir, progress=None, should_cancel=None, prior_study=None, checkpoint=None):
         store.request_cancel(job.id, "t")  # DELETE arrives while running
         for _ in range(1000):
             if should_cancel():
@@ -131,7 +131,7 @@ def test_cancel_flag_stops_the_run(monkeypatch, store, root):
 
 
 def test_unexpected_error_fails_cleanly_with_the_reason(monkeypatch, store, root):
-    def run(request, out_dir, progress=None, should_cancel=None, prior_study=None):
+    def run(request, out_dir, progress=None, should_cancel=None, prior_study=None, checkpoint=None):
         raise OSError(28, "No space left on device")
 
     fake_pipeline(monkeypatch, run)
@@ -143,7 +143,7 @@ def test_unexpected_error_fails_cleanly_with_the_reason(monkeypatch, store, root
 
 
 def test_a_worker_that_lost_its_lease_publishes_nothing(monkeypatch, store, root):
-    def run(request, out_dir, progress=None, should_cancel=None, prior_study=None):
+    def run(request, out_dir, progress=None, should_cancel=None, prior_study=None, checkpoint=None):
         # this worker stalled past its lease; another one took the job over
         assert store.claim(job.id, "w2", lease_s=60, max_attempts=3, now=time.time() + 120)
         for _ in range(1000):
@@ -161,7 +161,7 @@ def test_a_worker_that_lost_its_lease_publishes_nothing(monkeypatch, store, root
 
 
 def test_time_limit_from_the_cost_estimate_fails_the_job(monkeypatch, store, root):
-    def run(request, out_dir, progress=None, should_cancel=None, prior_study=None):
+    def run(request, out_dir, progress=None, should_cancel=None, prior_study=None, checkpoint=None):
         while not should_cancel():
             time.sleep(0.01)
         raise Cancelled("budget")

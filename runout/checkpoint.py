@@ -1,0 +1,82 @@
+"""Checkpoints of long jobs: a redelivered job resumes where the last one left off.
+
+Written at output stops of the collapse (where the state is complete) at most every
+`interval_s` of wall time, atomically, as a pickle of the in-progress engine run (the
+Simulation with its contact history, the observers' series) and of the runs already
+finished. Resuming from one gives bitwise the same result as an uninterrupted run,
+because stepping does not depend on how the steps are chunked. The file lives in the
+service's own artifacts store, written only by its workers; it is not an interchange
+format and is deleted when the job ends.
+"""
+
+from __future__ import annotations
+
+import logging
+import pickle
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .writers.atomic import atomic_write_bytes
+
+log = logging.getLogger(__name__)
+
+FORMAT_VERSION = 1
+
+
+@dataclass
+class InProgress:
+    """The engine run that was collapsing when the checkpoint was taken."""
+
+    column: object  # engine.column.PreparedColumn (its Simulation)
+    observers: object  # runout.observers.Observers (shares that Simulation)
+    steps_since_release: int
+    released_j: float  # kinetic + potential + elastic at the release
+    settling_steps: int
+
+
+@dataclass
+class JobState:
+    """Everything needed to go on: which run of the request, and what came before it."""
+
+    run_index: int
+    outcomes: dict
+    steps_before: int
+    stepping_wall_before_s: float
+    in_progress: InProgress | None
+    written_at: float = field(default_factory=time.time)
+    version: int = FORMAT_VERSION
+
+
+class Checkpointer:
+    """Loads, writes (at a bounded rate) and removes one job's checkpoint file."""
+
+    def __init__(self, path: str | Path, interval_s: float):
+        self.path = Path(path)
+        self.interval_s = float(interval_s)
+        self._last = time.monotonic()
+        self.saved = 0
+
+    def load(self) -> JobState | None:
+        try:
+            state = pickle.loads(self.path.read_bytes())
+        except FileNotFoundError:
+            return None
+        except Exception as exc:  # a torn or foreign file is no state: start over, loudly
+            log.warning("ignoring unreadable checkpoint %s: %s", self.path, exc)
+            return None
+        if getattr(state, "version", None) != FORMAT_VERSION:
+            log.warning("ignoring checkpoint %s of another format", self.path)
+            return None
+        return state
+
+    def due(self) -> bool:
+        return time.monotonic() - self._last >= self.interval_s
+
+    def save(self, state: JobState) -> None:
+        atomic_write_bytes(self.path, pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL))
+        self._last = time.monotonic()
+        self.saved += 1
+
+    def clear(self) -> None:
+        self.path.unlink(missing_ok=True)
