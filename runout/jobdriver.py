@@ -38,6 +38,11 @@ def problem(kind: str, title: str, detail: str, **extra: Any) -> dict:
             "detail": detail, **to_jsonable(extra)}
 
 
+def internal_problem(title: str, exc: BaseException) -> dict:
+    """The problem stored when something unexpected (a bug, a full disk) ended a job."""
+    return problem("internal", title, f"{type(exc).__name__}: {exc}", exception=type(exc).__name__)
+
+
 def progress_dict(progress: Any) -> dict:
     """The stored progress: the pipeline's Progress (dataclass, model or mapping) as JSON."""
     if dataclasses.is_dataclass(progress):
@@ -241,8 +246,7 @@ def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: s
             return "failed"
         except Exception as exc:  # a bug, a disk-full, a soft time limit: fail cleanly, with the reason
             log.exception("job %s failed unexpectedly", job.id)
-            finish("failed", error=problem("internal", "Job failed", f"{type(exc).__name__}: {exc}",
-                                           exception=type(exc).__name__))
+            finish("failed", error=internal_problem("Job failed", exc))
             return "failed"
         finally:
             artifacts.remove_attempts(artifacts_dir, job.id)
@@ -256,9 +260,7 @@ def assemble_claimed_study(store: JobStore, job: Job, artifacts_dir: Path, worke
     (runout.study.assemble_study), publish them with `succeeded`; `failed` naming the
     levels that did not succeed."""
     from api_schemas import StudyRequest
-    from runout.study import STUDY_H5, STUDY_JSON, WORK_PRECISION_PNG, assemble_study, write_study_h5
-    from runout.writers.result_json import write_result_json
-    from runout.writers.study_plot import write_work_precision_plot
+    from runout.study import assemble_study, write_study_files
 
     artifacts_dir = Path(artifacts_dir)
     finish = lambda state, **kw: store.finish(job.id, worker_id, job.attempt, state, **kw)  # noqa: E731
@@ -280,10 +282,7 @@ def assemble_claimed_study(store: JobStore, job: Job, artifacts_dir: Path, worke
                              json.loads(path.read_text())))
             result = assemble_study(StudyRequest.model_validate(job.request), runs)
             out_dir.mkdir(parents=True, exist_ok=True)
-            write_work_precision_plot(out_dir / WORK_PRECISION_PNG, result)
-            result["work_precision_plot"] = WORK_PRECISION_PNG
-            write_study_h5(out_dir / STUDY_H5, result)
-            write_result_json(out_dir / STUDY_JSON, result)
+            write_study_files(out_dir, result)
             lease.beat()
             if lease.lost:
                 return None
@@ -293,8 +292,7 @@ def assemble_claimed_study(store: JobStore, job: Job, artifacts_dir: Path, worke
             return "succeeded" if done else None
         except Exception as exc:
             log.exception("study %s could not be assembled", job.id)
-            finish("failed", error=problem("internal", "Study failed", f"{type(exc).__name__}: {exc}",
-                                           exception=type(exc).__name__))
+            finish("failed", error=internal_problem("Study failed", exc))
             return "failed"
         finally:
             artifacts.remove_attempts(artifacts_dir, job.id)

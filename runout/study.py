@@ -35,7 +35,7 @@ from api_schemas.study import StudyRequest, StudyResult
 from runout.writers.atomic import atomic_path
 from runout.writers.jsonable import dumps_json
 
-__all__ = ["STUDY_JSON", "STUDY_H5", "WORK_PRECISION_PNG", "level_requests", "assemble_study",
+__all__ = ["write_study_files", "STUDY_JSON", "STUDY_H5", "WORK_PRECISION_PNG", "level_requests", "assemble_study",
            "observed_order", "richardson_estimate", "difference_standard_error",
            "run_study_locally", "write_study_h5"]
 
@@ -367,12 +367,23 @@ class _StudyProgress:
         self.wall_before += float(summary["cost"].get("stepping_wall_time_s") or 0.0)
 
 
+def write_study_files(out_dir: Path, result: dict) -> None:
+    """work_precision.png, study.h5, then study.json last (each atomic): the one way a
+    study's files are written, by the CLI and by the service's worker alike."""
+    from runout.writers.result_json import write_result_json
+    from runout.writers.study_plot import write_work_precision_plot
+
+    out_dir = Path(out_dir)
+    write_work_precision_plot(out_dir / WORK_PRECISION_PNG, result)
+    result["work_precision_plot"] = WORK_PRECISION_PNG
+    write_study_h5(out_dir / STUDY_H5, result)
+    write_result_json(out_dir / STUDY_JSON, result)
+
+
 def run_study_locally(study: StudyRequest, out_dir: Path, progress=None) -> dict:
     """Run every level request sequentially, then write study.h5, work_precision.png and
     study.json (last, atomically) into `out_dir`; return the study.json tree."""
     from runout.pipeline import Progress, plan, run_request, warm_up
-    from runout.writers.result_json import write_result_json
-    from runout.writers.study_plot import write_work_precision_plot
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -388,10 +399,7 @@ def run_study_locally(study: StudyRequest, out_dir: Path, progress=None) -> dict
         if tracker is not None:
             tracker.next_run(summary)
     result = assemble_study(study, runs)
-    write_work_precision_plot(out_dir / WORK_PRECISION_PNG, result)
-    result["work_precision_plot"] = WORK_PRECISION_PNG
-    write_study_h5(out_dir / STUDY_H5, result)
-    write_result_json(out_dir / STUDY_JSON, result)
+    write_study_files(out_dir, result)
     if progress is not None:
         last = jobs[-1][2].run.end_time_s
         progress(Progress(1.0, last, last, tracker.steps_before, tracker.wall_before, 0.0, "collapse"))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from contextlib import closing
 from pathlib import Path
 
 from . import auth
@@ -19,28 +20,19 @@ def store_for(settings: Settings) -> JobStore:
 
 def create_key(settings: Settings, tenant: str) -> str:
     """A new key for `tenant` (printed once; only its hash is stored)."""
-    store = store_for(settings)
-    try:
+    with closing(store_for(settings)) as store:
         return auth.issue_key(store, tenant)
-    finally:
-        store.close()
 
 
 def revoke_key(settings: Settings, key_or_id: str) -> bool:
     """Revoke a key given whole or by its id (the 12 hex digits after `rk_`)."""
-    store = store_for(settings)
-    try:
+    with closing(store_for(settings)) as store:
         return auth.revoke(store, key_or_id)
-    finally:
-        store.close()
 
 
 def list_keys(settings: Settings, tenant: str | None = None) -> list[ApiKey]:
-    store = store_for(settings)
-    try:
+    with closing(store_for(settings)) as store:
         return store.list_api_keys(tenant)
-    finally:
-        store.close()
 
 
 def ensure_local_key(settings: Settings) -> tuple[str, bool]:
