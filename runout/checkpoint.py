@@ -78,5 +78,12 @@ class Checkpointer:
         self._last = time.monotonic()
         self.saved += 1
 
+    @property
+    def frames_path(self) -> Path:
+        """Where the job's main run streams its field and particle frames
+        (runout.writers.h5frames): beside the checkpoint, so a redelivered attempt finds them."""
+        return self.path.with_name(self.path.name + ".frames.h5")
+
     def clear(self) -> None:
         self.path.unlink(missing_ok=True)
+        self.frames_path.unlink(missing_ok=True)

@@ -16,14 +16,20 @@ from engine.observables import coarse_grain, peaks, profiles, runout
 from engine.observables.energy import kinetic_energy_j, potential_energy_j, sphere_inertia_kg_m2
 from engine.simulation import Simulation, Snapshot
 
-from .record import FieldSeries
+from .record import FieldSeries, TrajectorySeries
 
 
 class Observers:
-    """Collects, at output triggers, exactly what the request asked for."""
+    """Collects, at output triggers, exactly what the request asked for.
 
-    def __init__(self, request: SimulationRequest, sim: Simulation, channel: Channel, fields_needed: bool):
+    Small series (run-out, energies, profiles) stay in memory; field grids and particle
+    frames go to `stream` (runout.writers.h5frames.FrameStream) when one is given, else
+    only into the running peak table: memory does not grow with the frame count."""
+
+    def __init__(self, request: SimulationRequest, sim: Simulation, channel: Channel, fields_needed: bool,
+                 stream=None):
         self.request = request
+        self.stream = stream
         self.sim = sim
         self.channel = channel
         self.mass_fraction = request.observables.runout.mass_fraction
@@ -47,10 +53,10 @@ class Observers:
             self.grid = grid
             self.field_y, self.field_z = coarse_grain.default_grid(channel.length_m, channel.height_m,
                                                                     grid.spacing_m)
-            self.fields: dict[str, list[np.ndarray]] = {"density": [], "vy": [], "vz": []}
+            self.peaks = peaks.PeakTracker(self.field_y, self.field_z, peaks.bulk_density_threshold_kg_m3(
+                request.scene.material.density_kg_m3))
         self.contact_tol = 0.05 * r_max
         self.inertia = sphere_inertia_kg_m2(sim.mass, sim.rad)
-        self.traj: dict[str, list] = {"step": [], "time": [], "pos": [], "vel": [], "omg": []}
 
     def output(self, snap: Snapshot) -> None:
         self.times.append(snap.time_s)
@@ -71,25 +77,28 @@ class Observers:
             f = coarse_grain.gaussian_fields(snap.position_m, snap.velocity_m_s, snap.mass_kg,
                                              self.field_y, self.field_z, self.channel.width_m,
                                              self.grid.kernel_width_m, self.grid.cutoff_multiple)
-            self.fields["density"].append(f.density_kg_m3)
-            self.fields["vy"].append(f.vy_m_s)
-            self.fields["vz"].append(f.vz_m_s)
+            self.peaks.add(snap.time_s, f.density_kg_m3, f.vy_m_s, f.vz_m_s)
+            if self.stream is not None and "fields" in self.request.outputs:
+                self.stream.append_fields(snap.time_s, self.field_y, self.field_z, *f)
 
     def trajectory(self, snap: Snapshot) -> None:
-        for key, value in (("step", snap.step), ("time", snap.time_s), ("pos", snap.position_m),
-                           ("vel", snap.velocity_m_s), ("omg", snap.angular_velocity_rad_s)):
-            self.traj[key].append(value)
+        if self.stream is not None:
+            self.stream.append_particles(snap.step, snap.time_s, snap.position_m, snap.velocity_m_s,
+                                         snap.angular_velocity_rad_s)
 
     # -- derived ------------------------------------------------------------------------
-    def field_series(self) -> FieldSeries:
-        return FieldSeries(self.field_y, self.field_z, np.array(self.times),
-                           np.array(self.fields["density"]), np.array(self.fields["vy"]),
-                           np.array(self.fields["vz"]))
+    def field_series(self) -> FieldSeries | None:
+        """The stored field frames (views of the stream's file), or None."""
+        return self.stream.field_series(self.field_y, self.field_z) if self.stream is not None else None
 
-    def peak_table(self, density_kg_m3: float) -> dict:
-        fs = self.field_series()
-        return peaks.peak_table(fs.times_s, fs.y_m, fs.z_m, fs.vy_m_s, fs.vz_m_s, fs.density_kg_m3,
-                                peaks.bulk_density_threshold_kg_m3(density_kg_m3))
+    def trajectory_series(self) -> TrajectorySeries | None:
+        """The stored particle frames (views of the stream's file), or None."""
+        if self.stream is None:
+            return None
+        return self.stream.trajectory_series(self.sim.rad.copy(), self.sim.mass.copy())
+
+    def peak_table(self) -> dict:
+        return self.peaks.table()
 
 
 @dataclass

@@ -27,11 +27,15 @@ from engine.simulation import ChunkReport, features_of
 from .checkpoint import Checkpointer, InProgress, JobState
 from .observers import Observers, Outcome
 from .plan import SETTLING_GUESS_S, Plan, engine_law, engine_psd, particle_count, plan, scene_laws
-from .record import ProfileSeries, RunRecord, TrajectorySeries
+from .record import ProfileSeries, RunRecord
+from .writers.h5frames import FrameStream
 from .summary import build_summary
 
 __all__ = ["Cancelled", "SimulationFailed", "Progress", "Plan", "plan", "run_request", "warm_up",
            "engine_law", "engine_psd", "particle_count", "scene_laws"]
+
+# Field and particle frames of a CLI run, streamed here before they become result.h5.
+FRAMES_FILE = ".result.frames.h5"
 
 # Progress callbacks are rate-limited to one per this many seconds of wall time.
 PROGRESS_INTERVAL_S = 0.25
@@ -93,11 +97,13 @@ def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_s
              on_chunk: Callable[[ChunkReport, str], None] | None = None,
              should_cancel: Callable[[], bool] | None = None,
              resume: InProgress | None = None,
-             save: Callable[[InProgress], None] | None = None) -> Outcome:
+             save: Callable[[InProgress], None] | None = None,
+             stream=None) -> Outcome:
     """Fill, settle, release and collapse one column; observers as the request asks.
 
     With `resume`, go on from a checkpointed collapse instead; `save` is offered a
     complete InProgress at every output stop (the caller decides whether to write it).
+    `stream` (a FrameStream) receives the field and particle frames of a stored run.
     """
     sc = request.scene
     channel = Channel(sc.channel.length_m, sc.channel.width_m, sc.channel.height_m,
@@ -118,7 +124,7 @@ def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_s
                                 on_chunk=chunk("settling"), should_cancel=should_cancel)
         settling_steps = column.sim.steps
         column.sim.reset_overlap_record()
-        obs = Observers(request, column.sim, channel, request.computes_fields)
+        obs = Observers(request, column.sim, channel, request.computes_fields, stream=stream)
         sim = column.sim
         released = sim.kinetic_energy_j() + sim.potential_energy_j() + sim.elastic_energy_j()
         start_step = 0
@@ -127,7 +133,7 @@ def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_s
         sim, released, settling_steps = column.sim, resume.released_j, resume.settling_steps
         start_step = resume.steps_since_release
     triggers = [Trigger(request.run.output_interval_s, obs.output)]
-    traj_interval = request.trajectory_interval_s() if outputs_stored else None
+    traj_interval = request.trajectory_interval_s() if obs.stream is not None else None
     if traj_interval is not None:
         triggers.append(Trigger(traj_interval, obs.trajectory))
     def offer(steps_since_release: int) -> None:
@@ -138,7 +144,7 @@ def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_s
                  after_stop=offer if save is not None else None)
     energy = {"at_release_j": released, **{f"final_{k}": v for k, v in sim.energy_terms().items()}}
     wants_table = "peaks" in request.outputs or ("fields" in request.outputs and outputs_stored)
-    table = obs.peak_table(sc.material.density_kg_m3) if wants_table else None
+    table = obs.peak_table() if wants_table else None
     return Outcome(obs, sim, column.settling, column.height_m, column.aspect_ratio,
                    column.max_overlap_ratio, settling_steps, table, sim.rad.copy(), energy)
 
@@ -197,24 +203,49 @@ def run_request(
     if restored is not None:
         outcomes, first = restored.outcomes, restored.run_index
         done_before[0], stepping_wall[0] = restored.steps_before, restored.stepping_wall_before_s
-    for index, (kind, seed, p) in enumerate(jobs):
-        if index < first:
-            continue
-        def save(in_progress: InProgress, index=index) -> None:
-            if checkpoint.due():
-                checkpoint.save(JobState(index, outcomes, done_before[0], stepping_wall[0], in_progress))
+    stream = None
+    if write_files and ("fields" in request.outputs or "particles" in request.outputs) and first == 0 \
+            and not (restored is not None and restored.in_progress is not None):
+        stream = FrameStream(checkpoint.frames_path if checkpoint is not None else out_dir / FRAMES_FILE)
+    try:
+        for index, (kind, seed, p) in enumerate(jobs):
+            if index < first:
+                continue
+            def save(in_progress: InProgress, index=index) -> None:
+                if checkpoint.due():
+                    checkpoint.save(JobState(index, outcomes, done_before[0], stepping_wall[0], in_progress))
 
-        resume = restored.in_progress if restored is not None and index == first else None
-        outcome = simulate(request, p, seed, outputs_stored=(kind == "main"), on_chunk=on_chunk,
-                           should_cancel=should_cancel, resume=resume,
-                           save=save if checkpoint is not None else None)
-        outcomes[kind].append(outcome)
-        done_before[0] += outcome.sim.steps
-        stepping_wall[0] += outcome.sim.stepping_wall_s
+            resume = restored.in_progress if restored is not None and index == first else None
+            outcome = simulate(request, p, seed, outputs_stored=(kind == "main"), on_chunk=on_chunk,
+                               should_cancel=should_cancel, resume=resume,
+                               save=save if checkpoint is not None else None,
+                               stream=stream if kind == "main" else None)
+            outcomes[kind].append(outcome)
+            done_before[0] += outcome.sim.steps
+            stepping_wall[0] += outcome.sim.stepping_wall_s
+        summary = _summarise_and_write(request, the_plan, outcomes, compile_s, prior_study, restored,
+                                       t_start, stepping_wall[0], out_dir, write_files)
+    except BaseException:
+        if checkpoint is None:  # a job's checkpointer removes its frames file when the job ends
+            for s in {id(x): x for x in [stream, *_streams(outcomes)] if x is not None}.values():
+                s.discard()
+        raise
+    if progress is not None:
+        progress(Progress(1.0, request.run.end_time_s, request.run.end_time_s, done_before[0],
+                          stepping_wall[0], 0.0, "collapse"))
+    return summary
+
+
+def _streams(outcomes: dict) -> list:
+    return [o.observers.stream for o in outcomes["main"]]
+
+
+def _summarise_and_write(request, the_plan, outcomes, compile_s, prior_study, restored, t_start,
+                         stepping_wall_s, out_dir, write_files) -> dict:
     main = outcomes["main"][0]
     summary = build_summary(request, the_plan, main, outcomes, compile_s, prior_study,
                             resumed_at_s=_resumed_at(restored),
-                            wall_s=time.perf_counter() - t_start, stepping_wall_s=stepping_wall[0],
+                            wall_s=time.perf_counter() - t_start, stepping_wall_s=stepping_wall_s,
                        total_particle_steps=sum(o.sim.steps * o.sim.particle_count
                                                 for v in outcomes.values() for o in v))
     RunResult.model_validate(summary)  # the contract holds before anything is written
@@ -224,9 +255,6 @@ def run_request(
 
         write_all(record, out_dir)
         summary = record.summary
-    if progress is not None:
-        progress(Progress(1.0, request.run.end_time_s, request.run.end_time_s, done_before[0],
-                          stepping_wall[0], 0.0, "collapse"))
     return summary
 
 
@@ -265,16 +293,12 @@ def _record(request: SimulationRequest, main: Outcome, summary: dict) -> RunReco
     prof = (ProfileSeries(0.5 * (obs.y_edges[1:] + obs.y_edges[:-1]), np.array(obs.profile_heights))
             if obs.want_profiles else None)
     fields = obs.field_series() if "fields" in request.outputs else None
-    traj = None
-    if obs.traj["step"]:
-        traj = TrajectorySeries(np.array(obs.traj["step"]), np.array(obs.traj["time"]),
-                                np.array(obs.traj["pos"]), np.array(obs.traj["vel"]),
-                                np.array(obs.traj["omg"]), main.sim.rad.copy(), main.sim.mass.copy())
+    traj = obs.trajectory_series()
     return RunRecord(
         request=request.as_json(), summary=summary, times_s=np.array(obs.times),
         runout_m=np.array(obs.runout), front_m=np.array(obs.front), furthest_m=np.array(obs.furthest),
         energies={k: np.array(v) for k, v in obs.energy.items()},
-        profiles=prof, fields=fields, trajectories=traj,
+        profiles=prof, fields=fields, trajectories=traj, frames=obs.stream,
         steps=np.array(obs.steps, dtype=np.int64), peaks=main.peaks).validate()
 
 

@@ -49,7 +49,9 @@ class ProfileSeries:
 
 @dataclass
 class FieldSeries:
-    """Coarse-grained, width-averaged fields on a (z, y) grid, at their own times."""
+    """Coarse-grained, width-averaged fields on a (z, y) grid, at their own times.
+
+    The grids may be arrays or h5py datasets of a streamed file (indexed a frame at a time)."""
 
     y_m: np.ndarray  # (Ny,)
     z_m: np.ndarray  # (Nz,)
@@ -109,6 +111,9 @@ class RunRecord:
     # peak table of the stored fields, for the velocity maps, even when "peaks" was not
     # asked for (then it is not in the summary)
     peaks: dict | None = None
+    # the FrameStream (runout.writers.h5frames) whose file already holds `fields` and
+    # `trajectories` (then these are views of its datasets, read a frame at a time)
+    frames: object | None = None
 
     @property
     def channel(self) -> dict | None:

@@ -32,11 +32,14 @@ def write_all(record: RunRecord, out_dir: str | os.PathLike) -> dict[str, str]:
     record.validate()
     # a result.json left by an earlier attempt must not vouch for this one's files
     (out / RESULT_JSON).unlink(missing_ok=True)
-    artifacts = {"result_h5": write_result_h5(out / RESULT_H5, record).relative_to(out).as_posix()}
+    artifacts = {}
+    # plots and ParaView first: they read streamed frames from the still-open file, which
+    # result.h5's writer then completes and moves into place
     for relative in write_plots(record, out):
         artifacts[f"plot_{Path(relative).stem}"] = relative
     if record.trajectories is not None:
         artifacts["paraview_pvd"] = write_vtk(record.trajectories, out)[-1]
+    artifacts["result_h5"] = write_result_h5(out / RESULT_H5, record).relative_to(out).as_posix()
     write_result_json(out / RESULT_JSON, record.summary)
     artifacts["result_json"] = RESULT_JSON
     return artifacts

@@ -59,11 +59,16 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     temp = _create_temp(target)
     try:
         yield temp
-        _fsync_path(temp)
-        os.replace(temp, target)
+        move_into_place(temp, target)
     except BaseException:
         temp.unlink(missing_ok=True)
         raise
+
+
+def move_into_place(temp: Path, target: Path) -> None:
+    """fsync a finished temporary file, rename it over `target`, fsync the directory."""
+    _fsync_path(temp)
+    os.replace(temp, target)
     _fsync_path(target.parent, directory=True)
 
 

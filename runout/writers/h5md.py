@@ -39,7 +39,7 @@ from runout.record import (
     RunRecord,
     TrajectorySeries,
 )
-from runout.writers.atomic import atomic_write
+from runout.writers.atomic import atomic_write, move_into_place
 from runout.writers.jsonable import dumps_json
 
 H5MD_VERSION = (1, 1)
@@ -59,12 +59,12 @@ _TRACKED_OBSERVABLES = {
     "furthest_m": ("furthest_m", "m"),
 }
 #: Particle time series in the file -> (TrajectorySeries attribute, units).
-_PARTICLE_SERIES = {
+PARTICLE_SERIES = {
     "position": ("position_m", "m"),
     "velocity": ("velocity_m_s", "m/s"),
     "angular_velocity": ("angular_velocity_rad_s", "rad/s"),
 }
-_FIELD_GRIDS = {"density_kg_m3": "kg/m^3", "vy_m_s": "m/s", "vz_m_s": "m/s"}
+FIELD_GRIDS = {"density_kg_m3": "kg/m^3", "vy_m_s": "m/s", "vz_m_s": "m/s"}
 
 
 def creator_version() -> str:
@@ -88,10 +88,14 @@ def _storage_options(array: np.ndarray) -> dict:
 def _dataset(group: h5py.Group, name: str, data, units: str) -> h5py.Dataset:
     """Create `group[name]` from `data` with its units attribute(s)."""
     array = np.asarray(data)
-    dataset = group.create_dataset(name, data=array, **_storage_options(array))
+    return set_units(group.create_dataset(name, data=array, **_storage_options(array)), units)
+
+
+def set_units(dataset: h5py.Dataset, units: str) -> h5py.Dataset:
+    """The `units` attribute, and H5MD 1.1's `unit` where there is a dimension."""
     dataset.attrs["units"] = units
     if units != DIMENSIONLESS:
-        dataset.attrs["unit"] = units  # H5MD 1.1 units module
+        dataset.attrs["unit"] = units
     return dataset
 
 
@@ -159,8 +163,11 @@ def channel_edges_m(channel: dict | None) -> np.ndarray | None:
 def _write_particles(
     root: h5py.File, trajectories: TrajectorySeries, channel: dict | None
 ) -> None:
-    """The H5MD particle group `all` with its box, time series and fixed properties."""
-    particles = root.create_group("particles/all")
+    """The H5MD particle group `all` with its box, time series and fixed properties.
+
+    Time series a FrameStream already appended to this file are kept as they are."""
+    streamed = "particles/all" in root
+    particles = root.require_group("particles/all")
     box = particles.create_group("box")
     box.attrs["dimension"] = np.int32(3)
     box.attrs["boundary"] = np.array(["none"] * 3, dtype=h5py.string_dtype())
@@ -168,7 +175,9 @@ def _write_particles(
     if edges is not None:
         _dataset(box, "edges", edges, "m")
     first = None
-    for name, (attribute, units) in _PARTICLE_SERIES.items():
+    for name, (attribute, units) in PARTICLE_SERIES.items():
+        if streamed:
+            break
         element = _time_series(
             particles,
             name,
@@ -198,15 +207,20 @@ def _attach(dataset: h5py.Dataset, axes: list[h5py.Dataset]) -> None:
 
 
 def _write_fields(root: h5py.File, fields: FieldSeries) -> None:
-    """Coarse-grained grids (T, Nz, Ny) with time, z and y as dimension scales."""
-    group = root.create_group("fields")
-    axes = [
-        _scale(group, "time_s", fields.times_s, "s"),
-        _scale(group, "z_m", fields.z_m, "m"),
-        _scale(group, "y_m", fields.y_m, "m"),
-    ]
-    for name, units in _FIELD_GRIDS.items():
-        _attach(_dataset(group, name, getattr(fields, name), units), axes)
+    """Coarse-grained grids (T, Nz, Ny) with time, z and y as dimension scales.
+
+    Grids and times a FrameStream already appended to this file are kept as they are."""
+    streamed = "fields" in root
+    group = root.require_group("fields")
+    if streamed:
+        group["time_s"].make_scale("time_s")
+        time_axis = group["time_s"]
+    else:
+        time_axis = _scale(group, "time_s", fields.times_s, "s")
+    axes = [time_axis, _scale(group, "z_m", fields.z_m, "m"), _scale(group, "y_m", fields.y_m, "m")]
+    for name, units in FIELD_GRIDS.items():
+        grid = group[name] if streamed else _dataset(group, name, getattr(fields, name), units)
+        _attach(grid, axes)
 
 
 def _write_profiles(root: h5py.File, profiles: ProfileSeries, times_s: np.ndarray) -> None:
@@ -218,28 +232,46 @@ def _write_profiles(root: h5py.File, profiles: ProfileSeries, times_s: np.ndarra
 
 def _write_record(path: Path, record: RunRecord) -> None:
     with h5py.File(path, "w") as root:
-        root.attrs["request"] = dumps_json(record.request)
-        root.attrs["summary"] = dumps_json(record.summary)
-        _write_h5md_header(root)
-        _write_observables(root, record)
-        if record.trajectories is not None:
-            _write_particles(root, record.trajectories, record.channel)
-        if record.fields is not None:
-            _write_fields(root, record.fields)
-        if record.profiles is not None:
-            _write_profiles(root, record.profiles, record.times_s)
+        _write_contents(root, record)
+
+
+def _write_contents(root: h5py.File, record: RunRecord) -> None:
+    root.attrs["request"] = dumps_json(record.request)
+    root.attrs["summary"] = dumps_json(record.summary)
+    _write_h5md_header(root)
+    _write_observables(root, record)
+    if record.trajectories is not None:
+        _write_particles(root, record.trajectories, record.channel)
+    if record.fields is not None:
+        _write_fields(root, record.fields)
+    if record.profiles is not None:
+        _write_profiles(root, record.profiles, record.times_s)
 
 
 def write_result_h5(path: str | os.PathLike, record: RunRecord) -> Path:
-    """Validate `record` and write it atomically to `path` as H5MD-style HDF5."""
+    """Validate `record` and write it atomically to `path` as H5MD-style HDF5.
+
+    When the record's frames were streamed (`record.frames`, a FrameStream), the rest is
+    added to that file, which then moves into place: nothing big is held or copied."""
     record.validate()
-    return atomic_write(path, lambda temp: _write_record(temp, record))
+    stream = record.frames
+    if stream is None:
+        return atomic_write(path, lambda temp: _write_record(temp, record))
+    target = Path(path)
+    try:
+        _write_contents(stream.file, record)
+        stream.close()
+        move_into_place(stream.path, target)
+    except BaseException:
+        stream.discard()
+        raise
+    return target
 
 
 def _read_trajectories(particles: h5py.Group) -> TrajectorySeries:
     series = {
         attribute: particles[name]["value"][()]
-        for name, (attribute, _) in _PARTICLE_SERIES.items()
+        for name, (attribute, _) in PARTICLE_SERIES.items()
     }
     return TrajectorySeries(
         step=particles["position/step"][()],
@@ -255,7 +287,7 @@ def _read_fields(group: h5py.Group) -> FieldSeries:
         y_m=group["y_m"][()],
         z_m=group["z_m"][()],
         times_s=group["time_s"][()],
-        **{name: group[name][()] for name in _FIELD_GRIDS},
+        **{name: group[name][()] for name in FIELD_GRIDS},
     )
 
 

@@ -178,13 +178,20 @@ def _cell_edges(centres: np.ndarray) -> np.ndarray:
     )
 
 
+def max_over_frames(series) -> float:
+    """nanmax of a (T, ...) series read a frame at a time (it may be a streamed dataset)."""
+    tops = [np.nanmax(series[t]) for t in range(len(series))
+            if np.any(np.isfinite(series[t]))]
+    return float(max(tops)) if tops else math.nan
+
+
 def _velocity_map(
     fields: FieldSeries, peak: dict, component: str, path: str | os.PathLike
 ) -> Path:
     """One coarse-grained velocity map at the output time closest to the peak's time."""
     frame = int(np.argmin(np.abs(fields.times_s - peak["time_s"])))
     series = fields.vy_m_s if component == "vy" else fields.vz_m_s
-    threshold = MIN_DENSITY_FRACTION * float(np.nanmax(fields.density_kg_m3))
+    threshold = MIN_DENSITY_FRACTION * max_over_frames(fields.density_kg_m3)
     negligible = ~(fields.density_kg_m3[frame] >= threshold)
     values = np.ma.masked_array(series[frame], mask=negligible | ~np.isfinite(series[frame]))
     symbol = "$v_y$" if component == "vy" else "$v_z$"

@@ -53,3 +53,33 @@ def test_shape_mismatch_is_rejected():
 
 def test_bulk_density_threshold():
     assert bulk_density_threshold_kg_m3(2000.0) == pytest.approx(120.0)
+
+
+def _brute_force(times, y, z, vy, vz, rho, threshold):
+    """argmax over the whole stacked (T, Nz, Ny) series: the definition the tracker must meet."""
+    out = {}
+    for name, series, sign in (("vy", vy, 1.0), ("vz", vz, -1.0)):
+        candidate = np.where((rho > threshold) & np.isfinite(series), sign * series, -np.inf)
+        flat = int(np.argmax(candidate))
+        t, k, j = np.unravel_index(flat, series.shape)
+        out[name] = {"value_m_s": float(series[t, k, j]), "time_s": float(times[t]),
+                     "y_m": float(y[j]), "z_m": float(z[k])}
+    return out
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_frame_by_frame_tracker_equals_the_whole_series_argmax(seed):
+    from engine.observables.peaks import PeakTracker
+
+    rng = np.random.default_rng(seed)
+    t, nz, ny = 7, 5, 6
+    times, y, z = np.linspace(0, 0.6, t), np.linspace(0, 0.5, ny), np.linspace(0, 0.4, nz)
+    vy = np.round(rng.normal(size=(t, nz, ny)), 1)  # rounding makes ties across frames
+    vz = np.round(rng.normal(size=(t, nz, ny)), 1)
+    vy[rng.random(vy.shape) < 0.1] = np.nan
+    rho = rng.uniform(0, 1000, size=(t, nz, ny))
+    tracker = PeakTracker(y, z, 300.0)
+    for i in range(t):
+        tracker.add(times[i], rho[i], vy[i], vz[i])
+    assert tracker.table() == _brute_force(times, y, z, vy, vz, rho, 300.0)
+    assert tracker.max_density_kg_m3 == rho.max()

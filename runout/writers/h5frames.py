@@ -1,0 +1,153 @@
+"""Frames of fields and trajectories appended to the growing result.h5 as they come.
+
+A run's memory must not grow with its number of output frames (issue 10): each field
+grid and each particle frame goes into a chunked, extendable dataset of the file that
+becomes result.h5, laid out as `runout.writers.h5md` documents, and is dropped from
+memory. The file is flushed after every frame, so between appends it is consistent on
+disk; `runout.writers.h5md.write_result_h5` later adds everything else and moves it into
+place atomically. Until then it carries a temporary name: no reader sees a half file.
+
+A stream pickles as its path and frame counts (checkpoints): unpickling reopens the file
+and drops the frames written after the checkpoint, which the resumed run writes again.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from runout.record import FieldSeries, TrajectorySeries
+from runout.writers.h5md import FIELD_GRIDS, PARTICLE_SERIES, set_units
+
+#: Frames per chunk of the 1-D time/step axes.
+AXIS_CHUNK = 256
+#: A frame larger than this is split into h5py's automatic chunks.
+MAX_FRAME_CHUNK_BYTES = 4 * 1024 * 1024
+
+
+def _extendable(group: h5py.Group, name: str, frame_shape: tuple[int, ...], dtype, units: str) -> h5py.Dataset:
+    """An empty (0, *frame_shape) dataset that grows along its first axis."""
+    itemsize = np.dtype(dtype).itemsize
+    frame_bytes = itemsize * int(np.prod(frame_shape, dtype=np.int64))
+    if not frame_shape:
+        chunks: tuple[int, ...] | bool = (AXIS_CHUNK,)
+    elif frame_bytes <= MAX_FRAME_CHUNK_BYTES:
+        chunks = (1, *frame_shape)
+    else:
+        chunks = True
+    options = {"compression": "gzip", "compression_opts": 4, "shuffle": True} if frame_shape else {}
+    dataset = group.create_dataset(name, shape=(0, *frame_shape), maxshape=(None, *frame_shape),
+                                   dtype=dtype, chunks=chunks, **options)
+    set_units(dataset, units)
+    return dataset
+
+
+def _append(dataset: h5py.Dataset, value) -> None:
+    n = dataset.shape[0]
+    dataset.resize(n + 1, axis=0)
+    dataset[n] = value
+
+
+class FrameStream:
+    """The field and particle frames of one run, on disk in the file-to-be result.h5."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.counts = {"fields": 0, "particles": 0}
+        self.file: h5py.File | None = h5py.File(self.path, "w")
+
+    # -- writing --------------------------------------------------------------------
+    def append_fields(self, time_s: float, y_m: np.ndarray, z_m: np.ndarray,
+                      density_kg_m3: np.ndarray, vy_m_s: np.ndarray, vz_m_s: np.ndarray) -> None:
+        if "fields" not in self.file:
+            group = self.file.create_group("fields")
+            group.attrs["ny"], group.attrs["nz"] = len(y_m), len(z_m)
+            _extendable(group, "time_s", (), np.float64, "s")
+            for name, units in FIELD_GRIDS.items():
+                _extendable(group, name, (len(z_m), len(y_m)), np.float64, units)
+        group = self.file["fields"]
+        _append(group["time_s"], time_s)
+        for name, value in (("density_kg_m3", density_kg_m3), ("vy_m_s", vy_m_s), ("vz_m_s", vz_m_s)):
+            _append(group[name], value)
+        self.counts["fields"] += 1
+        self.file.flush()
+
+    def append_particles(self, step: int, time_s: float, position_m: np.ndarray,
+                         velocity_m_s: np.ndarray, angular_velocity_rad_s: np.ndarray) -> None:
+        n = len(position_m)
+        if "particles/all" not in self.file:
+            particles = self.file.create_group("particles/all")
+            first = None
+            for name, (_, units) in PARTICLE_SERIES.items():
+                element = particles.create_group(name)
+                _extendable(element, "value", (n, 3), np.float64, units)
+                if first is None:
+                    _extendable(element, "time", (), np.float64, "s")
+                    _extendable(element, "step", (), np.int64, "1")
+                    first = element
+                else:  # H5MD: elements sampled together share time and step
+                    element["time"], element["step"] = first["time"], first["step"]
+        particles = self.file["particles/all"]
+        first = particles["position"]
+        _append(first["time"], time_s)
+        _append(first["step"], step)
+        for name, value in (("position", position_m), ("velocity", velocity_m_s),
+                            ("angular_velocity", angular_velocity_rad_s)):
+            _append(particles[name]["value"], value)
+        self.counts["particles"] += 1
+        self.file.flush()
+
+    # -- reading back (lazily: one frame at a time) -----------------------------------
+    def field_series(self, y_m: np.ndarray, z_m: np.ndarray) -> FieldSeries | None:
+        if "fields" not in self.file:
+            return None
+        group = self.file["fields"]
+        return FieldSeries(np.asarray(y_m), np.asarray(z_m), group["time_s"][()],
+                           group["density_kg_m3"], group["vy_m_s"], group["vz_m_s"])
+
+    def trajectory_series(self, radius_m: np.ndarray, mass_kg: np.ndarray) -> TrajectorySeries | None:
+        if "particles/all" not in self.file:
+            return None
+        p = self.file["particles/all"]
+        return TrajectorySeries(p["position/step"][()], p["position/time"][()], p["position/value"],
+                                p["velocity/value"], p["angular_velocity/value"],
+                                np.asarray(radius_m), np.asarray(mass_kg))
+
+    # -- life cycle ---------------------------------------------------------------------
+    def close(self) -> None:
+        if self.file is not None:
+            self.file.close()
+            self.file = None
+
+    def discard(self) -> None:
+        """Close and remove the file (the run failed: nothing of it may remain)."""
+        self.close()
+        self.path.unlink(missing_ok=True)
+
+    def __getstate__(self) -> dict:
+        if self.file is not None:
+            self.file.flush()
+        return {"path": str(self.path), "counts": dict(self.counts)}
+
+    def __setstate__(self, state: dict) -> None:
+        self.path = Path(state["path"])
+        self.counts = dict(state["counts"])
+        self.file = h5py.File(self.path, "r+")  # raises if gone or torn: the checkpoint is void
+        self._truncate()
+
+    def _truncate(self) -> None:
+        """Drop frames written after the checkpoint this stream was restored from."""
+        if "fields" in self.file:
+            group = self.file["fields"]
+            for name in ("time_s", *FIELD_GRIDS):
+                group[name].resize(self.counts["fields"], axis=0)
+        if "particles/all" in self.file:
+            particles = self.file["particles/all"]
+            for name in PARTICLE_SERIES:
+                particles[name]["value"].resize(self.counts["particles"], axis=0)
+            for axis in ("time", "step"):
+                particles["position"][axis].resize(self.counts["particles"], axis=0)
