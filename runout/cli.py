@@ -77,17 +77,42 @@ class TerminalProgress:
         self.stream.flush()
 
 
+def check_limits(request) -> None:
+    """The service's admission check (service.cost: steps, bytes stored, worker memory,
+    with the RUNOUT_* limits of this environment); refuses with every broken limit."""
+    from engine.timestep import TimeStepTooLarge
+    from service import cost
+    from service.settings import Settings
+
+    settings = Settings()
+    try:
+        estimate = cost.estimate(request, settings)
+    except TimeStepTooLarge as exc:
+        _fail(f"{cost.dt_field(request)}: {exc}")
+    except cost.RequestNotRunnable as exc:
+        _fail(f"{exc.field}: {exc}")
+    broken = cost.exceeded_limits(request, estimate, settings)
+    if broken:
+        _fail("the request exceeds the limits (raise the RUNOUT_* settings or pass --ignore-limits):\n  "
+              + "\n  ".join(f"{b.field}: {b.message}" for b in broken))
+
+
 def cmd_run(args) -> int:
     from engine.timestep import TimeStepTooLarge
     from runout.pipeline import run_request
+    from runout.plan import RequestNotRunnable
 
     request = load_request(args.preset, args.scene)
+    if not args.ignore_limits:
+        check_limits(request)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     try:
         summary = run_request(request, out, progress=None if args.quiet else TerminalProgress())
     except TimeStepTooLarge as exc:
         _fail(f"run.dt: {exc}")
+    except RequestNotRunnable as exc:
+        _fail(f"{exc.field}: {exc}")
     c = summary["column"]
     print(f"column: N={c['particle_count']}  M={c['total_mass_kg']:.4g} kg  H={c['height_m']:.4f} m  "
           f"a={c['aspect_ratio']:.3f}")
@@ -142,6 +167,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--preset", help="a built-in scene (see `runout presets`)")
     run.add_argument("--out", required=True, help="output directory")
     run.add_argument("--quiet", action="store_true", help="no progress line")
+    run.add_argument("--ignore-limits", action="store_true",
+                     help="run even what the service would refuse (steps, stored bytes, worker memory)")
     run.set_defaults(func=cmd_run)
 
     presets = sub.add_parser("presets", help="list the built-in scenes, or print one as a scene file")

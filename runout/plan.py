@@ -18,6 +18,19 @@ from engine.timestep import ContactTiming, check_time_step, contact_timing
 
 # Expected settling duration, used for cost estimates and progress before the criterion is met.
 SETTLING_GUESS_S = 0.8
+# More steps than this per phase can never run (10^6 s at 10^9 steps/s); beyond it the
+# step count is refused before any arithmetic on it (a dt of 5e-324 gives infinity).
+MAX_COUNTABLE_STEPS = 10**15
+
+
+class RequestNotRunnable(ValueError):
+    """Valid field by field, but what follows from the fields cannot run: a step count that
+    is not finite or beyond counting, less than one particle. The service answers 422
+    naming `field`."""
+
+    def __init__(self, field: str, message: str, value: float):
+        super().__init__(message)
+        self.field, self.value = field, value
 
 
 @dataclass(frozen=True)
@@ -34,7 +47,7 @@ class Plan:
 
     @property
     def particle_steps_estimate(self) -> int:
-        settle = int(SETTLING_GUESS_S / self.dt_s)
+        settle = min(int(SETTLING_GUESS_S / self.dt_s), self.settling_steps_max)
         return self.runs * self.particle_count * (self.collapse_steps + settle)
 
     @property
@@ -68,8 +81,21 @@ def particle_count(request: SimulationRequest) -> int:
     p = request.scene.particles
     if p.count is not None:
         return int(p.count)
-    return psd_mod.count_for_total_mass(engine_psd(p.psd), p.total_mass_kg,
-                                        request.scene.material.density_kg_m3)
+    try:
+        return psd_mod.count_for_total_mass(engine_psd(p.psd), p.total_mass_kg,
+                                            request.scene.material.density_kg_m3)
+    except (ValueError, OverflowError) as exc:
+        raise RequestNotRunnable("scene.particles.total_mass_kg", str(exc), p.total_mass_kg) from None
+
+
+def step_count(duration_s: float, dt_s: float, field: str) -> int:
+    """ceil(duration / dt), refused when it is not a finite, countable number."""
+    steps = duration_s / dt_s if dt_s > 0.0 else math.inf
+    if not (math.isfinite(steps) and steps <= MAX_COUNTABLE_STEPS):
+        raise RequestNotRunnable(
+            field, f"{duration_s:g} s at dt = {dt_s:g} s is {steps:g} time steps; the time step must "
+            f"give a finite count of at most {MAX_COUNTABLE_STEPS:.0e} steps", dt_s)
+    return int(math.ceil(steps))
 
 
 def plan(request: SimulationRequest, dt_scale: float = 1.0) -> Plan:
@@ -84,8 +110,10 @@ def plan(request: SimulationRequest, dt_scale: float = 1.0) -> Plan:
         dt = run.dt_s * dt_scale
     else:
         dt = run.dt_fraction_of_tc * timing.reference_time_s * dt_scale
+    dt_field = "run.dt_s" if run.dt_s is not None else "run.dt_fraction_of_tc"
+    collapse_steps = step_count(run.end_time_s, dt, dt_field)
+    settling_steps = step_count(run.settling.max_time_s, dt, dt_field)
     check_time_step(dt, timing)
     runs = 1 + int(run.companion_run) + len(run.seeds)
     return Plan(particle_count(request), timing, dt, dt / timing.reference_time_s,
-                int(math.ceil(run.end_time_s / dt)), int(math.ceil(run.settling.max_time_s / dt)),
-                runs)
+                collapse_steps, settling_steps, runs)

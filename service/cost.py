@@ -1,10 +1,13 @@
-"""Cost estimate of a request (particles x steps) and the limits checked before queueing.
+"""Cost estimate of a request (time, bytes stored, worker memory) and the limits checked
+before queueing.
 
-The numbers come from the pipeline's own plan (`runout.pipeline.plan`: particle count,
-the time step from t_c of the lightest contact, steps for the worst-case settling time
-plus the collapse, and the number of runs), so the service refuses exactly what the
-worker would run. Time limits for the worker follow from the estimate and a
-conservative throughput.
+The numbers come from the pipeline's own plan (`runout.plan`: particle count, the time
+step from t_c of the lightest contact, steps for the settling and the collapse, and the
+number of runs) and its footprint (`runout.footprint`: output frames, grid points,
+bytes), so the service refuses exactly what the worker would run. Two times: the
+expected wall time (`estimated_wall_time_s`, the expected settling at the measured
+throughput, for clients and progress) and a worst-case bound (the longest settling at a
+conservative throughput), from which the worker's time limits follow.
 """
 
 from __future__ import annotations
@@ -12,7 +15,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 from engine.timestep import TimeStepTooLarge
-from runout.pipeline import plan
+from runout.footprint import footprint
+from runout.plan import RequestNotRunnable, plan
 
 from .settings import Settings
 
@@ -26,9 +30,16 @@ class CostEstimate:
     steps: int  # per run, worst case
     runs: int  # main + companion + ensemble members
     particle_steps: int  # all runs, worst case
-    estimated_wall_time_s: float
+    particle_steps_expected: int  # all runs, expected settling
+    estimated_wall_time_s: float  # expected: calibrated on measured runs
+    upper_bound_wall_time_s: float  # worst case at a conservative throughput
     soft_time_limit_s: float
     hard_time_limit_s: float
+    output_bytes: int  # upper bound, see runout.footprint
+    worker_memory_bytes: int
+    output_frames: int
+    field_grid_points: int
+    trajectory_frames: int
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -49,20 +60,45 @@ def dt_field(request) -> str:
 
 
 def estimate(request, settings: Settings) -> CostEstimate:
-    """Particles, steps and time limits of a validated SimulationRequest.
+    """Particles, steps, bytes and time limits of a validated SimulationRequest.
 
-    Raises engine.timestep.TimeStepTooLarge for a dt above the stable limit."""
+    Raises engine.timestep.TimeStepTooLarge for a dt above the stable limit and
+    runout.plan.RequestNotRunnable for step or particle counts that cannot run."""
     p = plan(request)
+    f = footprint(request, p)
     steps = p.collapse_steps + p.settling_steps_max
-    wall_s = p.particle_steps_max / settings.assumed_particle_steps_per_s
-    soft_s = min(settings.max_time_limit_s, max(settings.min_time_limit_s, settings.time_limit_factor * wall_s))
+    bound_s = settings.fixed_cost_s + p.particle_steps_max / settings.assumed_particle_steps_per_s
+    expected_s = settings.fixed_cost_s + p.particle_steps_estimate / settings.calibrated_particle_steps_per_s
+    soft_s = min(settings.max_time_limit_s, max(settings.min_time_limit_s, settings.time_limit_factor * bound_s))
     t_c = p.timing.collision_time_s
     return CostEstimate(
         particles=p.particle_count, collision_time_s=t_c if t_c != float("inf") else None, dt_s=p.dt_s,
         simulated_time_s=request.run.settling.max_time_s + request.run.end_time_s, steps=steps, runs=p.runs,
-        particle_steps=p.particle_steps_max, estimated_wall_time_s=wall_s, soft_time_limit_s=soft_s,
-        hard_time_limit_s=soft_s + settings.hard_time_limit_grace_s,
+        particle_steps=p.particle_steps_max, particle_steps_expected=p.particle_steps_estimate,
+        estimated_wall_time_s=expected_s, upper_bound_wall_time_s=bound_s, soft_time_limit_s=soft_s,
+        hard_time_limit_s=soft_s + settings.hard_time_limit_grace_s, output_bytes=f.output_bytes,
+        worker_memory_bytes=f.worker_memory_bytes, output_frames=f.output_frames,
+        field_grid_points=f.field_grid_points, trajectory_frames=f.trajectory_frames,
     )
+
+
+def output_field(request) -> str:
+    """The request field that most decides the stored bytes (named by a 422)."""
+    if "fields" in request.outputs and request.observables.fields is not None \
+            and request.observables.fields.spacing_m is not None:
+        return "observables.fields.spacing_m"
+    if "particles" in request.outputs:
+        return "run.trajectory_interval_s" if request.run.trajectory_interval_s is not None else \
+            "run.output_interval_s"
+    return "run.output_interval_s"
+
+
+def memory_field(request) -> str:
+    """The request field that most decides the worker's memory."""
+    if request.computes_fields and request.observables.fields is not None \
+            and request.observables.fields.spacing_m is not None:
+        return "observables.fields.spacing_m"
+    return "scene.particles.count" if request.scene.particles.count is not None else "scene.particles.total_mass_kg"
 
 
 def exceeded_limits(request, cost: CostEstimate, settings: Settings) -> list[LimitExceeded]:
@@ -74,6 +110,10 @@ def exceeded_limits(request, cost: CostEstimate, settings: Settings) -> list[Lim
         (dt_field(request), "time steps per run (worst-case settling + collapse)", cost.steps, settings.max_steps),
         ("scene.particles", "particle-steps (particles x steps x runs)", cost.particle_steps,
          settings.max_particle_steps),
+        (output_field(request), "bytes stored (result.h5 uncompressed, ParaView, plots; RUNOUT_MAX_OUTPUT_BYTES)",
+         cost.output_bytes, settings.max_output_bytes),
+        (memory_field(request), "worker memory in bytes (RUNOUT_MAX_WORKER_MEMORY_BYTES)",
+         cost.worker_memory_bytes, settings.max_worker_memory_bytes),
     ]
     return [
         LimitExceeded(field, f"{what}: estimated {value:.4g}, allowed at most {limit:.4g}", value, limit)
@@ -81,4 +121,5 @@ def exceeded_limits(request, cost: CostEstimate, settings: Settings) -> list[Lim
     ]
 
 
-__all__ = ["CostEstimate", "LimitExceeded", "TimeStepTooLarge", "dt_field", "estimate", "exceeded_limits"]
+__all__ = ["CostEstimate", "LimitExceeded", "RequestNotRunnable", "TimeStepTooLarge", "dt_field", "estimate",
+           "exceeded_limits"]

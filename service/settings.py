@@ -40,6 +40,13 @@ class Settings(BaseSettings):
     max_particle_steps: float = Field(2.0e11, gt=0, description="Particles x steps per job.")
     max_active_jobs_per_tenant: int = Field(20, ge=1, description="Queued + running jobs per tenant (429 beyond).")
     max_body_bytes: int = Field(1_000_000, ge=1024, description="Request body size limit (413 beyond).")
+    max_output_bytes: int = Field(
+        8 * 2**30, ge=1, description="Estimated bytes a job stores (result.h5 uncompressed, ParaView, plots).")
+    max_worker_memory_bytes: int = Field(
+        8 * 2**30, ge=1, description="Estimated peak memory of the worker running a job.")
+    max_stored_bytes_per_tenant: int = Field(
+        100 * 2**30, ge=1, description="Estimated stored bytes of a tenant's queued, running and succeeded "
+        "jobs, the new one included (422 beyond).")
     retry_after_s: int = Field(10, ge=1, description="Retry-After sent with 429.")
 
     # Workers.
@@ -51,12 +58,20 @@ class Settings(BaseSettings):
         60.0, gt=0, description="Long jobs write a checkpoint at most this often; a redelivered job resumes from it.")
     poll_interval_s: float = Field(0.5, gt=0, description="Local runner: idle wait between looks at the queue.")
     reconcile_interval_s: float = Field(5.0, gt=0, description="Time between reconciler passes over expired leases.")
+    shutdown_grace_s: float = Field(
+        10.0, ge=0, description="On SIGTERM/SIGINT, the longest `runout serve` / `runout worker` (embedded) "
+        "waits for busy workers to finish or checkpoint and hand their job back before killing them.")
 
     # Time limits derived from the cost estimate.
     assumed_particle_steps_per_s: float = Field(
         2.0e6, gt=0, description="Throughput used to turn a cost estimate into a time limit (conservative)."
     )
-    time_limit_factor: float = Field(4.0, ge=1, description="Soft time limit = factor x estimated wall time ...")
+    calibrated_particle_steps_per_s: float = Field(
+        8.0e6, gt=0, description="Whole-request throughput of the presets on a 2-core machine (measured, "
+        "docs/reliability.md): turns the expected particle-steps into `estimated_wall_time_s`.")
+    fixed_cost_s: float = Field(
+        1.0, ge=0, description="Per-request cost besides stepping (kernel load, observables, files), measured.")
+    time_limit_factor: float = Field(4.0, ge=1, description="Soft time limit = factor x worst-case wall time ...")
     min_time_limit_s: float = Field(120.0, gt=0, description="... but at least this ...")
     max_time_limit_s: float = Field(6 * 3600.0, gt=0, description="... and at most this (longest job).")
     hard_time_limit_grace_s: float = Field(60.0, gt=0, description="Hard limit = soft limit + grace.")

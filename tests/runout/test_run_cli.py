@@ -199,3 +199,17 @@ def test_an_unreadable_checkpoint_is_ignored(tmp_path):
     summary = run_request(SimulationRequest.model_validate(tiny(outputs=["runout"])), tmp_path,
                           write_files=False, checkpoint=Checkpointer(path, 3600.0))
     assert summary["cost"]["resumed_from_checkpoint_at_s"] is None
+
+
+def test_the_cli_applies_the_service_limits_unless_told_not_to(tmp_path, monkeypatch, capsys):
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps(tiny(outputs=["runout", "fields"])))
+    monkeypatch.setenv("RUNOUT_MAX_OUTPUT_BYTES", "1000")
+    with pytest.raises(SystemExit) as refused:
+        main(["run", str(scene), "--out", str(tmp_path / "no"), "--quiet"])
+    assert refused.value.code == 2
+    err = capsys.readouterr().err
+    assert "bytes stored" in err and "--ignore-limits" in err and "allowed at most 1000" in err
+    assert not (tmp_path / "no").exists()
+    assert main(["run", str(scene), "--out", str(tmp_path / "yes"), "--quiet", "--ignore-limits"]) == 0
+    assert (tmp_path / "yes" / "result.h5").is_file()

@@ -33,8 +33,13 @@ def test_time_limits_follow_the_estimate_within_bounds():
     small = cost.estimate(SimulationRequest.model_validate(tiny_request()), settings)
     assert small.soft_time_limit_s == 60 and small.hard_time_limit_s == 90
     big = cost.estimate(get_preset("paper-mono-a2.2"), settings)
-    assert big.estimated_wall_time_s == big.particle_steps / 1e6
-    assert big.soft_time_limit_s == min(3600, 4 * big.estimated_wall_time_s)
+    # the limits come from the worst case (longest settling, conservative throughput) ...
+    assert big.upper_bound_wall_time_s == settings.fixed_cost_s + big.particle_steps / 1e6
+    assert big.soft_time_limit_s == min(3600, 4 * big.upper_bound_wall_time_s)
+    # ... the estimate from the expected settling at the calibrated throughput
+    assert big.estimated_wall_time_s == (settings.fixed_cost_s + big.particle_steps_expected
+                                         / settings.calibrated_particle_steps_per_s)
+    assert big.particle_steps_expected < big.particle_steps
 
 
 def test_every_exceeded_limit_is_named_by_its_field():
@@ -45,3 +50,53 @@ def test_every_exceeded_limit_is_named_by_its_field():
     fields = [b.field for b in cost.exceeded_limits(request, estimate, tight)]
     assert fields == ["scene.particles.count", "run.end_time_s", "run.dt_fraction_of_tc", "scene.particles"]
     assert cost.exceeded_limits(request, estimate, Settings()) == []
+
+
+def preset_with(name="paper-mono-a1.1", **blocks):
+    body = get_preset(name).as_json()
+    for key, value in blocks.items():
+        body[key] = {**body.get(key, {}), **value} if isinstance(value, dict) else value
+    return SimulationRequest.model_validate(body)
+
+
+def test_bytes_and_memory_are_counted_from_grid_frames_and_particles():
+    base = cost.estimate(preset_with(), Settings())
+    from engine.observables.coarse_grain import default_grid
+
+    request = preset_with(observables={"fields": {"spacing_m": 1e-3}})
+    fine = cost.estimate(request, Settings())
+    channel = request.scene.channel  # counted without building it; built here to check
+    y, z = default_grid(channel.length_m, channel.height_m, 1e-3)
+    assert fine.field_grid_points == y.size * z.size
+    assert fine.field_grid_points > 20 * base.field_grid_points
+    assert fine.output_bytes > 20 * (base.output_bytes - 2 * 2**20) > 0
+    assert fine.worker_memory_bytes > base.worker_memory_bytes
+    # an output at every step is 127 frames -> one per step
+    dense = cost.estimate(preset_with(run={"output_interval_s": 1e-9}), Settings())
+    assert dense.output_frames >= math.ceil(2.5 / dense.dt_s)
+    traj = cost.estimate(preset_with(outputs=["runout", "particles"]), Settings())
+    assert traj.trajectory_frames == traj.output_frames and traj.output_bytes > 127 * 500 * 72
+
+
+def test_big_outputs_and_memory_are_refused_naming_the_field():
+    settings = Settings()
+    huge = preset_with(observables={"fields": {"spacing_m": 1e-5}})
+    broken = cost.exceeded_limits(huge, cost.estimate(huge, settings), settings)
+    assert [b.field for b in broken] == ["observables.fields.spacing_m"] * 2
+    assert "RUNOUT_MAX_OUTPUT_BYTES" in broken[0].message and broken[0].limit == settings.max_output_bytes
+    assert "RUNOUT_MAX_WORKER_MEMORY_BYTES" in broken[1].message
+    every_step = preset_with(run={"output_interval_s": 1e-9, "trajectory_interval_s": 1e-9},
+                             outputs=["runout", "particles"])
+    broken = cost.exceeded_limits(every_step, cost.estimate(every_step, settings), settings)
+    assert [b.field for b in broken] == ["run.trajectory_interval_s"]
+
+
+def test_step_counts_that_cannot_be_counted_are_refused():
+    for dt in (5e-324, 1e-300):
+        request = preset_with(run={"dt_s": dt, "dt_fraction_of_tc": None})
+        try:
+            cost.estimate(request, Settings())
+        except cost.RequestNotRunnable as exc:
+            assert exc.field == "run.dt_s" and "finite" in str(exc)
+        else:
+            raise AssertionError(f"dt_s = {dt} was estimated")
