@@ -32,10 +32,13 @@ def cmd_serve(args) -> int:
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     key, created = ensure_local_key(settings)
     url = f"http://{args.host}:{args.port}"
-    if created:
+    if created:  # shown once; afterwards only where it is, so that logs do not collect it
         print(f"created a local API key for tenant 'local' in {settings.local_key_path}")
-    print(f"API key: {key}")
-    print(f"try: curl -H 'Authorization: Bearer {key}' {url}/v1/presets")
+        print(f"API key: {key}")
+        print(f"try: curl -H 'Authorization: Bearer {key}' {url}/v1/presets")
+    else:
+        print(f"local API key (tenant 'local'): in {settings.local_key_path}")
+        print(f"try: curl -H \"Authorization: Bearer $(cat {settings.local_key_path})\" {url}/v1/presets")
     runner = None
     if settings.embedded and not args.no_worker:
         from worker.local_runner import LocalRunner

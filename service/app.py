@@ -21,9 +21,10 @@ from .problems import ProblemException, install_handlers, problem_response
 from .settings import Settings, get_settings
 from .simulations import ERRORS
 from .simulations import router as simulations_router
+from .strict import StrictRoute
 from .studies import router as studies_router
 
-presets_router = APIRouter(prefix="/v1/presets", tags=["presets"])
+presets_router = APIRouter(prefix="/v1/presets", tags=["presets"], route_class=StrictRoute)
 health_router = APIRouter(tags=["health"])
 
 

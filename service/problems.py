@@ -140,6 +140,13 @@ def field_errors(errors: list[dict], body_model: type[BaseModel] | None) -> list
     return out
 
 
+def validation_problem(errors: list[dict]) -> ProblemException:
+    """The 422 `validation-error` problem for `errors` entries (field, in, message, type)."""
+    first = errors[0] if errors else {"field": "body", "message": "invalid request"}
+    detail = f"{len(errors)} invalid field(s); first: {first['field']}: {first['message']}"
+    return ProblemException(422, "Request validation failed", detail, kind="validation-error", errors=errors)
+
+
 # --- handlers ------------------------------------------------------------------------
 
 def install_handlers(app, body_model: type[BaseModel] | None) -> None:
@@ -152,11 +159,7 @@ def install_handlers(app, body_model: type[BaseModel] | None) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError):
-        errors = field_errors(list(exc.errors()), body_model)
-        first = errors[0] if errors else {"field": "body", "message": "invalid request"}
-        detail = f"{len(errors)} invalid field(s); first: {first['field']}: {first['message']}"
-        return problem_response(request, 422, "Request validation failed", detail,
-                                kind="validation-error", errors=errors)
+        return await _problem(request, validation_problem(field_errors(list(exc.errors()), body_model)))
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException):

@@ -20,16 +20,17 @@ from api_schemas import SimulationRequest
 
 from . import artifacts, cost
 from .deps import DispatcherDep, SettingsDep, StoreDep, TenantDep
-from .problems import MEDIA_TYPE, ProblemException
+from .problems import MEDIA_TYPE, ProblemException, validation_problem
 from .resources import COLLECTIONS, SIMULATIONS, job_resource
 from .store import IdempotencyConflict, Job, JobStore, TooManyActiveJobs, parse_job_id
+from .strict import StrictRoute
 
-router = APIRouter(prefix=SIMULATIONS, tags=["simulations"])
+router = APIRouter(prefix=SIMULATIONS, tags=["simulations"], route_class=StrictRoute)
 
 State = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 IDEMPOTENCY_KEY_MAX = 255
 PROBLEM = {"content": {MEDIA_TYPE: {}}, "description": "problem details (RFC 9457)"}
-ERRORS = {status: PROBLEM for status in (401, 404, 409, 413, 422, 429, 503)}
+ERRORS = {status: PROBLEM for status in (400, 401, 404, 409, 413, 415, 422, 429, 503)}
 
 
 def owned_job(store: JobStore, job_id: str, tenant: str, kind: str = "simulation") -> Job:
@@ -60,6 +61,17 @@ def file_response(path: Path, **kwargs) -> FileResponse:
         raise ProblemException(404, "Not Found", f"no file {path.name!r} in this simulation's results",
                                kind="not-found")
     return FileResponse(path, **kwargs)
+
+
+def get_and_head(router: APIRouter, path: str, **kwargs):
+    """Register a download endpoint for GET (in the schema) and for HEAD: the same status
+    and headers without a body, left out of the schema (one operation per download)."""
+
+    def register(endpoint):
+        router.add_api_route(path, endpoint, methods=["HEAD"], include_in_schema=False, **kwargs)
+        return router.get(path, **kwargs)(endpoint)
+
+    return register
 
 
 def cost_or_422(request: SimulationRequest, settings) -> cost.CostEstimate:
@@ -141,10 +153,8 @@ def decode_cursor(cursor: str) -> tuple[float, str]:
             raise ValueError(job_id)
         return float(created_at), job_id
     except (ValueError, TypeError, binascii.Error, json.JSONDecodeError):
-        raise ProblemException(422, "Request validation failed", "cursor is not one this API returned",
-                               kind="validation-error",
-                               errors=[{"field": "cursor", "in": "query", "message": "invalid cursor",
-                                        "type": "cursor"}]) from None
+        raise validation_problem([{"field": "cursor", "in": "query", "type": "cursor",
+                                   "message": "not a cursor this API returned"}]) from None
 
 
 @router.get("", responses=ERRORS, summary="The caller's simulations, newest first")
@@ -173,21 +183,21 @@ def get_simulation(job_id: str, settings: SettingsDep, store: StoreDep, tenant: 
     return job_resource(owned_job(store, job_id, tenant), settings.resolved_artifacts_dir)
 
 
-@router.get("/{job_id}/result", responses=ERRORS, summary="result.json")
+@get_and_head(router, "/{job_id}/result", responses=ERRORS, summary="result.json")
 def get_result(job_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
     _, folder = succeeded_dir(store, settings, job_id, tenant)
     return file_response(folder / artifacts.RESULT_JSON, media_type="application/json")
 
 
-@router.get("/{job_id}/result.h5", responses=ERRORS, summary="result.h5 (HDF5, H5MD layout)",
-            response_class=FileResponse)
+@get_and_head(router, "/{job_id}/result.h5", responses=ERRORS, summary="result.h5 (HDF5, H5MD layout)",
+              response_class=FileResponse)
 def get_result_h5(job_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
     job, folder = succeeded_dir(store, settings, job_id, tenant)
     return file_response(folder / artifacts.RESULT_H5, media_type="application/x-hdf5", filename=f"runout-{job.id}.h5")
 
 
-@router.get("/{job_id}/plots/{name}.png", responses=ERRORS, summary="A plot of the result",
-            response_class=FileResponse)
+@get_and_head(router, "/{job_id}/plots/{name}.png", responses=ERRORS, summary="A plot of the result",
+              response_class=FileResponse)
 def get_plot(job_id: str, name: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
     job, _ = succeeded_dir(store, settings, job_id, tenant)
     path = artifacts.plot_path(settings.resolved_artifacts_dir, job.id, name)

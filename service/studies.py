@@ -22,10 +22,11 @@ from .deps import DispatcherDep, SettingsDep, StoreDep, TenantDep
 from .problems import ProblemException
 from .resources import STUDIES, STUDY_H5, STUDY_JSON, WORK_PRECISION, study_resource, study_state
 from .simulations import (ERRORS, IdempotencyKey, State, cost_or_422, decode_cursor, encode_cursor, enqueue,
-                          file_response, not_ready, owned_job)
+                          file_response, get_and_head, not_ready, owned_job)
 from .store import Job, JobStore
+from .strict import StrictRoute
 
-router = APIRouter(prefix=STUDIES, tags=["studies"])
+router = APIRouter(prefix=STUDIES, tags=["studies"], route_class=StrictRoute)
 
 
 def _resource(store: JobStore, study: Job, settings) -> dict:
@@ -86,20 +87,20 @@ def _succeeded(store: JobStore, settings, study_id: str, tenant: str):
     return study, artifacts.job_dir(settings.resolved_artifacts_dir, study.id)
 
 
-@router.get("/{study_id}/result", responses=ERRORS, summary="study.json")
+@get_and_head(router, "/{study_id}/result", responses=ERRORS, summary="study.json")
 def get_study_result(study_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
     _, folder = _succeeded(store, settings, study_id, tenant)
     return file_response(folder / STUDY_JSON, media_type="application/json")
 
 
-@router.get("/{study_id}/result.h5", responses=ERRORS, summary="study.h5")
+@get_and_head(router, "/{study_id}/result.h5", responses=ERRORS, summary="study.h5")
 def get_study_h5(study_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
     study, folder = _succeeded(store, settings, study_id, tenant)
     return file_response(folder / STUDY_H5, media_type="application/x-hdf5",
                          filename=f"runout-study-{study.id}.h5")
 
 
-@router.get("/{study_id}/plots/{name}.png", responses=ERRORS, summary="The work-precision plot")
+@get_and_head(router, "/{study_id}/plots/{name}.png", responses=ERRORS, summary="The work-precision plot")
 def get_study_plot(study_id: str, name: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
     _, folder = _succeeded(store, settings, study_id, tenant)
     if name != WORK_PRECISION:

@@ -134,7 +134,7 @@ def test_table_psd_errors_point_at_the_entry(a):
     assert "scene.particles.psd.radius_m[1]" in [e["field"] for e in problem["errors"]]
 
 
-@pytest.mark.parametrize("content", [b"{not json", b"", b"[1, 2]"])
+@pytest.mark.parametrize("content", [b"", b"[1, 2]"])  # not JSON at all: 400, test_service_strict_input.py
 def test_malformed_bodies_are_422_problems(a, content):
     response = a.post("/v1/simulations", content=content, headers={"content-type": "application/json"})
     assert assert_problem(response, 422)["errors"]

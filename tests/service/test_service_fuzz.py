@@ -147,7 +147,87 @@ def test_every_operation_with_random_parameters(api):
     run()
 
 
-@pytest.mark.parametrize("content", [b"\x00\xff\xfe", b"{" * 5000, b'{"scene": ' * 200, b"nan", b"1e999999"])
-def test_hostile_raw_bodies(api, content):
+def check_project_problem(response: httpx.Response, status: int) -> dict:
+    """A problem of this status with one of the project's types and an errors list."""
+    check(response)
+    body = response.json()
+    assert response.status_code == status, body
+    assert body["type"].startswith("urn:runout:problem:") and body["errors"], body
+    return body
+
+
+@pytest.mark.parametrize("content, status", [
+    (b"\x00\xff\xfe", 400), (b"{" * 5000, 400), (b'{"scene": ' * 200, 400), (b"nan", 400), (b"1e999999", 422),
+    (b'{"scene": "\xc3\x28"}', 400),          # invalid UTF-8
+    (b"[" * 5000 + b"]" * 5000, 400),         # 5000-deep nesting
+    (b'{"a": ' * 5000 + b"1" + b"}" * 5000, 400),
+    (b"1" + b"0" * 5000, 400),                # 10^5000
+    (b'{"run": {"end_time_s": -' + b"9" * 5000 + b"}}", 400),
+])
+@pytest.mark.parametrize("path", ["/v1/simulations", "/v1/studies"])
+def test_hostile_raw_bodies(api, path, content, status):
     client, _ = api
-    check(client.post("/v1/simulations", content=content, headers={"content-type": "application/json"}))
+    check_project_problem(client.post(path, content=content, headers={"content-type": "application/json"}), status)
+
+
+ISSUE_10_VALUES = [
+    (("scene", "particles", "count"), True), (("scene", "particles", "count"), "500"),
+    (("scene", "particles", "psd", "radius_m"), "0.01"), (("run", "end_time_s"), float("nan")),
+    (("run", "end_time_s"), float("inf")), (("run", "end_time_s"), float("-inf")),
+    (("run", "seed"), True), (("run", "companion_run"), "yes"),
+]
+
+
+@pytest.mark.parametrize("where, value", ISSUE_10_VALUES, ids=[f"{'.'.join(w)}={v!r}" for w, v in ISSUE_10_VALUES])
+def test_coerced_and_non_finite_values_are_refused_naming_the_field(api, where, value):
+    client, schema = api
+    for example in schema["components"]["schemas"]["SimulationRequest"]["examples"]:
+        body = mutate(example, where, "replace", value)
+        for path, sent in (("/v1/simulations", body), ("/v1/studies", {**body, "levels_dt_fraction_of_tc": [0.05, 0.02]})):
+            response = client.post(path, content=dumps(sent), headers={"content-type": "application/json"})
+            fields = [e["field"] for e in check_project_problem(response, 422)["errors"]]
+            assert ".".join(where) in fields, fields
+
+
+@pytest.mark.parametrize("content_type", [None, "text/plain", "application/x-www-form-urlencoded", "text/json"])
+def test_bodies_not_declared_json_are_415(api, content_type):
+    client, schema = api
+    body = dumps(schema["components"]["schemas"]["SimulationRequest"]["examples"][0])
+    for path in ("/v1/simulations", "/v1/studies"):
+        response = client.post(path, content=body, headers={"content-type": content_type} if content_type else {})
+        assert check_project_problem(response, 415)["errors"][0]["field"] == "content-type"
+
+
+def test_unknown_query_parameters_on_list_operations(api):
+    client, schema = api
+    lists = {path: {p["name"] for p in op.get("parameters", []) if p["in"] == "query"}
+             for path, item in schema["paths"].items() if path.startswith("/v1/") and "{" not in path
+             for method, op in item.items() if method == "get"}
+    assert {"/v1/simulations", "/v1/studies", "/v1/presets"} <= set(lists)
+
+    @FUZZ
+    @given(st.sampled_from(sorted(lists)), st.text(min_size=1, max_size=12))
+    def run(path, name):
+        response = client.get(path, params={name: "1"})
+        if name in lists[path]:
+            check(response)
+            return
+        assert name in [e["field"] for e in check_project_problem(response, 422)["errors"]]
+
+    run()
+
+
+def test_head_on_every_download_operation_is_never_405(api):
+    client, schema = api
+    downloads = [path for path, item in schema["paths"].items()
+                 if "get" in item and ("/result" in path or "/plots/" in path)]
+    assert len(downloads) == 6
+
+    @FUZZ
+    @given(st.sampled_from(downloads), st.data())
+    def run(path, data):
+        url = re.sub(r"\{(\w+)\}", lambda m: quote(data.draw(path_text), safe=""), path)
+        response = client.head(url)
+        assert response.status_code in (404, 409) and response.content == b"", response.status_code
+
+    run()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from service_support import REPO, service_env
+from service_support import REPO, ServiceProcesses, service_env
 
 from service import auth
 from service.keys_cli import ensure_local_key, store_for
@@ -71,3 +71,22 @@ def test_local_key_is_created_once_and_replaced_when_revoked(tmp_path):
 def test_bad_tenant_names_are_refused(tmp_path):
     result = runout("keys", "create", "../etc", data_dir=tmp_path / ".runout")
     assert result.returncode != 0 and "tenant must match" in result.stderr
+
+
+def test_serve_prints_the_local_key_only_when_it_creates_it(tmp_path):
+    """A real `runout serve`, started twice: the key reaches the terminal (and logs) once."""
+    service = ServiceProcesses(tmp_path / ".runout", serve_args=["--no-worker"])
+    outputs = []
+    for _ in range(2):
+        before = service.log.stat().st_size if service.log.exists() else 0
+        try:
+            service.start()
+        finally:
+            service.stop()
+        outputs.append(service.log.read_bytes()[before:].decode(errors="replace"))
+    first, second = outputs
+    key, key_file = service.key, str(service.data_dir / "local-api-key")
+    assert f"API key: {key}" in first and "created a local API key" in first
+    assert key not in second and key.split("_")[2] not in second
+    assert f"local API key (tenant 'local'): in {key_file}" in second
+    assert f"$(cat {key_file})" in second
