@@ -22,7 +22,7 @@ from . import artifacts, cost
 from .deps import DispatcherDep, SettingsDep, StoreDep, TenantDep
 from .problems import MEDIA_TYPE, ProblemException, validation_problem
 from .resources import COLLECTIONS, SIMULATIONS, job_resource
-from .store import IdempotencyConflict, Job, JobStore, TooManyActiveJobs, parse_job_id
+from .store import IdempotencyConflict, Job, JobStore, StorageQuotaExceeded, TooManyActiveJobs, parse_job_id
 from .strict import StrictRoute
 
 router = APIRouter(prefix=SIMULATIONS, tags=["simulations"], route_class=StrictRoute)
@@ -83,6 +83,11 @@ def cost_or_422(request: SimulationRequest, settings) -> cost.CostEstimate:
             errors=[{"field": cost.dt_field(request), "in": "body", "message": str(exc),
                      "type": "unstable_time_step", "max_dt_s": exc.max_dt_s,
                      "limiting_contact": exc.limiting_mode}]) from None
+    except cost.RequestNotRunnable as exc:
+        raise ProblemException(
+            422, "Request cannot run", str(exc), kind="not-runnable",
+            errors=[{"field": exc.field, "in": "body", "message": str(exc), "type": "not_runnable",
+                     "value": exc.value}]) from None
     broken = cost.exceeded_limits(request, estimate, settings)
     if broken:
         raise ProblemException(
@@ -100,13 +105,22 @@ def enqueue(store: JobStore, dispatcher, settings, tenant: str, body: dict, esti
     the 429 / idempotency / broker problems of issue 6. Sets Location and replay headers."""
     try:
         job, created = store.create_job(tenant, body, kind=kind, cost=estimate, idempotency_key=idempotency_key,
-                                        max_active=settings.max_active_jobs_per_tenant, children=children)
+                                        max_active=settings.max_active_jobs_per_tenant, children=children,
+                                        max_stored_bytes=settings.max_stored_bytes_per_tenant)
     except TooManyActiveJobs as exc:
         raise ProblemException(
             429, "Too many active jobs",
             f"this tenant has {exc.active} queued or running jobs (limit {exc.limit}); retry later",
             kind="too-many-jobs", headers={"Retry-After": str(settings.retry_after_s)},
             active=exc.active, limit=exc.limit) from None
+    except StorageQuotaExceeded as exc:
+        message = (f"this tenant's jobs would store an estimated {exc.stored + exc.requested:.4g} bytes "
+                   f"({exc.stored:.4g} held or queued, {exc.requested:.4g} for this request), allowed at most "
+                   f"{exc.limit:.4g} (RUNOUT_MAX_STORED_BYTES_PER_TENANT); delete old results or ask for less")
+        raise ProblemException(
+            422, "Storage quota exceeded", message, kind="storage-quota-exceeded",
+            errors=[{"field": "outputs", "in": "body", "message": message, "type": "storage_quota_exceeded",
+                     "value": exc.stored + exc.requested, "limit": exc.limit}]) from None
     except IdempotencyConflict as exc:
         raise ProblemException(
             422, "Idempotency-Key reused", f"{exc}; use a new key for a different request",

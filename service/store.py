@@ -30,6 +30,24 @@ class TooManyActiveJobs(Exception):
         self.limit = limit
 
 
+class StorageQuotaExceeded(Exception):
+    """The tenant's stored results (estimated, runout.footprint) plus the new job's would
+    exceed its quota."""
+
+    def __init__(self, stored: int, requested: int, limit: int):
+        super().__init__(f"{stored} + {requested} bytes estimated, limit {limit}")
+        self.stored, self.requested, self.limit = stored, requested, limit
+
+
+#: States whose jobs hold (or will hold) result files, counted against the storage quota.
+STORING_STATES = ("queued", "running", "succeeded")
+
+
+def output_bytes(cost: dict | None) -> int:
+    """The stored-bytes estimate of a job's cost (0 for jobs from before it was estimated)."""
+    return int((cost or {}).get("output_bytes") or 0)
+
+
 class IdempotencyConflict(Exception):
     """The Idempotency-Key was used before with a different request body."""
 
@@ -142,12 +160,15 @@ class JobStore(abc.ABC):
         max_active: int | None = None,
         children: list[tuple[dict, dict | None]] | None = None,
         now: float | None = None,
+        max_stored_bytes: int | None = None,
     ) -> tuple[Job, bool]:
         """Insert a queued job; (existing job, False) on a repeated idempotency key.
 
         `children` (request, cost) pairs become queued simulation jobs of this one (a
         study's levels), inserted in the same transaction. Raises TooManyActiveJobs
-        (top-level jobs, checked in the same transaction as the insert) and
+        (top-level jobs, checked in the same transaction as the insert),
+        StorageQuotaExceeded (the tenant's STORING_STATES simulations' estimated
+        output_bytes plus this job's and its children's, over max_stored_bytes) and
         IdempotencyConflict (same key, different request)."""
 
     @abc.abstractmethod

@@ -19,6 +19,7 @@ from .store import (
     ACTIVE_STATES, FINAL_STATES, JOB_COLUMNS, ApiKey, Heartbeat, IdempotencyConflict, Job,
     JobStore, ReconcileReport, TooManyActiveJobs, lost_problem, new_job_id, row_to_job,
 )
+from .store import STORING_STATES, StorageQuotaExceeded, output_bytes
 
 _ACTIVE = "(" + ", ".join(f"'{s}'" for s in ACTIVE_STATES) + ")"
 
@@ -116,7 +117,7 @@ class SqlJobStore(JobStore):
         return self._one(f"INSERT INTO jobs ({names}) VALUES ({values}) RETURNING *", row)
 
     def create_job(self, tenant, request, *, kind="simulation", cost=None, idempotency_key=None,
-                   parent_id=None, max_active=None, children=None, now=None):
+                   parent_id=None, max_active=None, children=None, now=None, max_stored_bytes=None):
         t = _now(now)
         row = self._new_row(tenant, kind, request, cost, t, idempotency_key, parent_id)
         with self._transaction(tenant):
@@ -133,6 +134,11 @@ class SqlJobStore(JobStore):
                 active = self.count_active(tenant)
                 if active >= max_active:
                     raise TooManyActiveJobs(active, max_active)
+            if max_stored_bytes is not None:
+                requested = output_bytes(cost) + sum(output_bytes(c) for _, c in children or ())
+                stored = self.stored_bytes(tenant)
+                if stored + requested > max_stored_bytes:
+                    raise StorageQuotaExceeded(stored, requested, max_stored_bytes)
             job = self._insert(row)
             for i, (child_request, child_cost) in enumerate(children or ()):
                 # created_at + i * 1e-6 keeps the children's order (children() sorts by it)
@@ -161,6 +167,13 @@ class SqlJobStore(JobStore):
         sql = (f"SELECT * FROM jobs WHERE {' AND '.join(where)} "
                "ORDER BY created_at DESC, id DESC LIMIT %(limit)s")
         return self._jobs(sql, params)
+
+    def stored_bytes(self, tenant):
+        """Estimated bytes of the tenant's simulations that hold or will hold files."""
+        states = ", ".join(f"'{state}'" for state in STORING_STATES)
+        rows = self._query(f"SELECT cost FROM jobs WHERE tenant = %(tenant)s AND kind = 'simulation' "
+                           f"AND state IN ({states})", {"tenant": tenant})
+        return sum(output_bytes(self._decode_json(row["cost"])) for row in rows)
 
     def count_active(self, tenant):
         rows = self._query("SELECT COUNT(*) AS n FROM jobs WHERE tenant = %(tenant)s AND parent_id IS NULL "
