@@ -144,8 +144,14 @@ class RunoutClient:
                 raise JobTimeout(f"job {job_id} still {job['state']} after {timeout_s} s")
             time.sleep(poll_s)
 
-    def cancel(self, job_id: str) -> dict:
-        return self._json("DELETE", f"/v1/simulations/{job_id}")
+    def cancel(self, job_id: str) -> dict | None:
+        """DELETE: a queued or running job is cancelled (its resource); an ended one is
+        removed with its files (None; the id is unknown from then on)."""
+        response = self.http.request("DELETE", f"/v1/simulations/{job_id}")
+        _raise_for(response)
+        return None if response.status_code == 204 else response.json()
+
+    delete = cancel
 
     # -- results -----------------------------------------------------------------------
     def result(self, job_id: str) -> dict:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import re
 import shutil
+import uuid
 from pathlib import Path
 
 from .store import parse_job_id
@@ -71,3 +72,28 @@ def publish(artifacts_dir: Path, job_id: str, attempt: int) -> Path:
         shutil.rmtree(stale, ignore_errors=True)
     source.rename(target)
     return target
+
+
+def _gone_is_fine(function, path, exc_info) -> None:
+    """rmtree error handler: a file another deleter removed first is no error; others are."""
+    if not issubclass(exc_info[0], FileNotFoundError):
+        raise exc_info[1]
+
+
+def remove_job_files(artifacts_dir: Path, job_id: str) -> None:
+    """Delete everything of a job in the artifacts directory: its result directory, attempt
+    and stale directories, its checkpoint and the frames file beside it (all named
+    `<id>` or `<id>.*`). The result directory is first renamed aside, so a removal that is
+    cut short leaves no half result under the published name and the next one finishes it.
+    Errors other than a file already gone are raised (the caller keeps the record then)."""
+    root = Path(artifacts_dir)
+    canonical = _checked(job_id)
+    try:
+        (root / canonical).rename(root / f"{canonical}.deleting-{uuid.uuid4().hex[:12]}")
+    except FileNotFoundError:
+        pass
+    for path in root.glob(f"{canonical}.*"):
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path, onerror=_gone_is_fine)
+        else:
+            path.unlink(missing_ok=True)

@@ -47,6 +47,9 @@ class Settings(BaseSettings):
     max_stored_bytes_per_tenant: int = Field(
         100 * 2**30, ge=1, description="Estimated stored bytes of a tenant's queued, running and succeeded "
         "jobs, the new one included (422 beyond).")
+    retention_days: float | None = Field(
+        None, gt=0, description="Ended jobs (succeeded, failed, cancelled) are removed with their files this "
+        "many days after they finished, by the reconciler; unset = kept until deleted (DELETE).")
     retry_after_s: int = Field(10, ge=1, description="Retry-After sent with 429.")
 
     # Workers.

@@ -1,4 +1,4 @@
-"""`/v1/simulations`: submit, inspect, list, download and cancel simulation jobs.
+"""`/v1/simulations`: submit, inspect, list, download, cancel and delete simulation jobs.
 
 Every lookup is by (id, tenant): someone else's job and a malformed id both answer 404,
 so a caller learns nothing about ids it does not own. Files are served only from paths
@@ -18,11 +18,12 @@ from fastapi.responses import FileResponse, JSONResponse
 
 from api_schemas import SimulationRequest
 
-from . import artifacts, cost
+from . import artifacts, cost, retention
 from .deps import DispatcherDep, SettingsDep, StoreDep, TenantDep
 from .problems import MEDIA_TYPE, ProblemException, validation_problem
-from .resources import COLLECTIONS, SIMULATIONS, job_resource
+from .resources import COLLECTIONS, SIMULATIONS, STUDIES, job_resource
 from .store import IdempotencyConflict, Job, JobStore, StorageQuotaExceeded, TooManyActiveJobs, parse_job_id
+from .store import ACTIVE_STATES
 from .strict import StrictRoute
 
 router = APIRouter(prefix=SIMULATIONS, tags=["simulations"], route_class=StrictRoute)
@@ -38,8 +39,12 @@ def owned_job(store: JobStore, job_id: str, tenant: str, kind: str = "simulation
     canonical = parse_job_id(job_id)
     job = store.get_job(canonical, tenant) if canonical else None
     if job is None or job.kind != kind:
-        raise ProblemException(404, "Not Found", f"no {kind} {job_id!r} for this API key", kind="not-found")
+        raise not_found(kind, job_id)
     return job
+
+
+def not_found(kind: str, job_id: str) -> ProblemException:
+    return ProblemException(404, "Not Found", f"no {kind} {job_id!r} for this API key", kind="not-found")
 
 
 def not_ready(job: Job, state: str) -> ProblemException:
@@ -220,13 +225,36 @@ def get_plot(job_id: str, name: str, settings: SettingsDep, store: StoreDep, ten
     return file_response(path, media_type="image/png")
 
 
-@router.delete("/{job_id}", responses=ERRORS, summary="Cancel a simulation")
-def cancel_simulation(job_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
-    """Queued: cancelled at once (200). Running: stops within seconds (202). Finished: 409."""
+DELETE_RESPONSES = {
+    **ERRORS,
+    202: {"description": "queued or running: cancelled (a running job stops within seconds); the resource"},
+    204: {"description": "ended: removed with its result files; the id answers 404 from now on"},
+}
+
+
+def remove_ended(store: JobStore, settings, job: Job, tenant: str) -> Response:
+    """204 once an ended job (a study with its simulations) and its files are removed
+    (service.retention); 404 when a concurrent DELETE removed it first."""
+    if retention.delete_ended(store, settings.resolved_artifacts_dir, job, tenant):
+        return Response(status_code=204)
+    raise not_found(job.kind, job.id)
+
+
+@router.delete("/{job_id}", status_code=202, responses=DELETE_RESPONSES,
+               summary="Cancel an active simulation; delete an ended one with its files")
+def delete_simulation(job_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
+    """Queued or running: cancelled (202, the resource; a queued job is cancelled at once, a
+    running one stops within seconds and stays readable). Succeeded, failed or cancelled:
+    removed with its files (204; then 404). An ended simulation of a study: 409 naming the
+    study, which is deleted as a whole."""
     job = owned_job(store, job_id, tenant)
-    if job.state in ("succeeded", "failed"):
-        raise ProblemException(409, "Already finished", f"simulation {job.id} has {job.state}",
-                               kind="already-finished", state=job.state)
-    job = store.request_cancel(job.id, tenant) or job
-    status = 202 if job.state == "running" else 200
-    return JSONResponse(job_resource(job, settings.resolved_artifacts_dir), status_code=status)
+    if job.state in ACTIVE_STATES:
+        job = store.request_cancel(job.id, tenant) or job
+        return JSONResponse(job_resource(job, settings.resolved_artifacts_dir), status_code=202)
+    if job.parent_id is not None:
+        study = f"{STUDIES}/{job.parent_id}"
+        raise ProblemException(
+            409, "Part of a study", f"simulation {job.id} is a level of study {job.parent_id}, whose result "
+            f"is built from it; DELETE {study} removes the study with all its simulations",
+            kind="part-of-study", state=job.state, study_id=job.parent_id, study=study)
+    return remove_ended(store, settings, job, tenant)

@@ -256,6 +256,19 @@ class JobStore(abc.ABC):
     def close_thread(self) -> None:
         """Close the calling thread's connection (short-lived threads call this at exit)."""
 
+    # -- removal of ended jobs (DELETE, RUNOUT_RETENTION_DAYS; service/retention.py) ---
+    @abc.abstractmethod
+    def delete_ended(self, job_id: str, tenant: str | None = None) -> tuple[str, ...]:
+        """Remove the record of an ended job and of its study's simulations, in one
+        statement and only if the job and every one of them are in a FINAL_STATE (a final
+        state is never left, so no worker still publishes any of them); with `tenant`, only
+        that tenant's. The ids removed; () when nothing was (active, unknown, someone else's)."""
+
+    @abc.abstractmethod
+    def ended_before(self, finished_before: float, limit: int = 100) -> list[Job]:
+        """Top-level jobs (no parent) of every tenant in a final state, with no active
+        simulation, that finished before `finished_before`; oldest first."""
+
 
 def row_to_job(row: dict[str, Any], decode) -> Job:
     """Build a Job from a row mapping; `decode` turns a stored JSON column into Python."""

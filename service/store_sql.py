@@ -308,3 +308,24 @@ class SqlJobStore(JobStore):
 
     def ping(self):
         self._query("SELECT 1 AS one")
+
+    # -- removal of ended jobs (DELETE, RUNOUT_RETENTION_DAYS) ---------------------------
+    _final_sql = "(" + ", ".join(f"'{state}'" for state in FINAL_STATES) + ")"
+
+    def delete_ended(self, job_id, tenant=None):
+        owner = "" if tenant is None else " AND tenant = %(tenant)s"
+        # One statement: the study and its simulations go together (the foreign key is
+        # checked at its end), and only while none of them is active.
+        family = "(id = %(id)s OR parent_id = %(id)s)"
+        rows = self._query(
+            f"DELETE FROM jobs WHERE {family}{owner} AND NOT EXISTS "
+            f"(SELECT 1 FROM jobs WHERE {family} AND state NOT IN {self._final_sql}) RETURNING id",
+            {"id": job_id, "tenant": tenant})
+        return _ids(rows)
+
+    def ended_before(self, finished_before, limit=100):
+        return self._jobs(
+            f"SELECT * FROM jobs j WHERE j.parent_id IS NULL AND j.state IN {self._final_sql} "
+            "AND j.finished_at < %(before)s AND NOT EXISTS "
+            f"(SELECT 1 FROM jobs c WHERE c.parent_id = j.id AND c.state IN {_ACTIVE}) "
+            "ORDER BY j.finished_at, j.id LIMIT %(limit)s", {"before": finished_before, "limit": int(limit)})

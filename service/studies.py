@@ -17,12 +17,12 @@ from fastapi.responses import JSONResponse
 from api_schemas import StudyRequest
 from runout.study import level_requests
 
-from . import artifacts
+from . import artifacts, retention
 from .deps import DispatcherDep, SettingsDep, StoreDep, TenantDep
 from .problems import ProblemException
 from .resources import STUDIES, STUDY_H5, STUDY_JSON, WORK_PRECISION, study_resource, study_state
-from .simulations import (ERRORS, IdempotencyKey, State, cost_or_422, decode_cursor, encode_cursor, enqueue,
-                          file_response, get_and_head, not_ready, owned_job)
+from .simulations import (DELETE_RESPONSES, ERRORS, IdempotencyKey, State, cost_or_422, decode_cursor,
+                          encode_cursor, enqueue, file_response, get_and_head, not_ready, owned_job, remove_ended)
 from .store import Job, JobStore
 from .strict import StrictRoute
 
@@ -109,15 +109,16 @@ def get_study_plot(study_id: str, name: str, settings: SettingsDep, store: Store
     return file_response(folder / f"{WORK_PRECISION}.png", media_type="image/png")
 
 
-@router.delete("/{study_id}", responses=ERRORS, summary="Cancel a study and its jobs")
-def cancel_study(study_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
+@router.delete("/{study_id}", status_code=202, responses=DELETE_RESPONSES,
+               summary="Cancel an active study and its jobs; delete an ended one with them")
+def delete_study(study_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
+    """The study or one of its simulations still queued or running: all of them cancelled
+    (202, the resource). The study and all its simulations ended: removed with every file
+    of theirs (204; then 404 for the study and each simulation)."""
     study = owned_job(store, study_id, tenant, "study")
-    if study.state in ("succeeded", "failed"):
-        raise ProblemException(409, "Already finished", f"study {study.id} has {study.state}",
-                               kind="already-finished", state=study.state)
-    store.request_cancel(study.id, tenant)
-    for child in store.children(study.id):
-        store.request_cancel(child.id, tenant)
-    resource = _resource(store, store.get_job(study.id), settings)
-    running = any(j["state"] == "running" for j in resource["jobs"])
-    return JSONResponse(resource, status_code=202 if running else 200)
+    jobs = retention.family(store, study)
+    if retention.ended(jobs):
+        return remove_ended(store, settings, study, tenant)
+    for job in jobs:
+        store.request_cancel(job.id, tenant)
+    return JSONResponse(_resource(store, store.get_job(study.id, tenant) or study, settings), status_code=202)

@@ -6,7 +6,8 @@ sit on queued jobs), per-job soft/hard time limits from the cost estimate (set b
 dispatcher), and a Redis visibility timeout longer than the longest hard limit (else
 Redis would redeliver a long job while it still runs). No result backend: the job store
 is the truth. Each worker node also runs a reconciler that re-queues (and re-sends) jobs
-whose lease expired, which covers a pool process killed mid-job.
+whose lease expired, which covers a pool process killed mid-job, and removes ended jobs
+past RUNOUT_RETENTION_DAYS with their files (service.retention).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import threading
 from celery import Celery, signals
 
 from service.keys_cli import store_for
+from service.retention import sweep
 from service.settings import Settings, get_settings
 
 from .process import warm_up, worker_id
@@ -85,6 +87,7 @@ def reconcile_forever(app: Celery, stop: threading.Event) -> None:
                 dispatch(app, job_id, None if job.kind == "study" else job.cost)
             for study_id in store.ready_studies():  # its last job's worker died before assembling it
                 dispatch(app, study_id, None)
+            sweep(store, settings)  # ended jobs past RUNOUT_RETENTION_DAYS, with their files
         except Exception:
             log.exception("reconciler pass failed")
     store.close()

@@ -49,8 +49,10 @@ def worker_loop(settings_values: dict, stop: "multiprocessing.synchronize.Event"
 
 def reconcile_once(store, settings: Settings, me: str) -> None:
     """Re-queue expired leases; assemble studies whose jobs have all ended (the worker
-    that ended the last one normally does it; this covers one that died meanwhile)."""
+    that ended the last one normally does it; this covers one that died meanwhile); remove
+    ended jobs past RUNOUT_RETENTION_DAYS with their files (service.retention)."""
     from runout.jobdriver import execute_job
+    from service.retention import sweep
 
     report = store.reconcile(settings.max_attempts)
     if report.requeued or report.failed:
@@ -58,6 +60,7 @@ def reconcile_once(store, settings: Settings, me: str) -> None:
     for study_id in store.ready_studies():
         execute_job(store, study_id, settings.resolved_artifacts_dir, me, lease_s=settings.lease_s,
                     max_attempts=settings.max_attempts)
+    sweep(store, settings)
 
 
 class LocalRunner:

@@ -49,8 +49,8 @@ def assert_problem(response, status: int) -> dict:
 PNG = b"\x89PNG\r\n\x1a\n" + b"\x00" * 16
 
 
-def play_worker(server, job_id, files=True):
-    """Claim a job and publish a result the way the job driver does."""
+def play_worker(server, job_id, files=True, now=None):
+    """Claim a job and publish a result the way the job driver does (finished at `now`)."""
     import json
 
     import h5py
@@ -68,7 +68,8 @@ def play_worker(server, job_id, files=True):
             f["observables/runout/value"] = [0.1, 0.123]
         (out / "plots" / "runout.png").write_bytes(PNG)
     artifacts.publish(root, job_id, job.attempt)
-    assert store.finish(job_id, "test-worker", job.attempt, "succeeded", result={"runout": {"final_m": 0.123}})
+    assert store.finish(job_id, "test-worker", job.attempt, "succeeded", result={"runout": {"final_m": 0.123}},
+                        now=now)
 
 
 def free_port() -> int:

@@ -181,7 +181,7 @@ def test_per_tenant_active_jobs_limit_is_429_with_retry_after(tmp_path):
             assert_problem(response, 429)
             assert response.headers["retry-after"] == "7"
             submit(b)  # the limit is per tenant
-            assert a.delete(f"/v1/simulations/{first['id']}").status_code == 200
+            assert a.delete(f"/v1/simulations/{first['id']}").status_code == 202
             submit(a)  # a cancelled job frees its slot
 
 
@@ -258,15 +258,16 @@ def test_another_tenants_job_is_404_on_every_endpoint(server, a, b):
         problem = assert_problem(b.request(method, f"/v1/simulations/{job['id']}{suffix}"), 404)
         assert "team-a" not in json.dumps(problem)
     assert b.get("/v1/simulations").json()["items"] == []
-    assert a.get(f"/v1/simulations/{job['id']}/result").status_code == 200
+    assert a.get(f"/v1/simulations/{job['id']}/result").status_code == 200  # b's DELETE removed nothing
+    assert (server.app.state.settings.resolved_artifacts_dir / job["id"] / "result.h5").is_file()
 
 
-# --- cancel ----------------------------------------------------------------------------
+# --- cancel and delete (the whole lifecycle, on both stores: test_service_lifecycle.py) --
 
-def test_cancel_queued_running_and_finished(server, a):
+def test_cancel_queued_running_and_delete_finished(server, a):
     queued = submit(a)
     response = a.delete(f"/v1/simulations/{queued['id']}")
-    assert response.status_code == 200 and response.json()["state"] == "cancelled"
+    assert response.status_code == 202 and response.json()["state"] == "cancelled"
     assert response.json()["finished_at"] is not None
     running = submit(a)
     server.app.state.store.claim(running["id"], "w", 60, 3)
@@ -275,7 +276,8 @@ def test_cancel_queued_running_and_finished(server, a):
     assert response.json()["state"] == "running" and response.json()["cancel_requested"]
     done = submit(a)
     play_worker(server, done["id"])
-    assert assert_problem(a.delete(f"/v1/simulations/{done['id']}"), 409)["state"] == "succeeded"
+    assert a.delete(f"/v1/simulations/{done['id']}").status_code == 204
+    assert_problem(a.get(f"/v1/simulations/{done['id']}"), 404)
 
 
 # --- presets ---------------------------------------------------------------------------

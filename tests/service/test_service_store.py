@@ -135,6 +135,47 @@ def test_reconciler_cancels_an_expired_job_whose_cancel_was_requested(store):
     assert store.get_job(job.id).state == "cancelled"
 
 
+def test_only_ended_jobs_are_deleted_and_only_by_their_tenant(store):
+    queued, _ = store.create_job("t", REQ)
+    running, _ = store.create_job("t", REQ)
+    store.claim(running.id, "w", 30, 3)
+    assert store.delete_ended(queued.id) == () and store.delete_ended(running.id, "t") == ()
+    assert store.finish(running.id, "w", 1, "succeeded", result={})
+    assert store.delete_ended(running.id, "someone-else") == ()
+    assert store.get_job(running.id).state == "succeeded"
+    assert store.delete_ended(running.id, "t") == (running.id,)
+    assert store.get_job(running.id) is None and store.delete_ended(running.id, "t") == ()
+    assert store.get_job(queued.id).state == "queued"
+
+
+def test_a_study_is_deleted_with_its_jobs_once_all_have_ended(store):
+    study, _ = store.create_job("t", REQ, kind="study", children=[(REQ, None), (REQ, None)])
+    first, second = store.children(study.id)
+    store.claim(first.id, "w", 30, 3)
+    for job in (study, first, second):
+        store.request_cancel(job.id, "t", now=5.0)
+    assert store.ended_before(10.0) == []  # the study has ended, one of its jobs has not
+    assert store.delete_ended(study.id, "t") == ()
+    assert len(store.children(study.id)) == 2
+    assert store.finish(first.id, "w", 1, "cancelled", now=6.0)
+    assert [j.id for j in store.ended_before(10.0)] == [study.id]  # top-level jobs only
+    assert store.ended_before(5.0) == []
+    assert sorted(store.delete_ended(study.id)) == sorted([study.id, first.id, second.id])
+    assert store.get_job(first.id) is None and store.children(study.id) == []
+
+
+def test_ended_before_is_oldest_first_over_every_tenant(store):
+    ids = []
+    for i, tenant in enumerate(("a", "b", "a")):
+        job, _ = store.create_job(tenant, REQ)
+        store.request_cancel(job.id, tenant, now=10.0 - i)
+        ids.append(job.id)
+    store.create_job("a", REQ)  # queued: never
+    assert [j.id for j in store.ended_before(100.0)] == ids[::-1]
+    assert [j.id for j in store.ended_before(100.0, limit=1)] == [ids[2]]
+    assert [j.id for j in store.ended_before(9.5)] == [ids[2], ids[1]]
+
+
 def test_api_keys_map_to_tenants_until_revoked(store):
     store.add_api_key("abc123abc123", "team-a", "h" * 64)
     assert store.tenant_for_key_hash("h" * 64) == "team-a"

@@ -61,7 +61,7 @@ def test_cancelling_a_study_cancels_its_jobs(server, clients):
     a, _ = clients
     study = a.post("/v1/studies", json=study_body()).json()
     response = a.delete(f"/v1/studies/{study['id']}")
-    assert response.status_code == 200
+    assert response.status_code == 202
     assert response.json()["state"] == "cancelled"
     assert {j["state"] for j in response.json()["jobs"]} == {"cancelled"}
 
