@@ -52,7 +52,8 @@ def test_only_the_hash_is_stored(tmp_path):
     settings = Settings(data_dir=tmp_path / ".runout")
     key = runout("keys", "create", "team-c", data_dir=settings.data_dir).stdout.strip().splitlines()[-1]
     stored = b"".join(p.read_bytes() for p in settings.data_dir.glob("jobs.sqlite3*"))
-    assert key.encode() not in stored and key.split("_")[2].encode() not in stored
+    secret = key.split("_", 2)[2]  # rk_<id>_<secret>; the secret itself may contain "_"
+    assert key.encode() not in stored and secret.encode() not in stored
     assert auth.hash_key(key).encode() in stored
 
 
