@@ -81,6 +81,20 @@ DEFAULT_KINETIC_ENERGY_RATIO = 1e-4
 DEFAULT_SETTLING_MIN_TIME_S = 0.2
 DEFAULT_SETTLING_MAX_TIME_S = 10.0
 
+# at-rest criterion (run.rest; engine.rest.RestCriterion has the same defaults). Chosen from
+# the four presets x 3 seeds, see docs/accuracy.md ("Stop when the deposit is at rest").
+REST_KINETIC_ENERGY_RATIO = Range(0.0, 1.0, low_exclusive=True)
+REST_RUNOUT_TOLERANCE_RATIO = Range(0.0, 100.0, "mean diameters", low_exclusive=True)
+REST_WINDOW_S = Range(0.0, 100.0, "s", low_exclusive=True)
+REST_MIN_TIME_FACTOR = Range(0.0, 1000.0, "sqrt(H/g)")
+REST_CHECK_INTERVAL_S = Range(0.0, 100.0, "s", low_exclusive=True)
+
+DEFAULT_REST_KINETIC_ENERGY_RATIO = 1e-3
+DEFAULT_REST_RUNOUT_TOLERANCE_RATIO = 0.05
+DEFAULT_REST_WINDOW_S = 0.2
+DEFAULT_REST_MIN_TIME_FACTOR = 3.0
+DEFAULT_REST_CHECK_INTERVAL_S = 0.01
+
 # --- observables -----------------------------------------------------------------------
 GRID_SPACING_M = Range(1e-5, 1.0, "m")
 KERNEL_WIDTH_M = Range(1e-5, 1.0, "m")

@@ -16,18 +16,23 @@ contact.*                 collision_time_s, restitution, limiting_contact, stabl
 numerics.*                dt_s, dt_fraction_of_tc, steps, settling_steps, collapse_steps,
                           max_overlap_ratio, neighbour_rebuilds, integrator, kernel_variant
 runout.*                  final_m, time_s[], length_m[], mass_fraction, front_final_m,
-                          furthest_final_m, front_m[], furthest_m[], definition
+                          furthest_final_m, front_m[], furthest_m[], definition,
+                          stop_reason ("at_rest" | "end_time"), stopped_at_s,
+                          rest_criterion.{the run.rest parameters, met, first_met_at_s,
+                          max_kinetic_energy_ratio, runout_change_m, front_change_m, ...}
 profiles.*    (outputs has "profiles")  bin_width_m, deposit_height_at_back_wall_m,
                           final_slope_angle_deg, definition, y_m[], final_height_m[]
 fields.*      ("fields" or "peaks")     the grid used; stored says whether in result.h5
 peaks.vy|vz.* ("peaks")   value_m_s, time_s, y_m, z_m
 cost.*                    wall_time_s, particle_steps, particle_steps_per_s, compile_time_s,
                           stepping_wall_time_s, runs
-accuracy.*                dt_s, dt_fraction_of_tc, estimates.{time_step, seed_spread, study}
+accuracy.*                dt_s, dt_fraction_of_tc, estimates.{time_step, seed_spread, study,
+                          stop_at_rest}
                           .{method, runout_m, peak_vy_m_s, peak_vz_m_s, seeds} or null, note
 warnings[]                human-readable warnings (settling not reached, soft contacts...)
 ```
-Series times are since the gate opened (t = 0 at release). Over-damped contacts have no
+Series times are since the gate opened (t = 0 at release); they end at the stop
+(runout.stopped_at_s), the last frame being the stopped state. Over-damped contacts have no
 collision time (null). A peak with no dense enough grid node is null (or NaN, written
 as null).
 """
@@ -151,6 +156,33 @@ def _same_lengths(named: dict[str, list | None]) -> None:
         raise ValueError(f"series must have equal lengths, got {lengths}")
 
 
+class RestCriterionSummary(ResultModel):
+    """The request's run.rest as applied, and the criterion's figures at the last check
+    (the stop, or the end time): over the window before it, the largest bulk kinetic-energy
+    ratio and how much L and the connected front changed."""
+
+    stop_at_rest: bool = Field(description="Whether the run was allowed to end at rest (run.stop_at_rest).")
+    kinetic_energy_ratio: float = Field(gt=0.0, description="Threshold: bulk K < this x M_b g d_mean.")
+    runout_tolerance_ratio: float = Field(gt=0.0, description="Threshold of L and front changes, in d_mean.")
+    runout_tolerance_m: float = Field(gt=0.0, description="The same threshold in metres.")
+    window_s: float = Field(gt=0.0, description="The criterion holds over this long, s.")
+    min_time_factor: float = Field(ge=0.0, description="Earliest rest, in sqrt(H/g) after the release.")
+    min_time_s: float = Field(ge=0.0, description="Earliest rest: max(min_time_factor sqrt(H/g), window_s), s.")
+    check_interval_s: float = Field(gt=0.0, description="Interval between checks, s.")
+    met: bool = Field(description="Whether the criterion held at the last check.")
+    first_met_at_s: float | None = Field(
+        None, ge=0.0, description="First check at which it held, s after release; null: never.")
+    checked_at_s: float = Field(ge=0.0, description="Time of the last check, s after release.")
+    window_covered_s: float = Field(ge=0.0, description="Time spanned by the window's checks, s.")
+    max_kinetic_energy_ratio: float = Field(
+        ge=0.0, description="Largest bulk K / (M_b g d_mean) over the window.")
+    kinetic_energy_ratio_at_check: float = Field(ge=0.0, description="Bulk K / (M_b g d_mean) at the check.")
+    bulk_mass_fraction: float = Field(gt=0.0, le=1.0, description="M_b / M at the check (the connected mass).")
+    runout_change_m: float = Field(ge=0.0, description="max - min of L over the window, m.")
+    front_change_m: float = Field(ge=0.0, description="max - min of the connected front over the window, m.")
+    definition: str | None = None
+
+
 class RunoutSummary(ResultModel):
     """Run-out L(t): distance from the back wall within which mass_fraction of the mass
     lies; front: furthest surface of the main connected mass; furthest: max(y + r)."""
@@ -164,6 +196,11 @@ class RunoutSummary(ResultModel):
     front_m: list[float] | None = None
     furthest_m: list[float] | None = None
     definition: str | None = Field(None, description="The exact quantile definition used.")
+    stop_reason: Literal["at_rest", "end_time"] | None = Field(
+        None, description='"at_rest": the deposit met run.rest and the run ended there; '
+        '"end_time": it ran to run.end_time_s (a warning says so when the deposit was still moving).')
+    stopped_at_s: float | None = Field(None, ge=0.0, description="Time of the last step after release, s.")
+    rest_criterion: RestCriterionSummary | None = None
 
     @model_validator(mode="after")
     def _series(self) -> RunoutSummary:
@@ -246,12 +283,16 @@ class ErrorEstimate(ResultModel):
 
 
 class ErrorEstimates(ResultModel):
-    """By source: a companion run at 2 dt (time step), an ensemble of seeds (packing), or a
-    study of the same scene. Only sources that were actually run appear."""
+    """By source: a companion run at 2 dt (time step), an ensemble of seeds (packing), a
+    study of the same scene, or the stop at rest (from a study's full-window reference
+    run). Only sources that were actually run appear."""
 
     time_step: ErrorEstimate | None = None
     seed_spread: ErrorEstimate | None = None
     study: ErrorEstimate | None = None
+    stop_at_rest: ErrorEstimate | None = Field(
+        None, description="|answer at the stop - answer of a full end_time_s run|, from a study's "
+        "reference run; only for a run that stopped at rest.")
 
 
 class AccuracySummary(ResultModel):

@@ -1,4 +1,4 @@
-"""Run control: time stepping, output cadence, seeds, settling criterion, error estimates."""
+"""Run control: time stepping, output cadence, seeds, settling and at-rest criteria, error estimates."""
 
 from __future__ import annotations
 
@@ -39,11 +39,52 @@ class Settling(RequestModel):
 
     @model_validator(mode="after")
     def _ordered(self) -> Settling:
-        if self.min_time_s > self.max_time_s:
-            raise_problems("Settling", [Problem(
-                ("min_time_s",), "interval",
-                f"run.settling.min_time_s = {self.min_time_s:g} s must not exceed "
-                f"run.settling.max_time_s = {self.max_time_s:g} s", self.min_time_s)])
+        _at_most(self, "settling", "min_time_s", "max_time_s")
+        return self
+
+
+def _at_most(block: RequestModel, name: str, lower: str, upper: str) -> None:
+    """Refuse block.lower > block.upper (two times of run.<name>), naming both."""
+    low, high = getattr(block, lower), getattr(block, upper)
+    if low > high:
+        raise_problems(type(block).__name__, [Problem(
+            (lower,), "interval",
+            f"run.{name}.{lower} = {low:g} s must not exceed run.{name}.{upper} = {high:g} s", low)])
+
+
+class Rest(RequestModel):
+    """When the deposit counts as at rest (with `run.stop_at_rest` the collapse ends there).
+
+    At rest means, at a check (every `check_interval_s` from the release) and over the
+    `window_s` before it: the kinetic energy (translational + rotational) of the deposit's
+    connected mass M_b stayed below `kinetic_energy_ratio` x M_b g d_mean (d_mean the
+    number-mean diameter; grains no longer in contact with the deposit, e.g. rolling
+    ahead of it, do not count); the run-out L and the front of the connected mass each
+    changed by at most `runout_tolerance_ratio` x d_mean; and the time since release is at
+    least `min_time_factor` x sqrt(H/g) (H the settled column height) and at least
+    `window_s`, so a column that has not started to move is not at rest at t = 0. The
+    defaults stop the seed's four cases at 1.2-1.7 s with L within 0.15 mm of a full 2.5 s
+    run (docs/accuracy.md).
+    """
+
+    kinetic_energy_ratio: float = L.bounded(
+        L.REST_KINETIC_ENERGY_RATIO, "Bulk kinetic-energy threshold relative to M_b g d_mean "
+        "(dimensionless).", L.DEFAULT_REST_KINETIC_ENERGY_RATIO)
+    runout_tolerance_ratio: float = L.bounded(
+        L.REST_RUNOUT_TOLERANCE_RATIO, "Largest change of L and of the connected front over "
+        "window_s, in number-mean diameters.", L.DEFAULT_REST_RUNOUT_TOLERANCE_RATIO)
+    window_s: float = L.bounded(L.REST_WINDOW_S, "The criterion must hold over this long, s.",
+                                L.DEFAULT_REST_WINDOW_S)
+    min_time_factor: float = L.bounded(
+        L.REST_MIN_TIME_FACTOR, "Not at rest before this many sqrt(H/g) after the release.",
+        L.DEFAULT_REST_MIN_TIME_FACTOR)
+    check_interval_s: float = L.bounded(
+        L.REST_CHECK_INTERVAL_S, "Interval between checks, s; at most window_s.",
+        L.DEFAULT_REST_CHECK_INTERVAL_S)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Rest:
+        _at_most(self, "rest", "check_interval_s", "window_s")
         return self
 
 
@@ -55,7 +96,9 @@ class RunControl(RequestModel):
     never both. Either way the service refuses a dt above the integrator's stable limit.
     """
 
-    end_time_s: float = L.bounded(L.END_TIME_S, "Simulated time after the gate opens, s.")
+    end_time_s: float = L.bounded(
+        L.END_TIME_S, "Simulated time after the gate opens, s: the cap when stop_at_rest "
+        "ends the collapse earlier.")
     dt_fraction_of_tc: float | None = L.bounded(
         L.DT_FRACTION_OF_TC, "Time step as a fraction of the collision time t_c "
         f"(dimensionless); {L.DEFAULT_DT_FRACTION_OF_TC} when dt_s is not given.", None)
@@ -68,6 +111,11 @@ class RunControl(RequestModel):
         L.TRAJECTORY_INTERVAL_S, "Interval between particle trajectory samples, s; only with "
         'the "particles" output; between output_interval_s and end_time_s; '
         "default output_interval_s.", None)
+    stop_at_rest: bool = Field(
+        True, description="End the collapse once the deposit is at rest (run.rest), at most at "
+        "end_time_s. False: always run to end_time_s (the criterion is still checked, and the "
+        "result says when it first held).")
+    rest: Rest = Field(default_factory=Rest)
     companion_run: bool = Field(
         False, description="Also run a cheap companion at twice the time step; the difference "
         "is the result's time-step error estimate.")

@@ -85,6 +85,8 @@ class StudyLevel(ResultModel):
     seeds: list[int]
     runout_m: float
     runout_by_seed_m: list[float]
+    stopped_at_s: float | None = Field(
+        None, ge=0.0, description="When the runs ended (runout.stopped_at_s), mean over the seeds, s.")
     runout_error_m: float | None = Field(ge=0.0)
     runout_seed_spread_m: float | None = Field(ge=0.0)
     peak_vy_m_s: float | None = None
@@ -118,8 +120,37 @@ class RichardsonBlock(ResultModel):
     peak_vz_m_s: RichardsonEstimate | None = None
 
 
+class StopAtRestEffect(ResultModel):
+    """What stopping at rest changed. One level run (stopped by run.rest) against the study's
+    reference run: the same level, seed and scene with run.stop_at_rest false, to
+    end_time_s. The two take the same steps up to the stop, so the differences are what the
+    deposit did after the stop, free of seed noise; errors are absolute."""
+
+    method: str = Field(min_length=1)
+    dt_fraction_of_tc: float = Field(gt=0.0, description="The level of the pair (the coarsest: cheapest).")
+    seed: int
+    stop_reason: Literal["at_rest", "end_time"] | None = Field(None, description="Of the stopped run.")
+    stopped_at_s: float | None = Field(None, ge=0.0, description="When the stopped run ended, s after release.")
+    end_time_s: float | None = Field(None, ge=0.0, description="When the reference run ended, s after release.")
+    collapse_steps_saved_fraction: float | None = Field(
+        None, le=1.0, description="1 - collapse steps of the stopped run / those of the reference run.")
+    runout_m: float = Field(ge=0.0, description="|L at the stop - L at end_time_s|, m.")
+    front_m: float | None = Field(None, ge=0.0, description="The same for the connected front, m.")
+    peak_vy_m_s: float | None = Field(None, ge=0.0)
+    peak_vz_m_s: float | None = Field(None, ge=0.0)
+    rest_criterion: dict | None = Field(None, description="The run.rest parameters the stop used.")
+
+
+class StudyEstimates(ResultModel):
+    """Error sources a study measures besides the dt ladder and the seeds."""
+
+    stop_at_rest: StopAtRestEffect | None = None
+    note: str | None = Field(None, description="Why an estimate is missing.")
+
+
 class StudyResult(ResultModel):
-    """study.json: the table, the Richardson block and which error dominates."""
+    """study.json: the table, the Richardson block, which error dominates and (when the level
+    runs stop at rest) what the stop changed."""
 
     schema_version: Literal[1] = 1
     levels: list[StudyLevel] = Field(min_length=1, description="Coarse to fine.")
@@ -128,6 +159,7 @@ class StudyResult(ResultModel):
         description="Which error is larger at the finest level; null with one seed "
         "(no spread to compare with).")
     work_precision_plot: str | None = Field(None, description='File name, e.g. "work_precision.png".')
+    estimates: StudyEstimates | None = None
     warnings: list[str] = Field(default_factory=list)
 
     @model_validator(mode="after")

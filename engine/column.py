@@ -16,6 +16,7 @@ import numpy as np
 from .contact_law import ContactLaw
 from .fill import fill_box
 from .guards import domain_guard, make_guards  # noqa: F401  (domain_guard re-exported)
+from .rest import RestCriterion, RestMonitor, RestStatus, check_steps
 from .simulation import ChunkReport, Simulation, Snapshot
 from .walls import channel_walls
 
@@ -70,6 +71,7 @@ class PreparedColumn:
     height_m: float
     aspect_ratio: float
     max_overlap_ratio: float  # in the settled column
+    rest_monitor: RestMonitor | None = None  # the at-rest window of the collapse (run_collapse)
 
 
 @dataclass(frozen=True)
@@ -166,6 +168,16 @@ def _normal_only(law: ContactLaw) -> ContactLaw:
     return ContactLaw(law.normal_stiffness_n_m, law.normal_damping_n_s_m)
 
 
+@dataclass(frozen=True)
+class CollapseReport:
+    """How a collapse ended: at rest (the criterion held) or at its end time."""
+
+    stop_reason: str  # "at_rest" | "end_time"
+    steps: int  # steps since the release
+    stopped_at_s: float  # time of the last step since the release
+    rest: RestStatus | None  # the criterion at the last check (None: not monitored)
+
+
 def run_collapse(
     column: PreparedColumn,
     channel: Channel,
@@ -176,34 +188,67 @@ def run_collapse(
     should_cancel: Callable[[], bool] | None = None,
     start_step: int = 0,
     after_stop: Callable[[int], None] | None = None,
-) -> None:
+    rest: RestCriterion | None = None,
+    stop_at_rest: bool = False,
+) -> CollapseReport:
     """Run from the release to end_time_s, firing each trigger on its schedule (t = 0 included).
 
     start_step > 0 resumes a restored column at that many steps after the release: the
     triggers up to and including it have fired already. after_stop(steps since release)
     is called after each output stop, where the state is complete (a checkpoint point).
+
+    With `rest`, the at-rest criterion (engine.rest) is checked about every
+    rest.check_interval_s, at each step of the first trigger's schedule (the outputs) and
+    evenly between them, and at the end; its window lives on the column
+    (`column.rest_monitor`), so a resumed run decides exactly as an uninterrupted one.
+    With stop_at_rest the run ends at the first check where it holds, and every trigger
+    that was not due at that step fires there once more: the last frame of each is the
+    stopped state. end_time_s is then the cap.
     """
     sim = column.sim
     total = int(math.ceil(end_time_s / sim.dt_s - 1e-9))
     triggers = triggers or []
     schedules = [set(output_steps(t.period_s, sim.dt_s, total).tolist()) for t in triggers]
-    stops = sorted(set().union(*schedules)) if schedules else [total]
+    monitor = None
+    checks: set[int] = set()
+    if rest is not None:
+        monitor = column.rest_monitor if start_step > 0 else None
+        if monitor is None or monitor.criterion != rest:
+            monitor = RestMonitor.for_column(rest, sim.rad, sim.mass, column.height_m, sim.gravity_m_s2)
+        column.rest_monitor = monitor
+    outputs = set().union(*schedules)
+    if rest is not None:
+        checks = check_steps(rest.check_interval_s, sim.dt_s, total, schedules[0] if schedules else None)
+    stops = sorted(outputs | checks) if outputs or checks else [total]
     if start_step == 0:
         sim.reset_energy_account()  # the balance of the collapse starts at the release
     check = make_guards(channel, sim=sim)
     done = start_step
+    stopped = False
     for stop in stops:
         if start_step > 0 and stop <= start_step:
             continue
         if stop > done:
             sim.run(stop - done, on_chunk=on_chunk, should_cancel=should_cancel, check=check)
             done = stop
-        due = [t for t, s in zip(triggers, schedules) if stop in s]
-        if due:
-            snap = sim.snapshot()
-            for t in due:
+        due = [stop in s for s in schedules]
+        snap = sim.snapshot() if any(due) else None
+        for t, fire in zip(triggers, due):
+            if fire:
                 t.action(snap)
-        if after_stop is not None and done < total:
+        if stop in checks:
+            status = monitor.check(sim.time_s, sim.pos, sim.vel, sim.omg, sim.rad, sim.mass)
+            if stop_at_rest and status.at_rest:
+                snap = snap or sim.snapshot()
+                for t, fire in zip(triggers, due):
+                    if not fire:
+                        t.action(snap)  # the last frame is the stopped state
+                stopped = True
+                break
+        if after_stop is not None and done < total and stop in outputs:
             after_stop(done)
-    if done < total:
+    if not stopped and done < total:
         sim.run(total - done, on_chunk=on_chunk, should_cancel=should_cancel, check=check)
+        done = total
+    return CollapseReport("at_rest" if stopped else "end_time", done, sim.time_s,
+                          monitor.status if monitor is not None else None)

@@ -93,6 +93,43 @@ class _null_dir:
 # --- one engine run -----------------------------------------------------------------
 
 
+@dataclass
+class RunOutcome(Outcome):
+    """An Outcome plus how its collapse ended (engine.column.CollapseReport)."""
+
+    collapse: object = None
+
+
+def rest_criterion(request: SimulationRequest):
+    """The request's run.rest for the engine, on the run-out's mass fraction."""
+    from engine.rest import RestCriterion
+
+    r = request.run.rest
+    return RestCriterion(r.kinetic_energy_ratio, r.runout_tolerance_ratio, r.window_s, r.min_time_factor,
+                         r.check_interval_s, request.observables.runout.mass_fraction)
+
+
+def request_channel(request: SimulationRequest) -> Channel:
+    c = request.scene.channel
+    return Channel(c.length_m, c.width_m, c.height_m, c.reservoir_length_m)
+
+
+def prepared_column(request: SimulationRequest, the_plan: Plan, seed: int, *,
+                    on_chunk: Callable[[ChunkReport], None] | None = None,
+                    should_cancel: Callable[[], bool] | None = None):
+    """Fill, settle and release the request's column (engine.column.PreparedColumn, t = 0)."""
+    sc = request.scene
+    rng = np.random.default_rng(seed)
+    radii = psd_mod.sample_radii(engine_psd(sc.particles.psd), the_plan.particle_count, rng)
+    law, wall_law = scene_laws(request)
+    scene = ColumnScene(request_channel(request), radii, sc.material.density_kg_m3, law, the_plan.dt_s,
+                        wall_law=wall_law, gravity_m_s2=sc.gravity_m_s2)
+    st = request.run.settling
+    criterion = SettlingCriterion(st.kinetic_energy_ratio, st.min_time_s, st.max_time_s)
+    return prepare_column(scene, seed, criterion, frictionless_settling=(st.friction == "off"),
+                          on_chunk=on_chunk, should_cancel=should_cancel)
+
+
 def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_stored: bool,
              on_chunk: Callable[[ChunkReport, str], None] | None = None,
              should_cancel: Callable[[], bool] | None = None,
@@ -105,23 +142,14 @@ def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_s
     complete InProgress at every output stop (the caller decides whether to write it).
     `stream` (a FrameStream) receives the field and particle frames of a stored run.
     """
-    sc = request.scene
-    channel = Channel(sc.channel.length_m, sc.channel.width_m, sc.channel.height_m,
-                      sc.channel.reservoir_length_m)
+    channel = request_channel(request)
 
     def chunk(phase):
         return (lambda report: on_chunk(report, phase)) if on_chunk else None
 
     if resume is None:
-        rng = np.random.default_rng(seed)
-        radii = psd_mod.sample_radii(engine_psd(sc.particles.psd), the_plan.particle_count, rng)
-        law, wall_law = scene_laws(request)
-        scene = ColumnScene(channel, radii, sc.material.density_kg_m3, law, the_plan.dt_s,
-                            wall_law=wall_law, gravity_m_s2=sc.gravity_m_s2)
-        st = request.run.settling
-        criterion = SettlingCriterion(st.kinetic_energy_ratio, st.min_time_s, st.max_time_s)
-        column = prepare_column(scene, seed, criterion, frictionless_settling=(st.friction == "off"),
-                                on_chunk=chunk("settling"), should_cancel=should_cancel)
+        column = prepared_column(request, the_plan, seed, on_chunk=chunk("settling"),
+                                 should_cancel=should_cancel)
         settling_steps = column.sim.steps
         column.sim.reset_overlap_record()
         obs = Observers(request, column.sim, channel, request.computes_fields, stream=stream)
@@ -139,14 +167,15 @@ def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_s
     def offer(steps_since_release: int) -> None:
         save(InProgress(column, obs, steps_since_release, released, settling_steps))
 
-    run_collapse(column, channel, request.run.end_time_s, triggers, on_chunk=chunk("collapse"),
-                 should_cancel=should_cancel, start_step=start_step,
-                 after_stop=offer if save is not None else None)
+    report = run_collapse(column, channel, request.run.end_time_s, triggers, on_chunk=chunk("collapse"),
+                          should_cancel=should_cancel, start_step=start_step,
+                          after_stop=offer if save is not None else None,
+                          rest=rest_criterion(request), stop_at_rest=request.run.stop_at_rest)
     energy = {"at_release_j": released, **{f"final_{k}": v for k, v in sim.energy_terms().items()}}
     wants_table = "peaks" in request.outputs or ("fields" in request.outputs and outputs_stored)
     table = obs.peak_table() if wants_table else None
-    return Outcome(obs, sim, column.settling, column.height_m, column.aspect_ratio,
-                   column.max_overlap_ratio, settling_steps, table, sim.rad.copy(), energy)
+    return RunOutcome(obs, sim, column.settling, column.height_m, column.aspect_ratio,
+                      column.max_overlap_ratio, settling_steps, table, sim.rad.copy(), energy, report)
 
 
 # --- the job ------------------------------------------------------------------------

@@ -13,7 +13,12 @@ each with
 - its seed spread: the sample standard deviation over seeds (null with one seed);
 - a Richardson-style estimate of the finest level's remaining error from the observed
   order p of the three finest levels, assuming value(dt) = value* + C dt^p;
-- `dominant_error`: whether that remaining time-step error or the seed spread is larger.
+- `dominant_error`: whether that remaining time-step error or the seed spread is larger;
+- when the runs stop at rest (run.stop_at_rest), what the stop changed
+  (`estimates.stop_at_rest`): one extra reference run, the coarsest level's first seed
+  again but to end_time_s, against its stopped twin. They take the same steps up to the
+  stop, so one pair measures the deposit's change after the stop without seed noise, at
+  the cheapest level (a full t_c/10 run costs about a tenth of a t_c/100 one).
 
 `level_requests` and `assemble_study` are pure (no engine, no files), so the service's
 `POST /v1/studies` fans the level requests out as ordinary jobs and assembles the same
@@ -37,7 +42,7 @@ from runout.writers.jsonable import dumps_json
 
 __all__ = ["write_study_files", "STUDY_JSON", "STUDY_H5", "WORK_PRECISION_PNG", "level_requests", "assemble_study",
            "observed_order", "richardson_estimate", "difference_standard_error",
-           "run_study_locally", "write_study_h5"]
+           "run_study_locally", "write_study_h5", "needs_stop_reference", "is_stop_reference"]
 
 STUDY_JSON = "study.json"
 STUDY_H5 = "study.h5"
@@ -65,7 +70,8 @@ _QUANTITIES: dict[str, tuple[str, str, str, Callable[[dict], float | None]]] = {
 
 
 def level_requests(study: StudyRequest) -> list[tuple[float, int, SimulationRequest]]:
-    """One ordinary SimulationRequest per (level, seed), coarse to fine, seeds in order.
+    """One ordinary SimulationRequest per (level, seed), coarse to fine, seeds in order,
+    and, when the runs may stop at rest, one reference run last (`needs_stop_reference`).
 
     Each is the study's scene at `dt_fraction_of_tc = level` with a single seed and the
     outputs a study reads (run-out and peaks); trajectories and profiles are dropped, they
@@ -84,7 +90,28 @@ def level_requests(study: StudyRequest) -> list[tuple[float, int, SimulationRequ
         for seed in study.study_seeds():
             level_body = {**body, "run": {**run, "dt_fraction_of_tc": fraction, "seed": seed}}
             requests.append((fraction, seed, SimulationRequest.model_validate(level_body)))
+    if needs_stop_reference(study):
+        fraction, seed, first = requests[0]
+        reference = first.as_json()
+        reference["run"]["stop_at_rest"] = False
+        requests.append((fraction, seed, SimulationRequest.model_validate(reference)))
     return requests
+
+
+def needs_stop_reference(study: StudyRequest) -> bool:
+    """Whether the level runs may stop at rest, so that the study measures what that changes.
+
+    Then `level_requests` ends with one reference run: the first request (coarsest level,
+    first seed) again, with run.stop_at_rest false. A run no longer than run.rest.window_s
+    can never be at rest, so it needs none.
+    """
+    return study.run.stop_at_rest and study.run.end_time_s > study.run.rest.window_s
+
+
+def is_stop_reference(summary: dict) -> bool:
+    """A result.json that ran to end_time_s on purpose (run.stop_at_rest false)."""
+    rest = (summary.get("runout") or {}).get("rest_criterion") or {}
+    return rest.get("stop_at_rest") is False
 
 
 # --- convergence order and Richardson extrapolation ---------------------------------
@@ -201,6 +228,8 @@ def _level_row(fraction: float, seeds: list[int], by_seed: dict[int, dict]) -> d
         "wall_time_s": max(float(np.mean(wall)), 0.0),
         "seeds": list(seeds),
     }
+    stops = [_finite((s.get("runout") or {}).get("stopped_at_s")) for s in summaries]
+    row["stopped_at_s"] = None if None in stops else float(np.mean(stops))
     for key, (*_, read) in _QUANTITIES.items():
         per_seed = [_finite(read(s)) for s in summaries]
         row[key] = None if None in per_seed else per_seed
@@ -280,7 +309,8 @@ def assemble_study(study: StudyRequest, runs: Sequence[tuple[float, int, dict]])
     `work_precision_plot` null: the writer that draws it sets the file name.
     """
     seeds = study.study_seeds()
-    grouped = _group(study, runs)
+    references = [run for run in runs if is_stop_reference(run[2])] if needs_stop_reference(study) else []
+    grouped = _group(study, [run for run in runs if not any(run is r for r in references)])
     fractions = list(study.levels_dt_fraction_of_tc)  # coarse to fine
     rows = [_level_row(f, seeds, grouped[f]) for f in fractions]
     for row in rows:
@@ -298,10 +328,64 @@ def assemble_study(study: StudyRequest, runs: Sequence[tuple[float, int, dict]])
         noise_by_key[key] = noise[0]
         richardson[key] = richardson_estimate(h[:3], values[:3], noise)
     dominant, dominant_text = _dominant(rows, richardson, noise_by_key["runout_m"], len(seeds))
-    warnings = [dominant_text] + _run_warnings(grouped)
+    estimates = _stop_estimates(study, grouped, references)
+    warnings = [dominant_text] + _stop_warnings(estimates, rows[-1]) + _run_warnings(grouped)
     result = {"schema_version": 1, "levels": rows, "richardson": richardson,
-              "dominant_error": dominant, "work_precision_plot": None, "warnings": warnings}
+              "dominant_error": dominant, "work_precision_plot": None, "estimates": estimates,
+              "warnings": warnings}
     return StudyResult.model_validate(result).model_dump(mode="json")
+
+
+#: The stop at rest should move L by less than this fraction of the seed spread (docs/accuracy.md).
+STOP_BOUND_OF_SPREAD = 0.1
+
+
+def _peak(summary: dict, key: str) -> float | None:
+    return _finite(((summary.get("peaks") or {}).get(key) or {}).get("value_m_s"))
+
+
+def _stop_estimates(study: StudyRequest, grouped: dict, references: list) -> dict | None:
+    """estimates.stop_at_rest: the reference run against its stopped twin (same level, seed)."""
+    if not needs_stop_reference(study):
+        return None
+    if len(references) != 1:
+        return {"stop_at_rest": None, "note": f"{len(references)} reference runs to end_time_s "
+                "(run.stop_at_rest false) instead of one: the stop's effect is not measured"}
+    fraction, seed, full = references[0]
+    stopped = grouped.get(fraction, {}).get(seed)
+    if stopped is None:
+        raise ValueError(f"the reference run (level {fraction:g}, seed {seed}) has no stopped twin")
+    a, b = stopped["runout"], full["runout"]
+    effect = {"method": (f"level t_c*{fraction:g}, seed {seed}: the stopped run against the same run "
+                         "to end_time_s (run.stop_at_rest false); both take the same steps up to the "
+                         "stop, so |difference| is the deposit's change after the stop"),
+              "dt_fraction_of_tc": fraction, "seed": seed,
+              "stop_reason": a.get("stop_reason"), "stopped_at_s": a.get("stopped_at_s"),
+              "end_time_s": b.get("stopped_at_s"),
+              "runout_m": abs(float(a["final_m"]) - float(b["final_m"])),
+              "rest_criterion": study.run.rest.model_dump(mode="json")}
+    if a.get("front_final_m") is not None and b.get("front_final_m") is not None:
+        effect["front_m"] = abs(float(a["front_final_m"]) - float(b["front_final_m"]))
+    for key in ("vy", "vz"):
+        pa, pb = _peak(stopped, key), _peak(full, key)
+        if pa is not None and pb is not None:
+            effect[f"peak_{key}_m_s"] = abs(pa - pb)
+    steps_a = (stopped.get("numerics") or {}).get("collapse_steps")
+    steps_b = (full.get("numerics") or {}).get("collapse_steps")
+    if steps_a is not None and steps_b:
+        effect["collapse_steps_saved_fraction"] = 1.0 - steps_a / steps_b
+    return {"stop_at_rest": effect}
+
+
+def _stop_warnings(estimates: dict | None, finest: dict) -> list[str]:
+    """A warning when the stop moved L by more than STOP_BOUND_OF_SPREAD of the seed spread."""
+    effect = (estimates or {}).get("stop_at_rest")
+    spread = finest.get("runout_seed_spread_m")
+    if effect is None or spread is None or effect["runout_m"] <= STOP_BOUND_OF_SPREAD * spread:
+        return []
+    return [f"stop at rest: L changed by {effect['runout_m']:.3g} m after the stop, more than "
+            f"{STOP_BOUND_OF_SPREAD:g} of the seed spread ({spread:.3g} m); tighten run.rest "
+            "(a lower kinetic_energy_ratio or runout_tolerance_ratio, a longer window_s)"]
 
 
 def _run_warnings(grouped: dict[float, dict[int, dict]]) -> list[str]:
@@ -324,14 +408,14 @@ def write_study_h5(path: str | Path, result: dict) -> Path:
 
     rows = result["levels"]
     units = {"dt_fraction_of_tc": DIMENSIONLESS, "dt_s": "s", "steps": DIMENSIONLESS,
-             "particle_steps": DIMENSIONLESS, "wall_time_s": "s"}
+             "particle_steps": DIMENSIONLESS, "wall_time_s": "s", "stopped_at_s": "s"}
     for key, (error_key, spread_key, unit, _) in _QUANTITIES.items():
         units.update({key: unit, error_key: unit, spread_key: unit})
     with atomic_path(path) as temp, h5py.File(temp, "w") as root:
         root.attrs["study"] = dumps_json(result)
         group = root.create_group("levels")
         for column, unit in units.items():
-            data = np.array([np.nan if row[column] is None else row[column] for row in rows],
+            data = np.array([np.nan if row.get(column) is None else row[column] for row in rows],
                             dtype=np.int64 if column in ("steps", "particle_steps") else np.float64)
             group.create_dataset(column, data=data).attrs["units"] = unit
         seeds = group.create_dataset("seeds", data=np.array(rows[0]["seeds"], dtype=np.int64))
@@ -424,13 +508,16 @@ def scene_fingerprint(request) -> str:
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
 
 
-def study_error_estimates(study_result: dict, dt_s: float, label: str) -> dict[str, dict]:
+def study_error_estimates(study_result: dict, dt_s: float, label: str,
+                          rest: dict | None = None) -> dict[str, dict]:
     """Error estimates for a run at dt_s from a study of the same scene: {} if no level matches.
 
     "study": the level's time-step error against the study's finest level (mean over the
     study's seeds), or for the finest level itself the Richardson remaining error when the
     study could determine one. "seed_spread": the sample std of the study's seeds at that
-    level. Only what the study measured is reported.
+    level. "stop_at_rest": what the study's stop at rest changed (estimates.stop_at_rest),
+    when its run.rest equals `rest` (the run's; None: not compared). Only what the study
+    measured is reported.
     """
     levels = study_result.get("levels") or []
     match = [row for row in levels if math.isclose(row["dt_s"], dt_s, rel_tol=1e-9)]
@@ -452,6 +539,13 @@ def study_error_estimates(study_result: dict, dt_s: float, label: str) -> dict[s
                 if row.get(src) is not None:
                     est[key] = float(row[src])
         out["study"] = est
+    stop = (study_result.get("estimates") or {}).get("stop_at_rest")
+    if stop is not None and (rest is None or stop.get("rest_criterion") == rest):
+        est = {"method": f"{label}: {stop['method']}", "runout_m": float(stop["runout_m"])}
+        for key in ("peak_vy_m_s", "peak_vz_m_s"):
+            if stop.get(key) is not None:
+                est[key] = float(stop[key])
+        out["stop_at_rest"] = est
     if row.get("runout_seed_spread_m") is not None and n_seeds >= 2:
         est = {"method": f"{label}: sample standard deviation over its {n_seeds} seeds at this dt",
                "runout_m": float(row["runout_seed_spread_m"]), "seeds": n_seeds}

@@ -31,11 +31,86 @@ def _energy_block(main: Outcome, gravity_m_s2: float) -> dict:
             "balance_error_ratio": abs(e["final_total_j"] - e["at_release_j"]) / scale if scale > 0 else 0.0}
 
 
+REST_DEFINITION = ("at rest when, over window_s before a check and at least min_time_s after the "
+                   "release, the kinetic energy of the deposit's connected mass stayed below "
+                   "kinetic_energy_ratio x M_b g d_mean and L and the connected front each changed "
+                   "by at most runout_tolerance_m (engine/rest.py)")
+
+
+def _stop_block(request, main: Outcome) -> dict:
+    """runout.stop_reason, stopped_at_s and rest_criterion from the collapse's report."""
+    report = getattr(main, "collapse", None)
+    if report is None:
+        return {}
+    block = {"stop_reason": report.stop_reason, "stopped_at_s": report.stopped_at_s}
+    st = report.rest
+    if st is not None:
+        r = request.run.rest
+        block["rest_criterion"] = {
+            "stop_at_rest": request.run.stop_at_rest,
+            "kinetic_energy_ratio": r.kinetic_energy_ratio,
+            "runout_tolerance_ratio": r.runout_tolerance_ratio,
+            "runout_tolerance_m": st.runout_tolerance_m,
+            "window_s": r.window_s, "min_time_factor": r.min_time_factor, "min_time_s": st.min_time_s,
+            "check_interval_s": r.check_interval_s,
+            "met": st.at_rest, "first_met_at_s": st.first_met_at_s, "checked_at_s": st.time_s,
+            "window_covered_s": st.window_covered_s,
+            "max_kinetic_energy_ratio": st.max_kinetic_energy_ratio,
+            "kinetic_energy_ratio_at_check": st.bulk_state.kinetic_energy_ratio,
+            "bulk_mass_fraction": st.bulk_state.bulk_mass_fraction,
+            "runout_change_m": st.runout_change_m, "front_change_m": st.front_change_m,
+            "definition": REST_DEFINITION,
+        }
+    return block
+
+
+def _not_at_rest(request, outcome: Outcome) -> str | None:
+    """Why the deposit was not at rest at the run's last check (with the figures), or None."""
+    report = getattr(outcome, "collapse", None)
+    st = report.rest if report is not None else None
+    if st is None or st.at_rest:
+        return None
+    r = request.run.rest
+    early = ([f"t = {st.time_s:.3g} s is before the earliest rest, min_time_s = {st.min_time_s:.3g} s"]
+             if st.time_s < st.min_time_s else [])
+    window = []
+    if st.max_kinetic_energy_ratio >= r.kinetic_energy_ratio:
+        window.append(f"the bulk kinetic energy ratio reached {st.max_kinetic_energy_ratio:.3g} "
+                      f"(threshold {r.kinetic_energy_ratio:g})")
+    if st.runout_change_m > st.runout_tolerance_m:
+        window.append(f"L changed by {1e3 * st.runout_change_m:.3g} mm")
+    if st.front_change_m > st.runout_tolerance_m:
+        window.append(f"the front changed by {1e3 * st.front_change_m:.3g} mm")
+    if window:
+        window = [", ".join(window) + f" over the last {st.window_covered_s:.3g} s (tolerance "
+                  f"{1e3 * st.runout_tolerance_m:.3g} mm)"]
+    return "; ".join(early + window) or f"the criterion needs {r.window_s:g} s of checks"
+
+
+def _moving_warnings(request, main: Outcome, outcomes: dict) -> list[str]:
+    """A warning for each run that reached run.end_time_s while its deposit still moved."""
+    end = request.run.end_time_s
+    warnings = []
+    why = _not_at_rest(request, main)
+    if why is not None:
+        warnings.append(
+            f"the deposit was still moving at run.end_time_s = {end:g} s ({why}): runout.final_m = "
+            f"{main.observers.runout[-1]:.4g} m is the run-out at that time, not the final deposit; "
+            "raise run.end_time_s (with run.stop_at_rest the run ends once the deposit is at rest)")
+    others = [(kind, i, o) for kind in ("companion", "ensemble") for i, o in enumerate(outcomes.get(kind, []))]
+    for kind, i, o in others:
+        why = _not_at_rest(request, o)
+        if why is not None:
+            name = "the companion run" if kind == "companion" else f"ensemble seed {request.run.seeds[i]}"
+            warnings.append(f"{name} was still moving at run.end_time_s = {end:g} s ({why})")
+    return warnings
+
+
 def _spread(values: list[float]) -> float | None:
     return float(np.std(values, ddof=1)) if len(values) >= 2 else None
 
 
-def _accuracy(the_plan: Plan, main: Outcome, outcomes: dict, prior_study=None) -> dict:
+def _accuracy(the_plan: Plan, main: Outcome, outcomes: dict, prior_study=None, rest: dict | None = None) -> dict:
     """Error estimates only from runs that were made (here or in a study); never invented."""
     estimates: dict[str, dict] = {}
     notes = []
@@ -43,7 +118,10 @@ def _accuracy(the_plan: Plan, main: Outcome, outcomes: dict, prior_study=None) -
         from .study import study_error_estimates
 
         label, study_result = prior_study
-        estimates.update(study_error_estimates(study_result, the_plan.dt_s, label))
+        estimates.update(study_error_estimates(study_result, the_plan.dt_s, label, rest))
+        report = getattr(main, "collapse", None)
+        if report is None or report.stop_reason != "at_rest":
+            estimates.pop("stop_at_rest", None)  # a run to end_time_s has no stop error
         if not estimates:
             notes.append(f"{label} of this scene has no level at dt_s = {the_plan.dt_s:.4g} s")
     comp = outcomes["companion"]
@@ -91,6 +169,7 @@ def build_summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: f
             f"the settled column (H = {main.height_m:.3f} m) stands above the channel's side walls "
             f"(scene.channel.height_m = {sc.channel.height_m:g} m); the channel has no lid, so this "
             "only matters if the real equipment has one")
+    warnings += _moving_warnings(request, main, outcomes)
     warnings += [w for w in getattr(sim, "warnings", []) if w not in warnings]  # guards' own
     max_overlap = max(main.settled_overlap_ratio, sim.max_overlap_ratio)
     if max_overlap > SOFT_CONTACT_WARNING_RATIO and not any("soft contact" in w for w in warnings):
@@ -150,6 +229,7 @@ def build_summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: f
             "furthest_final_m": obs.furthest[-1],
             "definition": "front surface y + r of the particle at which the cumulative mass, "
                           "sorted by y + r from the back wall, reaches mass_fraction",
+            **_stop_block(request, main),
         },
     }
     if obs.want_profiles:
@@ -172,6 +252,7 @@ def build_summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: f
         "runs": the_plan.runs,
         "resumed_from_checkpoint_at_s": resumed_at_s,
     }
-    summary["accuracy"] = _accuracy(the_plan, main, outcomes, prior_study)
+    summary["accuracy"] = _accuracy(the_plan, main, outcomes, prior_study,
+                                    request.run.rest.model_dump(mode="json"))
     summary["warnings"] = warnings
     return summary

@@ -206,9 +206,11 @@ def lease_pid(lease_owner: str) -> int:
 
 
 def medium_request(end_time_s: float, count: int = 100, seed: int = 1) -> dict:
-    """Long enough to be watched, cancelled or killed mid-run (seconds to tens of seconds)."""
+    """Long enough to be watched, cancelled or killed mid-run (seconds to tens of seconds):
+    the whole end_time_s, with run.stop_at_rest off (a deposit at rest would end it early)."""
     body = tiny_request(end_time_s=end_time_s, count=count, seed=seed)
     body["run"]["output_interval_s"] = min(0.05, end_time_s / 2)
+    body["run"]["stop_at_rest"] = False
     return body
 
 
