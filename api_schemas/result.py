@@ -267,6 +267,10 @@ class CostSummary(ResultModel):
     compile_time_s: float = Field(ge=0.0)
     stepping_wall_time_s: float | None = Field(None, ge=0.0)
     runs: int | None = Field(None, ge=1, description="Engine runs in this job (main + companion + seeds).")
+    parallel_runs: int | None = Field(
+        None, ge=1, description="How many of those runs went on at once (processes or workers): 1 when "
+        "they ran one after another.")
+    threads: int | None = Field(None, ge=1, description="Threads each engine run stepped with.")
     resumed_from_checkpoint_at_s: float | None = Field(
         None, ge=0.0, description="When a redelivered job resumed from a checkpoint: the simulated "
         "time after release it went on from (wall_time_s is then this attempt's only), s.")

@@ -21,7 +21,7 @@ from .writers.atomic import atomic_write_bytes
 
 log = logging.getLogger(__name__)
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: streamed frames (FrameStream) and the collapse's rest window
 
 
 @dataclass

@@ -77,6 +77,13 @@ class TerminalProgress:
         self.stream.flush()
 
 
+def positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
 def check_limits(request) -> None:
     """The service's admission check (service.cost: steps, bytes stored, worker memory,
     with the RUNOUT_* limits of this environment); refuses with every broken limit."""
@@ -99,7 +106,8 @@ def check_limits(request) -> None:
 
 def cmd_run(args) -> int:
     from engine.timestep import TimeStepTooLarge
-    from runout.pipeline import run_request
+    from runout.ensemble import default_jobs, run_parallel
+    from runout.pipeline import planned_runs, run_request
     from runout.plan import RequestNotRunnable
 
     request = load_request(args.preset, args.scene)
@@ -107,8 +115,13 @@ def cmd_run(args) -> int:
         check_limits(request)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    jobs = args.jobs if args.jobs is not None else default_jobs()
+    progress = None if args.quiet else TerminalProgress()
     try:
-        summary = run_request(request, out, progress=None if args.quiet else TerminalProgress())
+        if jobs > 1 and len(planned_runs(request)) > 1:
+            summary = run_parallel(request, out, jobs, progress=progress)
+        else:
+            summary = run_request(request, out, progress=progress)
     except TimeStepTooLarge as exc:
         _fail(f"run.dt: {exc}")
     except RequestNotRunnable as exc:
@@ -116,7 +129,10 @@ def cmd_run(args) -> int:
     c = summary["column"]
     print(f"column: N={c['particle_count']}  M={c['total_mass_kg']:.4g} kg  H={c['height_m']:.4f} m  "
           f"a={c['aspect_ratio']:.3f}")
-    print(f"run-out L(95% mass) = {summary['runout']['final_m']:.4f} m")
+    ro = summary["runout"]
+    print(f"run-out L(95% mass) = {ro['final_m']:.4f} m;  collapse stopped "
+          f"{'at rest' if ro.get('stop_reason') == 'at_rest' else 'at run.end_time_s'} at t = "
+          f"{ro.get('stopped_at_s', float('nan')):.3f} s")
     if "peaks" in summary:
         pk = summary["peaks"]
         print(f"peak v_y = {pk['vy']['value_m_s']:.3f} m/s at t={pk['vy']['time_s']:.3f} s;  "
@@ -167,6 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--preset", help="a built-in scene (see `runout presets`)")
     run.add_argument("--out", required=True, help="output directory")
     run.add_argument("--quiet", action="store_true", help="no progress line")
+    run.add_argument("--jobs", type=positive_int, default=None, metavar="N",
+                     help="run an ensemble's seeds and companion run in up to N processes at once "
+                          "(default: the cores there are)")
     run.add_argument("--ignore-limits", action="store_true",
                      help="run even what the service would refuse (steps, stored bytes, worker memory)")
     run.set_defaults(func=cmd_run)

@@ -200,31 +200,14 @@ def run_request(
     """
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
-    the_plan = plan(request)
+    jobs = planned_runs(request)
     compile_s = _load_kernels(request)
-    seeds = request.run.all_seeds
-    jobs = [("main", seeds[0], the_plan)]
-    if request.run.companion_run:
-        jobs.append(("companion", seeds[0], plan(request, dt_scale=2.0)))
-    jobs += [("ensemble", s, the_plan) for s in seeds[1:]]
-    total_steps = sum(p.collapse_steps + int(SETTLING_GUESS_S / p.dt_s) for _, _, p in jobs)
+    meter = ProgressMeter(request, jobs, progress)
     done_before = [0]
     stepping_wall = [0.0]
-    last_report = [-math.inf]
 
     def on_chunk(report: ChunkReport, phase: str) -> None:
-        now = time.monotonic()
-        if progress is None or now - last_report[0] < PROGRESS_INTERVAL_S:
-            return
-        last_report[0] = now
-        steps = done_before[0] + report.steps
-        wall = stepping_wall[0] + report.wall_time_s
-        est_total = max(total_steps, steps + 1)
-        rate = steps / wall if wall > 0 else 0.0  # cumulative average: no jitter
-        eta = (est_total - steps) / rate if rate > 0 else None
-        sim_t = report.time_s  # settling counts from the fill, collapse from the release
-        progress(Progress(min(steps / est_total, 0.999), sim_t, request.run.end_time_s, steps, wall,
-                          eta, phase))
+        meter(done_before[0] + report.steps, stepping_wall[0] + report.wall_time_s, report.time_s, phase)
 
     outcomes: dict[str, list[Outcome]] = {"main": [], "companion": [], "ensemble": []}
     restored = checkpoint.load() if checkpoint is not None else None
@@ -252,31 +235,76 @@ def run_request(
             outcomes[kind].append(outcome)
             done_before[0] += outcome.sim.steps
             stepping_wall[0] += outcome.sim.stepping_wall_s
-        summary = _summarise_and_write(request, the_plan, outcomes, compile_s, prior_study, restored,
-                                       t_start, stepping_wall[0], out_dir, write_files)
+        summary = summarise_and_write(request, outcomes, out_dir, compile_s=compile_s, prior_study=prior_study,
+                                      resumed_at_s=_resumed_at(restored), t_start=t_start,
+                                      stepping_wall_s=stepping_wall[0], write_files=write_files)
     except BaseException:
         if checkpoint is None:  # a job's checkpointer removes its frames file when the job ends
             for s in {id(x): x for x in [stream, *_streams(outcomes)] if x is not None}.values():
                 s.discard()
         raise
-    if progress is not None:
-        progress(Progress(1.0, request.run.end_time_s, request.run.end_time_s, done_before[0],
-                          stepping_wall[0], 0.0, "collapse"))
+    meter.done(done_before[0], stepping_wall[0], summary)
     return summary
+
+
+def planned_runs(request: SimulationRequest) -> list[tuple[str, int, Plan]]:
+    """Every engine run of the request, in result order: (kind, seed, plan). The main run
+    first, then the companion at twice the time step, then the ensemble's extra seeds."""
+    the_plan = plan(request)
+    seeds = request.run.all_seeds
+    runs = [("main", seeds[0], the_plan)]
+    if request.run.companion_run:
+        runs.append(("companion", seeds[0], plan(request, dt_scale=2.0)))
+    return runs + [("ensemble", s, the_plan) for s in seeds[1:]]
+
+
+class ProgressMeter:
+    """One progress line for all the runs of a request, at most every PROGRESS_INTERVAL_S.
+
+    Fed the steps and stepping wall time done so far over all runs (in any order: runs
+    may go on side by side); the total is the expected steps of every run."""
+
+    def __init__(self, request: SimulationRequest, runs, progress: Callable[[Progress], None] | None):
+        self.end_time_s = request.run.end_time_s
+        self.total_steps = sum(p.collapse_steps + min(int(SETTLING_GUESS_S / p.dt_s), p.settling_steps_max)
+                               for _, _, p in runs)
+        self.progress = progress
+        self._last = -math.inf
+
+    def __call__(self, steps: int, wall_s: float, sim_t: float, phase: str) -> None:
+        now = time.monotonic()
+        if self.progress is None or now - self._last < PROGRESS_INTERVAL_S:
+            return
+        self._last = now
+        est_total = max(self.total_steps, steps + 1)
+        rate = steps / wall_s if wall_s > 0 else 0.0  # cumulative average: no jitter
+        eta = (est_total - steps) / rate if rate > 0 else None
+        # sim_t: settling counts from the fill, collapse from the release
+        self.progress(Progress(min(steps / est_total, 0.999), sim_t, self.end_time_s, steps, wall_s, eta, phase))
+
+    def done(self, steps: int, wall_s: float, summary: dict) -> None:
+        """The last event: at the main run's last step (its stop at rest, or the end time)."""
+        if self.progress is not None:
+            t = summary.get("runout", {}).get("stopped_at_s", self.end_time_s)
+            self.progress(Progress(1.0, t, self.end_time_s, steps, wall_s, 0.0, "collapse"))
 
 
 def _streams(outcomes: dict) -> list:
     return [o.observers.stream for o in outcomes["main"]]
 
 
-def _summarise_and_write(request, the_plan, outcomes, compile_s, prior_study, restored, t_start,
-                         stepping_wall_s, out_dir, write_files) -> dict:
+def summarise_and_write(request: SimulationRequest, outcomes: dict, out_dir: Path, *, compile_s: float,
+                        prior_study, resumed_at_s: float | None, t_start: float, stepping_wall_s: float,
+                        write_files: bool = True, cost_extra: dict | None = None) -> dict:
+    """The result of the request's runs (outcomes by kind, in planned order): summary checked
+    against the contract, then every file (the main run's frames finalised into result.h5)."""
     main = outcomes["main"][0]
-    summary = build_summary(request, the_plan, main, outcomes, compile_s, prior_study,
-                            resumed_at_s=_resumed_at(restored),
+    summary = build_summary(request, plan(request), main, outcomes, compile_s, prior_study,
+                            resumed_at_s=resumed_at_s,
                             wall_s=time.perf_counter() - t_start, stepping_wall_s=stepping_wall_s,
                        total_particle_steps=sum(o.sim.steps * o.sim.particle_count
                                                 for v in outcomes.values() for o in v))
+    summary["cost"].update(cost_extra or {})
     RunResult.model_validate(summary)  # the contract holds before anything is written
     record = _record(request, main, summary)
     if write_files:

@@ -250,6 +250,8 @@ def build_summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: f
         "compile_time_s": compile_s,
         "stepping_wall_time_s": stepping_wall_s,
         "runs": the_plan.runs,
+        "parallel_runs": 1,
+        "threads": 1,
         "resumed_from_checkpoint_at_s": resumed_at_s,
     }
     summary["accuracy"] = _accuracy(the_plan, main, outcomes, prior_study,

@@ -1,0 +1,163 @@
+"""The runs of an ensemble (main, companion at 2 dt, extra seeds) side by side.
+
+Every run of a request is known before anything runs (`pipeline.planned_runs`) and is a
+pure function of (request, index), so each can run in another process or on another
+worker and come back as its Outcome. Outcomes pickle (the checkpoint machinery already
+needs that: the Simulation with its contact history, the observers' series, the main
+run's FrameStream as its path and frame counts), and `pipeline.summarise_and_write`
+gathers them into the one result a sequential run would give, number for number.
+
+`run_one` is the unit both the CLI's process pool (`runout run --jobs N`) and the
+service's child jobs run; `run_parallel` is the CLI's gatherer.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import threading
+import time
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Callable
+
+from api_schemas.request import SimulationRequest
+
+from .checkpoint import Checkpointer, JobState
+from .observers import Outcome
+from .pipeline import (FRAMES_FILE, Progress, ProgressMeter, _load_kernels, planned_runs, simulate,
+                       summarise_and_write)
+from .writers.h5frames import FrameStream
+
+
+def stores_frames(request: SimulationRequest) -> bool:
+    """Whether the main run streams frames (fields or particles) into result.h5."""
+    return "fields" in request.outputs or "particles" in request.outputs
+
+
+def run_one(request: SimulationRequest, index: int, *, frames_path: Path | None = None,
+            on_chunk: Callable | None = None, should_cancel: Callable[[], bool] | None = None,
+            checkpoint: Checkpointer | None = None) -> Outcome:
+    """Run `planned_runs(request)[index]` alone; the main run streams its frames to
+    `frames_path` (closed on return, so another process may finish the file). With a
+    checkpoint, resume from it and write it at output stops (JobState.run_index = index)."""
+    kind, seed, the_plan = planned_runs(request)[index]
+    restored = checkpoint.load() if checkpoint is not None else None
+    resume = restored.in_progress if restored is not None and restored.run_index == index else None
+    stream = None
+    if kind == "main" and frames_path is not None and stores_frames(request) and resume is None:
+        stream = FrameStream(frames_path)
+
+    def save(in_progress) -> None:
+        if checkpoint.due():
+            checkpoint.save(JobState(index, {}, 0, 0.0, in_progress))
+
+    try:
+        outcome = simulate(request, the_plan, seed, outputs_stored=(kind == "main"), on_chunk=on_chunk,
+                           should_cancel=should_cancel, resume=resume,
+                           save=save if checkpoint is not None else None, stream=stream)
+    except BaseException:
+        if stream is not None and checkpoint is None:
+            stream.discard()
+        raise
+    if outcome.observers.stream is not None:
+        outcome.observers.stream.close()
+    return outcome
+
+
+def group(request: SimulationRequest, outcomes: list[Outcome]) -> dict:
+    """Outcomes in planned order -> {"main": [...], "companion": [...], "ensemble": [...]}."""
+    grouped: dict[str, list[Outcome]] = {"main": [], "companion": [], "ensemble": []}
+    for (kind, _, _), outcome in zip(planned_runs(request), outcomes, strict=True):
+        grouped[kind].append(outcome)
+    return grouped
+
+
+def default_jobs() -> int:
+    """The cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+# -- the CLI's process pool -----------------------------------------------------------
+
+_progress_queue = None
+
+
+def _child_init(progress_queue) -> None:
+    global _progress_queue
+    _progress_queue = progress_queue
+
+
+def _child_run(request_json: dict, index: int, frames_path: str | None) -> Outcome:
+    request = SimulationRequest.model_validate(request_json)
+    last = [0.0]
+
+    def on_chunk(report, phase) -> None:
+        now = time.monotonic()
+        if _progress_queue is not None and now - last[0] >= 0.2:
+            last[0] = now
+            _progress_queue.put((index, report.steps, report.wall_time_s, report.time_s, phase))
+
+    outcome = run_one(request, index, frames_path=Path(frames_path) if frames_path else None, on_chunk=on_chunk)
+    if _progress_queue is not None:
+        _progress_queue.put((index, outcome.sim.steps, outcome.sim.stepping_wall_s, outcome.sim.time_s, "collapse"))
+    return outcome
+
+
+def run_parallel(request: SimulationRequest, out_dir: Path, jobs: int, *,
+                 progress: Callable[[Progress], None] | None = None, write_files: bool = True) -> dict:
+    """run_request's result with the runs in up to `jobs` processes at once."""
+    t_start = time.perf_counter()
+    out_dir = Path(out_dir)
+    runs = planned_runs(request)
+    compile_s = _load_kernels(request)  # before the fork: the children inherit the loaded kernels
+    meter = ProgressMeter(request, runs, progress)
+    frames_path = out_dir / FRAMES_FILE if write_files and stores_frames(request) else None
+    context = multiprocessing.get_context("fork")
+    updates = context.SimpleQueue()
+    latest: dict[int, tuple] = {}
+
+    def drain() -> None:  # (index, steps, stepping wall, t, phase) from the children
+        while (item := updates.get()) is not None:
+            index, *figures = item
+            latest[index] = figures
+            main = latest.get(0, figures)
+            meter(sum(v[0] for v in latest.values()), sum(v[1] for v in latest.values()), main[2], main[3])
+
+    reader = threading.Thread(target=drain, daemon=True)
+    outcomes: list[Outcome] = []
+    try:
+        with ProcessPoolExecutor(max_workers=max(1, min(jobs, len(runs))), mp_context=context,
+                                 initializer=_child_init, initargs=(updates,)) as pool:
+            futures = [pool.submit(_child_run, request.as_json(), i,
+                                   str(frames_path) if i == 0 and frames_path else None)
+                       for i in range(len(runs))]
+            reader.start()  # after the forks
+            wait(futures, return_when=FIRST_EXCEPTION)
+            failed = [f for f in futures if f.done() and f.exception() is not None]
+            if failed:
+                for other in futures:
+                    other.cancel()
+                raise failed[0].exception()
+            outcomes = [f.result() for f in futures]
+        summary = summarise_and_write(request, group(request, outcomes), out_dir, compile_s=compile_s,
+                                      prior_study=None, resumed_at_s=None, t_start=t_start,
+                                      stepping_wall_s=sum(o.sim.stepping_wall_s for o in outcomes),
+                                      write_files=write_files,
+                                      cost_extra={"parallel_runs": min(jobs, len(runs))})
+    except BaseException:
+        for o in outcomes:
+            if o.observers.stream is not None:
+                o.observers.stream.discard()
+        if frames_path is not None:
+            frames_path.unlink(missing_ok=True)
+        raise
+    finally:
+        updates.put(None)
+        if reader.is_alive():
+            reader.join(5)
+    meter.done(sum(o.sim.steps for o in outcomes), sum(o.sim.stepping_wall_s for o in outcomes), summary)
+    return summary
