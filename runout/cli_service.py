@@ -23,8 +23,6 @@ def _settings():
 
 
 def cmd_serve(args) -> int:
-    import uvicorn
-
     from service.app import create_app
     from service.keys_cli import ensure_local_key
 
@@ -48,12 +46,10 @@ def cmd_serve(args) -> int:
     elif not settings.embedded:
         print(f"jobs go to Celery at {settings.broker_url} (queue {settings.queue_name}); start `runout worker`")
     sys.stdout.flush()
-    try:
-        uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level=args.log_level)
-    finally:
-        if runner is not None:
-            runner.stop()
-    return 0
+    from service.serve import serve  # SIGTERM/SIGINT: stop serving, then stop the runner within the grace
+
+    return serve(create_app(settings), host=args.host, port=args.port, log_level=args.log_level,
+                 grace_s=settings.shutdown_grace_s, runner=runner)
 
 
 def cmd_worker(args) -> int:

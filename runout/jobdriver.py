@@ -5,6 +5,11 @@ chunks, so between chunks (through the pipeline's progress and should_cancel cal
 the driver renews its lease, writes progress at a bounded rate, reads the cancel flag and
 checks its time budget. A result is written into `<artifacts>/<id>.tmp-<attempt>`, moved
 into place by one rename and published with `succeeded` only while the lease is held.
+
+A worker that is shutting down (the `shutdown` callable of run_claimed) lets its job run
+on until the next output stop, writes a checkpoint there and hands the job back to the
+queue (the attempt does not count); if no checkpoint comes within its hand-back time it
+hands the job back anyway (the next attempt resumes from the last checkpoint, if any).
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ import logging
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from engine.errors import Cancelled as EngineCancelled
 from engine.errors import SimulationFailed
@@ -66,15 +71,32 @@ def summarize(result: dict) -> dict:
     return prune(to_jsonable(result))
 
 
+class _ShutdownCheckpointer(Checkpointer):
+    """A Checkpointer that can be asked to write at the next output stop whatever its interval."""
+
+    requested = False
+
+    def due(self) -> bool:
+        return self.requested or super().due()
+
+    def save(self, state) -> None:
+        super().save(state)
+        self.requested = False
+
+
 class _Lease:
     """Renews the lease and carries progress / cancel / budget between the callbacks.
 
     Store writes happen at most every `interval_s` from the callbacks, plus a background
-    renewal every lease_s / 3 that covers long stretches without callbacks (compilation,
-    file writing)."""
+    renewal that covers long stretches without callbacks (compilation, file writing): it
+    beats whenever the last beat is `interval_s` old (at least every lease_s / 3), so a
+    live worker's `updated_at` is never much older than interval_s plus one engine chunk
+    (the rule of `progress.stale` in service/resources.py)."""
 
     def __init__(self, store: JobStore, job: Job, worker_id: str, lease_s: float,
-                 interval_s: float, deadline_s: float | None):
+                 interval_s: float, deadline_s: float | None,
+                 shutdown: Callable[[], bool] | None = None, hand_back_s: float = 0.0,
+                 checkpointer: _ShutdownCheckpointer | None = None):
         self.store, self.job, self.worker_id = store, job, worker_id
         self.lease_s, self.interval_s = lease_s, interval_s
         self.deadline = None if deadline_s is None else time.monotonic() + deadline_s
@@ -82,6 +104,10 @@ class _Lease:
         self.cancel_requested = False
         self.lost = False
         self.timed_out = False
+        self.shutdown, self.hand_back_s, self.checkpointer = shutdown, hand_back_s, checkpointer
+        self.handing_back = False
+        self._hand_back_by: float | None = None
+        self._saved_before = 0
         self._last_beat = time.monotonic()
         self._pending: dict | None = None
         self.last_progress: dict = {}
@@ -111,9 +137,10 @@ class _Lease:
 
     def _renew_loop(self) -> None:
         try:
-            while not self._stop.wait(self.lease_s / 3.0):
+            while not self._stop.wait(min(self.lease_s / 3.0, self.interval_s)):
                 try:
-                    self.beat()
+                    if self._due():
+                        self.beat()
                 except Exception:  # a store hiccup: the next beat retries before the lease ends
                     log.exception("lease renewal of job %s failed", self.job.id)
         finally:
@@ -129,7 +156,24 @@ class _Lease:
             self.timed_out = True
         if self._due():
             self.beat()
-        return self.cancel_requested or self.lost or self.timed_out
+        self._check_shutdown()
+        return self.cancel_requested or self.lost or self.timed_out or self.handing_back
+
+    def _check_shutdown(self) -> None:
+        """Once the worker shuts down: ask for a checkpoint at the next output stop, and
+        stop the run (to hand the job back) when it is written or the hand-back time is up."""
+        if self.handing_back or self.shutdown is None or not self.shutdown():
+            return
+        now = time.monotonic()
+        if self._hand_back_by is None:
+            self._hand_back_by = now + self.hand_back_s
+            if self.checkpointer is not None:
+                self._saved_before = self.checkpointer.saved
+                self.checkpointer.requested = True
+            log.info("job %s: worker shutting down; checkpoint at the next output stop, then hand back "
+                     "(at the latest in %.1f s)", self.job.id, self.hand_back_s)
+        saved = self.checkpointer is not None and self.checkpointer.saved > self._saved_before
+        self.handing_back = saved or now >= self._hand_back_by
 
 
 def _pipeline():
@@ -163,14 +207,18 @@ def execute_job(store: JobStore, job_id: str, artifacts_dir: Path, worker_id: st
 
 def run_claimed(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, *,
                 lease_s: float = 30.0, max_attempts: int = 3, progress_interval_s: float = 0.5,
-                checkpoint_interval_s: float = DEFAULT_CHECKPOINT_INTERVAL_S) -> str | None:
-    """Run a job this worker holds; returns the final state published, or None if the
-    lease was lost (someone else owns the job now and publishes instead). The last
-    simulation of a study to end assembles the study."""
+                checkpoint_interval_s: float = DEFAULT_CHECKPOINT_INTERVAL_S,
+                shutdown: Callable[[], bool] | None = None, hand_back_s: float = 0.0) -> str | None:
+    """Run a job this worker holds; returns the final state published, `queued` if it was
+    handed back because `shutdown()` became true (see the module docstring; `hand_back_s`
+    is the longest it then waits for a checkpoint), or None if the lease was lost
+    (someone else owns the job now and publishes instead). The last simulation of a study
+    to end assembles the study."""
     state = _run_simulation(store, job, artifacts_dir, worker_id, lease_s=lease_s,
                             progress_interval_s=progress_interval_s,
-                            checkpoint_interval_s=checkpoint_interval_s)
-    if state is not None and job.parent_id is not None:
+                            checkpoint_interval_s=checkpoint_interval_s, shutdown=shutdown,
+                            hand_back_s=hand_back_s)
+    if state not in (None, "queued") and job.parent_id is not None:
         execute_job(store, job.parent_id, artifacts_dir, worker_id, lease_s=lease_s, max_attempts=max_attempts)
     return state
 
@@ -201,7 +249,8 @@ def prior_study(store: JobStore, tenant: str, request, artifacts_dir: Path) -> t
 
 def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, *,
                     lease_s: float, progress_interval_s: float,
-                    checkpoint_interval_s: float = DEFAULT_CHECKPOINT_INTERVAL_S) -> str | None:
+                    checkpoint_interval_s: float = DEFAULT_CHECKPOINT_INTERVAL_S,
+                    shutdown: Callable[[], bool] | None = None, hand_back_s: float = 0.0) -> str | None:
     pipeline = _pipeline()
     cancelled_types = tuple({getattr(pipeline, "Cancelled", EngineCancelled), EngineCancelled})
     artifacts_dir = Path(artifacts_dir)
@@ -210,8 +259,10 @@ def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: s
     deadline_s = (job.cost or {}).get("soft_time_limit_s")
     finish = lambda state, **kw: store.finish(job.id, worker_id, job.attempt, state, **kw)  # noqa: E731
 
-    checkpointer = Checkpointer(artifacts.checkpoint_path(artifacts_dir, job.id), checkpoint_interval_s)
-    with _Lease(store, job, worker_id, lease_s, progress_interval_s, deadline_s) as lease:
+    checkpointer = _ShutdownCheckpointer(artifacts.checkpoint_path(artifacts_dir, job.id), checkpoint_interval_s)
+    handed_back = False
+    with _Lease(store, job, worker_id, lease_s, progress_interval_s, deadline_s, shutdown=shutdown,
+                hand_back_s=hand_back_s, checkpointer=checkpointer) as lease:
         try:
             out_dir.mkdir(parents=True)
             from api_schemas import SimulationRequest
@@ -238,8 +289,10 @@ def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: s
                     f"the job ran past its time limit of {deadline_s:g} s (derived from its cost estimate)",
                     time_limit_s=deadline_s))
                 return "failed"
-            finish("cancelled")
-            return "cancelled"
+            if not (lease.handing_back and not lease.cancel_requested):
+                finish("cancelled")
+                return "cancelled"
+            handed_back = True  # the checkpoint stays; the job is queued again after the clean-up below
         except SimulationFailed as exc:
             log.info("job %s failed: %s", job.id, exc.reason)
             finish("failed", error=problem("simulation-failed", "Simulation failed", exc.reason, **exc.as_dict()))
@@ -250,8 +303,13 @@ def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: s
             return "failed"
         finally:
             artifacts.remove_attempts(artifacts_dir, job.id)
-            if not lease.lost:  # the job has ended here (a lost lease: the new owner needs it)
+            if not lease.lost and not handed_back:  # the job has ended here (a lost lease: the new owner needs it)
                 checkpointer.clear()
+    # Only a hand-back gets here, after the clean-up (the next owner's attempt directory is never touched).
+    released = store.release(job.id, worker_id, job.attempt)
+    log.info("job %s attempt %d handed back to the queue%s (checkpoint %s)", job.id, job.attempt,
+             "" if released else " too late (lease lost)", "written" if checkpointer.saved else "none this attempt")
+    return "queued" if released else None
 
 
 def assemble_claimed_study(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, *,

@@ -2,13 +2,36 @@
 
 from __future__ import annotations
 
+import time
 from datetime import datetime, timezone
 from pathlib import Path
 
 from . import artifacts
+from .settings import get_settings
 from .store import Job
 
 SIMULATIONS = "/v1/simulations"
+
+# A running job is `progress.stale` when its worker has not written to it (heartbeat or
+# progress) for more than 2 x RUNOUT_PROGRESS_INTERVAL_S + this margin, or when its lease
+# has expired. A live worker writes at least every progress interval plus one engine chunk
+# (about 1 s of compiled code that holds the GIL); the margin covers a busy machine.
+HEARTBEAT_MARGIN_S = 5.0
+
+
+def stale_after_s(progress_interval_s: float) -> float:
+    """Silence after which a running job counts as stale (see HEARTBEAT_MARGIN_S)."""
+    return 2.0 * progress_interval_s + HEARTBEAT_MARGIN_S
+
+
+def is_stale(job: Job, now: float, progress_interval_s: float) -> bool:
+    """A `running` job whose worker is overdue: killed, hung or cut off from the store."""
+    if job.state != "running":
+        return False
+    if job.lease_expires_at is not None and now > job.lease_expires_at:
+        return True
+    last = job.updated_at if job.updated_at is not None else job.started_at
+    return last is not None and now - last > stale_after_s(progress_interval_s)
 
 
 def iso(t: float | None) -> str | None:
@@ -18,17 +41,19 @@ def iso(t: float | None) -> str | None:
     return datetime.fromtimestamp(t, tz=timezone.utc).isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 
-def progress_view(job: Job) -> dict:
+def progress_view(job: Job, stale: bool = False) -> dict:
+    """The job's progress; a stale job's ETA is null (its last one no longer means anything)."""
     stored = job.progress or {}
     fraction = 1.0 if job.state == "succeeded" else float(stored.get("fraction") or 0.0)
     return {
         "fraction": min(max(fraction, 0.0), 1.0),
         "simulated_time_s": stored.get("simulated_time_s"),
         "end_time_s": stored.get("end_time_s", (job.request.get("run") or {}).get("end_time_s")),
-        "eta_s": 0.0 if job.state == "succeeded" else stored.get("eta_s"),
+        "eta_s": 0.0 if job.state == "succeeded" else None if stale else stored.get("eta_s"),
         "phase": stored.get("phase"),
         "steps": stored.get("steps"),
         "wall_time_s": stored.get("wall_time_s"),
+        "stale": stale,
     }
 
 
@@ -44,14 +69,21 @@ def links(job: Job, artifacts_dir: Path) -> dict:
     return out
 
 
-def job_resource(job: Job, artifacts_dir: Path) -> dict:
+def job_resource(job: Job, artifacts_dir: Path, *, now: float | None = None,
+                 progress_interval_s: float | None = None) -> dict:
+    """The resource of a simulation job. Staleness is judged with `progress_interval_s`
+    (default: this process's RUNOUT_PROGRESS_INTERVAL_S, the same setting the workers use)."""
+    interval = get_settings().progress_interval_s if progress_interval_s is None else progress_interval_s
+    stale = is_stale(job, time.time() if now is None else now, interval)
     return {
         "id": job.id,
         "kind": job.kind,
         "state": job.state,
-        "progress": progress_view(job),
+        "progress": progress_view(job, stale),
         "created_at": iso(job.created_at),
         "started_at": iso(job.started_at),
+        "updated_at": iso(job.updated_at),
+        "lease_expires_at": iso(job.lease_expires_at),
         "finished_at": iso(job.finished_at),
         "attempt": job.attempt,
         "cancel_requested": job.cancel_requested,

@@ -79,6 +79,7 @@ class Job:
     idempotency_key: str | None = None
     cancel_requested: bool = False
     parent_id: str | None = None
+    updated_at: float | None = None  # last write of the row (a worker's heartbeat included)
 
 
 @dataclass(frozen=True)
@@ -125,7 +126,7 @@ def new_job_id() -> str:
 JOB_COLUMNS = (
     "id", "tenant", "kind", "state", "request", "progress", "cost", "created_at", "started_at",
     "finished_at", "attempt", "lease_owner", "lease_expires_at", "error", "result", "warnings",
-    "idempotency_key", "cancel_requested", "parent_id",
+    "idempotency_key", "cancel_requested", "parent_id", "updated_at",
 )
 JSON_COLUMNS = ("request", "progress", "cost", "error", "result", "warnings")
 
@@ -224,6 +225,11 @@ class JobStore(abc.ABC):
                warnings: list | None = None, progress: dict | None = None,
                now: float | None = None) -> bool:
         """Move a held job to a final state; False (and no change) if the lease is lost."""
+
+    @abc.abstractmethod
+    def release(self, job_id: str, worker_id: str, attempt: int, now: float | None = None) -> bool:
+        """Hand a held job back to the queue (its worker is shutting down): queued, no lease,
+        no progress, and the attempt does not count. False (and no change) if the lease is lost."""
 
     @abc.abstractmethod
     def reconcile(self, max_attempts: int, now: float | None = None) -> ReconcileReport:

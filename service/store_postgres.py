@@ -37,8 +37,10 @@ CREATE TABLE IF NOT EXISTS jobs (
     idempotency_key TEXT,
     cancel_requested BOOLEAN NOT NULL DEFAULT FALSE,
     parent_id UUID REFERENCES jobs (id),
+    updated_at DOUBLE PRECISION,
     UNIQUE (tenant, idempotency_key)
 );
+ALTER TABLE jobs ADD COLUMN IF NOT EXISTS updated_at DOUBLE PRECISION;
 CREATE INDEX IF NOT EXISTS jobs_tenant_created ON jobs (tenant, created_at DESC, id DESC);
 CREATE INDEX IF NOT EXISTS jobs_state_created ON jobs (state, created_at);
 CREATE INDEX IF NOT EXISTS jobs_parent ON jobs (parent_id);

@@ -108,7 +108,7 @@ class SqlJobStore(JobStore):
             "created_at": created_at, "started_at": None, "finished_at": None, "attempt": 0,
             "lease_owner": None, "lease_expires_at": None, "error": None, "result": None,
             "warnings": None, "idempotency_key": idempotency_key, "cancel_requested": False,
-            "parent_id": parent_id,
+            "parent_id": parent_id, "updated_at": created_at,
         }
 
     def _insert(self, row: dict) -> Job:
@@ -184,17 +184,17 @@ class SqlJobStore(JobStore):
         params = {"id": job_id, "tenant": tenant, "now": _now(now)}
         owner = "" if tenant is None else " AND tenant = %(tenant)s"
         job = self._one(
-            "UPDATE jobs SET state = 'cancelled', finished_at = %(now)s, cancel_requested = TRUE "
+            "UPDATE jobs SET state = 'cancelled', finished_at = %(now)s, updated_at = %(now)s, cancel_requested = TRUE "
             f"WHERE id = %(id)s AND state = 'queued'{owner} RETURNING *", params)
         if job is None:
             job = self._one(
-                "UPDATE jobs SET cancel_requested = TRUE "
+                "UPDATE jobs SET cancel_requested = TRUE, updated_at = %(now)s "
                 f"WHERE id = %(id)s AND state = 'running'{owner} RETURNING *", params)
         return job or self.get_job(job_id, tenant)
 
     def fail_queued(self, job_id, error, now=None):
         rows = self._query(
-            "UPDATE jobs SET state = 'failed', finished_at = %(now)s, error = %(error)s "
+            "UPDATE jobs SET state = 'failed', finished_at = %(now)s, updated_at = %(now)s, error = %(error)s "
             "WHERE id = %(id)s AND state = 'queued' RETURNING id",
             {"id": job_id, "now": _now(now), "error": self._encode_json(error)})
         return bool(rows)
@@ -213,7 +213,7 @@ class SqlJobStore(JobStore):
     # -- jobs, worker side -------------------------------------------------------------
     _claim_set = (
         "UPDATE jobs SET state = 'running', attempt = attempt + 1, lease_owner = %(owner)s, "
-        "lease_expires_at = %(expires)s, started_at = %(now)s, progress = NULL "
+        "lease_expires_at = %(expires)s, started_at = %(now)s, updated_at = %(now)s, progress = NULL "
     )
 
     def claim(self, job_id, worker_id, lease_s, max_attempts, now=None):
@@ -233,11 +233,13 @@ class SqlJobStore(JobStore):
         )
 
     def heartbeat(self, job_id, worker_id, attempt, lease_s, progress=None, now=None):
+        t = _now(now)
         rows = self._query(
-            "UPDATE jobs SET lease_expires_at = %(expires)s, progress = COALESCE(%(progress)s, progress) "
+            "UPDATE jobs SET lease_expires_at = %(expires)s, updated_at = %(now)s, "
+            "progress = COALESCE(%(progress)s, progress) "
             "WHERE id = %(id)s AND state = 'running' AND lease_owner = %(owner)s AND attempt = %(attempt)s "
             "RETURNING cancel_requested",
-            {"id": job_id, "owner": worker_id, "attempt": attempt, "expires": _now(now) + lease_s,
+            {"id": job_id, "owner": worker_id, "attempt": attempt, "expires": t + lease_s, "now": t,
              "progress": self._encode_json(progress)},
         )
         if not rows:
@@ -249,7 +251,7 @@ class SqlJobStore(JobStore):
         if state not in FINAL_STATES:
             raise ValueError(f"not a final state: {state!r}")
         rows = self._query(
-            "UPDATE jobs SET state = %(state)s, finished_at = %(now)s, lease_owner = NULL, "
+            "UPDATE jobs SET state = %(state)s, finished_at = %(now)s, updated_at = %(now)s, lease_owner = NULL, "
             "lease_expires_at = NULL, result = %(result)s, error = %(error)s, warnings = %(warnings)s, "
             "progress = COALESCE(%(progress)s, progress) "
             "WHERE id = %(id)s AND state = 'running' AND lease_owner = %(owner)s AND attempt = %(attempt)s "
@@ -260,10 +262,19 @@ class SqlJobStore(JobStore):
         )
         return bool(rows)
 
+    def release(self, job_id, worker_id, attempt, now=None):
+        rows = self._query(
+            "UPDATE jobs SET state = 'queued', attempt = attempt - 1, lease_owner = NULL, "
+            "lease_expires_at = NULL, progress = NULL, updated_at = %(now)s "
+            "WHERE id = %(id)s AND state = 'running' AND lease_owner = %(owner)s AND attempt = %(attempt)s "
+            "RETURNING id",
+            {"id": job_id, "owner": worker_id, "attempt": attempt, "now": _now(now)})
+        return bool(rows)
+
     def reconcile(self, max_attempts, now=None):
         t = _now(now)
         expired = "state = 'running' AND lease_expires_at < %(now)s"
-        cleared = "lease_owner = NULL, lease_expires_at = NULL"
+        cleared = "lease_owner = NULL, lease_expires_at = NULL, updated_at = %(now)s"
         params = {"now": t, "max_attempts": max_attempts}
         cancelled = self._query(
             f"UPDATE jobs SET state = 'cancelled', finished_at = %(now)s, {cleared} "

@@ -36,6 +36,7 @@ CREATE TABLE IF NOT EXISTS jobs (
     idempotency_key TEXT,
     cancel_requested INTEGER NOT NULL DEFAULT 0,
     parent_id TEXT REFERENCES jobs (id),
+    updated_at REAL,
     UNIQUE (tenant, idempotency_key)
 );
 CREATE INDEX IF NOT EXISTS jobs_tenant_created ON jobs (tenant, created_at DESC, id DESC);
@@ -50,6 +51,8 @@ CREATE TABLE IF NOT EXISTS api_keys (
 );
 """
 
+ADDED_COLUMNS = (("updated_at", "REAL"),)
+
 _PLACEHOLDER = re.compile(r"%\((\w+)\)s")
 
 
@@ -61,6 +64,18 @@ class SqliteStore(SqlJobStore):
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._init_connections()
         self._conn().executescript(_SCHEMA)
+        self._add_missing_columns()
+
+    def _add_missing_columns(self) -> None:
+        """A store created by an older version gets the columns added since (NULL in old rows)."""
+        present = {row["name"] for row in self._query("PRAGMA table_info(jobs)")}
+        for name, sql_type in ADDED_COLUMNS:
+            if name not in present:
+                try:
+                    self._query(f"ALTER TABLE jobs ADD COLUMN {name} {sql_type}")
+                except sqlite3.OperationalError as exc:  # another process added it meanwhile
+                    if "duplicate column" not in str(exc):
+                        raise
 
     def _conn(self) -> sqlite3.Connection:
         conn = self._thread_connection()
