@@ -266,8 +266,7 @@ class ProgressMeter:
 
     def __init__(self, request: SimulationRequest, runs, progress: Callable[[Progress], None] | None):
         self.end_time_s = request.run.end_time_s
-        self.total_steps = sum(p.collapse_steps + min(int(SETTLING_GUESS_S / p.dt_s), p.settling_steps_max)
-                               for _, _, p in runs)
+        self.total_steps = sum(p.expected_steps for _, _, p in runs)
         self.progress = progress
         self._last = -math.inf
 

@@ -18,6 +18,10 @@ from engine.timestep import ContactTiming, check_time_step, contact_timing
 
 # Expected settling duration, used for cost estimates and progress before the criterion is met.
 SETTLING_GUESS_S = 0.8
+# With run.stop_at_rest, the collapse is expected to stop after this many sqrt(H/g), H the
+# scene's estimated column height: the four presets stopped at 6-12 sqrt(H/g)
+# (docs/accuracy.md, 3 seeds each); used for estimates and progress, never as a limit.
+EXPECTED_REST_SQRT_H_G = 10.0
 # More steps than this per phase can never run (10^6 s at 10^9 steps/s); beyond it the
 # step count is refused before any arithmetic on it (a dt of 5e-324 gives infinity).
 MAX_COUNTABLE_STEPS = 10**15
@@ -41,14 +45,20 @@ class Plan:
     timing: ContactTiming
     dt_s: float
     dt_fraction_of_tc: float
-    collapse_steps: int
+    collapse_steps: int  # to run.end_time_s: the most a collapse takes
     settling_steps_max: int
     runs: int  # main + companion + ensemble members
+    collapse_steps_expected: int = 0  # with the stop at rest; 0: collapse_steps
+
+    @property
+    def expected_steps(self) -> int:
+        """Steps of one run: the expected settling and the expected collapse."""
+        settle = min(int(SETTLING_GUESS_S / self.dt_s), self.settling_steps_max)
+        return (self.collapse_steps_expected or self.collapse_steps) + settle
 
     @property
     def particle_steps_estimate(self) -> int:
-        settle = min(int(SETTLING_GUESS_S / self.dt_s), self.settling_steps_max)
-        return self.runs * self.particle_count * (self.collapse_steps + settle)
+        return self.runs * self.particle_count * self.expected_steps
 
     @property
     def particle_steps_max(self) -> int:
@@ -115,5 +125,9 @@ def plan(request: SimulationRequest, dt_scale: float = 1.0) -> Plan:
     settling_steps = step_count(run.settling.max_time_s, dt, dt_field)
     check_time_step(dt, timing)
     runs = 1 + int(run.companion_run) + len(run.seeds)
+    expected = collapse_steps
+    if run.stop_at_rest:
+        rest_s = EXPECTED_REST_SQRT_H_G * math.sqrt(scene.estimated_column_height_m() / scene.gravity_m_s2)
+        expected = min(collapse_steps, step_count(rest_s, dt, dt_field))
     return Plan(particle_count(request), timing, dt, dt / timing.reference_time_s,
-                collapse_steps, settling_steps, runs)
+                collapse_steps, settling_steps, runs, expected)
