@@ -111,7 +111,8 @@ class Simulation:
         self.wflag = np.zeros((n, 0), dtype=np.uint8)
         self.set_walls(walls)
         self._rebuild()
-        self._compute_forces()
+        self._half_step_velocity = None
+        self._refresh_forces()
         self.reset_energy_account()
 
     # -- checkpoints: the whole state pickles; the compiled kernels are reloaded ----------
@@ -173,20 +174,46 @@ class Simulation:
         self._wlaw = (wall_law or law).as_array()
         self.features = features_of(law, wall_law)
         self.k = load_variant(self.features)
-        self._compute_forces()
+        self._refresh_forces()
 
     def remove_wall(self, name: str) -> None:
         """Instantaneous removal (the gate at release): forces are recomputed without it."""
         self.set_walls([w for w in self.walls if w.name != name])
-        self._compute_forces()
+        self._refresh_forces()
 
-    def _compute_forces(self) -> None:
-        """Forces at the current state without advancing any spring (dt = 0 in the update)."""
-        self.k.compute_forces(self.pos, self.vel, self.omg, self.rad, self.mass, self.frc,
-                              self.trq, self.nb_start, self.nb_j, self.hist, self.pflag,
-                              self.w_axis, self.w_pos, self.w_sign, self.whist, self.wflag,
-                              self._law, self._wlaw,
-                              self.gravity, 0.0, self.stats)
+    def _refresh_forces(self) -> None:
+        """Recompute frc and trq for the current law and walls; nothing else changes.
+
+        No spring is advanced (dt = 0), and the kernel's spring and flag updates (a Coulomb
+        cap's reset, a finished contact's deletion) go to scratch copies that are dropped,
+        so the springs stay those of the last step. The forces are evaluated with the
+        velocities the stored ones belong to (`_velocity_of_forces`): the law or the wall
+        set changes at this instant of velocity Verlet and the next half kick is its own.
+        """
+        vel, omg = self._velocity_of_forces()
+        m = int(self.nb_start[-1])
+        self.scratch_hist[:m] = self.hist[:m]  # scratch: dead between rebuilds
+        self.scratch_flag[:m] = self.pflag[:m]
+        self.k.compute_forces(self.pos, vel, omg, self.rad, self.mass, self.frc, self.trq,
+                              self.nb_start, self.nb_j, self.scratch_hist, self.scratch_flag,
+                              self.w_axis, self.w_pos, self.w_sign, self.whist.copy(),
+                              self.wflag.copy(), self._law, self._wlaw, self.gravity, 0.0,
+                              self.stats)
+
+    def _velocity_of_forces(self) -> tuple[np.ndarray, np.ndarray]:
+        """(v, omega) the stored forces were computed with.
+
+        Before the first step the initial ones; after a step the half-step ones
+        v - dt/2 F/m, as advance() used them. Those are derived once per pause between steps
+        and kept, because a second refresh must not derive them from refreshed forces.
+        """
+        if self.steps == 0:
+            return self.vel, self.omg
+        if getattr(self, "_half_step_velocity", None) is None:
+            half = 0.5 * self.dt_s
+            self._half_step_velocity = (self.vel - half * self.inv_mass[:, None] * self.frc,
+                                        self.omg - half * self.inv_inertia[:, None] * self.trq)
+        return self._half_step_velocity
 
     # -- stepping ---------------------------------------------------------------------
     def step(self, n_steps: int) -> None:
@@ -208,6 +235,7 @@ class Simulation:
                 resume = True  # the interrupted step is kicked and drifted, not finished
         self.steps += int(n_steps)
         self.time_s += n_steps * self.dt_s
+        self._half_step_velocity = None  # forces and velocities moved on
         self.stepping_wall_s += time.perf_counter() - t0
 
     def run(
@@ -264,13 +292,9 @@ class Simulation:
         return int(self.stats[self.k.ST_REBUILDS])
 
     def current_max_overlap_ratio(self) -> float:
-        """Largest overlap / smaller radius in the current configuration."""
-        saved = self.stats[self.k.ST_MAX_OVERLAP_RATIO]
-        self.stats[self.k.ST_MAX_OVERLAP_RATIO] = 0.0
-        self._compute_forces()
-        value = float(self.stats[self.k.ST_MAX_OVERLAP_RATIO])
-        self.stats[self.k.ST_MAX_OVERLAP_RATIO] = max(saved, value)
-        return value
+        """Largest overlap / smaller radius in the current configuration (reads the state only)."""
+        return float(self.k.max_overlap_ratio(self.pos, self.rad, self.nb_start, self.nb_j,
+                                              self.w_axis, self.w_pos, self.w_sign))
 
     def kinetic_energy_j(self) -> float:
         return kinetic_energy_j(self.mass, self.vel, sphere_inertia_kg_m2(self.mass, self.rad), self.omg)

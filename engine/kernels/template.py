@@ -545,6 +545,23 @@ def contact_energy(pos, rad, nb_start, nb_j, hist, w_axis, w_pos, w_sign, whist,
     return e
 
 
+@njit(cache=True)
+def max_overlap_ratio(pos, rad, nb_start, nb_j, w_axis, w_pos, w_sign):
+    """Largest overlap / smaller radius of the current configuration, as compute_forces
+    records it; a diagnostic: it only reads, so asking never changes a trajectory."""
+    worst = 0.0
+    for i in range(pos.shape[0]):
+        for p in range(nb_start[i], nb_start[i + 1]):
+            j = nb_j[p]
+            d = math.sqrt((pos[i, 0] - pos[j, 0]) ** 2 + (pos[i, 1] - pos[j, 1]) ** 2
+                          + (pos[i, 2] - pos[j, 2]) ** 2)
+            worst = max(worst, (rad[i] + rad[j] - d) / min(rad[i], rad[j]))
+        for w in range(w_axis.shape[0]):
+            delta = rad[i] - w_sign[w] * (pos[i, w_axis[w]] - w_pos[w])
+            worst = max(worst, delta / rad[i])
+    return worst
+
+
 @njit(inline="always", cache=True)
 def _spring_energy(h, p, law):
     e = 0.0
