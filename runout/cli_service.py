@@ -54,7 +54,7 @@ def cmd_serve(args) -> int:
 
 def cmd_worker(args) -> int:
     settings = _settings()
-    concurrency = args.concurrency or settings.worker_concurrency
+    concurrency = args.concurrency or settings.resolved_worker_concurrency
     if settings.embedded:
         from worker.local_runner import run_forever
 

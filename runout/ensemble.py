@@ -14,7 +14,6 @@ service's child jobs run; `run_parallel` is the CLI's gatherer.
 from __future__ import annotations
 
 import multiprocessing
-import os
 import threading
 import time
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
@@ -24,6 +23,7 @@ from typing import Callable
 from api_schemas.request import SimulationRequest
 
 from .checkpoint import Checkpointer, JobState
+from .cores import available_cores as default_jobs
 from .observers import Outcome
 from .pipeline import (FRAMES_FILE, Progress, ProgressMeter, _load_kernels, planned_runs, simulate,
                        summarise_and_write)
@@ -71,14 +71,6 @@ def group(request: SimulationRequest, outcomes: list[Outcome]) -> dict:
     for (kind, _, _), outcome in zip(planned_runs(request), outcomes, strict=True):
         grouped[kind].append(outcome)
     return grouped
-
-
-def default_jobs() -> int:
-    """The cores this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not Linux
-        return max(1, os.cpu_count() or 1)
 
 
 # -- the CLI's process pool -----------------------------------------------------------

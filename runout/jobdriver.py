@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import pickle
 import threading
 import time
 from pathlib import Path
@@ -25,8 +26,10 @@ from typing import Any, Callable
 from engine.errors import Cancelled as EngineCancelled
 from engine.errors import SimulationFailed
 from runout.checkpoint import Checkpointer
+from runout.writers.atomic import atomic_write_bytes
 from runout.writers.jsonable import to_jsonable
 from service import artifacts
+from service.families import RUN_INDEX, is_run, run_label
 from service.store import Job, JobStore
 
 log = logging.getLogger(__name__)
@@ -190,9 +193,11 @@ def execute_job(store: JobStore, job_id: str, artifacts_dir: Path, worker_id: st
                 checkpoint_interval_s: float = DEFAULT_CHECKPOINT_INTERVAL_S) -> None:
     """Claim `job_id` and run it to one final state; a job not claimable is left alone.
 
-    A study is claimed only once all its simulations have ended; it is then assembled."""
+    A study, or an ensemble simulation with its runs as jobs (service.families), is claimed
+    only once all its children have ended; it is then assembled (gathered)."""
     current = store.get_job(job_id)
-    if current is not None and current.kind == "study" and job_id not in store.ready_studies():
+    family = current is not None and (current.kind == "study" or bool(store.children(job_id)))
+    if family and job_id not in store.ready_studies():
         return
     job = store.claim(job_id, worker_id, lease_s, max_attempts)
     if job is None:
@@ -200,6 +205,9 @@ def execute_job(store: JobStore, job_id: str, artifacts_dir: Path, worker_id: st
         return
     if job.kind == "study":
         assemble_claimed_study(store, job, artifacts_dir, worker_id, lease_s=lease_s)
+        return
+    if family:
+        gather_claimed_ensemble(store, job, artifacts_dir, worker_id, lease_s=lease_s)
         return
     run_claimed(store, job, artifacts_dir, worker_id, lease_s=lease_s, max_attempts=max_attempts,
                 progress_interval_s=progress_interval_s, checkpoint_interval_s=checkpoint_interval_s)
@@ -267,11 +275,15 @@ def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: s
             out_dir.mkdir(parents=True)
             from api_schemas import SimulationRequest
 
-            request = SimulationRequest.model_validate(job.request)
-            prior = None if job.parent_id is not None else prior_study(store, job.tenant, request, artifacts_dir)
-            result = pipeline.run_request(request, out_dir, progress=lease.on_progress,
-                                          should_cancel=lease.should_cancel, prior_study=prior,
-                                          checkpoint=checkpointer)
+            if is_run(job.request):
+                result = _run_of_ensemble(store, job, artifacts_dir, lease, checkpointer)
+            else:
+                request = SimulationRequest.model_validate(job.request)
+                prior = None if job.parent_id is not None else prior_study(store, job.tenant, request,
+                                                                            artifacts_dir)
+                result = pipeline.run_request(request, out_dir, progress=lease.on_progress,
+                                              should_cancel=lease.should_cancel, prior_study=prior,
+                                              checkpoint=checkpointer)
             lease.beat()
             if lease.lost:
                 raise cancelled_types[0]("lease lost")
@@ -310,6 +322,100 @@ def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: s
     log.info("job %s attempt %d handed back to the queue%s (checkpoint %s)", job.id, job.attempt,
              "" if released else " too late (lease lost)", "written" if checkpointer.saved else "none this attempt")
     return "queued" if released else None
+
+
+def _run_of_ensemble(store: JobStore, job: Job, artifacts_dir: Path, lease: "_Lease",
+                     checkpointer: Checkpointer) -> dict:
+    """One run of an ensemble simulation (service.families): its Outcome is left beside its
+    checkpoint for the gathering; the main run streams its frames to the parent's file."""
+    from api_schemas import SimulationRequest
+    from runout.ensemble import run_one
+    from runout.pipeline import ProgressMeter, _load_kernels, planned_runs
+
+    parent = store.get_job(job.parent_id)
+    request = SimulationRequest.model_validate(parent.request)
+    index = int(job.request[RUN_INDEX])
+    kind, seed, _ = planned_runs(request)[index]
+    t0 = time.perf_counter()
+    compile_s = _load_kernels(request)
+    meter = ProgressMeter(request, [planned_runs(request)[index]], lease.on_progress)
+    frames = artifacts.frames_path(artifacts_dir, parent.id) if index == 0 else None
+    outcome = run_one(request, index, frames_path=frames, should_cancel=lease.should_cancel, checkpoint=checkpointer,
+                      on_chunk=lambda report, phase: meter(report.steps, report.wall_time_s, report.time_s, phase))
+    atomic_write_bytes(artifacts.outcome_path(artifacts_dir, job.id),
+                       pickle.dumps(outcome, protocol=pickle.HIGHEST_PROTOCOL))
+    sim = outcome.sim
+    return {"run": {"index": index, "kind": kind, "seed": seed},
+            "runout": {"final_m": float(outcome.observers.runout[-1])},
+            "cost": {"wall_time_s": time.perf_counter() - t0, "compile_time_s": compile_s,
+                     "stepping_wall_time_s": sim.stepping_wall_s, "particle_steps": sim.steps * sim.particle_count}}
+
+
+def most_at_once(jobs: list[Job]) -> int:
+    """How many of these jobs ran at the same time, at most (from started_at/finished_at)."""
+    events = sorted([(j.started_at, 1) for j in jobs if j.started_at and j.finished_at]
+                    + [(j.finished_at, -1) for j in jobs if j.started_at and j.finished_at])
+    running = peak = 0
+    for _, step in events:
+        running += step
+        peak = max(peak, running)
+    return max(peak, 1)
+
+
+def gather_claimed_ensemble(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, *,
+                            lease_s: float = 30.0) -> str | None:
+    """The ensemble simulation's result from its runs' outcomes (runout.pipeline.
+    summarise_and_write: the sequential run's result, number for number), published with
+    `succeeded`; `failed` naming each run that did not succeed and why."""
+    from api_schemas import SimulationRequest
+    from runout.ensemble import group
+    from runout.pipeline import summarise_and_write
+
+    artifacts_dir = Path(artifacts_dir)
+    finish = lambda state, **kw: store.finish(job.id, worker_id, job.attempt, state, **kw)  # noqa: E731
+    runs = store.children(job.id)
+    broken = [r for r in runs if r.state != "succeeded"]
+    if broken:
+        detail = "; ".join(f"{run_label(r.cost)}, job {r.id}, {r.state}" + (f": {r.error.get('detail')}"
+                                                                           if r.error else "") for r in broken)
+        finish("failed", error=problem("ensemble-run-failed", "Ensemble run failed", detail,
+                                       runs=[{"id": r.id, "state": r.state, "run": (r.cost or {}).get("run"),
+                                              "error": r.error} for r in broken]))
+        artifacts.frames_path(artifacts_dir, job.id).unlink(missing_ok=True)
+        return "failed"
+    out_dir = artifacts.attempt_dir(artifacts_dir, job.id, job.attempt)
+    with _Lease(store, job, worker_id, lease_s, lease_s / 3.0, None) as lease:
+        outcomes = []
+        try:
+            request = SimulationRequest.model_validate(job.request)
+            outcomes = [pickle.loads(artifacts.outcome_path(artifacts_dir, r.id).read_bytes()) for r in runs]
+            started = min(r.started_at for r in runs)
+            out_dir.mkdir(parents=True, exist_ok=True)
+            result = summarise_and_write(
+                request, group(request, outcomes), out_dir,
+                compile_s=max(float(((r.result or {}).get("cost") or {}).get("compile_time_s") or 0.0) for r in runs),
+                prior_study=prior_study(store, job.tenant, request, artifacts_dir), resumed_at_s=None,
+                t_start=time.perf_counter() - (time.time() - started),
+                stepping_wall_s=sum(o.sim.stepping_wall_s for o in outcomes),
+                cost_extra={"parallel_runs": most_at_once(runs)})
+            lease.beat()
+            if lease.lost:
+                return None
+            artifacts.publish(artifacts_dir, job.id, job.attempt)
+            done = finish("succeeded", result=summarize(result), warnings=to_jsonable(result.get("warnings")),
+                          progress={"fraction": 1.0, "eta_s": 0.0})
+            for r in runs:
+                artifacts.outcome_path(artifacts_dir, r.id).unlink(missing_ok=True)
+            return "succeeded" if done else None
+        except Exception as exc:
+            log.exception("ensemble simulation %s could not be gathered", job.id)
+            finish("failed", error=internal_problem("Ensemble not gathered", exc))
+            for o in outcomes:
+                if o.observers.stream is not None:
+                    o.observers.stream.discard()
+            return "failed"
+        finally:
+            artifacts.remove_attempts(artifacts_dir, job.id)
 
 
 def assemble_claimed_study(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, *,

@@ -56,6 +56,17 @@ def checkpoint_path(artifacts_dir: Path, job_id: str) -> Path:
     return Path(artifacts_dir) / f"{_checked(job_id)}.checkpoint"
 
 
+def frames_path(artifacts_dir: Path, job_id: str) -> Path:
+    """Where an ensemble simulation's main run streams its frames until the simulation is
+    gathered (runout.writers.h5frames; beside the result directory, like checkpoints)."""
+    return Path(artifacts_dir) / f"{_checked(job_id)}.frames.h5"
+
+
+def outcome_path(artifacts_dir: Path, job_id: str) -> Path:
+    """Where one run of an ensemble leaves its engine outcome for the gathering."""
+    return Path(artifacts_dir) / f"{_checked(job_id)}.outcome"
+
+
 def remove_attempts(artifacts_dir: Path, job_id: str) -> None:
     """Delete leftovers of earlier attempts (a worker that died mid-write)."""
     for stale in Path(artifacts_dir).glob(f"{_checked(job_id)}.tmp-*"):

@@ -70,16 +70,35 @@ def links(job: Job, artifacts_dir: Path) -> dict:
 
 
 def job_resource(job: Job, artifacts_dir: Path, *, now: float | None = None,
-                 progress_interval_s: float | None = None) -> dict:
+                 progress_interval_s: float | None = None, runs: list[Job] | None = None) -> dict:
     """The resource of a simulation job. Staleness is judged with `progress_interval_s`
-    (default: this process's RUNOUT_PROGRESS_INTERVAL_S, the same setting the workers use)."""
+    (default: this process's RUNOUT_PROGRESS_INTERVAL_S, the same setting the workers use).
+    An ensemble simulation (`runs`: its child jobs, service.families) is running while any
+    run is, and its progress is theirs: the mean fraction, the longest ETA, stale if any
+    running run is stale."""
     interval = get_settings().progress_interval_s if progress_interval_s is None else progress_interval_s
-    stale = is_stale(job, time.time() if now is None else now, interval)
+    t = time.time() if now is None else now
+    stale = is_stale(job, t, interval)
+    progress = progress_view(job, stale)
+    state = job.state
+    extra = {}
+    if runs:
+        state = study_state(job, runs)
+        views = [progress_view(r, is_stale(r, t, interval)) for r in runs]
+        etas = [v["eta_s"] for v in views if v["eta_s"] is not None]
+        if job.state != "succeeded":
+            progress.update(fraction=sum(v["fraction"] for v in views) / len(views),
+                            eta_s=max(etas) if etas and state == "running" else progress["eta_s"],
+                            stale=stale or any(v["stale"] for v in views),
+                            phase=next((v["phase"] for v in views if v["phase"]), None))
+        extra["runs"] = [{"id": r.id, **((r.cost or {}).get("run") or {}), "state": r.state,
+                          "fraction": v["fraction"], "links": {"self": f"{SIMULATIONS}/{r.id}"}}
+                         for r, v in zip(runs, views)]
     return {
         "id": job.id,
         "kind": job.kind,
-        "state": job.state,
-        "progress": progress_view(job, stale),
+        "state": state,
+        "progress": progress,
         "created_at": iso(job.created_at),
         "started_at": iso(job.started_at),
         "updated_at": iso(job.updated_at),
@@ -92,6 +111,7 @@ def job_resource(job: Job, artifacts_dir: Path, *, now: float | None = None,
         "cost": job.cost,
         "summary": job.result if job.state == "succeeded" else None,
         "links": links(job, artifacts_dir),
+        **extra,
     }
 
 

@@ -27,8 +27,8 @@ SWEEP_LIMIT = 100  # jobs per retention pass (the next pass takes the rest)
 
 
 def family(store: JobStore, job: Job) -> list[Job]:
-    """The job and, for a study, its simulations."""
-    return [job, *store.children(job.id)] if job.kind == "study" else [job]
+    """The job and its children (a study's simulations, an ensemble simulation's runs)."""
+    return [job, *store.children(job.id)]
 
 
 def ended(jobs: list[Job]) -> bool:

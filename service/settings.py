@@ -53,7 +53,9 @@ class Settings(BaseSettings):
     retry_after_s: int = Field(10, ge=1, description="Retry-After sent with 429.")
 
     # Workers.
-    worker_concurrency: int = Field(1, ge=1, description="Worker processes per `runout worker` / `runout serve`.")
+    worker_concurrency: int | None = Field(
+        None, ge=1, description="Worker processes per `runout worker` / `runout serve`; unset = the cores this "
+        "machine has (an ensemble's runs and independent jobs then use all of them).")
     lease_s: float = Field(30.0, gt=0, description="A claimed job is re-queued if its lease is not renewed in this time.")
     max_attempts: int = Field(3, ge=1, description="Claims per job before it is failed as lost.")
     progress_interval_s: float = Field(0.5, gt=0, description="Least time between progress writes / cancel checks.")
@@ -78,6 +80,12 @@ class Settings(BaseSettings):
     min_time_limit_s: float = Field(120.0, gt=0, description="... but at least this ...")
     max_time_limit_s: float = Field(6 * 3600.0, gt=0, description="... and at most this (longest job).")
     hard_time_limit_grace_s: float = Field(60.0, gt=0, description="Hard limit = soft limit + grace.")
+
+    @property
+    def resolved_worker_concurrency(self) -> int:
+        from runout.cores import available_cores
+
+        return self.worker_concurrency or available_cores()
 
     @property
     def resolved_store_url(self) -> str:

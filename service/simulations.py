@@ -18,12 +18,11 @@ from fastapi.responses import FileResponse, JSONResponse
 
 from api_schemas import SimulationRequest
 
-from . import artifacts, cost, retention
+from . import artifacts, cost, families, retention
 from .deps import DispatcherDep, SettingsDep, StoreDep, TenantDep
 from .problems import MEDIA_TYPE, ProblemException, validation_problem
 from .resources import COLLECTIONS, SIMULATIONS, STUDIES, job_resource
 from .store import IdempotencyConflict, Job, JobStore, StorageQuotaExceeded, TooManyActiveJobs, parse_job_id
-from .store import ACTIVE_STATES
 from .strict import StrictRoute
 
 router = APIRouter(prefix=SIMULATIONS, tags=["simulations"], route_class=StrictRoute)
@@ -157,8 +156,14 @@ def submit(body: SimulationRequest, response: Response, settings: SettingsDep, s
            dispatcher: DispatcherDep, tenant: TenantDep, idempotency_key: IdempotencyKey = None) -> dict:
     """Validate, estimate the cost, store and queue; 202 with the job resource."""
     estimate = cost_or_422(body, settings)
-    job = enqueue(store, dispatcher, settings, tenant, body.as_json(), estimate.as_dict(), response, idempotency_key)
-    return job_resource(job, settings.resolved_artifacts_dir)
+    job = enqueue(store, dispatcher, settings, tenant, body.as_json(), estimate.as_dict(), response, idempotency_key,
+                  children=families.run_children(body, estimate.as_dict()))
+    return family_resource(store, job, settings)
+
+
+def family_resource(store: JobStore, job: Job, settings) -> dict:
+    """The simulation's resource; an ensemble's with its runs (state and progress of all)."""
+    return job_resource(job, settings.resolved_artifacts_dir, runs=store.children(job.id))
 
 
 def encode_cursor(job: Job) -> str:
@@ -191,7 +196,7 @@ def list_simulations(
     next_cursor = encode_cursor(page[-1]) if more else None
     query = f"limit={limit}" + (f"&state={state}" if state else "")
     return {
-        "items": [job_resource(job, settings.resolved_artifacts_dir) for job in page],
+        "items": [family_resource(store, job, settings) for job in page],
         "next_cursor": next_cursor,
         "links": {"next": f"{SIMULATIONS}?{query}&cursor={next_cursor}" if more else None},
     }
@@ -199,7 +204,7 @@ def list_simulations(
 
 @router.get("/{job_id}", responses=ERRORS, summary="One simulation: state, progress, error")
 def get_simulation(job_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep) -> dict:
-    return job_resource(owned_job(store, job_id, tenant), settings.resolved_artifacts_dir)
+    return family_resource(store, owned_job(store, job_id, tenant), settings)
 
 
 @get_and_head(router, "/{job_id}/result", responses=ERRORS, summary="result.json")
@@ -248,10 +253,19 @@ def delete_simulation(job_id: str, settings: SettingsDep, store: StoreDep, tenan
     removed with its files (204; then 404). An ended simulation of a study: 409 naming the
     study, which is deleted as a whole."""
     job = owned_job(store, job_id, tenant)
-    if job.state in ACTIVE_STATES:
-        job = store.request_cancel(job.id, tenant) or job
-        return JSONResponse(job_resource(job, settings.resolved_artifacts_dir), status_code=202)
+    jobs = retention.family(store, job)
+    if not retention.ended(jobs):  # the simulation or one of its runs is active: cancel them all
+        for member in jobs:
+            store.request_cancel(member.id, tenant)
+        return JSONResponse(family_resource(store, store.get_job(job.id, tenant) or job, settings), status_code=202)
     if job.parent_id is not None:
+        parent = store.get_job(job.parent_id, tenant)
+        if parent is not None and parent.kind == "simulation":
+            whole = f"{SIMULATIONS}/{parent.id}"
+            raise ProblemException(
+                409, "Part of a simulation", f"simulation {job.id} is one run of the ensemble simulation "
+                f"{parent.id}, whose result is built from it; DELETE {whole} removes it with all its runs",
+                kind="part-of-simulation", state=job.state, simulation_id=parent.id, simulation=whole)
         study = f"{STUDIES}/{job.parent_id}"
         raise ProblemException(
             409, "Part of a study", f"simulation {job.id} is a level of study {job.parent_id}, whose result "

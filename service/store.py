@@ -166,7 +166,7 @@ class JobStore(abc.ABC):
         """Insert a queued job; (existing job, False) on a repeated idempotency key.
 
         `children` (request, cost) pairs become queued simulation jobs of this one (a
-        study's levels), inserted in the same transaction. Raises TooManyActiveJobs
+        study's levels, an ensemble simulation's runs), inserted in the same transaction. Raises TooManyActiveJobs
         (top-level jobs, checked in the same transaction as the insert),
         StorageQuotaExceeded (the tenant's STORING_STATES simulations' estimated
         output_bytes plus this job's and its children's, over max_stored_bytes) and
@@ -201,7 +201,8 @@ class JobStore(abc.ABC):
 
     @abc.abstractmethod
     def ready_studies(self) -> list[str]:
-        """Queued studies whose jobs have all ended: ready to be assembled."""
+        """Queued parents (studies, ensemble simulations) whose jobs have all ended: ready
+        to be assembled."""
 
     # -- jobs, worker side -------------------------------------------------------------
     @abc.abstractmethod

@@ -43,7 +43,9 @@ class SqlJobStore(JobStore):
     # claim_next's subquery; PostgreSQL adds FOR UPDATE SKIP LOCKED.
     next_queued_sql = (
         "SELECT id FROM jobs WHERE state = 'queued' AND kind = 'simulation' "
-        "AND NOT cancel_requested AND attempt < %(max_attempts)s ORDER BY created_at, id LIMIT 1"
+        "AND NOT cancel_requested AND attempt < %(max_attempts)s "
+        "AND NOT EXISTS (SELECT 1 FROM jobs c WHERE c.parent_id = jobs.id) "  # a parent waits for its runs
+        "ORDER BY created_at, id LIMIT 1"
     )
 
     # -- one connection per thread, remembered so close() can close them all ----------
@@ -161,6 +163,8 @@ class SqlJobStore(JobStore):
         if kind is not None:
             where.append("kind = %(kind)s")
             params["kind"] = kind
+        if kind == "simulation":  # an ensemble's runs are listed by their simulation, not alone
+            where.append("NOT EXISTS (SELECT 1 FROM jobs p WHERE p.id = jobs.parent_id AND p.kind = 'simulation')")
         if before is not None:
             where.append("(created_at < %(b_time)s OR (created_at = %(b_time)s AND id < %(b_id)s))")
             params["b_time"], params["b_id"] = before
@@ -205,7 +209,8 @@ class SqlJobStore(JobStore):
 
     def ready_studies(self):
         rows = self._query(
-            "SELECT s.id FROM jobs s WHERE s.kind = 'study' AND s.state = 'queued' AND NOT s.cancel_requested "
+            "SELECT s.id FROM jobs s WHERE s.kind IN ('study', 'simulation') AND s.state = 'queued' "
+            "AND NOT s.cancel_requested AND EXISTS (SELECT 1 FROM jobs c WHERE c.parent_id = s.id) "
             f"AND NOT EXISTS (SELECT 1 FROM jobs c WHERE c.parent_id = s.id AND c.state IN {_ACTIVE}) "
             "ORDER BY s.created_at")
         return [str(r["id"]) for r in rows]

@@ -43,7 +43,7 @@ def make_celery(settings: Settings) -> Celery:
         broker_connection_retry_on_startup=True,
         worker_proc_alive_timeout=300.0,
         worker_hijack_root_logger=False,
-        worker_concurrency=settings.worker_concurrency,
+        worker_concurrency=settings.resolved_worker_concurrency,
     )
     process_state: dict = {}
 

@@ -100,7 +100,7 @@ class LocalRunner:
 
     def __init__(self, settings: Settings, concurrency: int | None = None):
         self.settings = settings
-        self.concurrency = concurrency or settings.worker_concurrency
+        self.concurrency = concurrency or settings.resolved_worker_concurrency
         self._context = multiprocessing.get_context("spawn")
         # A byte of shared memory, not an Event: reading it takes no lock, so a worker killed
         # or stopped at any moment cannot leave the supervisor blocked on it, and it needs no

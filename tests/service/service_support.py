@@ -162,6 +162,7 @@ def service_env(data_dir: Path, **overrides: str) -> dict:
         "RUNOUT_POLL_INTERVAL_S": "0.2",
         "RUNOUT_PROGRESS_INTERVAL_S": "0.2",
         "RUNOUT_CHECKPOINT_INTERVAL_S": "0.3",
+        "RUNOUT_WORKER_CONCURRENCY": "1",  # one worker unless a test asks for more (the default is the cores)
         "PYTHONUNBUFFERED": "1",
     })
     env.update(overrides)

@@ -1,0 +1,82 @@
+"""An ensemble simulation as a family of jobs across the workers (issue 9), end to end:
+`runout serve` with two worker processes, the real pipeline, real HTTP."""
+
+from __future__ import annotations
+
+import pytest
+from service_support import ServiceProcesses, tiny_request, wait_until, watch
+
+from api_schemas import SimulationRequest
+from runout.pipeline import run_request
+from service import artifacts
+
+pytestmark = pytest.mark.slow
+
+TIMINGS = {"wall_time_s", "stepping_wall_time_s", "particle_steps_per_s", "compile_time_s", "parallel_runs"}
+
+
+def ensemble(end_time_s=0.3, seeds=(2, 3)):
+    body = tiny_request(end_time_s=end_time_s)
+    body["run"].update(seeds=list(seeds), companion_run=True)
+    return body
+
+
+def without_timings(summary):
+    return {**summary, "cost": {k: v for k, v in summary["cost"].items() if k not in TIMINGS}}
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory):
+    processes = ServiceProcesses(tmp_path_factory.mktemp("ensemble") / ".runout",
+                                 {"RUNOUT_WORKER_CONCURRENCY": "2"}).start()
+    yield processes
+    processes.stop()
+
+
+def test_the_runs_spread_over_the_workers_and_gather_into_the_sequential_result(service, tmp_path):
+    body = ensemble()
+    with service.client() as client:
+        job = client.submit(body)
+        assert [r["kind"] for r in job["runs"]] == ["main", "companion", "ensemble", "ensemble"]
+        listed = client.list_simulations(limit=100)["items"]
+        assert [j["id"] for j in listed] == [job["id"]]  # the runs are listed by their simulation
+        final = watch(client, job["id"])[-1]
+        assert final["state"] == "succeeded", final
+        assert all(r["state"] == "succeeded" for r in final["runs"])
+        summary = client.result(job["id"])
+    local = run_request(SimulationRequest.model_validate(body), tmp_path)
+    assert without_timings(summary) == without_timings(local)
+    assert summary["cost"]["runs"] == 4 and summary["cost"]["parallel_runs"] == 2
+    store = service.store()
+    try:
+        children = store.children(job["id"])
+    finally:
+        store.close()
+    root = service.data_dir / "artifacts"
+    assert not any(artifacts.outcome_path(root, c.id).exists() for c in children)
+    assert not artifacts.frames_path(root, job["id"]).exists()
+    assert (artifacts.job_dir(root, job["id"]) / "result.h5").is_file()
+
+
+def test_a_failed_run_fails_its_simulation_naming_the_run(service):
+    with service.client() as client:
+        job = client.submit(ensemble(end_time_s=20.0, seeds=(2,)))
+        companion = next(r for r in job["runs"] if r["kind"] == "companion")
+        wait_until(lambda: client.get(job["id"])["state"] == "running", 120, 0.1, what="ensemble running")
+        client.cancel(companion["id"])  # one run alone: it ends cancelled, the others go on
+        final = watch(client, job["id"], timeout_s=180)[-1]
+    assert final["state"] == "failed", final
+    assert final["error"]["type"].endswith("ensemble-run-failed")
+    assert "companion run" in final["error"]["detail"] and companion["id"] in final["error"]["detail"]
+    assert [r["id"] for r in final["error"]["runs"]] == [companion["id"]]
+
+
+def test_cancelling_the_simulation_cancels_every_run(service):
+    with service.client() as client:
+        job = client.submit(ensemble(end_time_s=30.0))
+        wait_until(lambda: client.get(job["id"])["progress"]["fraction"] > 0, 120, 0.1, what="ensemble running")
+        client.cancel(job["id"])
+        final = watch(client, job["id"], timeout_s=60)[-1]
+        assert final["state"] == "cancelled"
+        wait_until(lambda: all(r["state"] == "cancelled" for r in client.get(job["id"])["runs"]), 60, 0.2,
+                   what="every run cancelled")
