@@ -1,14 +1,24 @@
 """result.h5: one HDF5 file per run, laid out after the H5MD 1.1 conventions.
 
-Layout (every dataset carries a `units` attribute, and the H5MD `unit` attribute when it
-has a dimension):
+Layout (every group and dataset carries a `description` attribute; every dataset with a
+physical dimension carries H5MD's `unit`, a fixed-length ASCII string in the units
+module's syntax: `m`, `s`, `kg`, `J`, `m s-1`, `kg m-3`, `rad s-1`; dimensionless data
+has none):
 
-    /                       attrs: request (JSON), summary (JSON)
+    /                       attrs: request (JSON), summary (JSON), description
     /h5md                   attrs: version = [1, 1]
     /h5md/creator           attrs: name = "runout", version
     /h5md/author            attrs: name = "runout service"
-    /observables/<name>/{time, value}    run-out, front, furthest, energies (T,);
-                                         all `time` datasets are hard links to one
+    /h5md/modules/units     attrs: version = [1, 0], system = "SI"
+    /observables/<name>/{step, time, value}  run-out, front, furthest, energies (T,);
+                                         all `time` (and `step`) datasets are hard links to
+                                         one. `step` counts integration steps from the
+                                         start of the fill (generation and settling),
+                                         `time` seconds from the release of the gate; both
+                                         say so in their `counted_from` attribute
+    /observables/peaks      the peak table (when the request asked for peaks): a compound
+                            dataset (component, value_m_s, time_s, y_m, z_m), one row per
+                            velocity component; `field_units` gives each field's unit
     /particles/all/{position, velocity, angular_velocity}/{step, time, value (S,N,3)}
                                          (step and time hard-linked to position's)
     /particles/all/{radius, mass} (N,)   time-independent
@@ -52,6 +62,14 @@ COMPRESS_MIN_ELEMENTS = 4096
 #: Per-frame chunks up to this size; larger frames get h5py's automatic chunking.
 MAX_FRAME_CHUNK_BYTES = 4 * 1024 * 1024
 
+#: H5MD units module: version and unit system (https://nongnu.org/h5md/modules/units.html).
+UNITS_MODULE_VERSION = (1, 0)
+UNIT_SYSTEM = "SI"
+#: Unit strings in the units module's syntax (factors separated by spaces, signed powers).
+VELOCITY_UNIT = "m s-1"
+DENSITY_UNIT = "kg m-3"
+ANGULAR_VELOCITY_UNIT = "rad s-1"
+
 #: Observable name in the file -> (RunRecord attribute, units).
 _TRACKED_OBSERVABLES = {
     "runout_m": ("runout_m", "m"),
@@ -61,10 +79,61 @@ _TRACKED_OBSERVABLES = {
 #: Particle time series in the file -> (TrajectorySeries attribute, units).
 PARTICLE_SERIES = {
     "position": ("position_m", "m"),
-    "velocity": ("velocity_m_s", "m/s"),
-    "angular_velocity": ("angular_velocity_rad_s", "rad/s"),
+    "velocity": ("velocity_m_s", VELOCITY_UNIT),
+    "angular_velocity": ("angular_velocity_rad_s", ANGULAR_VELOCITY_UNIT),
 }
-FIELD_GRIDS = {"density_kg_m3": "kg/m^3", "vy_m_s": "m/s", "vz_m_s": "m/s"}
+FIELD_GRIDS = {"density_kg_m3": DENSITY_UNIT, "vy_m_s": VELOCITY_UNIT, "vz_m_s": VELOCITY_UNIT}
+
+#: The peak table's rows and fields (the seed paper's Table 2 shape), with field units.
+PEAK_FIELDS = (("value_m_s", VELOCITY_UNIT), ("time_s", "s"), ("y_m", "m"), ("z_m", "m"))
+STEP_ORIGIN = "start of the fill (particle generation, then settling), before the release"
+TIME_ORIGIN = "release of the gate (t = 0 s); settling happens at negative times, not stored"
+
+#: `description` of every group and dataset, by absolute path, then by final name.
+DESCRIPTIONS = {
+    "/": "runout result: a granular column collapse simulated with DEM (H5MD 1.1 layout); "
+         "attributes `request` and `summary` hold the request and result.json as JSON",
+    "/h5md": "H5MD metadata: format version, creator and author",
+    "/h5md/creator": "the program that wrote this file",
+    "/h5md/author": "who ran the simulation",
+    "/h5md/modules": "H5MD modules this file uses",
+    "/h5md/modules/units": "H5MD units module: every dimensionful dataset has a `unit` "
+                           "attribute in SI",
+    "/observables": "scalar time series at the output interval and the peak table",
+    "/observables/runout_m": "run-out L(t): distance from the back wall holding the "
+                             "summary's mass fraction of the deposit",
+    "/observables/front_m": "front(t): the furthest point of the connected mass",
+    "/observables/furthest_m": "furthest(t): the furthest particle surface from the back wall",
+    "/observables/kinetic_energy_j": "total kinetic energy (translation and rotation)",
+    "/observables/potential_energy_j": "gravitational potential energy of the grains",
+    "/observables/elastic_energy_j": "elastic energy stored in the contact springs",
+    "/observables/peaks": "peak table: the largest v_y and the most negative v_z of the "
+                          "coarse-grained velocity fields over the occupied cells, with where "
+                          "(y, z) and when (time since the release) each occurs",
+    "/particles": "H5MD particle groups",
+    "/particles/all": "every grain of the column",
+    "/particles/all/box": "the simulation box: the channel, open (no periodic boundaries)",
+    "/particles/all/box/edges": "channel width (x), length (y) and height (z)",
+    "/particles/all/position": "grain centre positions (x across, y along, z up the channel)",
+    "/particles/all/velocity": "grain translational velocities",
+    "/particles/all/angular_velocity": "grain angular velocities",
+    "/particles/all/radius": "grain radii (constant over the run)",
+    "/particles/all/mass": "grain masses (constant over the run)",
+    "/fields": "coarse-grained, width-averaged fields on a (z, y) grid, at the output times",
+    "/fields/time_s": "field output times, seconds since the release (dimension scale)",
+    "/fields/z_m": "grid cell centres up the channel (dimension scale)",
+    "/fields/y_m": "grid cell centres along the channel (dimension scale)",
+    "/fields/density_kg_m3": "coarse-grained bulk density (time, z, y)",
+    "/fields/vy_m_s": "coarse-grained velocity along the channel (time, z, y)",
+    "/fields/vz_m_s": "coarse-grained vertical velocity (time, z, y)",
+    "/profiles": "width-averaged free-surface height h(y, t) at the output times",
+    "/profiles/time_s": "profile times, seconds since the release (dimension scale)",
+    "/profiles/y_m": "bin centres along the channel (dimension scale)",
+    "/profiles/height_m": "free-surface height per bin (time, y)",
+    "value": "the element's values, one per stored time (first axis)",
+    "time": f"time of each stored value in seconds, counted from the {TIME_ORIGIN}",
+    "step": f"integration step of each stored value, counted from the {STEP_ORIGIN}",
+}
 
 
 def creator_version() -> str:
@@ -91,12 +160,46 @@ def _dataset(group: h5py.Group, name: str, data, units: str) -> h5py.Dataset:
     return set_units(group.create_dataset(name, data=array, **_storage_options(array)), units)
 
 
+def ascii_attribute(text: str) -> np.bytes_:
+    """A scalar fixed-length ASCII string attribute value (what H5MD asks for)."""
+    return np.bytes_(text.encode("ascii"))
+
+
 def set_units(dataset: h5py.Dataset, units: str) -> h5py.Dataset:
-    """The `units` attribute, and H5MD 1.1's `unit` where there is a dimension."""
-    dataset.attrs["units"] = units
+    """H5MD's `unit` (fixed-length ASCII, units-module syntax) where there is a dimension."""
     if units != DIMENSIONLESS:
-        dataset.attrs["unit"] = units
+        dataset.attrs["unit"] = ascii_attribute(units)
+    name = dataset.name.rsplit("/", 1)[-1]
+    if name == "step":
+        dataset.attrs["counted_from"] = STEP_ORIGIN
+    elif name == "time":
+        dataset.attrs["counted_from"] = TIME_ORIGIN
     return dataset
+
+
+def description(path: str) -> str | None:
+    """The `description` of the object at `path`: by path, then by its final name."""
+    return DESCRIPTIONS.get(path) or DESCRIPTIONS.get(path.rsplit("/", 1)[-1])
+
+
+def describe_all(root: h5py.File) -> None:
+    """Set `description` on every group and dataset reachable from the root (hard-linked
+    objects once, under the first path that reaches them)."""
+    seen: set = set()
+
+    def visit(group: h5py.Group) -> None:
+        for item in group.values():
+            if item.id in seen:
+                continue
+            seen.add(item.id)
+            text = description(item.name)
+            if text is not None:
+                item.attrs["description"] = text
+            if isinstance(item, h5py.Group):
+                visit(item)
+
+    root.attrs["description"] = DESCRIPTIONS["/"]
+    visit(root)
 
 
 def _time_series(
@@ -136,6 +239,9 @@ def _write_h5md_header(root: h5py.File) -> None:
     creator.attrs["version"] = creator_version()
     author = h5md.create_group("author")
     author.attrs["name"] = AUTHOR_NAME
+    units = h5md.create_group("modules/units")
+    units.attrs["version"] = np.array(UNITS_MODULE_VERSION, dtype=np.int32)
+    units.attrs["system"] = ascii_attribute(UNIT_SYSTEM)
 
 
 def _write_observables(root: h5py.File, record: RunRecord) -> None:
@@ -148,6 +254,33 @@ def _write_observables(root: h5py.File, record: RunRecord) -> None:
             _time_series(observables, name, getattr(record, attribute), units, like=first)
     for key, values in record.energies.items():
         _time_series(observables, ENERGY_OBSERVABLES[key], values, "J", like=first)
+    table = record.summary.get("peaks") if isinstance(record.summary, dict) else None
+    if isinstance(table, dict) and table:
+        _write_peaks(observables, table)
+
+
+def peak_rows(table: dict) -> list[tuple]:
+    """(component, value_m_s, time_s, y_m, z_m) per component of a peak table; NaN where
+    a peak is undefined (no occupied cell)."""
+
+    def number(entry: dict, key: str) -> float:
+        value = entry.get(key) if isinstance(entry, dict) else None
+        return float(value) if isinstance(value, (int, float)) else float("nan")
+
+    return [(component, *(number(entry, key) for key, _ in PEAK_FIELDS))
+            for component, entry in table.items()]
+
+
+def _write_peaks(observables: h5py.Group, table: dict) -> None:
+    """The peak table as a compound dataset: one row per component."""
+    rows = peak_rows(table)
+    width = max(len(component) for component, *_ in rows)
+    dtype = np.dtype([("component", f"S{width}"), *((key, "<f8") for key, _ in PEAK_FIELDS)])
+    data = np.array([(c.encode("ascii"), *values) for c, *values in rows], dtype=dtype)
+    peaks = observables.create_dataset("peaks", data=data)
+    peaks.attrs["field_units"] = np.array(
+        [b"", *(unit.encode("ascii") for _, unit in PEAK_FIELDS)], dtype="S8")
+    peaks.attrs["time_counted_from"] = TIME_ORIGIN
 
 
 def channel_edges_m(channel: dict | None) -> np.ndarray | None:
@@ -246,6 +379,7 @@ def _write_contents(root: h5py.File, record: RunRecord) -> None:
         _write_fields(root, record.fields)
     if record.profiles is not None:
         _write_profiles(root, record.profiles, record.times_s)
+    describe_all(root)
 
 
 def write_result_h5(path: str | os.PathLike, record: RunRecord) -> Path:
