@@ -78,43 +78,79 @@ def _client(args):
     return RunoutClient(args.url, key)
 
 
+def _unreachable(url: str, exc: Exception) -> int:
+    from runout.cli import EXIT_UNREACHABLE
+
+    reason = str(exc) or type(exc).__name__
+    print(f"runout: error: cannot reach the service at {url}: {reason} (is `runout serve` running? "
+          f"--url or RUNOUT_URL)", file=sys.stderr)
+    return EXIT_UNREACHABLE
+
+
 def cmd_submit(args) -> int:
-    from runout.cli import load_request
+    import httpx
+
+    from runout.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, load_request, prepare_out, print_json
+    from runout.cli_progress import JobProgress
     from runout.client import RunoutError
 
-    request = load_request(args.preset, args.scene)
+    request = load_request(args.preset, args.scene, overrides=args.set or ())
+    if args.out:
+        if not args.wait:
+            from runout.cli import _fail
+
+            _fail("--out needs --wait (the files exist once the job has ended)")
+        prepare_out(args.out, create=False)
+    say = (lambda *a, **k: print(*a, file=sys.stderr, **k)) if args.json else print
+    job = None
+    progress = None if args.quiet else JobProgress()
     with _client(args) as client:
         try:
             job = client.submit(request, idempotency_key=args.idempotency_key)
-            print(f"submitted {job['id']} ({job['state']})", flush=True)
+            say(f"submitted {job['id']} ({job['state']})", flush=True)
             if not args.wait:
-                print(job["id"])
-                return 0
-            job = client.wait(job["id"], on_progress=_print_progress)
-            print(file=sys.stderr)
+                if args.json:
+                    print_json({"job": job, "result": None})
+                else:
+                    print(job["id"])
+                return EXIT_OK
+            job = client.wait(job["id"], on_progress=progress)
+            if progress is not None:
+                progress.close()
             if job["state"] != "succeeded":
-                print(f"job {job['id']} {job['state']}: {json.dumps(job.get('error'))}", file=sys.stderr)
-                return 1
+                print(f"runout: error: job {job['id']} {job['state']}: {json.dumps(job.get('error'))}",
+                      file=sys.stderr)
+                if args.json:
+                    print_json({"job": job, "result": None})
+                return EXIT_FAILED
+            result = client.result(job["id"]) if (args.out or args.json) else None
             if args.out:
-                out = Path(args.out)
-                out.mkdir(parents=True, exist_ok=True)
-                (out / "result.json").write_text(json.dumps(client.result(job["id"]), indent=2))
+                out = prepare_out(args.out)
+                (out / "result.json").write_text(json.dumps(result, indent=2))
                 client.download_h5(job["id"], out / "result.h5")
                 for name in job["links"].get("plots", {}):
                     client.download_plot(job["id"], name, out / "plots" / f"{name}.png")
-                print(f"wrote {out}")
-            print(job["id"])
-            return 0
+                say(f"wrote {out}")
+            if args.json:
+                print_json({"job": job, "result": result})
+            else:
+                print(job["id"])
+            return EXIT_OK
+        except httpx.TransportError as exc:
+            return _unreachable(args.url, exc)
         except RunoutError as exc:
             print(f"runout: error: {exc}", file=sys.stderr)
-            return 2 if exc.status in (400, 404, 413, 422) else 1
-
-
-def _print_progress(job: dict) -> None:
-    p = job["progress"]
-    eta = f"{p['eta_s']:.0f} s" if p.get("eta_s") is not None else "?"
-    sys.stderr.write(f"\r{job['state']:9s} {100 * p['fraction']:5.1f}%  ETA {eta}   ")
-    sys.stderr.flush()
+            return EXIT_BAD_INPUT if exc.status in (400, 404, 413, 422) else EXIT_FAILED
+        except KeyboardInterrupt:
+            if job is not None:
+                print(f"runout: interrupted; job {job['id']} goes on in the service "
+                      f"(cancel: DELETE /v1/simulations/{job['id']})", file=sys.stderr)
+            else:
+                print("runout: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        finally:
+            if progress is not None:
+                progress.close()
 
 
 def cmd_keys(args) -> int:
@@ -141,38 +177,56 @@ def cmd_keys(args) -> int:
     return 0
 
 
-def add_service_commands(subparsers) -> None:
-    """Register serve, worker, submit and keys on runout's sub-command parser."""
-    serve = subparsers.add_parser("serve", help="start the API (and local workers) on this machine")
-    serve.add_argument("--host", default="127.0.0.1")
-    serve.add_argument("--port", type=int, default=8000)
+def add_service_commands(subparsers, command=None) -> None:
+    """Register serve, worker, submit and keys on runout's sub-command parser (`command(name,
+    help)` makes each sub-parser; runout.cli passes one that adds the exit-status epilog)."""
+    from runout.cli import add_scene_arguments
+
+    if command is None:
+        def command(name, help_text, description=None):
+            return subparsers.add_parser(name, help=help_text, description=description or help_text)
+
+    serve = command("serve", "start the API (and local workers) on this machine",
+                    "Start the API and, unless --no-worker or RUNOUT_BROKER_URL is set, local worker "
+                    "processes over one SQLite job store; creates a local API key on first start.")
+    serve.add_argument("--host", default="127.0.0.1", help="address to listen on (default %(default)s)")
+    serve.add_argument("--port", type=int, default=8000, help="port to listen on (default %(default)s)")
     serve.add_argument("--no-worker", action="store_true", help="API only; workers run elsewhere")
-    serve.add_argument("--log-level", default="info")
+    serve.add_argument("--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"],
+                       help="uvicorn's log level (default %(default)s)")
     serve.set_defaults(func=cmd_serve)
 
-    worker = subparsers.add_parser("worker", help="start a worker (Celery if a broker is set, else local)")
-    worker.add_argument("--concurrency", type=int, default=None, help="processes (default RUNOUT_WORKER_CONCURRENCY)")
-    worker.add_argument("--log-level", default="info")
+    worker = command("worker", "start a worker (Celery if a broker is set, else local)")
+    worker.add_argument("--concurrency", type=int, default=None, metavar="N",
+                        help="processes (default RUNOUT_WORKER_CONCURRENCY, else the cores)")
+    worker.add_argument("--log-level", default="info", help="log level (default %(default)s)")
     worker.set_defaults(func=cmd_worker)
 
-    submit = subparsers.add_parser("submit", help="submit a scene to a running service")
-    submit.add_argument("scene", nargs="?", help="scene file (the API's request body, JSON)")
-    submit.add_argument("--preset", help="a built-in scene")
-    submit.add_argument("--wait", action="store_true", help="wait for the end, showing progress")
-    submit.add_argument("--out", help="with --wait: download result.json, result.h5 and plots here")
-    submit.add_argument("--url", default=os.environ.get("RUNOUT_URL", DEFAULT_URL))
-    submit.add_argument("--api-key", help="default: $RUNOUT_API_KEY, else the local key file")
-    submit.add_argument("--idempotency-key", help="repeat a submission safely")
+    submit = command("submit", "submit a scene to a running service",
+                     "Submit a scene to a running service; prints the job id (last line), or with "
+                     "--json a JSON object {job, result}.")
+    add_scene_arguments(submit)
+    submit.add_argument("--wait", action="store_true", help="wait for the end, showing progress on stderr")
+    submit.add_argument("--out", metavar="DIR", help="with --wait: download result.json, result.h5 and plots here")
+    submit.add_argument("--json", action="store_true",
+                        help="print {\"job\": the job resource, \"result\": result.json with --wait, else null} "
+                             "on stdout and nothing else")
+    submit.add_argument("--quiet", action="store_true", help="with --wait: no progress on stderr")
+    submit.add_argument("--url", default=os.environ.get("RUNOUT_URL", DEFAULT_URL),
+                        help="the service (default $RUNOUT_URL, else %(default)s)")
+    submit.add_argument("--api-key", metavar="KEY", help="default: $RUNOUT_API_KEY, else the local key file")
+    submit.add_argument("--idempotency-key", metavar="TEXT",
+                        help="repeat a submission safely: the same key returns the same job")
     submit.set_defaults(func=cmd_submit)
 
-    keys = subparsers.add_parser("keys", help="manage API keys")
-    keys_sub = keys.add_subparsers(dest="keys_command", required=True)
+    keys = command("keys", "manage API keys")
+    keys_sub = keys.add_subparsers(dest="keys_command", required=True, metavar="ACTION")
     create = keys_sub.add_parser("create", help="create a key for TENANT (printed alone on the last line)")
-    create.add_argument("tenant")
+    create.add_argument("tenant", metavar="TENANT", help="the tenant the key acts for")
     revoke = keys_sub.add_parser("revoke", help="revoke a key, given whole or by its id")
-    revoke.add_argument("key", metavar="KEY_OR_ID")
+    revoke.add_argument("key", metavar="KEY_OR_ID", help="the whole key (rk_...) or its id")
     listing = keys_sub.add_parser("list", help="list keys (ids and tenants, never the keys)")
-    listing.add_argument("--tenant")
+    listing.add_argument("--tenant", help="only this tenant's keys")
     keys.set_defaults(func=cmd_keys)
 
 
