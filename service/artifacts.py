@@ -15,6 +15,8 @@ from .store import parse_job_id
 
 RESULT_JSON = "result.json"
 RESULT_H5 = "result.h5"
+PEAKS_CSV = "peaks.csv"  # runout.writers.csv_tables
+RUNOUT_CSV = "runout.csv"
 PLOTS_DIR = "plots"
 PLOT_NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
 

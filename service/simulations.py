@@ -220,6 +220,25 @@ def get_result_h5(job_id: str, settings: SettingsDep, store: StoreDep, tenant: T
     return file_response(folder / artifacts.RESULT_H5, media_type="application/x-hdf5", filename=f"runout-{job.id}.h5")
 
 
+CSV = "text/csv; charset=utf-8"
+
+
+@get_and_head(router, "/{job_id}/peaks.csv", responses={**ERRORS, 200: {"content": {"text/csv": {}}}},
+              summary="Peak table as CSV (component,value_m_s,time_s,y_m,z_m); 404 unless peaks were asked for",
+              response_class=FileResponse)
+def get_peaks_csv(job_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
+    job, folder = succeeded_dir(store, settings, job_id, tenant)
+    return file_response(folder / artifacts.PEAKS_CSV, media_type=CSV, filename=f"runout-{job.id}-peaks.csv")
+
+
+@get_and_head(router, "/{job_id}/runout.csv", responses={**ERRORS, 200: {"content": {"text/csv": {}}}},
+              summary="L(t), front(t), furthest(t) as CSV (time_s,runout_m,front_m,furthest_m)",
+              response_class=FileResponse)
+def get_runout_csv(job_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
+    job, folder = succeeded_dir(store, settings, job_id, tenant)
+    return file_response(folder / artifacts.RUNOUT_CSV, media_type=CSV, filename=f"runout-{job.id}-runout.csv")
+
+
 @get_and_head(router, "/{job_id}/plots/{name}.png", responses=ERRORS, summary="A plot of the result",
               response_class=FileResponse)
 def get_plot(job_id: str, name: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):

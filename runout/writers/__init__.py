@@ -1,4 +1,4 @@
-"""Result files of a run: result.h5, plots, the ParaView sidecar, and result.json.
+"""Result files of a run: result.h5, plots, the ParaView sidecar, CSV tables, result.json.
 
 Every file is written atomically (`runout.writers.atomic`), and result.json is written
 last, so its presence means every other artifact of the run is complete.
@@ -10,6 +10,7 @@ import os
 from pathlib import Path
 
 from runout.record import RunRecord
+from runout.writers.csv_tables import write_csv_tables
 from runout.writers.h5md import read_result_h5, write_result_h5
 from runout.writers.plots import write_plots
 from runout.writers.result_json import write_result_json
@@ -26,7 +27,8 @@ def write_all(record: RunRecord, out_dir: str | os.PathLike) -> dict[str, str]:
     """Write every artifact the record allows; return {artifact: path relative to out_dir}.
 
     Keys: "result_h5", "plot_<name>" per plot (`plots/<name>.png`), "paraview_pvd" when
-    trajectories exist, and "result_json" (written last).
+    trajectories exist, "runout_csv" and "peaks_csv" (when peaks were asked for), and
+    "result_json" (written last).
     """
     out = Path(out_dir)
     record.validate()
@@ -40,6 +42,8 @@ def write_all(record: RunRecord, out_dir: str | os.PathLike) -> dict[str, str]:
     if record.trajectories is not None:
         artifacts["paraview_pvd"] = write_vtk(record.trajectories, out)[-1]
     artifacts["result_h5"] = write_result_h5(out / RESULT_H5, record).relative_to(out).as_posix()
+    for relative in write_csv_tables(record, out):
+        artifacts[f"{Path(relative).stem}_csv"] = relative
     write_result_json(out / RESULT_JSON, record.summary)
     artifacts["result_json"] = RESULT_JSON
     return artifacts

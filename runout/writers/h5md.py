@@ -87,7 +87,7 @@ FIELD_GRIDS = {"density_kg_m3": DENSITY_UNIT, "vy_m_s": VELOCITY_UNIT, "vz_m_s":
 #: The peak table's rows and fields (the seed paper's Table 2 shape), with field units.
 PEAK_FIELDS = (("value_m_s", VELOCITY_UNIT), ("time_s", "s"), ("y_m", "m"), ("z_m", "m"))
 STEP_ORIGIN = "start of the fill (particle generation, then settling), before the release"
-TIME_ORIGIN = "release of the gate (t = 0 s); settling happens at negative times, not stored"
+TIME_ORIGIN = "release of the gate (t = 0 s); the settling before it is not stored"
 
 #: `description` of every group and dataset, by absolute path, then by final name.
 DESCRIPTIONS = {

@@ -18,6 +18,8 @@ def test_writes_every_artifact(make_record, tmp_path):
         "plot_velocity_vy": "plots/velocity_vy.png",
         "plot_velocity_vz": "plots/velocity_vz.png",
         "paraview_pvd": "paraview/particles.pvd",
+        "peaks_csv": "peaks.csv",
+        "runout_csv": "runout.csv",
         "result_json": "result.json",
     }
     for relative in artifacts.values():
@@ -31,7 +33,7 @@ def test_minimal_record_gives_minimal_artifacts(make_record, tmp_path):
     record = make_record(profiles=False, fields=False, trajectories=False)
     artifacts = writers.write_all(record, tmp_path)
     assert artifacts == {"result_h5": "result.h5", "plot_runout": "plots/runout.png",
-                         "result_json": "result.json"}
+                         "runout_csv": "runout.csv", "result_json": "result.json"}
     assert not (tmp_path / "paraview").exists()
 
 
