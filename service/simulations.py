@@ -221,22 +221,25 @@ def get_result_h5(job_id: str, settings: SettingsDep, store: StoreDep, tenant: T
 
 
 CSV = "text/csv; charset=utf-8"
+CSV_ROUTE = {"responses": {**ERRORS, 200: {"content": {"text/csv": {}}}}, "response_class": FileResponse}
 
 
-@get_and_head(router, "/{job_id}/peaks.csv", responses={**ERRORS, 200: {"content": {"text/csv": {}}}},
-              summary="Peak table as CSV (component,value_m_s,time_s,y_m,z_m); 404 unless peaks were asked for",
-              response_class=FileResponse)
+def csv_table(job_id: str, name: str, settings, store: JobStore, tenant: str) -> FileResponse:
+    """A CSV table of a succeeded simulation (runout.writers.csv_tables); 404 if not written."""
+    job, folder = succeeded_dir(store, settings, job_id, tenant)
+    return file_response(folder / name, media_type=CSV, filename=f"runout-{job.id}-{name}")
+
+
+@get_and_head(router, "/{job_id}/peaks.csv", **CSV_ROUTE,
+              summary="Peak table as CSV (component,value_m_s,time_s,y_m,z_m); 404 unless peaks were asked for")
 def get_peaks_csv(job_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
-    job, folder = succeeded_dir(store, settings, job_id, tenant)
-    return file_response(folder / artifacts.PEAKS_CSV, media_type=CSV, filename=f"runout-{job.id}-peaks.csv")
+    return csv_table(job_id, artifacts.PEAKS_CSV, settings, store, tenant)
 
 
-@get_and_head(router, "/{job_id}/runout.csv", responses={**ERRORS, 200: {"content": {"text/csv": {}}}},
-              summary="L(t), front(t), furthest(t) as CSV (time_s,runout_m,front_m,furthest_m)",
-              response_class=FileResponse)
+@get_and_head(router, "/{job_id}/runout.csv", **CSV_ROUTE,
+              summary="L(t), front(t), furthest(t) as CSV (time_s,runout_m,front_m,furthest_m)")
 def get_runout_csv(job_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
-    job, folder = succeeded_dir(store, settings, job_id, tenant)
-    return file_response(folder / artifacts.RUNOUT_CSV, media_type=CSV, filename=f"runout-{job.id}-runout.csv")
+    return csv_table(job_id, artifacts.RUNOUT_CSV, settings, store, tenant)
 
 
 @get_and_head(router, "/{job_id}/plots/{name}.png", responses=ERRORS, summary="A plot of the result",
