@@ -283,3 +283,30 @@ def test_pyh5md_reads_the_file(make_record, tmp_path):
         np.testing.assert_array_equal(runout.value[()], record.runout_m)
         np.testing.assert_array_equal(runout.step[()], record.steps)
         assert pyh5md.element(f["observables"], "peaks").element_type == "FixedElement"
+
+
+def test_streamed_frames_get_the_same_units_and_descriptions(make_record, tmp_path):
+    """h5frames' datasets (appended during the run) end up like the in-memory ones."""
+    from runout.writers.h5frames import FrameStream
+
+    record = make_record(profiles=False)
+    stream = FrameStream(tmp_path / ".frames.h5")
+    f, tr = record.fields, record.trajectories
+    for i in range(len(f.times_s)):
+        stream.append_fields(f.times_s[i], f.y_m, f.z_m, f.density_kg_m3[i], f.vy_m_s[i],
+                             f.vz_m_s[i])
+    for i in range(len(tr.time_s)):
+        stream.append_particles(tr.step[i], tr.time_s[i], tr.position_m[i], tr.velocity_m_s[i],
+                                tr.angular_velocity_rad_s[i])
+    record.fields = stream.field_series(f.y_m, f.z_m)
+    record.trajectories = stream.trajectory_series(tr.radius_m, tr.mass_kg)
+    record.frames = stream
+    path = write_result_h5(tmp_path / "result.h5", record)
+    with h5py.File(path, "r") as root:
+        for name, item in _objects(root).items():
+            assert item.attrs.get("description") and "units" not in item.attrs, name
+        assert _fixed_ascii(root["particles/all/velocity/value"], "unit") == "m s-1"
+        assert _fixed_ascii(root["particles/all/angular_velocity/value"], "unit") == "rad s-1"
+        assert _fixed_ascii(root["fields/density_kg_m3"], "unit") == "kg m-3"
+        assert "unit" not in root["particles/all/position/step"].attrs
+        assert "fill" in root["particles/all/position/step"].attrs["counted_from"]
