@@ -7,6 +7,8 @@ Layout (blocks present only when noted):
 
 ```
 schema_version            1
+software.{name, version}  the package that wrote it (package metadata)
+request                   the request it answers, defaults filled in (SimulationRequest)
 column.*                  particle_count, total_mass_kg, height_m, aspect_ratio,
                           psd.{d10_m, d50_m, d60_m, uniformity_coefficient, ...},
                           settling.{settled, settling_time_s, kinetic_energy_ratio,
@@ -22,8 +24,12 @@ runout.*                  final_m, time_s[], length_m[], mass_fraction, front_fi
                           max_kinetic_energy_ratio, runout_change_m, front_change_m, ...}
 profiles.*    (outputs has "profiles")  bin_width_m, deposit_height_at_back_wall_m,
                           final_slope_angle_deg, definition, y_m[], final_height_m[]
-fields.*      ("fields" or "peaks")     the grid used; stored says whether in result.h5
-peaks.vy|vz.* ("peaks")   value_m_s, time_s, y_m, z_m
+fields.*      ("fields" or "peaks")     the grid and kernel used (kernel, spacing_m, kernel_width_m,
+                          cutoff_multiple, cutoff_m, ny, nz, frames, definition); stored says
+                          whether in result.h5 (/fields)
+peaks.*       ("peaks")   vy|vz.{value_m_s, time_s, y_m, z_m}, min_density_kg_m3 and the
+                          mask's parameters, definition: nanmax of result.h5 /fields/vy_m_s
+                          where /fields/density_kg_m3 > min_density_kg_m3 is peaks.vy.value_m_s
 cost.*                    wall_time_s, particle_steps, particle_steps_per_s, compile_time_s,
                           stepping_wall_time_s, runs
 accuracy.*                dt_s, dt_fraction_of_tc, estimates.{time_step, seed_spread, study,
@@ -31,6 +37,8 @@ accuracy.*                dt_s, dt_fraction_of_tc, estimates.{time_step, seed_sp
                           .{method, runout_m, peak_vy_m_s, peak_vz_m_s, seeds} or null, note
 warnings[]                human-readable warnings (settling not reached, soft contacts...)
 ```
+Every declared key is written: a block or value that does not apply is null, never
+absent (older results may lack the keys added later; readers treat absent as null).
 Series times are since the gate opened (t = 0 at release); they end at the stop
 (runout.stopped_at_s), the last frame being the stopped state. Over-damped contacts have no
 collision time (null). A peak with no dense enough grid node is null (or NaN, written
@@ -39,7 +47,7 @@ as null).
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field, model_validator
 
@@ -226,15 +234,19 @@ class ProfilesSummary(ResultModel):
 
 
 class FieldsSummary(ResultModel):
-    """The coarse-graining grid actually used (also when only peaks were asked for)."""
+    """The coarse-graining grid and kernel actually used (also when only peaks were asked
+    for): enough to recompute the fields from the particles (engine/observables/coarse_grain.py)."""
 
-    spacing_m: float = Field(gt=0.0)
-    kernel_width_m: float = Field(gt=0.0)
-    cutoff_multiple: float = Field(gt=0.0)
-    ny: int = Field(ge=1)
-    nz: int = Field(ge=1)
+    kernel: Literal["gaussian"] | None = Field(None, description="Kernel shape (seed eq. 4).")
+    spacing_m: float = Field(gt=0.0, description="Requested grid spacing (the nodes' is at most this), m.")
+    kernel_width_m: float = Field(gt=0.0, description="Gaussian kernel width w, m.")
+    cutoff_multiple: float = Field(gt=0.0, description="Cut-off |y - y_i|, |z - z_i| <= c w: c.")
+    cutoff_m: float | None = Field(None, gt=0.0, description="The cut-off distance c w, m.")
+    ny: int = Field(ge=1, description="Nodes along y, spanning [0, channel length] ends included.")
+    nz: int = Field(ge=1, description="Nodes along z, spanning [0, channel height] ends included.")
     frames: int = Field(ge=0, description="Number of output times.")
     stored: bool = Field(description='True when written to result.h5 ("fields" requested).')
+    definition: str | None = Field(None, description="How density and velocity are defined.")
 
 
 class Peak(ResultModel):
@@ -248,12 +260,18 @@ class Peak(ResultModel):
 
 
 class PeaksSummary(ResultModel):
-    """The seed's Table 2: peak v_y and most negative v_z of the coarse-grained field."""
+    """The seed's Table 2: peak v_y and most negative v_z of the coarse-grained field
+    (fields.*), over the grid nodes denser than min_density_kg_m3 =
+    mask_fraction_of_bulk x bulk_solid_fraction x particle_density_kg_m3."""
 
     vy: Peak
     vz: Peak
     min_density_kg_m3: float | None = Field(
         None, ge=0.0, description="Grid nodes at or below this density were not considered.")
+    mask_fraction_of_bulk: float | None = Field(None, gt=0.0, description="The mask's fraction of the bulk density.")
+    bulk_solid_fraction: float | None = Field(None, gt=0.0, le=1.0, description="Solid fraction of the bulk.")
+    particle_density_kg_m3: float | None = Field(None, gt=0.0, description="The material's density, kg/m^3.")
+    definition: str | None = Field(None, description="How the peaks are found.")
 
 
 class CostSummary(ResultModel):
@@ -316,11 +334,21 @@ class AccuracySummary(ResultModel):
         return self
 
 
+class SoftwareInfo(ResultModel):
+    """The software that wrote the result."""
+
+    name: str = Field(description='The package, "runout".')
+    version: str = Field(description="Its version (package metadata).")
+
+
 class RunResult(ResultModel):
-    """The whole result.json. Blocks for outputs that were not requested are absent/null;
+    """The whole result.json. Blocks for outputs that were not requested are null;
     run-out, numerics and cost are always there."""
 
     schema_version: Literal[1] = 1
+    software: SoftwareInfo | None = Field(None, description="What wrote this result.")
+    request: dict[str, Any] | None = Field(
+        None, description="The request this result answers (a SimulationRequest as validated: defaults filled in, nulls left out).")
     column: ColumnSummary
     contact: ContactSummary
     numerics: NumericsSummary

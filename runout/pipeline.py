@@ -304,7 +304,8 @@ def summarise_and_write(request: SimulationRequest, outcomes: dict, out_dir: Pat
                        total_particle_steps=sum(o.sim.steps * o.sim.particle_count
                                                 for v in outcomes.values() for o in v))
     summary["cost"].update(cost_extra or {})
-    RunResult.model_validate(summary)  # the contract holds before anything is written
+    # the contract holds before anything is written; every declared key is written (null when unused)
+    summary = RunResult.model_validate(summary).model_dump(mode="python")
     record = _record(request, main, summary)
     if write_files:
         from .writers import write_all

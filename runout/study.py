@@ -60,9 +60,9 @@ _QUANTITIES: dict[str, tuple[str, str, str, Callable[[dict], float | None]]] = {
     "runout_m": ("runout_error_m", "runout_seed_spread_m", "m",
                  lambda s: s["runout"]["final_m"]),
     "peak_vy_m_s": ("peak_vy_error_m_s", "peak_vy_seed_spread_m_s", "m/s",
-                    lambda s: s.get("peaks", {}).get("vy", {}).get("value_m_s")),
+                    lambda s: ((s.get("peaks") or {}).get("vy") or {}).get("value_m_s")),
     "peak_vz_m_s": ("peak_vz_error_m_s", "peak_vz_seed_spread_m_s", "m/s",
-                    lambda s: s.get("peaks", {}).get("vz", {}).get("value_m_s")),
+                    lambda s: ((s.get("peaks") or {}).get("vz") or {}).get("value_m_s")),
 }
 
 

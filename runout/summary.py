@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from engine import psd as psd_mod
+from engine.observables import peaks as peaks_mod
 from engine.observables import profiles
 
 from .observers import Outcome
@@ -149,6 +150,54 @@ def _accuracy(the_plan: Plan, main: Outcome, outcomes: dict, prior_study=None, r
             "estimates": estimates or None, "note": "; ".join(notes) or None}
 
 
+FIELDS_DEFINITION = ("width-averaged Gaussian coarse graining (seed eq. 4): rho(y, z) = (1 / channel width) "
+                     "sum_i m_i g(y - y_i) g(z - z_i), v = sum_i m_i v_i g g / (width rho), g the 1D Gaussian of "
+                     "width kernel_width_m cut off at cutoff_m and normalised on the grid (trapezoidal rule); "
+                     "v is NaN where rho <= 1e-6 kg/m^3 (engine/observables/coarse_grain.py)")
+PEAKS_DEFINITION = ("vy: the largest v_y, vz: the most negative v_z of the coarse-grained fields (fields.*) over "
+                    "every output time and grid node whose density exceeds min_density_kg_m3 = "
+                    "mask_fraction_of_bulk x bulk_solid_fraction x particle_density_kg_m3; ties go to the earliest "
+                    "time, then the lowest z, then y; null when no node is that dense "
+                    "(engine/observables/peaks.py)")
+PROFILES_DEFINITION = ("free-surface height h(y) per bin of bin_width_m along y (by particle centre): the highest z "
+                       "at which the width-averaged solid fraction of the bin reaches 0.3 (half a random packing's), "
+                       "0 where none does (engine/observables/profiles.py)")
+
+
+def software_version() -> str:
+    """The installed runout version (package metadata; the source tree's when not installed)."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("runout")
+    except metadata.PackageNotFoundError:
+        return "0.1.0"
+
+
+def _fields_block(request, obs) -> dict | None:
+    """The coarse-graining grid and kernel (with "fields" or "peaks")."""
+    if not getattr(obs, "fields_needed", False):
+        return None
+    grid = obs.grid
+    return {"kernel": "gaussian", "spacing_m": grid.spacing_m, "kernel_width_m": grid.kernel_width_m,
+            "cutoff_multiple": grid.cutoff_multiple, "cutoff_m": grid.cutoff_multiple * grid.kernel_width_m,
+            "ny": int(len(obs.field_y)), "nz": int(len(obs.field_z)), "frames": len(obs.times),
+            "stored": "fields" in request.outputs, "definition": FIELDS_DEFINITION}
+
+
+def _peaks_block(request, main: Outcome) -> dict:
+    obs = main.observers
+    tracker = getattr(obs, "peaks", None)
+    min_density = tracker.min_density_kg_m3 if tracker is not None else \
+        peaks_mod.bulk_density_threshold_kg_m3(request.scene.material.density_kg_m3)
+    return {"vy": dict(main.peaks["vy"]), "vz": dict(main.peaks["vz"]),
+            "min_density_kg_m3": min_density,
+            "mask_fraction_of_bulk": peaks_mod.MASK_FRACTION_OF_BULK,
+            "bulk_solid_fraction": peaks_mod.BULK_SOLID_FRACTION,
+            "particle_density_kg_m3": request.scene.material.density_kg_m3,
+            "definition": PEAKS_DEFINITION}
+
+
 def build_summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: float,
              prior_study: tuple[str, dict] | None, *, resumed_at_s: float | None = None,
              wall_s: float,
@@ -178,6 +227,9 @@ def build_summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: f
             f"radius (above {100 * SOFT_CONTACT_WARNING_RATIO:.0f}%): the contact stiffness is low "
             "for this load, so the column compresses; physics, not numerics")
     summary = {
+        "schema_version": 1,
+        "software": {"name": "runout", "version": software_version()},
+        "request": request.as_json(),
         "column": {
             "particle_count": sim.particle_count,
             "total_mass_kg": float(sim.mass.sum()),
@@ -227,6 +279,8 @@ def build_summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: f
             "mass_fraction": obs.mass_fraction,
             "front_final_m": obs.front[-1],
             "furthest_final_m": obs.furthest[-1],
+            "front_m": list(map(float, obs.front)),
+            "furthest_m": list(map(float, obs.furthest)),
             "definition": "front surface y + r of the particle at which the cumulative mass, "
                           "sorted by y + r from the back wall, reaches mass_fraction",
             **_stop_block(request, main),
@@ -240,9 +294,13 @@ def build_summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: f
                 sim.pos, sim.rad, sc.channel.width_m),
             "final_slope_angle_deg": profiles.slope_angle_deg(y_c, final, 0.0, obs.runout[-1]),
             "bin_width_m": float(obs.y_edges[1] - obs.y_edges[0]),
+            "definition": PROFILES_DEFINITION,
+            "y_m": list(map(float, y_c)),
+            "final_height_m": list(map(float, final)),
         }
+    summary["fields"] = _fields_block(request, obs)
     if "peaks" in request.outputs:
-        summary["peaks"] = main.peaks
+        summary["peaks"] = _peaks_block(request, main)
     summary["cost"] = {
         "wall_time_s": wall_s,
         "particle_steps": int(total_particle_steps),

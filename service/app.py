@@ -17,6 +17,7 @@ from .deps import DispatcherDep, StoreDep, TenantDep
 from .dispatch import dispatcher_for
 from .keys_cli import store_for
 from .limits import BodySizeLimit
+from .openapi import install as install_openapi
 from .problems import ProblemException, install_handlers, problem_response
 from .settings import Settings, get_settings
 from .simulations import ERRORS
@@ -90,4 +91,5 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(studies_router)
     app.include_router(presets_router)
     app.include_router(health_router)
+    install_openapi(app)
     return app

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import Depends, Header, Request
+from fastapi import Depends, Request
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from . import auth
 from .dispatch import CeleryDispatcher, EmbeddedDispatcher
@@ -34,13 +35,23 @@ StoreDep = Annotated[JobStore, Depends(get_store)]
 DispatcherDep = Annotated[EmbeddedDispatcher | CeleryDispatcher, Depends(get_dispatcher)]
 
 
+# Declares the security scheme in the OpenAPI document (Swagger's Authorize button, code
+# generators). It never answers by itself (auto_error=False): get_tenant reads the raw
+# header, so a malformed one is a 401 even where anonymous callers are allowed.
+bearer = HTTPBearer(auto_error=False, scheme_name="bearerAuth", bearerFormat="rk_<key id>_<secret>",
+                    description="An API key (`runout keys create TENANT`) as `Authorization: Bearer <key>`. "
+                    "A service started with anonymous access (the local `runout serve` default: "
+                    "RUNOUT_ALLOW_ANONYMOUS) also answers requests without the header.")
+
+
 def get_tenant(
+    request: Request,
     settings: SettingsDep,
     store: StoreDep,
-    authorization: Annotated[str | None, Header(description="`Bearer <API key>`")] = None,
+    _credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)] = None,
 ) -> str:
     """The caller's tenant; 401 problem without a valid, unrevoked key."""
-    tenant = auth.tenant_of(store, authorization, settings.allow_anonymous)
+    tenant = auth.tenant_of(store, request.headers.get("authorization"), settings.allow_anonymous)
     if tenant is None:
         raise ProblemException(
             401, "Unauthorized", "send a valid API key as 'Authorization: Bearer <key>' "

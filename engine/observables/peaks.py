@@ -14,8 +14,15 @@ import math
 import numpy as np
 
 
+BULK_SOLID_FRACTION = 0.6
+"""Solid fraction of the bulk (a random packing) behind the peak table's density mask."""
+MASK_FRACTION_OF_BULK = 0.1
+"""The peak table's mask: nodes denser than this fraction of the bulk density."""
+
+
 def bulk_density_threshold_kg_m3(
-    particle_density_kg_m3: float, solid_fraction: float = 0.6, fraction_of_bulk: float = 0.1
+    particle_density_kg_m3: float, solid_fraction: float = BULK_SOLID_FRACTION,
+    fraction_of_bulk: float = MASK_FRACTION_OF_BULK
 ) -> float:
     """fraction_of_bulk x solid_fraction x particle density (default 10% of a 0.6 packing)."""
     return fraction_of_bulk * solid_fraction * particle_density_kg_m3

@@ -59,7 +59,7 @@ def test_run_writes_all_files_with_the_contract_paths(tiny_run):
 def test_only_what_was_asked_is_computed_and_stored(tmp_path):
     req = SimulationRequest.model_validate(tiny(outputs=["runout"]))
     summary = run_request(req, tmp_path)
-    assert "peaks" not in summary and "profiles" not in summary
+    assert summary["peaks"] is None and summary["profiles"] is None and summary["fields"] is None
     with h5py.File(tmp_path / "result.h5", "r") as h5:
         assert "fields" not in h5 and "profiles" not in h5 and "particles" not in h5
     assert not (tmp_path / "plots" / "velocity_vy.png").exists()

@@ -134,3 +134,35 @@ def test_runout_submit_waits_and_downloads(service, tmp_path):
     bad = subprocess.run([sys.executable, "-m", "runout.cli", "submit", "--preset", "nope", "--url", service.url],
                          cwd=REPO, env=service_env(service.data_dir), capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "unknown preset" in bad.stderr
+
+
+def test_answers_validate_against_the_published_openapi_document(service):
+    """Over HTTP against the real service: the job resource, the list with its cursor,
+    result.json (every declared key present or null) and a problem, each validated with
+    jsonschema against the schema GET /openapi.json publishes for it."""
+    from tests.contract_support import missing_keys, validate
+
+    with service.client() as client:
+        doc = client.http.get("/openapi.json").json()
+        job = client.submit(tiny_request(seed=5))
+        validate(doc, "JobResource", job)
+        done = watch(client, job["id"])[-1]
+        assert done["state"] == "succeeded", service.log_tail()
+        validate(doc, "JobResource", done)
+        response = client.http.get(done["links"]["result"])
+        assert response.headers["content-type"].startswith("application/json")
+        result = response.json()
+        validate(doc, "RunResult", result)
+        assert missing_keys(doc, "RunResult", result) == []
+        assert result["request"]["run"]["seed"] == 5 and result["software"]["version"]
+        page = client.http.get("/v1/simulations", params={"limit": 1}).json()
+        validate(doc, "JobList", page)
+        problem = client.http.get("/v1/simulations/not-a-job")
+        assert problem.status_code == 404 and problem.headers["content-type"] == "application/problem+json"
+        validate(doc, "Problem", problem.json())
+    ops = doc["paths"]
+    assert ops["/v1/simulations/{job_id}/result.h5"]["get"]["responses"]["200"]["content"].keys() == \
+        {"application/x-hdf5"}
+    assert "Retry-After" in ops["/v1/simulations"]["post"]["responses"]["429"]["headers"]
+    assert doc["components"]["securitySchemes"]["bearerAuth"] == {
+        **doc["components"]["securitySchemes"]["bearerAuth"], "type": "http", "scheme": "bearer"}

@@ -1,0 +1,173 @@
+"""Response models of the API, for the OpenAPI document (service.openapi).
+
+They describe what service.resources and the routes build; tests validate real answers
+against the published schemas. Objects whose keys come from the stored request or
+result (cost, error, summary) are typed loosely where the store keeps them as they were.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+State = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+
+
+def _timestamp() -> Any:
+    return Field(description="RFC 3339 UTC, e.g. 2026-01-02T03:04:05.678Z; null until it happened",
+                 json_schema_extra={"format": "date-time"})
+
+
+class _Closed(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class _Open(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+
+class ProblemField(_Open):
+    """One refused input."""
+
+    field: str = Field(description="Path in the request's own terms, e.g. scene.particles.psd.radius_m[1].")
+    in_: str = Field(alias="in", description='"body", "query", "path" or "header".')
+    message: str
+    type: str | None = None
+    allowed: str | None = Field(None, description="The allowed range, e.g. [1e-05, 0.5].")
+
+
+class Problem(_Open):
+    """RFC 9457 problem details (`application/problem+json`). Other members carry details
+    of the kind of problem (e.g. `state`, `checks`, `estimate`, `limit`)."""
+
+    type: str = Field(description='"urn:runout:problem:<kind>", or "about:blank".')
+    title: str
+    status: int = Field(ge=100, le=599)
+    detail: str
+    instance: str = Field(description="The request path.")
+    errors: list[ProblemField] | None = Field(None, description="Field errors (422, 400, 415).")
+
+
+class Progress(_Closed):
+    """Progress of a job; an ensemble's is that of its runs (mean fraction, longest ETA)."""
+
+    fraction: float = Field(ge=0.0, le=1.0)
+    simulated_time_s: float | None = None
+    end_time_s: float | None = None
+    eta_s: float | None = Field(None, description="Estimated seconds left; null when unknown or stale.")
+    phase: str | None = None
+    steps: int | None = None
+    wall_time_s: float | None = None
+    stale: bool = Field(description="A running job whose worker is overdue (killed, hung, cut off); it is "
+                        "picked up again once its lease expires.")
+
+
+class JobLinks(_Open):
+    """Paths of what can be done with a job (a simulation or a study) in its state."""
+
+    self: str
+    result: str | None = Field(None, description="Once succeeded.")
+    result_h5: str | None = Field(None, description="Once succeeded.")
+    plots: dict[str, str] | None = Field(None, description="Once succeeded: plot name -> path.")
+    cancel: str | None = Field(None, description="While queued or running (DELETE).")
+
+
+class SelfLink(_Closed):
+    self: str
+
+
+class EnsembleRun(_Open):
+    """One run (seed) of an ensemble simulation, a child job of its own."""
+
+    id: str
+    state: State
+    fraction: float = Field(ge=0.0, le=1.0)
+    links: SelfLink
+
+
+class _JobFields(_Closed):
+    """What a simulation and a study resource share."""
+
+    id: str = Field(json_schema_extra={"format": "uuid"})
+    state: State
+    created_at: str | None = _timestamp()
+    started_at: str | None = _timestamp()
+    finished_at: str | None = _timestamp()
+    attempt: int = Field(ge=0)
+    error: dict[str, Any] | None = Field(description="A problem object once failed.")
+    warnings: list[str]
+    cost: dict[str, Any] | None = Field(description="The request-time cost estimate.")
+    links: JobLinks
+
+
+class JobResource(_JobFields):
+    """A simulation job (`GET /v1/simulations/{id}`)."""
+
+    kind: Literal["simulation"]
+    progress: Progress
+    updated_at: str | None = Field(description="Last write of the row (a worker's heartbeat included).",
+                                   json_schema_extra={"format": "date-time"})
+    lease_expires_at: str | None = Field(description="While running: when the worker's lease runs out.",
+                                         json_schema_extra={"format": "date-time"})
+    cancel_requested: bool
+    summary: dict[str, Any] | None = Field(
+        description="Once succeeded: result.json (RunResult) without its long series; GET .../result has "
+        "all of it.")
+    runs: list[EnsembleRun] | None = Field(None, description="An ensemble simulation's runs, one per seed.")
+
+
+class PageLinks(_Closed):
+    next: str | None = Field(description="The next page, or null on the last.")
+
+
+class JobList(_Closed):
+    items: list[JobResource]
+    next_cursor: str | None = Field(description="Pass as `cursor` for the next page; null on the last.")
+    links: PageLinks
+
+
+class StudyProgress(_Closed):
+    fraction: float = Field(ge=0.0, le=1.0)
+    jobs_total: int = Field(ge=0)
+    jobs_succeeded: int = Field(ge=0)
+
+
+class StudyJob(_Closed):
+    id: str
+    dt_fraction_of_tc: float | None
+    seed: int | None
+    state: State
+    links: SelfLink
+
+
+class StudyResource(_JobFields):
+    """A study (`GET /v1/studies/{id}`): its level jobs and their progress."""
+
+    kind: Literal["study"]
+    progress: StudyProgress
+    jobs: list[StudyJob]
+
+
+class StudyList(_Closed):
+    items: list[StudyResource]
+    next_cursor: str | None = Field(description="Pass as `cursor` for the next page; null on the last.")
+
+
+class PresetItem(_Closed):
+    name: str
+    description: str | None
+    links: SelfLink
+
+
+class PresetList(_Closed):
+    items: list[PresetItem]
+
+
+class Health(_Closed):
+    status: Literal["ok"]
+
+
+class Readiness(_Closed):
+    status: Literal["ready"]
+    checks: dict[str, str]

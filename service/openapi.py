@@ -1,0 +1,203 @@
+"""The published OpenAPI document: response models, media types, statuses and headers per route.
+
+FastAPI types the requests from the endpoint signatures; the responses are described here,
+route by route (`ROUTES`), with the models of `service.models`, so that the document says
+what each route really answers: its success status (202 on POST, 202 or 204 on DELETE),
+the problem+json statuses (RFC 9457, `application/problem+json`) it can return, and the
+headers that come with them (`Location`, `Retry-After`, `WWW-Authenticate`). The runtime
+answers are built as before (service.resources); tests check them against this document
+with a JSON Schema validator.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+from pydantic.json_schema import models_json_schema
+
+from api_schemas import RunResult, StudyResult
+
+from . import models
+from .problems import MEDIA_TYPE
+
+REF = "#/components/schemas/{model}"
+_COMPONENTS = (models.Problem, models.JobResource, models.JobList, models.StudyResource, models.StudyList,
+               models.PresetList, models.Health, models.Readiness, RunResult, StudyResult)
+
+
+def _ref(model) -> dict:
+    return {"$ref": REF.format(model=model.__name__)}
+
+
+def _header(description: str, schema: dict | None = None) -> dict:
+    return {"description": description, "schema": schema or {"type": "string"}}
+
+
+RETRY_AFTER = _header("Seconds to wait before retrying", {"type": "integer", "minimum": 0})
+LOCATION = _header("Path of the job this request created (or replayed)")
+REPLAYED = _header('"true" when an Idempotency-Key replayed an earlier request', {"const": "true"})
+DISPOSITION = _header("attachment; filename=...")
+
+PROBLEM_TEXT = {
+    400: "malformed body (not UTF-8 JSON, too deep, integer too long)",
+    401: "no valid API key (anonymous mode off)",
+    404: "no such resource for this API key",
+    409: "not in a state that allows this (result not ready, part of an ensemble or study)",
+    413: "body larger than RUNOUT_MAX_BODY_BYTES",
+    415: "body not sent as application/json",
+    422: "invalid request: field errors (`errors[]` names each field), limits, quota",
+    429: "too many queued or running jobs for this tenant",
+    503: "the broker could not take the job",
+}
+
+
+def problem(status: int, text: str | None = None, headers: dict | None = None) -> dict:
+    out: dict[str, Any] = {"description": f"problem details (RFC 9457): {text or PROBLEM_TEXT.get(status, '')}",
+                           "content": {MEDIA_TYPE: {"schema": _ref(models.Problem)}}}
+    if status == 401:
+        headers = {"WWW-Authenticate": _header('Bearer realm="runout"'), **(headers or {})}
+    if headers:
+        out["headers"] = headers
+    return out
+
+
+def ok(description: str, schema: dict, *, media_type: str = "application/json", headers: dict | None = None,
+       links: dict | None = None) -> dict:
+    out: dict[str, Any] = {"description": description, "content": {media_type: {"schema": schema}}}
+    if headers:
+        out["headers"] = headers
+    if links:
+        out["links"] = links
+    return out
+
+
+BINARY = {"type": "string", "format": "binary"}
+READ = (401, 404, 422)  # every /v1 route: a key, the id, and unknown query parameters (422)
+DEFAULT = {"default": problem(500, "any other error (unexpected: 500; method not allowed: 405)")}
+
+
+def _post(resource, kind: str) -> dict:
+    return {
+        "202": ok(f"accepted: the {kind} resource (queued)", _ref(resource),
+                  headers={"Location": LOCATION, "Idempotent-Replayed": REPLAYED}),
+        **{str(s): problem(s) for s in (400, 401, 413, 415, 422)},
+        "429": problem(429, headers={"Retry-After": RETRY_AFTER}),
+        "503": problem(503, headers={"Retry-After": RETRY_AFTER}),
+    }
+
+
+def _read(description: str, schema: dict, *, media_type: str = "application/json", ready: bool = False,
+          headers: dict | None = None, listing: bool = False) -> dict:
+    out = {"200": ok(description, schema, media_type=media_type, headers=headers)}
+    statuses = (401, 422) if listing else (*READ, *((409,) if ready else ()))
+    out.update({str(s): problem(s) for s in statuses})
+    return out
+
+
+def _delete(resource, kind: str) -> dict:
+    return {
+        "202": ok(f"active: cancelled (a running {kind} stops within seconds and stays readable); the resource",
+                  _ref(resource)),
+        "204": {"description": "ended: removed with its result files; the id answers 404 from now on"},
+        **{str(s): problem(s) for s in (*READ, 409)},
+    }
+
+
+SIM, STUDY = "/v1/simulations", "/v1/studies"
+ROUTES: dict[tuple[str, str], dict] = {
+    ("post", SIM): _post(models.JobResource, "simulation"),
+    ("get", SIM): _read("the caller's simulations, newest first, one page", _ref(models.JobList), listing=True),
+    ("get", SIM + "/{job_id}"): _read("the simulation resource", _ref(models.JobResource)),
+    ("delete", SIM + "/{job_id}"): _delete(models.JobResource, "simulation"),
+    ("get", SIM + "/{job_id}/result"): _read("result.json", _ref(RunResult), ready=True),
+    ("get", SIM + "/{job_id}/result.h5"): _read("result.h5 (HDF5, H5MD layout)", BINARY, ready=True,
+                                                media_type="application/x-hdf5",
+                                                headers={"Content-Disposition": DISPOSITION}),
+    ("get", SIM + "/{job_id}/plots/{name}.png"): _read("the plot", BINARY, ready=True, media_type="image/png"),
+    ("post", STUDY): _post(models.StudyResource, "study"),
+    ("get", STUDY): _read("the caller's studies, newest first, one page", _ref(models.StudyList), listing=True),
+    ("get", STUDY + "/{study_id}"): _read("the study resource", _ref(models.StudyResource)),
+    ("delete", STUDY + "/{study_id}"): _delete(models.StudyResource, "study"),
+    ("get", STUDY + "/{study_id}/result"): _read("study.json", _ref(StudyResult), ready=True),
+    ("get", STUDY + "/{study_id}/result.h5"): _read("study.h5", BINARY, ready=True, media_type="application/x-hdf5",
+                                                    headers={"Content-Disposition": DISPOSITION}),
+    ("get", STUDY + "/{study_id}/plots/{name}.png"): _read("the work-precision plot", BINARY, ready=True,
+                                                           media_type="image/png"),
+    ("get", "/v1/presets"): _read("the built-in scenes", _ref(models.PresetList), listing=True),
+    ("get", "/v1/presets/{name}"): _read("the preset as a request body",
+                                         {"$ref": REF.format(model="SimulationRequest")}),
+    ("get", "/healthz"): {"200": ok("alive", _ref(models.Health))},
+    ("get", "/readyz"): {"200": ok("the store and the broker answer", _ref(models.Readiness)),
+                         "503": problem(503, "a dependency does not answer (`checks` says which)")},
+}
+
+CURSOR_DESCRIPTION = ("`next_cursor` of the previous page, as returned (URL-safe base64 without padding); "
+                      "any other value is refused (422)")
+BEARER = "bearerAuth"
+
+
+def _links(doc: dict) -> None:
+    """OpenAPI links from each POST's 202 to the job it created (GET, DELETE and the result)."""
+    for collection, param in ((SIM, "job_id"), (STUDY, "study_id")):
+        item = f"{collection}/{{{param}}}"
+        targets = {"GetJob": ("get", item), "DeleteJob": ("delete", item), "GetResult": ("get", item + "/result")}
+        post = doc["paths"].get(collection, {}).get("post")
+        if not post:
+            continue
+        post["responses"]["202"]["links"] = {
+            name: {"operationId": doc["paths"][path][method]["operationId"],
+                   "parameters": {param: "$response.body#/id"}}
+            for name, (method, path) in targets.items() if method in doc["paths"].get(path, {})}
+
+
+def _problem_everywhere(operation: dict) -> None:
+    """Routes not in ROUTES (added later): problem+json bodies typed, FastAPI's 422 replaced."""
+    for status, response in operation.get("responses", {}).items():
+        content = response.get("content", {})
+        if status == "422" or MEDIA_TYPE in content:
+            response.clear()
+            response.update(problem(int(status)))
+            continue
+        for media, body in content.items():  # e.g. text/csv declared without a schema
+            if not body.get("schema") and not media.endswith("json"):
+                body["schema"] = {"type": "string"}
+    operation["responses"].update(DEFAULT)
+
+
+def build_openapi(app: FastAPI) -> dict:
+    doc = get_openapi(title=app.title, version=app.version, summary=app.summary, description=app.description,
+                      routes=app.routes)
+    schemas = doc.setdefault("components", {}).setdefault("schemas", {})
+    _, defs = models_json_schema([(m, "serialization") for m in _COMPONENTS], ref_template=REF)
+    for name, schema in defs.get("$defs", {}).items():
+        if name in schemas and schemas[name] != schema:
+            raise RuntimeError(f"two different schemas named {name!r} in the OpenAPI document")
+        schemas[name] = schema
+    for name in ("HTTPValidationError", "ValidationError"):
+        schemas.pop(name, None)
+    for path, item in doc["paths"].items():
+        for method, operation in item.items():
+            if (method, path) in ROUTES:
+                operation["responses"] = {**ROUTES[(method, path)], **DEFAULT}
+            else:
+                _problem_everywhere(operation)
+            for parameter in operation.get("parameters", []):
+                if parameter["name"] == "cursor" and parameter["in"] == "query":
+                    parameter["description"] = CURSOR_DESCRIPTION
+                    parameter["schema"] = {"anyOf": [{"type": "string", "pattern": "^[A-Za-z0-9_-]+$",
+                                                      "maxLength": 200}, {"type": "null"}]}
+    _links(doc)
+    return doc
+
+
+def install(app: FastAPI) -> None:
+    """Serve `build_openapi(app)` (once, cached) as GET /openapi.json."""
+
+    def openapi() -> dict:
+        if app.openapi_schema is None:
+            app.openapi_schema = build_openapi(app)
+        return app.openapi_schema
+
+    app.openapi = openapi
