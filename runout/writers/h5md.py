@@ -255,7 +255,7 @@ def _write_observables(root: h5py.File, record: RunRecord) -> None:
     for key, values in record.energies.items():
         _time_series(observables, ENERGY_OBSERVABLES[key], values, "J", like=first)
     table = record.summary.get("peaks") if isinstance(record.summary, dict) else None
-    if isinstance(table, dict) and table:
+    if isinstance(table, dict):
         _write_peaks(observables, table)
 
 
@@ -268,12 +268,15 @@ def peak_rows(table: dict) -> list[tuple]:
         return float(value) if isinstance(value, (int, float)) else float("nan")
 
     return [(component, *(number(entry, key) for key, _ in PEAK_FIELDS))
-            for component, entry in table.items()]
+            for component, entry in table.items()
+            if isinstance(entry, dict) and "value_m_s" in entry]  # not the table's parameters
 
 
 def _write_peaks(observables: h5py.Group, table: dict) -> None:
     """The peak table as a compound dataset: one row per component."""
     rows = peak_rows(table)
+    if not rows:
+        return
     width = max(len(component) for component, *_ in rows)
     dtype = np.dtype([("component", f"S{width}"), *((key, "<f8") for key, _ in PEAK_FIELDS)])
     data = np.array([(c.encode("ascii"), *values) for c, *values in rows], dtype=dtype)

@@ -31,6 +31,10 @@ def datasets(path):
     out = {}
     with h5py.File(path, "r") as f:
         f.visititems(lambda name, obj: out.__setitem__(name, obj[()]) if isinstance(obj, h5py.Dataset) else None)
+        for name in [n for n, v in out.items() if v.dtype.names]:  # compound (the peak table): by field
+            table = out.pop(name)
+            out.update({f"{name}.{field}": table[field] if table[field].dtype.kind == "f"
+                        else np.frombuffer(table[field].tobytes(), np.uint8) for field in table.dtype.names})
         out["attrs"] = json.loads(f.attrs["summary"])
     return out
 

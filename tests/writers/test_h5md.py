@@ -310,3 +310,12 @@ def test_streamed_frames_get_the_same_units_and_descriptions(make_record, tmp_pa
         assert _fixed_ascii(root["fields/density_kg_m3"], "unit") == "kg m-3"
         assert "unit" not in root["particles/all/position/step"].attrs
         assert "fill" in root["particles/all/position/step"].attrs["counted_from"]
+
+
+def test_peak_table_parameters_are_not_rows(make_record, tmp_path):
+    record = make_record(profiles=False, trajectories=False)
+    record.summary["peaks"]["definition"] = {"mask_density_kg_m3": 120.0}
+    record.summary["peaks"]["kernel"] = "gaussian"
+    path = write_result_h5(tmp_path / "result.h5", record)
+    with h5py.File(path, "r") as root:
+        assert list(root["observables/peaks"]["component"]) == [b"vy", b"vz"]
