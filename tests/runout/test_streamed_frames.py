@@ -77,7 +77,8 @@ def test_a_resumed_job_writes_the_same_frames_as_an_uninterrupted_one(tmp_path):
     whole, again = datasets(tmp_path / "whole" / "result.h5"), datasets(tmp_path / "b" / "result.h5")
     assert whole.keys() == again.keys()
     for name in whole:
-        assert np.array_equal(whole[name], again[name], equal_nan=True), name
+        numeric = np.asarray(whole[name]).dtype.kind in "fc"
+        assert np.array_equal(whole[name], again[name], equal_nan=numeric), name
     Checkpointer(ckpt.path, 1.0).clear()
     assert not ckpt.frames_path.exists()
 
