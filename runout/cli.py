@@ -157,13 +157,18 @@ def print_json(document) -> None:
 
 
 @contextlib.contextmanager
-def stdout_for(json_mode: bool):
-    """With --json, anything printed during the work goes to stderr: stdout is the document alone."""
-    if not json_mode:
-        yield
-        return
-    with contextlib.redirect_stdout(sys.stderr):
-        yield
+def working(args, request):
+    """The progress callback for a local run or study (None with --quiet), closed at the end;
+    with --json, anything printed meanwhile goes to stderr: stdout is the document alone."""
+    from runout.cli_progress import make_progress
+
+    progress = make_progress(args.quiet, _settling_max(request))
+    try:
+        with contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext():
+            yield progress
+    finally:
+        if progress is not None:
+            progress.close()
 
 
 def positive_int(text: str) -> int:
@@ -204,7 +209,6 @@ def _settling_max(request) -> float | None:
 def cmd_run(args) -> int:
     from engine.errors import SimulationFailed
     from engine.timestep import TimeStepTooLarge
-    from runout.cli_progress import make_progress
     from runout.ensemble import default_jobs, run_parallel
     from runout.pipeline import planned_runs, run_request
     from runout.plan import RequestNotRunnable
@@ -215,9 +219,8 @@ def cmd_run(args) -> int:
         check_limits(request)
     out = prepare_out(args.out)
     jobs = args.jobs if args.jobs is not None else default_jobs()
-    progress = make_progress(args.quiet, _settling_max(request))
     try:
-        with stdout_for(args.json):
+        with working(args, request) as progress:
             if jobs > 1 and len(planned_runs(request)) > 1:
                 summary = run_parallel(request, out, jobs, progress=progress)
             else:
@@ -229,9 +232,6 @@ def cmd_run(args) -> int:
     except SimulationFailed as exc:
         _fail(f"the run failed at t={exc.time_s:.4g} s: {exc.reason} ({exc.quantity})",
               EXIT_FAILED)
-    finally:
-        if progress is not None:
-            progress.close()
     if args.json:
         print_json(summary)
         return EXIT_OK
@@ -273,18 +273,12 @@ def cmd_presets(args) -> int:
 
 def cmd_study(args) -> int:
     from api_schemas import StudyRequest
-    from runout.cli_progress import make_progress
     from runout.study import run_study_locally
 
     request = load_request(args.preset, args.scene, model=StudyRequest, overrides=args.set or ())
     out = prepare_out(args.out)
-    progress = make_progress(args.quiet, _settling_max(request))
-    try:
-        with stdout_for(args.json):
-            result = run_study_locally(request, out, progress=progress)
-    finally:
-        if progress is not None:
-            progress.close()
+    with working(args, request) as progress:
+        result = run_study_locally(request, out, progress=progress)
     if args.json:
         print_json(result)
         return EXIT_OK
