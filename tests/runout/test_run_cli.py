@@ -149,7 +149,7 @@ def test_h5_observables_carry_steps_and_times(tiny_run):
 
 def test_fields_without_peaks_still_get_their_velocity_maps(tmp_path):
     summary = run_request(SimulationRequest.model_validate(tiny(outputs=["runout", "fields"])), tmp_path)
-    assert "peaks" not in summary
+    assert summary["peaks"] is None and summary["fields"]["stored"]  # null, not absent (issue 11)
     assert (tmp_path / "plots" / "velocity_vy.png").exists()
     with h5py.File(tmp_path / "result.h5", "r") as h5:
         assert "fields" in h5
