@@ -91,6 +91,10 @@ class SettlingSummary(ResultModel):
     kinetic_energy_ratio: float = Field(ge=0.0, description="KE / (M g d_mean) at release.")
     criterion: SettlingCriterion
     fill_method: str | None = Field(None, description="How the reservoir was filled (deterministic).")
+    reused_from_cache: bool = Field(
+        False, description="The released packing came from the settled-column cache: the same inputs, "
+        "engine and seed were settled before (bitwise the same packing; its settling steps were not "
+        "stepped again and are not in cost.particle_steps).")
 
 
 class ColumnSummary(ResultModel):

@@ -72,6 +72,7 @@ class PreparedColumn:
     aspect_ratio: float
     max_overlap_ratio: float  # in the settled column
     rest_monitor: RestMonitor | None = None  # the at-rest window of the collapse (run_collapse)
+    reused: bool = False  # released from a stored copy of this same packing, not settled here
 
 
 @dataclass(frozen=True)

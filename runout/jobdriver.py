@@ -262,6 +262,9 @@ def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: s
     pipeline = _pipeline()
     cancelled_types = tuple({getattr(pipeline, "Cancelled", EngineCancelled), EngineCancelled})
     artifacts_dir = Path(artifacts_dir)
+    from runout import settled_cache
+
+    settled_cache.use_default(artifacts_dir / "settled")
     artifacts.remove_attempts(artifacts_dir, job.id)
     out_dir = artifacts.attempt_dir(artifacts_dir, job.id, job.attempt)
     deadline_s = (job.cost or {}).get("soft_time_limit_s")

@@ -28,6 +28,7 @@ from .checkpoint import Checkpointer, InProgress, JobState
 from .observers import Observers, Outcome
 from .plan import SETTLING_GUESS_S, Plan, engine_law, engine_psd, particle_count, plan, scene_laws
 from .record import ProfileSeries, RunRecord
+from . import settled_cache
 from .writers.h5frames import FrameStream
 from .summary import build_summary
 
@@ -95,9 +96,11 @@ class _null_dir:
 
 @dataclass
 class RunOutcome(Outcome):
-    """An Outcome plus how its collapse ended (engine.column.CollapseReport)."""
+    """An Outcome plus how its collapse ended (engine.column.CollapseReport) and whether its
+    packing came from the settled-column cache."""
 
     collapse: object = None
+    settling_reused: bool = False
 
 
 def rest_criterion(request: SimulationRequest):
@@ -117,7 +120,20 @@ def request_channel(request: SimulationRequest) -> Channel:
 def prepared_column(request: SimulationRequest, the_plan: Plan, seed: int, *,
                     on_chunk: Callable[[ChunkReport], None] | None = None,
                     should_cancel: Callable[[], bool] | None = None):
-    """Fill, settle and release the request's column (engine.column.PreparedColumn, t = 0)."""
+    """Fill, settle and release the request's column (engine.column.PreparedColumn, t = 0),
+    or take the same packing from the settled-column cache (runout.settled_cache)."""
+    address = settled_cache.key(request, the_plan, seed)
+    cached = settled_cache.load(address)
+    if cached is not None:
+        cached.reused = True
+        cached.sim.stepping_wall_s = 0.0  # this process stepped none of the settling
+        return cached
+    column = _settle(request, the_plan, seed, on_chunk=on_chunk, should_cancel=should_cancel)
+    settled_cache.store(address, column)
+    return column
+
+
+def _settle(request: SimulationRequest, the_plan: Plan, seed: int, *, on_chunk, should_cancel):
     sc = request.scene
     rng = np.random.default_rng(seed)
     radii = psd_mod.sample_radii(engine_psd(sc.particles.psd), the_plan.particle_count, rng)
@@ -175,7 +191,8 @@ def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_s
     wants_table = "peaks" in request.outputs or ("fields" in request.outputs and outputs_stored)
     table = obs.peak_table() if wants_table else None
     return RunOutcome(obs, sim, column.settling, column.height_m, column.aspect_ratio,
-                      column.max_overlap_ratio, settling_steps, table, sim.rad.copy(), energy, report)
+                      column.max_overlap_ratio, settling_steps, table, sim.rad.copy(), energy, report,
+                      column.reused)
 
 
 # --- the job ------------------------------------------------------------------------
@@ -288,6 +305,13 @@ class ProgressMeter:
             self.progress(Progress(1.0, t, self.end_time_s, steps, wall_s, 0.0, "collapse"))
 
 
+def stepped_particle_steps(outcome) -> int:
+    """Particle-steps this run computed: a packing from the settled-column cache was not
+    stepped again."""
+    steps = outcome.sim.steps - (outcome.settling_steps if getattr(outcome, "settling_reused", False) else 0)
+    return steps * outcome.sim.particle_count
+
+
 def _streams(outcomes: dict) -> list:
     return [o.observers.stream for o in outcomes["main"]]
 
@@ -301,8 +325,7 @@ def summarise_and_write(request: SimulationRequest, outcomes: dict, out_dir: Pat
     summary = build_summary(request, plan(request), main, outcomes, compile_s, prior_study,
                             resumed_at_s=resumed_at_s,
                             wall_s=time.perf_counter() - t_start, stepping_wall_s=stepping_wall_s,
-                       total_particle_steps=sum(o.sim.steps * o.sim.particle_count
-                                                for v in outcomes.values() for o in v))
+                       total_particle_steps=sum(stepped_particle_steps(o) for v in outcomes.values() for o in v))
     summary["cost"].update(cost_extra or {})
     # the contract holds before anything is written; every declared key is written (null when unused)
     summary = RunResult.model_validate(summary).model_dump(mode="python")

@@ -250,7 +250,8 @@ def build_summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: f
                          "fill_method": "random sequential addition in the closed reservoir, "
                                         "largest first, seeded (engine/fill.py); settled with "
                                         + ("the scene's contact law" if request.run.settling.friction == "scene"
-                                           else "friction off, switched on at release")},
+                                           else "friction off, switched on at release"),
+                         "reused_from_cache": bool(getattr(main, "settling_reused", False))},
             "settled_max_overlap_ratio": main.settled_overlap_ratio,
         },
         "contact": {

@@ -55,7 +55,8 @@ def test_parallel_runs_gather_into_the_sequential_result(sequential, tmp_path):
     assert a.keys() == b.keys()
     for name in a:
         if name != "attrs":
-            assert np.array_equal(a[name], b[name], equal_nan=True), name
+            numeric = np.asarray(a[name]).dtype.kind in "fc"
+            assert np.array_equal(a[name], b[name], equal_nan=numeric), name
     assert not (tmp_path / FRAMES_FILE).exists()
 
 
