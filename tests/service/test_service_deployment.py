@@ -65,7 +65,8 @@ def test_ci_script_is_executable_and_runs_the_test_command():
     script = REPO / ".ci" / "run"
     text = script.read_text()
     assert os.access(script, os.X_OK) and text.startswith("#!/usr/bin/env bash")
-    assert "set -euo pipefail" in text and 'pip install -e ".[test,postgres]"' in text
+    # the README's extras (the third-party readers' extra may come on top)
+    assert "set -euo pipefail" in text and 'pip install -e ".[test,postgres' in text
     assert "python -m pytest -q" in text and "redis-server" in text
 
 
