@@ -13,6 +13,8 @@ from __future__ import annotations
 from typing import Any
 
 from .request import SimulationRequest
+from .scene import Scene
+from .seed_reference import SEED_CASES, SeedCase
 
 
 def _seed_request(psd: dict[str, Any], count: int) -> SimulationRequest:
@@ -46,12 +48,17 @@ PRESETS: dict[str, SimulationRequest] = {
 }
 """Preset name -> validated request (frozen: share them, copy them to change them)."""
 
-PRESET_DESCRIPTIONS: dict[str, str] = {
-    "paper-mono-a1.1": "Seed case a = 1.1: 500 monodisperse spheres, R = 0.01 m (paper: H = 0.165 m, L = 0.387 m).",
-    "paper-poly-a1.1": "Seed case a = 1.1: 405 polydisperse spheres, R 5-15 mm (paper: H = 0.167 m, L = 0.418 m).",
-    "paper-mono-a2.2": "Seed case a = 2.2: 1000 monodisperse spheres, R = 0.01 m (paper: H = 0.336 m, L = 0.572 m).",
-    "paper-poly-a2.2": "Seed case a = 2.2: 809 polydisperse spheres, R 5-15 mm (paper: H = 0.326 m, L = 0.603 m).",
+_CASE_WORDS = {
+    "monodisperse": "monodisperse spheres, R = 0.01 m",
+    "polydisperse": "polydisperse spheres, R 5-15 mm",
 }
+
+PRESET_DESCRIPTIONS: dict[str, str] = {
+    name: (f"Seed case a = {case.aspect_ratio}: {case.particle_count} {_CASE_WORDS[case.psd]} "
+           f"(paper: {case.values_line()}).")
+    for name, case in SEED_CASES.items()
+}
+"""Preset name -> one line, with the seed paper's H and L (api_schemas.seed_reference)."""
 
 
 def preset_names() -> list[str]:
@@ -65,3 +72,41 @@ def get_preset(name: str) -> SimulationRequest:
         return PRESETS[name]
     except KeyError:
         raise KeyError(f"unknown preset {name!r}; known presets: {', '.join(PRESETS)}") from None
+
+
+def _scene_block(request: Any) -> dict[str, Any] | None:
+    """The scene block of a request (model or JSON body) as validated, nulls left out;
+    None when it is not a valid scene."""
+    from pydantic import ValidationError
+
+    scene = getattr(request, "scene", None)
+    if scene is None and isinstance(request, dict):
+        scene = request.get("scene")
+    if isinstance(scene, dict):
+        try:
+            scene = Scene.model_validate(scene)
+        except (ValidationError, ValueError):
+            return None
+    if not isinstance(scene, Scene):
+        return None
+    return scene.model_dump(mode="json", exclude_none=True)
+
+
+def matching_preset(request: Any) -> str | None:
+    """The preset whose scene `request` runs unchanged (its scene block equals the
+    preset's, defaults filled in), else None. Decided by content, never by a name: a
+    preset with another seed, end time or outputs is still that preset's scene; a preset
+    with one changed particle count is not."""
+    scene = _scene_block(request)
+    if scene is None:
+        return None
+    for name, preset in PRESETS.items():
+        if scene == preset.scene.model_dump(mode="json", exclude_none=True):
+            return name
+    return None
+
+
+def seed_case(request: Any) -> SeedCase | None:
+    """The seed paper's reported values when `request` runs one of its four scenes."""
+    name = matching_preset(request)
+    return SEED_CASES.get(name) if name is not None else None

@@ -14,14 +14,11 @@ import statistics
 import time
 
 from api_schemas import get_preset
+from api_schemas.seed_reference import SEED_CASES
 from runout.pipeline import run_request
 
-SEED_PAPER = {  # H [m], L [m] from the seed's Section 3
-    "paper-mono-a1.1": (0.165, 0.387),
-    "paper-poly-a1.1": (0.167, 0.418),
-    "paper-mono-a2.2": (0.336, 0.572),
-    "paper-poly-a2.2": (0.326, 0.603),
-}
+#: H [m], L [m] from the seed's Section 3 (the one copy: api_schemas/seed_reference.py)
+SEED_PAPER = {name: (case.height_m, case.runout_m) for name, case in SEED_CASES.items()}
 
 
 def main() -> None:
