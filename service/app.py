@@ -24,6 +24,7 @@ from .simulations import ERRORS
 from .simulations import router as simulations_router
 from .strict import StrictRoute
 from .studies import router as studies_router
+from .ui import router as ui_router
 
 presets_router = APIRouter(prefix="/v1/presets", tags=["presets"], route_class=StrictRoute)
 health_router = APIRouter(tags=["health"])
@@ -91,5 +92,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(studies_router)
     app.include_router(presets_router)
     app.include_router(health_router)
+    app.include_router(ui_router)
     install_openapi(app)
     return app
