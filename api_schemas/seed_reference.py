@@ -33,22 +33,25 @@ class SeedCase:
 
     preset: str
     particle_count: int
-    psd: str  # "monodisperse" | "polydisperse"
-    aspect_ratio: float  # nominal a = H / 0.150 m as the paper names the case
+    psd: str
+    """"monodisperse" or "polydisperse"."""
+    aspect_ratio: float
+    """The nominal a = H / 0.150 m by which the paper names the case (1.1 or 2.2)."""
     height_m: float
+    """Column height H at release."""
     runout_m: float
-    runout_at_s: float  # the paper reads L "after run-out, at t = 1 s"
+    """Final run-out L, 95 % of the mass, read "after run-out, at t = 1 s"."""
     total_mass_kg: float
     collision_time_s: float
+    """Contact time t_c the paper reports (ours differs for the polydisperse cases)."""
     restitution: float
-    peak_vy_m_s: float | None = None
-    peak_vy_time_s: float | None = None
-    peak_vz_m_s: float | None = None
-    peak_vz_time_s: float | None = None
+    runout_at_s: float = 1.0
+    peaks: dict[str, tuple[float, float]] | None = None
+    """Table 2: {"vy": (value m/s, time s), "vz": (...)}; None: not in our copy."""
 
     @property
     def has_peaks(self) -> bool:
-        return self.peak_vy_m_s is not None and self.peak_vz_m_s is not None
+        return self.peaks is not None
 
     def pointer(self) -> str:
         """Where the reason for the difference is: "(see docs/validation.md: packing differs)"."""
@@ -62,36 +65,31 @@ class SeedCase:
         """Table 2's peaks, or that they are not in our copy of the paper."""
         if not self.has_peaks:
             return f"Table 2 peaks {NOT_IN_OUR_COPY}"
-        return (f"peak v_y = {self.peak_vy_m_s:.3f} m/s{_at(self.peak_vy_time_s)}, "
-                f"peak v_z = {self.peak_vz_m_s:.3f} m/s{_at(self.peak_vz_time_s)}")
+        (vy, t_vy), (vz, t_vz) = self.peaks["vy"], self.peaks["vz"]
+        return f"peak v_y = {vy:.3f} m/s at t = {t_vy:.2f} s, peak v_z = {vz:.3f} m/s at t = {t_vz:.2f} s"
 
     def peak_line(self, component: str) -> str:
         """One component of Table 2 ("vy" or "vz") for a velocity map."""
-        value = self.peak_vy_m_s if component == "vy" else self.peak_vz_m_s
-        when = self.peak_vy_time_s if component == "vy" else self.peak_vz_time_s
         symbol = "v_y" if component == "vy" else "v_z"
-        if value is None:
+        if not self.has_peaks:
             return f"seed paper: peak {symbol} (Table 2) {NOT_IN_OUR_COPY}"
-        return f"seed paper: peak {symbol} = {value:.3f} m/s{_at(when)} {self.pointer()}"
+        value, when = self.peaks[component]
+        return f"seed paper: peak {symbol} = {value:.3f} m/s at t = {when:.2f} s {self.pointer()}"
 
     def summary_line(self) -> str:
         """The line the CLI and the plots show: "seed paper: H = ..., L = ... (see ...)"."""
         return f"seed paper: {self.values_line()} {self.pointer()}"
 
 
-def _at(time_s: float | None) -> str:
-    return f" at t = {time_s:.2f} s" if time_s is not None else ""
-
-
 SEED_CASES: dict[str, SeedCase] = {
     case.preset: case for case in (
-        SeedCase("paper-mono-a1.1", 500, "monodisperse", 1.1, 0.165, 0.387, 1.0, 4.189,
+        SeedCase("paper-mono-a1.1", 500, "monodisperse", 1.1, 0.165, 0.387, 4.189,
                  1.438e-3, 0.918),
-        SeedCase("paper-poly-a1.1", 405, "polydisperse", 1.1, 0.167, 0.418, 1.0, 4.245,
+        SeedCase("paper-poly-a1.1", 405, "polydisperse", 1.1, 0.167, 0.418, 4.245,
                  3.325e-4, 0.686),
-        SeedCase("paper-mono-a2.2", 1000, "monodisperse", 2.2, 0.336, 0.572, 1.0, 8.378,
+        SeedCase("paper-mono-a2.2", 1000, "monodisperse", 2.2, 0.336, 0.572, 8.378,
                  1.438e-3, 0.918),
-        SeedCase("paper-poly-a2.2", 809, "polydisperse", 2.2, 0.326, 0.603, 1.0, 8.4806,
+        SeedCase("paper-poly-a2.2", 809, "polydisperse", 2.2, 0.326, 0.603, 8.4806,
                  3.325e-4, 0.686),
     )
 }

@@ -235,24 +235,48 @@ def cmd_run(args) -> int:
     if args.json:
         print_json(summary)
         return EXIT_OK
-    c = summary["column"]
-    print(f"column: N={c['particle_count']}  M={c['total_mass_kg']:.4g} kg  H={c['height_m']:.4f} m  "
-          f"a={c['aspect_ratio']:.3f}")
-    ro = summary["runout"]
-    print(f"run-out L(95% mass) = {ro['final_m']:.4f} m;  collapse stopped "
-          f"{'at rest' if ro.get('stop_reason') == 'at_rest' else 'at run.end_time_s'} at t = "
-          f"{ro.get('stopped_at_s', float('nan')):.3f} s")
-    if summary.get("peaks"):
-        pk = summary["peaks"]
-        print(f"peak v_y = {pk['vy']['value_m_s']:.3f} m/s at t={pk['vy']['time_s']:.3f} s;  "
-              f"peak v_z = {pk['vz']['value_m_s']:.3f} m/s at t={pk['vz']['time_s']:.3f} s")
-    cost = summary["cost"]
-    print(f"cost: {cost['wall_time_s']:.1f} s wall, {cost['particle_steps']:.3g} particle-steps, "
-          f"{cost['particle_steps_per_s']:.3g} particle-steps/s")
-    for w in summary.get("warnings", []):
-        print(f"warning: {w}")
+    for line in run_summary_lines(summary, request):
+        print(line)
     print(f"wrote {out / 'result.json'}")
     return EXIT_OK
+
+
+def run_summary_lines(summary: dict, request) -> list[str]:
+    """The lines `runout run` prints for a result; for a seed preset's scene (decided by
+    its scene block, api_schemas.presets.matching_preset) the seed paper's values are
+    given beside ours, with where docs/validation.md explains the difference."""
+    from api_schemas.presets import seed_case
+
+    seed = seed_case(request)
+    c = summary["column"]
+    lines = [f"column: N={c['particle_count']}  M={c['total_mass_kg']:.4g} kg  H={c['height_m']:.4f} m  "
+             f"a={c['aspect_ratio']:.3f}"]
+    if seed is not None:
+        lines.append(f"  seed paper ({seed.preset}): N={seed.particle_count}  M={seed.total_mass_kg:.4g} kg  "
+                     f"H={seed.height_m:.3f} m  a={seed.aspect_ratio}")
+    ro = summary["runout"]
+    lines.append(f"run-out L(95% mass) = {ro['final_m']:.4f} m;  collapse stopped "
+                 f"{'at rest' if ro.get('stop_reason') == 'at_rest' else 'at run.end_time_s'} at t = "
+                 f"{_number(ro.get('stopped_at_s')):.3f} s")
+    if seed is not None:
+        lines.append(f"  seed paper: L = {seed.runout_m:.3f} m at t = {seed.runout_at_s:g} s "
+                     f"{seed.pointer()}")
+    if summary.get("peaks"):
+        pk = summary["peaks"]
+        lines.append(f"peak v_y = {_number(pk['vy']['value_m_s']):.3f} m/s at t={_number(pk['vy']['time_s']):.3f} s;  "
+                     f"peak v_z = {_number(pk['vz']['value_m_s']):.3f} m/s at t={_number(pk['vz']['time_s']):.3f} s")
+        if seed is not None:
+            lines.append(f"  seed paper: {seed.peaks_line()}")
+    cost = summary["cost"]
+    lines.append(f"cost: {cost['wall_time_s']:.1f} s wall, {cost['particle_steps']:.3g} particle-steps, "
+                 f"{_number(cost['particle_steps_per_s']):.3g} particle-steps/s")
+    lines += [f"warning: {w}" for w in summary.get("warnings", [])]
+    return lines
+
+
+def _number(value) -> float:
+    """A summary number for printing: null (not applicable) prints as nan."""
+    return float("nan") if value is None else float(value)
 
 
 def cmd_presets(args) -> int:

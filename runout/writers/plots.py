@@ -16,10 +16,13 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 from matplotlib.cm import ScalarMappable
-from matplotlib.colors import BoundaryNorm, ListedColormap, Normalize
+from matplotlib.colors import ListedColormap, Normalize
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.ticker import MaxNLocator
 
+from api_schemas.presets import seed_case
+from api_schemas.seed_reference import SeedCase
 from runout.record import FieldSeries, RunRecord
 from runout.writers.atomic import atomic_write
 
@@ -64,6 +67,18 @@ def _geometry_figure(extent_y_m: float, extent_z_m: float) -> tuple[Figure, obje
     return fig, ax
 
 
+def _seed_of(record: RunRecord) -> SeedCase | None:
+    """The seed paper's values when the record's request runs a seed preset's scene."""
+    return seed_case(record.request) if isinstance(record.request, dict) else None
+
+
+def _footnote(fig: Figure, ax, text: str) -> None:
+    """One line of small grey text under `ax` (kept inside the tight bounding box)."""
+    ax.annotate(text, xy=(0.0, 0.0), xycoords="axes fraction", xytext=(0, -42),
+                textcoords="offset points", ha="left", va="top", fontsize="small", color="0.3",
+                annotation_clip=False)
+
+
 def _reservoir_length_m(record: RunRecord) -> float | None:
     """The gate position from the request, when the request names it."""
     try:
@@ -80,7 +95,14 @@ def _mass_fraction(record: RunRecord) -> float | None:
 
 
 def plot_runout(record: RunRecord, path: str | os.PathLike) -> Path:
-    """Run-out L(t), the connected front and the furthest surface against time."""
+    """Run-out L(t), the connected front and the furthest surface against time; for a seed
+    preset's scene also the seed paper's L (read at t = 1 s) and where the difference is
+    explained."""
+    return _save(runout_figure(record), path)
+
+
+def runout_figure(record: RunRecord) -> Figure:
+    """The figure of `plot_runout`, not yet rendered."""
     fig = Figure(figsize=(8.0, 4.5), layout="constrained")
     ax = fig.add_subplot()
     fraction = _mass_fraction(record)
@@ -99,13 +121,22 @@ def plot_runout(record: RunRecord, path: str | os.PathLike) -> Path:
             xy=(record.times_s[-1], record.runout_m[-1]),
             xytext=(-8, 7), textcoords="offset points", ha="right", color="C0",
         )
+    seed = _seed_of(record)
+    if seed is not None:
+        ax.plot([seed.runout_at_s], [seed.runout_m], marker="D", ms=7, mfc="white", mec="C3",
+                mew=1.6, ls="none", label=f"seed paper: L = {seed.runout_m:.3f} m at "
+                f"t = {seed.runout_at_s:g} s")
+        ax.set_xlim(left=min(0.0, float(np.min(record.times_s, initial=0.0))))
     ax.set_xlabel(TIME_LABEL)
     ax.set_ylabel(DISTANCE_LABEL)
     ax.set_ylim(bottom=0.0)
     ax.set_title("Run-out against time")
     ax.grid(alpha=0.3)
     ax.legend(loc="best")
-    return _save(fig, path)
+    if seed is not None:
+        _footnote(fig, ax, seed.summary_line())
+        ax.set_title(f"Run-out against time (the seed paper's case {seed.preset})")
+    return fig
 
 
 def _profile_indices(times_s: np.ndarray, height_m: np.ndarray) -> np.ndarray:
@@ -133,39 +164,81 @@ def _profile_indices(times_s: np.ndarray, height_m: np.ndarray) -> np.ndarray:
 def plot_profiles(record: RunRecord, path: str | os.PathLike) -> Path:
     """Width-averaged free-surface profiles h(y) at a selection of times (seed Figs. 3-4).
 
-    Each curve has its own colour from a discrete time colour bar, so every drawn time
-    can be read off even when the selection is dense early in the collapse.
+    Colour is time on a true (linear) scale: each curve is coloured cmap(norm(t)) with a
+    continuous `Normalize` from the first to the last drawn time, and the colour bar has
+    ticks at round times, with a short mark at each drawn time. For a seed preset's scene
+    the seed paper's H (at the back wall) and L (on the floor) are marked.
     """
+    fig, _ = profiles_figure(record)
+    return _save(fig, path)
+
+
+def profiles_figure(record: RunRecord):
+    """(figure, time colour bar) of `plot_profiles`, not yet rendered. The profile lines
+    have gid "profile" and are drawn in time order."""
     profiles = record.profiles
     if profiles is None:
         raise ValueError("record has no profiles")
     indices = _profile_indices(record.times_s, profiles.height_m)
     heights, times = profiles.height_m[indices], record.times_s[indices]
+    seed = _seed_of(record)
     occupied_y = profiles.y_m[np.any(np.nan_to_num(heights) > 0.0, axis=0)]
     y_max = min(1.1 * occupied_y.max(), profiles.y_m[-1]) if occupied_y.size else profiles.y_m[-1]
-    h_max = 1.12 * float(np.nanmax(heights, initial=0.0)) or 1.0
+    h_top = float(np.nanmax(heights, initial=0.0))
+    if seed is not None:
+        y_max = min(max(y_max, 1.1 * seed.runout_m), profiles.y_m[-1])
+        h_top = max(h_top, seed.height_m)
+    h_max = 1.12 * h_top or 1.0
     fig, ax = _geometry_figure(y_max, h_max)
 
-    colours = _TIME_CMAP.resampled(len(times))
-    boundaries = _cell_edges(np.arange(len(times), dtype=float))
-    norm = BoundaryNorm(boundaries, colours.N)
-    for rank, h in enumerate(heights):
-        ax.plot(profiles.y_m, h, color=colours(rank), lw=1.6)
+    norm = time_norm(times)
+    for t, h in zip(times, heights):
+        ax.plot(profiles.y_m, h, color=_TIME_CMAP(norm(t)), lw=1.6, gid="profile",
+                label=f"t = {t:.2f} s")
     gate_m = _reservoir_length_m(record)
     if gate_m is not None:
         ax.axvline(gate_m, color="0.5", lw=0.8, ls="-.")
         ax.annotate("gate", xy=(gate_m, h_max), xytext=(3, -12), textcoords="offset points",
                     color="0.4")
+    if seed is not None:
+        ax.plot([0.0], [seed.height_m], marker=">", ms=9, mfc="white", mec="C3", mew=1.6,
+                ls="none", clip_on=False, zorder=5)
+        ax.plot([seed.runout_m], [0.0], marker="^", ms=9, mfc="white", mec="C3", mew=1.6,
+                ls="none", clip_on=False, zorder=5)
+        ax.annotate("seed H", xy=(0.0, seed.height_m), xytext=(9, -12), textcoords="offset points",
+                    color="C3", fontsize="small")
+        ax.annotate("seed L", xy=(seed.runout_m, 0.0), xytext=(6, 4), textcoords="offset points",
+                    color="C3", fontsize="small")
+        _footnote(fig, ax, f"{seed.summary_line()}; ours: H = "
+                  f"{_summary_value(record, 'column', 'height_m')}, final L = "
+                  f"{_summary_value(record, 'runout', 'final_m')}")
     ax.set_xlim(0.0, y_max)
     ax.set_ylim(0.0, h_max)
     ax.set_xlabel("y [m]")
     ax.set_ylabel("h [m]")
     ax.set_title("Lateral profiles $h(y)$, width-averaged")
     ax.grid(alpha=0.3)
-    colorbar = _colorbar(fig, ax, ScalarMappable(norm=norm, cmap=colours), "t [s]",
-                         ticks=np.arange(len(times)))
-    colorbar.set_ticklabels([f"{t:.2f}" for t in times])
-    return _save(fig, path)
+    mappable = ScalarMappable(norm=norm, cmap=_TIME_CMAP)
+    colorbar = _colorbar(fig, ax, mappable, "t [s]")
+    colorbar.locator = MaxNLocator(nbins=6, steps=[1, 2, 2.5, 5, 10])
+    colorbar.update_ticks()
+    colorbar.ax.hlines(times, 0.0, 1.0, colors="white", lw=0.7)  # the drawn times
+    return fig, colorbar
+
+
+def time_norm(times_s: np.ndarray) -> Normalize:
+    """A linear colour scale over [first, last] time (a flat range gets a 1 s span)."""
+    low, high = float(np.min(times_s)), float(np.max(times_s))
+    if not high > low:
+        low, high = low - 0.5, high + 0.5
+    return Normalize(vmin=low, vmax=high)
+
+
+def _summary_value(record: RunRecord, block: str, key: str) -> str:
+    try:
+        return f"{float(record.summary[block][key]):.3f} m"
+    except (KeyError, TypeError, ValueError):
+        return "n/a"
 
 
 def _cell_edges(centres: np.ndarray) -> np.ndarray:
@@ -186,9 +259,17 @@ def max_over_frames(series) -> float:
 
 
 def _velocity_map(
-    fields: FieldSeries, peak: dict, component: str, path: str | os.PathLike
+    fields: FieldSeries, peak: dict, component: str, path: str | os.PathLike,
+    seed: SeedCase | None = None,
 ) -> Path:
     """One coarse-grained velocity map at the output time closest to the peak's time."""
+    return _save(velocity_figure(fields, peak, component, seed), path)
+
+
+def velocity_figure(fields: FieldSeries, peak: dict, component: str,
+                    seed: SeedCase | None = None) -> Figure:
+    """The figure of one velocity map, not yet rendered; with the seed paper's Table 2
+    value of that component underneath when `seed` is given."""
     frame = int(np.argmin(np.abs(fields.times_s - peak["time_s"])))
     series = fields.vy_m_s if component == "vy" else fields.vz_m_s
     threshold = MIN_DENSITY_FRACTION * max_over_frames(fields.density_kg_m3)
@@ -231,7 +312,11 @@ def _velocity_map(
     ax.legend(handles=[marker, outline], loc="upper center", bbox_to_anchor=(0.5, -0.16), ncols=2,
               fontsize="small", frameon=False)
     _colorbar(fig, ax, mesh, f"{symbol} [m/s]")
-    return _save(fig, path)
+    if seed is not None:
+        ax.annotate(seed.peak_line(component), xy=(0.5, 0.0), xycoords="axes fraction",
+                    xytext=(0, -58), textcoords="offset points", ha="center", va="top",
+                    fontsize="small", color="0.3", annotation_clip=False)
+    return fig
 
 
 def plot_velocity_maps(
@@ -247,7 +332,8 @@ def plot_velocity_maps(
     written = []
     for component, path in (("vy", path_vy), ("vz", path_vz)):
         if _peak_defined(peaks, component):
-            written.append(_velocity_map(record.fields, peaks[component], component, path))
+            written.append(_velocity_map(record.fields, peaks[component], component, path,
+                                         _seed_of(record)))
     return written
 
 
