@@ -72,7 +72,7 @@ function authFailed(error) {
 function num(value, digits = 3) {
   if (value === null || value === undefined || Number.isNaN(value)) return "–";
   const abs = Math.abs(value);
-  if (abs !== 0 && (abs < 1e-3 || abs >= 1e6)) return value.toExponential(digits - 1);
+  if (abs !== 0 && (abs < 1e-4 || abs >= 1e6)) return value.toExponential(digits - 1);
   return Number(value.toPrecision(digits)).toString();
 }
 

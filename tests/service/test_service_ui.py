@@ -127,10 +127,9 @@ def service(tmp_path_factory):
 
 
 def text_of(driver, css: str) -> str:
-    from selenium.webdriver.common.by import By
-
-    found = driver.find_elements(By.CSS_SELECTOR, css)
-    return found[0].text if found else ""
+    """The rendered text of the first match, read in one script call (the job rows are
+    re-rendered every second, so a found element may be gone by the time it is read)."""
+    return driver.execute_script("const e = document.querySelector(arguments[0]); return e ? e.innerText : ''", css)
 
 
 def severe_console_errors(driver) -> list[str]:
