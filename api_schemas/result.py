@@ -59,14 +59,15 @@ class PsdSummary(ResultModel):
     DIAMETERS by mass (sieve convention), number_d*_m by count;
     uniformity_coefficient = d60_m / d10_m."""
 
-    d10_m: float
-    d50_m: float
-    d60_m: float
-    uniformity_coefficient: float
-    number_mean_radius_m: float
-    mass_mean_radius_m: float
-    min_radius_m: float
-    max_radius_m: float
+    d10_m: float = Field(description="Diameter that 10 % of the mass is finer than, m.")
+    d50_m: float = Field(description="Median diameter by mass, m.")
+    d60_m: float = Field(description="Diameter that 60 % of the mass is finer than, m.")
+    uniformity_coefficient: float = Field(
+        description="C_u = d60 / d10: 1 for equal spheres, larger for a wider grading (the seed's 1.9).")
+    number_mean_radius_m: float = Field(description="Mean radius over the particles, m.")
+    mass_mean_radius_m: float = Field(description="Mean radius weighted by mass, m.")
+    min_radius_m: float = Field(description="Smallest radius inserted, m.")
+    max_radius_m: float = Field(description="Largest radius inserted, m.")
     number_d10_m: float | None = None
     number_d50_m: float | None = None
     number_d60_m: float | None = None
@@ -77,10 +78,12 @@ class SettlingCriterion(ResultModel):
     """The request's run.settling as applied: KE < kinetic_energy_ratio x M g d_mean,
     checked after min_time_s, release at max_time_s at the latest."""
 
-    kinetic_energy_ratio: float = Field(gt=0.0)
-    min_time_s: float = Field(ge=0.0)
-    max_time_s: float = Field(gt=0.0)
-    friction: Literal["scene", "off"] = "scene"
+    kinetic_energy_ratio: float = Field(gt=0.0, description="Settled when KE < this x M g d_mean.")
+    min_time_s: float = Field(ge=0.0, description="Settling lasts at least this long, s.")
+    max_time_s: float = Field(gt=0.0, description="The gate opens at this time at the latest, s.")
+    friction: Literal["scene", "off"] = Field(
+        "scene", description='"scene": settled with the full contact law (a poured column); "off": '
+        'with friction off, a denser packing (docs/validation.md).')
 
 
 class SettlingSummary(ResultModel):
@@ -98,15 +101,15 @@ class SettlingSummary(ResultModel):
 
 
 class ColumnSummary(ResultModel):
-    """The settled column at release. height_m is the top of the highest particle;
-    aspect_ratio = height_m / reservoir length."""
+    """The column of material as it stood when the gate opened. height_m is the top of
+    the highest particle; aspect_ratio = height_m / reservoir length."""
 
-    particle_count: int = Field(ge=1)
-    total_mass_kg: float = Field(gt=0.0)
-    height_m: float = Field(gt=0.0)
-    aspect_ratio: float = Field(gt=0.0)
-    psd: PsdSummary
-    settling: SettlingSummary
+    particle_count: int = Field(ge=1, description="Particles in the column.")
+    total_mass_kg: float = Field(gt=0.0, description="Their total mass, kg.")
+    height_m: float = Field(gt=0.0, description="Column height H: top of the highest particle at release, m.")
+    aspect_ratio: float = Field(gt=0.0, description="a = H / reservoir length (the seed's 1.1 and 2.2).")
+    psd: PsdSummary = Field(description="Particle size distribution actually inserted.")
+    settling: SettlingSummary = Field(description="How the column was filled and settled before release.")
     settled_max_overlap_ratio: float | None = Field(
         None, ge=0.0, description="Largest overlap / smaller radius in the settled column.")
     estimated_height_m: float | None = Field(
@@ -114,18 +117,26 @@ class ColumnSummary(ResultModel):
 
 
 class ContactSummary(ResultModel):
-    """Timing of the stiffest/lightest contact present (pairs and walls)."""
+    """How long one collision lasts and how bouncy it is, for the stiffest/lightest
+    contact present (particle pairs and walls): this sets the time step."""
 
     collision_time_s: float | None = Field(
-        gt=0.0, description="Contact duration t_c, s; null when the contact is over-damped.")
-    restitution: float = Field(ge=0.0, le=1.0, description="Normal restitution coefficient.")
-    limiting_contact: str | None = Field(None, description='"particle-particle" or "particle-wall".')
-    stable_dt_s: float | None = Field(None, gt=0.0, description="Largest stable dt, s.")
-    limiting_mode: str | None = Field(None, description='The spring that limits dt, e.g. "particle-wall normal".')
+        gt=0.0, description="Contact duration t_c of the lightest contact, s; null when the contact is "
+        "over-damped (it never rebounds).")
+    restitution: float = Field(
+        ge=0.0, le=1.0, description="Normal restitution coefficient: rebound speed / impact speed "
+        "(1 elastic, 0 no rebound).")
+    limiting_contact: str | None = Field(
+        None, description='The contact type t_c and restitution are of: "particle-particle" or '
+        '"particle-wall".')
+    stable_dt_s: float | None = Field(None, gt=0.0, description="Largest time step the integrator stays stable at, s.")
+    limiting_mode: str | None = Field(
+        None, description='Engine name of the spring that sets stable_dt_s (the fastest oscillation), '
+        'e.g. "particle-wall normal" or "particle-particle rolling" (docs/glossary.md).')
 
 
 class EnergyBalance(ResultModel):
-    """Energy since the release: kinetic + gravitational + stored elastic + dissipated
+    """A bookkeeping check of the simulation. Energy since the release: kinetic + gravitational + stored elastic + dissipated
     (dashpots and sliding, from the contact work) should equal the value at release;
     balance_error_ratio = |final total - at release| / (M g H)."""
 
@@ -138,21 +149,30 @@ class EnergyBalance(ResultModel):
 
 
 class NumericsSummary(ResultModel):
-    """Integration. steps = settling_steps + collapse_steps. max_overlap_ratio is the
-    largest overlap over the smaller radius of its contact during the whole run."""
+    """How the equations were stepped and how well the numerics held: time step, step
+    counts, overlaps, energy balance. steps = settling_steps + collapse_steps.
+    max_overlap_ratio is the largest overlap over the smaller radius of its contact
+    during the whole run."""
 
-    dt_s: float = Field(gt=0.0)
-    dt_fraction_of_tc: float | None = Field(None, gt=0.0, description="dt / reference time (t_c).")
-    steps: int = Field(ge=0)
-    settling_steps: int = Field(ge=0)
-    collapse_steps: int = Field(ge=0)
-    max_overlap_ratio: float = Field(ge=0.0)
-    neighbour_rebuilds: int | None = Field(None, ge=0)
+    dt_s: float = Field(gt=0.0, description="Time step, s.")
+    dt_fraction_of_tc: float | None = Field(
+        None, gt=0.0, description="dt / reference time (t_c): the time step as a fraction of one "
+        "collision (0.02 = 50 steps per collision).")
+    steps: int = Field(ge=0, description="Time steps taken in all: settling + collapse.")
+    settling_steps: int = Field(ge=0, description="Steps before the gate opened (filling and settling).")
+    collapse_steps: int = Field(ge=0, description="Steps after the gate opened.")
+    max_overlap_ratio: float = Field(
+        ge=0.0, description="Largest particle overlap / smaller radius during the run (soft contacts "
+        "when it passes a few %).")
+    neighbour_rebuilds: int | None = Field(None, ge=0, description="How often the neighbour lists were rebuilt.")
     max_energy_error_ratio: float | None = Field(
         None, ge=0.0, description="Largest |energy balance error| / initial energy.")
-    energy: EnergyBalance | None = None
+    energy: EnergyBalance | None = Field(None, description="Energy balance since the release.")
     integrator: str | None = Field(None, description='e.g. "velocity Verlet".')
-    kernel_variant: str | None = Field(None, description="Which specialised kernel ran.")
+    kernel_variant: str | None = Field(
+        None, description='Engine name of the compiled force kernel that ran: one letter per friction '
+        'term compiled in, S(liding) R(olling) T(orsion), "-" where the scene switches it off, e.g. '
+        '"SRT" or "S--" (docs/glossary.md).')
 
     @model_validator(mode="after")
     def _steps_add_up(self) -> NumericsSummary:
@@ -169,7 +189,7 @@ def _same_lengths(named: dict[str, list | None]) -> None:
 
 
 class RestCriterionSummary(ResultModel):
-    """The request's run.rest as applied, and the criterion's figures at the last check
+    """When the deposit counted as at rest ("stop at rest"). The request's run.rest as applied, and the criterion's figures at the last check
     (the stop, or the end time): over the window before it, the largest bulk kinetic-energy
     ratio and how much L and the connected front changed."""
 
@@ -192,21 +212,25 @@ class RestCriterionSummary(ResultModel):
     bulk_mass_fraction: float = Field(gt=0.0, le=1.0, description="M_b / M at the check (the connected mass).")
     runout_change_m: float = Field(ge=0.0, description="max - min of L over the window, m.")
     front_change_m: float = Field(ge=0.0, description="max - min of the connected front over the window, m.")
-    definition: str | None = None
+    definition: str | None = Field(None, description="The criterion in words.")
 
 
 class RunoutSummary(ResultModel):
-    """Run-out L(t): distance from the back wall within which mass_fraction of the mass
-    lies; front: furthest surface of the main connected mass; furthest: max(y + r)."""
+    """How far the material ran, against time. Run-out L(t): distance from the back wall
+    within which mass_fraction of the mass lies; front: furthest surface of the main
+    connected mass; furthest: max(y + r) over all particles."""
 
-    final_m: float = Field(ge=0.0)
-    time_s: list[float]
-    length_m: list[float]
-    mass_fraction: float = Field(gt=0.0, le=1.0)
-    front_final_m: float | None = Field(None, ge=0.0)
-    furthest_final_m: float | None = Field(None, ge=0.0)
-    front_m: list[float] | None = None
-    furthest_m: list[float] | None = None
+    final_m: float = Field(ge=0.0, description="Run-out L at the end of the run, m from the back wall.")
+    time_s: list[float] = Field(description="Output times since the gate opened, s.")
+    length_m: list[float] = Field(description="Run-out L at each output time, m.")
+    mass_fraction: float = Field(gt=0.0, le=1.0, description="L is where this fraction of the mass lies behind (0.95).")
+    front_final_m: float | None = Field(
+        None, ge=0.0, description="Front at the end: furthest surface of the mass still connected "
+        "to the deposit, m.")
+    furthest_final_m: float | None = Field(
+        None, ge=0.0, description="Furthest surface of any particle at the end (stray ones included), m.")
+    front_m: list[float] | None = Field(None, description="Front at each output time, m.")
+    furthest_m: list[float] | None = Field(None, description="Furthest particle surface at each output time, m.")
     definition: str | None = Field(None, description="The exact quantile definition used.")
     stop_reason: Literal["at_rest", "end_time"] | None = Field(
         None, description='"at_rest": the deposit met run.rest and the run ended there; '
@@ -222,10 +246,11 @@ class RunoutSummary(ResultModel):
 
 
 class ProfilesSummary(ResultModel):
-    """Free-surface profile along the channel (the full h(y, t) is in result.h5)."""
+    """The shape of the deposit: its free-surface height along the channel, averaged
+    over the width (the full h(y, t) is in result.h5)."""
 
-    bin_width_m: float = Field(gt=0.0)
-    deposit_height_at_back_wall_m: float = Field(ge=0.0)
+    bin_width_m: float = Field(gt=0.0, description="Width of the bins along y the height is measured in, m.")
+    deposit_height_at_back_wall_m: float = Field(ge=0.0, description="Final deposit height at the back wall, m.")
     final_slope_angle_deg: float | None = Field(None, description="Slope of the final deposit, degrees.")
     definition: str | None = Field(None, description="How the free surface is defined.")
     y_m: list[float] | None = Field(None, description="Bin centres, m.")
@@ -238,7 +263,8 @@ class ProfilesSummary(ResultModel):
 
 
 class FieldsSummary(ResultModel):
-    """The coarse-graining grid and kernel actually used (also when only peaks were asked
+    """Continuum fields (density, velocity) smoothed from the particles by coarse-graining
+    on a grid in the (y, z) plane. The coarse-graining grid and kernel actually used (also when only peaks were asked
     for): enough to recompute the fields from the particles (engine/observables/coarse_grain.py)."""
 
     kernel: Literal["gaussian"] | None = Field(None, description="Kernel shape (seed eq. 4).")
@@ -257,19 +283,19 @@ class Peak(ResultModel):
     """Extreme of one coarse-grained velocity component over space and time; all null
     when no grid node was dense enough."""
 
-    value_m_s: float | None
-    time_s: float | None
-    y_m: float | None
-    z_m: float | None
+    value_m_s: float | None = Field(description="The peak velocity, m/s.")
+    time_s: float | None = Field(description="When it occurred, s since the gate opened.")
+    y_m: float | None = Field(description="Where: distance from the back wall, m.")
+    z_m: float | None = Field(description="Where: height above the floor, m.")
 
 
 class PeaksSummary(ResultModel):
-    """The seed's Table 2: peak v_y and most negative v_z of the coarse-grained field
+    """The fastest flow: the seed's Table 2, peak v_y and most negative v_z of the coarse-grained field
     (fields.*), over the grid nodes denser than min_density_kg_m3 =
     mask_fraction_of_bulk x bulk_solid_fraction x particle_density_kg_m3."""
 
-    vy: Peak
-    vz: Peak
+    vy: Peak = Field(description="Largest v_y (along the channel, away from the back wall).")
+    vz: Peak = Field(description="Most negative v_z (vertical, negative downwards).")
     min_density_kg_m3: float | None = Field(
         None, ge=0.0, description="Grid nodes at or below this density were not considered.")
     mask_fraction_of_bulk: float | None = Field(None, gt=0.0, description="The mask's fraction of the bulk density.")
@@ -279,15 +305,17 @@ class PeaksSummary(ResultModel):
 
 
 class CostSummary(ResultModel):
-    """particle_steps counts settling and collapse (of every run of the job: main,
+    """What the run cost in computer time. particle_steps counts settling and collapse (of every run of the job: main,
     companion, ensemble); particle_steps_per_s divides it by stepping_wall_time_s, the wall
     time spent stepping (compilation excluded); null when nothing was stepped."""
 
-    wall_time_s: float = Field(ge=0.0)
-    particle_steps: int = Field(ge=0)
-    particle_steps_per_s: float | None = Field(ge=0.0)
-    compile_time_s: float = Field(ge=0.0)
-    stepping_wall_time_s: float | None = Field(None, ge=0.0)
+    wall_time_s: float = Field(ge=0.0, description="Elapsed time of the job, s (kernel compilation excluded).")
+    particle_steps: int = Field(
+        ge=0, description="Particles x time steps, summed over every run of the job: the unit of work.")
+    particle_steps_per_s: float | None = Field(
+        ge=0.0, description="Speed: particle_steps / stepping_wall_time_s; null when nothing was stepped.")
+    compile_time_s: float = Field(ge=0.0, description="One-off loading/compilation of the engine's kernels, s.")
+    stepping_wall_time_s: float | None = Field(None, ge=0.0, description="Wall time spent stepping, s.")
     runs: int | None = Field(None, ge=1, description="Engine runs in this job (main + companion + seeds).")
     parallel_runs: int | None = Field(
         None, ge=1, description="How many of those runs went on at once (processes or workers): 1 when "
@@ -302,33 +330,36 @@ class ErrorEstimate(ResultModel):
     """Absolute error estimates from one source, in the units their keys name."""
 
     method: str = Field(min_length=1, description="How it was estimated, human-readable.")
-    runout_m: float = Field(ge=0.0)
+    runout_m: float = Field(ge=0.0, description="Estimated error of the run-out L, m.")
     peak_vy_m_s: float | None = Field(None, ge=0.0, description="Null when peaks were not requested.")
     peak_vz_m_s: float | None = Field(None, ge=0.0, description="Null when peaks were not requested.")
     seeds: int | None = Field(None, ge=2, description="Runs behind a seed spread.")
 
 
 class ErrorEstimates(ResultModel):
-    """By source: a companion run at 2 dt (time step), an ensemble of seeds (packing), a
+    """Error estimates by source: a companion run at 2 dt (time step), an ensemble of seeds (packing), a
     study of the same scene, or the stop at rest (from a study's full-window reference
     run). Only sources that were actually run appear."""
 
-    time_step: ErrorEstimate | None = None
-    seed_spread: ErrorEstimate | None = None
-    study: ErrorEstimate | None = None
+    time_step: ErrorEstimate | None = Field(
+        None, description="|answer - answer of a companion run at twice the time step|.")
+    seed_spread: ErrorEstimate | None = Field(
+        None, description="Sample standard deviation over runs with other random packings (run.seeds).")
+    study: ErrorEstimate | None = Field(None, description="From a time-step study of the same scene.")
     stop_at_rest: ErrorEstimate | None = Field(
         None, description="|answer at the stop - answer of a full end_time_s run|, from a study's "
         "reference run; only for a run that stopped at rest.")
 
 
 class AccuracySummary(ResultModel):
-    """The time-step level the run used and what is known about its error (issue 5).
-    Never invented: without any source `estimates` is null and `note` says so."""
+    """How far the answers can be trusted: the time-step level the run used and what is
+    known about its error (issue 5). Never invented: without any source `estimates` is
+    null and `note` says so."""
 
-    dt_s: float = Field(gt=0.0)
+    dt_s: float = Field(gt=0.0, description="Time step, s.")
     dt_fraction_of_tc: float | None = Field(gt=0.0, description="dt / t_c.")
-    estimates: ErrorEstimates | None
-    note: str | None = None
+    estimates: ErrorEstimates | None = Field(description="Error estimates by source; null when none was run.")
+    note: str | None = Field(None, description="What is (not) known about the error, in words.")
 
     @model_validator(mode="after")
     def _honest(self) -> AccuracySummary:
@@ -346,20 +377,21 @@ class SoftwareInfo(ResultModel):
 
 
 class RunResult(ResultModel):
-    """The whole result.json. Blocks for outputs that were not requested are null;
-    run-out, numerics and cost are always there."""
+    """The whole result.json of one granular column collapse. Blocks for outputs that were
+    not requested are null; run-out, numerics and cost are always there. The words are
+    explained in docs/glossary.md."""
 
-    schema_version: Literal[1] = 1
+    schema_version: Literal[1] = Field(1, description="Version of this layout (1).")
     software: SoftwareInfo | None = Field(None, description="What wrote this result.")
     request: dict[str, Any] | None = Field(
         None, description="The request this result answers (a SimulationRequest as validated: defaults filled in, nulls left out).")
-    column: ColumnSummary
-    contact: ContactSummary
-    numerics: NumericsSummary
-    runout: RunoutSummary
-    profiles: ProfilesSummary | None = None
-    fields: FieldsSummary | None = None
-    peaks: PeaksSummary | None = None
-    cost: CostSummary
-    accuracy: AccuracySummary
-    warnings: list[str] = Field(default_factory=list)
+    column: ColumnSummary = Field(description="The column as it stood at release: height H, aspect ratio, mass, grading.")
+    contact: ContactSummary = Field(description="Collision time t_c and restitution of the contacts, which set the time step.")
+    numerics: NumericsSummary = Field(description="How the simulation was stepped: time step, step counts, overlaps, energy balance.")
+    runout: RunoutSummary = Field(description="How far the material ran: run-out L, front and furthest particle against time.")
+    profiles: ProfilesSummary | None = Field(None, description="The deposit's surface height along the channel; null unless requested.")
+    fields: FieldsSummary | None = Field(None, description="The coarse-graining grid and kernel of the velocity/density fields; null unless requested.")
+    peaks: PeaksSummary | None = Field(None, description="Peak flow velocities with their time and place (the seed's Table 2); null unless requested.")
+    cost: CostSummary = Field(description="Computer time: wall time, particle-steps, speed.")
+    accuracy: AccuracySummary = Field(description="What is known about the error of L and the peaks (time step, seed spread).")
+    warnings: list[str] = Field(default_factory=list, description="Things a designer should know about this run, in words.")
