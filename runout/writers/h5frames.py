@@ -58,10 +58,11 @@ class FrameStream:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.counts = {"fields": 0, "particles": 0}
-        # HDF5 1.10's chunk index for extendable datasets (an extensible array) keeps the
-        # library's own memory flat over thousands of appended frames (the 1.8 B-tree
-        # grew by 3 MB a thousand frames here); every HDF5 >= 1.10 reader opens it
-        self.file: h5py.File | None = h5py.File(self.path, "w", libver=("v110", "latest"))
+        # The earliest file format on purpose: HDF5 1.10's (libver "v110") would keep the
+        # library's memory flatter while appending (+1.2 MB instead of +8.6 MB over 3000
+        # frames), but its superblock marks the file open for writing, so after a killed
+        # worker the next attempt could not reopen it to resume (tested).
+        self.file: h5py.File | None = h5py.File(self.path, "w")
 
     # -- writing --------------------------------------------------------------------
     def append_fields(self, time_s: float, y_m: np.ndarray, z_m: np.ndarray,

@@ -113,3 +113,30 @@ def test_the_state_a_run_carries_does_not_grow_with_its_frames(tmp_path, outputs
     smallest_frame = min(one_field_frame, one_particle_frame)
     # 35 more frames held in memory would add 35 frames; the scalar series add ~0.4 kB a frame
     assert sizes[40] - sizes[5] < 0.25 * 35 * smallest_frame
+
+
+def test_a_stream_left_open_by_a_killed_process_reopens_from_its_checkpoint_state(tmp_path):
+    """A worker killed while its frames file is open: the next attempt must reopen it."""
+    import pickle
+    import subprocess
+    import sys
+
+    state = tmp_path / "state.pickle"
+    code = f"""
+import os, pickle, numpy as np
+from runout.writers.h5frames import FrameStream
+s = FrameStream({str(tmp_path / 'frames.h5')!r})
+y, z = np.linspace(0, 1, 5), np.linspace(0, 1, 4)
+for i in range(3):
+    s.append_fields(0.1 * i, y, z, *(np.full((4, 5), float(i)),) * 3)
+open({str(state)!r}, "wb").write(pickle.dumps(s))
+s.append_fields(0.3, y, z, *(np.full((4, 5), 3.0),) * 3)  # after the checkpoint
+os._exit(0)  # killed: no close
+"""
+    subprocess.run([sys.executable, "-c", code], check=True)
+    stream = pickle.loads(state.read_bytes())
+    try:
+        assert stream.file["fields/time_s"].shape == (3,)  # the frame after the checkpoint is dropped
+        assert stream.file["fields/vy_m_s"][2, 0, 0] == 2.0
+    finally:
+        stream.close()
