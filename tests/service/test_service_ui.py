@@ -132,9 +132,11 @@ def text_of(driver, css: str) -> str:
     return driver.execute_script("const e = document.querySelector(arguments[0]); return e ? e.innerText : ''", css)
 
 
-def severe_console_errors(driver) -> list[str]:
+def severe_console_errors(driver, expected: tuple[str, ...] = ()) -> list[str]:
+    """Script errors and blocked loads (a CSP violation is one); the browser also logs each
+    non-2xx fetch, `expected` are those the test provoked."""
     return [e["message"] for e in driver.get_log("browser") if e["level"] == "SEVERE"
-            and "favicon" not in e["message"]]
+            and "favicon" not in e["message"] and not any(x in e["message"] for x in expected)]
 
 
 @pytest.mark.slow
@@ -160,6 +162,17 @@ def test_a_person_pastes_a_key_submits_a_preset_watches_it_finish_and_opens_it(s
     driver.find_element(By.CSS_SELECTOR, "details summary").click()
     driver.execute_script("const b = document.getElementById('body'); b.value = arguments[0];"
                           "b.dispatchEvent(new Event('change'));", json.dumps(tiny_request()))
+    # a refused request: the API's problem details, field by field, in the page
+    box = driver.find_element(By.ID, "end-time")
+    box.clear()
+    box.send_keys("0.01")  # below run.output_interval_s
+    driver.find_element(By.ID, "submit").click()
+    wait_until(lambda: "error" in (driver.find_element(By.ID, "submit-message").get_attribute("class") or ""),
+               15, what="the refusal")
+    refusal = text_of(driver, "#submit-message")
+    assert "output_interval_s" in refusal, refusal
+    assert not driver.find_elements(By.CSS_SELECTOR, "#jobs tbody tr")
+
     for field, value in (("end-time", "0.2"), ("seed", "7"), ("seeds", "8")):
         box = driver.find_element(By.ID, field)
         box.clear()
@@ -219,7 +232,9 @@ def test_a_person_pastes_a_key_submits_a_preset_watches_it_finish_and_opens_it(s
     assert not text_of(driver, "#message").startswith("Could not"), text_of(driver, "#message")
 
     # nothing the policy blocked, no script errors
-    assert not severe_console_errors(driver), severe_console_errors(driver)
+    errors = severe_console_errors(driver, expected=("/v1/simulations - Failed to load resource: the server "
+                                                     "responded with a status of 422",))
+    assert not errors, errors
     if os.environ.get("RUNOUT_UI_SCREENSHOT"):
         driver.save_screenshot(os.environ["RUNOUT_UI_SCREENSHOT"])
 
