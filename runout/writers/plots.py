@@ -205,10 +205,10 @@ def profiles_figure(record: RunRecord):
                 ls="none", clip_on=False, zorder=5)
         ax.plot([seed.runout_m], [0.0], marker="^", ms=9, mfc="white", mec="C3", mew=1.6,
                 ls="none", clip_on=False, zorder=5)
-        ax.annotate("seed H", xy=(0.0, seed.height_m), xytext=(9, -12), textcoords="offset points",
-                    color="C3", fontsize="small")
-        ax.annotate("seed L", xy=(seed.runout_m, 0.0), xytext=(6, 4), textcoords="offset points",
-                    color="C3", fontsize="small")
+        label = dict(textcoords="offset points", color="C3", fontsize="small", zorder=6,
+                     bbox=dict(fc="white", ec="none", alpha=0.85, pad=1.0))
+        ax.annotate("seed H", xy=(0.0, seed.height_m), xytext=(9, -12), **label)
+        ax.annotate("seed L", xy=(seed.runout_m, 0.0), xytext=(6, 4), **label)
         _footnote(fig, ax, f"{seed.summary_line()}; ours: H = "
                   f"{_summary_value(record, 'column', 'height_m')}, final L = "
                   f"{_summary_value(record, 'runout', 'final_m')}")
