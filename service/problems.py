@@ -20,6 +20,7 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
 log = logging.getLogger(__name__)
 
@@ -149,6 +150,17 @@ def validation_problem(errors: list[dict]) -> ProblemException:
 
 # --- handlers ------------------------------------------------------------------------
 
+def allowed_methods(app, path: str) -> list[str]:
+    """Every method some route serves at `path` (Starlette's 405 names only the first
+    route that matched the path, e.g. POST of /v1/simulations without its GET)."""
+    allowed = []
+    for method in ("DELETE", "GET", "HEAD", "OPTIONS", "PATCH", "POST", "PUT"):
+        scope = {"type": "http", "path": path, "method": method, "root_path": "", "path_params": {}, "app": app}
+        if any(route.matches(scope)[0] == Match.FULL for route in app.router.routes):
+            allowed.append(method)
+    return allowed
+
+
 def install_handlers(app, body_model: type[BaseModel] | None) -> None:
     """problem+json for endpoint problems, validation, HTTP errors and anything unexpected."""
 
@@ -164,6 +176,12 @@ def install_handlers(app, body_model: type[BaseModel] | None) -> None:
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException):
         title = HTTPStatus(exc.status_code).phrase
+        if exc.status_code == 405:
+            allowed = allowed_methods(app, request.url.path)
+            return problem_response(
+                request, 405, title, f"{request.method} is not a method of {request.url.path}; it allows "
+                f"{', '.join(allowed)}", kind="method-not-allowed", headers={"Allow": ", ".join(allowed)},
+                allowed=allowed)
         return problem_response(request, exc.status_code, title, str(exc.detail), headers=exc.headers)
 
     @app.exception_handler(Exception)

@@ -37,3 +37,21 @@ def test_field_errors_add_the_range_to_the_message():
                      "message": "Input should be greater than 0 (allowed range (0, 100])"}
     [query] = field_errors([{"loc": ("query", "limit"), "msg": "too big", "type": "le"}], SimulationRequest)
     assert query["field"] == "limit" and query["in"] == "query"
+
+
+def test_405_allow_lists_every_method_of_the_path(tmp_path):
+    from service_support import LiveServer
+
+    from service import auth
+    from service.settings import Settings
+
+    with LiveServer(Settings(data_dir=tmp_path / ".runout")) as live:
+        key = auth.issue_key(live.app.state.store, "t")
+        with live.client(key) as client:
+            collection = client.request("OPTIONS", "/v1/simulations")
+            item = client.put("/v1/simulations/00000000-0000-4000-8000-000000000000")
+    assert collection.status_code == 405
+    assert collection.headers["allow"] == "GET, POST"
+    body = collection.json()
+    assert body["type"].endswith("method-not-allowed") and body["allowed"] == ["GET", "POST"]
+    assert item.status_code == 405 and item.headers["allow"] == "DELETE, GET"
