@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import Field, ValidationError, ValidatorFunctionWrapHandler, field_validator, model_validator
+from pydantic import ConfigDict, Field, ValidationError, ValidatorFunctionWrapHandler, field_validator, model_validator
 
 from . import limits as L
 from .base import RequestModel
@@ -48,8 +48,17 @@ class Material(RequestModel):
     density_kg_m3: float = L.bounded(L.DENSITY_KG_M3, "Particle (solid) density, kg/m^3.")
 
 
+def _kind_required(schema: dict) -> None:
+    """A PSD's `kind` is the union's tag: a request must name it (pydantic refuses a PSD
+    without it), so the published schema says it is required, its default
+    notwithstanding (the default serves Python code that builds one)."""
+    schema["required"] = ["kind", *[name for name in schema.get("required", []) if name != "kind"]]
+
+
 class MonodispersePsd(RequestModel):
     """Every particle has the same radius."""
+
+    model_config = ConfigDict(**RequestModel.model_config, json_schema_extra=_kind_required)
 
     kind: Literal["monodisperse"] = "monodisperse"
     radius_m: float = L.bounded(L.RADIUS_M, "Particle radius, m.")
@@ -71,6 +80,8 @@ class TablePsd(RequestModel):
     """Piecewise-linear cumulative distribution: `cumulative_fraction[i]` of the particles
     (by number or by mass, see `basis`) have a radius <= `radius_m[i]`; radii are sampled by
     inverse transform with linear interpolation between the points (the seed's Figure 2)."""
+
+    model_config = ConfigDict(**RequestModel.model_config, json_schema_extra=_kind_required)
 
     kind: Literal["table"] = "table"
     radius_m: list[RadiusM] = Field(

@@ -115,3 +115,20 @@ def test_a_succeeded_job_resource_validates(server, doc, a):
     done = a.get(f"/v1/simulations/{job_id}").json()
     assert done["state"] == "succeeded"
     validate(doc, "JobResource", done)
+
+
+def test_the_psd_tag_is_required_in_the_schema_as_the_api_requires_it():
+    import tempfile
+
+    from api_schemas import SimulationRequest, get_preset
+    from service.app import create_app
+    from service.settings import Settings
+
+    from pathlib import Path
+
+    schemas = create_app(Settings(data_dir=Path(tempfile.mkdtemp()))).openapi()["components"]["schemas"]
+    assert schemas["MonodispersePsd"]["required"][0] == "kind" and schemas["TablePsd"]["required"][0] == "kind"
+    body = get_preset("paper-mono-a1.1").as_json()
+    body["scene"]["particles"]["psd"].pop("kind")
+    with pytest.raises(ValueError):
+        SimulationRequest.model_validate(body)
