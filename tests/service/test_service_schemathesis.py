@@ -29,7 +29,7 @@ def test_schemathesis_finds_no_server_error_and_no_nonconformance(tmp_path):
         result = subprocess.run(
             ["schemathesis", "run", f"{service.url}/openapi.json", "-H", f"Authorization: Bearer {service.key}",
              "--max-examples", "4", "--checks", CHECKS, "--seed", "1", "--no-color"],
-            capture_output=True, text=True, timeout=300)
+            capture_output=True, text=True, timeout=300, cwd=tmp_path)  # its cache folder goes there
     finally:
         service.stop()
     assert result.returncode == 0, result.stdout[-6000:] + result.stderr[-2000:]
