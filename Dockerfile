@@ -3,7 +3,8 @@ FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
-    NUMBA_CACHE_DIR=/var/cache/numba
+    NUMBA_CACHE_DIR=/var/cache/numba \
+    RUNOUT_CACHE_DIR=/var/cache/runout
 
 RUN apt-get update \
     && apt-get install -y --no-install-recommends build-essential \
@@ -18,10 +19,15 @@ COPY service ./service
 COPY worker ./worker
 RUN pip install --no-cache-dir ".[postgres]" \
     && useradd --create-home --uid 1000 runout \
-    && mkdir -p /data /var/cache/numba \
-    && chown runout /data /var/cache/numba
+    && mkdir -p /data /artifacts /var/cache/numba /var/cache/runout \
+    && chown runout /data /artifacts /var/cache/numba /var/cache/runout
 
 USER runout
+# Every kernel variant and observable compiled into the image's caches (about 7 s a
+# variant), so a new container's first job loads them instead of compiling. The
+# /artifacts mount point is created here, owned by uid 1000, so that a named volume
+# mounted on it (docker-compose.yml) starts writable for the workers.
+RUN python -c "from runout.pipeline import warm_up; print(f'kernels compiled in {warm_up(all_variants=True):.0f} s')"
 WORKDIR /data
 EXPOSE 8000
 # The API; the worker service overrides this with `runout worker`.

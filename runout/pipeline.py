@@ -8,6 +8,7 @@ requested observers (runout.observers) on triggers, has the summary built
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass
@@ -53,15 +54,24 @@ class Progress:
     phase: str  # "settling" | "collapse"
 
 
-def warm_up() -> float:
+def warm_up(all_variants: bool = False) -> float:
     """Compile (or load from cache) the seed law's kernels and every observable; seconds spent.
 
     Workers call this at start so the first job does not pay for compilation. Other
-    kernel variants (scenes without some friction mode) load on first use.
+    kernel variants (scenes without some friction mode) load on first use, or here with
+    `all_variants` (an image build compiles them all into its kernel cache).
     """
     t0 = time.perf_counter()
+    requests = [_tiny_request()]
+    if all_variants:
+        body = requests[0].as_json()
+        for drop in itertools.chain.from_iterable(
+                itertools.combinations(("tangential", "rolling", "torsion"), k) for k in (1, 2, 3)):
+            contact = {k: v for k, v in body["scene"]["contact"].items() if k not in drop}
+            requests.append(SimulationRequest.model_validate({**body, "scene": {**body["scene"], "contact": contact}}))
     with _null_dir() as out:
-        run_request(_tiny_request(), out, write_files=False)
+        for request in requests:
+            run_request(request, out, write_files=False)
     return time.perf_counter() - t0
 
 

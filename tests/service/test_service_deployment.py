@@ -85,3 +85,18 @@ def test_docs_list_every_setting():
     text = (REPO / "docs" / "service.md").read_text()
     missing = [f"RUNOUT_{name.upper()}" for name in Settings.model_fields if f"`RUNOUT_{name.upper()}`" not in text]
     assert missing == []
+
+
+def test_the_image_owns_its_volumes_and_compiles_the_kernels_at_build():
+    text = (REPO / "Dockerfile").read_text()
+    compose = yaml.safe_load(COMPOSE.read_text())
+    ours = [service for service in compose["services"].values() if "build" in service]  # runout's image
+    assert ours
+    mounts = {volume.split(":")[1] for service in ours for volume in service.get("volumes", [])
+              if isinstance(volume, str) and ":" in volume}
+    created = re.search(r"mkdir -p ([^&\n]+)", text).group(1).split()
+    owned = re.search(r"chown runout ([^\n]+)", text).group(1).split()
+    for mount in mounts:  # every named volume's mount point exists and belongs to the user
+        assert mount in created and mount in owned, mount
+    assert "warm_up(all_variants=True)" in text and text.index("USER runout") < text.index("warm_up(")
+    assert "RUNOUT_CACHE_DIR=/var/cache/runout" in text and "/var/cache/runout" in owned
