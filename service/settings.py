@@ -31,6 +31,9 @@ class Settings(BaseSettings):
     artifacts_dir: Path | None = Field(None, description="Shared result files; unset = data_dir/artifacts.")
 
     # Who may call.
+    cors_origins: list[str] = Field(
+        default_factory=list, description="Browser origins allowed to call the API (CORS), e.g. "
+        '["https://tools.example.com"] as JSON; empty (the default) = no CORS headers, same-origin only.')
     allow_anonymous: bool = Field(False, description="Accept requests without an API key (tenant 'anonymous').")
 
     # Limits checked before a job is queued.
