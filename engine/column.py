@@ -196,7 +196,8 @@ def run_collapse(
 
     start_step > 0 resumes a restored column at that many steps after the release: the
     triggers up to and including it have fired already. after_stop(steps since release)
-    is called after each output stop, where the state is complete (a checkpoint point).
+    is called after each output stop after the release, where the state is complete (a
+    checkpoint point; none at step 0, which a resume could not tell from a fresh start).
 
     With `rest`, the at-rest criterion (engine.rest) is checked about every
     rest.check_interval_s, at each step of the first trigger's schedule (the outputs) and
@@ -246,8 +247,8 @@ def run_collapse(
                         t.action(snap)  # the last frame is the stopped state
                 stopped = True
                 break
-        if after_stop is not None and done < total and stop in outputs:
-            after_stop(done)
+        if after_stop is not None and 0 < done < total and stop in outputs:
+            after_stop(done)  # not at the release: start_step 0 means a fresh start
     if not stopped and done < total:
         sim.run(total - done, on_chunk=on_chunk, should_cancel=should_cancel, check=check)
         done = total

@@ -140,3 +140,23 @@ os._exit(0)  # killed: no close
         assert stream.file["fields/vy_m_s"][2, 0, 0] == 2.0
     finally:
         stream.close()
+
+
+def test_a_crash_right_after_the_first_checkpoint_resumes_identically(tmp_path):
+    """The first checkpoint comes after the release's output (a checkpoint at step 0 would
+    resume as a fresh start and record t = 0 twice: found by a family kill test)."""
+    req = request(end_time_s=0.2, output_interval_s=0.02)
+    whole = run_request(req, tmp_path / "whole")
+    ckpt = Checkpointer(tmp_path / "job.checkpoint", interval_s=0.0)
+
+    def crash_after_the_first_checkpoint():
+        if ckpt.saved >= 1:
+            raise Crash
+        return False
+
+    with pytest.raises(Crash):
+        run_request(req, tmp_path / "a", checkpoint=ckpt, should_cancel=crash_after_the_first_checkpoint)
+    assert ckpt.load().in_progress.steps_since_release > 0
+    resumed = run_request(req, tmp_path / "b", checkpoint=Checkpointer(ckpt.path, interval_s=3600.0))
+    assert resumed["runout"]["time_s"] == whole["runout"]["time_s"]
+    assert resumed["runout"]["length_m"] == whole["runout"]["length_m"]

@@ -81,3 +81,36 @@ def test_cancelling_the_simulation_cancels_every_run(service):
         assert final["state"] == "cancelled"
         wait_until(lambda: all(r["state"] == "cancelled" for r in client.get(job["id"])["runs"]), 60, 0.2,
                    what="every run cancelled")
+
+
+def test_a_worker_killed_in_a_run_of_the_family_is_replaced_and_the_family_gathers_once(service, tmp_path):
+    """SIGKILL the worker holding the main run once it has checkpointed: the run resumes on
+    attempt 2, the family still gathers into the sequential result."""
+    import os
+    import signal
+
+    from service_support import lease_pid, medium_request
+
+    body = medium_request(end_time_s=1.5)
+    body["run"]["seeds"] = [2]
+    store = service.store()
+    try:
+        with service.client() as client:
+            job = client.submit(body)
+            main_run = job["runs"][0]["id"]
+            checkpoint = service.data_dir / "artifacts" / f"{main_run}.checkpoint"
+
+            def checkpointed():
+                row = store.get_job(main_run)
+                return row if row.state == "running" and checkpoint.exists() else None
+
+            row = wait_until(checkpointed, 180, 0.05, what="main run checkpointed")
+            os.kill(lease_pid(row.lease_owner), signal.SIGKILL)
+            final = watch(client, job["id"], timeout_s=240)[-1]
+            assert final["state"] == "succeeded", service.log_tail()
+            summary = client.result(job["id"])
+        assert store.get_job(main_run).attempt == 2
+    finally:
+        store.close()
+    local = run_request(SimulationRequest.model_validate(body), tmp_path)
+    assert without_timings(summary) == without_timings(local)
