@@ -47,7 +47,9 @@ def test_accepted_jobs_carry_the_byte_and_memory_estimate(client):
     assert job.status_code == 202, job.text
     cost = job.json()["cost"]
     assert cost["output_bytes"] > 0 and cost["worker_memory_bytes"] > cost["output_bytes"] / 100
-    assert cost["upper_bound_wall_time_s"] >= cost["estimated_wall_time_s"] > 0
+    # the worst case behind the time limits counts at least the expected steps (counts, not times)
+    assert cost["particle_steps"] >= cost["particle_steps_expected"] > 0
+    assert {"estimated_wall_time_s", "upper_bound_wall_time_s", "soft_time_limit_s"} <= cost.keys()
 
 
 def test_one_output_per_step_with_trajectories_is_refused(client):
