@@ -209,7 +209,8 @@ def _settling_max(request) -> float | None:
 def cmd_run(args) -> int:
     from engine.errors import SimulationFailed
     from engine.timestep import TimeStepTooLarge
-    from runout.ensemble import default_jobs, run_parallel
+    from runout.cores import available_cores
+    from runout.ensemble import run_parallel
     from runout.pipeline import planned_runs, run_request
     from runout.plan import RequestNotRunnable
 
@@ -218,7 +219,7 @@ def cmd_run(args) -> int:
     if not args.ignore_limits:
         check_limits(request)
     out = prepare_out(args.out)
-    jobs = args.jobs if args.jobs is not None else default_jobs()
+    jobs = args.jobs if args.jobs is not None else available_cores()
     try:
         with working(args, request) as progress:
             if jobs > 1 and len(planned_runs(request)) > 1:

@@ -23,7 +23,6 @@ from typing import Callable
 from api_schemas.request import SimulationRequest
 
 from .checkpoint import Checkpointer, JobState
-from .cores import available_cores as default_jobs
 from .observers import Outcome
 from .pipeline import (FRAMES_FILE, Progress, ProgressMeter, _load_kernels, planned_runs, simulate,
                        summarise_and_write)

@@ -14,7 +14,8 @@ series kept to the end. docs/reliability.md compares these with measured runs.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
+from typing import ClassVar
 
 from api_schemas.request import SimulationRequest
 
@@ -46,6 +47,10 @@ FLOAT = 8
 class Footprint:
     """Counts and byte estimates; every *_bytes is an upper bound."""
 
+    #: The figures a job's `cost` publishes (service.cost.CostEstimate.as_dict).
+    PUBLISHED: ClassVar[tuple[str, ...]] = ("output_bytes", "worker_memory_bytes", "output_frames",
+                                            "field_grid_points", "trajectory_frames")
+
     output_frames: int  # output stops of the collapse (run-out, profiles, fields)
     field_grid_points: int  # Ny x Nz, 0 when no fields are computed
     field_frames_stored: int
@@ -55,8 +60,6 @@ class Footprint:
     output_bytes: int
     worker_memory_bytes: int
 
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def stops(period_s: float, dt_s: float, total_steps: int) -> int:

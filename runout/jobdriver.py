@@ -338,10 +338,11 @@ def _run_of_ensemble(store: JobStore, job: Job, artifacts_dir: Path, lease: "_Le
     parent = store.get_job(job.parent_id)
     request = SimulationRequest.model_validate(parent.request)
     index = int(job.request[RUN_INDEX])
-    kind, seed, _ = planned_runs(request)[index]
+    run = planned_runs(request)[index]
+    kind, seed, _ = run
     t0 = time.perf_counter()
     compile_s = _load_kernels(request)
-    meter = ProgressMeter(request, [planned_runs(request)[index]], lease.on_progress)
+    meter = ProgressMeter(request, [run], lease.on_progress)
     frames = artifacts.frames_path(artifacts_dir, parent.id) if index == 0 else None
     outcome = run_one(request, index, frames_path=frames, should_cancel=lease.should_cancel, checkpoint=checkpointer,
                       on_chunk=lambda report, phase: meter(report.steps, report.wall_time_s, report.time_s, phase))

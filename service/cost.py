@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 from engine.timestep import TimeStepTooLarge
-from runout.footprint import footprint
+from runout.footprint import Footprint, footprint
 from runout.plan import RequestNotRunnable, plan
 
 from .settings import Settings
@@ -35,14 +35,16 @@ class CostEstimate:
     upper_bound_wall_time_s: float  # worst case at a conservative throughput
     soft_time_limit_s: float
     hard_time_limit_s: float
-    output_bytes: int  # upper bound, see runout.footprint
-    worker_memory_bytes: int
-    output_frames: int
-    field_grid_points: int
-    trajectory_frames: int
+    footprint: Footprint  # bytes stored, worker memory and the counts behind them
+
+    def __getattr__(self, name: str):
+        """The footprint's figures read as the estimate's own (estimate.output_bytes)."""
+        return getattr(self.__dict__["footprint"], name)
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        """The job's `cost`: the estimate, with the footprint's PUBLISHED figures beside it."""
+        figures = {k: v for k, v in asdict(self).items() if k != "footprint"}
+        return {**figures, **{name: getattr(self.footprint, name) for name in Footprint.PUBLISHED}}
 
 
 @dataclass(frozen=True)
@@ -65,7 +67,6 @@ def estimate(request, settings: Settings) -> CostEstimate:
     Raises engine.timestep.TimeStepTooLarge for a dt above the stable limit and
     runout.plan.RequestNotRunnable for step or particle counts that cannot run."""
     p = plan(request)
-    f = footprint(request, p)
     steps = p.collapse_steps + p.settling_steps_max
     bound_s = settings.fixed_cost_s + p.particle_steps_max / settings.assumed_particle_steps_per_s
     expected_s = settings.fixed_cost_s + p.particle_steps_estimate / settings.calibrated_particle_steps_per_s
@@ -76,9 +77,7 @@ def estimate(request, settings: Settings) -> CostEstimate:
         simulated_time_s=request.run.settling.max_time_s + request.run.end_time_s, steps=steps, runs=p.runs,
         particle_steps=p.particle_steps_max, particle_steps_expected=p.particle_steps_estimate,
         estimated_wall_time_s=expected_s, upper_bound_wall_time_s=bound_s, soft_time_limit_s=soft_s,
-        hard_time_limit_s=soft_s + settings.hard_time_limit_grace_s, output_bytes=f.output_bytes,
-        worker_memory_bytes=f.worker_memory_bytes, output_frames=f.output_frames,
-        field_grid_points=f.field_grid_points, trajectory_frames=f.trajectory_frames,
+        hard_time_limit_s=soft_s + settings.hard_time_limit_grace_s, footprint=footprint(request, p),
     )
 
 

@@ -161,9 +161,10 @@ def submit(body: SimulationRequest, response: Response, settings: SettingsDep, s
     return family_resource(store, job, settings)
 
 
-def family_resource(store: JobStore, job: Job, settings) -> dict:
+def family_resource(store: JobStore, job: Job, settings, runs: list[Job] | None = None) -> dict:
     """The simulation's resource; an ensemble's with its runs (state and progress of all)."""
-    return job_resource(job, settings.resolved_artifacts_dir, runs=store.children(job.id))
+    runs = store.children(job.id) if runs is None else runs
+    return job_resource(job, settings.resolved_artifacts_dir, runs=runs)
 
 
 def encode_cursor(job: Job) -> str:
@@ -195,8 +196,9 @@ def list_simulations(
     page, more = jobs[:limit], len(jobs) > limit
     next_cursor = encode_cursor(page[-1]) if more else None
     query = f"limit={limit}" + (f"&state={state}" if state else "")
+    runs = store.children_of([job.id for job in page])  # one query for the page, not one a job
     return {
-        "items": [family_resource(store, job, settings) for job in page],
+        "items": [family_resource(store, job, settings, runs[job.id]) for job in page],
         "next_cursor": next_cursor,
         "links": {"next": f"{SIMULATIONS}?{query}&cursor={next_cursor}" if more else None},
     }

@@ -195,9 +195,13 @@ class JobStore(abc.ABC):
     def fail_queued(self, job_id: str, error: dict, now: float | None = None) -> bool:
         """Queued -> failed with `error` (the job could not be handed to a worker)."""
 
-    @abc.abstractmethod
     def children(self, parent_id: str) -> list[Job]:
-        """Jobs of a study, in creation order."""
+        """Jobs of a study (an ensemble simulation's runs), in creation order."""
+        return self.children_of([parent_id])[parent_id]
+
+    @abc.abstractmethod
+    def children_of(self, parent_ids: list[str]) -> dict[str, list[Job]]:
+        """The children of each of these jobs in one query (a page of a list), in creation order."""
 
     @abc.abstractmethod
     def ready_studies(self) -> list[str]:

@@ -203,9 +203,15 @@ class SqlJobStore(JobStore):
             {"id": job_id, "now": _now(now), "error": self._encode_json(error)})
         return bool(rows)
 
-    def children(self, parent_id):
-        return self._jobs("SELECT * FROM jobs WHERE parent_id = %(id)s ORDER BY created_at, id",
-                          {"id": parent_id})
+    def children_of(self, parent_ids):
+        found: dict[str, list[Job]] = {str(p): [] for p in parent_ids}
+        if found:
+            params = {f"p{i}": p for i, p in enumerate(found)}
+            marks = ", ".join(f"%({name})s" for name in params)
+            for job in self._jobs(f"SELECT * FROM jobs WHERE parent_id IN ({marks}) ORDER BY created_at, id",
+                                  params):
+                found[str(job.parent_id)].append(job)
+        return found
 
     def ready_studies(self):
         rows = self._query(

@@ -29,8 +29,9 @@ from .strict import StrictRoute
 router = APIRouter(prefix=STUDIES, tags=["studies"], route_class=StrictRoute)
 
 
-def _resource(store: JobStore, study: Job, settings) -> dict:
-    return study_resource(study, store.children(study.id), settings.resolved_artifacts_dir)
+def _resource(store: JobStore, study: Job, settings, children: list[Job] | None = None) -> dict:
+    children = store.children(study.id) if children is None else children
+    return study_resource(study, children, settings.resolved_artifacts_dir)
 
 
 def _limits_per_level(body: StudyRequest, settings) -> tuple[list[tuple[dict, dict]], dict]:
@@ -68,7 +69,8 @@ def list_studies(settings: SettingsDep, store: StoreDep, tenant: TenantDep,
     before = decode_cursor(cursor) if cursor else None
     stored_state = "queued" if state == "running" else state  # a running study is stored queued
     jobs = store.list_jobs(tenant, state=stored_state, kind="study", limit=limit + 1, before=before)
-    items = [_resource(store, job, settings) for job in jobs[:limit]]
+    children = store.children_of([job.id for job in jobs[:limit]])  # one query for the page
+    items = [_resource(store, job, settings, children[job.id]) for job in jobs[:limit]]
     if state is not None:
         items = [item for item in items if item["state"] == state]
     more = len(jobs) > limit
