@@ -30,3 +30,15 @@ def tiny(**changes) -> dict:
         else:
             body[key] = value
     return body
+
+
+#: What may differ between two runs of one request done differently (in order, side by
+#: side, on other workers): how long things took, and how many ran at once.
+TIMINGS = frozenset({"wall_time_s", "stepping_wall_time_s", "particle_steps_per_s", "compile_time_s",
+                     "parallel_runs"})
+
+
+def without_timings(summary: dict, also=()) -> dict:
+    """The result tree with the cost block's TIMINGS (and `also`) left out."""
+    drop = TIMINGS | set(also)
+    return {**summary, "cost": {k: v for k, v in summary["cost"].items() if k not in drop}}

@@ -11,20 +11,14 @@ from runout import ensemble
 from runout.cli import main
 from runout.pipeline import FRAMES_FILE, run_request
 
-from .scenes import tiny
+from .scenes import tiny, without_timings
 
-#: What may differ between a sequential and a parallel run: how long things took.
-TIMINGS = {"wall_time_s", "stepping_wall_time_s", "particle_steps_per_s", "compile_time_s", "parallel_runs"}
 
 
 def ensemble_request(outputs=("runout", "profiles", "fields", "peaks", "particles")):
     body = tiny(outputs=list(outputs))
     body["run"].update(seeds=[2, 3], companion_run=True)
     return SimulationRequest.model_validate(body)
-
-
-def without_timings(summary):
-    return {**summary, "cost": {k: v for k, v in summary["cost"].items() if k not in TIMINGS}}
 
 
 def datasets(path):

@@ -11,16 +11,13 @@ from api_schemas import SimulationRequest
 from runout import settled_cache
 from runout.pipeline import run_request
 
-from .scenes import tiny
-
-#: What a reused packing changes: how long it took and how many steps were computed.
-COST = {"wall_time_s", "stepping_wall_time_s", "particle_steps_per_s", "compile_time_s", "particle_steps"}
-
+from .scenes import tiny, without_timings
 
 def without_cost(summary):
+    """What a reused packing changes: how long it took and how many steps were computed."""
     column = {**summary["column"], "settling": {k: v for k, v in summary["column"]["settling"].items()
                                                 if k != "reused_from_cache"}}
-    return {**summary, "column": column, "cost": {k: v for k, v in summary["cost"].items() if k not in COST}}
+    return {**without_timings(summary, also=["particle_steps"]), "column": column}
 
 
 @pytest.fixture

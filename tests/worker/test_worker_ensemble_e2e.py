@@ -9,20 +9,16 @@ from service_support import ServiceProcesses, tiny_request, wait_until, watch
 from api_schemas import SimulationRequest
 from runout.pipeline import run_request
 from service import artifacts
+from tests.runout.scenes import without_timings
 
 pytestmark = pytest.mark.slow
 
-TIMINGS = {"wall_time_s", "stepping_wall_time_s", "particle_steps_per_s", "compile_time_s", "parallel_runs"}
 
 
 def ensemble(end_time_s=0.3, seeds=(2, 3)):
     body = tiny_request(end_time_s=end_time_s)
     body["run"].update(seeds=list(seeds), companion_run=True)
     return body
-
-
-def without_timings(summary):
-    return {**summary, "cost": {k: v for k, v in summary["cost"].items() if k not in TIMINGS}}
 
 
 @pytest.fixture(scope="module")
