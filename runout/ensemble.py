@@ -22,7 +22,7 @@ from typing import Callable
 
 from api_schemas.request import SimulationRequest
 
-from .checkpoint import Checkpointer, JobState
+from .resume import Checkpoint, JobState
 from .observers import Outcome
 from .pipeline import (FRAMES_FILE, Progress, ProgressMeter, _load_kernels, planned_runs, simulate,
                        summarise_and_write)
@@ -36,7 +36,7 @@ def stores_frames(request: SimulationRequest) -> bool:
 
 def run_one(request: SimulationRequest, index: int, *, frames_path: Path | None = None,
             on_chunk: Callable | None = None, should_cancel: Callable[[], bool] | None = None,
-            checkpoint: Checkpointer | None = None) -> Outcome:
+            checkpoint: Checkpoint | None = None) -> Outcome:
     """Run `planned_runs(request)[index]` alone; the main run streams its frames to
     `frames_path` (closed on return, so another process may finish the file). With a
     checkpoint, resume from it and write it at output stops (JobState.run_index = index)."""

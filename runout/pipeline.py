@@ -25,7 +25,7 @@ from engine.errors import Cancelled, SimulationFailed
 from engine.observables import coarse_grain, profiles, runout
 from engine.simulation import ChunkReport, features_of
 
-from .checkpoint import Checkpointer, InProgress, JobState
+from .resume import Checkpoint, InProgress, JobState
 from .observers import Observers, Outcome
 from .plan import SETTLING_GUESS_S, Plan, engine_law, engine_psd, particle_count, plan, scene_laws
 from .record import ProfileSeries, RunRecord
@@ -216,7 +216,7 @@ def run_request(
     should_cancel: Callable[[], bool] | None = None,
     write_files: bool = True,
     prior_study: tuple[str, dict] | None = None,
-    checkpoint: Checkpointer | None = None,
+    checkpoint: Checkpoint | None = None,
 ) -> dict:
     """Run the request (plus companion/ensemble runs it asks for), write files, return summary.
 

@@ -5,7 +5,7 @@ the client sees plus one child simulation job per planned run (`runout.pipeline.
 planned_runs`), whose request is only `{"run_index": i}`: the parent holds the request.
 Workers claim the children like any job (the parent waits: a job with children is never
 claimed by `claim_next`), each runs `runout.ensemble.run_one` and leaves its Outcome beside
-its checkpoint; the last child to end has the parent gathered (`runout.jobdriver`), into
+its checkpoint; the last child to end has the parent gathered (`worker.jobdriver`), into
 exactly the result a sequential run gives. Cancellation, crash recovery, tenant limits
 and deletion work on the family as they do for a study's levels.
 """

@@ -3,7 +3,7 @@
 A study is stored as a `study` job whose simulations (one per level and seed, from
 `runout.study.level_requests`) are inserted with it in one transaction and run on the
 workers like any other; the last one to end has the study assembled
-(runout.jobdriver.assemble_claimed_study) into study.json, study.h5 and
+(worker.jobdriver.assemble_claimed_study) into study.json, study.h5 and
 work_precision.png. A study counts once towards the tenant's active-jobs limit.
 """
 

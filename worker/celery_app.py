@@ -55,7 +55,7 @@ def make_celery(settings: Settings) -> Celery:
 
     @app.task(name=TASK_NAME, acks_late=True, reject_on_worker_lost=True, ignore_result=True)
     def run_job(job_id: str) -> None:
-        from runout.jobdriver import execute_job
+        from worker.jobdriver import execute_job
 
         store, wid = job_store()
         execute_job(store, job_id, settings.resolved_artifacts_dir, wid, lease_s=settings.lease_s,

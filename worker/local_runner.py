@@ -8,7 +8,7 @@ whose lease expired (a worker killed mid-job), so no job stays `running` forever
 
 Shutdown (`stop`, or SIGTERM/SIGINT through `stop_on_signals`): workers claim nothing
 more; a busy one checkpoints its job at the next output stop and hands it back to the
-queue (runout.jobdriver), or publishes it if it ends first; one still busy when
+queue (worker.jobdriver), or publishes it if it ends first; one still busy when
 RUNOUT_SHUTDOWN_GRACE_S is up is killed (its job is re-queued when its lease expires).
 Worker processes ignore SIGINT (Ctrl-C reaches the whole process group; the supervisor
 decides), treat their own SIGTERM like the supervisor's stop, and hand back their job
@@ -51,7 +51,7 @@ def worker_loop(settings_values: dict, stop) -> None:
     supervisor), terminated or orphaned."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _on_worker_sigterm)
-    from runout.jobdriver import run_claimed
+    from worker.jobdriver import run_claimed
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(processName)s %(levelname)s %(message)s")
     settings = Settings(**settings_values)
@@ -83,7 +83,7 @@ def reconcile_once(store, settings: Settings, me: str) -> None:
     """Re-queue expired leases; assemble studies whose jobs have all ended (the worker
     that ended the last one normally does it; this covers one that died meanwhile); remove
     ended jobs past RUNOUT_RETENTION_DAYS with their files (service.retention)."""
-    from runout.jobdriver import execute_job
+    from worker.jobdriver import execute_job
     from service.retention import sweep
 
     report = store.reconcile(settings.max_attempts)

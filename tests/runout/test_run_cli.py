@@ -160,7 +160,7 @@ class Crash(Exception):
 
 
 def test_a_run_resumed_from_its_checkpoint_equals_an_uninterrupted_one(tmp_path):
-    from runout.checkpoint import Checkpointer
+    from worker.checkpoint import Checkpointer
 
     body = tiny(outputs=["runout", "profiles", "fields", "peaks"])
     body["run"]["seeds"] = [2]  # two engine runs: the checkpoint must know which one it is in
@@ -192,7 +192,7 @@ def test_a_run_resumed_from_its_checkpoint_equals_an_uninterrupted_one(tmp_path)
 
 
 def test_an_unreadable_checkpoint_is_ignored(tmp_path):
-    from runout.checkpoint import Checkpointer
+    from worker.checkpoint import Checkpointer
 
     path = tmp_path / "job.checkpoint"
     path.write_bytes(b"not a pickle")

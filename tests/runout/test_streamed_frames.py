@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from api_schemas import SimulationRequest
-from runout.checkpoint import Checkpointer
+from worker.checkpoint import Checkpointer
 from runout.pipeline import FRAMES_FILE, run_request
 
 from .scenes import tiny

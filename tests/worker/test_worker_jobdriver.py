@@ -14,7 +14,7 @@ import pytest
 from service_support import tiny_request
 
 from engine.errors import Cancelled, SimulationFailed
-from runout import jobdriver
+from worker import jobdriver
 from service import artifacts
 from service.store_sqlite import SqliteStore
 

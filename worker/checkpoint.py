@@ -1,12 +1,10 @@
 """Checkpoints of long jobs: a redelivered job resumes where the last one left off.
 
-Written at output stops of the collapse (where the state is complete) at most every
-`interval_s` of wall time, atomically, as a pickle of the in-progress engine run (the
-Simulation with its contact history, the observers' series) and of the runs already
-finished. Resuming from one gives bitwise the same result as an uninterrupted run,
-because stepping does not depend on how the steps are chunked. The file lives in the
-service's own artifacts store, written only by its workers; it is not an interchange
-format and is deleted when the job ends.
+Written at output stops of the collapse at most every `interval_s` of wall time,
+atomically, as a pickle of the in-progress run's `runout.resume.JobState` (the Simulation
+with its contact history, the observers' series, the runs already finished). The file
+lives in the service's own artifacts store, written only by its workers; it is not an
+interchange format and is deleted when the job ends.
 """
 
 from __future__ import annotations
@@ -14,38 +12,12 @@ from __future__ import annotations
 import logging
 import pickle
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
-from .writers.atomic import atomic_write_bytes
+from runout.resume import FORMAT_VERSION, JobState
+from runout.writers.atomic import atomic_write_bytes
 
 log = logging.getLogger(__name__)
-
-FORMAT_VERSION = 2  # 2: streamed frames (FrameStream) and the collapse's rest window
-
-
-@dataclass
-class InProgress:
-    """The engine run that was collapsing when the checkpoint was taken."""
-
-    column: object  # engine.column.PreparedColumn (its Simulation)
-    observers: object  # runout.observers.Observers (shares that Simulation)
-    steps_since_release: int
-    released_j: float  # kinetic + potential + elastic at the release
-    settling_steps: int
-
-
-@dataclass
-class JobState:
-    """Everything needed to go on: which run of the request, and what came before it."""
-
-    run_index: int
-    outcomes: dict
-    steps_before: int
-    stepping_wall_before_s: float
-    in_progress: InProgress | None
-    written_at: float = field(default_factory=time.time)
-    version: int = FORMAT_VERSION
 
 
 class Checkpointer:

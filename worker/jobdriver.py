@@ -25,7 +25,7 @@ from typing import Any, Callable
 
 from engine.errors import Cancelled as EngineCancelled
 from engine.errors import SimulationFailed
-from runout.checkpoint import Checkpointer
+from worker.checkpoint import Checkpointer
 from runout.writers.atomic import atomic_write_bytes
 from runout.writers.jsonable import to_jsonable
 from service import artifacts
