@@ -8,177 +8,12 @@ it) and exit status 2; see EPILOG for every exit status.
 from __future__ import annotations
 
 import argparse
-import contextlib
-import json
 import sys
-from pathlib import Path
 
-from pydantic import ValidationError
-
-EXIT_OK = 0
-EXIT_FAILED = 1  # the run or job failed, or the service refused for another reason than the input
-EXIT_BAD_INPUT = 2  # arguments, scene file, --set, --out, limits (argparse's own errors are 2 as well)
-EXIT_UNREACHABLE = 3  # `submit`: no answer from the service (connection refused, DNS, timeout)
-EXIT_INTERRUPTED = 130  # Ctrl-C
-
-EPILOG = f"""\
-exit status:
-  {EXIT_OK}    success
-  {EXIT_FAILED}    the run or the job failed (a guard tripped, the job failed or was cancelled),
-       or the service refused for another reason than the input (auth, rate limit, 5xx)
-  {EXIT_BAD_INPUT}    bad input: arguments, the scene file, a --set, --out, a request beyond the limits
-  {EXIT_UNREACHABLE}    submit: the service could not be reached (down, wrong --url, timeout)
-  {EXIT_INTERRUPTED}  interrupted (Ctrl-C)
-
-Errors are one line on stderr starting `runout: error:`; with --json, stdout carries the
-JSON document and nothing else. `runout COMMAND --help` describes each command."""
-
-
-def _fail(message: str, code: int = EXIT_BAD_INPUT) -> None:
-    print(f"runout: error: {message}", file=sys.stderr)
-    raise SystemExit(code)
-
-
-def describe_validation_error(error: ValidationError) -> str:
-    """One line per refused field: `path: message`."""
-    lines = []
-    for e in error.errors(include_url=False):
-        path = ".".join(str(p) for p in e["loc"]) or "(body)"
-        lines.append(f"{path}: {e['msg']}")
-    return "invalid scene:\n  " + "\n  ".join(lines)
-
-
-def parse_assignment(text: str) -> tuple[list[str], object]:
-    """`--set a.b.c=VALUE`: the dotted path and the value, parsed as JSON when it parses
-    (0.5, true, null, [1,2], {"k": 1}), else kept as the string."""
-    path, sep, raw = text.partition("=")
-    parts = path.strip().split(".")
-    if not sep or not all(p.strip() for p in parts):
-        raise argparse.ArgumentTypeError(f"expected DOTTED.PATH=VALUE (e.g. run.end_time_s=0.5), got {text!r}")
-    try:
-        value = json.loads(raw)
-    except ValueError:
-        value = raw
-    return [p.strip() for p in parts], value
-
-
-def apply_overrides(data, assignments) -> None:
-    """Set each (path, value) of `--set` in the request's JSON, creating missing objects;
-    a list is indexed by a number. Validation comes after, as for a file."""
-    for parts, value in assignments:
-        node = data
-        for depth, part in enumerate(parts):
-            where = ".".join(parts[:depth]) or "(body)"
-            last = depth == len(parts) - 1
-            if isinstance(node, dict):
-                if last:
-                    node[part] = value
-                else:
-                    if node.get(part) is None:  # missing (or null): an object to fill
-                        node[part] = {}
-                    node = node[part]
-            elif isinstance(node, list):
-                if not (part.isdigit() and int(part) < len(node)):
-                    _fail(f"--set {'.'.join(parts)}: {where} is a list of {len(node)}; "
-                          f"{part!r} is not an index in it")
-                index = int(part)
-                if last:
-                    node[index] = value
-                else:
-                    node = node[index]
-            else:
-                _fail(f"--set {'.'.join(parts)}: {where} is {json.dumps(node)}, not an object")
-
-
-def read_scene_file(scene_file: str):
-    """The JSON of a scene file (`-`: standard input); every way it can be unreadable is one line."""
-    try:
-        raw = sys.stdin.buffer.read() if scene_file == "-" else Path(scene_file).read_bytes()
-    except FileNotFoundError:
-        _fail(f"scene file not found: {scene_file}")
-    except IsADirectoryError:
-        _fail(f"{scene_file} is a directory, not a scene file")
-    except OSError as exc:
-        _fail(f"cannot read {scene_file}: {exc.strerror or exc}")
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        _fail(f"{scene_file} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); "
-              f"save it as UTF-8 JSON")
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        _fail(f"{scene_file} is not valid JSON: {exc}")
-
-
-def load_request(preset: str | None, scene_file: str | None, model=None, overrides=()):
-    """The request from a preset name or a scene file (exactly the API's request body),
-    with the `--set` overrides applied, validated as a whole."""
-    from api_schemas import SimulationRequest, get_preset, preset_names
-
-    model = model or SimulationRequest
-    if (preset is None) == (scene_file is None):
-        _fail("give exactly one of --preset NAME or SCENE.json")
-    if preset is not None:
-        if preset not in preset_names():
-            _fail(f"unknown preset {preset!r}; choose one of: {', '.join(preset_names())}")
-        request = get_preset(preset)
-        if model is SimulationRequest and not overrides:
-            return request
-        data = request.as_json()
-    else:
-        data = read_scene_file(scene_file)
-    if overrides:
-        if not isinstance(data, dict):
-            _fail(f"{scene_file}: the scene is {type(data).__name__}, not a JSON object; --set needs one")
-        apply_overrides(data, overrides)
-    try:
-        return model.model_validate(data)
-    except ValidationError as exc:
-        _fail(describe_validation_error(exc))
-
-
-def prepare_out(out: str, create: bool = True) -> Path:
-    """The output directory, created if missing; a file in the way is bad input."""
-    path = Path(out)
-    if path.exists() and not path.is_dir():
-        _fail(f"--out {out}: exists and is not a directory")
-    if create:
-        try:
-            path.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            _fail(f"--out {out}: cannot create the directory: {exc.strerror or exc}")
-    return path
-
-
-def print_json(document) -> None:
-    sys.stdout.write(json.dumps(document, indent=2) + "\n")
-    sys.stdout.flush()
-
-
-@contextlib.contextmanager
-def working(args, request):
-    """The progress callback for a local run or study (None with --quiet), closed at the end;
-    with --json, anything printed meanwhile goes to stderr: stdout is the document alone."""
-    from runout.cli_progress import make_progress
-
-    progress = make_progress(args.quiet, _settling_max(request))
-    try:
-        with contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext():
-            yield progress
-    finally:
-        if progress is not None:
-            progress.close()
-
-
-def positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
+# EXIT_* and the input helpers are also runout.cli's public names (tests and scripts use them)
+from runout.cli_common import (EPILOG, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK,  # noqa: F401
+                                EXIT_UNREACHABLE, _fail, add_scene_arguments, load_request, parse_assignment,
+                                positive_int, prepare_out, print_json, working)
 
 
 def check_limits(request) -> None:
@@ -199,11 +34,6 @@ def check_limits(request) -> None:
     if broken:
         _fail("the request exceeds the limits (raise the RUNOUT_* settings or pass --ignore-limits):\n  "
               + "\n  ".join(f"{b.field}: {b.message}" for b in broken))
-
-
-def _settling_max(request) -> float | None:
-    settling = getattr(getattr(request, "run", None), "settling", None)
-    return getattr(settling, "max_time_s", None)
 
 
 def cmd_run(args) -> int:
@@ -298,7 +128,7 @@ def cmd_presets(args) -> int:
 
 def cmd_study(args) -> int:
     from api_schemas import StudyRequest
-    from runout.study import run_study_locally
+    from runout.study_runner import run_study_locally
 
     request = load_request(args.preset, args.scene, model=StudyRequest, overrides=args.set or ())
     out = prepare_out(args.out)
@@ -312,19 +142,6 @@ def cmd_study(args) -> int:
               f"L={row['runout_m']:.4f} m  err={row.get('runout_error_m')}")
     print(f"wrote {out / 'study.json'} and {out / 'work_precision.png'}")
     return EXIT_OK
-
-
-SET_HELP = ("change one field of the scene before it is validated, e.g. --set run.end_time_s=0.5 or "
-            "--set 'run.seeds=[2,3]'; any dotted path of the request; VALUE is JSON if it parses, "
-            "else a string; repeatable, applied in order")
-
-
-def add_scene_arguments(parser: argparse.ArgumentParser, what: str = "scene file (the API's request body, "
-                        "JSON; - reads standard input)") -> None:
-    """SCENE | --preset NAME, and --set: the same on run, study and submit."""
-    parser.add_argument("scene", nargs="?", metavar="SCENE.json", help=what)
-    parser.add_argument("--preset", metavar="NAME", help="a built-in scene instead of a file (see `runout presets`)")
-    parser.add_argument("--set", action="append", type=parse_assignment, metavar="PATH=VALUE", help=SET_HELP)
 
 
 def package_version() -> str:

@@ -11,7 +11,6 @@ import argparse
 import json
 import os
 import sys
-from pathlib import Path
 
 DEFAULT_URL = "http://127.0.0.1:8000"
 
@@ -79,7 +78,7 @@ def _client(args):
 
 
 def _unreachable(url: str, exc: Exception) -> int:
-    from runout.cli import EXIT_UNREACHABLE
+    from runout.cli_common import EXIT_UNREACHABLE
 
     reason = str(exc) or type(exc).__name__
     print(f"runout: error: cannot reach the service at {url}: {reason} (is `runout serve` running? "
@@ -90,14 +89,14 @@ def _unreachable(url: str, exc: Exception) -> int:
 def cmd_submit(args) -> int:
     import httpx
 
-    from runout.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, load_request, prepare_out, print_json
+    from runout.cli_common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, load_request, prepare_out, print_json
     from runout.cli_progress import JobProgress
     from runout.client import RunoutError
 
     request = load_request(args.preset, args.scene, overrides=args.set or ())
     if args.out:
         if not args.wait:
-            from runout.cli import _fail
+            from runout.cli_common import fail as _fail
 
             _fail("--out needs --wait (the files exist once the job has ended)")
         prepare_out(args.out, create=False)
@@ -180,7 +179,7 @@ def cmd_keys(args) -> int:
 def add_service_commands(subparsers, command=None) -> None:
     """Register serve, worker, submit and keys on runout's sub-command parser (`command(name,
     help)` makes each sub-parser; runout.cli passes one that adds the exit-status epilog)."""
-    from runout.cli import add_scene_arguments
+    from runout.cli_common import add_scene_arguments
 
     if command is None:
         def command(name, help_text, description=None):
