@@ -22,7 +22,8 @@ each with
 
 `level_requests` and `assemble_study` are pure (no engine, no files), so the service's
 `POST /v1/studies` fans the level requests out as ordinary jobs and assembles the same
-study.json from their summaries; `run_study_locally` is the CLI's sequential driver.
+study.json from their summaries; `runout.study_runner` runs them locally (the CLI)
+and writes the files, for the CLI and the worker alike.
 """
 
 from __future__ import annotations
@@ -30,19 +31,16 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
 import numpy as np
 from scipy.optimize import brentq
 
 from api_schemas.request import SimulationRequest
 from api_schemas.study import StudyRequest, StudyResult
-from runout.writers.atomic import atomic_path
-from runout.writers.jsonable import dumps_json
 
-__all__ = ["write_study_files", "STUDY_JSON", "STUDY_H5", "WORK_PRECISION_PNG", "level_requests", "assemble_study",
+__all__ = ["STUDY_JSON", "STUDY_H5", "WORK_PRECISION_PNG", "level_requests", "assemble_study",
            "observed_order", "richardson_estimate", "difference_standard_error",
-           "run_study_locally", "write_study_h5", "needs_stop_reference", "is_stop_reference"]
+           "needs_stop_reference", "is_stop_reference", "QUANTITY_UNITS"]
 
 STUDY_JSON = "study.json"
 STUDY_H5 = "study.h5"
@@ -64,6 +62,9 @@ _QUANTITIES: dict[str, tuple[str, str, str, Callable[[dict], float | None]]] = {
     "peak_vz_m_s": ("peak_vz_error_m_s", "peak_vz_seed_spread_m_s", "m/s",
                     lambda s: ((s.get("peaks") or {}).get("vz") or {}).get("value_m_s")),
 }
+#: Unit of every value, error and spread column (study.h5's `units` attributes).
+QUANTITY_UNITS: dict[str, str] = {column: unit for key, (error, spread, unit, _) in _QUANTITIES.items()
+                                  for column in (key, error, spread)}
 
 
 # --- the ladder ---------------------------------------------------------------------
@@ -393,101 +394,6 @@ def _run_warnings(grouped: dict[float, dict[int, dict]]) -> list[str]:
     return [f"level t_c*{fraction:g}, seed {seed}: {w}"
             for fraction, by_seed in grouped.items() for seed, summary in by_seed.items()
             for w in summary.get("warnings", [])]
-
-
-# --- the local driver ---------------------------------------------------------------
-
-
-def write_study_h5(path: str | Path, result: dict) -> Path:
-    """study.h5: `/levels/<column>` one dataset per table column (NaN for null) with a
-    `units` attribute, `/levels/runout_by_seed_m (levels, seeds)`, and the whole study as
-    JSON in the root attribute `study`."""
-    import h5py
-
-    from runout.writers.h5md import DIMENSIONLESS
-
-    rows = result["levels"]
-    units = {"dt_fraction_of_tc": DIMENSIONLESS, "dt_s": "s", "steps": DIMENSIONLESS,
-             "particle_steps": DIMENSIONLESS, "wall_time_s": "s", "stopped_at_s": "s"}
-    for key, (error_key, spread_key, unit, _) in _QUANTITIES.items():
-        units.update({key: unit, error_key: unit, spread_key: unit})
-    with atomic_path(path) as temp, h5py.File(temp, "w") as root:
-        root.attrs["study"] = dumps_json(result)
-        group = root.create_group("levels")
-        for column, unit in units.items():
-            data = np.array([np.nan if row.get(column) is None else row[column] for row in rows],
-                            dtype=np.int64 if column in ("steps", "particle_steps") else np.float64)
-            group.create_dataset(column, data=data).attrs["units"] = unit
-        seeds = group.create_dataset("seeds", data=np.array(rows[0]["seeds"], dtype=np.int64))
-        seeds.attrs["units"] = DIMENSIONLESS
-        by_seed = group.create_dataset("runout_by_seed_m",
-                                       data=np.array([row["runout_by_seed_m"] for row in rows]))
-        by_seed.attrs["units"] = "m"
-    return Path(path)
-
-
-class _StudyProgress:
-    """Adapts one run's Progress to the whole study, weighting runs by estimated steps."""
-
-    def __init__(self, progress, weights: list[float]):
-        self.progress = progress
-        self.weights = np.asarray(weights, dtype=float) / max(sum(weights), 1e-300)
-        self.index = 0
-        self.steps_before = 0
-        self.wall_before = 0.0
-
-    def __call__(self, p) -> None:
-        from runout.pipeline import Progress
-
-        done = float(self.weights[: self.index].sum() + self.weights[self.index] * p.fraction)
-        wall = self.wall_before + p.wall_time_s
-        eta = wall * (1.0 - done) / done if done > 0 else None  # cumulative average rate
-        self.progress(Progress(min(done, 0.999), p.simulated_time_s, p.end_time_s,
-                               self.steps_before + p.steps, wall, eta, p.phase))
-
-    def next_run(self, summary: dict) -> None:
-        self.index += 1
-        self.steps_before += int(summary["numerics"]["steps"])
-        self.wall_before += float(summary["cost"].get("stepping_wall_time_s") or 0.0)
-
-
-def write_study_files(out_dir: Path, result: dict) -> None:
-    """work_precision.png, study.h5, then study.json last (each atomic): the one way a
-    study's files are written, by the CLI and by the service's worker alike."""
-    from runout.writers.result_json import write_result_json
-    from runout.writers.study_plot import write_work_precision_plot
-
-    out_dir = Path(out_dir)
-    write_work_precision_plot(out_dir / WORK_PRECISION_PNG, result)
-    result["work_precision_plot"] = WORK_PRECISION_PNG
-    write_study_h5(out_dir / STUDY_H5, result)
-    write_result_json(out_dir / STUDY_JSON, result)
-
-
-def run_study_locally(study: StudyRequest, out_dir: Path, progress=None) -> dict:
-    """Run every level request sequentially, then write study.h5, work_precision.png and
-    study.json (last, atomically) into `out_dir`; return the study.json tree."""
-    from runout.pipeline import Progress, plan, run_request, warm_up
-
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    jobs = level_requests(study)
-    warm_up()  # one-off compilation must not inflate the first level's wall time
-    tracker = None
-    if progress is not None:
-        tracker = _StudyProgress(progress, [plan(r).particle_steps_estimate for _, _, r in jobs])
-    runs = []
-    for fraction, seed, request in jobs:
-        summary = run_request(request, out_dir, progress=tracker, write_files=False)
-        runs.append((fraction, seed, summary))
-        if tracker is not None:
-            tracker.next_run(summary)
-    result = assemble_study(study, runs)
-    write_study_files(out_dir, result)
-    if progress is not None:
-        last = jobs[-1][2].run.end_time_s
-        progress(Progress(1.0, last, last, tracker.steps_before, tracker.wall_before, 0.0, "collapse"))
-    return result
 
 
 # --- using a finished study for the accuracy block of ordinary runs -------------------------

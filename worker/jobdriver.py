@@ -428,7 +428,8 @@ def assemble_claimed_study(store: JobStore, job: Job, artifacts_dir: Path, worke
     (runout.study.assemble_study), publish them with `succeeded`; `failed` naming the
     levels that did not succeed."""
     from api_schemas import StudyRequest
-    from runout.study import assemble_study, write_study_files
+    from runout.study import assemble_study
+    from runout.study_runner import write_study_files
 
     artifacts_dir = Path(artifacts_dir)
     finish = lambda state, **kw: store.finish(job.id, worker_id, job.attempt, state, **kw)  # noqa: E731

@@ -83,7 +83,7 @@ def test_a_real_study_measures_its_stop(tmp_path):
     import json
 
     from api_schemas import StudyRequest
-    from runout.study import run_study_locally
+    from runout.study_runner import run_study_locally
 
     from ..runout.scenes import tiny
 
