@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .request import SimulationRequest
+from .request import SCHEMA_EXAMPLES, SimulationRequest
 from .scene import Scene
 from .seed_reference import SEED_CASES, SeedCase
 
@@ -47,6 +47,7 @@ PRESETS: dict[str, SimulationRequest] = {
     "paper-poly-a2.2": _seed_request(_POLY, 809),
 }
 """Preset name -> validated request (frozen: share them, copy them to change them)."""
+SCHEMA_EXAMPLES[:] = [request.as_json() for request in PRESETS.values()]
 
 _CASE_WORDS = {
     "monodisperse": "monodisperse spheres, R = 0.01 m",

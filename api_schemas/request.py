@@ -27,11 +27,14 @@ Output = Literal["runout", "profiles", "fields", "peaks", "particles"]
 DEFAULT_OUTPUTS: tuple[Output, ...] = ("runout", "profiles", "fields", "peaks")
 
 
-def _preset_examples(schema: dict[str, Any]) -> None:
-    """Put the seed's four cases into the JSON schema (imported late: presets need us)."""
-    from .presets import PRESETS
+#: Example bodies of the JSON schema, registered by api_schemas.presets (the seed's four
+#: cases) once they are built; presets import this module, never the other way round.
+SCHEMA_EXAMPLES: list[dict[str, Any]] = []
 
-    schema["examples"] = [request.as_json() for request in PRESETS.values()]
+
+def _preset_examples(schema: dict[str, Any]) -> None:
+    """Put the registered examples into the JSON schema (read when a schema is generated)."""
+    schema["examples"] = list(SCHEMA_EXAMPLES)
 
 
 class SimulationRequest(RequestModel):
