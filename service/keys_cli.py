@@ -8,7 +8,8 @@ from pathlib import Path
 
 from . import auth
 from .settings import Settings
-from .store import ApiKey, JobStore, open_store
+from .store import ApiKey, JobStore
+from .store_open import open_store
 
 LOCAL_TENANT = "local"
 

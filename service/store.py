@@ -292,15 +292,3 @@ def row_to_job(row: dict[str, Any], decode) -> Job:
     values["cancel_requested"] = bool(values["cancel_requested"])
     return Job(**{name: values[name] for name in JOB_COLUMNS})
 
-
-def open_store(url: str, *, schema: str | None = None) -> JobStore:
-    """The backend named by the URL scheme (sqlite:/// or postgresql://)."""
-    if url.startswith("sqlite:///"):
-        from .store_sqlite import SqliteStore
-
-        return SqliteStore(url.removeprefix("sqlite:///"))
-    if url.startswith(("postgresql://", "postgres://")):
-        from .store_postgres import PostgresStore
-
-        return PostgresStore(url, schema=schema)
-    raise ValueError(f"unsupported store URL {url.split(':', 1)[0]!r}: use sqlite:///PATH or postgresql://")
