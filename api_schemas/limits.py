@@ -105,6 +105,20 @@ MASS_FRACTION = Range(0.0, 1.0, low_exclusive=True)
 DEFAULT_CUTOFF_MULTIPLE = 3.0
 DEFAULT_MASS_FRACTION = 0.95  # the seed's run-out definition
 
+# --- sweeps (issue 12 section 1) ---------------------------------------------------------
+SWEEP_PARAMETERS = Range(1, 2, "parameters")
+SWEEP_VALUES = Range(1, 32, "values")
+SWEEP_SEEDS = Range(1, 32, "seeds")
+SWEEP_RUNS = Range(1, 256, "runs (points x seeds)")
+ASPECT_RATIO = Range(0.0, 20.0, low_exclusive=True)
+PACKING_FRACTION = Range(0.1, 0.74)
+# Bulk solid fraction phi with which an aspect-ratio sweep sets the particle count,
+# N = (a L0 - 2 r_max) phi W L0 / V_mean (api_schemas.sweep), per run.settling.friction.
+# Fitted to settled columns of the seed's monodisperse scene (1 cm spheres, N = 500, 1000,
+# 1500, seeds 1-2; H = top of the highest grain): H = N V / (phi W L0) + about one diameter,
+# phi = 0.545 poured ("scene"), 0.617 dense ("off"). docs/sweeps.md: how close a gets.
+SWEEP_PACKING_FRACTION = {"scene": 0.545, "off": 0.617}
+
 # --- studies ---------------------------------------------------------------------------
 STUDY_LEVELS = Range(2, 8, "levels")
 STUDY_SEEDS = Range(1, 32, "seeds")

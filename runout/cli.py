@@ -1,6 +1,6 @@
-"""`runout`: the one command-line entry point (run, presets, study, serve, worker, submit, keys).
+"""`runout`: the one command-line entry point (run, presets, study, sweep, serve, worker, submit, keys).
 
-Local verbs (run, presets, study) live here; the service verbs are registered by
+Local verbs (run, presets, study, sweep) live here; the service verbs are registered by
 `runout.cli_service`. Bad input is one line (a refused scene: one line per field, naming
 it) and exit status 2; see EPILOG for every exit status.
 """
@@ -144,6 +144,39 @@ def cmd_study(args) -> int:
     return EXIT_OK
 
 
+def cmd_sweep(args) -> int:
+    from api_schemas.sweep import SweepRequest
+    from engine.errors import SimulationFailed
+    from runout.cores import available_cores
+    from runout.sweep_runner import run_sweep_locally
+
+    request = load_request(args.preset, args.scene, model=SweepRequest, overrides=args.set or ())
+    out = prepare_out(args.out)
+    jobs = args.jobs if args.jobs is not None else available_cores()
+
+    def progress(done: int, total: int, wall_s: float) -> None:
+        print(f"sweep: {done}/{total} runs done, {wall_s:.1f} s", file=sys.stderr, flush=True)
+
+    try:
+        result = run_sweep_locally(request, out, jobs=jobs, progress=None if args.quiet else progress)
+    except SimulationFailed as exc:
+        _fail(f"a run of the sweep failed at t={exc.time_s:.4g} s: {exc.reason} ({exc.quantity})", EXIT_FAILED)
+    if args.json:
+        print_json(result)
+        return EXIT_OK
+    for p in result["points"]:
+        values = "  ".join(f"{k}={v:g}" for k, v in p["values"].items())
+        spread = p["runout_seed_spread_m"]
+        print(f"{values}  N={p['particle_count']}  a={p['aspect_ratio']:.3f}  L={p['runout_m']:.4f} m"
+              + ("" if spread is None else f" ± {spread:.4f}"))
+    for fit in result["fits"]:
+        print(f"fit (L - L0)/L0 = {fit['lambda']:.3g} a^{fit['alpha']:.3g}"
+              + ("" if fit["lambda_standard_error"] is None else
+                 f"  (se {fit['lambda_standard_error']:.2g}, {fit['alpha_standard_error']:.2g})"))
+    print(f"wrote {out / 'sweep.json'}, sweep.h5 and plots/")
+    return EXIT_OK
+
+
 def package_version() -> str:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -193,6 +226,17 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--quiet", action="store_true", help="no progress on stderr")
     study.add_argument("--json", action="store_true", help="print study.json on stdout and nothing else")
     study.set_defaults(func=cmd_study)
+
+    sweep = command("sweep", "design charts: one scene over one or two parameters, several seeds",
+                    "Design charts: one scene over one or two parameters (any numeric field, or "
+                    "aspect_ratio) at several seeds; sweep.json, sweep.h5 and plots/ in --out.")
+    add_scene_arguments(sweep, "sweep file ({scene, parameters, seeds}, JSON; - reads standard input)")
+    sweep.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
+    sweep.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    sweep.add_argument("--json", action="store_true", help="print sweep.json on stdout and nothing else")
+    sweep.add_argument("--jobs", type=positive_int, default=None, metavar="N",
+                       help="runs at once (default: the cores there are)")
+    sweep.set_defaults(func=cmd_sweep)
 
     try:
         from runout.cli_service import add_service_commands

@@ -152,3 +152,67 @@ def run_parallel(request: SimulationRequest, out_dir: Path, jobs: int, *,
             reader.join(5)
     meter.done(sum(o.sim.steps for o in outcomes), sum(o.sim.stepping_wall_s for o in outcomes), summary)
     return summary
+
+
+# -- independent requests side by side (sweeps, calibrations) ---------------------------
+
+
+def summary_of(request: SimulationRequest) -> dict:
+    """run_request's result summary without files (a scratch folder, removed after)."""
+    import tempfile
+
+    from .pipeline import run_request
+
+    with tempfile.TemporaryDirectory(prefix="runout-run-") as scratch:
+        return run_request(request, Path(scratch), write_files=False)
+
+
+def _child_request(index: int, request_json: dict) -> dict:
+    summary = summary_of(SimulationRequest.model_validate(request_json))
+    if _progress_queue is not None:
+        _progress_queue.put((index, summary))
+    return summary
+
+
+def run_requests(requests: list[SimulationRequest], jobs: int, *,
+                 on_done: Callable[[int, dict], None] | None = None) -> list[dict]:
+    """The result summaries (run_request, no files) of independent requests, in their
+    order, up to `jobs` of them at once in forked processes (in this process for one job
+    or one request). `on_done(index, summary)` is called in this process as each one
+    ends. The first failure is raised; the requests not started by then are dropped."""
+    from .pipeline import features_of, scene_laws
+
+    if jobs <= 1 or len(requests) <= 1:
+        summaries = []
+        for i, request in enumerate(requests):
+            summaries.append(summary_of(request))
+            if on_done is not None:
+                on_done(i, summaries[-1])
+        return summaries
+    for request in {features_of(*scene_laws(r)): r for r in requests}.values():
+        _load_kernels(request)  # before the fork: the children inherit the loaded kernels
+    context = multiprocessing.get_context("fork")
+    updates = context.SimpleQueue()
+
+    def drain() -> None:
+        while (item := updates.get()) is not None:
+            if on_done is not None:
+                on_done(*item)
+
+    reader = threading.Thread(target=drain, daemon=True)
+    try:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(requests)), mp_context=context,
+                                 initializer=_child_init, initargs=(updates,)) as pool:
+            futures = [pool.submit(_child_request, i, r.as_json()) for i, r in enumerate(requests)]
+            reader.start()  # after the forks
+            wait(futures, return_when=FIRST_EXCEPTION)
+            failed = [f for f in futures if f.done() and f.exception() is not None]
+            if failed:
+                for other in futures:
+                    other.cancel()
+                raise failed[0].exception()
+            return [f.result() for f in futures]
+    finally:
+        updates.put(None)
+        if reader.is_alive():
+            reader.join(5)

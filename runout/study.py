@@ -38,7 +38,7 @@ from scipy.optimize import brentq
 from api_schemas.request import SimulationRequest
 from api_schemas.study import StudyRequest, StudyResult
 
-__all__ = ["STUDY_JSON", "STUDY_H5", "WORK_PRECISION_PNG", "level_requests", "assemble_study",
+__all__ = ["STUDY_JSON", "STUDY_H5", "WORK_PRECISION_PNG", "level_requests", "assemble_study", "measurement_body",
            "observed_order", "richardson_estimate", "difference_standard_error",
            "needs_stop_reference", "is_stop_reference", "QUANTITY_UNITS"]
 
@@ -81,11 +81,8 @@ def level_requests(study: StudyRequest) -> list[tuple[float, int, SimulationRequ
     body = study.as_json()
     body.pop("levels_dt_fraction_of_tc", None)
     body.pop("seeds", None)
-    body["outputs"] = list(STUDY_OUTPUTS)
-    body.get("observables", {}).pop("profiles", None)
+    body = measurement_body(body, drop_run=("dt_s",))
     run = body["run"]
-    for key in ("dt_s", "companion_run", "trajectory_interval_s", "seeds"):
-        run.pop(key, None)
     requests = []
     for fraction in study.levels_dt_fraction_of_tc:
         for seed in study.study_seeds():
@@ -97,6 +94,17 @@ def level_requests(study: StudyRequest) -> list[tuple[float, int, SimulationRequ
         reference["run"]["stop_at_rest"] = False
         requests.append((fraction, seed, SimulationRequest.model_validate(reference)))
     return requests
+
+
+def measurement_body(body: dict, drop_run: tuple[str, ...] = ()) -> dict:
+    """A request's JSON as one run that measures L and the peaks (studies, sweeps): the
+    outputs run-out and peaks only (profiles, stored fields and trajectories would only
+    cost time), one seed, no companion run; also without the run keys in `drop_run`."""
+    body = {**body, "outputs": list(STUDY_OUTPUTS)}
+    body["observables"] = {k: v for k, v in body.get("observables", {}).items() if k != "profiles"}
+    body["run"] = {k: v for k, v in body["run"].items()
+                   if k not in ("companion_run", "trajectory_interval_s", "seeds", *drop_run)}
+    return body
 
 
 def needs_stop_reference(study: StudyRequest) -> bool:

@@ -1,0 +1,120 @@
+"""A sweep's charts (issue 12, section 1): each observable against the swept parameter.
+
+`<observable>.png` (runout_m, front_m, peak_vy_m_s, peak_vz_m_s): the seed mean at every
+point with an error bar of one seed spread (the sample standard deviation of one run), the
+first parameter along x, one line per value of the second. An aspect-ratio axis is drawn
+at the measured a of each point (its own spread as a horizontal bar), not at the target.
+An aspect-ratio sweep also gets `normalised_runout.png`: (L - L0)/L0 against a, log-log,
+with the fitted lambda a^alpha and the channel law of Lajeunesse et al. (2005).
+Built on `matplotlib.figure.Figure` with the Agg canvas, never pyplot (see plots.py).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.ticker import FormatStrFormatter
+
+from api_schemas.sweep import ASPECT_RATIO
+from runout.sweep import OBSERVABLES, lajeunesse_2005
+from runout.writers.atomic import atomic_write
+from runout.writers.plots import DPI
+
+CHARTS = {"runout_m": "run-out L [m]", "front_m": "front of the connected mass [m]",
+          "peak_vy_m_s": "peak $v_y$ [m/s]", "peak_vz_m_s": "peak $v_z$ [m/s]"}
+NORMALISED = "normalised_runout"
+
+
+def _lines(result: dict) -> list[tuple[str, list[dict]]]:
+    """(label, points) per value of the second parameter (one unlabelled line in 1-D)."""
+    axes = result["parameters"]
+    if len(axes) == 1:
+        return [("", result["points"])]
+    other = axes[1]["path"]
+    return [(f"{other} = {v:g}", [p for p in result["points"] if p["values"][other] == v])
+            for v in axes[1]["values"]]
+
+
+def _x(points: list[dict], path: str) -> tuple[np.ndarray, np.ndarray | None]:
+    if path == ASPECT_RATIO:
+        spread = [p["aspect_ratio_seed_spread"] for p in points]
+        return (np.array([p["aspect_ratio"] for p in points]),
+                None if None in spread else np.array(spread))
+    return np.array([p["values"][path] for p in points]), None
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    fig.tight_layout()
+    return atomic_write(path, lambda temp: fig.savefig(temp, dpi=DPI, format="png"))
+
+
+def write_observable_chart(path: Path, result: dict, key: str) -> Path | None:
+    """One observable's chart; None (nothing written) when no point has it."""
+    if all(p[key] is None for p in result["points"]):
+        return None
+    spread_key = OBSERVABLES[key][0]
+    x_path = result["parameters"][0]["path"]
+    fig = Figure(figsize=(6.4, 4.4))
+    ax = fig.add_subplot()
+    for label, points in _lines(result):
+        points = [p for p in points if p[key] is not None]
+        x, xerr = _x(points, x_path)
+        yerr = [p[spread_key] or 0.0 for p in points]
+        ax.errorbar(x, [p[key] for p in points], yerr=yerr, xerr=xerr, marker="o", capsize=3,
+                    label=label or None)
+    ax.set_xlabel("aspect ratio a = H / L0 (measured)" if x_path == ASPECT_RATIO else x_path)
+    ax.set_ylabel(CHARTS[key])
+    seeds = len(result["seeds"])
+    ax.set_title(f"{CHARTS[key].split(' [')[0]}: mean of {seeds} seed(s), bars one seed spread", fontsize=10)
+    if len(result["parameters"]) > 1:
+        ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def write_normalised_runout_chart(path: Path, result: dict) -> Path:
+    """(L - L0)/L0 against the measured a, the fit(s) and Lajeunesse et al. (2005), log-log."""
+    fig = Figure(figsize=(6.4, 4.6))
+    ax = fig.add_subplot()
+    points = result["points"]
+    a = np.array([p["aspect_ratio"] for p in points])
+    grid = np.geomspace(min(a.min(), 0.5) * 0.9, max(a.max(), 4.0) * 1.1, 200)
+    for label, line in _lines(result):
+        x, xerr = _x(line, ASPECT_RATIO)
+        ax.errorbar(x, [p["normalised_runout"] for p in line], xerr=xerr,
+                    yerr=[p["normalised_runout_seed_spread"] or 0.0 for p in line],
+                    marker="o", linestyle="none", capsize=3, label=f"runout {label}".strip())
+    for fit in result["fits"]:
+        at = ", ".join(f"{k} = {v:g}" for k, v in fit["at"].items())
+        se = ("" if fit["lambda_standard_error"] is None else
+              f" ± {fit['lambda_standard_error']:.2g}")
+        se_a = "" if fit["alpha_standard_error"] is None else f" ± {fit['alpha_standard_error']:.2g}"
+        ax.plot(grid, fit["lambda"] * grid ** fit["alpha"], "-",
+                label=f"fit {at}: λ = {fit['lambda']:.3g}{se}, α = {fit['alpha']:.3g}{se_a}".replace(" :", ":"))
+    law = np.array([lajeunesse_2005(v) for v in grid])
+    ax.plot(grid, law, "k--", label="Lajeunesse et al. 2005: 1.2 a (a < 2.3), 1.9 a$^{2/3}$")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_formatter(FormatStrFormatter("%g"))
+        axis.set_minor_formatter(FormatStrFormatter("%g"))
+    ax.set_xlabel("aspect ratio a = H / L0 (measured)")
+    ax.set_ylabel("normalised run-out (L - L0) / L0")
+    ax.set_title(f"mean of {len(result['seeds'])} seed(s), bars one seed spread", fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    return _save(fig, path)
+
+
+def write_sweep_plots(out_dir: Path, result: dict) -> list[str]:
+    """Every chart of the sweep into out_dir; their file names."""
+    names = []
+    for key in CHARTS:
+        if write_observable_chart(Path(out_dir) / f"{key}.png", result, key) is not None:
+            names.append(f"{key}.png")
+    if any(p["path"] == ASPECT_RATIO for p in result["parameters"]):
+        write_normalised_runout_chart(Path(out_dir) / f"{NORMALISED}.png", result)
+        names.append(f"{NORMALISED}.png")
+    return names

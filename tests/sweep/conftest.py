@@ -1,0 +1,42 @@
+"""A tiny scene for sweeps, synthetic run summaries (only the keys a sweep reads)."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+
+from api_schemas import get_preset
+from api_schemas.sweep import SweepRequest
+
+TINY = {
+    "scene": {"channel": {"length_m": 0.3, "width_m": 0.05, "height_m": 0.1, "reservoir_length_m": 0.05},
+              "material": {"density_kg_m3": 2000.0},
+              "particles": {"psd": {"kind": "monodisperse", "radius_m": 0.004}, "count": 30},
+              "contact": {"normal": {"stiffness_n_m": 2.0e4, "damping_n_s_m": 0.5},
+                          "tangential": {"stiffness_n_m": 2.0e3, "damping_n_s_m": 0.1, "friction": 0.5}},
+              "gravity_m_s2": 9.81},
+    "run": {"end_time_s": 0.2, "output_interval_s": 0.02, "seed": 1,
+            "settling": {"min_time_s": 0.05, "max_time_s": 0.2}},
+}
+
+
+def fake_summary(runout_m: float, *, height_m: float = 0.1, reservoir_m: float = 0.15, count: int = 500,
+                 front_m: float | None = None, vy: float | None = 1.0, vz: float | None = -0.5,
+                 wall_s: float = 2.0, warnings=()) -> dict:
+    peaks = {} if vy is None else {"vy": {"value_m_s": vy}, "vz": {"value_m_s": vz}}
+    return {"column": {"particle_count": count, "height_m": height_m, "aspect_ratio": height_m / reservoir_m},
+            "runout": {"final_m": runout_m, "front_final_m": front_m if front_m is not None else runout_m + 0.01,
+                       "stopped_at_s": 1.2},
+            "peaks": peaks, "cost": {"wall_time_s": wall_s, "compile_time_s": 0.5, "particle_steps": 1000 * count},
+            "warnings": list(warnings)}
+
+
+@pytest.fixture
+def mono_sweep():
+    """A SweepRequest on the seed's monodisperse scene (channel raised to 0.6 m)."""
+    def make(parameters, **extra) -> SweepRequest:
+        scene = copy.deepcopy(get_preset("paper-mono-a1.1").as_json())
+        scene["scene"]["channel"]["height_m"] = 0.6
+        return SweepRequest.model_validate({"scene": scene, "parameters": parameters, **extra})
+    return make
