@@ -177,6 +177,110 @@ def cmd_sweep(args) -> int:
     return EXIT_OK
 
 
+def cmd_calibrate(args) -> int:
+    from api_schemas.calibration import CalibrationRequest
+    from runout.calibration.local import CALIBRATION_JSON, calibrate_locally
+    from runout.cores import available_cores
+
+    spec = load_request(None, args.spec, model=CalibrationRequest, overrides=args.set or ())
+    out = prepare_out(args.out)
+    if not args.ignore_limits:
+        check_limits(spec.scene)
+    jobs = args.jobs if args.jobs is not None else available_cores()
+    result = calibrate_locally(spec, out, jobs, log=None if args.quiet or args.json else _log_line)
+    if args.json:
+        print_json(result)
+        return EXIT_OK
+    for p in result["parameters"]:
+        print(f"{p['path']} = {p['estimate']:.4g}  68%: [{p['interval_68'][0]:.4g}, {p['interval_68'][1]:.4g}]"
+              f"  95%: [{p['interval_95'][0]:.4g}, {p['interval_95'][1]:.4g}]")
+    for c in result["correlation"]:
+        print(f"correlation {c['parameters'][0]} ~ {c['parameters'][1]}: {c['coefficient']:+.2f}")
+    print(f"runs: {result['cost']['runs']} ({result['rounds']} rounds, stopped: {result['stop_reason']})")
+    for w in result["warnings"]:
+        print(f"warning: {w}")
+    print(f"wrote {out / CALIBRATION_JSON}, posterior.png and observables.png")
+    return EXIT_OK
+
+
+def cmd_predict(args) -> int:
+    import json
+    from pathlib import Path
+
+    from pydantic import ValidationError
+
+    from api_schemas.calibration import PredictionRequest
+    from runout.calibration.local import CALIBRATION_JSON, PREDICTION_JSON, predict_locally
+    from runout.calibration.prediction import check_paths
+    from runout.cli_common import describe_validation_error, read_scene_file
+    from runout.cores import available_cores
+
+    path = Path(args.calibration) / CALIBRATION_JSON
+    if not path.is_file():
+        _fail(f"{path}: not found (give the --out folder of a finished `runout calibrate`)")
+    calibration = json.loads(path.read_text())
+    body = read_scene_file(args.scene)
+    if isinstance(body, dict) and "scene" in body and "run" in body:  # a plain scene file
+        body = {"scene": body}
+    if args.samples is not None:
+        body["posterior_samples"] = args.samples
+    if args.seeds is not None:
+        body["seeds_per_sample"] = args.seeds
+    try:
+        request = PredictionRequest.model_validate(body)
+    except ValidationError as exc:
+        _fail(describe_validation_error(exc))
+    problems = check_paths(calibration, request)
+    if problems:
+        _fail("the target scene cannot take the calibrated parameters:\n  " + "\n  ".join(problems))
+    out = prepare_out(args.out)
+    if not args.ignore_limits:
+        check_limits(request.scene)
+    jobs = args.jobs if args.jobs is not None else available_cores()
+    result = predict_locally(calibration, request, out, jobs, log=None if args.quiet or args.json else _log_line)
+    if args.json:
+        print_json(result)
+        return EXIT_OK
+    for q in result["quantities"]:
+        print(q["sentence"])
+    print(f"wrote {out / PREDICTION_JSON} and prediction.png")
+    return EXIT_OK
+
+
+def _log_line(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+def add_calibration_commands(command) -> None:
+    """`runout calibrate` and `runout predict` (issue 12; the logic is in runout.calibration)."""
+    calibrate = command("calibrate", "calibrate unknown coefficients against lab measurements",
+                        "Bayesian calibration of 1-3 coefficients of a scene against measured run-out, front, "
+                        "deposit height, collapse time or final profile: calibration.json, posterior.png and "
+                        "observables.png in --out (runs.json as it goes; the same --out resumes).")
+    calibrate.add_argument("spec", metavar="SPEC.json", help="calibration spec (api_schemas.calibration."
+                           "CalibrationRequest, JSON; - reads standard input)")
+    calibrate.add_argument("--set", action="append", type=parse_assignment, metavar="PATH=VALUE",
+                           help="change one field of the spec before it is validated (e.g. budget.max_runs=20)")
+    predict = command("predict", "predict a target scene with a calibration's uncertainty",
+                      "Run a target scene at posterior draws x seeds of a calibration: run-out, front, deposit "
+                      "height and peaks with intervals that separate parameter uncertainty from seed scatter "
+                      "(prediction.json, prediction.png in --out).")
+    predict.add_argument("calibration", metavar="CALIBRATION_DIR", help="the --out folder of `runout calibrate`")
+    predict.add_argument("scene", metavar="SCENE.json", help="the target: a scene file, or a prediction "
+                         "request {scene, posterior_samples, seeds_per_sample, ...}")
+    predict.add_argument("--samples", type=positive_int, default=None, metavar="N", help="posterior draws (default 8)")
+    predict.add_argument("--seeds", type=positive_int, default=None, metavar="K", help="seeds per draw (default 2)")
+    for parser, func in ((calibrate, cmd_calibrate), (predict, cmd_predict)):
+        parser.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
+        parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+        parser.add_argument("--json", action="store_true", help="print the result JSON on stdout and nothing else")
+        parser.add_argument("--jobs", type=positive_int, default=None, metavar="N",
+                            help="runs at once (default: the cores there are)")
+        parser.add_argument("--ignore-limits", action="store_true",
+                            help="run even a scene the service would refuse")
+        parser.set_defaults(func=func)
+
+
 def package_version() -> str:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -237,6 +341,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--jobs", type=positive_int, default=None, metavar="N",
                        help="runs at once (default: the cores there are)")
     sweep.set_defaults(func=cmd_sweep)
+
+    add_calibration_commands(command)
 
     try:
         from runout.cli_service import add_service_commands
