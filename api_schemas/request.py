@@ -19,6 +19,7 @@ from pydantic import ConfigDict, Field, model_validator
 
 from .base import RequestModel
 from .errors import Problem, raise_problems
+from .metadata import Labels, Notify
 from .observables import FieldGrid, Observables
 from .run import RunControl
 from .scene import Scene
@@ -50,6 +51,9 @@ class SimulationRequest(RequestModel):
         '"particles"; distinct. Run-out is always computed; "peaks" computes the fields '
         'internally but they are stored only when "fields" is listed.')
     observables: Observables = Field(default_factory=Observables)
+    labels: Labels | None = None
+    notify: Notify | None = Field(None, description="A webhook called once the job has ended (service only; "
+                                  "`runout run` ignores it).")
 
     @model_validator(mode="after")
     def _consistent(self) -> SimulationRequest:

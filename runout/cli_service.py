@@ -156,14 +156,18 @@ def cmd_keys(args) -> int:
     from service import keys_cli
 
     settings = _settings()
-    if args.keys_command == "create":
+    made = {"create": (keys_cli.create_key, "created a key for tenant {!r}; it is shown only once:"),
+            "webhook-secret": (keys_cli.rotate_webhook_secret,
+                               "webhook secret of tenant {!r} (the previous one, if any, no longer signs):")}
+    if args.keys_command in made:  # the new key or secret alone on the last line
+        make, heading = made[args.keys_command]
         try:
-            key = keys_cli.create_key(settings, args.tenant)
+            value = make(settings, args.tenant)
         except ValueError as exc:
             print(f"runout: error: {exc}", file=sys.stderr)
             return 2
-        print(f"created a key for tenant {args.tenant!r}; it is shown only once:")
-        print(key)
+        print(heading.format(args.tenant))
+        print(value)
         return 0
     if args.keys_command == "revoke":
         if keys_cli.revoke_key(settings, args.key):
@@ -218,12 +222,17 @@ def add_service_commands(subparsers, command=None) -> None:
                         help="repeat a submission safely: the same key returns the same job")
     submit.set_defaults(func=cmd_submit)
 
-    keys = command("keys", "manage API keys")
+    keys = command("keys", "manage API keys and webhook secrets")
     keys_sub = keys.add_subparsers(dest="keys_command", required=True, metavar="ACTION")
     create = keys_sub.add_parser("create", help="create a key for TENANT (printed alone on the last line)")
     create.add_argument("tenant", metavar="TENANT", help="the tenant the key acts for")
     revoke = keys_sub.add_parser("revoke", help="revoke a key, given whole or by its id")
     revoke.add_argument("key", metavar="KEY_OR_ID", help="the whole key (rk_...) or its id")
+    secret = keys_sub.add_parser(
+        "webhook-secret", help="create or rotate TENANT's webhook signing secret (printed alone on the last line)",
+        description="Create or replace the secret that signs TENANT's webhooks (X-Runout-Signature: "
+        "sha256=HMAC-SHA256 of the body); it is printed alone on the last line.")
+    secret.add_argument("tenant", metavar="TENANT", help="the tenant whose webhooks it signs")
     listing = keys_sub.add_parser("list", help="list keys (ids and tenants, never the keys)")
     listing.add_argument("--tenant", help="only this tenant's keys")
     keys.set_defaults(func=cmd_keys)

@@ -7,15 +7,23 @@ with RunoutClient("http://127.0.0.1:8000", api_key) as client:
     job = client.wait(job["id"], on_progress=lambda j: print(j["progress"]["fraction"]))
     summary = client.result(job["id"])
     client.download_h5(job["id"], "run.h5")
+    for job in client.iter_simulations(labels={"project": "dam-7"}, state="succeeded"):
+        print(job["id"], job["labels"])
 ```
-Every non-2xx answer raises a RunoutError subclass carrying the problem+json body.
+Studies have the same calls with `study` in their names (submit_study, get_study,
+wait_study, study_result, download_study_h5, ...). Every non-2xx answer raises a
+RunoutError subclass carrying the problem+json body. `verify_webhook_signature` checks
+the `X-Runout-Signature` of a webhook the service sent (`notify.url`).
 """
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import time
+from datetime import datetime
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator, Mapping
 
 import httpx
 
@@ -74,6 +82,36 @@ class JobTimeout(TimeoutError):
     """wait() gave up before the job finished."""
 
 
+def verify_webhook_signature(secret: str, body: bytes, header: str | None) -> bool:
+    """Whether a webhook's `X-Runout-Signature` header (`sha256=<hex>`) is the HMAC-SHA256
+    of its raw `body` under the tenant's webhook secret; constant-time. Check the raw bytes
+    as received, before parsing the JSON."""
+    if not header or not isinstance(body, (bytes, bytearray)):
+        return False
+    expected = "sha256=" + hmac.new(secret.encode(), bytes(body), hashlib.sha256).hexdigest()
+    return hmac.compare_digest(expected.encode(), header.strip().encode())
+
+
+def _timestamp(value: float | str | datetime | None) -> str | None:
+    """A created_after/created_before value as the API takes it (RFC 3339 or epoch seconds)."""
+    if value is None or isinstance(value, str):
+        return value
+    if isinstance(value, datetime):
+        if value.tzinfo is None:
+            raise ValueError("give an aware datetime (with tzinfo), e.g. datetime.now(timezone.utc)")
+        return value.isoformat()
+    return repr(float(value))
+
+
+def _list_params(state, limit, cursor, labels, created_after, created_before, **extra) -> dict:
+    params = {"limit": limit, "state": state, "cursor": cursor, **extra,
+              "created_after": _timestamp(created_after), "created_before": _timestamp(created_before)}
+    out = {k: v for k, v in params.items() if v is not None}
+    if labels:
+        out["label"] = [f"{k}:{v}" for k, v in labels.items()]
+    return out
+
+
 _BY_STATUS = {401: Unauthorized, 404: NotFound, 409: Conflict, 413: PayloadTooLarge, 422: ValidationFailed}
 
 
@@ -117,25 +155,63 @@ class RunoutClient:
         return response.json()
 
     # -- jobs --------------------------------------------------------------------------
-    def submit(self, request: Any, idempotency_key: str | None = None) -> dict:
-        """Queue a simulation (a SimulationRequest or its JSON dict); the job resource."""
-        body = request.as_json() if hasattr(request, "as_json") else request
+    @staticmethod
+    def _body(request: Any, labels: Mapping[str, str] | None, notify_url: str | None) -> dict:
+        body = dict(request.as_json() if hasattr(request, "as_json") else request)
+        if labels is not None:
+            body["labels"] = dict(labels)
+        if notify_url is not None:
+            body["notify"] = {"url": notify_url}
+        return body
+
+    def _submit(self, path: str, request: Any, idempotency_key, labels, notify_url) -> dict:
         headers = {"Idempotency-Key": idempotency_key} if idempotency_key else {}
-        return self._json("POST", "/v1/simulations", json=body, headers=headers)
+        return self._json("POST", path, json=self._body(request, labels, notify_url), headers=headers)
+
+    def submit(self, request: Any, idempotency_key: str | None = None, *, labels: Mapping[str, str] | None = None,
+               notify_url: str | None = None) -> dict:
+        """Queue a simulation (a SimulationRequest or its JSON dict); the job resource.
+        `labels` and `notify_url` set the request's `labels` and `notify.url`."""
+        return self._submit("/v1/simulations", request, idempotency_key, labels, notify_url)
 
     def get(self, job_id: str) -> dict:
         return self._json("GET", f"/v1/simulations/{job_id}")
 
-    def list_simulations(self, state: str | None = None, limit: int = 20, cursor: str | None = None) -> dict:
-        params = {"limit": limit, **({"state": state} if state else {}), **({"cursor": cursor} if cursor else {})}
+    def list_simulations(self, state: str | None = None, limit: int = 20, cursor: str | None = None, *,
+                         kind: str | None = None, parent: str | None = None,
+                         labels: Mapping[str, str] | None = None,
+                         created_after: float | str | datetime | None = None,
+                         created_before: float | str | datetime | None = None) -> dict:
+        """One page `{items, next_cursor, links}`, newest first. `kind`: simulation (the
+        default), study_child, ensemble_run, child or all; `parent`: a study's or an
+        ensemble's simulations; `labels`: every key: value must match; created_after <=
+        created < created_before (epoch seconds, RFC 3339 text or an aware datetime)."""
+        params = _list_params(state, limit, cursor, labels, created_after, created_before, kind=kind, parent=parent)
         return self._json("GET", "/v1/simulations", params=params)
+
+    def _pages(self, lister: Callable[..., dict], filters: dict) -> Iterator[dict]:
+        cursor = None
+        while True:
+            page = lister(cursor=cursor, **filters)
+            yield from page["items"]
+            cursor = page["next_cursor"]
+            if cursor is None:
+                return
+
+    def iter_simulations(self, state: str | None = None, *, page_size: int = 100, **filters) -> Iterator[dict]:
+        """Every simulation that list_simulations' filters select, page after page."""
+        return self._pages(self.list_simulations, {"state": state, "limit": page_size, **filters})
 
     def wait(self, job_id: str, on_progress: Callable[[dict], None] | None = None,
              timeout_s: float | None = None, poll_s: float = 0.5) -> dict:
         """Poll until the job is succeeded, failed or cancelled; the final job resource."""
+        return self._wait(self.get, job_id, on_progress, timeout_s, poll_s)
+
+    @staticmethod
+    def _wait(getter: Callable[[str], dict], job_id: str, on_progress, timeout_s, poll_s) -> dict:
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
         while True:
-            job = self.get(job_id)
+            job = getter(job_id)
             if on_progress is not None:
                 on_progress(job)
             if job["state"] in FINAL_STATES:
@@ -144,14 +220,58 @@ class RunoutClient:
                 raise JobTimeout(f"job {job_id} still {job['state']} after {timeout_s} s")
             time.sleep(poll_s)
 
-    def cancel(self, job_id: str) -> dict | None:
-        """DELETE: a queued or running job is cancelled (its resource); an ended one is
-        removed with its files (None; the id is unknown from then on)."""
-        response = self.http.request("DELETE", f"/v1/simulations/{job_id}")
+    def _delete(self, path: str) -> dict | None:
+        response = self.http.request("DELETE", path)
         _raise_for(response)
         return None if response.status_code == 204 else response.json()
 
+    def cancel(self, job_id: str) -> dict | None:
+        """DELETE: a queued or running job is cancelled (its resource); an ended one is
+        removed with its files (None; the id is unknown from then on)."""
+        return self._delete(f"/v1/simulations/{job_id}")
+
     delete = cancel
+
+    # -- studies -----------------------------------------------------------------------
+    def submit_study(self, request: Any, idempotency_key: str | None = None, *,
+                     labels: Mapping[str, str] | None = None, notify_url: str | None = None) -> dict:
+        """Queue a study (a StudyRequest or its JSON dict); the study resource."""
+        return self._submit("/v1/studies", request, idempotency_key, labels, notify_url)
+
+    def get_study(self, study_id: str) -> dict:
+        return self._json("GET", f"/v1/studies/{study_id}")
+
+    def list_studies(self, state: str | None = None, limit: int = 20, cursor: str | None = None, *,
+                     labels: Mapping[str, str] | None = None, created_after: float | str | datetime | None = None,
+                     created_before: float | str | datetime | None = None) -> dict:
+        """One page `{items, next_cursor}` of studies, newest first (filters as list_simulations)."""
+        params = _list_params(state, limit, cursor, labels, created_after, created_before)
+        return self._json("GET", "/v1/studies", params=params)
+
+    def iter_studies(self, state: str | None = None, *, page_size: int = 100, **filters) -> Iterator[dict]:
+        return self._pages(self.list_studies, {"state": state, "limit": page_size, **filters})
+
+    def wait_study(self, study_id: str, on_progress: Callable[[dict], None] | None = None,
+                   timeout_s: float | None = None, poll_s: float = 0.5) -> dict:
+        """Poll until the study has ended; the final study resource."""
+        return self._wait(self.get_study, study_id, on_progress, timeout_s, poll_s)
+
+    def study_result(self, study_id: str) -> dict:
+        """study.json of a succeeded study (Conflict before that)."""
+        return self._json("GET", f"/v1/studies/{study_id}/result")
+
+    def download_study_h5(self, study_id: str, path: str | Path) -> Path:
+        return self._download(f"/v1/studies/{study_id}/result.h5", path)
+
+    def download_study_plot(self, study_id: str, path: str | Path, name: str = "work_precision") -> Path:
+        return self._download(f"/v1/studies/{study_id}/plots/{name}.png", path)
+
+    def cancel_study(self, study_id: str) -> dict | None:
+        """DELETE: an active study is cancelled with its simulations (its resource); an
+        ended one is removed with them and their files (None)."""
+        return self._delete(f"/v1/studies/{study_id}")
+
+    delete_study = cancel_study
 
     # -- results -----------------------------------------------------------------------
     def result(self, job_id: str) -> dict:
@@ -178,6 +298,12 @@ class RunoutClient:
 
     def download_plot(self, job_id: str, name: str, path: str | Path) -> Path:
         return self._download(f"/v1/simulations/{job_id}/plots/{name}.png", path)
+
+    def download_csv(self, job_id: str, table: str, path: str | Path) -> Path:
+        """`peaks` (peaks.csv) or `runout` (runout.csv) of a succeeded simulation."""
+        if table not in ("peaks", "runout"):
+            raise ValueError(f"table is 'peaks' or 'runout', not {table!r}")
+        return self._download(f"/v1/simulations/{job_id}/{table}.csv", path)
 
     # -- presets -----------------------------------------------------------------------
     def presets(self) -> list[dict]:

@@ -31,6 +31,14 @@ def revoke_key(settings: Settings, key_or_id: str) -> bool:
         return auth.revoke(store, key_or_id)
 
 
+def rotate_webhook_secret(settings: Settings, tenant: str) -> str:
+    """Create or replace `tenant`'s webhook signing secret (service.webhooks); the new one."""
+    from .webhooks import rotate_secret
+
+    with closing(store_for(settings)) as store:
+        return rotate_secret(store, tenant)
+
+
 def list_keys(settings: Settings, tenant: str | None = None) -> list[ApiKey]:
     with closing(store_for(settings)) as store:
         return store.list_api_keys(tenant)

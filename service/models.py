@@ -86,6 +86,22 @@ class EnsembleRun(_Open):
     links: SelfLink
 
 
+class NotifyStatus(_Closed):
+    """Delivery of the job's webhook (`notify.url`): pending until delivered or given up."""
+
+    url: str
+    state: Literal["pending", "delivered", "failed"] = Field(
+        description="pending: the job has not ended, or a delivery is due or being retried; delivered: a 2xx "
+        "answer; failed: retries gave up (RUNOUT_WEBHOOK_MAX_DELIVERY_S after the job ended).")
+    attempts: int = Field(ge=0)
+    last_status_code: int | None = Field(description="HTTP status of the last attempt; null if it got no answer.")
+    last_error: str | None = Field(description="Why the last attempt failed; null if it succeeded or none yet.")
+    last_attempt_at: str | None = _timestamp()
+    delivered_at: str | None = _timestamp()
+    next_attempt_at: str | None = Field(description="When the next attempt is due, once the job has ended; null "
+                                        "otherwise.", json_schema_extra={"format": "date-time"})
+
+
 class _JobFields(_Closed):
     """What a simulation and a study resource share."""
 
@@ -98,6 +114,9 @@ class _JobFields(_Closed):
     error: dict[str, Any] | None = Field(description="A problem object once failed.")
     warnings: list[str]
     cost: dict[str, Any] | None = Field(description="The request-time cost estimate.")
+    labels: dict[str, str] = Field(default_factory=dict, description="The request's labels ({} without); a "
+                                   "study's or ensemble's simulations carry their parent's.")
+    notify: NotifyStatus | None = Field(None, description="The webhook's delivery; null without notify.url.")
     links: JobLinks
 
 

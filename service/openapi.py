@@ -136,6 +136,15 @@ ROUTES: dict[tuple[str, str], dict] = {
 CURSOR_DESCRIPTION = ("`next_cursor` of the previous page, as returned (URL-safe base64 without padding); "
                       "any other value is refused (422)")
 BEARER = "bearerAuth"
+_CREATED = {"anyOf": [{"type": "string", "format": "date-time"},
+                      {"type": "string", "pattern": r"^-?[0-9]{1,12}(\.[0-9]{1,9})?$"}, {"type": "null"}]}
+LIST_FILTERS = {  # the list filters' query parameters (service.simulations), typed beyond FastAPI's str
+    "label": {"anyOf": [{"type": "array", "maxItems": 16, "items": {
+        "type": "string", "pattern": r"^[a-z0-9][a-z0-9_.-]{0,62}:.{0,256}$"}}, {"type": "null"}]},
+    "parent": {"anyOf": [{"type": "string", "format": "uuid"}, {"type": "null"}]},
+    "created_after": _CREATED,
+    "created_before": _CREATED,
+}
 
 
 def _links(doc: dict) -> None:
@@ -188,6 +197,8 @@ def build_openapi(app: FastAPI) -> dict:
                     parameter["description"] = CURSOR_DESCRIPTION
                     parameter["schema"] = {"anyOf": [{"type": "string", "pattern": "^[A-Za-z0-9_-]+$",
                                                       "maxLength": 200}, {"type": "null"}]}
+                elif parameter["in"] == "query" and parameter["name"] in LIST_FILTERS:
+                    parameter["schema"] = LIST_FILTERS[parameter["name"]]
     _links(doc)
     return doc
 

@@ -69,6 +69,18 @@ def links(job: Job, artifacts_dir: Path) -> dict:
     return out
 
 
+def notify_view(job: Job) -> dict | None:
+    """The webhook's delivery status (service.webhooks); None when the job has none."""
+    if job.notify is None:
+        return None
+    n = job.notify
+    return {"url": n.get("url"), "state": job.notify_state, "attempts": int(n.get("attempts") or 0),
+            "last_status_code": n.get("last_status_code"), "last_error": n.get("last_error"),
+            "last_attempt_at": iso(n.get("last_attempt_at")), "delivered_at": iso(n.get("delivered_at")),
+            "next_attempt_at": iso(job.notify_next_at) if job.notify_state == "pending"
+            and job.state in ("succeeded", "failed", "cancelled") else None}
+
+
 def job_resource(job: Job, artifacts_dir: Path, *, now: float | None = None,
                  progress_interval_s: float | None = None, runs: list[Job] | None = None) -> dict:
     """The resource of a simulation job. Staleness is judged with `progress_interval_s`
@@ -110,6 +122,8 @@ def job_resource(job: Job, artifacts_dir: Path, *, now: float | None = None,
         "warnings": job.warnings or [],
         "cost": job.cost,
         "summary": job.result if job.state == "succeeded" else None,
+        "labels": job.labels or {},
+        "notify": notify_view(job),
         "links": links(job, artifacts_dir),
         **extra,
     }
@@ -154,5 +168,7 @@ def study_resource(study: Job, children: list[Job], artifacts_dir: Path) -> dict
         "jobs": [{"id": c.id, "dt_fraction_of_tc": c.request["run"].get("dt_fraction_of_tc"),
                   "seed": c.request["run"].get("seed"), "state": c.state,
                   "links": {"self": f"{SIMULATIONS}/{c.id}"}} for c in children],
+        "labels": study.labels or {},
+        "notify": notify_view(study),
         "links": links,
     }

@@ -36,6 +36,20 @@ class Settings(BaseSettings):
         '["https://tools.example.com"] as JSON; empty (the default) = no CORS headers, same-origin only.')
     allow_anonymous: bool = Field(False, description="Accept requests without an API key (tenant 'anonymous').")
 
+    # Webhooks (notify.url; service.webhooks).
+    webhook_allowed_hosts: list[str] = Field(
+        default_factory=list, description="Where webhooks may go, as JSON: host names, IP addresses, CIDR "
+        'networks, e.g. \'["hooks.example.com", "10.20.0.0/16"]\'. Empty (the default): public addresses only '
+        "(loopback, private, link-local, shared, reserved and multicast refused); else only what it names.")
+    webhook_timeout_s: float = Field(10.0, gt=0, description="Timeout of one webhook POST.")
+    webhook_backoff_s: float = Field(2.0, gt=0, description="Wait before the first retry; doubled every retry ...")
+    webhook_backoff_max_s: float = Field(300.0, gt=0, description="... up to this wait between retries.")
+    webhook_max_delivery_s: float = Field(
+        86400.0, gt=0, description="Retries stop (notify.state failed) when the next one would come later than "
+        "this after the job ended.")
+    webhook_poll_interval_s: float = Field(1.0, gt=0, description="Time between the deliverer's looks for due "
+                                           "webhooks.")
+
     # Limits checked before a job is queued.
     max_particles: int = Field(200_000, ge=1, description="Particles per job.")
     max_end_time_s: float = Field(60.0, gt=0, description="Simulated collapse time per job (run.end_time_s).")

@@ -10,7 +10,10 @@ from __future__ import annotations
 import base64
 import binascii
 import json
+import re
+from datetime import datetime
 from pathlib import Path
+from urllib.parse import urlencode
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Header, Query, Response
@@ -18,7 +21,7 @@ from fastapi.responses import FileResponse, JSONResponse
 
 from api_schemas import SimulationRequest
 
-from . import artifacts, cost, families, retention
+from . import artifacts, cost, families, retention, webhooks
 from .deps import DispatcherDep, SettingsDep, StoreDep, TenantDep
 from .problems import MEDIA_TYPE, ProblemException, validation_problem
 from .resources import COLLECTIONS, SIMULATIONS, STUDIES, job_resource
@@ -102,15 +105,34 @@ def cost_or_422(request: SimulationRequest, settings) -> cost.CostEstimate:
     return estimate
 
 
+def notify_or_422(request: SimulationRequest, settings, store: JobStore, tenant: str) -> str | None:
+    """The request's webhook URL once allowed (RUNOUT_WEBHOOK_ALLOWED_HOSTS, a tenant secret);
+    a 422 naming notify.url otherwise; None without one."""
+    if request.notify is None:
+        return None
+    url = request.notify.url
+    problem = webhooks.destination_problem(url, settings.webhook_allowed_hosts)
+    kind = "webhook_not_allowed"
+    if problem is None and store.webhook_secret(tenant) is None:
+        kind, problem = "webhook_secret_missing", (
+            f"tenant {tenant!r} has no webhook secret to sign with; create one with "
+            f"`runout keys webhook-secret {tenant}`")
+    if problem is None:
+        return url
+    raise validation_problem([{"field": "notify.url", "in": "body", "type": kind, "message": problem}])
+
+
 def enqueue(store: JobStore, dispatcher, settings, tenant: str, body: dict, estimate: dict, response: Response,
             idempotency_key: str | None, *, kind: str = "simulation",
-            children: list[tuple[dict, dict]] | None = None) -> Job:
+            children: list[tuple[dict, dict]] | None = None, labels: dict | None = None,
+            notify_url: str | None = None) -> Job:
     """Store a job (with a study's simulations) and hand the runnable ones to the workers;
     the 429 / idempotency / broker problems of issue 6. Sets Location and replay headers."""
     try:
         job, created = store.create_job(tenant, body, kind=kind, cost=estimate, idempotency_key=idempotency_key,
                                         max_active=settings.max_active_jobs_per_tenant, children=children,
-                                        max_stored_bytes=settings.max_stored_bytes_per_tenant)
+                                        max_stored_bytes=settings.max_stored_bytes_per_tenant, labels=labels,
+                                        notify_url=notify_url)
     except TooManyActiveJobs as exc:
         raise ProblemException(
             429, "Too many active jobs",
@@ -156,8 +178,10 @@ def submit(body: SimulationRequest, response: Response, settings: SettingsDep, s
            dispatcher: DispatcherDep, tenant: TenantDep, idempotency_key: IdempotencyKey = None) -> dict:
     """Validate, estimate the cost, store and queue; 202 with the job resource."""
     estimate = cost_or_422(body, settings)
+    notify_url = notify_or_422(body, settings, store, tenant)
     job = enqueue(store, dispatcher, settings, tenant, body.as_json(), estimate.as_dict(), response, idempotency_key,
-                  children=families.run_children(body, estimate.as_dict()))
+                  children=families.run_children(body, estimate.as_dict()), labels=body.labels,
+                  notify_url=notify_url)
     return family_resource(store, job, settings)
 
 
@@ -182,6 +206,70 @@ def decode_cursor(cursor: str) -> tuple[float, str]:
                                    "message": "not a cursor this API returned"}]) from None
 
 
+LABEL_FILTER = re.compile(r"^([a-z0-9][a-z0-9_.-]{0,62}):(.{0,256})$", re.DOTALL)
+EPOCH = re.compile(r"^-?[0-9]{1,12}(\.[0-9]{1,9})?$")
+ListKind = Literal["simulation", "study_child", "ensemble_run", "child", "all"]
+SCOPE_OF_KIND = {"simulation": "top", "study_child": "study_child", "ensemble_run": "ensemble_run",
+                 "child": "child", "all": "any"}
+
+LabelQuery = Annotated[list[str] | None, Query(
+    max_length=16, description="`key:value`, repeatable: only jobs with every one of these labels "
+    "(`label=project:dam-7&label=stage:design`).")]
+CREATED_TEXT = "RFC 3339 with an offset (`2026-12-16T07:00:00Z`) or epoch seconds (`1797404400`)"
+CreatedAfter = Annotated[str | None, Query(max_length=40, description=f"Only jobs created at or after this: {CREATED_TEXT}.")]
+CreatedBefore = Annotated[str | None, Query(max_length=40, description=f"Only jobs created before this: {CREATED_TEXT}.")]
+
+
+def label_filters(labels: list[str] | None) -> dict[str, str]:
+    """`key:value` query values as a dict; a 422 naming `label` for a malformed one."""
+    out: dict[str, str] = {}
+    for text in labels or ():
+        match = LABEL_FILTER.match(text)
+        if match is None:
+            raise validation_problem([{"field": "label", "in": "query", "type": "label_filter",
+                                       "message": f"{text!r} is not key:value with a label key "
+                                       "([a-z0-9][a-z0-9_.-]{0,62}) and a value of at most 256 characters"}])
+        key, value = match.groups()
+        if out.get(key, value) != value:  # two values for one key: nothing can match
+            raise validation_problem([{"field": "label", "in": "query", "type": "label_filter",
+                                       "message": f"label {key!r} given twice with different values"}])
+        out[key] = value
+    return out
+
+
+def timestamp(name: str, text: str | None) -> float | None:
+    """An RFC 3339 date-time with an offset, or epoch seconds, as epoch seconds; 422 otherwise."""
+    if text is None:
+        return None
+    if EPOCH.match(text):
+        return float(text)
+    try:
+        value = datetime.fromisoformat(text)
+        if value.tzinfo is None:
+            raise ValueError("no offset")
+        return value.timestamp()
+    except (ValueError, OverflowError, OSError):
+        raise validation_problem([{"field": name, "in": "query", "type": "timestamp",
+                                   "message": f"{text!r} is not {CREATED_TEXT}"}]) from None
+
+
+def job_id_query(name: str, text: str | None) -> str | None:
+    if text is None:
+        return None
+    canonical = parse_job_id(text)
+    if canonical is None:
+        raise validation_problem([{"field": name, "in": "query", "type": "job_id",
+                                   "message": f"{text!r} is not a job id (a UUID4)"}])
+    return canonical
+
+
+def page_links(path: str, query: dict, next_cursor: str | None) -> dict:
+    """`links.next`: the same filters with the next cursor."""
+    if next_cursor is None:
+        return {"next": None}
+    return {"next": f"{path}?{urlencode({**query, 'cursor': next_cursor}, doseq=True)}"}
+
+
 @router.get("", responses=ERRORS, summary="The caller's simulations, newest first")
 def list_simulations(
     settings: SettingsDep,
@@ -190,17 +278,32 @@ def list_simulations(
     limit: Annotated[int, Query(ge=1, le=100)] = 20,
     cursor: Annotated[str | None, Query(max_length=200, description="next_cursor of the previous page")] = None,
     state: State | None = None,
+    kind: Annotated[ListKind | None, Query(
+        description="`simulation`: the caller's own simulations (an ensemble counts once), the default without "
+        "`parent`; `study_child`: the simulations of studies; `ensemble_run`: the runs of ensemble simulations; "
+        "`child`: either; `all`: every simulation. With `parent` the default is that job's simulations.")] = None,
+    parent: Annotated[str | None, Query(max_length=36, description="A study or ensemble simulation id: only its "
+                                        "simulations (levels or runs).")] = None,
+    label: LabelQuery = None,
+    created_after: CreatedAfter = None,
+    created_before: CreatedBefore = None,
 ) -> dict:
     before = decode_cursor(cursor) if cursor else None
-    jobs = store.list_jobs(tenant, state=state, kind="simulation", limit=limit + 1, before=before)
+    parent_id = job_id_query("parent", parent)
+    labels = label_filters(label)
+    after, until = timestamp("created_after", created_after), timestamp("created_before", created_before)
+    scope = SCOPE_OF_KIND[kind or ("child" if parent_id else "simulation")]
+    jobs = store.list_jobs(tenant, state=state, kind="simulation", limit=limit + 1, before=before, scope=scope,
+                           parent_id=parent_id, labels=labels, created_after=after, created_before=until)
     page, more = jobs[:limit], len(jobs) > limit
     next_cursor = encode_cursor(page[-1]) if more else None
-    query = f"limit={limit}" + (f"&state={state}" if state else "")
+    query = {"limit": limit, "state": state, "kind": kind, "parent": parent_id, "label": label,
+             "created_after": created_after, "created_before": created_before}
     runs = store.children_of([job.id for job in page])  # one query for the page, not one a job
     return {
         "items": [family_resource(store, job, settings, runs[job.id]) for job in page],
         "next_cursor": next_cursor,
-        "links": {"next": f"{SIMULATIONS}?{query}&cursor={next_cursor}" if more else None},
+        "links": page_links(SIMULATIONS, {k: v for k, v in query.items() if v is not None}, next_cursor),
     }
 
 

@@ -80,6 +80,13 @@ class Job:
     cancel_requested: bool = False
     parent_id: str | None = None
     updated_at: float | None = None  # last write of the row (a worker's heartbeat included)
+    labels: dict | None = None  # the request's labels (a family's children carry their parent's)
+    # The webhook (service.webhooks): notify = {url, attempts, last_status_code, last_error,
+    # last_attempt_at, delivered_at}; notify_state pending | delivered | failed (None: no
+    # webhook); notify_next_at: when a deliverer may try next (due once the job has ended).
+    notify: dict | None = None
+    notify_state: str | None = None
+    notify_next_at: float | None = None
 
 
 @dataclass(frozen=True)
@@ -127,8 +134,15 @@ JOB_COLUMNS = (
     "id", "tenant", "kind", "state", "request", "progress", "cost", "created_at", "started_at",
     "finished_at", "attempt", "lease_owner", "lease_expires_at", "error", "result", "warnings",
     "idempotency_key", "cancel_requested", "parent_id", "updated_at",
+    "labels", "notify", "notify_state", "notify_next_at",
 )
-JSON_COLUMNS = ("request", "progress", "cost", "error", "result", "warnings")
+JSON_COLUMNS = ("request", "progress", "cost", "error", "result", "warnings", "labels", "notify")
+
+#: list_jobs(scope=...): which simulations a list shows. None keeps the old rule (every
+#: simulation but an ensemble's runs); "top" has no parent; "study_child" belongs to a
+#: study, "ensemble_run" to an ensemble simulation, "child" to either; "any" is all.
+SCOPES = ("top", "study_child", "ensemble_run", "child", "any")
+NOTIFY_STATES = ("pending", "delivered", "failed")
 
 LOST_ERROR_TYPE = "urn:runout:problem:worker-lost"
 
@@ -162,6 +176,8 @@ class JobStore(abc.ABC):
         children: list[tuple[dict, dict | None]] | None = None,
         now: float | None = None,
         max_stored_bytes: int | None = None,
+        labels: dict | None = None,
+        notify_url: str | None = None,
     ) -> tuple[Job, bool]:
         """Insert a queued job; (existing job, False) on a repeated idempotency key.
 
@@ -170,7 +186,10 @@ class JobStore(abc.ABC):
         (top-level jobs, checked in the same transaction as the insert),
         StorageQuotaExceeded (the tenant's STORING_STATES simulations' estimated
         output_bytes plus this job's and its children's, over max_stored_bytes) and
-        IdempotencyConflict (same key, different request)."""
+        IdempotencyConflict (same key, different request).
+
+        `labels` are stored on the job and its children; `notify_url` (top-level jobs only)
+        makes its webhook `pending`: due, in the same row, as soon as a final state is written."""
 
     @abc.abstractmethod
     def get_job(self, job_id: str, tenant: str | None = None) -> Job | None:
@@ -180,8 +199,13 @@ class JobStore(abc.ABC):
     def list_jobs(
         self, tenant: str, *, state: str | None = None, kind: str | None = None,
         limit: int = 20, before: tuple[float, str] | None = None,
+        scope: str | None = None, parent_id: str | None = None, labels: dict | None = None,
+        created_after: float | None = None, created_before: float | None = None,
     ) -> list[Job]:
-        """Newest first; `before` = (created_at, id) of the last job of the previous page."""
+        """Newest first; `before` = (created_at, id) of the last job of the previous page.
+
+        Filters, all in SQL: `scope` (SCOPES), `parent_id`, `labels` (every key: value must
+        match), `created_after` <= created_at < `created_before` (epoch seconds)."""
 
     @abc.abstractmethod
     def count_active(self, tenant: str) -> int:
@@ -239,6 +263,27 @@ class JobStore(abc.ABC):
     @abc.abstractmethod
     def reconcile(self, max_attempts: int, now: float | None = None) -> ReconcileReport:
         """Jobs whose lease expired: cancel if asked, fail after max_attempts, else re-queue."""
+
+    # -- webhooks (service.webhooks) ---------------------------------------------------
+    @abc.abstractmethod
+    def set_webhook_secret(self, tenant: str, secret: str, now: float | None = None) -> None:
+        """Create or replace the tenant's webhook signing secret (kept as is: it signs)."""
+
+    @abc.abstractmethod
+    def webhook_secret(self, tenant: str) -> str | None: ...
+
+    @abc.abstractmethod
+    def due_deliveries(self, now: float | None = None, limit: int = 20) -> list[Job]:
+        """Ended jobs whose webhook is pending and due (notify_next_at <= now), oldest due first."""
+
+    @abc.abstractmethod
+    def claim_delivery(self, job_id: str, hold_s: float, now: float | None = None) -> Job | None:
+        """Take a due delivery for `hold_s` (notify_next_at moved on, so another deliverer
+        skips it meanwhile); None if it is not due or not pending any more."""
+
+    @abc.abstractmethod
+    def record_delivery(self, job_id: str, notify: dict, state: str, next_at: float | None) -> bool:
+        """Store an attempt's outcome: `notify` (the status block), pending/delivered/failed."""
 
     # -- API keys ----------------------------------------------------------------------
     @abc.abstractmethod

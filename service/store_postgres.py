@@ -38,9 +38,19 @@ CREATE TABLE IF NOT EXISTS jobs (
     cancel_requested BOOLEAN NOT NULL DEFAULT FALSE,
     parent_id UUID REFERENCES jobs (id),
     updated_at DOUBLE PRECISION,
+    labels JSONB,
+    notify JSONB,
+    notify_state TEXT,
+    notify_next_at DOUBLE PRECISION,
     UNIQUE (tenant, idempotency_key)
 );
 ALTER TABLE jobs ADD COLUMN IF NOT EXISTS updated_at DOUBLE PRECISION;
+ALTER TABLE jobs ADD COLUMN IF NOT EXISTS labels JSONB;
+ALTER TABLE jobs ADD COLUMN IF NOT EXISTS notify JSONB;
+ALTER TABLE jobs ADD COLUMN IF NOT EXISTS notify_state TEXT;
+ALTER TABLE jobs ADD COLUMN IF NOT EXISTS notify_next_at DOUBLE PRECISION;
+CREATE INDEX IF NOT EXISTS jobs_notify_due ON jobs (notify_next_at) WHERE notify_state = 'pending';
+CREATE INDEX IF NOT EXISTS jobs_labels ON jobs USING GIN (labels jsonb_path_ops);
 CREATE INDEX IF NOT EXISTS jobs_tenant_created ON jobs (tenant, created_at DESC, id DESC);
 CREATE INDEX IF NOT EXISTS jobs_state_created ON jobs (state, created_at);
 CREATE INDEX IF NOT EXISTS jobs_parent ON jobs (parent_id);
@@ -51,6 +61,11 @@ CREATE TABLE IF NOT EXISTS api_keys (
     created_at DOUBLE PRECISION NOT NULL,
     revoked_at DOUBLE PRECISION
 );
+CREATE TABLE IF NOT EXISTS webhook_secrets (
+    tenant TEXT PRIMARY KEY,
+    secret TEXT NOT NULL,
+    created_at DOUBLE PRECISION NOT NULL
+)
 """
 
 
@@ -97,3 +112,7 @@ class PostgresStore(SqlJobStore):
 
     def _decode_json(self, value):
         return value
+
+    def _label_equals(self, key_param, value_param):
+        # containment, so that the GIN index jobs_labels serves it
+        return f"labels @> jsonb_build_object(%({key_param})s::text, %({value_param})s::text)"

@@ -94,6 +94,14 @@ class SqlJobStore(JobStore):
     @abc.abstractmethod
     def _decode_json(self, value: Any) -> Any: ...
 
+    @abc.abstractmethod
+    def _label_equals(self, key_param: str, value_param: str) -> str:
+        """SQL that is true when the job's label (key in the named parameter) has the value."""
+
+    def _label_key(self, key: str) -> Any:
+        """The parameter value _label_equals reads as the key (SQLite: a JSON path)."""
+        return key
+
     # -- helpers -----------------------------------------------------------------------
     def _jobs(self, sql: str, params: dict | None = None) -> list[Job]:
         return [row_to_job(row, self._decode_json) for row in self._query(sql, params)]
@@ -103,7 +111,9 @@ class SqlJobStore(JobStore):
         return jobs[0] if jobs else None
 
     # -- jobs, API side ----------------------------------------------------------------
-    def _new_row(self, tenant, kind, request, cost, created_at, idempotency_key=None, parent_id=None) -> dict:
+    def _new_row(self, tenant, kind, request, cost, created_at, idempotency_key=None, parent_id=None,
+                 labels=None, notify_url=None) -> dict:
+        notify = None if notify_url is None else {"url": notify_url, "attempts": 0}
         return {
             "id": new_job_id(), "tenant": tenant, "kind": kind, "state": "queued",
             "request": self._encode_json(request), "progress": None, "cost": self._encode_json(cost),
@@ -111,6 +121,9 @@ class SqlJobStore(JobStore):
             "lease_owner": None, "lease_expires_at": None, "error": None, "result": None,
             "warnings": None, "idempotency_key": idempotency_key, "cancel_requested": False,
             "parent_id": parent_id, "updated_at": created_at,
+            "labels": self._encode_json(labels or None), "notify": self._encode_json(notify),
+            "notify_state": None if notify is None else "pending",
+            "notify_next_at": None if notify is None else created_at,
         }
 
     def _insert(self, row: dict) -> Job:
@@ -119,9 +132,11 @@ class SqlJobStore(JobStore):
         return self._one(f"INSERT INTO jobs ({names}) VALUES ({values}) RETURNING *", row)
 
     def create_job(self, tenant, request, *, kind="simulation", cost=None, idempotency_key=None,
-                   parent_id=None, max_active=None, children=None, now=None, max_stored_bytes=None):
+                   parent_id=None, max_active=None, children=None, now=None, max_stored_bytes=None,
+                   labels=None, notify_url=None):
         t = _now(now)
-        row = self._new_row(tenant, kind, request, cost, t, idempotency_key, parent_id)
+        row = self._new_row(tenant, kind, request, cost, t, idempotency_key, parent_id, labels,
+                            None if parent_id is not None else notify_url)
         with self._transaction(tenant):
             if idempotency_key is not None:
                 first = self._one(
@@ -145,7 +160,7 @@ class SqlJobStore(JobStore):
             for i, (child_request, child_cost) in enumerate(children or ()):
                 # created_at + i * 1e-6 keeps the children's order (children() sorts by it)
                 self._insert(self._new_row(tenant, "simulation", child_request, child_cost, t + i * 1e-6,
-                                           parent_id=job.id))
+                                           parent_id=job.id, labels=labels))
         return job, True
 
     def get_job(self, job_id, tenant=None):
@@ -154,7 +169,16 @@ class SqlJobStore(JobStore):
         return self._one("SELECT * FROM jobs WHERE id = %(id)s AND tenant = %(tenant)s",
                          {"id": job_id, "tenant": tenant})
 
-    def list_jobs(self, tenant, *, state=None, kind=None, limit=20, before=None):
+    _scope_sql = {
+        "top": "parent_id IS NULL",
+        "study_child": "EXISTS (SELECT 1 FROM jobs p WHERE p.id = jobs.parent_id AND p.kind = 'study')",
+        "ensemble_run": "EXISTS (SELECT 1 FROM jobs p WHERE p.id = jobs.parent_id AND p.kind = 'simulation')",
+        "child": "parent_id IS NOT NULL",
+        "any": None,
+    }
+
+    def list_jobs(self, tenant, *, state=None, kind=None, limit=20, before=None, scope=None, parent_id=None,
+                  labels=None, created_after=None, created_before=None):
         where = ["tenant = %(tenant)s"]
         params: dict[str, Any] = {"tenant": tenant, "limit": int(limit)}
         if state is not None:
@@ -163,8 +187,25 @@ class SqlJobStore(JobStore):
         if kind is not None:
             where.append("kind = %(kind)s")
             params["kind"] = kind
-        if kind == "simulation":  # an ensemble's runs are listed by their simulation, not alone
+        if scope is None and kind == "simulation":  # an ensemble's runs are listed by their simulation
             where.append("NOT EXISTS (SELECT 1 FROM jobs p WHERE p.id = jobs.parent_id AND p.kind = 'simulation')")
+        elif scope is not None:
+            if scope not in self._scope_sql:
+                raise ValueError(f"unknown scope {scope!r}")
+            if self._scope_sql[scope]:
+                where.append(self._scope_sql[scope])
+        if parent_id is not None:
+            where.append("parent_id = %(parent_id)s")
+            params["parent_id"] = parent_id
+        for i, (key, value) in enumerate(sorted((labels or {}).items())):
+            where.append(self._label_equals(f"lk{i}", f"lv{i}"))
+            params[f"lk{i}"], params[f"lv{i}"] = self._label_key(key), value
+        if created_after is not None:
+            where.append("created_at >= %(created_after)s")
+            params["created_after"] = float(created_after)
+        if created_before is not None:
+            where.append("created_at < %(created_before)s")
+            params["created_before"] = float(created_before)
         if before is not None:
             where.append("(created_at < %(b_time)s OR (created_at = %(b_time)s AND id < %(b_id)s))")
             params["b_time"], params["b_id"] = before
@@ -301,6 +342,36 @@ class SqlJobStore(JobStore):
         requeued = self._query(
             f"UPDATE jobs SET state = 'queued', {cleared} WHERE {expired} RETURNING id", params)
         return ReconcileReport(requeued=_ids(requeued), failed=_ids(failed), cancelled=_ids(cancelled))
+
+    # -- webhooks ----------------------------------------------------------------------
+    def set_webhook_secret(self, tenant, secret, now=None):
+        self._query(
+            "INSERT INTO webhook_secrets (tenant, secret, created_at) VALUES (%(tenant)s, %(secret)s, %(now)s) "
+            "ON CONFLICT (tenant) DO UPDATE SET secret = excluded.secret, created_at = excluded.created_at",
+            {"tenant": tenant, "secret": secret, "now": _now(now)})
+
+    def webhook_secret(self, tenant):
+        rows = self._query("SELECT secret FROM webhook_secrets WHERE tenant = %(tenant)s", {"tenant": tenant})
+        return rows[0]["secret"] if rows else None
+
+    _delivery_due = (f"notify_state = 'pending' AND notify_next_at <= %(now)s AND state IN "
+                     f"({', '.join(repr(s) for s in FINAL_STATES)})")
+
+    def due_deliveries(self, now=None, limit=20):
+        return self._jobs(f"SELECT * FROM jobs WHERE {self._delivery_due} ORDER BY notify_next_at, id "
+                          "LIMIT %(limit)s", {"now": _now(now), "limit": int(limit)})
+
+    def claim_delivery(self, job_id, hold_s, now=None):
+        t = _now(now)
+        return self._one(f"UPDATE jobs SET notify_next_at = %(until)s WHERE id = %(id)s AND {self._delivery_due} "
+                         "RETURNING *", {"id": job_id, "now": t, "until": t + hold_s})
+
+    def record_delivery(self, job_id, notify, state, next_at):
+        rows = self._query(
+            "UPDATE jobs SET notify = %(notify)s, notify_state = %(state)s, notify_next_at = %(next_at)s "
+            "WHERE id = %(id)s AND notify_state = 'pending' RETURNING id",
+            {"id": job_id, "notify": self._encode_json(notify), "state": state, "next_at": next_at})
+        return bool(rows)
 
     # -- API keys ----------------------------------------------------------------------
     def add_api_key(self, key_id, tenant, key_hash, now=None):

@@ -37,6 +37,10 @@ CREATE TABLE IF NOT EXISTS jobs (
     cancel_requested INTEGER NOT NULL DEFAULT 0,
     parent_id TEXT REFERENCES jobs (id),
     updated_at REAL,
+    labels TEXT,
+    notify TEXT,
+    notify_state TEXT,
+    notify_next_at REAL,
     UNIQUE (tenant, idempotency_key)
 );
 CREATE INDEX IF NOT EXISTS jobs_tenant_created ON jobs (tenant, created_at DESC, id DESC);
@@ -49,9 +53,20 @@ CREATE TABLE IF NOT EXISTS api_keys (
     created_at REAL NOT NULL,
     revoked_at REAL
 );
+CREATE TABLE IF NOT EXISTS webhook_secrets (
+    tenant TEXT PRIMARY KEY,
+    secret TEXT NOT NULL,
+    created_at REAL NOT NULL
+);
 """
 
-ADDED_COLUMNS = (("updated_at", "REAL"),)
+# Indexes on columns an older store gets only from _add_missing_columns.
+_LATE_INDEXES = """
+CREATE INDEX IF NOT EXISTS jobs_notify_due ON jobs (notify_next_at) WHERE notify_state = 'pending';
+"""
+
+ADDED_COLUMNS = (("updated_at", "REAL"), ("labels", "TEXT"), ("notify", "TEXT"), ("notify_state", "TEXT"),
+                 ("notify_next_at", "REAL"))
 
 _PLACEHOLDER = re.compile(r"%\((\w+)\)s")
 
@@ -65,6 +80,7 @@ class SqliteStore(SqlJobStore):
         self._init_connections()
         self._conn().executescript(_SCHEMA)
         self._add_missing_columns()
+        self._conn().executescript(_LATE_INDEXES)
 
     def _add_missing_columns(self) -> None:
         """A store created by an older version gets the columns added since (NULL in old rows)."""
@@ -109,3 +125,9 @@ class SqliteStore(SqlJobStore):
 
     def _decode_json(self, value):
         return None if value is None else json.loads(value)
+
+    def _label_equals(self, key_param, value_param):
+        return f"json_extract(labels, %({key_param})s) = %({value_param})s"
+
+    def _label_key(self, key):
+        return f'$."{key}"'  # keys match api_schemas.limits.LABEL_KEY_PATTERN: no quote to escape

@@ -21,8 +21,9 @@ from . import artifacts, retention
 from .deps import DispatcherDep, SettingsDep, StoreDep, TenantDep
 from .problems import ProblemException
 from .resources import STUDIES, STUDY_H5, STUDY_JSON, WORK_PRECISION, study_resource, study_state
-from .simulations import (DELETE_RESPONSES, ERRORS, IdempotencyKey, State, cost_or_422, decode_cursor,
-                          encode_cursor, enqueue, file_response, get_and_head, not_ready, owned_job, remove_ended)
+from .simulations import (DELETE_RESPONSES, ERRORS, CreatedAfter, CreatedBefore, IdempotencyKey, LabelQuery, State,
+                          cost_or_422, decode_cursor, encode_cursor, enqueue, file_response, get_and_head,
+                          label_filters, not_ready, notify_or_422, owned_job, remove_ended, timestamp)
 from .store import Job, JobStore
 from .strict import StrictRoute
 
@@ -39,7 +40,9 @@ def _limits_per_level(body: StudyRequest, settings) -> tuple[list[tuple[dict, di
     children, total = [], {"particle_steps": 0, "estimated_wall_time_s": 0.0, "jobs": 0}
     for _, _, request in level_requests(body):
         estimate = cost_or_422(request, settings).as_dict()
-        children.append((request.as_json(), estimate))
+        level = request.as_json()
+        level.pop("notify", None)  # the study's webhook is the study's; its levels keep its labels
+        children.append((level, estimate))
         total["particle_steps"] += estimate["particle_steps"]
         total["estimated_wall_time_s"] += estimate["estimated_wall_time_s"]
         total["jobs"] += 1
@@ -56,8 +59,9 @@ def _limits_per_level(body: StudyRequest, settings) -> tuple[list[tuple[dict, di
 def submit_study(body: StudyRequest, response: Response, settings: SettingsDep, store: StoreDep,
                  dispatcher: DispatcherDep, tenant: TenantDep, idempotency_key: IdempotencyKey = None) -> dict:
     children, total = _limits_per_level(body, settings)
+    notify_url = notify_or_422(body, settings, store, tenant)
     study = enqueue(store, dispatcher, settings, tenant, body.as_json(), total, response, idempotency_key,
-                    kind="study", children=children)
+                    kind="study", children=children, labels=body.labels, notify_url=notify_url)
     return _resource(store, study, settings)
 
 
@@ -65,10 +69,13 @@ def submit_study(body: StudyRequest, response: Response, settings: SettingsDep, 
 def list_studies(settings: SettingsDep, store: StoreDep, tenant: TenantDep,
                  limit: Annotated[int, Query(ge=1, le=100)] = 20,
                  cursor: Annotated[str | None, Query(max_length=200)] = None,
-                 state: State | None = None) -> dict:
+                 state: State | None = None, label: LabelQuery = None,
+                 created_after: CreatedAfter = None, created_before: CreatedBefore = None) -> dict:
     before = decode_cursor(cursor) if cursor else None
     stored_state = "queued" if state == "running" else state  # a running study is stored queued
-    jobs = store.list_jobs(tenant, state=stored_state, kind="study", limit=limit + 1, before=before)
+    jobs = store.list_jobs(tenant, state=stored_state, kind="study", limit=limit + 1, before=before,
+                           labels=label_filters(label), created_after=timestamp("created_after", created_after),
+                           created_before=timestamp("created_before", created_before))
     children = store.children_of([job.id for job in jobs[:limit]])  # one query for the page
     items = [_resource(store, job, settings, children[job.id]) for job in jobs[:limit]]
     if state is not None:

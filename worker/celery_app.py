@@ -7,7 +7,9 @@ dispatcher), and a Redis visibility timeout longer than the longest hard limit (
 Redis would redeliver a long job while it still runs). No result backend: the job store
 is the truth. Each worker node also runs a reconciler that re-queues (and re-sends) jobs
 whose lease expired, which covers a pool process killed mid-job, and removes ended jobs
-past RUNOUT_RETENTION_DAYS with their files (service.retention).
+past RUNOUT_RETENTION_DAYS with their files (service.retention), and a thread beside it
+delivers the webhooks of ended jobs (service.webhooks; deliveries are claimed in the store,
+so several worker nodes never post the same attempt twice).
 """
 
 from __future__ import annotations
@@ -107,6 +109,9 @@ def _warm_up_before_fork(**_):
 def _start_reconciler(sender=None, **_):
     threading.Thread(target=reconcile_forever, args=(app, _stop_reconciler), name="reconciler",
                      daemon=True).start()
+    from service.webhooks import start_delivery_thread
+
+    start_delivery_thread(app.runout_settings, _stop_reconciler)
 
 
 @signals.worker_shutdown.connect

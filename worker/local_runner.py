@@ -4,7 +4,8 @@ The store is the durable queue (queued rows survive any restart). A supervisor s
 worker processes (spawn start method: no state inherited from the API process), each
 claiming the oldest queued job with a lease and running it with the one job driver;
 the supervisor replaces a process that dies and runs the reconciler that re-queues jobs
-whose lease expired (a worker killed mid-job), so no job stays `running` forever.
+whose lease expired (a worker killed mid-job), so no job stays `running` forever. A thread
+of the supervisor delivers the webhooks of ended jobs (service.webhooks).
 
 Shutdown (`stop`, or SIGTERM/SIGINT through `stop_on_signals`): workers claim nothing
 more; a busy one checkpoints its job at the next output stop and hands it back to the
@@ -124,6 +125,9 @@ class LocalRunner:
         self.processes = [self._spawn(i) for i in range(self.concurrency)]
         self._thread = threading.Thread(target=self._supervise, name="local-runner", daemon=True)
         self._thread.start()
+        from service.webhooks import start_delivery_thread
+
+        self._webhooks = start_delivery_thread(self.settings, self._halt)
         return self
 
     def _supervise(self) -> None:

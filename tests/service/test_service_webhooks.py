@@ -1,0 +1,228 @@
+"""Webhooks (`notify.url`): signed POSTs of the job resource to a real receiver on
+127.0.0.1, retries with backoff, giving up after the bound, and the allowed hosts."""
+
+from __future__ import annotations
+
+import contextlib
+import ipaddress
+import json
+import threading
+import time
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+import pytest
+from service_support import LiveServer, ServiceProcesses, assert_problem, play_worker, tiny_request, wait_until
+
+from runout.client import RunoutClient, verify_webhook_signature
+from service import auth, webhooks
+from service.settings import Settings
+
+
+class Receiver:
+    """An HTTP server on 127.0.0.1 in a thread: records every POST, answers `statuses` in
+    turn (the last one from then on)."""
+
+    def __init__(self, statuses=(200,)):
+        self.statuses = list(statuses)
+        self.posts: list[dict] = []
+        receiver = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def do_POST(self):  # noqa: N802 (http.server's name)
+                raw = self.rfile.read(int(self.headers["Content-Length"]))
+                receiver.posts.append({"path": self.path, "headers": dict(self.headers), "body": raw})
+                status = receiver.statuses.pop(0) if len(receiver.statuses) > 1 else receiver.statuses[0]
+                self.send_response(status)
+                self.send_header("Content-Length", "0")
+                self.end_headers()
+
+            def log_message(self, *args):
+                pass
+
+        self.server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.url = f"http://127.0.0.1:{self.server.server_address[1]}/hook"
+        self.thread = threading.Thread(target=self.server.serve_forever, daemon=True)
+
+    def __enter__(self) -> "Receiver":
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.server.shutdown()
+        self.server.server_close()
+
+
+LOCAL = {"webhook_allowed_hosts": ["127.0.0.1"], "webhook_backoff_s": 0.1, "webhook_max_delivery_s": 1.0}
+
+
+def with_notify(url, **extra):
+    return {**tiny_request(), "notify": {"url": url}, **extra}
+
+
+# --- where the service may connect ----------------------------------------------------
+
+def fake_dns(table):
+    def resolver(host, port):
+        if host not in table:
+            raise OSError("Name or service not known")
+        return [ipaddress.ip_address(a) for a in table[host]]
+    return resolver
+
+
+def test_destinations_public_only_by_default_else_only_what_the_list_names():
+    dns = fake_dns({"hooks.example.com": ["93.184.216.34"], "internal.example.com": ["10.1.2.3"],
+                    "mixed.example.com": ["93.184.216.34", "127.0.0.1"]})
+    ok = lambda url, allowed=(): webhooks.destination_problem(url, list(allowed), resolver=dns) is None  # noqa: E731
+    assert ok("https://hooks.example.com/x")
+    for url in ("http://127.0.0.1/x", "http://[::1]/x", "http://169.254.169.254/latest", "http://10.0.0.8/",
+                "http://192.168.1.1/", "http://100.64.0.1/", "http://0.0.0.0/", "http://224.0.0.1/",
+                "http://[::ffff:127.0.0.1]/", "https://internal.example.com/", "https://mixed.example.com/",
+                "https://unknown.example.com/"):
+        assert not ok(url), url
+    assert ok("http://127.0.0.1:9/x", ["127.0.0.1"]) and ok("https://internal.example.com/", ["10.0.0.0/8"])
+    assert ok("https://INTERNAL.example.com./", ["internal.example.com"])  # a name: the operator vouches for it
+    assert not ok("https://hooks.example.com/", ["10.0.0.0/8"])  # a list allows only what it names
+    assert not ok("https://mixed.example.com/", ["127.0.0.0/8"])  # every address must be inside
+
+
+def test_signature_is_the_hmac_sha256_of_the_raw_body():
+    body = b'{"id":"x","state":"succeeded"}'
+    header = webhooks.sign("whsec_test", body)
+    assert header.startswith("sha256=") and len(header) == 7 + 64
+    assert verify_webhook_signature("whsec_test", body, header)
+    assert not verify_webhook_signature("whsec_other", body, header)
+    assert not verify_webhook_signature("whsec_test", body + b" ", header)
+    assert not verify_webhook_signature("whsec_test", body, None)
+    assert not verify_webhook_signature("whsec_test", body, "sha256=" + "0" * 64)
+
+
+# --- over HTTP, with the deliverer driven by the test ---------------------------------
+
+@contextlib.contextmanager
+def live(tmp_path, **overrides):
+    settings = Settings(data_dir=tmp_path / ".runout", **{**LOCAL, **overrides})
+    with LiveServer(settings) as server:
+        yield server
+
+
+def tenant_client(server, tenant="team-a", secret=True):
+    store = server.app.state.store
+    client = server.client(auth.issue_key(store, tenant))
+    return client, (webhooks.rotate_secret(store, tenant) if secret else None)
+
+
+def test_submission_refuses_urls_the_service_may_not_call_naming_notify_url(tmp_path):
+    with Receiver() as receiver, live(tmp_path / "1", webhook_allowed_hosts=[]) as server:
+        a, _ = tenant_client(server)
+        for url, kind in ((receiver.url, "webhook_not_allowed"), ("ftp://example.com/x", None),
+                          ("http://user:pw@example.com/", None), ("http:///no-host", None)):
+            problem = assert_problem(a.post("/v1/simulations", json=with_notify(url)), 422)
+            assert problem["errors"][0]["field"] == "notify.url", problem
+            if kind:
+                assert problem["errors"][0]["type"] == kind and "RUNOUT_WEBHOOK_ALLOWED_HOSTS" in problem["detail"]
+        study = {**with_notify(receiver.url), "levels_dt_fraction_of_tc": [0.05, 0.02]}
+        assert assert_problem(a.post("/v1/studies", json=study), 422)["errors"][0]["field"] == "notify.url"
+        assert server.app.state.store.list_jobs("team-a", kind="simulation", scope="any") == []
+    with Receiver() as receiver, live(tmp_path / "2", webhook_allowed_hosts=["10.0.0.0/8"]) as server:
+        a, _ = tenant_client(server)
+        assert_problem(a.post("/v1/simulations", json=with_notify(receiver.url)), 422)
+    with Receiver() as receiver, live(tmp_path / "3") as server:  # allowed, but the tenant has no secret yet
+        a, _ = tenant_client(server, secret=False)
+        problem = assert_problem(a.post("/v1/simulations", json=with_notify(receiver.url)), 422)
+        assert problem["errors"][0]["type"] == "webhook_secret_missing"
+        assert "runout keys webhook-secret team-a" in problem["errors"][0]["message"]
+
+
+def test_retries_with_backoff_then_gives_up_after_the_bound(tmp_path):
+    with Receiver(statuses=[500]) as receiver, live(tmp_path) as server:
+        a, secret = tenant_client(server)
+        job = a.post("/v1/simulations", json=with_notify(receiver.url)).json()
+        assert job["notify"] == {"url": receiver.url, "state": "pending", "attempts": 0, "last_status_code": None,
+                                 "last_error": None, "last_attempt_at": None, "delivered_at": None,
+                                 "next_attempt_at": None}
+        store, settings = server.app.state.store, server.app.state.settings
+        assert webhooks.deliver_due(store, settings) == {}  # not due before the job has ended
+        t0 = time.time()
+        play_worker(server, job["id"], now=t0)
+        # virtual time: attempts at +0, +0.1, +0.3, +0.7; the next (+1.5) would pass the 1 s bound
+        states = [webhooks.deliver_due(store, settings, now=t0 + dt).get(job["id"]) for dt in
+                  (0.0, 0.05, 0.1, 0.3, 0.7, 5.0)]
+        assert states == ["pending", None, "pending", "pending", "failed", None]
+        assert len(receiver.posts) == 4
+        notify = a.get(f"/v1/simulations/{job['id']}").json()["notify"]
+        assert notify["state"] == "failed" and notify["attempts"] == 4 and notify["last_status_code"] == 500
+        assert notify["last_error"] == "HTTP 500" and notify["next_attempt_at"] is None
+        for n, post in enumerate(receiver.posts, 1):
+            assert verify_webhook_signature(secret, post["body"], post["headers"]["X-Runout-Signature"])
+            assert post["headers"]["X-Runout-Attempt"] == str(n)
+            assert json.loads(post["body"])["notify"]["attempts"] == n - 1  # as it stood before this attempt
+
+
+def test_a_study_posts_its_resource_and_its_levels_post_nothing(tmp_path):
+    with Receiver() as receiver, live(tmp_path) as server:
+        a, secret = tenant_client(server)
+        study = a.post("/v1/studies", json={**with_notify(receiver.url, labels={"p": "q"}),
+                                            "levels_dt_fraction_of_tc": [0.05, 0.02]}).json()
+        store = server.app.state.store
+        assert all(c.notify is None and "notify" not in c.request for c in store.children(study["id"]))
+        assert a.delete(f"/v1/studies/{study['id']}").status_code == 202  # queued: cancelled at once
+        assert webhooks.deliver_due(store, server.app.state.settings) == {study["id"]: "delivered"}
+        [post] = receiver.posts
+        assert verify_webhook_signature(secret, post["body"], post["headers"]["X-Runout-Signature"])
+        sent = json.loads(post["body"])
+        assert sent["id"] == study["id"] and sent["kind"] == "study" and sent["state"] == "cancelled"
+        assert sent["labels"] == {"p": "q"} and len(sent["jobs"]) == 2
+        got = a.get(f"/v1/studies/{study['id']}").json()["notify"]
+        assert got["state"] == "delivered" and got["attempts"] == 1 and got["last_status_code"] == 200
+
+
+def test_the_destination_is_checked_again_at_delivery(tmp_path):
+    with Receiver() as receiver, live(tmp_path) as server:
+        a, _ = tenant_client(server)
+        job = a.post("/v1/simulations", json=with_notify(receiver.url)).json()
+        a.delete(f"/v1/simulations/{job['id']}")  # cancelled: due
+        store = server.app.state.store
+        stricter = Settings(data_dir=tmp_path / ".runout", **{**LOCAL, "webhook_allowed_hosts": []})
+        assert webhooks.deliver_due(store, stricter) == {job["id"]: "pending"}
+        assert receiver.posts == []
+        notify = a.get(f"/v1/simulations/{job['id']}").json()["notify"]
+        assert notify["last_error"].startswith("refused: ") and notify["last_status_code"] is None
+
+
+# --- end to end: `runout serve`, its worker and its deliverer -------------------------
+
+@pytest.mark.slow
+def test_runout_serve_delivers_a_signed_webhook_retrying_after_a_500(tmp_path):
+    import subprocess
+    import sys
+
+    from service_support import REPO
+
+    with Receiver(statuses=[500, 200]) as receiver:
+        service = ServiceProcesses(tmp_path / ".runout", {
+            "RUNOUT_WEBHOOK_ALLOWED_HOSTS": '["127.0.0.1"]', "RUNOUT_WEBHOOK_BACKOFF_S": "0.2",
+            "RUNOUT_WEBHOOK_POLL_INTERVAL_S": "0.1"}).start()
+        try:
+            made = subprocess.run([sys.executable, "-m", "runout.cli", "keys", "webhook-secret", "local"], cwd=REPO,
+                                  env=service.env, capture_output=True, text=True, timeout=120)
+            assert made.returncode == 0, made.stderr
+            secret = made.stdout.strip().splitlines()[-1]
+            with RunoutClient(service.url, service.key) as client:
+                job = client.submit(with_notify(receiver.url, labels={"case": "e2e"}))
+                final = client.wait(job["id"], timeout_s=300)
+                assert final["state"] == "succeeded", final
+                wait_until(lambda: client.get(job["id"])["notify"]["state"] != "pending", 120,
+                           what="the webhook to be delivered")
+                resource = client.get(job["id"])
+        finally:
+            service.stop()
+    assert [p["path"] for p in receiver.posts] == ["/hook", "/hook"]
+    for post in receiver.posts:
+        assert verify_webhook_signature(secret, post["body"], post["headers"]["X-Runout-Signature"])
+        assert post["headers"]["Content-Type"] == "application/json"
+    sent = json.loads(receiver.posts[-1]["body"])
+    assert sent["id"] == job["id"] and sent["state"] == "succeeded" and sent["labels"] == {"case": "e2e"}
+    assert sent["summary"] == resource["summary"] and sent["links"] == resource["links"]
+    notify = resource["notify"]
+    assert notify["state"] == "delivered" and notify["attempts"] == 2 and notify["last_status_code"] == 200
+    assert notify["delivered_at"] is not None and notify["last_error"] is None
