@@ -124,6 +124,13 @@ STUDY_LEVELS = Range(2, 8, "levels")
 STUDY_SEEDS = Range(1, 32, "seeds")
 DEFAULT_STUDY_LEVELS_DT_FRACTION_OF_TC = (0.1, 0.05, 0.02, 0.01)
 
+# --- job metadata: labels and webhooks (issue 11) ----------------------------------------
+LABELS = Range(0, 16, "labels")
+LABEL_KEY_CHARS = Range(1, 63, "characters")
+LABEL_VALUE_CHARS = Range(0, 256, "characters")
+LABEL_KEY_PATTERN = r"^[a-z0-9][a-z0-9_.-]{0,62}$"
+NOTIFY_URL_CHARS = Range(1, 2048, "characters")
+
 RANGES: dict[str, Range] = {
     name: value for name, value in globals().items() if isinstance(value, Range)
 }
