@@ -27,6 +27,7 @@ import math
 from typing import Callable
 
 import numpy as np
+from numba import njit
 
 from .errors import SimulationFailed
 
@@ -108,33 +109,64 @@ def recoverable_elastic_energy_j(sim) -> float:
     would show a passive contact as gaining energy; counting each spring at most up to
     (mu k_n delta)^2 / (2 k) (the static cap) keeps the balance an upper bound on what the
     springs can return.
+
+    One compiled pass over the Verlet list and the walls (`_elastic_energy`): the guards
+    call this after every chunk, and the former numpy form (an index array, a copy of the
+    touching springs and a reduction per wall and mode) cost about 1.3 ms a call at
+    N = 500, a tenth of a seed run's wall time. The same sum, in another order.
     """
+    if sim.particle_count == 0:
+        return 0.0
+    m = int(sim.nb_start[-1])
+    return float(_elastic_energy(sim.pos, sim.rad, sim.nb_start, sim.nb_j[:m], sim.hist[:m], sim.w_axis,
+                                 sim.w_pos, sim.w_sign, sim.whist, _spring_table(sim.law),
+                                 _spring_table(sim.wall_law or sim.law)))
+
+
+def _spring_table(law) -> np.ndarray:
+    """[k_n, then (k, mu, counted) for sliding, rolling, torsion]: what _elastic_energy reads."""
+    table = [law.normal_stiffness_n_m]
+    for spring in (law.sliding, law.rolling, law.torsion):
+        counted = spring.stiffness_n_m > 0.0 and spring.active
+        table += [spring.stiffness_n_m, spring.friction, 1.0 if counted else 0.0]
+    return np.array(table)
+
+
+@njit(inline="always", cache=True)
+def _contact_energy(delta, hist, row, table):
+    """0.5 k_n delta^2 plus each counted spring's 0.5 k |xi|^2, at most its static cap."""
+    kn = table[0]
+    e = 0.5 * kn * delta * delta
+    for mode in range(3):
+        if table[3 + 3 * mode] != 0.0:
+            k, mu = table[1 + 3 * mode], table[2 + 3 * mode]
+            c = 3 * mode
+            stored = 0.5 * k * (hist[row, c] ** 2 + hist[row, c + 1] ** 2 + hist[row, c + 2] ** 2)
+            cap = (mu * kn * delta) ** 2 / (2.0 * k)
+            e += min(stored, cap)
+    return e
+
+
+@njit(cache=True)
+def _elastic_energy(pos, rad, nb_start, nb_j, hist, w_axis, w_pos, w_sign, whist, pair_table, wall_table):
     e = 0.0
-    n = sim.particle_count
-    counts = np.diff(sim.nb_start)
-    i = np.repeat(np.arange(n), counts)
-    m = sim.nb_start[-1]
-    j = sim.nb_j[:m]
-    if m:
-        delta = sim.rad[i] + sim.rad[j] - np.linalg.norm(sim.pos[i] - sim.pos[j], axis=1)
-        touching = delta > 0
-        e += _springs_energy(sim.law, delta[touching], sim.hist[:m][touching])
-    lw = sim.wall_law or sim.law
-    for w, (axis, pos, sign) in enumerate(zip(sim.w_axis, sim.w_pos, sim.w_sign)):
-        delta = sim.rad - sign * (sim.pos[:, axis] - pos)
-        touching = delta > 0
-        e += _springs_energy(lw, delta[touching], sim.whist[touching, w])
-    return float(e)
-
-
-def _springs_energy(law, delta: np.ndarray, hist: np.ndarray) -> float:
-    kn = law.normal_stiffness_n_m
-    e = 0.5 * kn * float(np.sum(delta**2))
-    for col, spring in ((0, law.sliding), (3, law.rolling), (6, law.torsion)):
-        if spring.stiffness_n_m > 0.0 and spring.active:
-            stored = 0.5 * spring.stiffness_n_m * np.sum(hist[:, col:col + 3] ** 2, axis=1)
-            cap = (spring.friction * kn * delta) ** 2 / (2.0 * spring.stiffness_n_m)
-            e += float(np.sum(np.minimum(stored, cap)))
+    n = rad.shape[0]
+    for i in range(n):
+        for p in range(nb_start[i], nb_start[i + 1]):
+            j = nb_j[p]
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            dz = pos[i, 2] - pos[j, 2]
+            delta = rad[i] + rad[j] - np.sqrt(dx * dx + dy * dy + dz * dz)
+            if delta > 0.0:
+                e += _contact_energy(delta, hist, p, pair_table)
+    for w in range(w_axis.shape[0]):
+        axis, plane, sign = w_axis[w], w_pos[w], w_sign[w]
+        springs = whist[:, w, :]
+        for i in range(n):
+            delta = rad[i] - sign * (pos[i, axis] - plane)
+            if delta > 0.0:
+                e += _contact_energy(delta, springs, i, wall_table)
     return e
 
 
