@@ -33,7 +33,6 @@ import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
-from scipy.optimize import brentq
 
 from api_schemas.request import SimulationRequest
 from api_schemas.study import StudyRequest, StudyResult
@@ -153,6 +152,8 @@ def observed_order(h_m: Sequence[float], values: Sequence[float]) -> float | Non
     lo, hi = mismatch(-MAX_ORDER), mismatch(MAX_ORDER)
     if lo > 0.0 or hi < 0.0:
         return None
+    from scipy.optimize import brentq  # here: scipy costs 0.3-0.4 s to import, and every run imports this module
+
     return float(brentq(mismatch, -MAX_ORDER, MAX_ORDER, xtol=1e-14, rtol=1e-14))
 
 

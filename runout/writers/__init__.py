@@ -12,7 +12,6 @@ from pathlib import Path
 from runout.record import RunRecord
 from runout.writers.csv_tables import write_csv_tables
 from runout.writers.h5md import read_result_h5, write_result_h5
-from runout.writers.plots import write_plots
 from runout.writers.result_json import write_result_json
 from runout.writers.vtk import write_vtk
 
@@ -21,6 +20,15 @@ RESULT_H5 = "result.h5"
 
 __all__ = ["read_result_h5", "write_all", "write_plots", "write_result_h5",
            "write_result_json", "write_vtk"]
+
+
+def write_plots(record: RunRecord, out_dir: str | os.PathLike) -> list[str]:
+    """`runout.writers.plots.write_plots`, imported on first use: matplotlib takes about
+    0.5 s to import, and a process that writes no plots (a warm-up, an ensemble's extra
+    runs, a service that never plots) need not pay it."""
+    from runout.writers.plots import write_plots as write
+
+    return write(record, out_dir)
 
 
 def write_all(record: RunRecord, out_dir: str | os.PathLike) -> dict[str, str]:
