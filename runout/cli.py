@@ -12,7 +12,7 @@ import sys
 
 # EXIT_* and the input helpers are also runout.cli's public names (tests and scripts use them)
 from runout.cli_common import (EPILOG, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK,  # noqa: F401
-                                EXIT_UNREACHABLE, _fail, add_scene_arguments, load_request, parse_assignment,
+                                EXIT_UNREACHABLE, _fail, add_scene_arguments, exit_quickly, load_request, parse_assignment,
                                 positive_int, prepare_out, print_json, working)
 
 
@@ -354,12 +354,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; with argv None (the `runout` program, `python -m runout.cli`) the
+    process then ends at once (cli_common.exit_quickly), else the status is returned."""
     args = build_parser().parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("runout: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        status = EXIT_INTERRUPTED
+    if argv is None:
+        exit_quickly(status)
+    return status
 
 
 if __name__ == "__main__":

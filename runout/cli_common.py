@@ -34,6 +34,30 @@ Errors are one line on stderr starting `runout: error:`; with --json, stdout car
 JSON document and nothing else. `runout COMMAND --help` describes each command."""
 
 
+def exit_quickly(status: int) -> None:
+    """End a finished command-line process now, without the interpreter's teardown.
+
+    Tearing down the modules a run loads (numba and LLVM, pydantic, h5py, matplotlib)
+    takes 0.3-0.5 s of CPU after the answer is written, a tenth of a seed run. Every
+    exit handler still runs (atexit: logging, temporary folders, multiprocessing's
+    children, coverage) and both streams are flushed; only when another thread is alive
+    (a server's, a pool's) does the process exit the ordinary way instead.
+    """
+    import atexit
+    import os
+    import threading
+
+    if threading.active_count() > 1:
+        raise SystemExit(status)
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe or stream: nothing more to say
+            pass
+    os._exit(status)
+
+
 def fail(message: str, code: int = EXIT_BAD_INPUT) -> None:
     print(f"runout: error: {message}", file=sys.stderr)
     raise SystemExit(code)
