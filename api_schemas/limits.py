@@ -129,6 +129,7 @@ LABELS = Range(0, 16, "labels")
 LABEL_KEY_CHARS = Range(1, 63, "characters")
 LABEL_VALUE_CHARS = Range(0, 256, "characters")
 LABEL_KEY_PATTERN = r"^[a-z0-9][a-z0-9_.-]{0,62}$"
+LABEL_VALUE_PATTERN = r"^[^\x00-\x1f\x7f]*$"  # no control characters (PostgreSQL refuses NUL in text)
 NOTIFY_URL_CHARS = Range(1, 2048, "characters")
 
 RANGES: dict[str, Range] = {

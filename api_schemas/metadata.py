@@ -21,12 +21,13 @@ from .base import RequestModel
 LabelKey = Annotated[str, StringConstraints(min_length=int(L.LABEL_KEY_CHARS.low),
                                             max_length=int(L.LABEL_KEY_CHARS.high),
                                             pattern=L.LABEL_KEY_PATTERN)]
-LabelValue = Annotated[str, StringConstraints(max_length=int(L.LABEL_VALUE_CHARS.high))]
+LabelValue = Annotated[str, StringConstraints(max_length=int(L.LABEL_VALUE_CHARS.high),
+                                              pattern=L.LABEL_VALUE_PATTERN)]
 Labels = Annotated[dict[LabelKey, LabelValue], Field(
     max_length=int(L.LABELS.high),
     description=f"Up to {int(L.LABELS.high)} labels of the job, stored and returned on its resource; "
     f"keys match {L.LABEL_KEY_PATTERN} (lower case, digits, `_`, `.`, `-`), values are strings of at most "
-    f"{int(L.LABEL_VALUE_CHARS.high)} characters. Filter lists with `label=key:value`.",
+    f"{int(L.LABEL_VALUE_CHARS.high)} characters without control characters. Filter lists with `label=key:value`.",
     json_schema_extra={"propertyNames": {"pattern": L.LABEL_KEY_PATTERN, "minLength": int(L.LABEL_KEY_CHARS.low),
                                          "maxLength": int(L.LABEL_KEY_CHARS.high)}})]
 

@@ -140,7 +140,8 @@ _CREATED = {"anyOf": [{"type": "string", "format": "date-time"},
                       {"type": "string", "pattern": r"^-?[0-9]{1,12}(\.[0-9]{1,9})?$"}, {"type": "null"}]}
 LIST_FILTERS = {  # the list filters' query parameters (service.simulations), typed beyond FastAPI's str
     "label": {"anyOf": [{"type": "array", "maxItems": 16, "items": {
-        "type": "string", "pattern": r"^[a-z0-9][a-z0-9_.-]{0,62}:.{0,256}$"}}, {"type": "null"}]},
+        "type": "string", "pattern": r"^[a-z0-9][a-z0-9_.-]{0,62}:[^\x00-\x1f\x7f]{0,256}$"}},
+        {"type": "null"}]},
     "parent": {"anyOf": [{"type": "string", "format": "uuid"}, {"type": "null"}]},
     "created_after": _CREATED,
     "created_before": _CREATED,

@@ -206,7 +206,7 @@ def decode_cursor(cursor: str) -> tuple[float, str]:
                                    "message": "not a cursor this API returned"}]) from None
 
 
-LABEL_FILTER = re.compile(r"^([a-z0-9][a-z0-9_.-]{0,62}):(.{0,256})$", re.DOTALL)
+LABEL_FILTER = re.compile(r"^([a-z0-9][a-z0-9_.-]{0,62}):([^\x00-\x1f\x7f]{0,256})$")
 EPOCH = re.compile(r"^-?[0-9]{1,12}(\.[0-9]{1,9})?$")
 ListKind = Literal["simulation", "study_child", "ensemble_run", "child", "all"]
 SCOPE_OF_KIND = {"simulation": "top", "study_child": "study_child", "ensemble_run": "ensemble_run",
@@ -228,7 +228,8 @@ def label_filters(labels: list[str] | None) -> dict[str, str]:
         if match is None:
             raise validation_problem([{"field": "label", "in": "query", "type": "label_filter",
                                        "message": f"{text!r} is not key:value with a label key "
-                                       "([a-z0-9][a-z0-9_.-]{0,62}) and a value of at most 256 characters"}])
+                                       "([a-z0-9][a-z0-9_.-]{0,62}) and a value of at most 256 characters without control "
+                                       "characters"}])
         key, value = match.groups()
         if out.get(key, value) != value:  # two values for one key: nothing can match
             raise validation_problem([{"field": "label", "in": "query", "type": "label_filter",

@@ -24,7 +24,7 @@ def test_labels_are_a_small_string_map_with_checked_keys():
     assert SimulationRequest.model_validate(body({"project": "dam-7", "stage.v2": ""})).labels == {
         "project": "dam-7", "stage.v2": ""}
     assert StudyRequest.model_validate(body({"a": "b"}, levels_dt_fraction_of_tc=[0.05, 0.02])).labels == {"a": "b"}
-    for bad in ({"Project": "x"}, {"": "x"}, {"a b": "x"}, {"k" * 64: "x"}, {"k": "v" * 257}, {"k": 3},
+    for bad in ({"Project": "x"}, {"": "x"}, {"a b": "x"}, {"k" * 64: "x"}, {"k": "v" * 257}, {"k": 3}, {"k": "a\x00b"}, {"k": "line\nbreak"},
                 {f"k{i}": "v" for i in range(17)}):
         with pytest.raises(ValueError) as refused:
             SimulationRequest.model_validate(body(bad))
@@ -160,7 +160,8 @@ def test_labels_are_returned_and_lists_filter_over_http(server, a):
 
 def test_malformed_filters_are_refused_naming_the_parameter(a):
     for params, field in (({"label": "no-colon"}, "label"), ({"label": "Bad:x"}, "label"),
-                          ({"label": ["k:1", "k:2"]}, "label"), ({"parent": "not-an-id"}, "parent"),
+                          ({"label": ["k:1", "k:2"]}, "label"), ({"label": "k:a\x00"}, "label"),
+                          ({"parent": "not-an-id"}, "parent"),
                           ({"kind": "study"}, "kind"), ({"created_after": "yesterday"}, "created_after"),
                           ({"created_before": "2026-01-02T03:04:05"}, "created_before")):  # no offset
         problem = assert_problem(a.get("/v1/simulations", params=params), 422)
