@@ -226,3 +226,44 @@ def test_runout_serve_delivers_a_signed_webhook_retrying_after_a_500(tmp_path):
     notify = resource["notify"]
     assert notify["state"] == "delivered" and notify["attempts"] == 2 and notify["last_status_code"] == 200
     assert notify["delivered_at"] is not None and notify["last_error"] is None
+
+
+# --- the store's side, both backends --------------------------------------------------
+
+def test_store_keeps_secrets_and_hands_each_due_delivery_to_one_deliverer(store):
+    assert store.webhook_secret("t") is None
+    store.set_webhook_secret("t", "whsec_1")
+    store.set_webhook_secret("t", "whsec_2")  # rotation replaces it
+    assert store.webhook_secret("t") == "whsec_2" and store.webhook_secret("u") is None
+    job, _ = store.create_job("t", {"n": 1}, notify_url="https://hooks.example.com/x", now=100.0,
+                              children=[({"run_index": 0}, {}), ({"run_index": 1}, {})])
+    assert job.notify == {"url": "https://hooks.example.com/x", "attempts": 0} and job.notify_state == "pending"
+    assert all(c.notify is None and c.notify_state is None for c in store.children(job.id))  # the parent's only
+    assert store.due_deliveries(now=200.0) == []  # not ended yet
+    store.request_cancel(job.id, now=150.0)  # queued: cancelled at once, in the same row
+    assert [j.id for j in store.due_deliveries(now=200.0)] == [job.id]
+    first = store.claim_delivery(job.id, hold_s=40.0, now=200.0)
+    assert first is not None and store.claim_delivery(job.id, hold_s=40.0, now=201.0) is None
+    assert store.due_deliveries(now=230.0) == [] and [j.id for j in store.due_deliveries(now=241.0)] == [job.id]
+    assert store.record_delivery(job.id, {**first.notify, "attempts": 1, "delivered_at": 202.0}, "delivered", None)
+    assert store.due_deliveries(now=1e9) == []
+    assert not store.record_delivery(job.id, first.notify, "failed", None)  # settled: stays delivered
+    assert store.get_job(job.id).notify_state == "delivered"
+
+
+def test_a_pending_delivery_survives_a_restart(tmp_path):
+    from service.store_sqlite import SqliteStore
+
+    with Receiver() as receiver:
+        with live(tmp_path) as server:
+            a, secret = tenant_client(server)
+            job = a.post("/v1/simulations", json=with_notify(receiver.url)).json()
+            a.delete(f"/v1/simulations/{job['id']}")  # ended, then the service stops before delivering
+            settings = server.app.state.settings
+        reopened = SqliteStore(settings.resolved_store_url.removeprefix("sqlite:///"))
+        try:
+            assert webhooks.deliver_due(reopened, settings) == {job["id"]: "delivered"}
+        finally:
+            reopened.close()
+    [post] = receiver.posts
+    assert verify_webhook_signature(secret, post["body"], post["headers"]["X-Runout-Signature"])
