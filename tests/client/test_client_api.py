@@ -11,9 +11,8 @@ import h5py
 import pytest
 from service_support import PNG, LiveServer, play_worker, tiny_request
 
-from runout.client import (Conflict, JobTimeout, NotFound, RunoutClient, ValidationFailed,
-                           verify_webhook_signature)
-from service import artifacts, auth, webhooks
+from runout.client import Conflict, JobTimeout, NotFound, ValidationFailed, verify_webhook_signature
+from service import artifacts, webhooks
 from service.settings import Settings
 
 
@@ -24,11 +23,6 @@ def server(tmp_path):
     with LiveServer(settings) as live:
         yield live
 
-
-@pytest.fixture
-def client(server):
-    with RunoutClient(server.url, auth.issue_key(server.app.state.store, "team-a")) as c:
-        yield c
 
 
 def study_body():

@@ -7,7 +7,6 @@ from service_support import PNG, LiveServer, play_worker, tiny_request
 
 from runout.client import (Conflict, JobTimeout, NotFound, PayloadTooLarge, RateLimited, RunoutClient,
                            Unauthorized, ValidationFailed)
-from service import auth
 from service.settings import Settings
 
 
@@ -18,11 +17,6 @@ def server(tmp_path):
     with LiveServer(settings) as live:
         yield live
 
-
-@pytest.fixture
-def client(server):
-    with RunoutClient(server.url, auth.issue_key(server.app.state.store, "team-a")) as c:
-        yield c
 
 
 def test_submit_get_list_cancel(client):
