@@ -281,6 +281,13 @@ def add_calibration_commands(command) -> None:
         parser.set_defaults(func=func)
 
 
+def add_out_arguments(parser: argparse.ArgumentParser, document: str) -> None:
+    """--out, --quiet and --json of a verb that writes `document` and its files (study, sweep)."""
+    parser.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
+    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    parser.add_argument("--json", action="store_true", help=f"print {document} on stdout and nothing else")
+
+
 def package_version() -> str:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -326,18 +333,14 @@ def build_parser() -> argparse.ArgumentParser:
                     "Error against run time: one scene on a ladder of time steps (and seeds); "
                     "study.json and work_precision.png in --out.")
     add_scene_arguments(study, "study file (a scene plus optional levels/seeds, JSON; - reads standard input)")
-    study.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
-    study.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    study.add_argument("--json", action="store_true", help="print study.json on stdout and nothing else")
+    add_out_arguments(study, "study.json")
     study.set_defaults(func=cmd_study)
 
     sweep = command("sweep", "design charts: one scene over one or two parameters, several seeds",
                     "Design charts: one scene over one or two parameters (any numeric field, or "
                     "aspect_ratio) at several seeds; sweep.json, sweep.h5 and plots/ in --out.")
     add_scene_arguments(sweep, "sweep file ({scene, parameters, seeds}, JSON; - reads standard input)")
-    sweep.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
-    sweep.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    sweep.add_argument("--json", action="store_true", help="print sweep.json on stdout and nothing else")
+    add_out_arguments(sweep, "sweep.json")
     sweep.add_argument("--jobs", type=positive_int, default=None, metavar="N",
                        help="runs at once (default: the cores there are)")
     sweep.set_defaults(func=cmd_sweep)

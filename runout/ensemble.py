@@ -98,6 +98,18 @@ def _child_run(request_json: dict, index: int, frames_path: str | None) -> Outco
     return outcome
 
 
+def _gather(futures: list) -> list:
+    """The futures' results in order; at the first failure the others not yet started are
+    cancelled and that failure is raised."""
+    wait(futures, return_when=FIRST_EXCEPTION)
+    failed = [f for f in futures if f.done() and f.exception() is not None]
+    if failed:
+        for other in futures:
+            other.cancel()
+        raise failed[0].exception()
+    return [f.result() for f in futures]
+
+
 def run_parallel(request: SimulationRequest, out_dir: Path, jobs: int, *,
                  progress: Callable[[Progress], None] | None = None, write_files: bool = True) -> dict:
     """run_request's result with the runs in up to `jobs` processes at once."""
@@ -127,13 +139,7 @@ def run_parallel(request: SimulationRequest, out_dir: Path, jobs: int, *,
                                    str(frames_path) if i == 0 and frames_path else None)
                        for i in range(len(runs))]
             reader.start()  # after the forks
-            wait(futures, return_when=FIRST_EXCEPTION)
-            failed = [f for f in futures if f.done() and f.exception() is not None]
-            if failed:
-                for other in futures:
-                    other.cancel()
-                raise failed[0].exception()
-            outcomes = [f.result() for f in futures]
+            outcomes = _gather(futures)
         summary = summarise_and_write(request, group(request, outcomes), out_dir, compile_s=compile_s,
                                       prior_study=None, resumed_at_s=None, t_start=t_start,
                                       stepping_wall_s=sum(o.sim.stepping_wall_s for o in outcomes),
@@ -205,13 +211,7 @@ def run_requests(requests: list[SimulationRequest], jobs: int, *,
                                  initializer=_child_init, initargs=(updates,)) as pool:
             futures = [pool.submit(_child_request, i, r.as_json()) for i, r in enumerate(requests)]
             reader.start()  # after the forks
-            wait(futures, return_when=FIRST_EXCEPTION)
-            failed = [f for f in futures if f.done() and f.exception() is not None]
-            if failed:
-                for other in futures:
-                    other.cancel()
-                raise failed[0].exception()
-            return [f.result() for f in futures]
+            return _gather(futures)
     finally:
         updates.put(None)
         if reader.is_alive():

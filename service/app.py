@@ -24,6 +24,7 @@ from .simulations import ERRORS
 from .simulations import router as simulations_router
 from .strict import StrictRoute
 from .studies import router as studies_router
+from .sweeps import router as sweeps_router
 from .ui import router as ui_router
 
 presets_router = APIRouter(prefix="/v1/presets", tags=["presets"], route_class=StrictRoute)
@@ -97,6 +98,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_handlers(app, body_model=SimulationRequest)
     app.include_router(simulations_router)
     app.include_router(studies_router)
+    app.include_router(sweeps_router)
     app.include_router(presets_router)
     app.include_router(health_router)
     app.include_router(ui_router)

@@ -173,6 +173,30 @@ class StudyList(_Closed):
     next_cursor: str | None = Field(description="Pass as `cursor` for the next page; null on the last.")
 
 
+class SweepJob(_Closed):
+    """One run of a sweep: a point (its index and values) at one seed, a simulation job."""
+
+    id: str
+    point: int | None = Field(description="Index of the point in sweep.json's points.")
+    values: dict[str, float] | None = Field(description="Path -> value of the point (aspect_ratio: the target).")
+    seed: int | None
+    state: State
+    links: SelfLink
+
+
+class SweepResource(_JobFields):
+    """A sweep (`GET /v1/sweeps/{id}`): its point runs and their progress."""
+
+    kind: Literal["sweep"]
+    progress: StudyProgress
+    jobs: list[SweepJob]
+
+
+class SweepList(_Closed):
+    items: list[SweepResource]
+    next_cursor: str | None = Field(description="Pass as `cursor` for the next page; null on the last.")
+
+
 class PresetItem(_Closed):
     name: str
     description: str | None

@@ -18,13 +18,15 @@ from fastapi.openapi.utils import get_openapi
 from pydantic.json_schema import models_json_schema
 
 from api_schemas import RunResult, StudyResult
+from api_schemas.sweep import SweepResult
 
 from . import models
 from .problems import MEDIA_TYPE
 
 REF = "#/components/schemas/{model}"
 _COMPONENTS = (models.Problem, models.JobResource, models.JobList, models.StudyResource, models.StudyList,
-               models.PresetList, models.Health, models.Readiness, RunResult, StudyResult)
+               models.PresetList, models.Health, models.Readiness, RunResult, StudyResult,
+               models.SweepResource, models.SweepList, SweepResult)
 
 
 def _ref(model) -> dict:
@@ -105,7 +107,23 @@ def _delete(resource, kind: str) -> dict:
     }
 
 
-SIM, STUDY = "/v1/simulations", "/v1/studies"
+SIM, STUDY, SWEEP = "/v1/simulations", "/v1/studies", "/v1/sweeps"
+
+
+def _parent_routes(collection: str, kind: str, plural: str, resource, listing, result, plot: str) -> dict:
+    """The routes of a parent of simulations (a study, a sweep): the same shape for each."""
+    item = f"{collection}/{{{kind}_id}}"
+    return {
+        ("post", collection): _post(resource, kind),
+        ("get", collection): _read(f"the caller's {plural}, newest first, one page", _ref(listing), listing=True),
+        ("get", item): _read(f"the {kind} resource", _ref(resource)),
+        ("delete", item): _delete(resource, kind),
+        ("get", item + "/result"): _read(f"{kind}.json", _ref(result), ready=True),
+        ("get", item + "/result.h5"): _read(f"{kind}.h5", BINARY, ready=True, media_type="application/x-hdf5",
+                                            headers={"Content-Disposition": DISPOSITION}),
+        ("get", item + "/plots/{name}.png"): _read(plot, BINARY, ready=True, media_type="image/png"),
+    }
+
 ROUTES: dict[tuple[str, str], dict] = {
     ("post", SIM): _post(models.JobResource, "simulation"),
     ("get", SIM): _read("the caller's simulations, newest first, one page", _ref(models.JobList), listing=True),
@@ -116,15 +134,10 @@ ROUTES: dict[tuple[str, str], dict] = {
                                                 media_type="application/x-hdf5",
                                                 headers={"Content-Disposition": DISPOSITION}),
     ("get", SIM + "/{job_id}/plots/{name}.png"): _read("the plot", BINARY, ready=True, media_type="image/png"),
-    ("post", STUDY): _post(models.StudyResource, "study"),
-    ("get", STUDY): _read("the caller's studies, newest first, one page", _ref(models.StudyList), listing=True),
-    ("get", STUDY + "/{study_id}"): _read("the study resource", _ref(models.StudyResource)),
-    ("delete", STUDY + "/{study_id}"): _delete(models.StudyResource, "study"),
-    ("get", STUDY + "/{study_id}/result"): _read("study.json", _ref(StudyResult), ready=True),
-    ("get", STUDY + "/{study_id}/result.h5"): _read("study.h5", BINARY, ready=True, media_type="application/x-hdf5",
-                                                    headers={"Content-Disposition": DISPOSITION}),
-    ("get", STUDY + "/{study_id}/plots/{name}.png"): _read("the work-precision plot", BINARY, ready=True,
-                                                           media_type="image/png"),
+    **_parent_routes(STUDY, "study", "studies", models.StudyResource, models.StudyList, StudyResult,
+                     "the work-precision plot"),
+    **_parent_routes(SWEEP, "sweep", "sweeps", models.SweepResource, models.SweepList, SweepResult,
+                     "a chart of the sweep (names in links.plots)"),
     ("get", "/v1/presets"): _read("the built-in scenes", _ref(models.PresetList), listing=True),
     ("get", "/v1/presets/{name}"): _read("the preset as a request body",
                                          {"$ref": REF.format(model="SimulationRequest")}),
@@ -150,7 +163,7 @@ LIST_FILTERS = {  # the list filters' query parameters (service.simulations), ty
 
 def _links(doc: dict) -> None:
     """OpenAPI links from each POST's 202 to the job it created (GET, DELETE and the result)."""
-    for collection, param in ((SIM, "job_id"), (STUDY, "study_id")):
+    for collection, param in ((SIM, "job_id"), (STUDY, "study_id"), (SWEEP, "sweep_id")):
         item = f"{collection}/{{{param}}}"
         targets = {"GetJob": ("get", item), "DeleteJob": ("delete", item), "GetResult": ("get", item + "/result")}
         post = doc["paths"].get(collection, {}).get("post")

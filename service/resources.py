@@ -130,8 +130,10 @@ def job_resource(job: Job, artifacts_dir: Path, *, now: float | None = None,
 
 
 STUDIES = "/v1/studies"
-COLLECTIONS = {"simulation": SIMULATIONS, "study": STUDIES}
+SWEEPS = "/v1/sweeps"
+COLLECTIONS = {"simulation": SIMULATIONS, "study": STUDIES, "sweep": SWEEPS}
 STUDY_JSON, STUDY_H5, WORK_PRECISION = "study.json", "study.h5", "work_precision"
+SWEEP_JSON, SWEEP_H5 = "sweep.json", "sweep.h5"
 
 
 def study_state(study: Job, children: list[Job]) -> str:
@@ -141,19 +143,31 @@ def study_state(study: Job, children: list[Job]) -> str:
     return study.state
 
 
+def _child_fields(kind: str, child: Job) -> dict:
+    """What names a child among its parent's: a study's level and seed, a sweep's point
+    (its index and values, kept in the child's cost by service.sweeps) and seed."""
+    seed = child.request["run"].get("seed")
+    if kind == "sweep":
+        point = (child.cost or {}).get("point") or {}
+        return {"point": point.get("index"), "values": point.get("values"), "seed": seed}
+    return {"dt_fraction_of_tc": child.request["run"].get("dt_fraction_of_tc"), "seed": seed}
+
+
 def study_resource(study: Job, children: list[Job], artifacts_dir: Path) -> dict:
+    """The resource of a study or a sweep: a parent whose children are ordinary simulations."""
     state = study_state(study, children)
     fractions = [progress_view(c)["fraction"] for c in children]
-    base = f"{STUDIES}/{study.id}"
+    base = f"{COLLECTIONS[study.kind]}/{study.id}"
     links: dict = {"self": base}
     if state == "succeeded":
+        names = [WORK_PRECISION] if study.kind == "study" else artifacts.plot_names(artifacts_dir, study.id)
         links.update(result=f"{base}/result", result_h5=f"{base}/result.h5",
-                     plots={WORK_PRECISION: f"{base}/plots/{WORK_PRECISION}.png"})
+                     plots={name: f"{base}/plots/{name}.png" for name in names})
     elif state in ("queued", "running"):
         links["cancel"] = base
     return {
         "id": study.id,
-        "kind": "study",
+        "kind": study.kind,
         "state": state,
         "progress": {"fraction": 1.0 if state == "succeeded" else sum(fractions) / max(len(fractions), 1),
                      "jobs_total": len(children),
@@ -165,8 +179,7 @@ def study_resource(study: Job, children: list[Job], artifacts_dir: Path) -> dict
         "error": study.error,
         "warnings": study.warnings or [],
         "cost": study.cost,
-        "jobs": [{"id": c.id, "dt_fraction_of_tc": c.request["run"].get("dt_fraction_of_tc"),
-                  "seed": c.request["run"].get("seed"), "state": c.state,
+        "jobs": [{"id": c.id, **_child_fields(study.kind, c), "state": c.state,
                   "links": {"self": f"{SIMULATIONS}/{c.id}"}} for c in children],
         "labels": study.labels or {},
         "notify": notify_view(study),

@@ -18,7 +18,12 @@ from typing import Any
 STATES = ("queued", "running", "succeeded", "failed", "cancelled")
 ACTIVE_STATES = ("queued", "running")
 FINAL_STATES = ("succeeded", "failed", "cancelled")
-KINDS = ("simulation", "study")
+KINDS = ("simulation", "study", "sweep")
+
+
+def kind_check_sql() -> str:
+    """The jobs table's CHECK on `kind` (both backends widen an older store's to KINDS)."""
+    return "kind IN (" + ", ".join(f"'{kind}'" for kind in KINDS) + ")"
 
 
 class TooManyActiveJobs(Exception):
@@ -229,7 +234,7 @@ class JobStore(abc.ABC):
 
     @abc.abstractmethod
     def ready_studies(self) -> list[str]:
-        """Queued parents (studies, ensemble simulations) whose jobs have all ended: ready
+        """Queued parents (studies, sweeps, ensemble simulations) whose jobs have all ended: ready
         to be assembled."""
 
     # -- jobs, worker side -------------------------------------------------------------

@@ -14,13 +14,14 @@ from psycopg import sql as pgsql
 from psycopg.rows import dict_row
 from psycopg.types.json import Jsonb
 
+from .store import KINDS, kind_check_sql
 from .store_sql import SqlJobStore
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS jobs (
     id UUID PRIMARY KEY,
     tenant TEXT NOT NULL,
-    kind TEXT NOT NULL CHECK (kind IN ('simulation', 'study')),
+    kind TEXT NOT NULL CONSTRAINT jobs_kind_check CHECK (KIND_CHECK),
     state TEXT NOT NULL CHECK (state IN ('queued', 'running', 'succeeded', 'failed', 'cancelled')),
     request JSONB NOT NULL,
     progress JSONB,
@@ -66,7 +67,7 @@ CREATE TABLE IF NOT EXISTS webhook_secrets (
     secret TEXT NOT NULL,
     created_at DOUBLE PRECISION NOT NULL
 )
-"""
+""".replace("KIND_CHECK", kind_check_sql())
 
 
 class PostgresStore(SqlJobStore):
@@ -84,6 +85,19 @@ class PostgresStore(SqlJobStore):
             conn.execute("SELECT pg_advisory_xact_lock(hashtext('runout-schema'))")
             for statement in filter(str.strip, _SCHEMA.split(";")):
                 conn.execute(statement)
+            self._widen_kind_check(conn)
+
+    @staticmethod
+    def _widen_kind_check(conn) -> None:
+        """A store created before a kind was added to KINDS gets its CHECK replaced by the
+        wider one (every row satisfies it); under the schema lock, once."""
+        row = conn.execute("SELECT pg_get_constraintdef(c.oid) AS definition FROM pg_constraint c "
+                           "JOIN pg_class t ON t.oid = c.conrelid WHERE c.conname = 'jobs_kind_check' "
+                           "AND t.relname = 'jobs' AND t.relnamespace = current_schema()::regnamespace").fetchone()
+        if row is None or all(f"'{kind}'" in row["definition"] for kind in KINDS):
+            return
+        conn.execute("ALTER TABLE jobs DROP CONSTRAINT jobs_kind_check")
+        conn.execute(f"ALTER TABLE jobs ADD CONSTRAINT jobs_kind_check CHECK ({kind_check_sql()})")
 
     def _conn(self) -> psycopg.Connection:
         conn = self._thread_connection()

@@ -19,7 +19,7 @@ from .store import (
     ACTIVE_STATES, FINAL_STATES, JOB_COLUMNS, ApiKey, Heartbeat, IdempotencyConflict, Job,
     JobStore, ReconcileReport, TooManyActiveJobs, lost_problem, new_job_id, row_to_job,
 )
-from .store import STORING_STATES, StorageQuotaExceeded, output_bytes
+from .store import STORING_STATES, StorageQuotaExceeded, kind_check_sql, output_bytes
 
 _ACTIVE = "(" + ", ".join(f"'{s}'" for s in ACTIVE_STATES) + ")"
 
@@ -256,7 +256,7 @@ class SqlJobStore(JobStore):
 
     def ready_studies(self):
         rows = self._query(
-            "SELECT s.id FROM jobs s WHERE s.kind IN ('study', 'simulation') AND s.state = 'queued' "
+            f"SELECT s.id FROM jobs s WHERE s.{kind_check_sql()} AND s.state = 'queued' "
             "AND NOT s.cancel_requested AND EXISTS (SELECT 1 FROM jobs c WHERE c.parent_id = s.id) "
             f"AND NOT EXISTS (SELECT 1 FROM jobs c WHERE c.parent_id = s.id AND c.state IN {_ACTIVE}) "
             "ORDER BY s.created_at")

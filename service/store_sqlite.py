@@ -13,13 +13,14 @@ import re
 import sqlite3
 from pathlib import Path
 
+from .store import kind_check_sql
 from .store_sql import SqlJobStore
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS jobs (
     id TEXT PRIMARY KEY,
     tenant TEXT NOT NULL,
-    kind TEXT NOT NULL CHECK (kind IN ('simulation', 'study')),
+    kind TEXT NOT NULL CHECK (KIND_CHECK),
     state TEXT NOT NULL CHECK (state IN ('queued', 'running', 'succeeded', 'failed', 'cancelled')),
     request TEXT NOT NULL,
     progress TEXT,
@@ -58,7 +59,7 @@ CREATE TABLE IF NOT EXISTS webhook_secrets (
     secret TEXT NOT NULL,
     created_at REAL NOT NULL
 );
-"""
+""".replace("KIND_CHECK", kind_check_sql())
 
 # Indexes on columns an older store gets only from _add_missing_columns.
 _LATE_INDEXES = """
@@ -80,6 +81,7 @@ class SqliteStore(SqlJobStore):
         self._init_connections()
         self._conn().executescript(_SCHEMA)
         self._add_missing_columns()
+        self._widen_kind_check()
         self._conn().executescript(_LATE_INDEXES)
 
     def _add_missing_columns(self) -> None:
@@ -92,6 +94,28 @@ class SqliteStore(SqlJobStore):
                 except sqlite3.OperationalError as exc:  # another process added it meanwhile
                     if "duplicate column" not in str(exc):
                         raise
+
+    def _widen_kind_check(self) -> None:
+        """A store created before a kind was added to KINDS gets its CHECK widened. Every row
+        satisfies the wider CHECK, so the table's definition is rewritten in place (SQLite's
+        writable_schema, which its documentation allows for changing CHECK constraints)."""
+        wanted = f"CHECK ({kind_check_sql()})"
+        conn = self._conn()
+        conn.execute("BEGIN IMMEDIATE")
+        try:
+            (sql,) = conn.execute("SELECT sql FROM sqlite_master WHERE type = 'table' AND name = 'jobs'").fetchone()
+            current = re.search(r"CHECK \(kind IN \([^)]*\)\)", sql)
+            if current is not None and current.group(0) != wanted:
+                (version,) = conn.execute("PRAGMA schema_version").fetchone()
+                conn.execute("PRAGMA writable_schema = ON")
+                conn.execute("UPDATE sqlite_master SET sql = ? WHERE type = 'table' AND name = 'jobs'",
+                             (sql.replace(current.group(0), wanted),))
+                conn.execute(f"PRAGMA schema_version = {int(version) + 1}")
+                conn.execute("PRAGMA writable_schema = OFF")
+            conn.execute("COMMIT")
+        except BaseException:
+            conn.execute("ROLLBACK")
+            raise
 
     def _conn(self) -> sqlite3.Connection:
         conn = self._thread_connection()

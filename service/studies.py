@@ -14,7 +14,7 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Response
 from fastapi.responses import JSONResponse
 
-from api_schemas import StudyRequest
+from api_schemas import SimulationRequest, StudyRequest
 from runout.study import level_requests
 
 from . import artifacts, retention
@@ -37,21 +37,30 @@ def _resource(store: JobStore, study: Job, settings, children: list[Job] | None 
 
 def _limits_per_level(body: StudyRequest, settings) -> tuple[list[tuple[dict, dict]], dict]:
     """Each level's request and cost (checked like a simulation), and the study's total."""
+    return children_within_limits([(request, {}) for _, _, request in level_requests(body)], settings,
+                                  "study", "levels_dt_fraction_of_tc")
+
+
+def children_within_limits(requests: list[tuple[SimulationRequest, dict]], settings, what: str,
+                           field: str) -> tuple[list[tuple[dict, dict]], dict]:
+    """The children of a parent (a study's levels, a sweep's point runs): each one's request
+    and cost (checked like a simulation, `extra` added to the cost), and the parent's total,
+    refused (naming `field`) above the particle-step limit."""
     children, total = [], {"particle_steps": 0, "estimated_wall_time_s": 0.0, "jobs": 0}
-    for _, _, request in level_requests(body):
+    for request, extra in requests:
         estimate = cost_or_422(request, settings).as_dict()
-        level = request.as_json()
-        level.pop("notify", None)  # the study's webhook is the study's; its levels keep its labels
-        children.append((level, estimate))
+        child = request.as_json()
+        child.pop("notify", None)  # the parent's webhook is the parent's; its children keep its labels
+        children.append((child, {**estimate, **extra}))
         total["particle_steps"] += estimate["particle_steps"]
         total["estimated_wall_time_s"] += estimate["estimated_wall_time_s"]
         total["jobs"] += 1
     if total["particle_steps"] > settings.max_particle_steps:
-        message = (f"particle-steps of the whole study: estimated {total['particle_steps']:.4g}, "
+        message = (f"particle-steps of the whole {what}: estimated {total['particle_steps']:.4g}, "
                    f"allowed at most {settings.max_particle_steps:.4g}")
-        raise ProblemException(422, "Study too large", message, kind="limits-exceeded", estimate=total,
-                               errors=[{"field": "levels_dt_fraction_of_tc", "in": "body", "message": message,
-                                        "type": "limit_exceeded"}])
+        raise ProblemException(422, f"{what.capitalize()} too large", message, kind="limits-exceeded",
+                               estimate=total, errors=[{"field": field, "in": "body", "message": message,
+                                                        "type": "limit_exceeded"}])
     return children, total
 
 
@@ -89,8 +98,9 @@ def get_study(study_id: str, settings: SettingsDep, store: StoreDep, tenant: Ten
     return _resource(store, owned_job(store, study_id, tenant, "study"), settings)
 
 
-def _succeeded(store: JobStore, settings, study_id: str, tenant: str):
-    study = owned_job(store, study_id, tenant, "study")
+def _succeeded(store: JobStore, settings, study_id: str, tenant: str, kind: str = "study"):
+    """The caller's succeeded parent (a study, a sweep) and its folder; 409 before, 404 not theirs."""
+    study = owned_job(store, study_id, tenant, kind)
     if study.state != "succeeded":
         raise not_ready(study, study_state(study, store.children(study.id)))
     return study, artifacts.job_dir(settings.resolved_artifacts_dir, study.id)
@@ -124,10 +134,15 @@ def delete_study(study_id: str, settings: SettingsDep, store: StoreDep, tenant: 
     """The study or one of its simulations still queued or running: all of them cancelled
     (202, the resource). The study and all its simulations ended: removed with every file
     of theirs (204; then 404 for the study and each simulation)."""
-    study = owned_job(store, study_id, tenant, "study")
-    jobs = retention.family(store, study)
+    return cancel_or_remove(store, settings, owned_job(store, study_id, tenant, "study"), tenant)
+
+
+def cancel_or_remove(store: JobStore, settings, parent: Job, tenant: str):
+    """DELETE of a parent (a study, a sweep): its family cancelled while any of it is active
+    (202, the resource), else removed with its files (204)."""
+    jobs = retention.family(store, parent)
     if retention.ended(jobs):
-        return remove_ended(store, settings, study, tenant)
+        return remove_ended(store, settings, parent, tenant)
     for job in jobs:
         store.request_cancel(job.id, tenant)
-    return JSONResponse(_resource(store, store.get_job(study.id, tenant) or study, settings), status_code=202)
+    return JSONResponse(_resource(store, store.get_job(parent.id, tenant) or parent, settings), status_code=202)

@@ -86,7 +86,7 @@ def reconcile_forever(app: Celery, stop: threading.Event) -> None:
             for job_id in report.requeued:
                 job = store.get_job(job_id)
                 log.warning("job %s lost its worker; re-sent (attempt %d so far)", job_id, job.attempt)
-                dispatch(app, job_id, None if job.kind == "study" else job.cost)
+                dispatch(app, job_id, None if job.kind != "simulation" else job.cost)  # a parent has no time limits
             for study_id in store.ready_studies():  # its last job's worker died before assembling it
                 dispatch(app, study_id, None)
             sweep(store, settings)  # ended jobs past RUNOUT_RETENTION_DAYS, with their files

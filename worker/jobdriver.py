@@ -193,18 +193,19 @@ def execute_job(store: JobStore, job_id: str, artifacts_dir: Path, worker_id: st
                 checkpoint_interval_s: float = DEFAULT_CHECKPOINT_INTERVAL_S) -> None:
     """Claim `job_id` and run it to one final state; a job not claimable is left alone.
 
-    A study, or an ensemble simulation with its runs as jobs (service.families), is claimed
-    only once all its children have ended; it is then assembled (gathered)."""
+    A study or a sweep (ASSEMBLERS), or an ensemble simulation with its runs as jobs
+    (service.families), is claimed only once all its children have ended; it is then
+    assembled (gathered)."""
     current = store.get_job(job_id)
-    family = current is not None and (current.kind == "study" or bool(store.children(job_id)))
+    family = current is not None and (current.kind in ASSEMBLERS or bool(store.children(job_id)))
     if family and job_id not in store.ready_studies():
         return
     job = store.claim(job_id, worker_id, lease_s, max_attempts)
     if job is None:
         log.info("job %s not claimable (already running, finished, cancelled or unknown)", job_id)
         return
-    if job.kind == "study":
-        assemble_claimed_study(store, job, artifacts_dir, worker_id, lease_s=lease_s)
+    if job.kind in ASSEMBLERS:
+        assemble_claimed_parent(store, job, artifacts_dir, worker_id, lease_s=lease_s)
         return
     if family:
         gather_claimed_ensemble(store, job, artifacts_dir, worker_id, lease_s=lease_s)
@@ -422,36 +423,71 @@ def gather_claimed_ensemble(store: JobStore, job: Job, artifacts_dir: Path, work
             artifacts.remove_attempts(artifacts_dir, job.id)
 
 
-def assemble_claimed_study(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, *,
-                           lease_s: float = 30.0) -> str | None:
-    """Build study.json, study.h5 and work_precision.png from the study's ended simulations
-    (runout.study.assemble_study), publish them with `succeeded`; `failed` naming the
-    levels that did not succeed."""
+def _assemble_study(job: Job, children: list[Job], results: list[dict], out_dir: Path) -> dict:
+    """study.json, study.h5 and work_precision.png from the level runs' result.json."""
     from api_schemas import StudyRequest
     from runout.study import assemble_study
     from runout.study_runner import write_study_files
 
+    runs = [(c.request["run"]["dt_fraction_of_tc"], c.request["run"]["seed"], r) for c, r in zip(children, results)]
+    result = assemble_study(StudyRequest.model_validate(job.request), runs)
+    write_study_files(out_dir, result)
+    return result
+
+
+def _assemble_sweep(job: Job, children: list[Job], results: list[dict], out_dir: Path) -> dict:
+    """sweep.json, sweep.h5 and the charts from the point runs' result.json (each child's
+    cost carries its point: service.sweeps)."""
+    from api_schemas.sweep import SweepRequest
+    from runout.sweep import assemble_sweep
+    from runout.sweep_runner import write_sweep_files
+
+    runs = [(int(c.cost["point"]["index"]), c.request["run"]["seed"], r) for c, r in zip(children, results)]
+    result = assemble_sweep(SweepRequest.model_validate(job.request), runs)
+    write_sweep_files(out_dir, result)
+    return result
+
+
+@dataclasses.dataclass(frozen=True)
+class Assembler:
+    """How a parent kind whose children are ordinary simulations is assembled: the problem
+    kind and words when a child did not succeed, and the function that builds its files."""
+
+    failed_kind: str
+    failed_title: str
+    child: str
+    build: Callable[[Job, list[Job], list[dict], Path], dict]
+
+
+ASSEMBLERS = {
+    "study": Assembler("study-level-failed", "Study level failed", "level job", _assemble_study),
+    "sweep": Assembler("sweep-run-failed", "Sweep run failed", "point run job", _assemble_sweep),
+}
+
+
+def assemble_claimed_parent(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, *,
+                            lease_s: float = 30.0) -> str | None:
+    """Build a study's or a sweep's files (ASSEMBLERS) from its ended simulations'
+    result.json, publish them with `succeeded`; `failed` naming the children that did not
+    succeed."""
+    assembler = ASSEMBLERS[job.kind]
     artifacts_dir = Path(artifacts_dir)
     finish = lambda state, **kw: store.finish(job.id, worker_id, job.attempt, state, **kw)  # noqa: E731
     children = store.children(job.id)
     broken = [c for c in children if c.state != "succeeded"]
     if broken:
-        detail = "; ".join(f"level job {c.id} {c.state}" + (f": {c.error.get('detail')}" if c.error else "")
+        detail = "; ".join(f"{assembler.child} {c.id} {c.state}" + (f": {c.error.get('detail')}" if c.error else "")
                            for c in broken)
-        finish("failed", error=problem("study-level-failed", "Study level failed", detail,
+        finish("failed", error=problem(assembler.failed_kind, assembler.failed_title, detail,
                                        jobs=[{"id": c.id, "state": c.state} for c in broken]))
         return "failed"
     out_dir = artifacts.attempt_dir(artifacts_dir, job.id, job.attempt)
     with _Lease(store, job, worker_id, lease_s, lease_s / 3.0, None) as lease:
         try:
-            runs = []
-            for child in children:
-                path = artifacts.job_dir(artifacts_dir, child.id) / artifacts.RESULT_JSON
-                runs.append((child.request["run"]["dt_fraction_of_tc"], child.request["run"]["seed"],
-                             json.loads(path.read_text())))
-            result = assemble_study(StudyRequest.model_validate(job.request), runs)
+            results = [json.loads((artifacts.job_dir(artifacts_dir, c.id) / artifacts.RESULT_JSON).read_text())
+                       for c in children]
             out_dir.mkdir(parents=True, exist_ok=True)
-            write_study_files(out_dir, result)
+            result = assembler.build(job, children, results, out_dir)
             lease.beat()
             if lease.lost:
                 return None
@@ -460,8 +496,11 @@ def assemble_claimed_study(store: JobStore, job: Job, artifacts_dir: Path, worke
                           progress={"fraction": 1.0, "eta_s": 0.0})
             return "succeeded" if done else None
         except Exception as exc:
-            log.exception("study %s could not be assembled", job.id)
-            finish("failed", error=internal_problem("Study failed", exc))
+            log.exception("%s %s could not be assembled", job.kind, job.id)
+            finish("failed", error=internal_problem(f"{job.kind.capitalize()} failed", exc))
             return "failed"
         finally:
             artifacts.remove_attempts(artifacts_dir, job.id)
+
+
+assemble_claimed_study = assemble_claimed_parent  # its former name (a study is one kind of parent)

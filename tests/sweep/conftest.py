@@ -8,17 +8,9 @@ import pytest
 
 from api_schemas import get_preset
 from api_schemas.sweep import SweepRequest
+from tests.study.test_study_cli import TINY as STUDY_TINY
 
-TINY = {
-    "scene": {"channel": {"length_m": 0.3, "width_m": 0.05, "height_m": 0.1, "reservoir_length_m": 0.05},
-              "material": {"density_kg_m3": 2000.0},
-              "particles": {"psd": {"kind": "monodisperse", "radius_m": 0.004}, "count": 30},
-              "contact": {"normal": {"stiffness_n_m": 2.0e4, "damping_n_s_m": 0.5},
-                          "tangential": {"stiffness_n_m": 2.0e3, "damping_n_s_m": 0.1, "friction": 0.5}},
-              "gravity_m_s2": 9.81},
-    "run": {"end_time_s": 0.2, "output_interval_s": 0.02, "seed": 1,
-            "settling": {"min_time_s": 0.05, "max_time_s": 0.2}},
-}
+TINY = {key: value for key, value in STUDY_TINY.items() if key in ("scene", "run")}  # the study CLI's scene
 
 
 def fake_summary(runout_m: float, *, height_m: float = 0.1, reservoir_m: float = 0.15, count: int = 500,
