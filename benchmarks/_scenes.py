@@ -80,15 +80,19 @@ def box_walls(side_m: float):
     return channel_walls(side_m, side_m, None)
 
 
-def box_simulation(packing: Packing, law: ContactLaw, dt_s: float | None = None) -> Simulation:
-    """A fresh Simulation at rest on the packing (no contact history yet)."""
+def box_simulation(packing: Packing, law: ContactLaw, dt_s: float | None = None, **threads) -> Simulation:
+    """A fresh Simulation at rest on the packing (no contact history yet); `threads`:
+    Simulation's threads= and threaded=."""
     return Simulation(packing.position_m, packing.radius_m, DENSITY_KG_M3, law,
                       box_walls(packing.side_m), run_dt_s() if dt_s is None else dt_s,
-                      gravity_m_s2=GRAVITY_M_S2)
+                      gravity_m_s2=GRAVITY_M_S2, **threads)
 
 
-def settled_box(n: int, seed: int = 1, layers: int = LAYERS, *, log=print) -> Packing:
-    """Fill, drop and settle n seed spheres in a box (cached on disk by n, seed, layers)."""
+def settled_box(n: int, seed: int = 1, layers: int = LAYERS, *, log=print, threads: int = 1) -> Packing:
+    """Fill, drop and settle n seed spheres in a box (cached on disk by n, seed, layers).
+
+    `threads` > 1 settles with the threaded kernel (a different packing at rounding level,
+    as good a benchmark scene; the cache keeps whichever was settled first)."""
     path = CACHE_DIR / f"box_n{n}_s{seed}_l{layers}.npz"
     if path.exists():
         d = np.load(path)
@@ -101,7 +105,7 @@ def settled_box(n: int, seed: int = 1, layers: int = LAYERS, *, log=print) -> Pa
     settle_s = math.sqrt(2.0 * float(pos[:, 2].max()) / GRAVITY_M_S2) + 0.3
     dt = SETTLE_DT_FRACTION * collision_time_s()
     sim = Simulation(pos, rad, DENSITY_KG_M3, seed_table1_law(), box_walls(side), dt,
-                     gravity_m_s2=GRAVITY_M_S2)
+                     gravity_m_s2=GRAVITY_M_S2, threads=threads)
     t0 = time.perf_counter()
     sim.step(int(math.ceil(settle_s / dt)))
     wall = time.perf_counter() - t0

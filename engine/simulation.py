@@ -3,15 +3,22 @@
 The whole time loop runs inside compiled code (`advance`); this class drives it in
 chunks of bounded wall time, so that progress, cancellation, guards and snapshots happen
 between chunks and never inside the step loop.
+
+Threads: `threads=1` steps with the serial kernel; `threads > 1` (or `threaded=True` with
+any count) with the threaded one, whose trajectory is bitwise the same for every thread
+count and differs from the serial kernel's by summation order only
+(engine/kernels/template.py).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
 from typing import Callable
 
+import numba
 import numpy as np
 
 from .contact_law import ContactLaw
@@ -74,6 +81,8 @@ class Simulation:
         angular_velocity_rad_s: np.ndarray | None = None,
         skin_m: float | None = None,
         time_s: float = 0.0,
+        threads: int = 1,
+        threaded: bool | None = None,
     ):
         n = len(radius_m)
         self.rad = np.ascontiguousarray(radius_m, dtype=np.float64)
@@ -99,7 +108,9 @@ class Simulation:
         self.time_s = float(time_s)
         self.steps = 0
         self.stepping_wall_s = 0.0
-        self.features = features_of(law, wall_law)
+        self.threads = max(1, int(threads))
+        self.features = dataclasses.replace(
+            features_of(law, wall_law), threaded=self.threads > 1 if threaded is None else bool(threaded))
         self.k = load_variant(self.features)
         self.walls: list[Wall] = []
         self.frc = np.zeros((n, 3))
@@ -123,7 +134,31 @@ class Simulation:
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
+        self.threads = state.get("threads", 1)  # checkpoints from before the threaded kernel
+        if not hasattr(self, "inc_p"):
+            self._alloc_incoming(len(self.nb_j))
         self.k = load_variant(self.features)
+
+    def set_threads(self, threads: int, threaded: bool | None = None) -> None:
+        """Step with `threads` threads from now on; the kernel as in __init__. Switching
+        kernels keeps every contact's history (the list and springs are the same arrays)."""
+        self.threads = max(1, int(threads))
+        want = self.threads > 1 if threaded is None else bool(threaded)
+        if want != self.features.threaded:
+            self.features = dataclasses.replace(self.features, threaded=want)
+            self.k = load_variant(self.features)
+            self._alloc_incoming(len(self.nb_j))
+            if want:
+                self.k.build_incoming(self.nb_start, self.nb_j, self.inc_start, self.inc_p)
+
+    def _set_numba_threads(self) -> None:
+        if self.features.threaded:
+            numba.set_num_threads(min(self.threads, numba.config.NUMBA_NUM_THREADS))
+
+    @property
+    def threads_used(self) -> int:
+        """The threads a step runs on (the request, capped at numba's pool)."""
+        return min(self.threads, numba.config.NUMBA_NUM_THREADS) if self.features.threaded else 1
 
     # -- set-up -----------------------------------------------------------------------
     def _alloc_pairs(self, capacity: int) -> None:
@@ -143,11 +178,21 @@ class Simulation:
         self.scratch_j = np.zeros(capacity, dtype=np.int64)
         self.scratch_hist = np.zeros((capacity, HISTORY_WIDTH))
         self.scratch_flag = np.zeros(capacity, dtype=np.uint8)
+        self._alloc_incoming(capacity)
+
+    def _alloc_incoming(self, capacity: int) -> None:
+        """The threaded kernel's incoming-pair index and pair slots (empty for the serial
+        one); rebuilt by the kernel's rebuild, so nothing is copied."""
+        n = len(self.rad)
+        size = capacity if self.features.threaded else 0
+        self.inc_start = np.zeros(n + 1 if self.features.threaded else 0, dtype=np.int64)
+        self.inc_p = np.zeros(size, dtype=np.int64)
+        self.slot = np.zeros((size, 6))
 
     def _rebuild(self) -> None:
         while self.k.rebuild(self.pos, self.rad, self.skin_m, self.nb_start, self.nb_j, self.hist,
                              self.pflag, self.scratch_start, self.scratch_j, self.scratch_hist,
-                             self.scratch_flag, self.pos_ref) < 0:
+                             self.scratch_flag, self.pos_ref, self.inc_start, self.inc_p) < 0:
             self._alloc_pairs(2 * len(self.nb_j))
 
     def set_walls(self, walls: list[Wall]) -> None:
@@ -172,7 +217,7 @@ class Simulation:
         self.law, self.wall_law = law, wall_law
         self._law = law.as_array()
         self._wlaw = (wall_law or law).as_array()
-        self.features = features_of(law, wall_law)
+        self.features = dataclasses.replace(features_of(law, wall_law), threaded=self.features.threaded)
         self.k = load_variant(self.features)
         self._refresh_forces()
 
@@ -194,11 +239,12 @@ class Simulation:
         m = int(self.nb_start[-1])
         self.scratch_hist[:m] = self.hist[:m]  # scratch: dead between rebuilds
         self.scratch_flag[:m] = self.pflag[:m]
+        self._set_numba_threads()
         self.k.compute_forces(self.pos, vel, omg, self.rad, self.mass, self.frc, self.trq,
                               self.nb_start, self.nb_j, self.scratch_hist, self.scratch_flag,
-                              self.w_axis, self.w_pos, self.w_sign, self.whist.copy(),
-                              self.wflag.copy(), self._law, self._wlaw, self.gravity, 0.0,
-                              self.stats)
+                              self.inc_start, self.inc_p, self.slot, self.w_axis, self.w_pos,
+                              self.w_sign, self.whist.copy(), self.wflag.copy(), self._law,
+                              self._wlaw, self.gravity, 0.0, self.stats)
 
     def _velocity_of_forces(self) -> tuple[np.ndarray, np.ndarray]:
         """(v, omega) the stored forces were computed with.
@@ -221,12 +267,14 @@ class Simulation:
         t0 = time.perf_counter()
         remaining = int(n_steps)
         resume = False
+        self._set_numba_threads()
         while remaining > 0:
             status, done = self.k.advance(
                 remaining, resume, self.pos, self.vel, self.omg, self.frc, self.trq, self.rad,
                 self.mass, self.inv_mass, self.inv_inertia, self.pos_ref, self.nb_start,
                 self.nb_j, self.hist, self.pflag, self.scratch_start, self.scratch_j,
-                self.scratch_hist, self.scratch_flag, self.w_axis, self.w_pos, self.w_sign,
+                self.scratch_hist, self.scratch_flag, self.inc_start, self.inc_p, self.slot,
+                self.w_axis, self.w_pos, self.w_sign,
                 self.whist, self.wflag, self._law, self._wlaw,
                 self.gravity, self.dt_s, self.skin_m, self.stats)
             remaining -= done

@@ -1,9 +1,10 @@
 """Scene-specialised numba kernels.
 
 `load_variant(features)` returns a module compiled from `template.py` with the friction
-flags fixed as constants. Each variant is written once to the kernel cache directory
-(RUNOUT_CACHE_DIR, default ~/.cache/runout) and compiled with numba's on-disk cache, so a
-second process loads machine code instead of compiling.
+flags and the threaded flag fixed as constants (a threaded variant is written and
+compiled only when a scene asks for it). Each variant is written once to the kernel cache
+directory (RUNOUT_CACHE_DIR, default ~/.cache/runout) and compiled with numba's on-disk
+cache, so a second process loads machine code instead of compiling.
 """
 
 from __future__ import annotations
@@ -17,18 +18,26 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 
+# The threaded kernel's OpenMP threads sleep at a barrier instead of spinning: on a shared
+# machine (other jobs on the cores) spinning made 2 threads 9x slower than 1 at N = 1e4,
+# sleeping keeps them at par (docs/benchmarks.md). Read by libgomp when numba first loads
+# it (the first parallel region), so setting it here, at import, is in time.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 _TEMPLATE = Path(__file__).with_name("template.py")
-_FLAG = re.compile(r"^(SLIDING|ROLLING|TORSION) = (True|False)  # FLAG$", re.M)
+_FLAG = re.compile(r"^(SLIDING|ROLLING|TORSION|THREADED) = (True|False)  # FLAG$", re.M)
 _loaded: dict[tuple, ModuleType] = {}
 
 
 @dataclass(frozen=True)
 class Features:
-    """Which friction modes a scene needs (any contact type, pair or wall)."""
+    """Which friction modes a scene needs (any contact type, pair or wall), and whether it
+    steps with the threaded kernel (any thread count, the same trajectory)."""
 
     sliding: bool
     rolling: bool
     torsion: bool
+    threaded: bool = False
 
     @property
     def tag(self) -> str:
@@ -42,19 +51,21 @@ def cache_dir() -> Path:
 
 
 def variant_source(features: Features) -> str:
-    values = {"SLIDING": features.sliding, "ROLLING": features.rolling, "TORSION": features.torsion}
+    values = {"SLIDING": features.sliding, "ROLLING": features.rolling, "TORSION": features.torsion,
+              "THREADED": features.threaded}
     source = _TEMPLATE.read_text()
     return _FLAG.sub(lambda m: f"{m.group(1)} = {values[m.group(1)]}  # FLAG", source)
 
 
 def load_variant(features: Features) -> ModuleType:
     """Import (writing on first use) the kernel module specialised for these features."""
-    key = (features.sliding, features.rolling, features.torsion)
+    key = (features.sliding, features.rolling, features.torsion, features.threaded)
     if key in _loaded:
         return _loaded[key]
     source = variant_source(features)
     digest = hashlib.sha256(source.encode()).hexdigest()[:12]
-    name = f"runout_kernel_{features.tag.replace('-', 'x')}_{digest}"
+    kind = "_threaded" if features.threaded else ""
+    name = f"runout_kernel_{features.tag.replace('-', 'x')}{kind}_{digest}"
     directory = cache_dir()
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / f"{name}.py"

@@ -6,6 +6,17 @@ away and an absent friction mode costs nothing (shared/reference/numba-performan
 Helpers take and return scalars or tuples only (no arrays), which keeps reference
 counting out of the pair loop.
 
+THREADED compiles the threaded kernel (numba prange over fixed blocks of BLOCK particles,
+which the Morton order of the fill makes compact in space): a block runs the serial pair
+loop over its particles i, adding both sides of each pair (i < j) as the serial kernel
+does, except that the other side of a pair whose j lies in a later block goes into the
+pair's slot; a second parallel pass lets each particle gather those slots in the list's
+order (inc_start, inc_p: the block-crossing pairs only). Every sum therefore has one
+order, set by the list and the blocks, never by the threads, so a trajectory is bitwise
+the same with any thread count. It differs from the serial kernel's by the order in which
+the block-crossing pairs are added only. The serial variant (THREADED False) compiles
+prange as range and none of the threaded branches.
+
 Contact conventions: shared/reference/contact-law.md (MercuryDPM). History row layout
 per contact: [xi_t (3), xi_r (3), xi_o (3)]; a one-byte flag per contact says whether it
 touched last step, so a non-touching pair or wall costs one byte of memory traffic.
@@ -14,11 +25,18 @@ touched last step, so a non-touching pair or wall costs one byte of memory traff
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 SLIDING = True  # FLAG
 ROLLING = True  # FLAG
 TORSION = True  # FLAG
+THREADED = False  # FLAG
+
+# particles per block of the threaded kernel's parallel loops: the partition of every
+# parallel sum, fixed so that it does not depend on the thread count. Larger blocks leave
+# fewer pairs crossing blocks (Morton-ordered settled box: 28% at 256, 15% at 1024, 6% at
+# 4096) but fewer blocks to share among the threads.
+BLOCK = 1024
 
 # LLVM may reassociate and contract (fma) in the force loops, but NaN and inf keep their
 # meaning, so a blow-up still surfaces as non-finite state for the guards.
@@ -43,6 +61,14 @@ OVERFLOW = 1
 @njit(inline="always", cache=True)
 def cross(ax, ay, az, bx, by, bz):
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+@njit(inline="always", cache=True)
+def add_torques(ax, ay, az, s, tx, ty, tz, u, rx, ry, rz, ox, oy, oz):
+    """((a + s t) + u r) + u o, term by term: a contact's sliding (lever s, t = n x f_t),
+    rolling (lever u, r = n x f_r) and torsion (u, o = f_o) torques added to a."""
+    return (((ax + s * tx) + u * rx) + u * ox, ((ay + s * ty) + u * ry) + u * oy,
+            ((az + s * tz) + u * rz) + u * oz)
 
 
 @njit(inline="always", cache=True)
@@ -72,22 +98,100 @@ def turn_with_contact(xx, xy, xz, nx, ny, nz, dvx, dvy, dvz, dt_over_d):
     return xx - s * nx, xy - s * ny, xz - s * nz
 
 
-@njit(cache=True, fastmath=FAST)
-def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist, pflag,
-                   w_axis, w_pos, w_sign, whist, wflag, law, wlaw, gravity, dt, stats):
-    """Forces and torques at the current positions with the (half-step) velocities."""
+@njit(cache=True, parallel=THREADED)
+def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist, pflag, inc_start,
+                   inc_p, slot, w_axis, w_pos, w_sign, whist, wflag, law, wlaw, gravity, dt, stats):
+    """Forces and torques at the current positions with the (half-step) velocities.
+
+    inc_start, inc_p, slot: the threaded kernel's incoming-pair index and pair slots
+    (build_incoming); the serial kernel ignores them (empty arrays will do).
+    """
     n = pos.shape[0]
-    for i in range(n):
+    nw = w_axis.shape[0]
+    max_ratio = stats[ST_MAX_OVERLAP_RATIO]
+    if THREADED:
+        n_blocks = (n + BLOCK - 1) // BLOCK
+        worst = np.zeros(n_blocks)
+        for b in prange(n_blocks):
+            i0 = b * BLOCK
+            i1 = min(n, i0 + BLOCK)
+            init_forces(i0, i1, mass, gravity, frc, trq)
+            r = pair_forces(i0, i1, pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist,
+                            pflag, slot, law, gravity, dt, 0.0)
+            if nw > 0:
+                r = wall_forces(i0, i1, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign,
+                                whist, wflag, wlaw, dt, r)
+            worst[b] = r
+        for b in prange(n_blocks):
+            gather_slots(b * BLOCK, min(n, (b + 1) * BLOCK), frc, trq, pflag, inc_start, inc_p,
+                         slot)
+        for b in range(n_blocks):
+            if worst[b] > max_ratio:
+                max_ratio = worst[b]
+    else:
+        init_forces(0, n, mass, gravity, frc, trq)
+        max_ratio = pair_forces(0, n, pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist,
+                                pflag, slot, law, gravity, dt, max_ratio)
+        if nw > 0:
+            max_ratio = wall_forces(0, n, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign,
+                                    whist, wflag, wlaw, dt, max_ratio)
+    stats[ST_MAX_OVERLAP_RATIO] = max_ratio
+
+
+@njit(cache=True)
+def init_forces(i0, i1, mass, gravity, frc, trq):
+    """Gravity and no torque on the particles in [i0, i1), before the contacts add theirs."""
+    for i in range(i0, i1):
         frc[i, 0] = mass[i] * gravity[0]
         frc[i, 1] = mass[i] * gravity[1]
         frc[i, 2] = mass[i] * gravity[2]
         trq[i, 0] = 0.0
         trq[i, 1] = 0.0
         trq[i, 2] = 0.0
+
+
+@njit(cache=True, fastmath=FAST)
+def gather_slots(i0, i1, frc, trq, pflag, inc_start, inc_p, slot):
+    """Threaded kernel: add to each particle k in [i0, i1) the other side of its pairs
+    (i, k) from other blocks, in the order of inc_p (ascending i), from the slots of the
+    touching ones."""
+    for k in range(i0, i1):
+        fx = frc[k, 0]
+        fy = frc[k, 1]
+        fz = frc[k, 2]
+        tx = trq[k, 0]
+        ty = trq[k, 1]
+        tz = trq[k, 2]
+        for q in range(inc_start[k], inc_start[k + 1]):
+            p = inc_p[q]
+            if pflag[p]:
+                fx -= slot[p, 0]
+                fy -= slot[p, 1]
+                fz -= slot[p, 2]
+                tx += slot[p, 3]
+                ty += slot[p, 4]
+                tz += slot[p, 5]
+        frc[k, 0] = fx
+        frc[k, 1] = fy
+        frc[k, 2] = fz
+        trq[k, 0] = tx
+        trq[k, 1] = ty
+        trq[k, 2] = tz
+
+
+@njit(cache=True, fastmath=FAST)
+def pair_forces(i0, i1, pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist, pflag, slot,
+                law, gravity, dt, max_ratio):
+    """The pairs (i, j > i) of the particles i in [i0, i1); returns the largest overlap ratio.
+
+    Adds both sides of each pair to frc, trq (set by init_forces), except, in the
+    threaded kernel, the other side of a pair whose j lies beyond the block: that goes into
+    the pair's slot (the force on i, which j subtracts, and the torque on j) for
+    gather_slots.
+    """
     kn = law[KN]
     gn = law[GN]
-    max_ratio = stats[ST_MAX_OVERLAP_RATIO]
-    for i in range(n):
+    for i in range(i0, i1):
         xi0 = pos[i, 0]
         xi1 = pos[i, 1]
         xi2 = pos[i, 2]
@@ -105,6 +209,8 @@ def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist, pfl
                         for c in range(9):
                             hist[p, c] = 0.0
                         pflag[p] = 0
+                elif THREADED:
+                    pflag[p] = 0  # its slot is stale: the gather skips it
                 continue
             d = math.sqrt(d_sq)
             delta = rsum - d
@@ -131,6 +237,13 @@ def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist, pfl
             fx = fn * nx
             fy = fn * ny
             fz = fn * nz
+            if THREADED:
+                pflag[p] = 1  # the gather reads the slot of a touching pair only
+            # the torque lever arms of the modes compiled out stay zero
+            ctx, cty, ctz = 0.0, 0.0, 0.0
+            crx, cry, crz = 0.0, 0.0, 0.0
+            fox, foy, foz = 0.0, 0.0, 0.0
+            d_eff = 0.0
             if SLIDING or ROLLING or TORSION:
                 fn_abs = abs(fn)
                 dt_over_d = dt / d
@@ -150,13 +263,7 @@ def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist, pfl
                 fx += ftx
                 fy += fty
                 fz += ftz
-                cx, cy, cz = cross(nx, ny, nz, ftx, fty, ftz)
-                trq[i, 0] -= ai * cx
-                trq[i, 1] -= ai * cy
-                trq[i, 2] -= ai * cz
-                trq[j, 0] -= aj * cx
-                trq[j, 1] -= aj * cy
-                trq[j, 2] -= aj * cz
+                ctx, cty, ctz = cross(nx, ny, nz, ftx, fty, ftz)
             if ROLLING or TORSION:
                 d_eff = 2.0 * ri * rj / rsum
                 dwx = omg[i, 0] - omg[j, 0]
@@ -175,13 +282,7 @@ def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist, pfl
                 hist[p, 3] = sx
                 hist[p, 4] = sy
                 hist[p, 5] = sz
-                cx, cy, cz = cross(nx, ny, nz, frx, fry, frz)
-                trq[i, 0] += d_eff * cx
-                trq[i, 1] += d_eff * cy
-                trq[i, 2] += d_eff * cz
-                trq[j, 0] -= d_eff * cx
-                trq[j, 1] -= d_eff * cy
-                trq[j, 2] -= d_eff * cz
+                crx, cry, crz = cross(nx, ny, nz, frx, fry, frz)
             if TORSION:
                 wn = d_eff * (dwx * nx + dwy * ny + dwz * nz)
                 von_x = wn * nx
@@ -195,34 +296,42 @@ def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist, pfl
                 hist[p, 6] = sx
                 hist[p, 7] = sy
                 hist[p, 8] = sz
-                trq[i, 0] += d_eff * fox
-                trq[i, 1] += d_eff * foy
-                trq[i, 2] += d_eff * foz
-                trq[j, 0] -= d_eff * fox
-                trq[j, 1] -= d_eff * foy
-                trq[j, 2] -= d_eff * foz
             frc[i, 0] += fx
             frc[i, 1] += fy
             frc[i, 2] += fz
-            frc[j, 0] -= fx
-            frc[j, 1] -= fy
-            frc[j, 2] -= fz
-    nw = w_axis.shape[0]
-    if nw > 0:
-        max_ratio = wall_forces(pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whist,
-                                wflag, wlaw, dt, max_ratio)
-    stats[ST_MAX_OVERLAP_RATIO] = max_ratio
+            if SLIDING or ROLLING or TORSION:  # the serial order: sliding, rolling, torsion
+                trq[i, 0], trq[i, 1], trq[i, 2] = add_torques(
+                    trq[i, 0], trq[i, 1], trq[i, 2], -ai, ctx, cty, ctz, d_eff, crx, cry, crz,
+                    fox, foy, foz)
+            # threaded: j's row belongs to a later block, so its side goes to the slot
+            if THREADED and j >= i1:
+                slot[p, 0] = fx
+                slot[p, 1] = fy
+                slot[p, 2] = fz
+                if SLIDING or ROLLING or TORSION:
+                    slot[p, 3], slot[p, 4], slot[p, 5] = add_torques(
+                        0.0, 0.0, 0.0, -aj, ctx, cty, ctz, -d_eff, crx, cry, crz, fox, foy, foz)
+                else:
+                    slot[p, 3], slot[p, 4], slot[p, 5] = 0.0, 0.0, 0.0
+            else:
+                frc[j, 0] -= fx
+                frc[j, 1] -= fy
+                frc[j, 2] -= fz
+                if SLIDING or ROLLING or TORSION:
+                    trq[j, 0], trq[j, 1], trq[j, 2] = add_torques(
+                        trq[j, 0], trq[j, 1], trq[j, 2], -aj, ctx, cty, ctz, -d_eff, crx, cry, crz,
+                        fox, foy, foz)
+    return max_ratio
 
 
 @njit(cache=True, fastmath=FAST)
-def wall_forces(pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whist, wflag, law, dt,
-                max_ratio):
+def wall_forces(i0, i1, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whist, wflag, law,
+                dt, max_ratio):
     """Planar axis-aligned walls: R_eff = r, m_eff = m, d_eff = 2r; n fixed, so no turning."""
-    n = pos.shape[0]
     nw = w_axis.shape[0]
     kn = law[KN]
     gn = law[GN]
-    for i in range(n):
+    for i in range(i0, i1):
         ri = rad[i]
         for w in range(nw):
             ax = w_axis[w]
@@ -313,7 +422,7 @@ def wall_forces(pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whist, wfla
     return max_ratio
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=THREADED)
 def half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass, gravity, measure_after):
     """v += dt/2 F/m, w += dt/2 T/I; returns the contact forces' power at the half-step
     velocity (measured after this kick when it starts a step, before it when it ends one).
@@ -321,10 +430,29 @@ def half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass, gravity,
     Summing dt/2 (P_n + P_n+1) with the half-step velocities is the trapezoid rule that
     velocity Verlet itself follows, so contact work and kinetic energy agree to a bounded,
     non-accumulating O(dt^2) (engine.simulation.Simulation.dissipated_energy_j).
+    The threaded kernel sums the power per block, then the blocks in order.
     """
     n = vel.shape[0]
+    if THREADED:
+        n_blocks = (n + BLOCK - 1) // BLOCK
+        part = np.zeros(n_blocks)
+        for b in prange(n_blocks):
+            part[b] = kick_range(b * BLOCK, min(n, (b + 1) * BLOCK), vel, omg, frc, trq,
+                                 inv_mass, inv_inertia, half_dt, mass, gravity, measure_after)
+        power = 0.0
+        for b in range(n_blocks):
+            power += part[b]
+        return power
+    return kick_range(0, n, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass, gravity,
+                      measure_after)
+
+
+@njit(cache=True)
+def kick_range(i0, i1, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass, gravity,
+               measure_after):
+    """half_kick for the particles in [i0, i1); returns their power."""
     power = 0.0
-    for i in range(n):
+    for i in range(i0, i1):
         a = half_dt * inv_mass[i]
         b = half_dt * inv_inertia[i]
         if not measure_after:
@@ -339,12 +467,26 @@ def half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass, gravity,
     return power
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=THREADED)
 def drift(pos, vel, pos_ref, dt):
     """x += v dt; returns the largest squared displacement since the last list build."""
     n = pos.shape[0]
+    if THREADED:
+        n_blocks = (n + BLOCK - 1) // BLOCK
+        part = np.zeros(n_blocks)
+        for b in prange(n_blocks):
+            part[b] = drift_range(b * BLOCK, min(n, (b + 1) * BLOCK), pos, vel, pos_ref, dt)
+        worst = 0.0
+        for b in range(n_blocks):
+            worst = max(worst, part[b])
+        return worst
+    return drift_range(0, n, pos, vel, pos_ref, dt)
+
+
+@njit(cache=True)
+def drift_range(i0, i1, pos, vel, pos_ref, dt):
     worst = 0.0
-    for i in range(n):
+    for i in range(i0, i1):
         s = 0.0
         for c in range(3):
             pos[i, c] += dt * vel[i, c]
@@ -358,8 +500,8 @@ def drift(pos, vel, pos_ref, dt):
 @njit(cache=True)
 def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mass, inv_inertia,
             pos_ref, nb_start, nb_j, hist, pflag, scratch_start, scratch_j, scratch_hist,
-            scratch_flag, w_axis, w_pos, w_sign, whist, wflag, law, wlaw, gravity, dt, skin,
-            stats):
+            scratch_flag, inc_start, inc_p, slot, w_axis, w_pos, w_sign, whist, wflag, law, wlaw,
+            gravity, dt, skin, stats):
     """Velocity Verlet for n_steps: half kick, drift, [rebuild], forces, half kick.
 
     Returns (status, steps_done). On OVERFLOW the current step is half done (kicked and
@@ -380,13 +522,14 @@ def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mas
             resume_midstep = False
         if worst > limit_sq:
             count = rebuild(pos, rad, skin, nb_start, nb_j, hist, pflag, scratch_start,
-                            scratch_j, scratch_hist, scratch_flag, pos_ref)
+                            scratch_j, scratch_hist, scratch_flag, pos_ref, inc_start, inc_p)
             if count < 0:
                 stats[ST_PENDING_POWER] = power_start
                 return OVERFLOW, done
             stats[ST_REBUILDS] += 1.0
         compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist, pflag,
-                       w_axis, w_pos, w_sign, whist, wflag, law, wlaw, gravity, dt, stats)
+                       inc_start, inc_p, slot, w_axis, w_pos, w_sign, whist, wflag, law, wlaw,
+                       gravity, dt, stats)
         power_end = half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass, gravity,
                               False)
         stats[ST_CONTACT_WORK] += half_dt * (power_start + power_end)
@@ -480,11 +623,11 @@ def build_pairs(pos, rad, skin, out_start, out_j):
     return count if count <= cap else -count
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=THREADED)
 def carry_history(old_start, old_j, old_hist, old_flag, new_start, new_j, new_hist, new_flag):
     """Copy each surviving pair's springs into the new list (both lists sorted per i)."""
     n = new_start.shape[0] - 1
-    for i in range(n):
+    for i in prange(n):
         a = old_start[i]
         a_end = old_start[i + 1]
         for p in range(new_start[i], new_start[i + 1]):
@@ -502,9 +645,34 @@ def carry_history(old_start, old_j, old_hist, old_flag, new_start, new_j, new_hi
 
 
 @njit(cache=True)
+def build_incoming(nb_start, nb_j, inc_start, inc_p):
+    """The threaded kernel's reverse list of the pairs that cross a block: for each k the
+    pairs p = (i, k) with i in an earlier block, by ascending i."""
+    n = nb_start.shape[0] - 1
+    for k in range(n + 1):
+        inc_start[k] = 0
+    for i in range(n):
+        end = (i // BLOCK + 1) * BLOCK
+        for p in range(nb_start[i], nb_start[i + 1]):
+            if nb_j[p] >= end:
+                inc_start[nb_j[p] + 1] += 1
+    for k in range(n):
+        inc_start[k + 1] += inc_start[k]
+    cursor = inc_start[:n].copy()
+    for i in range(n):
+        end = (i // BLOCK + 1) * BLOCK
+        for p in range(nb_start[i], nb_start[i + 1]):
+            k = nb_j[p]
+            if k >= end:
+                inc_p[cursor[k]] = p
+                cursor[k] += 1
+
+
+@njit(cache=True, parallel=THREADED)
 def rebuild(pos, rad, skin, nb_start, nb_j, hist, pflag, scratch_start, scratch_j, scratch_hist,
-            scratch_flag, pos_ref):
-    """New Verlet list with history carried over; -1 if the buffers are too small."""
+            scratch_flag, pos_ref, inc_start, inc_p):
+    """New Verlet list with history carried over; -1 if the buffers are too small.
+    The threaded kernel also rebuilds the incoming-pair index (inc_start, inc_p)."""
     count = build_pairs(pos, rad, skin, scratch_start, scratch_j)
     if count < 0:
         return -1
@@ -512,14 +680,16 @@ def rebuild(pos, rad, skin, nb_start, nb_j, hist, pflag, scratch_start, scratch_
     n = pos.shape[0]
     for i in range(n + 1):
         nb_start[i] = scratch_start[i]
-    for p in range(count):
+    for p in prange(count):
         nb_j[p] = scratch_j[p]
         pflag[p] = scratch_flag[p]
         for c in range(9):
             hist[p, c] = scratch_hist[p, c]
-    for i in range(n):
+    for i in prange(n):
         for c in range(3):
             pos_ref[i, c] = pos[i, c]
+    if THREADED:
+        build_incoming(nb_start, nb_j, inc_start, inc_p)
     return count
 
 

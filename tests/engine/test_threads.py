@@ -1,0 +1,113 @@
+"""The threaded kernel: the same trajectory, bit for bit, with 1 and 2 threads; the serial
+kernel's to rounding (the two differ in summation order only: the threaded one adds a
+particle's own pairs, then its walls, then its incoming pairs' slots; the serial one adds
+each pair's other side as it comes)."""
+
+import pickle
+
+import numba
+import numpy as np
+import pytest
+
+from engine.contact_law import collision_time_s, seed_table1_law
+from engine.simulation import Simulation
+from engine.walls import channel_walls
+
+from .helpers import RHO, R
+
+M = 4 / 3 * np.pi * R**3 * RHO
+DT = collision_time_s(2e4, 0.5, M / 2) / 50
+LAYER = (16, 16)  # spheres across x and y
+LAYERS = 10  # 2560 spheres: three blocks of the threaded kernel's parallel loops
+
+two_threads = pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="numba has one thread here")
+
+
+def packed_heap(*, threads=1, threaded=None, seed=3):
+    """A loose stack in a closed reservoir, shaken and spun: collisions, sliding, rolling and
+    twisting contacts, every wall touched, list rebuilds (a thin skin)."""
+    rng = np.random.default_rng(seed)
+    spacing = 2.02 * R
+    nx, ny = LAYER
+    grid = np.array([(x, y, z) for z in range(LAYERS) for y in range(ny) for x in range(nx)], float)
+    pos = (grid + 0.5) * spacing + rng.uniform(-0.02 * R, 0.02 * R, grid.shape)
+    width, reservoir = nx * spacing + 1e-4, ny * spacing + 1e-4
+    return Simulation(pos, np.full(len(grid), R), RHO, seed_table1_law(),
+                      channel_walls(2 * reservoir, width, reservoir), DT,
+                      velocity_m_s=rng.normal(0.0, 0.1, grid.shape),
+                      angular_velocity_rad_s=rng.normal(0.0, 20.0, grid.shape),
+                      skin_m=0.1 * R, threads=threads, threaded=threaded)
+
+
+def state(sim):
+    m = sim.nb_start[-1]
+    return {"pos": sim.pos, "vel": sim.vel, "omg": sim.omg, "frc": sim.frc, "trq": sim.trq,
+            "nb_start": sim.nb_start, "nb_j": sim.nb_j[:m], "hist": sim.hist[:m],
+            "pflag": sim.pflag[:m], "whist": sim.whist, "wflag": sim.wflag, "stats": sim.stats}
+
+
+def run(sim, chunks=(50, 150, 100, 100)):
+    """Uneven chunks, a law refresh and the gate's removal on the way."""
+    for index, n in enumerate(chunks):
+        sim.step(n)
+        if index == 1:
+            sim.remove_wall("gate")
+    return sim
+
+
+@two_threads
+def test_the_threaded_kernel_is_bitwise_the_same_with_one_and_two_threads():
+    one = run(packed_heap(threads=1, threaded=True))
+    two = run(packed_heap(threads=2))
+    assert one.features.threaded and two.features.threaded and two.threads_used == 2
+    assert one.particle_count > 2 * one.k.BLOCK
+    assert one.rebuilds >= 3
+    m = one.nb_start[-1]
+    touching = one.pflag[:m] == 1
+    for block in (slice(0, 3), slice(3, 6), slice(6, 9)):  # sliding, rolling, torsion springs
+        assert (np.abs(one.hist[:m, block][touching]).max(axis=1) > 0).sum() > 100
+    assert (one.wflag == 1).sum() > 50
+    a, b = state(one), state(two)
+    for name in a:
+        assert np.array_equal(a[name], b[name]), name
+
+
+def test_the_threaded_kernel_follows_the_serial_one_to_rounding():
+    serial = packed_heap()
+    threaded = packed_heap(threads=1, threaded=True)
+    assert not serial.features.threaded
+    scale_f = np.abs(serial.frc).max()
+    assert np.abs(serial.frc - threaded.frc).max() < 1e-12 * scale_f  # the first evaluation
+    for sim in (serial, threaded):
+        sim.step(60)  # before round-off has grown through the collisions
+    assert serial.rebuilds >= 1 and serial.rebuilds == threaded.rebuilds
+    assert np.array_equal(serial.nb_j[:serial.nb_start[-1]], threaded.nb_j[:threaded.nb_start[-1]])
+    m = serial.nb_start[-1]
+    assert np.abs(serial.pos - threaded.pos).max() < 1e-12 * R
+    assert np.abs(serial.vel - threaded.vel).max() < 1e-9 * np.abs(serial.vel).max()
+    assert np.abs(serial.omg - threaded.omg).max() < 1e-9 * np.abs(serial.omg).max()
+    assert np.abs(serial.hist[:m] - threaded.hist[:m]).max() < 1e-9 * np.abs(serial.hist[:m]).max()
+    assert np.array_equal(serial.pflag[:m], threaded.pflag[:m])
+    assert np.array_equal(serial.wflag, threaded.wflag)
+
+
+def test_switching_kernels_and_a_checkpoint_keep_every_spring():
+    serial = packed_heap()
+    serial.step(100)
+    before = {k: v.copy() for k, v in state(serial).items()}
+    serial.set_threads(1, threaded=True)  # as a resumed large run would
+    assert serial.features.threaded and serial.threads_used == 1
+    after = state(serial)
+    for name in ("pos", "vel", "omg", "hist", "pflag", "whist", "wflag", "nb_j"):
+        assert np.array_equal(after[name], before[name]), name
+    resumed = pickle.loads(pickle.dumps(serial))
+    assert resumed.features.threaded and resumed.threads == 1
+    serial.step(50)
+    resumed.step(50)
+    a, b = state(serial), state(resumed)
+    for name in a:
+        assert np.array_equal(a[name], b[name]), name
+    resumed.set_threads(1)  # back to the serial kernel
+    assert not resumed.features.threaded and resumed.inc_p.size == 0
+    resumed.step(10)
+    assert np.isfinite(resumed.pos).all()
