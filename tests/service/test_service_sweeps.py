@@ -95,6 +95,8 @@ def test_a_sweep_is_assembled_by_its_last_job(server, clients, tmp_path):
     for job in sweep["jobs"]:
         play_worker(server, job["id"])
         (root / job["id"] / "result.json").write_text(json.dumps(fake))
+    # the last child ended without assembling it (its worker died): the reconciler's pass finds it
+    assert sweep["id"] in server.app.state.store.ready_studies()
     execute_job(server.app.state.store, sweep["id"], root, "test-worker")
     done = a.get(f"/v1/sweeps/{sweep['id']}").json()
     assert done["state"] == "succeeded", done["error"]
@@ -128,25 +130,64 @@ def test_a_sweep_over_the_particle_step_limit_is_refused(tmp_path):
             assert problem["errors"][0]["field"] == "parameters"
 
 
-@pytest.mark.slow
-def test_a_real_aspect_ratio_sweep_through_the_embedded_workers(tmp_path):
-    service = ServiceProcesses(tmp_path / ".runout", {"RUNOUT_WORKER_CONCURRENCY": "2"}).start()
+@pytest.fixture(scope="module")
+def embedded(tmp_path_factory):
+    """`runout serve` with two embedded workers, and an HTTP client with its local key."""
+    service = ServiceProcesses(tmp_path_factory.mktemp("sweeps") / ".runout", {"RUNOUT_WORKER_CONCURRENCY": "2"})
+    service.start()
     try:
-        headers = {"Authorization": f"Bearer {service.key}"}
-        with httpx.Client(base_url=service.url, headers=headers, timeout=30) as client:
-            body = {"scene": tiny_request(end_time_s=0.15), "seeds": [1, 2],
-                    "parameters": [{"path": "aspect_ratio", "values": [0.4, 0.8, 1.2]}]}
-            sweep = client.post("/v1/sweeps", json=body).json()
-            done = wait_until(lambda: (s := client.get(f"/v1/sweeps/{sweep['id']}").json())["state"]
-                              in ("succeeded", "failed", "cancelled") and s, 240, 0.5, what="the sweep")
-            assert done["state"] == "succeeded", (done["error"], service.log_tail())
-            result = client.get(done["links"]["result"]).json()
-            assert [p["particle_count"] for p in result["points"]] == sorted(p["particle_count"] for p in result["points"])
-            assert result["fit"]["lambda"] > 0 and result["fit"]["points"] == 3
-            assert "normalised_runout" in done["links"]["plots"]
-            h5 = client.get(done["links"]["result_h5"])
-            (tmp_path / "sweep.h5").write_bytes(h5.content)
-            with h5py.File(tmp_path / "sweep.h5") as f:
-                assert f["points/runout_by_seed_m"].shape == (3, 2)
+        with httpx.Client(base_url=service.url, headers={"Authorization": f"Bearer {service.key}"},
+                          timeout=30) as client:
+            yield service, client
     finally:
         service.stop()
+
+
+def _ended(client, sweep_id: str, timeout_s: float = 240.0) -> dict:
+    def ended():
+        sweep = client.get(f"/v1/sweeps/{sweep_id}").json()
+        return sweep if sweep["state"] in ("succeeded", "failed", "cancelled") else None
+    return wait_until(ended, timeout_s, 0.5, what=f"sweep {sweep_id}")
+
+
+@pytest.mark.slow
+def test_a_real_aspect_ratio_sweep_through_the_embedded_workers(embedded, tmp_path):
+    service, client = embedded
+    body = {"scene": tiny_request(end_time_s=0.15), "seeds": [1, 2],
+            "parameters": [{"path": "aspect_ratio", "values": [0.4, 0.8, 1.2]}]}
+    done = _ended(client, client.post("/v1/sweeps", json=body).json()["id"])
+    assert done["state"] == "succeeded", (done["error"], service.log_tail())
+    result = client.get(done["links"]["result"]).json()
+    assert [p["particle_count"] for p in result["points"]] == sorted(p["particle_count"] for p in result["points"])
+    assert result["fit"]["lambda"] > 0 and result["fit"]["points"] == 3
+    assert "normalised_runout" in done["links"]["plots"]
+    (tmp_path / "sweep.h5").write_bytes(client.get(done["links"]["result_h5"]).content)
+    with h5py.File(tmp_path / "sweep.h5") as f:
+        assert f["points/runout_by_seed_m"].shape == (3, 2)
+
+
+@pytest.mark.slow
+def test_a_sweep_whose_worker_is_killed_mid_run_still_ends_once(embedded):
+    """SIGKILL the worker of one point run: it resumes on another attempt, the sweep succeeds."""
+    import os
+    import signal
+
+    from service_support import lease_pid, medium_request
+
+    service, client = embedded
+    body = {"scene": medium_request(end_time_s=2.0), "seeds": [3],
+            "parameters": [{"path": "scene.contact.tangential.friction", "values": [0.3, 0.6]}]}
+    sweep = client.post("/v1/sweeps", json=body).json()
+    store = service.store()
+    try:
+        first = sweep["jobs"][0]["id"]
+        checkpoint = service.data_dir / "artifacts" / f"{first}.checkpoint"
+        row = wait_until(lambda: (r := store.get_job(first)).state == "running" and checkpoint.exists() and r,
+                         120, 0.05, what="a point run checkpointed")
+        os.kill(lease_pid(row.lease_owner), signal.SIGKILL)
+        done = _ended(client, sweep["id"])
+        assert done["state"] == "succeeded", (done["error"], service.log_tail())
+        assert store.get_job(first).attempt == 2
+        assert len(client.get(done["links"]["result"]).json()["points"]) == 2
+    finally:
+        store.close()
