@@ -52,6 +52,8 @@ class ColumnScene:
     dt_s: float
     wall_law: ContactLaw | None = None
     gravity_m_s2: float = 9.81
+    threads: int = 1  # engine.simulation.Simulation's threads and threaded
+    threaded: bool | None = None
 
 
 @dataclass
@@ -94,7 +96,8 @@ def build_column(scene: ColumnScene, rng: np.random.Generator) -> Simulation:
     pos, rad = fill_box(scene.radius_m, (0.0, ch.width_m), (0.0, ch.reservoir_length_m), rng)
     walls = channel_walls(ch.length_m, ch.width_m, ch.reservoir_length_m)
     return Simulation(pos, rad, scene.density_kg_m3, scene.law, walls, scene.dt_s,
-                      wall_law=scene.wall_law, gravity_m_s2=scene.gravity_m_s2)
+                      wall_law=scene.wall_law, gravity_m_s2=scene.gravity_m_s2,
+                      threads=scene.threads, threaded=scene.threaded)
 
 
 def settle(

@@ -1,8 +1,30 @@
-"""How many cores this process may use (its CPU affinity), for processes and threads."""
+"""How many cores this process may use (its CPU affinity), for processes and threads, and
+how many threads one engine run steps with.
+
+One run steps with the serial kernel unless its scene is large: from
+THREADED_MIN_PARTICLES particles on it takes the threaded kernel and all the cores (a
+worker's small jobs run one a core, as before). The threaded kernel's trajectory is
+bitwise the same for every thread count, so for a large scene the answer does not depend
+on the threads it got; below the threshold, asking for more than one thread (RUNOUT_THREADS,
+`runout run --threads N`) switches to the threaded kernel, whose answer differs from the
+serial kernel's at rounding level (engine/kernels/template.py).
+"""
 
 from __future__ import annotations
 
 import os
+
+#: From this many particles a run takes the threaded kernel and all the free cores.
+#: Measured on the 2-core machine (docs/benchmarks.md, benchmarks/bench_threads.py): 2
+#: threads gave 1.6-1.9x at N = 1e5 and 1.3-1.6x at 1e4, while below a few thousand
+#: particles a step is too short for the parallel regions to pay.
+THREADED_MIN_PARTICLES = 20_000
+#: Measured speed of the threaded kernel, relative to the serial one on one core, at
+#: 1 thread and at 2 threads (N >= 1e5; docs/benchmarks.md). Used by the cost estimate.
+THREADED_SPEED = {1: 0.9, 2: 1.7}
+#: Parallel efficiency assumed beyond the measured thread counts.
+PARALLEL_EFFICIENCY = 0.8
+THREADS_ENV = "RUNOUT_THREADS"
 
 
 def available_cores() -> int:
@@ -10,3 +32,45 @@ def available_cores() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not Linux
         return max(1, os.cpu_count() or 1)
+
+
+def requested_threads() -> int | None:
+    """RUNOUT_THREADS (`runout run --threads N` sets it), or None; not a positive whole
+    number: ValueError naming the variable."""
+    raw = os.environ.get(THREADS_ENV, "").strip()
+    if not raw:
+        return None
+    try:
+        value = int(raw)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise ValueError(f"{THREADS_ENV}={raw!r}: expected a whole number of threads >= 1")
+    return value
+
+
+def engine_threads(particle_count: int, free_cores: int | None = None) -> int:
+    """Threads for one run: RUNOUT_THREADS when set (at most the cores this process may
+    use), else all the free cores for a large scene and one thread for a small one."""
+    cores = available_cores()
+    asked = requested_threads()
+    if asked is not None:
+        return min(asked, cores)
+    free = cores if free_cores is None else max(1, min(free_cores, cores))
+    return free if particle_count >= THREADED_MIN_PARTICLES else 1
+
+
+def threaded_kernel(particle_count: int, threads: int) -> bool:
+    """Whether a run steps with the threaded kernel: a large scene always (whatever its
+    threads, so that its answer does not depend on them), a small one when given more
+    than one thread."""
+    return threads > 1 or particle_count >= THREADED_MIN_PARTICLES
+
+
+def threaded_speed(threads: int) -> float:
+    """Speed of the kernel a run of `threads` threads steps with, relative to the serial
+    kernel on one core (measured, THREADED_SPEED; extrapolated at PARALLEL_EFFICIENCY)."""
+    if threads in THREADED_SPEED:
+        return THREADED_SPEED[threads]
+    top = max(THREADED_SPEED)
+    return THREADED_SPEED[top] + (threads - top) * PARALLEL_EFFICIENCY * THREADED_SPEED[1]

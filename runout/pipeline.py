@@ -8,6 +8,7 @@ requested observers (runout.observers) on triggers, has the summary built
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import time
@@ -29,7 +30,7 @@ from .resume import Checkpoint, InProgress, JobState
 from .observers import Observers, Outcome
 from .plan import SETTLING_GUESS_S, Plan, engine_law, engine_psd, particle_count, plan, scene_laws
 from .record import ProfileSeries, RunRecord
-from . import settled_cache
+from . import cores, settled_cache
 from .writers.h5frames import FrameStream
 from .summary import build_summary
 
@@ -132,24 +133,33 @@ def prepared_column(request: SimulationRequest, the_plan: Plan, seed: int, *,
                     should_cancel: Callable[[], bool] | None = None):
     """Fill, settle and release the request's column (engine.column.PreparedColumn, t = 0),
     or take the same packing from the settled-column cache (runout.settled_cache)."""
-    address = settled_cache.key(request, the_plan, seed)
+    threads, threaded = run_threads(the_plan.particle_count)
+    address = settled_cache.key(request, the_plan, seed, threaded=threaded)
     cached = settled_cache.load(address)
     if cached is not None:
         cached.reused = True
         cached.sim.stepping_wall_s = 0.0  # this process stepped none of the settling
+        cached.sim.set_threads(threads, threaded)  # the kernel it settled with, this process's threads
         return cached
     column = _settle(request, the_plan, seed, on_chunk=on_chunk, should_cancel=should_cancel)
     settled_cache.store(address, column)
     return column
 
 
+def run_threads(count: int) -> tuple[int, bool]:
+    """(threads, threaded kernel) one run of `count` particles steps with (runout.cores)."""
+    threads = cores.engine_threads(count)
+    return threads, cores.threaded_kernel(count, threads)
+
+
 def _settle(request: SimulationRequest, the_plan: Plan, seed: int, *, on_chunk, should_cancel):
     sc = request.scene
+    threads, threaded = run_threads(the_plan.particle_count)
     rng = np.random.default_rng(seed)
     radii = psd_mod.sample_radii(engine_psd(sc.particles.psd), the_plan.particle_count, rng)
     law, wall_law = scene_laws(request)
     scene = ColumnScene(request_channel(request), radii, sc.material.density_kg_m3, law, the_plan.dt_s,
-                        wall_law=wall_law, gravity_m_s2=sc.gravity_m_s2)
+                        wall_law=wall_law, gravity_m_s2=sc.gravity_m_s2, threads=threads, threaded=threaded)
     st = request.run.settling
     criterion = SettlingCriterion(st.kinetic_energy_ratio, st.min_time_s, st.max_time_s)
     return prepare_column(scene, seed, criterion, frictionless_settling=(st.friction == "off"),
@@ -186,6 +196,8 @@ def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_s
         column, obs = resume.column, resume.observers
         sim, released, settling_steps = column.sim, resume.released_j, resume.settling_steps
         start_step = resume.steps_since_release
+        # this process's threads; the checkpoint's kernel, so that the trajectory goes on bitwise
+        sim.set_threads(run_threads(sim.particle_count)[0], sim.features.threaded)
     triggers = [Trigger(request.run.output_interval_s, obs.output)]
     traj_interval = request.trajectory_interval_s() if obs.stream is not None else None
     if traj_interval is not None:
@@ -362,7 +374,10 @@ def _load_kernels(request: SimulationRequest) -> float:
 
     law, wall_law = scene_laws(request)
     t0 = time.perf_counter()
-    load_variant(features_of(law, wall_law))
+    features = features_of(law, wall_law)
+    load_variant(features)
+    if run_threads(particle_count(request))[1]:
+        load_variant(dataclasses.replace(features, threaded=True))
     _touch_observables()
     return time.perf_counter() - t0
 

@@ -47,11 +47,14 @@ def engine_fingerprint() -> str:
     return digest.hexdigest()
 
 
-def key(request, the_plan, seed: int) -> str:
-    """The content address of a settled column: everything settling depends on."""
+def key(request, the_plan, seed: int, *, threaded: bool = False) -> str:
+    """The content address of a settled column: everything settling depends on, the kernel
+    included (the threaded one's packing differs from the serial one's at rounding level)."""
     inputs = {"scene": request.scene.model_dump(mode="json"), "settling": request.run.settling.model_dump(mode="json"),
               "seed": int(seed), "dt_s": float(the_plan.dt_s).hex(), "count": int(the_plan.particle_count),
               "engine": engine_fingerprint()}
+    if threaded:  # the serial kernel's addresses stay as they were
+        inputs["kernel"] = "threaded"
     return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
 
 

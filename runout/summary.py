@@ -309,7 +309,7 @@ def build_summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: f
         "stepping_wall_time_s": stepping_wall_s,
         "runs": the_plan.runs,
         "parallel_runs": 1,
-        "threads": 1,
+        "threads": max([sim.threads_used] + [o.sim.threads_used for runs in outcomes.values() for o in runs]),
         "resumed_from_checkpoint_at_s": resumed_at_s,
     }
     summary["accuracy"] = _accuracy(the_plan, main, outcomes, prior_study,

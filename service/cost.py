@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 from engine.timestep import TimeStepTooLarge
+from runout import cores
 from runout.footprint import Footprint, footprint
 from runout.plan import RequestNotRunnable, plan
 
@@ -61,6 +62,17 @@ def dt_field(request) -> str:
     return "run.dt_s" if request.run.dt_s is not None else "run.dt_fraction_of_tc"
 
 
+def thread_speed(particle_count: int) -> tuple[float, float]:
+    """(expected, worst) speed of a run against the serial kernel on one core, from the
+    threads it will step with (runout.cores): the expected one with the measured parallel
+    speed-up, the worst one (time limits) with none, since other jobs may hold the other
+    cores, but with the threaded kernel's own cost on one thread."""
+    threads = cores.engine_threads(particle_count)
+    if not cores.threaded_kernel(particle_count, threads):
+        return 1.0, 1.0
+    return cores.threaded_speed(threads), min(1.0, cores.threaded_speed(1))
+
+
 def estimate(request, settings: Settings) -> CostEstimate:
     """Particles, steps, bytes and time limits of a validated SimulationRequest.
 
@@ -68,8 +80,9 @@ def estimate(request, settings: Settings) -> CostEstimate:
     runout.plan.RequestNotRunnable for step or particle counts that cannot run."""
     p = plan(request)
     steps = p.collapse_steps + p.settling_steps_max
-    bound_s = settings.fixed_cost_s + p.particle_steps_max / settings.assumed_particle_steps_per_s
-    expected_s = settings.fixed_cost_s + p.particle_steps_estimate / settings.calibrated_particle_steps_per_s
+    speed, worst_speed = thread_speed(p.particle_count)
+    bound_s = settings.fixed_cost_s + p.particle_steps_max / (settings.assumed_particle_steps_per_s * worst_speed)
+    expected_s = settings.fixed_cost_s + p.particle_steps_estimate / (settings.calibrated_particle_steps_per_s * speed)
     soft_s = min(settings.max_time_limit_s, max(settings.min_time_limit_s, settings.time_limit_factor * bound_s))
     t_c = p.timing.collision_time_s
     return CostEstimate(

@@ -1,0 +1,72 @@
+"""Who decides a run's threads (runout.cores), RUNOUT_THREADS, and what result.json says."""
+
+import numba
+import pytest
+
+from api_schemas import SimulationRequest
+from runout import cores, settled_cache
+from runout.pipeline import run_request
+from runout.plan import plan
+from service.cost import thread_speed
+
+from .scenes import tiny
+
+LARGE = cores.THREADED_MIN_PARTICLES
+
+
+@pytest.fixture
+def two_cores(monkeypatch):
+    monkeypatch.setattr(cores, "available_cores", lambda: 2)
+    monkeypatch.delenv(cores.THREADS_ENV, raising=False)
+
+
+def test_a_small_scene_takes_one_thread_and_a_large_one_every_free_core(two_cores):
+    assert cores.engine_threads(500) == 1
+    assert cores.engine_threads(LARGE - 1) == 1
+    assert cores.engine_threads(LARGE) == 2
+    assert cores.engine_threads(10 * LARGE, free_cores=1) == 1
+    assert cores.engine_threads(10 * LARGE, free_cores=8) == 2
+    # the kernel follows the size, so a large scene's answer does not depend on its threads
+    assert not cores.threaded_kernel(500, 1)
+    assert cores.threaded_kernel(500, 2)
+    assert cores.threaded_kernel(LARGE, 1) and cores.threaded_kernel(LARGE, 2)
+
+
+def test_runout_threads_overrides_the_choice_up_to_the_cores(two_cores, monkeypatch):
+    monkeypatch.setenv(cores.THREADS_ENV, "2")
+    assert cores.engine_threads(500) == 2
+    monkeypatch.setenv(cores.THREADS_ENV, "1")
+    assert cores.engine_threads(10 * LARGE) == 1
+    monkeypatch.setenv(cores.THREADS_ENV, "16")
+    assert cores.engine_threads(500) == 2
+    for bad in ("0", "two", "-1"):
+        monkeypatch.setenv(cores.THREADS_ENV, bad)
+        with pytest.raises(ValueError, match=cores.THREADS_ENV):
+            cores.engine_threads(500)
+
+
+def test_the_cost_estimate_knows_the_threads(two_cores, monkeypatch):
+    assert thread_speed(500) == (1.0, 1.0)
+    expected, worst = thread_speed(LARGE)
+    assert expected == cores.THREADED_SPEED[2] > 1.0 and worst == min(1.0, cores.THREADED_SPEED[1])
+    monkeypatch.setenv(cores.THREADS_ENV, "1")
+    assert thread_speed(LARGE) == (cores.THREADED_SPEED[1], min(1.0, cores.THREADED_SPEED[1]))
+
+
+def test_the_settled_cache_tells_the_kernels_apart():
+    request = SimulationRequest.model_validate(tiny())
+    p = plan(request)
+    assert settled_cache.key(request, p, 1) != settled_cache.key(request, p, 1, threaded=True)
+
+
+def test_result_json_says_the_threads_that_ran(tmp_path, monkeypatch):
+    request = SimulationRequest.model_validate(tiny(outputs=["runout"]))
+    monkeypatch.delenv(cores.THREADS_ENV, raising=False)
+    serial = run_request(request, tmp_path / "serial", write_files=False)
+    assert serial["cost"]["threads"] == 1
+    assert serial["numerics"]["kernel_variant"] == "SRT"
+    monkeypatch.setenv(cores.THREADS_ENV, "2")
+    threaded = run_request(request, tmp_path / "threaded", write_files=False)
+    assert threaded["cost"]["threads"] == min(2, cores.available_cores(), numba.config.NUMBA_NUM_THREADS)
+    # the threaded kernel differs from the serial one by summation order only
+    assert threaded["runout"]["final_m"] == pytest.approx(serial["runout"]["final_m"], rel=0.05)
