@@ -260,8 +260,9 @@ def _bound_warnings(path: str, lo_u: float, hi_u: float, lo: float, hi: float) -
         return [f"{path}: not constrained by the measurements (the 95 % interval spans the prior range)"]
     if low or high:
         which = "lower" if low else "upper"
-        return [f"{path}: the 95 % interval reaches the prior's {which} bound ({lo if low else hi:.4g}); the "
-                "data may favour values beyond it: widen the range"]
+        return [f"{path}: the 95 % interval reaches the prior's {which} bound ({lo if low else hi:.4g}): the "
+                f"measurements do not bound it from {'below' if low else 'above'} within the range; widen "
+                "the range or add a measurement that depends on it there"]
     return []
 
 

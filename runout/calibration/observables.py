@@ -10,7 +10,8 @@
 - `final_profile`: the final free surface, {"y_m": [...], "height_m": [...]} (profiles.y_m,
   profiles.final_height_m), read at a measurement's y_m by `profile_at`.
 
-Also the prediction's quantities (`PREDICTED`): run-out, front and the peaks.
+Also the prediction's quantities (`PREDICTED`): run-out, front, deposit height, the peaks and
+the settled column's aspect ratio.
 """
 
 from __future__ import annotations
@@ -79,6 +80,7 @@ PREDICTED = {
         "deposit_height_at_back_wall_m"))),
     "peak_vy_m_s": ("m/s", lambda s: _finite(((s.get("peaks") or {}).get("vy") or {}).get("value_m_s"))),
     "peak_vz_m_s": ("m/s", lambda s: _finite(((s.get("peaks") or {}).get("vz") or {}).get("value_m_s"))),
+    "aspect_ratio": ("", lambda s: _finite((s.get("column") or {}).get("aspect_ratio"))),
 }
 
 

@@ -48,8 +48,8 @@ def posterior_plot(path: Path, spec, stage, result: dict) -> None:
     if d == 1:
         fig, ax = plt.subplots(figsize=(6.4, 4.0))
         x = _axis_values(spec, 0, stage.grid_u[0])
-        density = stage.grid_p / np.gradient(x)
-        ax.plot(x, density / density.max(), color="C0", label="posterior density (scaled)")
+        density = stage.grid_p  # per cell of the prior's scale (uniform in log for scale "log")
+        ax.plot(x, density / density.max(), color="C0", label="posterior density (prior's scale, scaled)")
         p = result["parameters"][0]
         ax.axvspan(*p["interval_95"], color="C0", alpha=0.12, label="95 % interval")
         ax.axvspan(*p["interval_68"], color="C0", alpha=0.2, label="68 % interval")
@@ -61,6 +61,7 @@ def posterior_plot(path: Path, spec, stage, result: dict) -> None:
         if spec.parameters[0].scale == "log":
             ax.set_xscale("log")
         ax.legend(fontsize=8)
+        fig.tight_layout()
     elif d == 2:
         fig = plt.figure(figsize=(6.4, 6.0))
         grid = fig.add_gridspec(2, 2, width_ratios=(4, 1), height_ratios=(1, 4), hspace=0.05, wspace=0.05)

@@ -1,0 +1,76 @@
+"""The experiment of docs/calibration.md (issue 12 §4): calibrate mu_r on the seed's
+monodisperse scene (paper-mono-a1.1, a = 1.24) so that its run-out obeys the channel law of
+Lajeunesse et al. 2005, then predict a = 2.4 and a = 3.8 and compare with the law there.
+
+    python benchmarks/calibration_lajeunesse.py --out OUT [--jobs 2] [--budget 16]
+
+The "measurement" is the law at the settled column of the preset: L = L0 (1 + 1.2 a) with
+a = 1.244 (H = 0.1866 m, L0 = 0.15 m), sigma = 0.01 m (our L is the 95 %-mass run-out, the
+law's the deposit's extent; 0.01 m is about 4 % of L - L0). The targets are the same scene
+with more spheres (count scaled with H) in a taller channel.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from api_schemas import get_preset  # noqa: E402
+from api_schemas.calibration import CalibrationRequest, PredictionRequest  # noqa: E402
+from runout.calibration.local import calibrate_locally, predict_locally  # noqa: E402
+from runout.sweep import lajeunesse_2005  # noqa: E402
+
+MU_R = "scene.contact.rolling.friction"
+A_MEASURED = 1.244
+H_PER_SPHERE_M = 0.1866 / 500  # the preset's settled column: H grows with the count
+TARGETS = {"a2.4": 2.4, "a3.8": 3.8}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--budget", type=int, default=16)
+    parser.add_argument("--samples", type=int, default=4)
+    args = parser.parse_args()
+    scene = get_preset("paper-mono-a1.1").as_json()
+    scene["outputs"] = ["runout"]
+    l0 = scene["scene"]["channel"]["reservoir_length_m"]
+    measured = l0 * (1.0 + lajeunesse_2005(A_MEASURED))
+    spec = CalibrationRequest.model_validate({
+        "scene": scene, "parameters": [{"path": MU_R, "min": 0.005, "max": 0.3, "scale": "log"}],
+        "measurements": [{"observable": "runout_m", "value": measured, "sigma": 0.01}],
+        "budget": {"max_runs": args.budget}})
+    log = lambda t: print(t, file=sys.stderr, flush=True)  # noqa: E731
+    cal_dir = args.out / "calibration"
+    calibration = (json.loads((cal_dir / "calibration.json").read_text()) if (cal_dir / "calibration.json").exists()
+                   else calibrate_locally(spec, cal_dir, args.jobs, log=log))
+    summary = {"measured_runout_m": measured, "a_measured": A_MEASURED, "calibration": calibration["parameters"],
+               "confirmation": calibration["confirmation"], "cost": calibration["cost"], "targets": {}}
+    for name, a in TARGETS.items():
+        target = get_preset("paper-mono-a1.1").as_json()
+        target["scene"]["particles"]["count"] = int(round(a * l0 / H_PER_SPHERE_M))
+        target["scene"]["channel"]["height_m"] = 0.9
+        folder = args.out / name
+        if (folder / "prediction.json").exists():
+            result = json.loads((folder / "prediction.json").read_text())
+        else:
+            request = PredictionRequest.model_validate({"scene": target, "posterior_samples": args.samples,
+                                                        "seeds_per_sample": 2})
+            result = predict_locally(calibration, request, folder, args.jobs, log=log)
+        q = {x["name"]: x for x in result["quantities"]}
+        a_got = q["aspect_ratio"]["mean"]
+        law = l0 * (1.0 + lajeunesse_2005(a_got))
+        summary["targets"][name] = {"count": target["scene"]["particles"]["count"], "aspect_ratio": a_got,
+                                    "runout": q["runout_m"], "law_runout_m": law,
+                                    "wall_s": sum(r["wall_time_s"] or 0 for r in result["runs"])}
+    (args.out / "lajeunesse.json").write_text(json.dumps(summary, indent=2))
+    print(json.dumps(summary, indent=2))
+
+
+if __name__ == "__main__":
+    main()
