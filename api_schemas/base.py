@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
-from pydantic import BaseModel, ConfigDict, model_validator
+from pydantic import BaseModel, ConfigDict, GetJsonSchemaHandler, model_validator
+from pydantic_core import CoreSchema
 
 
 class RequestModel(BaseModel):
@@ -17,6 +18,19 @@ class RequestModel(BaseModel):
     number type). Python callers may pass tuples where JSON has arrays."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
+
+    #: The rules across fields this model checks after each field's own range. A JSON
+    #: Schema cannot state them, so the model's schema lists them, its parents' included,
+    #: as `x-cross-field-rules` (plain sentences); a broken one is a 422 naming the field.
+    cross_field_rules: ClassVar[tuple[str, ...]] = ()
+
+    @classmethod
+    def __get_pydantic_json_schema__(cls, core_schema: CoreSchema, handler: GetJsonSchemaHandler) -> dict:
+        schema = handler(core_schema)
+        rules = [rule for klass in reversed(cls.__mro__) for rule in vars(klass).get("cross_field_rules", ())]
+        if rules:
+            handler.resolve_ref_schema(schema)["x-cross-field-rules"] = rules
+        return schema
 
     @model_validator(mode="before")
     @classmethod

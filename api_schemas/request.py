@@ -41,6 +41,16 @@ def _preset_examples(schema: dict[str, Any]) -> None:
 class SimulationRequest(RequestModel):
     """One column-collapse simulation: the scene, how to run it, and what to return."""
 
+    cross_field_rules = (
+        "outputs are distinct",
+        'run.trajectory_interval_s only with "particles" in outputs; observables.fields only with '
+        '"fields" or "peaks"; observables.profiles only with "profiles"',
+        "observables.fields.spacing_m is below the smaller of scene.channel.length_m and "
+        "scene.channel.height_m",
+        "checked at submission (service limits, RUNOUT_*): the particle-steps, the bytes stored and the "
+        "worker memory the request is estimated to need (422 limits-exceeded names the deciding field)",
+    )
+
     model_config = ConfigDict(json_schema_extra=_preset_examples)
 
     scene: Scene

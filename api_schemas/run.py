@@ -24,6 +24,8 @@ class Settling(RequestModel):
     anyway and the result carries a warning.
     """
 
+    cross_field_rules = ("min_time_s <= max_time_s",)
+
     kinetic_energy_ratio: float = L.bounded(
         L.KINETIC_ENERGY_RATIO, "Kinetic-energy threshold relative to M g d_mean (dimensionless).",
         L.DEFAULT_KINETIC_ENERGY_RATIO)
@@ -67,6 +69,8 @@ class Rest(RequestModel):
     run (docs/accuracy.md).
     """
 
+    cross_field_rules = ("check_interval_s <= window_s",)
+
     kinetic_energy_ratio: float = L.bounded(
         L.REST_KINETIC_ENERGY_RATIO, "Bulk kinetic-energy threshold relative to M_b g d_mean "
         "(dimensionless).", L.DEFAULT_REST_KINETIC_ENERGY_RATIO)
@@ -95,6 +99,16 @@ class RunControl(RequestModel):
     the stiffest/lightest contact present, default 0.02 = t_c/50) or an absolute `dt_s`,
     never both. Either way the service refuses a dt above the integrator's stable limit.
     """
+
+    cross_field_rules = (
+        "at most one of dt_s and dt_fraction_of_tc (neither: dt_fraction_of_tc takes its default)",
+        "output_interval_s < end_time_s",
+        "dt_s <= output_interval_s",
+        "output_interval_s <= trajectory_interval_s <= end_time_s",
+        "seeds are distinct and do not repeat seed",
+        "checked at submission, against the scene's contact law: the time step is below the "
+        "integrator's stable limit, and the step count is finite (422 not-runnable otherwise)",
+    )
 
     end_time_s: float = L.bounded(
         L.END_TIME_S, "Simulated time after the gate opens, s: the cap when stop_at_rest "

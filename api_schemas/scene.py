@@ -22,6 +22,8 @@ from .psd_moments import Basis, sphere_volume_m3, table_number_moment
 class Channel(RequestModel):
     """The prismatic channel; the reservoir is the part behind the gate."""
 
+    cross_field_rules = ("reservoir_length_m < length_m (the gate lies inside the channel)",)
+
     length_m: float = L.bounded(L.CHANNEL_LENGTH_M, "Channel length along y, back wall to end wall, m.")
     width_m: float = L.bounded(L.CHANNEL_WIDTH_M, "Channel width along x (between the side walls), m.")
     height_m: float = L.bounded(
@@ -80,6 +82,10 @@ class TablePsd(RequestModel):
     """Piecewise-linear cumulative distribution: `cumulative_fraction[i]` of the particles
     (by number or by mass, see `basis`) have a radius <= `radius_m[i]`; radii are sampled by
     inverse transform with linear interpolation between the points (the seed's Figure 2)."""
+
+    cross_field_rules = ("radius_m and cumulative_fraction have the same length",
+                         "radius_m is strictly increasing",
+                         "cumulative_fraction is non-decreasing, starts at exactly 0 and ends at exactly 1")
 
     model_config = ConfigDict(**RequestModel.model_config, json_schema_extra=_kind_required)
 
@@ -142,6 +148,8 @@ class Particles(RequestModel):
     """The particle size distribution and how many particles: exactly one of `count` and
     `total_mass_kg` (the latter keeps the mass of a monodisperse column when a
     polydisperse one replaces it, as the seed turns 500 spheres into 405)."""
+
+    cross_field_rules = ("exactly one of count and total_mass_kg",)
 
     psd: Psd
     count: int | None = L.bounded(L.PARTICLE_COUNT, "Number of particles.", None)
@@ -223,6 +231,16 @@ class Contact(ContactLaw):
 
 class Scene(RequestModel):
     """Everything that defines the physical system."""
+
+    cross_field_rules = (
+        "the largest particle diameter (2 x the PSD's largest radius) is below channel.width_m "
+        "and channel.reservoir_length_m",
+        "particles.total_mass_kg implies a particle count (mass / mean particle mass) within "
+        f"{L.PARTICLE_COUNT.text()}",
+        "the estimated settled column height, solid volume / "
+        f"({L.PACKING_FRACTION_ESTIMATE} x channel.reservoir_length_m x channel.width_m), is at most "
+        "channel.height_m",
+    )
 
     channel: Channel
     material: Material

@@ -28,6 +28,14 @@ LevelFraction = Annotated[float, Field(**L.DT_FRACTION_OF_TC.bounds())]
 class StudyRequest(SimulationRequest):
     """Body of `POST /v1/studies` and of `runout study SCENE.json`."""
 
+    cross_field_rules = (
+        "levels_dt_fraction_of_tc are distinct",
+        "no run.dt_s and no run.companion_run (the ladder sets dt; a study is its own error estimate)",
+        "seeds or run.seeds, not both; seeds are distinct",
+        "checked at submission: every level is admitted like a simulation, and the whole study's "
+        "particle-steps stay within the service limit",
+    )
+
     levels_dt_fraction_of_tc: list[LevelFraction] = Field(
         default_factory=lambda: list(L.DEFAULT_STUDY_LEVELS_DT_FRACTION_OF_TC),
         min_length=int(L.STUDY_LEVELS.low), max_length=int(L.STUDY_LEVELS.high),

@@ -67,6 +67,17 @@ class SweepParameter(RequestModel):
 class SweepRequest(RequestModel):
     """Body of `POST /v1/sweeps` and of `runout sweep SPEC.json`."""
 
+    cross_field_rules = (
+        "parameters have distinct paths; each path names a numeric field of scene (present in it) "
+        'or is "aspect_ratio"; run.seed and run.seeds cannot be swept',
+        "each parameter's values are distinct and within that field's own allowed range",
+        '"aspect_ratio" is not swept together with scene.particles.count or total_mass_kg; '
+        'packing_fraction only with "aspect_ratio"',
+        "scene has no run.seeds and no run.companion_run; seeds are distinct",
+        "points (the product of the values' counts) x seeds stay within the allowed runs, and every "
+        "point's scene is itself a valid request",
+    )
+
     scene: SimulationRequest = Field(description="The simulation every point starts from. Its run.seeds "
                                      "and run.companion_run are refused (the sweep runs single seeds).")
     parameters: list[SweepParameter] = Field(
