@@ -89,6 +89,12 @@ class Measurement(RequestModel):
     series). `final_profile` is a table h(y) of the deposit (`y_m`, `height_m`), `sigma`
     then the uncertainty of each height."""
 
+    cross_field_rules = (
+        "final_profile: y_m and height_m (not value), of equal length within the allowed points, "
+        "y_m strictly increasing, y_m and height_m >= 0",
+        "any other observable: value (not y_m, height_m)",
+    )
+
     observable: Observable = Field(description="What was measured (see the model's description).")
     value: float | None = Field(None, description="The measured value (scalars), in the observable's unit.")
     sigma: float = Field(gt=0.0, description="Standard uncertainty of the measurement (of each height "
@@ -155,6 +161,15 @@ class CalibrationBudget(RequestModel):
 
 class CalibrationRequest(RequestModel):
     """Body of `runout calibrate SPEC.json` (and `POST /v1/calibrations`)."""
+
+    cross_field_rules = (
+        "parameters have distinct paths, each a numeric field of scene (present in it); min < max, "
+        "min > 0 on a log scale, and both ends within the field's own allowed range",
+        "each observable is measured at most once; a final_profile's y_m lies inside the channel",
+        "scene has no run.seeds and no run.companion_run (the calibration picks its seeds)",
+        "budget.max_runs covers at least the first round (initial points x seeds_per_point) plus the "
+        "confirmation runs",
+    )
 
     scene: SimulationRequest = Field(description="The lab test as a simulation request: geometry, PSD, "
                                      "density and the known coefficients. Its run.seed and run.seeds "
