@@ -45,6 +45,10 @@ def cmd_run(args) -> int:
     from runout.plan import RequestNotRunnable
 
     request = load_request(args.preset, args.scene, overrides=args.set or ())
+    if args.threads is not None:  # runout.cores reads it, in this process and in --jobs' children
+        import os
+
+        os.environ["RUNOUT_THREADS"] = str(args.threads)
     prepare_out(args.out, create=False)
     if not args.ignore_limits:
         check_limits(request)
@@ -318,6 +322,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--jobs", type=positive_int, default=None, metavar="N",
                      help="run an ensemble's seeds and companion run in up to N processes at once "
                           "(default: the cores there are)")
+    from runout.cores import THREADED_MIN_PARTICLES
+
+    run.add_argument("--threads", type=positive_int, default=None, metavar="N",
+                     help="threads of each engine run (default: 1 for a small scene, all the cores from "
+                          f"{THREADED_MIN_PARTICLES} particles on; as RUNOUT_THREADS; result.json cost.threads "
+                          "says what ran)")
     run.add_argument("--ignore-limits", action="store_true",
                      help="run even what the service would refuse (steps, stored bytes, worker memory)")
     run.set_defaults(func=cmd_run)

@@ -70,3 +70,16 @@ def test_result_json_says_the_threads_that_ran(tmp_path, monkeypatch):
     assert threaded["cost"]["threads"] == min(2, cores.available_cores(), numba.config.NUMBA_NUM_THREADS)
     # the threaded kernel differs from the serial one by summation order only
     assert threaded["runout"]["final_m"] == pytest.approx(serial["runout"]["final_m"], rel=0.05)
+
+
+def test_runout_run_threads_flag(tmp_path, monkeypatch):
+    import json
+
+    from runout.cli import main
+
+    monkeypatch.delenv(cores.THREADS_ENV, raising=False)
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps(tiny(outputs=["runout"])))
+    assert main(["run", str(scene), "--out", str(tmp_path / "o"), "--quiet", "--threads", "2"]) == 0
+    result = json.loads((tmp_path / "o" / "result.json").read_text())
+    assert result["cost"]["threads"] == min(2, cores.available_cores(), numba.config.NUMBA_NUM_THREADS)
