@@ -57,6 +57,24 @@ def lammps_coeffs(law: dict, d_eff_m: float) -> str:
     return args
 
 
+def preamble(data_file, skin_m: float, pair: str, gravity_m_s2: float) -> str:
+    """SI units, spheres from `data_file` in a fixed box, `pair granular` with `pair`,
+    gravity along -z: the opening of every LAMMPS input of the benchmarks."""
+    return f"""units si
+atom_style sphere
+dimension 3
+boundary f f f
+newton off
+comm_modify vel yes
+read_data {data_file}
+neighbor {skin_m!r} bin
+neigh_modify delay 0 every 1 check yes
+pair_style granular
+pair_coeff * * {pair}
+fix grav all gravity {gravity_m_s2!r} vector 0 0 -1
+"""
+
+
 def lammps_worker(spec: dict) -> dict:
     from lammps import lammps
 
@@ -64,19 +82,7 @@ def lammps_worker(spec: dict) -> dict:
     r, side, law = spec["radius_m"], spec["side_m"], spec["law"]
     pair = lammps_coeffs(law, r)  # pair of equal spheres: d_eff = 2 R_eff = r
     wall = lammps_coeffs(law, 2.0 * r)  # wall: R_eff = r, d_eff = 2r
-    lmp.commands_string(f"""
-units si
-atom_style sphere
-dimension 3
-boundary f f f
-newton off
-comm_modify vel yes
-read_data {spec['data_file']}
-neighbor {spec['skin_m']!r} bin
-neigh_modify delay 0 every 1 check yes
-pair_style granular
-pair_coeff * * {pair}
-fix grav all gravity {spec['gravity_m_s2']!r} vector 0 0 -1
+    lmp.commands_string(preamble(spec["data_file"], spec["skin_m"], pair, spec["gravity_m_s2"]) + f"""
 fix integrate all nve/sphere
 fix wall_z all wall/gran granular {wall} zplane 0.0 NULL
 fix wall_x all wall/gran granular {wall} xplane 0.0 {side!r}
