@@ -19,6 +19,7 @@ from typing import ClassVar
 
 from api_schemas.request import SimulationRequest
 
+from .cores import engine_threads, threaded_kernel
 from .plan import Plan
 
 # -- measured constants (docs/reliability.md) -------------------------------------------
@@ -28,6 +29,10 @@ PROCESS_BASE_BYTES = 384 * 2**20
 #: Engine state per particle (positions, velocities, forces, 16 neighbour slots with
 #: their tangential/rolling/torsion springs, cell list): about 3.1 kB measured; rounded up.
 ENGINE_BYTES_PER_PARTICLE = 4096
+#: The threaded kernel's incoming-pair index and pair slots (an int64 and 6 float64 a
+#: neighbour slot, and the index start): 904 B/particle measured beside 3149 B for the
+#: serial kernel's arrays (benchmarks/_scenes.array_bytes, N = 1e4 box); rounded up.
+THREADED_BYTES_PER_PARTICLE = 1024
 #: Working set per field grid point while one frame is coarse-grained, masked for the peak
 #: table and written (deposits, velocities, masks, temporaries): 16 float64.
 FIELD_WORK_BYTES_PER_POINT = 16 * 8
@@ -79,6 +84,11 @@ def grid_points(request: SimulationRequest) -> int:
     return ny * nz
 
 
+def threaded_run(particle_count: int) -> bool:
+    """Whether a run of this many particles steps with the threaded kernel (runout.cores)."""
+    return threaded_kernel(particle_count, engine_threads(particle_count))
+
+
 def footprint(request: SimulationRequest, the_plan: Plan) -> Footprint:
     """Bytes stored and worker memory of the request's main run (companion and ensemble
     runs store nothing and run one after another in the same memory)."""
@@ -101,6 +111,7 @@ def footprint(request: SimulationRequest, the_plan: Plan) -> Footprint:
         "fixed": FIXED_OUTPUT_BYTES,
     }
     one_trajectory_frame = (9 * FLOAT + 4 * VTK_BYTES_PER_PARTICLE) * n if traj_frames else 0
-    memory = (PROCESS_BASE_BYTES + ENGINE_BYTES_PER_PARTICLE * n + FIELD_WORK_BYTES_PER_POINT * points
+    engine = ENGINE_BYTES_PER_PARTICLE + (THREADED_BYTES_PER_PARTICLE if threaded_run(n) else 0)
+    memory = (PROCESS_BASE_BYTES + engine * n + FIELD_WORK_BYTES_PER_POINT * points
               + one_trajectory_frame + frames * (SERIES_BYTES_PER_FRAME + bins * FLOAT))
     return Footprint(frames, points, field_frames, traj_frames, bins, parts, sum(parts.values()), memory)

@@ -83,3 +83,14 @@ def test_runout_run_threads_flag(tmp_path, monkeypatch):
     assert main(["run", str(scene), "--out", str(tmp_path / "o"), "--quiet", "--threads", "2"]) == 0
     result = json.loads((tmp_path / "o" / "result.json").read_text())
     assert result["cost"]["threads"] == min(2, cores.available_cores(), numba.config.NUMBA_NUM_THREADS)
+
+
+def test_the_worker_memory_counts_the_threaded_kernels_arrays(two_cores, monkeypatch):
+    from runout.footprint import THREADED_BYTES_PER_PARTICLE, footprint
+
+    request = SimulationRequest.model_validate(tiny())
+    p = plan(request)
+    serial = footprint(request, p).worker_memory_bytes
+    monkeypatch.setenv(cores.THREADS_ENV, "2")
+    threaded = footprint(request, p).worker_memory_bytes
+    assert threaded - serial == THREADED_BYTES_PER_PARTICLE * p.particle_count
