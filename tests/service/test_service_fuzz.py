@@ -221,7 +221,9 @@ def test_head_on_every_download_operation_is_never_405(api):
     client, schema = api
     downloads = [path for path, item in schema["paths"].items()
                  if "get" in item and ("/result" in path or "/plots/" in path)]
-    assert len(downloads) == 6
+    families = {path.split("/")[2] for path in downloads}
+    assert {"simulations", "studies", "sweeps"} <= families
+    assert len(downloads) == 3 * len(families)  # each: /result, /result.h5, /plots/{name}.png
 
     @FUZZ
     @given(st.sampled_from(downloads), st.data())
