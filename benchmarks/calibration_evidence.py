@@ -119,6 +119,17 @@ def cmd_two(args) -> None:
                  which, args.budget, 90100, args.jobs)
 
 
+def region_fractions(folder: Path) -> tuple[float, float]:
+    """The fractions of the prior's square in the 95 % and 68 % highest-posterior regions
+    (the final stage refitted from calibration.json's runs: the same numbers)."""
+    from runout.calibration.inference import fit_stage
+
+    spec = CalibrationRequest.model_validate(json.loads((folder / "spec.json").read_text()))
+    stage = fit_stage(spec, json.loads((folder / "calibration.json").read_text())["runs"])
+    mass = np.cumsum(np.sort(stage.grid_p.ravel())[::-1])
+    return tuple(float((np.searchsorted(mass, m) + 1) / mass.size) for m in (0.95, 0.68))
+
+
 def cmd_table(args) -> None:
     cases = [json.loads(p.read_text()) for p in sorted(args.out.glob("*/case.json"))]
     print("| case | truth | estimate | 68 % interval | 95 % interval | in 95 % | runs | rounds | stop | "
@@ -133,6 +144,15 @@ def cmd_table(args) -> None:
                   f"{p['interval_68'][1]:.3g}] | [{p['interval_95'][0]:.3g}, {p['interval_95'][1]:.3g}] | "
                   f"{'yes' if inside else 'no'} | {c['runs']} | {c['rounds']} | {c['stop_reason']} | "
                   f"{c['run_wall_s']:.0f} | {c['elapsed_s']:.0f} |")
+    print()
+    print("| case | 95 % region / prior | 68 % region / prior | correlation | measurements' z |")
+    print("|---|---|---|---|---|")
+    for c in cases:
+        if len(c["parameters"]) == 2:
+            a95, a68 = region_fractions(args.out / c["name"])
+            cal = json.loads((args.out / c["name"] / "calibration.json").read_text())
+            z = ", ".join(f"{m['observable']} {np.max(np.abs(m['z'])):.1f}" for m in cal["measurements"])
+            print(f"| {c['name']} | {a95:.2f} | {a68:.2f} | {c['correlation'][0]['coefficient']:+.2f} | {z} |")
     print()
     for c in cases:
         for k in c["correlation"]:
