@@ -183,6 +183,7 @@ def cmd_sweep(args) -> int:
 
 def cmd_calibrate(args) -> int:
     from api_schemas.calibration import CalibrationRequest
+    from runout.calibration import CalibrationFailed
     from runout.calibration.local import CALIBRATION_JSON, calibrate_locally
     from runout.cores import available_cores
 
@@ -191,7 +192,10 @@ def cmd_calibrate(args) -> int:
     if not args.ignore_limits:
         check_limits(spec.scene)
     jobs = args.jobs if args.jobs is not None else available_cores()
-    result = calibrate_locally(spec, out, jobs, log=None if args.quiet or args.json else _log_line)
+    try:
+        result = calibrate_locally(spec, out, jobs, log=None if args.quiet or args.json else _log_line)
+    except CalibrationFailed as exc:
+        _fail(f"the calibration failed: {exc}", EXIT_FAILED)
     if args.json:
         print_json(result)
         return EXIT_OK

@@ -7,6 +7,6 @@ prediction at posterior draws. `local` is the CLI's driver (DEM runs in a proces
 and `plots` draws posterior.png and observables.png.
 """
 
-from .design import Batch, Done, propose, run_calibration
+from .design import Batch, CalibrationFailed, Done, evaluated, propose, run_calibration
 
-__all__ = ["Batch", "Done", "propose", "run_calibration"]
+__all__ = ["Batch", "CalibrationFailed", "Done", "evaluated", "propose", "run_calibration"]

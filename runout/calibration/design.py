@@ -47,6 +47,24 @@ METHOD = ("Bayesian calibration with a Gaussian-process surrogate (scikit-learn)
           "(1-2 parameters) or by emcee (3); sequential design among posterior draws (runout.calibration)")
 
 
+class CalibrationFailed(RuntimeError):
+    """No design run succeeded, so there is nothing to fit (every run's error is in the message)."""
+
+
+def evaluated(item: dict, summary: dict | None = None, *, error: str | None = None,
+              wall_time_s: float | None = None) -> dict:
+    """A proposed item given back as a run: with the observables of its result.json tree,
+    or with the error that ended it (a child job's result or failure, a pool's outcome)."""
+    from .observables import extract
+
+    run = {**item, "wall_time_s": wall_time_s}
+    if error is not None or summary is None:
+        run["error"] = error or "no result"
+    else:
+        run["observables"] = extract(summary)
+    return run
+
+
 @dataclass(frozen=True)
 class Batch:
     """Runs to evaluate next (each a JSON-able item; give each back with its observables)."""
@@ -81,6 +99,9 @@ def _propose(spec: CalibrationRequest, runs: list[dict]) -> Batch | Done:
     last = runs[-1]["round"]
     current = [r for r in runs if r["round"] == last]
     before = [r for r in runs if r["round"] < last]
+    if not any(r["role"] == "design" and not r.get("error") for r in runs) and len(current) >= current[0]["of"]:
+        errors = "; ".join(sorted({str(r.get("error")) for r in runs}))[:500]
+        raise CalibrationFailed(f"every one of the {len(runs)} design runs failed: {errors}")
     if len(current) < current[0]["of"]:
         items = _round_items(spec, before, last, current[0]["role"], current[0].get("reason"))
         done = {r["index"] for r in current}

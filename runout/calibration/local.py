@@ -22,8 +22,8 @@ from typing import Callable
 from api_schemas.calibration import CalibrationRequest, PredictionRequest
 from api_schemas.request import SimulationRequest
 
-from .design import Batch, Done, propose
-from .observables import extract, predicted_quantities
+from .design import Batch, Done, evaluated, propose
+from .observables import predicted_quantities
 
 CALIBRATION_JSON = "calibration.json"
 PREDICTION_JSON = "prediction.json"
@@ -71,15 +71,8 @@ def evaluate_items(spec: CalibrationRequest, items: list[dict], jobs: int) -> li
     from .space import run_request
 
     outcomes = run_requests([run_request(spec, it["values"], it["seed"]) for it in items], jobs)
-    out = []
-    for item, outcome in zip(items, outcomes):
-        run = {**item, "wall_time_s": outcome["wall_time_s"]}
-        if "error" in outcome:
-            run["error"] = outcome["error"]
-        else:
-            run["observables"] = extract(outcome["summary"])
-        out.append(run)
-    return out
+    return [evaluated(item, outcome.get("summary"), error=outcome.get("error"), wall_time_s=outcome["wall_time_s"])
+            for item, outcome in zip(items, outcomes)]
 
 
 def _write_json(path: Path, document) -> None:

@@ -169,3 +169,16 @@ def test_final_profile_is_a_measurement():
     (m,) = done.result["measurements"]
     assert len(m["predicted"]) == len(ys) and m["y_m"] == ys
     assert isinstance(done, Done)
+
+
+def test_a_calibration_whose_every_run_fails_says_so():
+    from runout.calibration import CalibrationFailed
+
+    s = spec([{"path": MU_R, "min": 0.01, "max": 1.0}],
+             [{"observable": "runout_m", "value": 0.09, "sigma": 0.003}], max_runs=14)
+
+    def evaluate(items):
+        return [{**r, "error": "the column left the domain"} for r in items]
+
+    with pytest.raises(CalibrationFailed, match="left the domain"):
+        run_calibration(s, evaluate)

@@ -1,0 +1,30 @@
+"""What a calibration reads from a run's result.json tree."""
+
+from __future__ import annotations
+
+import pytest
+
+from runout.calibration import evaluated
+from runout.calibration.observables import collapse_time_s, extract, profile_at
+
+
+def test_collapse_time_is_when_l_first_reaches_95_percent_of_its_final_value():
+    # L: 0.1 -> 0.2 linearly over 1 s, then flat; 95 % of 0.2 = 0.19 is reached at t = 0.9 s
+    assert collapse_time_s([0.0, 0.5, 1.0, 1.5], [0.1, 0.15, 0.2, 0.2]) == pytest.approx(0.9)
+    assert collapse_time_s([0.0, 1.0], [0.2, 0.2]) == 0.0
+    assert collapse_time_s([], []) is None
+
+
+def test_extract_reads_the_result_tree():
+    summary = {"runout": {"final_m": 0.2, "front_final_m": 0.18, "time_s": [0.0, 1.0], "length_m": [0.1, 0.2]},
+               "profiles": {"deposit_height_at_back_wall_m": 0.03, "y_m": [0.01, 0.03],
+                            "final_height_m": [0.03, 0.01]}}
+    obs = extract(summary)
+    assert obs["runout_m"] == 0.2 and obs["front_m"] == 0.18
+    assert obs["deposit_height_at_back_wall_m"] == 0.03
+    assert obs["collapse_time_s"] == pytest.approx(0.9)
+    assert profile_at(obs["final_profile"], [0.02, 0.05]) == pytest.approx([0.02, 0.0])
+    assert extract({"runout": {"final_m": 0.2}})["final_profile"] is None
+    run = evaluated({"index": 0, "seed": 1}, summary, wall_time_s=1.5)
+    assert run["observables"]["runout_m"] == 0.2 and run["wall_time_s"] == 1.5
+    assert evaluated({"index": 0}, error="guard")["error"] == "guard"
