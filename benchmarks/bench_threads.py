@@ -55,12 +55,29 @@ def steps_for(n: int, quick: bool) -> int:
     return max(10, int((3e5 if quick else 3e6) / n))
 
 
+def busy_seconds() -> float:
+    """CPU seconds the whole machine has been busy (all cores, /proc/stat)."""
+    with open("/proc/stat") as f:
+        fields = [int(x) for x in f.readline().split()[1:]]
+    idle = fields[3] + fields[4]  # idle + iowait
+    return (sum(fields[:8]) - idle) / os.sysconf("SC_CLK_TCK")
+
+
+OTHERS = []  # cores' worth of other processes' CPU during each best timing
+
+
 def timed(fn, repeats: int) -> float:
-    best = float("inf")
+    """Best wall time of `repeats` calls; notes in OTHERS how many cores' worth of CPU the
+    other processes of the machine used during that best call (the machine is shared)."""
+    best, others = float("inf"), float("nan")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        b0, c0, t0 = busy_seconds(), time.process_time(), time.perf_counter()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        wall = time.perf_counter() - t0
+        if wall < best:
+            best = wall
+            others = max(0.0, (busy_seconds() - b0) - (time.process_time() - c0)) / wall
+    OTHERS.append(others)
     return best
 
 
@@ -78,6 +95,7 @@ def scaling_row(packing: S.Packing, steps: int, repeats: int, threads: int) -> d
         seconds = timed(lambda: sim.step(steps), repeats)
         row[name] = S.rate(n, steps, seconds)
         row[f"{name}_wall_s"] = seconds
+        row[f"{name}_others"] = OTHERS[-1]
     row["rebuilds"] = sims["serial"].rebuilds
     a, b = sims["threaded_1"], sims[f"threaded_{threads}"]
     row["bitwise_1_vs_max"] = all(np.array_equal(getattr(a, k), getattr(b, k))
@@ -233,7 +251,7 @@ def scheme_rows(packing: S.Packing, evaluations: int, repeats: int, threads: int
             fn()  # compile, warm
             seconds = timed(fn, repeats)
             rows.append({"n": n, "scheme": name, "threads": nt,
-                         "rate": S.rate(n, evaluations, seconds)})
+                         "rate": S.rate(n, evaluations, seconds), "others": OTHERS[-1]})
     base = rows[0]["rate"]
     for r in rows:
         r["ratio_to_serial"] = r["rate"] / base
@@ -260,8 +278,8 @@ def main() -> None:
         steps = steps_for(n, args.quick)
         row = scaling_row(packing, steps, args.repeats, threads)
         out["scaling"].append(row)
-        rates = ", ".join(f"{k} {row[k]:.3g}" for k in row if k == "serial" or k.startswith("threaded_")
-                          and not k.endswith("_wall_s"))
+        rates = ", ".join(f"{k} {row[k]:.3g} (others {row[k + '_others']:.2f} cores)" for k in row
+                          if k == "serial" or k.startswith("threaded_") and k.count("_") == 1)
         print(f"  N={n}: {steps} steps, particle-steps/s: {rates}; {threads} threads / serial "
               f"{row['speedup']:.2f}, efficiency {row['efficiency']:.2f}, "
               f"bitwise 1 vs {threads} threads: {row['bitwise_1_vs_max']}", flush=True)
@@ -270,17 +288,20 @@ def main() -> None:
             out["schemes"] += rows
             for r in rows:
                 print(f"    scheme {r['scheme']:8s} {r['threads']} thread(s): {r['rate']:.3g} "
-                      f"particle-evaluations/s, {r['ratio_to_serial']:.2f} x serial", flush=True)
+                      f"particle-evaluations/s, {r['ratio_to_serial']:.2f} x serial "
+                      f"(others {r['others']:.2f} cores)", flush=True)
     print(f"numba {numba.__version__}, threading layer {numba.threading_layer()}; "
           f"load average after: {S.load_average()}")
     hdr = ["N", "steps", "serial", *[f"threaded, {t} thr" for t in range(1, threads + 1)],
-           f"{threads} thr / serial", "efficiency", f"{threads} thr / 1 thr threaded", "bitwise"]
+           f"{threads} thr / serial", "efficiency", f"{threads} thr / 1 thr threaded", "bitwise",
+           "others' load [cores]"]
     print("| " + " | ".join(hdr) + " |\n|" + "---|" * len(hdr))
     for r in out["scaling"]:
         cells = [r["n"], r["steps"], f"{r['serial']:.3g}",
                  *[f"{r[f'threaded_{t}']:.3g}" for t in range(1, threads + 1)],
                  f"{r['speedup']:.2f}", f"{r['efficiency']:.2f}",
-                 f"{r[f'threaded_{threads}'] / r['threaded_1']:.2f}", r["bitwise_1_vs_max"]]
+                 f"{r[f'threaded_{threads}'] / r['threaded_1']:.2f}", r["bitwise_1_vs_max"],
+                 " / ".join(f"{r[k]:.2f}" for k in r if k.endswith("_others"))]
         print("| " + " | ".join(str(c) for c in cells) + " |")
     if args.json:
         with open(args.json, "w") as f:

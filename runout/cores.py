@@ -15,13 +15,15 @@ from __future__ import annotations
 import os
 
 #: From this many particles a run takes the threaded kernel and all the free cores.
-#: Measured on the 2-core machine (docs/benchmarks.md, benchmarks/bench_threads.py): 2
-#: threads gave 1.6-1.9x at N = 1e5 and 1.3-1.6x at 1e4, while below a few thousand
-#: particles a step is too short for the parallel regions to pay.
-THREADED_MIN_PARTICLES = 20_000
+#: Measured on the 2-core machine with no other process busy (docs/benchmarks.md,
+#: benchmarks/bench_threads.py): 2 threads against the serial kernel gave 1.5-1.6x at
+#: N = 1e5 but only 1.05-1.15x at 1e4, where a step (about 2 ms) is too short for the
+#: five parallel regions' wake-ups (OMP_WAIT_POLICY=PASSIVE) to pay.
+THREADED_MIN_PARTICLES = 50_000
 #: Measured speed of the threaded kernel, relative to the serial one on one core, at
-#: 1 thread and at 2 threads (N >= 1e5; docs/benchmarks.md). Used by the cost estimate.
-THREADED_SPEED = {1: 0.9, 2: 1.7}
+#: 1 thread and at 2 threads (N = 1e5, quiet machine; docs/benchmarks.md). Used by the
+#: cost estimate's expected time.
+THREADED_SPEED = {1: 0.9, 2: 1.5}
 #: Parallel efficiency assumed beyond the measured thread counts.
 PARALLEL_EFFICIENCY = 0.8
 THREADS_ENV = "RUNOUT_THREADS"
