@@ -26,6 +26,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from api_schemas import get_preset  # noqa: E402
 from api_schemas.calibration import CalibrationRequest  # noqa: E402
 from api_schemas.paths import with_values  # noqa: E402
 from api_schemas.request import SimulationRequest  # noqa: E402
@@ -36,21 +37,19 @@ MU_R = "scene.contact.rolling.friction"
 MU_T = "scene.contact.tangential.friction"
 
 #: 150 spheres of 8 mm in a 30 mm wide channel, reservoir 40 mm: a settled column of
-#: H ~ 72 mm, a ~ 1.8; about 3-15 s a run on this 2-core machine.
-SCENE = {
-    "scene": {
-        "channel": {"length_m": 0.3, "width_m": 0.03, "height_m": 0.15, "reservoir_length_m": 0.04},
-        "material": {"density_kg_m3": 2000},
-        "particles": {"psd": {"kind": "monodisperse", "radius_m": 0.004}, "count": 150},
-        "contact": {"normal": {"stiffness_n_m": 2.0e4, "damping_n_s_m": 0.5},
-                    "tangential": {"stiffness_n_m": 2.0e3, "damping_n_s_m": 0.1, "friction": 0.3},
-                    "rolling": {"stiffness_n_m": 2.0e3, "damping_n_s_m": 0.1, "friction": 0.05},
-                    "torsion": {"stiffness_n_m": 2.0e3, "damping_n_s_m": 0.1, "friction": 0.05}},
-        "gravity_m_s2": 9.81},
-    "run": {"end_time_s": 0.8, "output_interval_s": 0.02, "seed": 1,
-            "settling": {"min_time_s": 0.1, "max_time_s": 1.0}},
-    "outputs": ["runout", "profiles"],
-}
+#: H ~ 72 mm, a ~ 1.8; about 3-15 s a run on this 2-core machine. The seed presets' contact
+#: law, with mu_t = 0.3.
+def _scene() -> dict:
+    body = get_preset("paper-mono-a1.1").as_json()
+    body["scene"]["channel"] = {"length_m": 0.3, "width_m": 0.03, "height_m": 0.15, "reservoir_length_m": 0.04}
+    body["scene"]["particles"] = {"psd": {"kind": "monodisperse", "radius_m": 0.004}, "count": 150}
+    body["scene"]["contact"]["tangential"]["friction"] = 0.3
+    body["run"].update(end_time_s=0.8, settling={"min_time_s": 0.1, "max_time_s": 1.0})
+    body["outputs"] = ["runout", "profiles"]
+    return body
+
+
+SCENE = _scene()
 SIGMA_M = 0.003  # stated measurement uncertainty of run-out, deposit height and each profile height
 PROFILE_Y_M = [0.01, 0.03, 0.05, 0.07, 0.09, 0.11, 0.13]
 ONE_TRUTHS = [0.02, 0.05, 0.09, 0.14]
