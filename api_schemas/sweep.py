@@ -28,6 +28,7 @@ from pydantic import Field, ValidationError, model_validator
 from . import limits as L
 from .base import RequestModel, ResultModel
 from .errors import Problem, raise_problems
+from .metadata import Labels, Notify
 from .paths import PathError, resolve_numeric, with_values
 from .request import SimulationRequest
 from .run import SeedValue
@@ -74,6 +75,7 @@ class SweepRequest(RequestModel):
         '"aspect_ratio" is not swept together with scene.particles.count or total_mass_kg; '
         'packing_fraction only with "aspect_ratio"',
         "scene has no run.seeds and no run.companion_run; seeds are distinct",
+        "labels and notify are the sweep's own, at its top level: scene.labels and scene.notify are refused",
         "points (the product of the values' counts) x seeds stay within the allowed runs, and every "
         "point's scene is itself a valid request",
     )
@@ -91,6 +93,9 @@ class SweepRequest(RequestModel):
         L.PACKING_FRACTION, "Only with aspect_ratio: the bulk solid fraction phi that turns a "
         "target a into a particle count; default by scene.run.settling.friction "
         f"({', '.join(f'{k}: {v}' for k, v in L.SWEEP_PACKING_FRACTION.items())}).", None)
+    labels: Labels | None = Field(None, description="The sweep's labels; its point runs carry them too.")
+    notify: Notify | None = Field(None, description="A webhook called once the sweep has ended (its point runs "
+                                  "call none; service only, `runout sweep` ignores it).")
 
     @model_validator(mode="after")
     def _sweep_consistent(self) -> SweepRequest:
@@ -126,6 +131,13 @@ class SweepRequest(RequestModel):
                                     "error bar); remove scene.run.companion_run", True))
         problems += [Problem(("seeds", i), "duplicate", f"seeds[{i}] = {s} is listed twice", s)
                      for i, s in enumerate(self.seeds or []) if s in self.seeds[:i]]
+        for name, why in (("labels", "its point runs carry them"), ("notify", "called once, when the sweep ends")):
+            value = getattr(self.scene, name)
+            if value is not None:
+                problems.append(Problem(("scene", name), "unused_parameter",
+                                        f"a sweep takes {name} at its top level, beside scene ({why}); "
+                                        f"move scene.{name} there",
+                                        value.model_dump(mode="json") if name == "notify" else value))
         return problems
 
     def _parameter_problems(self, i: int, parameter: SweepParameter, paths: list[str]) -> list[Problem]:

@@ -80,9 +80,17 @@ def list_studies(settings: SettingsDep, store: StoreDep, tenant: TenantDep,
                  cursor: Annotated[str | None, Query(max_length=200)] = None,
                  state: State | None = None, label: LabelQuery = None,
                  created_after: CreatedAfter = None, created_before: CreatedBefore = None) -> dict:
+    return list_parents(store, settings, tenant, "study", limit, cursor, state, label, created_after, created_before)
+
+
+def list_parents(store: JobStore, settings, tenant: str, kind: str, limit: int, cursor: str | None,
+                 state: str | None, label: list[str] | None, created_after: str | None,
+                 created_before: str | None) -> dict:
+    """One page of the caller's parents of `kind` (studies, sweeps), newest first, filtered
+    by state, labels and the created range."""
     before = decode_cursor(cursor) if cursor else None
-    stored_state = "queued" if state == "running" else state  # a running study is stored queued
-    jobs = store.list_jobs(tenant, state=stored_state, kind="study", limit=limit + 1, before=before,
+    stored_state = "queued" if state == "running" else state  # a running parent is stored queued
+    jobs = store.list_jobs(tenant, state=stored_state, kind=kind, limit=limit + 1, before=before,
                            labels=label_filters(label), created_after=timestamp("created_after", created_after),
                            created_before=timestamp("created_before", created_before))
     children = store.children_of([job.id for job in jobs[:limit]])  # one query for the page

@@ -6,8 +6,10 @@ workers like any other; each child's cost carries its point (`point`: index and 
 The last one to end has the sweep assembled (worker.jobdriver.assemble_claimed_parent)
 into sweep.json, sweep.h5 and the charts. Every child is checked against the limits like
 a simulation, and the whole sweep against the particle-step limit; a sweep counts once
-towards the tenant's active-jobs limit. Reading, cancelling and deleting work as for
-studies (service.studies).
+towards the tenant's active-jobs limit. Its `labels` are stored on it and on its
+simulations, its `notify.url` is called once the sweep has ended (service.webhooks).
+Reading, listing (label and created filters), cancelling and deleting work as for studies
+(service.studies).
 """
 
 from __future__ import annotations
@@ -23,10 +25,10 @@ from . import artifacts
 from .deps import DispatcherDep, SettingsDep, StoreDep, TenantDep
 from .problems import ProblemException
 from .resources import SWEEP_H5, SWEEP_JSON, SWEEPS
-from .simulations import (DELETE_RESPONSES, ERRORS, IdempotencyKey, State, decode_cursor, encode_cursor, enqueue,
-                          file_response, get_and_head, owned_job)
+from .simulations import (DELETE_RESPONSES, ERRORS, CreatedAfter, CreatedBefore, IdempotencyKey, LabelQuery, State,
+                          enqueue, file_response, get_and_head, notify_or_422, owned_job)
 from .strict import StrictRoute
-from .studies import _resource, _succeeded, cancel_or_remove, children_within_limits
+from .studies import _resource, _succeeded, cancel_or_remove, children_within_limits, list_parents
 
 router = APIRouter(prefix=SWEEPS, tags=["sweeps"], route_class=StrictRoute)
 KIND = "sweep"
@@ -44,8 +46,10 @@ def _limits_per_point(body: SweepRequest, settings) -> tuple[list[tuple[dict, di
 def submit_sweep(body: SweepRequest, response: Response, settings: SettingsDep, store: StoreDep,
                  dispatcher: DispatcherDep, tenant: TenantDep, idempotency_key: IdempotencyKey = None) -> dict:
     children, total = _limits_per_point(body, settings)
+    notify_url = notify_or_422(body, settings, store, tenant)
     sweep = enqueue(store, dispatcher, settings, tenant, body.model_dump(mode="json", exclude_none=True), total,
-                    response, idempotency_key, kind=KIND, children=children)
+                    response, idempotency_key, kind=KIND, children=children, labels=body.labels,
+                    notify_url=notify_url)
     return _resource(store, sweep, settings)
 
 
@@ -53,14 +57,9 @@ def submit_sweep(body: SweepRequest, response: Response, settings: SettingsDep, 
 def list_sweeps(settings: SettingsDep, store: StoreDep, tenant: TenantDep,
                 limit: Annotated[int, Query(ge=1, le=100)] = 20,
                 cursor: Annotated[str | None, Query(max_length=200)] = None,
-                state: State | None = None) -> dict:
-    before = decode_cursor(cursor) if cursor else None
-    stored = "queued" if state == "running" else state  # a running sweep is stored queued
-    jobs = store.list_jobs(tenant, state=stored, kind=KIND, limit=limit + 1, before=before)
-    children = store.children_of([job.id for job in jobs[:limit]])
-    items = [_resource(store, job, settings, children[job.id]) for job in jobs[:limit]]
-    items = [item for item in items if state is None or item["state"] == state]
-    return {"items": items, "next_cursor": encode_cursor(jobs[limit - 1]) if len(jobs) > limit else None}
+                state: State | None = None, label: LabelQuery = None,
+                created_after: CreatedAfter = None, created_before: CreatedBefore = None) -> dict:
+    return list_parents(store, settings, tenant, KIND, limit, cursor, state, label, created_after, created_before)
 
 
 @router.get("/{sweep_id}", responses=ERRORS, summary="One sweep: state, progress, its jobs")

@@ -134,9 +134,9 @@ def destination_problem(url: str, allowed: list[str], resolver=resolve) -> str |
 
 # -- the payload and one attempt --------------------------------------------------------
 def resource_of(store: JobStore, job: Job, artifacts_dir: Path) -> dict:
-    """The job's resource, as GET on it answers (a study's or an ensemble's with its children)."""
+    """The job's resource, as GET on it answers (a study's, a sweep's or an ensemble's with its children)."""
     children = store.children(job.id)
-    if job.kind == "study":
+    if job.kind in ("study", "sweep"):
         return study_resource(job, children, artifacts_dir)
     return job_resource(job, artifacts_dir, runs=children)
 

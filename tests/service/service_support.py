@@ -72,6 +72,22 @@ def play_worker(server, job_id, files=True, now=None):
                         now=now)
 
 
+POINT_RESULT = {"column": {"particle_count": 30, "height_m": 0.02, "aspect_ratio": 0.4},
+                "runout": {"final_m": 0.1, "front_final_m": 0.11}, "peaks": {},
+                "cost": {"wall_time_s": 1.0, "particle_steps": 100}, "warnings": []}
+
+
+def play_sweep_runs(server, sweep: dict) -> None:
+    """End every run of a sweep with the same measured point (POINT_RESULT), without the
+    engine; the sweep itself is left for the job driver's assembly."""
+    import json
+
+    root = server.app.state.settings.resolved_artifacts_dir
+    for job in sweep["jobs"]:
+        play_worker(server, job["id"])
+        (root / job["id"] / "result.json").write_text(json.dumps(POINT_RESULT))
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -158,6 +158,39 @@ def test_labels_are_returned_and_lists_filter_over_http(server, a):
     assert [j["id"] for j in again.json()["items"]] == [dam["id"]]
 
 
+def sweep(labels=None):
+    out = {"scene": body(), "seeds": [1],
+           "parameters": [{"path": "scene.contact.tangential.friction", "values": [0.3, 0.6]}]}
+    return out if labels is None else {**out, "labels": labels}
+
+
+def test_sweeps_carry_labels_to_their_runs_and_list_by_label_and_created_range(server, a):
+    dam = post(a, "/v1/sweeps", sweep({"project": "dam-7", "stage": "design"}))
+    weir = post(a, "/v1/sweeps", sweep({"project": "weir"}))
+    plain = post(a, "/v1/sweeps", sweep())
+    assert dam["labels"] == {"project": "dam-7", "stage": "design"} and plain["labels"] == {}
+    assert a.get(f"/v1/sweeps/{dam['id']}").json()["labels"] == dam["labels"]
+    for job in dam["jobs"]:  # each point run carries the sweep's labels
+        assert a.get(job["links"]["self"]).json()["labels"] == dam["labels"]
+    assert set(listed(a, kind="child", label="project:dam-7")) == {j["id"] for j in dam["jobs"]}
+    assert listed(a, "/v1/sweeps") == [plain["id"], weir["id"], dam["id"]]
+    assert listed(a, "/v1/sweeps", label="project:dam-7") == [dam["id"]]
+    assert listed(a, "/v1/sweeps", label=["project:dam-7", "stage:other"]) == []
+    assert listed(a, "/v1/studies", label="project:dam-7") == []  # a sweep is not a study
+    t_weir = server.app.state.store.get_job(weir["id"]).created_at
+    assert listed(a, "/v1/sweeps", created_after=repr(t_weir)) == [plain["id"], weir["id"]]
+    assert listed(a, "/v1/sweeps", created_before=repr(t_weir)) == [dam["id"]]
+    page = a.get("/v1/sweeps", params={"label": "project:weir", "limit": 1, "created_before": repr(t_weir + 1e3)})
+    assert [s["id"] for s in page.json()["items"]] == [weir["id"]] and page.json()["next_cursor"] is None
+    assert_problem(a.get("/v1/sweeps", params={"label": "no-colon"}), 422)
+    # the sweep's labels and webhook sit at its top level; in its scene they are refused
+    for field, value in (("scene.labels", {"k": "v"}), ("scene.notify", {"url": "https://hooks.example.com/x"})):
+        refused = sweep()
+        refused["scene"][field.split(".")[1]] = value
+        problem = assert_problem(a.post("/v1/sweeps", json=refused), 422)
+        assert [e["field"] for e in problem["errors"]] == [field] and "top level" in problem["errors"][0]["message"]
+
+
 def test_malformed_filters_are_refused_naming_the_parameter(a):
     for params, field in (({"label": "no-colon"}, "label"), ({"label": "Bad:x"}, "label"),
                           ({"label": ["k:1", "k:2"]}, "label"), ({"label": "k:a\x00"}, "label"),

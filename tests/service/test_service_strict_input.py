@@ -147,6 +147,7 @@ def test_the_limits_themselves_are_still_json(a):
 @pytest.mark.parametrize("path, known", [
     ("/v1/simulations", "created_after, created_before, cursor, kind, label, limit, parent, state"),
     ("/v1/studies", "created_after, created_before, cursor, label, limit, state"),
+    ("/v1/sweeps", "created_after, created_before, cursor, label, limit, state"),
     ("/v1/presets", "no query parameters")])
 def test_unknown_query_parameters_are_refused_on_lists(a, path, known):
     problem = assert_problem(a.get(path, params={"limit": 5, "limt": 5, "sort": "asc"}), 422)

@@ -3,12 +3,10 @@ cancellation; and one real sweep through `runout serve` with its embedded worker
 
 from __future__ import annotations
 
-import json
-
 import h5py
 import httpx
 import pytest
-from service_support import LiveServer, ServiceProcesses, assert_problem, play_worker, tiny_request, wait_until
+from service_support import LiveServer, ServiceProcesses, assert_problem, play_sweep_runs, tiny_request, wait_until
 from test_service_studies import clients, server  # noqa: F401 (the same fixtures: two tenants, one active job)
 
 from service import auth, models
@@ -89,12 +87,7 @@ def test_a_sweep_is_assembled_by_its_last_job(server, clients, tmp_path):
     a, _ = clients
     sweep = a.post("/v1/sweeps", json=sweep_body(seeds=[1])).json()
     root = server.app.state.settings.resolved_artifacts_dir
-    fake = {"column": {"particle_count": 30, "height_m": 0.02, "aspect_ratio": 0.4},
-            "runout": {"final_m": 0.1, "front_final_m": 0.11}, "peaks": {},
-            "cost": {"wall_time_s": 1.0, "particle_steps": 100}, "warnings": []}
-    for job in sweep["jobs"]:
-        play_worker(server, job["id"])
-        (root / job["id"] / "result.json").write_text(json.dumps(fake))
+    play_sweep_runs(server, sweep)
     # the last child ended without assembling it (its worker died): the reconciler's pass finds it
     assert sweep["id"] in server.app.state.store.ready_studies()
     execute_job(server.app.state.store, sweep["id"], root, "test-worker")

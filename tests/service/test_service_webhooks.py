@@ -11,7 +11,8 @@ import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import pytest
-from service_support import LiveServer, ServiceProcesses, assert_problem, play_worker, tiny_request, wait_until
+from service_support import (LiveServer, ServiceProcesses, assert_problem, play_sweep_runs, play_worker, tiny_request,
+                             wait_until)
 
 from runout.client import RunoutClient, verify_webhook_signature
 from service import auth, webhooks
@@ -174,6 +175,35 @@ def test_a_study_posts_its_resource_and_its_levels_post_nothing(tmp_path):
         assert sent["labels"] == {"p": "q"} and len(sent["jobs"]) == 2
         got = a.get(f"/v1/studies/{study['id']}").json()["notify"]
         assert got["state"] == "delivered" and got["attempts"] == 1 and got["last_status_code"] == 200
+
+
+def test_a_sweep_posts_its_resource_once_assembled_and_its_runs_post_nothing(tmp_path):
+    from worker.jobdriver import execute_job
+
+    sweep_body = {"scene": tiny_request(), "seeds": [1], "labels": {"p": "q"}, "notify": {"url": None},
+                  "parameters": [{"path": "scene.contact.tangential.friction", "values": [0.3, 0.6]}]}
+    with Receiver() as receiver, live(tmp_path, webhook_allowed_hosts=[]) as server:
+        a, _ = tenant_client(server)
+        sweep_body["notify"]["url"] = receiver.url  # not allowed here: refused naming notify.url
+        assert assert_problem(a.post("/v1/sweeps", json=sweep_body), 422)["errors"][0]["field"] == "notify.url"
+    with Receiver() as receiver, live(tmp_path) as server:
+        a, secret = tenant_client(server)
+        sweep_body["notify"]["url"] = receiver.url
+        sweep = a.post("/v1/sweeps", json=sweep_body).json()
+        assert sweep["notify"]["state"] == "pending" and sweep["labels"] == {"p": "q"}
+        store, settings = server.app.state.store, server.app.state.settings
+        assert all(c.notify is None and c.labels == {"p": "q"} for c in store.children(sweep["id"]))
+        play_sweep_runs(server, sweep)
+        assert webhooks.deliver_due(store, settings) == {}  # the runs have ended, the sweep has not
+        execute_job(store, sweep["id"], settings.resolved_artifacts_dir, "test-worker")  # the assembly ends it
+        assert webhooks.deliver_due(store, settings) == {sweep["id"]: "delivered"}
+        [post] = receiver.posts
+        assert verify_webhook_signature(secret, post["body"], post["headers"]["X-Runout-Signature"])
+        sent = json.loads(post["body"])
+        assert sent["id"] == sweep["id"] and sent["kind"] == "sweep" and sent["state"] == "succeeded"
+        assert sent["labels"] == {"p": "q"} and [j["point"] for j in sent["jobs"]] == [0, 1]
+        assert sent["links"]["result"] == f"/v1/sweeps/{sweep['id']}/result"
+        assert a.get(f"/v1/sweeps/{sweep['id']}").json()["notify"]["state"] == "delivered"
 
 
 def test_the_destination_is_checked_again_at_delivery(tmp_path):
