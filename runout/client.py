@@ -10,8 +10,9 @@ with RunoutClient("http://127.0.0.1:8000", api_key) as client:
     for job in client.iter_simulations(labels={"project": "dam-7"}, state="succeeded"):
         print(job["id"], job["labels"])
 ```
-Studies have the same calls with `study` in their names (submit_study, get_study,
-wait_study, study_result, download_study_h5, ...). Every non-2xx answer raises a
+Studies and sweeps have the same calls with `study` or `sweep` in their names
+(submit_study, get_study, list_studies, wait_study, study_result, download_study_h5, ...;
+submit_sweep, ..., download_sweep_plot). Every non-2xx answer raises a
 RunoutError subclass carrying the problem+json body. `verify_webhook_signature` checks
 the `X-Runout-Signature` of a webhook the service sent (`notify.url`).
 """
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import json
 import time
 from datetime import datetime
 from pathlib import Path
@@ -272,6 +274,62 @@ class RunoutClient:
         return self._delete(f"/v1/studies/{study_id}")
 
     delete_study = cancel_study
+
+    # -- sweeps ------------------------------------------------------------------------
+    def submit_sweep(self, request: Any, idempotency_key: str | None = None, *,
+                     labels: Mapping[str, str] | None = None, notify_url: str | None = None) -> dict:
+        """Queue a sweep (a SweepRequest or its JSON dict: scene, parameters, seeds); the sweep
+        resource, one simulation job a point and seed in its `jobs`. `labels` and `notify_url`
+        are the sweep's own (its top level), and its point runs carry the labels."""
+        return self._submit("/v1/sweeps", request, idempotency_key, labels, notify_url)
+
+    def get_sweep(self, sweep_id: str) -> dict:
+        return self._json("GET", f"/v1/sweeps/{sweep_id}")
+
+    def wait_sweep(self, sweep_id: str, on_progress: Callable[[dict], None] | None = None,
+                   timeout_s: float | None = None, poll_s: float = 0.5) -> dict:
+        """Poll until the sweep has ended; the final sweep resource."""
+        return self._wait(self.get_sweep, sweep_id, on_progress, timeout_s, poll_s)
+
+    def cancel_sweep(self, sweep_id: str) -> dict | None:
+        """DELETE: an active sweep is cancelled with its runs (its resource); an ended one is
+        removed with them and their files (None)."""
+        return self._delete(f"/v1/sweeps/{sweep_id}")
+
+    delete_sweep = cancel_sweep
+
+    def list_sweeps(self, state: str | None = None, limit: int = 20, cursor: str | None = None, *,
+                    labels: Mapping[str, str] | None = None, created_after: float | str | datetime | None = None,
+                    created_before: float | str | datetime | None = None) -> dict:
+        """One page `{items, next_cursor}` of sweeps, newest first (filters as list_studies)."""
+        return self._json("GET", "/v1/sweeps", params=_list_params(state, limit, cursor, labels, created_after,
+                                                                   created_before))
+
+    def iter_sweeps(self, state: str | None = None, *, page_size: int = 100, **filters) -> Iterator[dict]:
+        return self._pages(self.list_sweeps, {"state": state, "limit": page_size, **filters})
+
+    def sweep_result(self, sweep_id: str) -> dict:
+        """sweep.json of a succeeded sweep: the points, the fit (Conflict before that)."""
+        return self._json("GET", f"/v1/sweeps/{sweep_id}/result")
+
+    def download_sweep_h5(self, sweep_id: str, path: str | Path) -> Path:
+        return self._download(f"/v1/sweeps/{sweep_id}/result.h5", path)
+
+    def download_sweep_plot(self, sweep_id: str, name: str, path: str | Path) -> Path:
+        """One chart of a succeeded sweep; its names are the keys of the resource's `links.plots`
+        (e.g. `runout_m`)."""
+        return self._download(f"/v1/sweeps/{sweep_id}/plots/{name}.png", path)
+
+    def download_sweep(self, sweep_id: str, folder: str | Path) -> Path:
+        """Every file of a succeeded sweep into `folder`, as `runout sweep --out` writes them:
+        sweep.json, sweep.h5 and plots/NAME.png."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "sweep.json").write_text(json.dumps(self.sweep_result(sweep_id), indent=2))
+        self.download_sweep_h5(sweep_id, folder / "sweep.h5")
+        for name in self.get_sweep(sweep_id)["links"].get("plots", {}):
+            self.download_sweep_plot(sweep_id, name, folder / "plots" / f"{name}.png")
+        return folder
 
     # -- results -----------------------------------------------------------------------
     def result(self, job_id: str) -> dict:
