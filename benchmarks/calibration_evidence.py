@@ -7,10 +7,12 @@ exactly as `runout calibrate` does, into OUT/<case>/.
 
     python benchmarks/calibration_evidence.py one --out OUT [--budgets 12 20] [--jobs 2]
     python benchmarks/calibration_evidence.py two --out OUT [--budget 36] [--jobs 2]
+    python benchmarks/calibration_evidence.py three --out OUT [--budget 36] [--jobs 2]
     python benchmarks/calibration_evidence.py table --out OUT      # the markdown tables
 
 `one`: mu_r alone, 4 truths x the budgets; `two`: (mu_t, mu_r) with run-out alone, run-out +
-deposit height at the back wall, run-out + final profile. A finished case is not run again.
+deposit height at the back wall, run-out + final profile; `three`: (mu_t, mu_r, mu_o) with
+run-out + final profile (the cost of a third parameter). A finished case is not run again.
 """
 
 from __future__ import annotations
@@ -129,6 +131,14 @@ def region_fractions(folder: Path) -> tuple[float, float]:
     return tuple(float((np.searchsorted(mass, m) + 1) / mass.size) for m in (0.95, 0.68))
 
 
+def cmd_three(args) -> None:
+    mu_o = "scene.contact.torsion.friction"
+    run_case(args.out, f"three-runout-profile-b{args.budget}", {**TWO_TRUTH, mu_o: 0.05},
+             [{"path": MU_T, "min": 0.1, "max": 0.6}, {"path": MU_R, "min": 0.005, "max": 0.2, "scale": "log"},
+              {"path": mu_o, "min": 0.005, "max": 0.2, "scale": "log"}],
+             ["runout_m", "final_profile"], args.budget, 90200, args.jobs)
+
+
 def cmd_table(args) -> None:
     cases = [json.loads(p.read_text()) for p in sorted(args.out.glob("*/case.json"))]
     print("| case | truth | estimate | 68 % interval | 95 % interval | in 95 % | runs | rounds | stop | "
@@ -167,12 +177,14 @@ def main() -> None:
     one.add_argument("--budgets", type=int, nargs="+", default=[12, 20])
     two = sub.add_parser("two")
     two.add_argument("--budget", type=int, default=36)
+    three = sub.add_parser("three")
+    three.add_argument("--budget", type=int, default=36)
     table = sub.add_parser("table")
-    for p in (one, two, table):
+    for p in (one, two, three, table):
         p.add_argument("--out", type=Path, required=True)
         p.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args()
-    {"one": cmd_one, "two": cmd_two, "table": cmd_table}[args.what](args)
+    {"one": cmd_one, "two": cmd_two, "three": cmd_three, "table": cmd_table}[args.what](args)
 
 
 if __name__ == "__main__":
