@@ -16,24 +16,40 @@ from runout.cli_common import (EPILOG, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRU
                                 positive_int, prepare_out, print_json, working)
 
 
-def check_limits(request) -> None:
+def check_limits(request, settings=None, run: str = ""):
     """The service's admission check (service.cost: steps, bytes stored, worker memory,
-    with the RUNOUT_* limits of this environment); refuses with every broken limit."""
+    with the RUNOUT_* limits of this environment); refuses with every broken limit, naming
+    `run` (one run of a study or a sweep) first. The estimate when it passes."""
     from engine.timestep import TimeStepTooLarge
     from service import cost
     from service.settings import Settings
 
-    settings = Settings()
+    settings = Settings() if settings is None else settings
+    where = f"{run}: " if run else ""
     try:
         estimate = cost.estimate(request, settings)
     except TimeStepTooLarge as exc:
-        _fail(f"{cost.dt_field(request)}: {exc}")
+        _fail(f"{where}{cost.dt_field(request)}: {exc}")
     except cost.RequestNotRunnable as exc:
-        _fail(f"{exc.field}: {exc}")
+        _fail(f"{where}{exc.field}: {exc}")
     broken = cost.exceeded_limits(request, estimate, settings)
     if broken:
-        _fail("the request exceeds the limits (raise the RUNOUT_* settings or pass --ignore-limits):\n  "
+        _fail(f"{where}the request exceeds the limits (raise the RUNOUT_* settings or pass --ignore-limits):\n  "
               + "\n  ".join(f"{b.field}: {b.message}" for b in broken))
+    return estimate
+
+
+def check_runs_limits(runs, what: str, field: str) -> None:
+    """The service's admission check of a study's or a sweep's runs (`runs`: (name, request)),
+    as the service applies it at submission: every run like `runout run`'s, then all of
+    them together against RUNOUT_MAX_PARTICLE_STEPS (naming `field`)."""
+    from service.settings import Settings
+
+    settings = Settings()
+    steps = sum(check_limits(request, settings, name).particle_steps for name, request in runs)
+    if steps > settings.max_particle_steps:
+        _fail(f"{field}: particle-steps of the whole {what}: estimated {steps:.4g}, allowed at most "
+              f"{settings.max_particle_steps:.4g} (raise RUNOUT_MAX_PARTICLE_STEPS or pass --ignore-limits)")
 
 
 def cmd_run(args) -> int:
@@ -135,6 +151,12 @@ def cmd_study(args) -> int:
     from runout.study_runner import run_study_locally
 
     request = load_request(args.preset, args.scene, model=StudyRequest, overrides=args.set or ())
+    prepare_out(args.out, create=False)
+    if not args.ignore_limits:
+        from runout.study import level_requests
+
+        check_runs_limits([(f"level dt_fraction_of_tc={level:g}, seed {seed}", run)
+                           for level, seed, run in level_requests(request)], "study", "levels_dt_fraction_of_tc")
     out = prepare_out(args.out)
     with working(args, request) as progress:
         result = run_study_locally(request, out, progress=progress)
@@ -155,6 +177,14 @@ def cmd_sweep(args) -> int:
     from runout.sweep_runner import run_sweep_locally
 
     request = load_request(args.preset, args.scene, model=SweepRequest, overrides=args.set or ())
+    prepare_out(args.out, create=False)
+    if not args.ignore_limits:
+        from runout.sweep import point_requests
+
+        points = request.points()
+        check_runs_limits([(f"point {index} ({', '.join(f'{k}={v:g}' for k, v in points[index].items())}), "
+                            f"seed {seed}", run) for index, seed, run in point_requests(request)],
+                          "sweep", "parameters")
     out = prepare_out(args.out)
     jobs = args.jobs if args.jobs is not None else available_cores()
 
@@ -290,10 +320,14 @@ def add_calibration_commands(command) -> None:
 
 
 def add_out_arguments(parser: argparse.ArgumentParser, document: str) -> None:
-    """--out, --quiet and --json of a verb that writes `document` and its files (study, sweep)."""
+    """--out, --quiet, --json and --ignore-limits of a verb that writes `document` and its
+    files from several runs (study, sweep)."""
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     parser.add_argument("--json", action="store_true", help=f"print {document} on stdout and nothing else")
+    parser.add_argument("--ignore-limits", action="store_true",
+                        help="run even what the service would refuse: a run beyond its limits (steps, stored "
+                             "bytes, worker memory) or all of them beyond RUNOUT_MAX_PARTICLE_STEPS")
 
 
 def package_version() -> str:

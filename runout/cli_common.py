@@ -86,6 +86,14 @@ def parse_assignment(text: str) -> tuple[list[str], object]:
     return [p.strip() for p in parts], value
 
 
+def parse_label(text: str) -> tuple[str, str]:
+    """`--label KEY=VALUE`: the key and the value, always a string (the model checks both)."""
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE (e.g. project=dam-7), got {text!r}")
+    return key.strip(), value
+
+
 def apply_overrides(data, assignments) -> None:
     """Set each (path, value) of `--set` in the request's JSON, creating missing objects;
     a list is indexed by a number. Validation comes after, as for a file."""

@@ -93,7 +93,10 @@ def cmd_submit(args) -> int:
     from runout.cli_progress import JobProgress
     from runout.client import RunoutError
 
-    request = load_request(args.preset, args.scene, overrides=args.set or ())
+    metadata = [(["labels", key], value) for key, value in args.label or ()]
+    if args.notify_url is not None:
+        metadata.append((["notify", "url"], args.notify_url))
+    request = load_request(args.preset, args.scene, overrides=[*(args.set or ()), *metadata])
     if args.out:
         if not args.wait:
             from runout.cli_common import fail as _fail
@@ -183,7 +186,7 @@ def cmd_keys(args) -> int:
 def add_service_commands(subparsers, command=None) -> None:
     """Register serve, worker, submit and keys on runout's sub-command parser (`command(name,
     help)` makes each sub-parser; runout.cli passes one that adds the exit-status epilog)."""
-    from runout.cli_common import add_scene_arguments
+    from runout.cli_common import add_scene_arguments, parse_label
 
     if command is None:
         def command(name, help_text, description=None):
@@ -220,6 +223,12 @@ def add_service_commands(subparsers, command=None) -> None:
     submit.add_argument("--api-key", metavar="KEY", help="default: $RUNOUT_API_KEY, else the local key file")
     submit.add_argument("--idempotency-key", metavar="TEXT",
                         help="repeat a submission safely: the same key returns the same job")
+    submit.add_argument("--label", action="append", type=parse_label, metavar="KEY=VALUE",
+                        help="a label of the job (the request's labels.KEY; repeatable; list with "
+                             "GET /v1/simulations?label=KEY:VALUE)")
+    submit.add_argument("--notify-url", metavar="URL",
+                        help="a webhook: the service POSTs the signed job resource here once the job has ended "
+                             "(the request's notify.url)")
     submit.set_defaults(func=cmd_submit)
 
     keys = command("keys", "manage API keys and webhook secrets")

@@ -1,0 +1,123 @@
+"""`runout study` and `runout sweep` apply the service's admission check to every run (and
+to all of them together) unless --ignore-limits; `runout submit --label KEY=VALUE` and
+`--notify-url URL` set the request's labels and webhook, checked like a --set."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from runout.cli import EXIT_BAD_INPUT, EXIT_OK, main
+
+from .scenes import tiny
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "service"))
+from service_support import LiveServer  # noqa: E402
+
+SWEEP = {"scene": tiny(), "parameters": [{"path": "scene.particles.count", "values": [20, 40]}], "seeds": [1, 2]}
+STUDY = {**tiny(), "levels_dt_fraction_of_tc": [0.05, 0.02]}
+
+
+def refused(argv, capsys) -> str:
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == EXIT_BAD_INPUT
+    return capsys.readouterr().err
+
+
+@pytest.fixture
+def ran(monkeypatch):
+    """The local runners replaced by a recorder: what reaches them is what was admitted."""
+    calls = []
+
+    def sweep(request, out, jobs=1, progress=None):
+        calls.append(("sweep", request))
+        return {"points": [], "fits": []}
+
+    def study(request, out, progress=None):
+        calls.append(("study", request))
+        return {"levels": []}
+
+    monkeypatch.setattr("runout.sweep_runner.run_sweep_locally", sweep)
+    monkeypatch.setattr("runout.study_runner.run_study_locally", study)
+    return calls
+
+
+def test_a_sweep_is_admitted_run_by_run_and_as_a_whole(tmp_path, monkeypatch, capsys, ran):
+    spec = tmp_path / "sweep.json"
+    spec.write_text(json.dumps(SWEEP))
+    out = tmp_path / "out"
+    monkeypatch.setenv("RUNOUT_MAX_PARTICLE_STEPS", "5e6")  # the 20-particle runs fit, the 40-particle ones not
+    err = refused(["sweep", str(spec), "--out", str(out), "--quiet"], capsys)
+    assert err.startswith("runout: error: point 1 (scene.particles.count=40), seed 1: the request exceeds the limits")
+    assert "--ignore-limits" in err and "particle" in err
+    monkeypatch.setenv("RUNOUT_MAX_PARTICLE_STEPS", "1e7")  # each run fits, the four together do not
+    err = refused(["sweep", str(spec), "--out", str(out), "--quiet"], capsys)
+    assert "parameters: particle-steps of the whole sweep" in err and "allowed at most 1e+07" in err
+    assert not out.exists() and ran == []
+    assert main(["sweep", str(spec), "--out", str(out), "--quiet", "--ignore-limits"]) == EXIT_OK
+    assert [kind for kind, _ in ran] == ["sweep"] and out.is_dir()
+    monkeypatch.delenv("RUNOUT_MAX_PARTICLE_STEPS")  # the default limits admit it
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "ok"), "--quiet"]) == EXIT_OK
+
+
+def test_a_study_is_admitted_level_by_level(tmp_path, monkeypatch, capsys, ran):
+    scene = tmp_path / "study.json"
+    scene.write_text(json.dumps(STUDY))
+    monkeypatch.setenv("RUNOUT_MAX_PARTICLE_STEPS", "5e6")  # the coarse level fits, the fine one not
+    err = refused(["study", str(scene), "--out", str(tmp_path / "no"), "--quiet"], capsys)
+    assert err.startswith("runout: error: level dt_fraction_of_tc=0.02, seed 1: the request exceeds the limits")
+    assert ran == [] and not (tmp_path / "no").exists()
+    assert main(["study", str(scene), "--out", str(tmp_path / "yes"), "--quiet", "--ignore-limits"]) == EXIT_OK
+    assert [kind for kind, _ in ran] == ["study"]
+
+
+# --- runout submit --label / --notify-url ---------------------------------------------
+
+@pytest.fixture
+def service(tmp_path):
+    from service import auth, webhooks
+    from service.settings import Settings
+
+    settings = Settings(data_dir=tmp_path / ".runout", webhook_allowed_hosts=["127.0.0.1"])
+    with LiveServer(settings) as live:
+        store = live.app.state.store
+        webhooks.rotate_secret(store, "team-a")
+        yield live, auth.issue_key(store, "team-a")
+
+
+def test_submit_sets_labels_and_the_webhook(service, tmp_path, capsys):
+    live, key = service
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps(tiny()))
+    common = [str(scene), "--url", live.url, "--api-key", key, "--json"]
+    assert main(["submit", *common, "--label", "project=dam-7", "--label", "stage.v2=a=b",
+                 "--notify-url", "http://127.0.0.1:9/hook"]) == EXIT_OK
+    job = json.loads(capsys.readouterr().out)["job"]
+    assert job["labels"] == {"project": "dam-7", "stage.v2": "a=b"}  # the value is the text after the first =
+    assert job["notify"]["url"] == "http://127.0.0.1:9/hook" and job["notify"]["state"] == "pending"
+    stored = live.app.state.store.get_job(job["id"])
+    assert stored.labels == job["labels"] and stored.request["notify"] == {"url": "http://127.0.0.1:9/hook"}
+    # a --label overrides a label of the scene file, the others stay
+    scene.write_text(json.dumps({**tiny(), "labels": {"project": "weir", "owner": "me"}}))
+    assert main(["submit", *common, "--label", "project=dam-7"]) == EXIT_OK
+    assert json.loads(capsys.readouterr().out)["job"]["labels"] == {"project": "dam-7", "owner": "me"}
+
+
+@pytest.mark.parametrize("args, named", [
+    (["--label", "Project=x"], "labels.Project"),
+    (["--label", "k=" + "v" * 257], "labels.k"),
+    (["--notify-url", "ftp://example.com/x"], "notify.url"),
+])
+def test_a_bad_label_or_url_is_refused_before_anything_is_sent(args, named, tmp_path, capsys):
+    err = refused(["submit", "--preset", "paper-mono-a1.1", "--url", "http://127.0.0.1:9", *args], capsys)
+    assert f"\n  {named}" in err or f"  {named}:" in err, err  # refused locally, naming the field
+
+
+def test_a_label_without_a_value_is_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(["submit", "--preset", "paper-mono-a1.1", "--label", "project"])
+    assert stop.value.code == 2 and "expected KEY=VALUE" in capsys.readouterr().err
