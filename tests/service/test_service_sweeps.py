@@ -3,6 +3,8 @@ cancellation; and one real sweep through `runout serve` with its embedded worker
 
 from __future__ import annotations
 
+import json
+
 import h5py
 import httpx
 import pytest
@@ -126,7 +128,9 @@ def test_a_sweep_over_the_particle_step_limit_is_refused(tmp_path):
 @pytest.fixture(scope="module")
 def embedded(tmp_path_factory):
     """`runout serve` with two embedded workers, and an HTTP client with its local key."""
-    service = ServiceProcesses(tmp_path_factory.mktemp("sweeps") / ".runout", {"RUNOUT_WORKER_CONCURRENCY": "2"})
+    service = ServiceProcesses(tmp_path_factory.mktemp("sweeps") / ".runout", {
+        "RUNOUT_WORKER_CONCURRENCY": "2", "RUNOUT_WEBHOOK_ALLOWED_HOSTS": '["127.0.0.1"]',
+        "RUNOUT_WEBHOOK_POLL_INTERVAL_S": "0.1"})
     service.start()
     try:
         with httpx.Client(base_url=service.url, headers={"Authorization": f"Bearer {service.key}"},
@@ -145,11 +149,33 @@ def _ended(client, sweep_id: str, timeout_s: float = 240.0) -> dict:
 
 @pytest.mark.slow
 def test_a_real_aspect_ratio_sweep_through_the_embedded_workers(embedded, tmp_path):
+    """...with labels on it and its runs, and its webhook delivered, signed, once it has ended."""
+    import subprocess
+    import sys
+
+    from service_support import REPO
+    from test_service_webhooks import Receiver
+
+    from runout.client import verify_webhook_signature
+
     service, client = embedded
-    body = {"scene": tiny_request(end_time_s=0.15), "seeds": [1, 2],
-            "parameters": [{"path": "aspect_ratio", "values": [0.4, 0.8, 1.2]}]}
-    done = _ended(client, client.post("/v1/sweeps", json=body).json()["id"])
-    assert done["state"] == "succeeded", (done["error"], service.log_tail())
+    made = subprocess.run([sys.executable, "-m", "runout.cli", "keys", "webhook-secret", "local"], cwd=REPO,
+                          env=service.env, capture_output=True, text=True, timeout=120)
+    assert made.returncode == 0, made.stderr
+    secret = made.stdout.strip().splitlines()[-1]
+    with Receiver() as receiver:
+        body = {"scene": tiny_request(end_time_s=0.15), "seeds": [1, 2], "labels": {"case": "e2e"},
+                "notify": {"url": receiver.url}, "parameters": [{"path": "aspect_ratio", "values": [0.4, 0.8, 1.2]}]}
+        done = _ended(client, client.post("/v1/sweeps", json=body).json()["id"])
+        assert done["state"] == "succeeded", (done["error"], service.log_tail())
+        wait_until(lambda: receiver.posts, 120, 0.1, what="the sweep's webhook")
+    [post] = receiver.posts  # the sweep's alone: its runs call none
+    assert verify_webhook_signature(secret, post["body"], post["headers"]["X-Runout-Signature"])
+    sent = json.loads(post["body"])
+    assert sent["id"] == done["id"] and sent["kind"] == "sweep" and sent["state"] == "succeeded"
+    assert sent["labels"] == {"case": "e2e"} and sent["links"]["result"] == done["links"]["result"]
+    runs = client.get("/v1/simulations", params={"parent": done["id"], "label": "case:e2e", "limit": 10}).json()
+    assert len(runs["items"]) == 6
     result = client.get(done["links"]["result"]).json()
     assert [p["particle_count"] for p in result["points"]] == sorted(p["particle_count"] for p in result["points"])
     assert result["fit"]["lambda"] > 0 and result["fit"]["points"] == 3
