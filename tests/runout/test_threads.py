@@ -77,7 +77,7 @@ def test_runout_run_threads_flag(tmp_path, monkeypatch):
 
     from runout.cli import main
 
-    monkeypatch.delenv(cores.THREADS_ENV, raising=False)
+    monkeypatch.setenv(cores.THREADS_ENV, "1")  # so that teardown undoes what the flag sets
     scene = tmp_path / "scene.json"
     scene.write_text(json.dumps(tiny(outputs=["runout"])))
     assert main(["run", str(scene), "--out", str(tmp_path / "o"), "--quiet", "--threads", "2"]) == 0
