@@ -27,6 +27,8 @@ THREADED_SPEED = {1: 0.9, 2: 1.5}
 #: Parallel efficiency assumed beyond the measured thread counts.
 PARALLEL_EFFICIENCY = 0.8
 THREADS_ENV = "RUNOUT_THREADS"
+#: Set by a process pool in its processes (runout.ensemble): this process's share of the cores.
+FREE_CORES_ENV = "RUNOUT_FREE_CORES"
 
 
 def available_cores() -> int:
@@ -53,11 +55,14 @@ def requested_threads() -> int | None:
 
 def engine_threads(particle_count: int, free_cores: int | None = None) -> int:
     """Threads for one run: RUNOUT_THREADS when set (at most the cores this process may
-    use), else all the free cores for a large scene and one thread for a small one."""
+    use), else all the free cores (`free_cores`, else RUNOUT_FREE_CORES, else all this
+    process may use) for a large scene and one thread for a small one."""
     cores = available_cores()
     asked = requested_threads()
     if asked is not None:
         return min(asked, cores)
+    if free_cores is None and os.environ.get(FREE_CORES_ENV, "").strip().isdigit():
+        free_cores = int(os.environ[FREE_CORES_ENV])
     free = cores if free_cores is None else max(1, min(free_cores, cores))
     return free if particle_count >= THREADED_MIN_PARTICLES else 1
 

@@ -14,6 +14,7 @@ service's child jobs run; `run_parallel` is the CLI's gatherer.
 from __future__ import annotations
 
 import multiprocessing
+import os
 import threading
 import time
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
@@ -22,6 +23,7 @@ from typing import Callable
 
 from api_schemas.request import SimulationRequest
 
+from .cores import FREE_CORES_ENV, available_cores
 from .resume import Checkpoint, JobState
 from .observers import Outcome
 from .pipeline import (FRAMES_FILE, Progress, ProgressMeter, _load_kernels, planned_runs, simulate,
@@ -77,9 +79,12 @@ def group(request: SimulationRequest, outcomes: list[Outcome]) -> dict:
 _progress_queue = None
 
 
-def _child_init(progress_queue) -> None:
+def _child_init(progress_queue, free_cores: int) -> None:
+    """A pool process: its progress queue, and its share of the cores, which a large run's
+    threads take (runout.cores), so that processes x threads fit the cores."""
     global _progress_queue
     _progress_queue = progress_queue
+    os.environ[FREE_CORES_ENV] = str(free_cores)
 
 
 def _child_run(request_json: dict, index: int, frames_path: str | None) -> Outcome:
@@ -133,8 +138,9 @@ def run_parallel(request: SimulationRequest, out_dir: Path, jobs: int, *,
     reader = threading.Thread(target=drain, daemon=True)
     outcomes: list[Outcome] = []
     try:
-        with ProcessPoolExecutor(max_workers=max(1, min(jobs, len(runs))), mp_context=context,
-                                 initializer=_child_init, initargs=(updates,)) as pool:
+        workers = max(1, min(jobs, len(runs)))
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_child_init,
+                                 initargs=(updates, max(1, available_cores() // workers))) as pool:
             futures = [pool.submit(_child_run, request.as_json(), i,
                                    str(frames_path) if i == 0 and frames_path else None)
                        for i in range(len(runs))]

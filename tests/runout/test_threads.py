@@ -18,6 +18,7 @@ LARGE = cores.THREADED_MIN_PARTICLES
 def two_cores(monkeypatch):
     monkeypatch.setattr(cores, "available_cores", lambda: 2)
     monkeypatch.delenv(cores.THREADS_ENV, raising=False)
+    monkeypatch.delenv(cores.FREE_CORES_ENV, raising=False)
 
 
 def test_a_small_scene_takes_one_thread_and_a_large_one_every_free_core(two_cores):
@@ -94,3 +95,11 @@ def test_the_worker_memory_counts_the_threaded_kernels_arrays(two_cores, monkeyp
     monkeypatch.setenv(cores.THREADS_ENV, "2")
     threaded = footprint(request, p).worker_memory_bytes
     assert threaded - serial == THREADED_BYTES_PER_PARTICLE * p.particle_count
+
+
+def test_a_pool_process_shares_the_cores(two_cores, monkeypatch):
+    monkeypatch.setenv(cores.FREE_CORES_ENV, "1")  # as runout.ensemble's pool sets it
+    assert cores.engine_threads(10 * LARGE) == 1
+    assert cores.engine_threads(500) == 1
+    monkeypatch.setenv(cores.THREADS_ENV, "2")
+    assert cores.engine_threads(10 * LARGE) == 2
