@@ -39,14 +39,16 @@ def check_limits(request, settings=None, run: str = ""):
     return estimate
 
 
-def check_runs_limits(runs, what: str, field: str) -> None:
-    """The service's admission check of a study's or a sweep's runs (`runs`: (name, request)),
-    as the service applies it at submission: every run like `runout run`'s, then all of
-    them together against RUNOUT_MAX_PARTICLE_STEPS (naming `field`)."""
+def check_runs_limits(runs, what: str, field: str, total=sum) -> None:
+    """The service's admission check of the runs of a study, a sweep, a calibration or a
+    prediction (`runs`: (name, request)), as the service applies it at submission: every
+    run like `runout run`'s, then all of them together (`total` of their particle-steps:
+    the sum, or a calibration's budget at the dearest) against RUNOUT_MAX_PARTICLE_STEPS
+    (naming `field`)."""
     from service.settings import Settings
 
     settings = Settings()
-    steps = sum(check_limits(request, settings, name).particle_steps for name, request in runs)
+    steps = total([check_limits(request, settings, name).particle_steps for name, request in runs])
     if steps > settings.max_particle_steps:
         _fail(f"{field}: particle-steps of the whole {what}: estimated {steps:.4g}, allowed at most "
               f"{settings.max_particle_steps:.4g} (raise RUNOUT_MAX_PARTICLE_STEPS or pass --ignore-limits)")
@@ -218,9 +220,11 @@ def cmd_calibrate(args) -> int:
     from runout.cores import available_cores
 
     spec = load_request(None, args.spec, model=CalibrationRequest, overrides=args.set or ())
-    out = prepare_out(args.out)
+    prepare_out(args.out, create=False)
     if not args.ignore_limits:
-        check_limits(spec.scene)
+        check_runs_limits(calibration_runs(spec), "calibration", "budget.max_runs",
+                          total=lambda steps: max(steps) * spec.budget.max_runs)
+    out = prepare_out(args.out)
     jobs = args.jobs if args.jobs is not None else available_cores()
     try:
         result = calibrate_locally(spec, out, jobs, log=None if args.quiet or args.json else _log_line)
@@ -271,9 +275,14 @@ def cmd_predict(args) -> int:
     problems = check_paths(calibration, request)
     if problems:
         _fail("the target scene cannot take the calibrated parameters:\n  " + "\n  ".join(problems))
-    out = prepare_out(args.out)
+    prepare_out(args.out, create=False)
     if not args.ignore_limits:
-        check_limits(request.scene)
+        from runout.calibration.prediction import prediction_items, prediction_request
+
+        check_runs_limits([(f"posterior draw {item['sample']} ({_values(item['values'])}), seed {item['seed']}",
+                            prediction_request(request, item)) for item in prediction_items(calibration, request)],
+                          "prediction", "posterior_samples")
+    out = prepare_out(args.out)
     jobs = args.jobs if args.jobs is not None else available_cores()
     result = predict_locally(calibration, request, out, jobs, log=None if args.quiet or args.json else _log_line)
     if args.json:
@@ -283,6 +292,25 @@ def cmd_predict(args) -> int:
         print(q["sentence"])
     print(f"wrote {out / PREDICTION_JSON} and prediction.png")
     return EXIT_OK
+
+
+def calibration_runs(spec) -> list[tuple[str, object]]:
+    """The runs a calibration is admitted by, as the service admits it: its first round and
+    the scene at every corner of the prior range (the dearest a later round may ask for)."""
+    from itertools import product
+
+    from runout.calibration import propose
+    from runout.calibration.space import from_unit, run_request
+
+    first = [(f"first-round run ({_values(item['values'])}), seed {item['seed']}",
+              run_request(spec, item["values"], item["seed"])) for item in propose(spec, []).items]
+    corners = [from_unit(spec, u) for u in product((0.0, 1.0), repeat=len(spec.parameters))]
+    return first + [(f"the prior's corner ({_values(values)}), seed {spec.first_seed}",
+                     run_request(spec, values, spec.first_seed)) for values in corners]
+
+
+def _values(values: dict) -> str:
+    return ", ".join(f"{path}={value:.4g}" for path, value in values.items())
 
 
 def _log_line(text: str) -> None:

@@ -1,5 +1,5 @@
-"""`runout study` and `runout sweep` apply the service's admission check to every run (and
-to all of them together) unless --ignore-limits; `runout submit --label KEY=VALUE` and
+"""`runout study`, `sweep`, `calibrate` and `predict` apply the service's admission check to
+every run (and to all of them together) unless --ignore-limits; `runout submit --label KEY=VALUE` and
 `--notify-url URL` set the request's labels and webhook, checked like a --set."""
 
 from __future__ import annotations
@@ -73,6 +73,72 @@ def test_a_study_is_admitted_level_by_level(tmp_path, monkeypatch, capsys, ran):
     assert ran == [] and not (tmp_path / "no").exists()
     assert main(["study", str(scene), "--out", str(tmp_path / "yes"), "--quiet", "--ignore-limits"]) == EXIT_OK
     assert [kind for kind, _ in ran] == ["study"]
+
+
+K_N = "scene.contact.normal.stiffness_n_m"
+CALIBRATION = {"scene": tiny(outputs=["runout"]), "parameters": [{"path": K_N, "min": 1e4, "max": 1e5}],
+               "measurements": [{"observable": "runout_m", "value": 0.06, "sigma": 0.005}],
+               "budget": {"max_runs": 10, "confirmation_runs": 2}}
+
+
+def steps_of(request) -> int:
+    from service import cost
+    from service.settings import Settings
+
+    return cost.estimate(request, Settings()).particle_steps
+
+
+def test_a_calibration_is_admitted_by_its_first_round_its_prior_corners_and_its_budget(tmp_path, monkeypatch,
+                                                                                      capsys):
+    from api_schemas.calibration import CalibrationRequest
+    from runout.cli import calibration_runs
+
+    calls = []
+    monkeypatch.setattr("runout.calibration.local.calibrate_locally",
+                        lambda spec, out, jobs, log=None: calls.append(spec) or {
+                            "parameters": [], "correlation": [], "cost": {"runs": 0}, "rounds": 0,
+                            "stop_reason": "budget", "warnings": []})
+    spec = tmp_path / "spec.json"
+    spec.write_text(json.dumps(CALIBRATION))
+    runs = calibration_runs(CalibrationRequest.model_validate(CALIBRATION))
+    first = max(steps_of(r) for name, r in runs if name.startswith("first-round"))
+    corner = max(steps_of(r) for name, r in runs if name.startswith("the prior's corner"))
+    assert first < corner  # the stiffest corner has the smallest time step
+    argv = ["calibrate", str(spec), "--out", str(tmp_path / "out"), "--quiet"]
+    monkeypatch.setenv("RUNOUT_MAX_PARTICLE_STEPS", str(first))  # the first round fits, the corner not
+    err = refused(argv, capsys)
+    assert err.startswith(f"runout: error: the prior's corner ({K_N}=1e+05), seed ") and "exceeds the limits" in err
+    monkeypatch.setenv("RUNOUT_MAX_PARTICLE_STEPS", str(corner * 5))  # every run fits, ten at the dearest not
+    assert "budget.max_runs: particle-steps of the whole calibration" in refused(argv, capsys)
+    assert calls == [] and not (tmp_path / "out").exists()
+    assert main([*argv, "--ignore-limits"]) == EXIT_OK and len(calls) == 1
+    monkeypatch.setenv("RUNOUT_MAX_PARTICLE_STEPS", str(corner * 10))
+    assert main(argv) == EXIT_OK and len(calls) == 2
+
+
+def test_a_prediction_is_admitted_run_by_run(tmp_path, monkeypatch, capsys):
+    from api_schemas.calibration import PredictionRequest
+    from runout.calibration.prediction import prediction_items, prediction_request
+
+    calls = []
+    monkeypatch.setattr("runout.calibration.local.predict_locally",
+                        lambda calibration, request, out, jobs, log=None: calls.append(request) or {"quantities": []})
+    folder = tmp_path / "cal"
+    folder.mkdir()
+    calibration = {"parameters": [{"path": K_N, "scale": "log"}], "posterior_samples": [[2e4], [4e4], [8e4]]}
+    (folder / "calibration.json").write_text(json.dumps(calibration))
+    (tmp_path / "target.json").write_text(json.dumps(tiny(outputs=["runout"])))
+    request = PredictionRequest.model_validate({"scene": tiny(outputs=["runout"]), "posterior_samples": 2,
+                                                "seeds_per_sample": 2})
+    steps = sorted(steps_of(prediction_request(request, item)) for item in prediction_items(calibration, request))
+    argv = ["predict", str(folder), str(tmp_path / "target.json"), "--samples", "2", "--seeds", "2",
+            "--out", str(tmp_path / "pred"), "--quiet"]
+    monkeypatch.setenv("RUNOUT_MAX_PARTICLE_STEPS", str(steps[-1] - 1))  # the dearest draw does not fit
+    assert refused(argv, capsys).startswith("runout: error: posterior draw ")
+    monkeypatch.setenv("RUNOUT_MAX_PARTICLE_STEPS", str(sum(steps) - 1))  # each fits, all four not
+    assert "posterior_samples: particle-steps of the whole prediction" in refused(argv, capsys)
+    assert calls == [] and not (tmp_path / "pred").exists()
+    assert main([*argv, "--ignore-limits"]) == EXIT_OK and len(calls) == 1
 
 
 # --- runout submit --label / --notify-url ---------------------------------------------
