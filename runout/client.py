@@ -331,6 +331,71 @@ class RunoutClient:
             self.download_sweep_plot(sweep_id, name, folder / "plots" / f"{name}.png")
         return folder
 
+    # -- calibrations and predictions (issue 12) -----------------------------------------
+    def submit_calibration(self, request: Any, idempotency_key: str | None = None) -> dict:
+        """Queue a calibration (a CalibrationRequest or its JSON dict); the calibration
+        resource, its first round of runs in `jobs`."""
+        return self._submit("/v1/calibrations", request, idempotency_key, None, None)
+
+    def get_calibration(self, calibration_id: str) -> dict:
+        return self._json("GET", f"/v1/calibrations/{calibration_id}")
+
+    def list_calibrations(self, state: str | None = None, limit: int = 20, cursor: str | None = None,
+                          **filters) -> dict:
+        """One page `{items, next_cursor}` of calibrations, newest first (labels and the
+        created range as list_simulations)."""
+        params = _list_params(state, limit, cursor, filters.get("labels"), filters.get("created_after"),
+                              filters.get("created_before"))
+        return self._json("GET", "/v1/calibrations", params=params)
+
+    def wait_calibration(self, calibration_id: str, on_progress: Callable[[dict], None] | None = None,
+                         timeout_s: float | None = None, poll_s: float = 1.0) -> dict:
+        """Poll until the calibration has ended (all its rounds); the final resource."""
+        return self._wait(self.get_calibration, calibration_id, on_progress, timeout_s, poll_s)
+
+    def calibration_result(self, calibration_id: str) -> dict:
+        """calibration.json of a succeeded calibration (Conflict before that)."""
+        return self._json("GET", f"/v1/calibrations/{calibration_id}/result")
+
+    def download_calibration_plot(self, calibration_id: str, path: str | Path, name: str = "posterior") -> Path:
+        """`posterior` or `observables` (links.plots of the resource) as a PNG file."""
+        return self._download(f"/v1/calibrations/{calibration_id}/plots/{name}.png", path)
+
+    def delete_calibration(self, calibration_id: str) -> dict | None:
+        """DELETE: an active calibration is cancelled with its runs (its resource); an ended
+        one is removed with them and their files (None)."""
+        return self._delete(f"/v1/calibrations/{calibration_id}")
+
+    def submit_prediction(self, calibration_id: str, request: Any, idempotency_key: str | None = None) -> dict:
+        """Run a target scene at posterior draws of a succeeded calibration: `request` is a
+        PredictionRequest (or its JSON dict; a plain simulation request is taken as its
+        `scene`). The prediction resource (read it with get_prediction)."""
+        body = dict(request.as_json() if hasattr(request, "as_json") else request)
+        if "scene" in body and "run" in body:  # a plain scene
+            body = {"scene": body}
+        headers = {"Idempotency-Key": idempotency_key} if idempotency_key else {}
+        return self._json("POST", f"/v1/calibrations/{calibration_id}/predictions", json=body, headers=headers)
+
+    def get_prediction(self, prediction_id: str) -> dict:
+        """The prediction resource: state, progress, its runs (draw, values, seed)."""
+        return self._json("GET", f"/v1/predictions/{prediction_id}")
+
+    def prediction_result(self, prediction_id: str) -> dict:
+        """prediction.json: each quantity with its interval split into parameters and seed scatter."""
+        return self._json("GET", f"/v1/predictions/{prediction_id}/result")
+
+    def wait_prediction(self, prediction_id: str, on_progress: Callable[[dict], None] | None = None,
+                        timeout_s: float | None = None, poll_s: float = 1.0) -> dict:
+        """Poll until the prediction has ended; the final resource."""
+        return self._wait(self.get_prediction, prediction_id, on_progress, timeout_s, poll_s)
+
+    def download_prediction_plot(self, prediction_id: str, path: str | Path) -> Path:
+        return self._download(f"/v1/predictions/{prediction_id}/plots/prediction.png", path)
+
+    def delete_prediction(self, prediction_id: str) -> dict | None:
+        """DELETE: cancel an active prediction with its runs, or remove an ended one (None)."""
+        return self._delete(f"/v1/predictions/{prediction_id}")
+
     # -- results -----------------------------------------------------------------------
     def result(self, job_id: str) -> dict:
         """result.json of a succeeded job (Conflict before that)."""

@@ -14,6 +14,8 @@ from fastapi import APIRouter, FastAPI, Request
 from api_schemas import PRESET_DESCRIPTIONS, SimulationRequest, get_preset, preset_names
 
 from .deps import DispatcherDep, StoreDep, TenantDep
+from .calibrations import predictions as predictions_router
+from .calibrations import router as calibrations_router
 from .dispatch import dispatcher_for
 from .keys_cli import store_for
 from .limits import BodySizeLimit
@@ -99,6 +101,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(simulations_router)
     app.include_router(studies_router)
     app.include_router(sweeps_router)
+    app.include_router(calibrations_router)
+    app.include_router(predictions_router)
     app.include_router(presets_router)
     app.include_router(health_router)
     app.include_router(ui_router)

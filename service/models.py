@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, create_model
 
 State = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
@@ -195,6 +195,57 @@ class SweepResource(_JobFields):
 class SweepList(_Closed):
     items: list[SweepResource]
     next_cursor: str | None = Field(description="Pass as `cursor` for the next page; null on the last.")
+
+
+class _ParameterRun(_Closed):
+    """A child simulation job at some values of the calibrated parameters and one seed."""
+
+    id: str
+    values: dict[str, float] | None = Field(description="Path -> value of each calibrated parameter.")
+    seed: int | None
+    state: State
+    links: SelfLink
+
+
+class CalibrationJob(_ParameterRun):
+    """One forward run of a calibration: a design point (or the confirmation ensemble's) at
+    one seed, in one round, a simulation job."""
+
+    round: int | None = Field(description="The round that proposed it (0: the space-filling design).")
+    role: Literal["design", "confirmation"] | None
+    point: int | None = Field(description="Design point (runs of one point differ only by seed).")
+
+
+class CalibrationResource(_JobFields):
+    """A calibration (`GET /v1/calibrations/{id}`): the runs of its rounds so far. Its progress
+    counts against the budget (`jobs_total` grows by a round at a time)."""
+
+    kind: Literal["calibration"]
+    progress: StudyProgress
+    jobs: list[CalibrationJob]
+
+
+class PredictionJob(_ParameterRun):
+    """One run of a prediction: the target scene at one posterior draw (`values`) and seed."""
+
+    sample: int | None = Field(description="Index of the posterior draw.")
+
+
+class PredictionResource(_JobFields):
+    """A prediction (`GET /v1/predictions/{id}`): its runs at posterior draws x seeds."""
+
+    kind: Literal["prediction"]
+    progress: StudyProgress
+    jobs: list[PredictionJob]
+
+
+def _page(resource: type[BaseModel], name: str) -> type[BaseModel]:
+    return create_model(name, __base__=_Closed, items=(list[resource], ...), next_cursor=(
+        str | None, Field(description="Pass as `cursor` for the next page; null on the last.")))
+
+
+CalibrationList = _page(CalibrationResource, "CalibrationList")
+PredictionList = _page(PredictionResource, "PredictionList")
 
 
 class PresetItem(_Closed):

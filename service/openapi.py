@@ -18,6 +18,7 @@ from fastapi.openapi.utils import get_openapi
 from pydantic.json_schema import models_json_schema
 
 from api_schemas import RunResult, StudyResult
+from api_schemas.calibration import CalibrationResult, PredictionResult
 from api_schemas.sweep import SweepResult
 
 from . import models
@@ -26,7 +27,9 @@ from .problems import MEDIA_TYPE
 REF = "#/components/schemas/{model}"
 _COMPONENTS = (models.Problem, models.JobResource, models.JobList, models.StudyResource, models.StudyList,
                models.PresetList, models.Health, models.Readiness, RunResult, StudyResult,
-               models.SweepResource, models.SweepList, SweepResult)
+               models.SweepResource, models.SweepList, SweepResult, models.CalibrationResource,
+               models.CalibrationList, CalibrationResult, models.PredictionResource, models.PredictionList,
+               PredictionResult)
 
 
 def _ref(model) -> dict:
@@ -108,21 +111,27 @@ def _delete(resource, kind: str) -> dict:
 
 
 SIM, STUDY, SWEEP = "/v1/simulations", "/v1/studies", "/v1/sweeps"
+CALIBRATION, PREDICTION = "/v1/calibrations", "/v1/predictions"
 
 
-def _parent_routes(collection: str, kind: str, plural: str, resource, listing, result, plot: str) -> dict:
-    """The routes of a parent of simulations (a study, a sweep): the same shape for each."""
+def _parent_routes(collection: str, kind: str, plural: str, resource, listing, result, plot: str, *,
+                   h5: bool = True, post: bool = True) -> dict:
+    """The routes of a parent of simulations (a study, a sweep, a calibration, a prediction):
+    the same shape for each (a prediction is posted to its calibration, a calibration has no .h5)."""
     item = f"{collection}/{{{kind}_id}}"
-    return {
-        ("post", collection): _post(resource, kind),
+    routes = {
         ("get", collection): _read(f"the caller's {plural}, newest first, one page", _ref(listing), listing=True),
         ("get", item): _read(f"the {kind} resource", _ref(resource)),
         ("delete", item): _delete(resource, kind),
         ("get", item + "/result"): _read(f"{kind}.json", _ref(result), ready=True),
-        ("get", item + "/result.h5"): _read(f"{kind}.h5", BINARY, ready=True, media_type="application/x-hdf5",
-                                            headers={"Content-Disposition": DISPOSITION}),
         ("get", item + "/plots/{name}.png"): _read(plot, BINARY, ready=True, media_type="image/png"),
     }
+    if post:
+        routes[("post", collection)] = _post(resource, kind)
+    if h5:
+        routes[("get", item + "/result.h5")] = _read(f"{kind}.h5", BINARY, ready=True, media_type="application/x-hdf5",
+                                                     headers={"Content-Disposition": DISPOSITION})
+    return routes
 
 ROUTES: dict[tuple[str, str], dict] = {
     ("post", SIM): _post(models.JobResource, "simulation"),
@@ -138,6 +147,14 @@ ROUTES: dict[tuple[str, str], dict] = {
                      "the work-precision plot"),
     **_parent_routes(SWEEP, "sweep", "sweeps", models.SweepResource, models.SweepList, SweepResult,
                      "a chart of the sweep (names in links.plots)"),
+    **_parent_routes(CALIBRATION, "calibration", "calibrations", models.CalibrationResource, models.CalibrationList,
+                     CalibrationResult, "posterior or observables (names in links.plots)", h5=False),
+    ("post", CALIBRATION + "/{calibration_id}/predictions"): {
+        **_post(models.PredictionResource, "prediction"),
+        "404": problem(404, "no such calibration for this API key"),
+        "409": problem(409, "the calibration has not succeeded (yet)")},
+    **_parent_routes(PREDICTION, "prediction", "predictions", models.PredictionResource, models.PredictionList,
+                     PredictionResult, "the prediction plot", h5=False, post=False),
     ("get", "/v1/presets"): _read("the built-in scenes", _ref(models.PresetList), listing=True),
     ("get", "/v1/presets/{name}"): _read("the preset as a request body",
                                          {"$ref": REF.format(model="SimulationRequest")}),
@@ -163,10 +180,13 @@ LIST_FILTERS = {  # the list filters' query parameters (service.simulations), ty
 
 def _links(doc: dict) -> None:
     """OpenAPI links from each POST's 202 to the job it created (GET, DELETE and the result)."""
-    for collection, param in ((SIM, "job_id"), (STUDY, "study_id"), (SWEEP, "sweep_id")):
+    posts = [(c, c, p) for c, p in ((SIM, "job_id"), (STUDY, "study_id"), (SWEEP, "sweep_id"),
+                                     (CALIBRATION, "calibration_id"))]
+    posts.append((CALIBRATION + "/{calibration_id}/predictions", PREDICTION, "prediction_id"))
+    for posted_to, collection, param in posts:
         item = f"{collection}/{{{param}}}"
         targets = {"GetJob": ("get", item), "DeleteJob": ("delete", item), "GetResult": ("get", item + "/result")}
-        post = doc["paths"].get(collection, {}).get("post")
+        post = doc["paths"].get(posted_to, {}).get("post")
         if not post:
             continue
         post["responses"]["202"]["links"] = {

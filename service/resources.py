@@ -131,9 +131,13 @@ def job_resource(job: Job, artifacts_dir: Path, *, now: float | None = None,
 
 STUDIES = "/v1/studies"
 SWEEPS = "/v1/sweeps"
-COLLECTIONS = {"simulation": SIMULATIONS, "study": STUDIES, "sweep": SWEEPS}
+CALIBRATIONS = "/v1/calibrations"
+PREDICTIONS = "/v1/predictions"
+COLLECTIONS = {"simulation": SIMULATIONS, "study": STUDIES, "sweep": SWEEPS, "calibration": CALIBRATIONS,
+               "prediction": PREDICTIONS}
 STUDY_JSON, STUDY_H5, WORK_PRECISION = "study.json", "study.h5", "work_precision"
 SWEEP_JSON, SWEEP_H5 = "sweep.json", "sweep.h5"
+WITH_H5 = ("study", "sweep")  # the parents that have a result.h5
 
 
 def study_state(study: Job, children: list[Job]) -> str:
@@ -150,26 +154,34 @@ def _child_fields(kind: str, child: Job) -> dict:
     if kind == "sweep":
         point = (child.cost or {}).get("point") or {}
         return {"point": point.get("index"), "values": point.get("values"), "seed": seed}
+    if kind in ("calibration", "prediction"):  # the state machine's item (service.calibration_jobs)
+        item = (child.cost or {}).get(f"{kind}_run") or {}
+        keys = ("round", "role", "point") if kind == "calibration" else ("sample",)
+        return {**{k: item.get(k) for k in keys}, "values": item.get("values"), "seed": seed}
     return {"dt_fraction_of_tc": child.request["run"].get("dt_fraction_of_tc"), "seed": seed}
 
 
 def study_resource(study: Job, children: list[Job], artifacts_dir: Path) -> dict:
-    """The resource of a study or a sweep: a parent whose children are ordinary simulations."""
+    """The resource of a parent whose children are ordinary simulations (a study, a sweep, a
+    calibration, a prediction). Its progress counts the jobs its cost plans (a calibration:
+    its budget of runs, of which the rounds so far are the children)."""
     state = study_state(study, children)
     fractions = [progress_view(c)["fraction"] for c in children]
+    planned = max(len(children), int((study.cost or {}).get("jobs") or 0), 1)
     base = f"{COLLECTIONS[study.kind]}/{study.id}"
     links: dict = {"self": base}
     if state == "succeeded":
         names = [WORK_PRECISION] if study.kind == "study" else artifacts.plot_names(artifacts_dir, study.id)
-        links.update(result=f"{base}/result", result_h5=f"{base}/result.h5",
-                     plots={name: f"{base}/plots/{name}.png" for name in names})
+        links.update(result=f"{base}/result", plots={name: f"{base}/plots/{name}.png" for name in names})
+        if study.kind in WITH_H5:
+            links["result_h5"] = f"{base}/result.h5"
     elif state in ("queued", "running"):
         links["cancel"] = base
     return {
         "id": study.id,
         "kind": study.kind,
         "state": state,
-        "progress": {"fraction": 1.0 if state == "succeeded" else sum(fractions) / max(len(fractions), 1),
+        "progress": {"fraction": 1.0 if state == "succeeded" else sum(fractions) / planned,
                      "jobs_total": len(children),
                      "jobs_succeeded": sum(c.state == "succeeded" for c in children)},
         "created_at": iso(study.created_at),

@@ -18,7 +18,7 @@ from typing import Any
 STATES = ("queued", "running", "succeeded", "failed", "cancelled")
 ACTIVE_STATES = ("queued", "running")
 FINAL_STATES = ("succeeded", "failed", "cancelled")
-KINDS = ("simulation", "study", "sweep")
+KINDS = ("simulation", "study", "sweep", "calibration", "prediction")
 
 
 def kind_check_sql() -> str:
@@ -231,6 +231,17 @@ class JobStore(abc.ABC):
     @abc.abstractmethod
     def children_of(self, parent_ids: list[str]) -> dict[str, list[Job]]:
         """The children of each of these jobs in one query (a page of a list), in creation order."""
+
+    @abc.abstractmethod
+    def add_children(self, parent_id: str, worker_id: str, attempt: int, children: list[tuple[dict, dict | None]],
+                     *, cost: dict | None = None, now: float | None = None) -> list[Job] | None:
+        """Give a held parent more children (a calibration's next round), in one transaction:
+        the children are inserted as queued simulations after the existing ones (with the
+        parent's labels) and the parent goes back to the queue like `release` (no lease, the
+        attempt does not count), with `cost` as its new cost when given. Only while the
+        caller holds the parent's lease (running, this worker, this attempt) and no cancel
+        was asked for; None (and no change) otherwise, so a redelivered or late assembler
+        never adds a round twice. The new children, in order."""
 
     @abc.abstractmethod
     def ready_studies(self) -> list[str]:

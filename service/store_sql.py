@@ -254,6 +254,24 @@ class SqlJobStore(JobStore):
                 found[str(job.parent_id)].append(job)
         return found
 
+    def add_children(self, parent_id, worker_id, attempt, children, *, cost=None, now=None):
+        t = _now(now)
+        parent = self.get_job(parent_id)
+        if parent is None:
+            return None
+        with self._transaction(parent.tenant):
+            held = self._query(
+                "UPDATE jobs SET state = 'queued', attempt = attempt - 1, lease_owner = NULL, lease_expires_at = NULL, "
+                "progress = NULL, updated_at = %(now)s, cost = COALESCE(%(cost)s, cost) WHERE id = %(id)s AND "
+                "state = 'running' AND lease_owner = %(owner)s AND attempt = %(attempt)s AND NOT cancel_requested "
+                "RETURNING id", {"id": parent_id, "owner": worker_id, "attempt": attempt, "now": t,
+                                 "cost": self._encode_json(cost)})
+            if not held:
+                return None
+            return [self._insert(self._new_row(parent.tenant, "simulation", request, child_cost, t + i * 1e-6,
+                                               parent_id=parent_id, labels=parent.labels))
+                    for i, (request, child_cost) in enumerate(children)]
+
     def ready_studies(self):
         rows = self._query(
             f"SELECT s.id FROM jobs s WHERE s.{kind_check_sql()} AND s.state = 'queued' "

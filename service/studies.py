@@ -55,13 +55,18 @@ def children_within_limits(requests: list[tuple[SimulationRequest, dict]], setti
         total["particle_steps"] += estimate["particle_steps"]
         total["estimated_wall_time_s"] += estimate["estimated_wall_time_s"]
         total["jobs"] += 1
+    too_large(total, settings, what, field)
+    return children, total
+
+
+def too_large(total: dict, settings, what: str, field: str) -> None:
+    """The 422 of a parent whose children's particle-steps, all together, exceed the limit."""
     if total["particle_steps"] > settings.max_particle_steps:
         message = (f"particle-steps of the whole {what}: estimated {total['particle_steps']:.4g}, "
                    f"allowed at most {settings.max_particle_steps:.4g}")
         raise ProblemException(422, f"{what.capitalize()} too large", message, kind="limits-exceeded",
                                estimate=total, errors=[{"field": field, "in": "body", "message": message,
                                                         "type": "limit_exceeded"}])
-    return children, total
 
 
 @router.post("", status_code=202, responses=ERRORS, summary="Submit an error-against-run-time study")
@@ -153,4 +158,6 @@ def cancel_or_remove(store: JobStore, settings, parent: Job, tenant: str):
         return remove_ended(store, settings, parent, tenant)
     for job in jobs:
         store.request_cancel(job.id, tenant)
+    for late in store.children(parent.id)[len(jobs) - 1:]:  # a calibration's round added before its cancel
+        store.request_cancel(late.id, tenant)
     return JSONResponse(_resource(store, store.get_job(parent.id, tenant) or parent, settings), status_code=202)

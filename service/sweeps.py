@@ -21,9 +21,8 @@ from fastapi import APIRouter, Query, Response
 from api_schemas.sweep import SweepRequest
 from runout.sweep import point_requests
 
-from . import artifacts
 from .deps import DispatcherDep, SettingsDep, StoreDep, TenantDep
-from .problems import ProblemException
+from .parents import parent_plot
 from .resources import SWEEP_H5, SWEEP_JSON, SWEEPS
 from .simulations import (DELETE_RESPONSES, ERRORS, CreatedAfter, CreatedBefore, IdempotencyKey, LabelQuery, State,
                           enqueue, file_response, get_and_head, notify_or_422, owned_job)
@@ -81,12 +80,7 @@ def get_sweep_h5(sweep_id: str, settings: SettingsDep, store: StoreDep, tenant: 
 
 @get_and_head(router, "/{sweep_id}/plots/{name}.png", responses=ERRORS, summary="A chart of the sweep")
 def get_sweep_plot(sweep_id: str, name: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
-    sweep, folder = _succeeded(store, settings, sweep_id, tenant, KIND)
-    names = artifacts.plot_names(settings.resolved_artifacts_dir, sweep.id)
-    if name not in names:
-        raise ProblemException(404, "Not Found", f"no plot {name!r}; this sweep has {', '.join(names)}",
-                               kind="not-found")
-    return file_response(folder / artifacts.PLOTS_DIR / f"{name}.png", media_type="image/png")
+    return parent_plot(store, settings, sweep_id, tenant, KIND, name)
 
 
 @router.delete("/{sweep_id}", status_code=202, responses=DELETE_RESPONSES,

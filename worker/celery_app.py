@@ -62,7 +62,8 @@ def make_celery(settings: Settings) -> Celery:
         store, wid = job_store()
         execute_job(store, job_id, settings.resolved_artifacts_dir, wid, lease_s=settings.lease_s,
                     max_attempts=settings.max_attempts, progress_interval_s=settings.progress_interval_s,
-                    checkpoint_interval_s=settings.checkpoint_interval_s)
+                    checkpoint_interval_s=settings.checkpoint_interval_s,
+                    dispatch=lambda job: dispatch(app, job.id, job.cost))  # a calibration's next round
 
     app.runout_settings = settings
     return app

@@ -29,6 +29,8 @@ from worker.checkpoint import Checkpointer
 from runout.writers.atomic import atomic_write_bytes
 from runout.writers.jsonable import to_jsonable
 from service import artifacts
+from service.calibration_jobs import (NextRound, ParentFailed, build_calibration, build_prediction, child_label,
+                                      failed_run)
 from service.families import RUN_INDEX, is_run, run_label
 from service.store import Job, JobStore
 
@@ -190,12 +192,14 @@ DEFAULT_CHECKPOINT_INTERVAL_S = 60.0
 
 def execute_job(store: JobStore, job_id: str, artifacts_dir: Path, worker_id: str, *,
                 lease_s: float = 30.0, max_attempts: int = 3, progress_interval_s: float = 0.5,
-                checkpoint_interval_s: float = DEFAULT_CHECKPOINT_INTERVAL_S) -> None:
+                checkpoint_interval_s: float = DEFAULT_CHECKPOINT_INTERVAL_S,
+                dispatch: Callable[[Job], None] | None = None) -> None:
     """Claim `job_id` and run it to one final state; a job not claimable is left alone.
 
-    A study or a sweep (ASSEMBLERS), or an ensemble simulation with its runs as jobs
-    (service.families), is claimed only once all its children have ended; it is then
-    assembled (gathered)."""
+    A study, a sweep, a calibration or a prediction (ASSEMBLERS), or an ensemble
+    simulation with its runs as jobs (service.families), is claimed only once all its
+    children have ended; it is then assembled (gathered). `dispatch` hands the children a
+    calibration's next round adds to the workers (Celery; the embedded runner polls)."""
     current = store.get_job(job_id)
     family = current is not None and (current.kind in ASSEMBLERS or bool(store.children(job_id)))
     if family and job_id not in store.ready_studies():
@@ -205,19 +209,21 @@ def execute_job(store: JobStore, job_id: str, artifacts_dir: Path, worker_id: st
         log.info("job %s not claimable (already running, finished, cancelled or unknown)", job_id)
         return
     if job.kind in ASSEMBLERS:
-        assemble_claimed_parent(store, job, artifacts_dir, worker_id, lease_s=lease_s)
+        assemble_claimed_parent(store, job, artifacts_dir, worker_id, lease_s=lease_s, dispatch=dispatch)
         return
     if family:
         gather_claimed_ensemble(store, job, artifacts_dir, worker_id, lease_s=lease_s)
         return
     run_claimed(store, job, artifacts_dir, worker_id, lease_s=lease_s, max_attempts=max_attempts,
-                progress_interval_s=progress_interval_s, checkpoint_interval_s=checkpoint_interval_s)
+                progress_interval_s=progress_interval_s, checkpoint_interval_s=checkpoint_interval_s,
+                dispatch=dispatch)
 
 
 def run_claimed(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, *,
                 lease_s: float = 30.0, max_attempts: int = 3, progress_interval_s: float = 0.5,
                 checkpoint_interval_s: float = DEFAULT_CHECKPOINT_INTERVAL_S,
-                shutdown: Callable[[], bool] | None = None, hand_back_s: float = 0.0) -> str | None:
+                shutdown: Callable[[], bool] | None = None, hand_back_s: float = 0.0,
+                dispatch: Callable[[Job], None] | None = None) -> str | None:
     """Run a job this worker holds; returns the final state published, `queued` if it was
     handed back because `shutdown()` became true (see the module docstring; `hand_back_s`
     is the longest it then waits for a checkpoint), or None if the lease was lost
@@ -228,7 +234,8 @@ def run_claimed(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, 
                             checkpoint_interval_s=checkpoint_interval_s, shutdown=shutdown,
                             hand_back_s=hand_back_s)
     if state not in (None, "queued") and job.parent_id is not None:
-        execute_job(store, job.parent_id, artifacts_dir, worker_id, lease_s=lease_s, max_attempts=max_attempts)
+        execute_job(store, job.parent_id, artifacts_dir, worker_id, lease_s=lease_s, max_attempts=max_attempts,
+                    dispatch=dispatch)
     return state
 
 
@@ -451,32 +458,43 @@ def _assemble_sweep(job: Job, children: list[Job], results: list[dict], out_dir:
 @dataclasses.dataclass(frozen=True)
 class Assembler:
     """How a parent kind whose children are ordinary simulations is assembled: the problem
-    kind and words when a child did not succeed, and the function that builds its files."""
+    kind and words when a child did not succeed, and the function that builds its files
+    (or answers a NextRound of children to add first). `takes_failed_run(child)`: a failed
+    child handed to `build` (its result None) instead of failing the parent; `label(child)`
+    names a child in the failure's detail."""
 
     failed_kind: str
     failed_title: str
     child: str
-    build: Callable[[Job, list[Job], list[dict], Path], dict]
+    build: Callable[[Job, list[Job], list[dict | None], Path], dict | NextRound]
+    takes_failed_run: Callable[[Job], bool] = lambda child: False
+    label: Callable[[Job], str] | None = None
 
 
 ASSEMBLERS = {
     "study": Assembler("study-level-failed", "Study level failed", "level job", _assemble_study),
     "sweep": Assembler("sweep-run-failed", "Sweep run failed", "point run job", _assemble_sweep),
+    "calibration": Assembler("calibration-run-failed", "Calibration run failed", "calibration", build_calibration,
+                             failed_run, child_label),
+    "prediction": Assembler("prediction-run-failed", "Prediction run failed", "prediction", build_prediction,
+                            failed_run, child_label),
 }
 
 
 def assemble_claimed_parent(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, *,
-                            lease_s: float = 30.0) -> str | None:
-    """Build a study's or a sweep's files (ASSEMBLERS) from its ended simulations'
-    result.json, publish them with `succeeded`; `failed` naming the children that did not
-    succeed."""
+                            lease_s: float = 30.0, dispatch: Callable[[Job], None] | None = None) -> str | None:
+    """Build a parent's files (ASSEMBLERS) from its ended simulations' result.json, publish
+    them with `succeeded`; `failed` naming the children that did not succeed. A parent
+    whose build asks for a NextRound gets those children (JobStore.add_children, only
+    while this worker holds it) and goes back to the queue (`queued`)."""
     assembler = ASSEMBLERS[job.kind]
     artifacts_dir = Path(artifacts_dir)
     finish = lambda state, **kw: store.finish(job.id, worker_id, job.attempt, state, **kw)  # noqa: E731
     children = store.children(job.id)
-    broken = [c for c in children if c.state != "succeeded"]
+    broken = [c for c in children if c.state != "succeeded" and not assembler.takes_failed_run(c)]
     if broken:
-        detail = "; ".join(f"{assembler.child} {c.id} {c.state}" + (f": {c.error.get('detail')}" if c.error else "")
+        name = assembler.label or (lambda c: f"{assembler.child} {c.id}")
+        detail = "; ".join(f"{name(c)} {c.state}" + (f": {c.error.get('detail')}" if c.error else "")
                            for c in broken)
         finish("failed", error=problem(assembler.failed_kind, assembler.failed_title, detail,
                                        jobs=[{"id": c.id, "state": c.state} for c in broken]))
@@ -485,16 +503,27 @@ def assemble_claimed_parent(store: JobStore, job: Job, artifacts_dir: Path, work
     with _Lease(store, job, worker_id, lease_s, lease_s / 3.0, None) as lease:
         try:
             results = [json.loads((artifacts.job_dir(artifacts_dir, c.id) / artifacts.RESULT_JSON).read_text())
-                       for c in children]
+                       if c.state == "succeeded" else None for c in children]
             out_dir.mkdir(parents=True, exist_ok=True)
             result = assembler.build(job, children, results, out_dir)
             lease.beat()
             if lease.lost:
                 return None
+            if isinstance(result, NextRound):
+                added = store.add_children(job.id, worker_id, job.attempt, result.children, cost=result.cost)
+                for child in added or ():
+                    if dispatch is not None:
+                        dispatch(child)
+                if added is None:  # a cancel was asked for meanwhile (or the lease is lost: then no change)
+                    return "cancelled" if finish("cancelled") else None
+                return "queued"
             artifacts.publish(artifacts_dir, job.id, job.attempt)
             done = finish("succeeded", result=summarize(result), warnings=result.get("warnings"),
                           progress={"fraction": 1.0, "eta_s": 0.0})
             return "succeeded" if done else None
+        except ParentFailed as exc:
+            finish("failed", error=problem(exc.kind, exc.title, str(exc)))
+            return "failed"
         except Exception as exc:
             log.exception("%s %s could not be assembled", job.kind, job.id)
             finish("failed", error=internal_problem(f"{job.kind.capitalize()} failed", exc))

@@ -222,8 +222,10 @@ def test_head_on_every_download_operation_is_never_405(api):
     downloads = [path for path, item in schema["paths"].items()
                  if "get" in item and ("/result" in path or "/plots/" in path)]
     families = {path.split("/")[2] for path in downloads}
-    assert {"simulations", "studies", "sweeps"} <= families
-    assert len(downloads) == 3 * len(families)  # each: /result, /result.h5, /plots/{name}.png
+    assert {"simulations", "studies", "sweeps", "calibrations", "predictions"} <= families
+    with_h5 = {path.split("/")[2] for path in downloads if path.endswith("/result.h5")}
+    assert with_h5 == {"simulations", "studies", "sweeps"}
+    assert len(downloads) == 2 * len(families) + len(with_h5)  # each: /result, /plots/{name}.png (and /result.h5)
 
     @FUZZ
     @given(st.sampled_from(downloads), st.data())
