@@ -213,8 +213,9 @@ def run_requests(requests: list[SimulationRequest], jobs: int, *,
 
     reader = threading.Thread(target=drain, daemon=True)
     try:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(requests)), mp_context=context,
-                                 initializer=_child_init, initargs=(updates,)) as pool:
+        workers = min(jobs, len(requests))
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_child_init,
+                                 initargs=(updates, max(1, available_cores() // workers))) as pool:
             futures = [pool.submit(_child_request, i, r.as_json()) for i, r in enumerate(requests)]
             reader.start()  # after the forks
             return _gather(futures)
