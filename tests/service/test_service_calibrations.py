@@ -43,10 +43,14 @@ def play_round(server, parent: dict, client) -> None:
             (root / job["id"] / "result.json").write_text(json.dumps(fake_result(job["values"][MU_T], job["seed"])))
 
 
-def assemble(server, parent_id: str) -> None:
+def assemble(server, parent_id: str) -> list[str]:
+    """The job driver's pass over a parent whose jobs have ended; the ids it dispatched (Celery's hook)."""
     from worker.jobdriver import execute_job
 
-    execute_job(server.app.state.store, parent_id, server.app.state.settings.resolved_artifacts_dir, "test-worker")
+    sent = []
+    execute_job(server.app.state.store, parent_id, server.app.state.settings.resolved_artifacts_dir, "test-worker",
+                dispatch=lambda job: sent.append(job.id))
+    return sent
 
 
 def test_a_calibration_becomes_its_first_round_of_jobs(server, clients):
@@ -195,14 +199,15 @@ def test_rounds_are_added_by_the_job_driver_then_the_result_and_a_prediction(ser
     calibration = a.post("/v1/calibrations", json=calibration_body(max_runs=12)).json()
     play_round(server, calibration, a)
     assert calibration["id"] in store.ready_studies()
-    assemble(server, calibration["id"])
+    sent = assemble(server, calibration["id"])
     after = a.get(calibration["links"]["self"]).json()
+    assert sent == [j["id"] for j in after["jobs"][8:]]  # the new round handed to the broker
     assert after["state"] == "running" and after["attempt"] == 0 and after["cost"]["round"] == 1
     assert store.get_job(calibration["id"]).state == "queued" and calibration["id"] not in store.ready_studies()
     added = after["jobs"][8:]
     assert len(added) == 4 and {(j["round"], j["role"]) for j in added} == {(1, "confirmation")}
     assert len({json.dumps(j["values"]) for j in added}) == 1  # one point: the estimate, 4 fresh seeds
-    assemble(server, calibration["id"])  # redelivered: its round's runs are not in, nothing happens
+    assert assemble(server, calibration["id"]) == []  # redelivered: its round's runs are not in, nothing happens
     assert len(a.get(calibration["links"]["self"]).json()["jobs"]) == 12
     play_round(server, after, a)
     assemble(server, calibration["id"])
@@ -226,6 +231,21 @@ def test_rounds_are_added_by_the_job_driver_then_the_result_and_a_prediction(ser
     answer = a.get(finished["links"]["result"]).json()
     assert {q["name"] for q in answer["quantities"]} >= {"runout_m", "front_m"}
     assert len(answer["runs"]) == 6 and set(finished["links"]["plots"]) == {"prediction"}
+
+
+def test_an_assembler_that_died_mid_round_leaves_no_half_round_and_a_late_one_adds_nothing(server, clients):
+    import time
+
+    a, _ = clients
+    store = server.app.state.store
+    calibration = a.post("/v1/calibrations", json=calibration_body()).json()
+    play_round(server, calibration, a)
+    dead = store.claim(calibration["id"], "dead-worker", lease_s=0.0, max_attempts=3)  # then its worker died
+    assert calibration["id"] in store.reconcile(3, now=time.time() + 1.0).requeued
+    assert len(assemble(server, calibration["id"])) == 4  # the redelivered assembly adds the round, once
+    late = [({"run": {"seed": 1}}, {})]
+    assert store.add_children(calibration["id"], "dead-worker", dead.attempt, late) is None
+    assert len(a.get(calibration["links"]["self"]).json()["jobs"]) == 12
 
 
 def test_a_failed_run_fails_the_calibration_naming_it_but_a_tripped_guard_is_a_run(server, clients):
