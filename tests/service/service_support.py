@@ -274,7 +274,8 @@ class ServiceProcesses:
         from service.settings import Settings
 
         values = {k[len("RUNOUT_"):].lower(): v for k, v in self.env.items() if k.startswith("RUNOUT_")}
-        return store_for(Settings(**values))
+        where = ("data_dir", "store_url", "store_schema")  # what names the store (not JSON-valued settings)
+        return store_for(Settings(**{k: v for k, v in values.items() if k in where}))
 
     def log_tail(self, lines: int = 60) -> str:
         return "\n".join(self.log.read_text(errors="replace").splitlines()[-lines:])
