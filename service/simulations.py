@@ -24,7 +24,7 @@ from api_schemas import SimulationRequest
 from . import artifacts, cost, families, retention, webhooks
 from .deps import DispatcherDep, SettingsDep, StoreDep, TenantDep
 from .problems import MEDIA_TYPE, ProblemException, validation_problem
-from .resources import COLLECTIONS, SIMULATIONS, STUDIES, job_resource
+from .resources import COLLECTIONS, SIMULATIONS, job_resource
 from .store import IdempotencyConflict, Job, JobStore, StorageQuotaExceeded, TooManyActiveJobs, parse_job_id
 from .strict import StrictRoute
 
@@ -394,9 +394,10 @@ def delete_simulation(job_id: str, settings: SettingsDep, store: StoreDep, tenan
                 409, "Part of a simulation", f"simulation {job.id} is one run of the ensemble simulation "
                 f"{parent.id}, whose result is built from it; DELETE {whole} removes it with all its runs",
                 kind="part-of-simulation", state=job.state, simulation_id=parent.id, simulation=whole)
-        study = f"{STUDIES}/{job.parent_id}"
+        kind = parent.kind if parent is not None else "study"  # a study, a sweep, a calibration, a prediction
+        study = f"{COLLECTIONS[kind]}/{job.parent_id}"
         raise ProblemException(
-            409, "Part of a study", f"simulation {job.id} is a level of study {job.parent_id}, whose result "
-            f"is built from it; DELETE {study} removes the study with all its simulations",
-            kind="part-of-study", state=job.state, study_id=job.parent_id, study=study)
+            409, f"Part of a {kind}", f"simulation {job.id} is {'a level' if kind == 'study' else 'a run'} of "
+            f"{kind} {job.parent_id}, whose result is built from it; DELETE {study} removes the {kind} with all "
+            "its simulations", kind="part-of-study", state=job.state, study_id=job.parent_id, study=study)
     return remove_ended(store, settings, job, tenant)

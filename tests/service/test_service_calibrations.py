@@ -186,6 +186,8 @@ def test_deleting_a_calibration_cancels_its_jobs_then_removes_them(server, clien
     assert store.get_job(running).cancel_requested and store.get_job(running).state == "running"
     assert {j["state"] for j in response.json()["jobs"][1:]} == {"cancelled"}
     assert store.finish(running, "w", 1, "cancelled")
+    problem = assert_problem(a.delete(calibration["jobs"][0]["links"]["self"]), 409)  # one run alone: no
+    assert problem["study"] == calibration["links"]["self"] and "run of calibration" in problem["detail"]
     assert a.delete(calibration["links"]["self"]).status_code == 204  # ended: removed with its jobs
     assert_problem(a.get(calibration["links"]["self"]), 404)
     assert_problem(a.get(calibration["jobs"][0]["links"]["self"]), 404)
