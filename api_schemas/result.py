@@ -172,7 +172,8 @@ class NumericsSummary(ResultModel):
     kernel_variant: str | None = Field(
         None, description='Engine name of the compiled force kernel that ran: one letter per friction '
         'term compiled in, S(liding) R(olling) T(orsion), "-" where the scene switches it off, e.g. '
-        '"SRT" or "S--" (docs/glossary.md).')
+        '"SRT" or "S--", with "+threaded" when the threaded kernel ran (its answer does not depend on '
+        'the thread count; cost.threads says how many), e.g. "SRT+threaded" (docs/glossary.md).')
 
     @model_validator(mode="after")
     def _steps_add_up(self) -> NumericsSummary:

@@ -8,6 +8,8 @@ it) and exit status 2; see EPILOG for every exit status.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import sys
 
 # EXIT_* and the input helpers are also runout.cli's public names (tests and scripts use them)
@@ -55,6 +57,30 @@ def check_runs_limits(runs, what: str, field: str, total=sum) -> None:
 
 
 def cmd_run(args) -> int:
+    request = load_request(args.preset, args.scene, overrides=args.set or ())
+    with _threads_setting(args.threads):
+        return _run(args, request)
+
+
+@contextlib.contextmanager
+def _threads_setting(threads: int | None):
+    """--threads as RUNOUT_THREADS (runout.cores reads it, here and in --jobs' children), for
+    this command only: a caller running main() in its own process keeps its environment."""
+    from runout.cores import THREADS_ENV
+
+    before = os.environ.get(THREADS_ENV)
+    if threads is not None:
+        os.environ[THREADS_ENV] = str(threads)
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(THREADS_ENV, None)
+        else:
+            os.environ[THREADS_ENV] = before
+
+
+def _run(args, request) -> int:
     from engine.errors import SimulationFailed
     from engine.timestep import TimeStepTooLarge
     from runout.cores import available_cores
@@ -62,11 +88,6 @@ def cmd_run(args) -> int:
     from runout.pipeline import planned_runs, run_request
     from runout.plan import RequestNotRunnable
 
-    request = load_request(args.preset, args.scene, overrides=args.set or ())
-    if args.threads is not None:  # runout.cores reads it, in this process and in --jobs' children
-        import os
-
-        os.environ["RUNOUT_THREADS"] = str(args.threads)
     prepare_out(args.out, create=False)
     if not args.ignore_limits:
         check_limits(request)

@@ -270,7 +270,7 @@ def build_summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: f
             "neighbour_rebuilds": sim.rebuilds,
             "energy": _energy_block(main, sc.gravity_m_s2),
             "integrator": "velocity Verlet (kick-drift-kick), dashpots at the half-step velocity",
-            "kernel_variant": sim.features.tag,
+            "kernel_variant": sim.features.tag + ("+threaded" if sim.features.threaded else ""),
         },
         "runout": {
             "final_m": obs.runout[-1],

@@ -1,5 +1,7 @@
 """Who decides a run's threads (runout.cores), RUNOUT_THREADS, and what result.json says."""
 
+import os
+
 import numba
 import pytest
 
@@ -69,6 +71,7 @@ def test_result_json_says_the_threads_that_ran(tmp_path, monkeypatch):
     monkeypatch.setenv(cores.THREADS_ENV, "2")
     threaded = run_request(request, tmp_path / "threaded", write_files=False)
     assert threaded["cost"]["threads"] == min(2, cores.available_cores(), numba.config.NUMBA_NUM_THREADS)
+    assert threaded["numerics"]["kernel_variant"] == "SRT+threaded"
     # the threaded kernel differs from the serial one by summation order only
     assert threaded["runout"]["final_m"] == pytest.approx(serial["runout"]["final_m"], rel=0.05)
 
@@ -78,12 +81,16 @@ def test_runout_run_threads_flag(tmp_path, monkeypatch):
 
     from runout.cli import main
 
-    monkeypatch.setenv(cores.THREADS_ENV, "1")  # so that teardown undoes what the flag sets
+    monkeypatch.delenv(cores.THREADS_ENV, raising=False)
     scene = tmp_path / "scene.json"
     scene.write_text(json.dumps(tiny(outputs=["runout"])))
     assert main(["run", str(scene), "--out", str(tmp_path / "o"), "--quiet", "--threads", "2"]) == 0
     result = json.loads((tmp_path / "o" / "result.json").read_text())
     assert result["cost"]["threads"] == min(2, cores.available_cores(), numba.config.NUMBA_NUM_THREADS)
+    assert cores.THREADS_ENV not in os.environ  # the flag is the command's, not the caller's
+    monkeypatch.setenv(cores.THREADS_ENV, "1")
+    assert main(["run", str(scene), "--out", str(tmp_path / "p"), "--quiet", "--threads", "2"]) == 0
+    assert os.environ[cores.THREADS_ENV] == "1"
 
 
 def test_the_worker_memory_counts_the_threaded_kernels_arrays(two_cores, monkeypatch):
