@@ -13,12 +13,12 @@ from runout.record import RunRecord
 from runout.writers.csv_tables import write_csv_tables
 from runout.writers.h5md import read_result_h5, write_result_h5
 from runout.writers.result_json import write_result_json
-from runout.writers.vtk import write_vtk
+from runout.writers.vtk import write_paraview, write_vtk
 
 RESULT_JSON = "result.json"
 RESULT_H5 = "result.h5"
 
-__all__ = ["read_result_h5", "write_all", "write_plots", "write_result_h5",
+__all__ = ["read_result_h5", "write_all", "write_paraview", "write_plots", "write_result_h5",
            "write_result_json", "write_vtk"]
 
 
@@ -35,8 +35,9 @@ def write_all(record: RunRecord, out_dir: str | os.PathLike) -> dict[str, str]:
     """Write every artifact the record allows; return {artifact: path relative to out_dir}.
 
     Keys: "result_h5", "plot_<name>" per plot (`plots/<name>.png`), "paraview_pvd" when
-    trajectories exist, "runout_csv" and "peaks_csv" (when peaks were asked for), and
-    "result_json" (written last).
+    trajectories exist, "paraview_fields_pvd" when fields exist, "paraview_channel" with
+    either (`runout.writers.vtk.write_paraview`), "runout_csv" and "peaks_csv" (when peaks
+    were asked for), and "result_json" (written last).
     """
     out = Path(out_dir)
     record.validate()
@@ -47,8 +48,7 @@ def write_all(record: RunRecord, out_dir: str | os.PathLike) -> dict[str, str]:
     # result.h5's writer then completes and moves into place
     for relative in write_plots(record, out):
         artifacts[f"plot_{Path(relative).stem}"] = relative
-    if record.trajectories is not None:
-        artifacts["paraview_pvd"] = write_vtk(record.trajectories, out)[-1]
+    artifacts.update(write_paraview(record, out))
     artifacts["result_h5"] = write_result_h5(out / RESULT_H5, record).relative_to(out).as_posix()
     for relative in write_csv_tables(record, out):
         artifacts[f"{Path(relative).stem}_csv"] = relative

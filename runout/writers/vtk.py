@@ -1,4 +1,5 @@
-"""ParaView sidecar for particle trajectories: one .vtp per frame and a .pvd index.
+"""ParaView sidecar: particle frames (.vtp + particles.pvd), the coarse-grained fields
+(.vti + fields.pvd) and the channel's walls and gate (channel.vtp).
 
 Format: VTK XML PolyData, `format="binary"` inline, zlib-compressed as VTK's own
 `vtkZLibDataCompressor` writes it: each array is cut into 32 KiB blocks, each block
@@ -10,10 +11,30 @@ Gaussian" representation scaled by `radius` for spheres. The `id` point array is
 particle's index, the same in every frame (ParaView's "Particle Pathlines" and
 "Temporal Particles To Pathlines" filters follow it).
 
+Fields: one VTK XML ImageData a field frame (`fields_NNNNNN.vti`, same encoding), the
+(y, z) node grid as a 2-D image in the plane x = width_m / 2 (the channel's mid-width:
+the fields are width averages, so the slice cuts through the particles), extent
+0..0 x 0..Ny-1 x 0..Nz-1, origin and spacing in metres; point data `density_kg_m3`,
+`vy_m_s`, `vz_m_s` (NaN where the node is empty), field data `TimeValue` (s since the
+release) and `peak_min_density_kg_m3` (the peak table's density mask: a node counts
+where density_kg_m3 > it; ParaView's Threshold filter shows the masked region).
+`fields.pvd` lists the frames with their times. Frames are read one at a time, so a
+streamed series (h5py datasets) never sits in memory whole.
+
+Channel: `channel.vtp`, one quad cell a wall (floor, side_left, side_right, back, end as
+engine.walls.channel_walls names them), each quad's normal pointing into the channel,
+and the gate as a cell of its own. Cell data: `wall` (the name), `wall_id` (its index,
+to colour by), `gate` (1 for the gate) and `removed_at_s` (0.0 for the gate, removed at
+the release; NaN for walls that stay). Every time in the .pvd files counts from the
+release, so the gate is already gone in every frame shown: the file is static (in no
+.pvd), the gate is drawn closed where it stood, and a Threshold on `gate` = 0 hides it.
+A scene without a reservoir has no gate cell.
+
 Why by hand: the `vtk` wheel's vtkXMLPolyDataWriter writes the same format, but it is a
 566 MB install, and on a 10,000-particle frame the hand-written file is as small (1.08 MB
 either way, zlib) and faster to write (37 ms against 52 ms, best of 15 on this 2-core
 machine; docs/architecture.md).
+The same holds for the field frames and the channel (benchmarks/bench_vtk_writers.py).
 Tests load every file with VTK's own reader where the wheel is installed.
 """
 
@@ -27,14 +48,19 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from runout.record import TrajectorySeries
+from engine.walls import channel_walls
+from runout.record import FieldSeries, RunRecord, TrajectorySeries
 from runout.writers.atomic import atomic_write_bytes
 
 PARAVIEW_DIR = "paraview"
 FRAME_PATTERN = "particles_{index:06d}.vtp"
 INDEX_NAME = "particles.pvd"
+FIELD_PATTERN = "fields_{index:06d}.vti"
+FIELDS_INDEX_NAME = "fields.pvd"
+CHANNEL_NAME = "channel.vtp"
+FIELD_NAMES = ("density_kg_m3", "vy_m_s", "vz_m_s")
 
-_VTK_TYPES = {np.dtype("<f8"): "Float64", np.dtype("<i8"): "Int64"}
+_VTK_TYPES = {np.dtype("<f8"): "Float64", np.dtype("<i8"): "Int64", np.dtype("u1"): "UInt8"}
 COMPRESSOR = "vtkZLibDataCompressor"
 #: Uncompressed bytes per compressed block (VTK's default).
 BLOCK_BYTES = 32768
@@ -59,12 +85,40 @@ def encode_compressed(array: np.ndarray) -> str:
     return (base64.b64encode(header.tobytes()) + base64.b64encode(b"".join(compressed))).decode("ascii")
 
 
-def _data_array(name: str, array: np.ndarray, components: int = 1) -> str:
+def _data_array(name: str, array: np.ndarray, components: int = 1, tuples: bool = False) -> str:
     vtk_type = _VTK_TYPES[array.dtype.newbyteorder("<")]
+    count = f' NumberOfTuples="{len(array) // components}"' if tuples else ""
     return (
         f'<DataArray type="{vtk_type}" Name={quoteattr(name)} NumberOfComponents="{components}"'
-        f' format="binary">{encode_compressed(array)}</DataArray>'
+        f'{count} format="binary">{encode_compressed(array)}</DataArray>'
     )
+
+
+def _string_array(name: str, values: list[str]) -> str:
+    """A vtkStringArray: the strings NUL-terminated, as VTK's XML writer stores them."""
+    data = np.frombuffer(b"".join(v.encode("ascii") + b"\0" for v in values), dtype="u1")
+    return (f'<DataArray type="String" Name={quoteattr(name)} NumberOfTuples="{len(values)}"'
+            f' format="binary">{encode_compressed(data)}</DataArray>')
+
+
+def _field_data(values: dict[str, float]) -> str:
+    """Whole-dataset scalars (`TimeValue` is the name ParaView reads a time from)."""
+    arrays = [_data_array(k, np.array([v], dtype="<f8"), tuples=True) for k, v in values.items()]
+    return "<FieldData>" + "".join(arrays) + "</FieldData>"
+
+
+def _vtk_file(dataset: str, attributes: str, body: list[str]) -> bytes:
+    """A VTK XML file of type `dataset` (PolyData, ImageData), zlib-compressed, UInt64 headers."""
+    lines = [
+        '<?xml version="1.0"?>',
+        f'<VTKFile type="{dataset}" version="1.0" byte_order="LittleEndian"'
+        f' header_type="UInt64" compressor="{COMPRESSOR}">',
+        f"<{dataset}{attributes}>",
+        *body,
+        f"</{dataset}>",
+        "</VTKFile>",
+    ]
+    return ("\n".join(lines) + "\n").encode("ascii")
 
 
 def _f8(array) -> np.ndarray:
@@ -80,11 +134,7 @@ def frame_vtp(
     """The PolyData XML of one frame: points, vertex cells and per-particle data."""
     n = len(radius_m)
     ids = np.arange(n, dtype="<i8")
-    lines = [
-        '<?xml version="1.0"?>',
-        '<VTKFile type="PolyData" version="1.0" byte_order="LittleEndian"'
-        f' header_type="UInt64" compressor="{COMPRESSOR}">',
-        "<PolyData>",
+    return _vtk_file("PolyData", "", [
         f'<Piece NumberOfPoints="{n}" NumberOfVerts="{n}" NumberOfLines="0"'
         ' NumberOfStrips="0" NumberOfPolys="0">',
         '<PointData Scalars="radius" Vectors="velocity" GlobalIds="id">',
@@ -101,10 +151,7 @@ def frame_vtp(
         _data_array("offsets", ids + 1),
         "</Verts>",
         "</Piece>",
-        "</PolyData>",
-        "</VTKFile>",
-    ]
-    return ("\n".join(lines) + "\n").encode("ascii")
+    ])
 
 
 def collection_pvd(times_s: np.ndarray, file_names: list[str]) -> bytes:
@@ -141,3 +188,139 @@ def write_vtk(trajectories: TrajectorySeries, out_dir: str | os.PathLike) -> lis
         )
     atomic_write_bytes(out / PARAVIEW_DIR / INDEX_NAME, collection_pvd(trajectories.time_s, names))
     return [f"{PARAVIEW_DIR}/{name}" for name in [*names, INDEX_NAME]]
+
+
+def _uniform_spacing(name: str, nodes: np.ndarray) -> float:
+    """The step of evenly spaced nodes (1.0 for a single node); ValueError when uneven."""
+    nodes = _f8(nodes)
+    if len(nodes) < 2:
+        return 1.0
+    step = float(nodes[-1] - nodes[0]) / (len(nodes) - 1)
+    if not (step > 0.0 and np.allclose(np.diff(nodes), step, rtol=1e-6, atol=0.0)):
+        raise ValueError(f"fields.{name} is not evenly spaced: ImageData needs a uniform grid")
+    return step
+
+
+def field_vti(y_m: np.ndarray, z_m: np.ndarray, x_m: float, frame: dict[str, np.ndarray],
+              field_data: dict[str, float]) -> bytes:
+    """The ImageData XML of one field frame: (Nz, Ny) grids as point data of the image
+    x = x_m, y = y_m, z = z_m (y varies fastest, as a C-ordered (Nz, Ny) array does)."""
+    ny, nz = len(y_m), len(z_m)
+    dy, dz = _uniform_spacing("y_m", y_m), _uniform_spacing("z_m", z_m)
+    extent = f"0 0 0 {ny - 1} 0 {nz - 1}"
+    attributes = (f' WholeExtent="{extent}" Origin="{float(x_m)!r} {float(y_m[0])!r} {float(z_m[0])!r}"'
+                  f' Spacing="{dy!r} {dy!r} {dz!r}" Direction="1 0 0 0 1 0 0 0 1"')
+    arrays = []
+    for name, grid in frame.items():
+        if np.shape(grid) != (nz, ny):
+            raise ValueError(f"fields.{name} frame has shape {np.shape(grid)}, expected {(nz, ny)}")
+        arrays.append(_data_array(name, _f8(grid).ravel()))
+    return _vtk_file("ImageData", attributes, [
+        _field_data(field_data),
+        f'<Piece Extent="{extent}">',
+        f'<PointData Scalars="{FIELD_NAMES[0]}">',
+        *arrays,
+        "</PointData>",
+        "<CellData>",
+        "</CellData>",
+        "</Piece>",
+    ])
+
+
+def write_fields(fields: FieldSeries, out_dir: str | os.PathLike, *, x_m: float = 0.0,
+                 peak_min_density_kg_m3: float | None = None) -> list[str]:
+    """Write out_dir/paraview/fields_*.vti and fields.pvd (last), reading one frame at a
+    time; return the paths relative to out_dir."""
+    fields.validate()
+    out = Path(out_dir)
+    y_m, z_m = _f8(fields.y_m), _f8(fields.z_m)
+    times = _f8(fields.times_s)
+    names = [FIELD_PATTERN.format(index=i) for i in range(len(times))]
+    for i, name in enumerate(names):
+        field_data = {"TimeValue": float(times[i])}
+        if peak_min_density_kg_m3 is not None:
+            field_data["peak_min_density_kg_m3"] = float(peak_min_density_kg_m3)
+        frame = {key: np.asarray(getattr(fields, key)[i]) for key in FIELD_NAMES}
+        atomic_write_bytes(out / PARAVIEW_DIR / name, field_vti(y_m, z_m, x_m, frame, field_data))
+    atomic_write_bytes(out / PARAVIEW_DIR / FIELDS_INDEX_NAME, collection_pvd(times, names))
+    return [f"{PARAVIEW_DIR}/{name}" for name in [*names, FIELDS_INDEX_NAME]]
+
+
+def channel_vtp(length_m: float, width_m: float, height_m: float,
+                reservoir_length_m: float | None) -> bytes:
+    """The PolyData XML of the channel: one quad a wall of engine.walls.channel_walls (the
+    gate last, when there is one), each spanning the channel's other two extents, its
+    vertices ordered so that its normal points to the particles' side."""
+    walls = channel_walls(length_m, width_m, reservoir_length_m)
+    extent = (float(width_m), float(length_m), float(height_m))
+    points = []
+    for wall in walls:
+        b, c = (wall.axis + 1) % 3, (wall.axis + 2) % 3  # e_b x e_c = e_axis
+        corners = [(0, 0), (1, 0), (1, 1), (0, 1)]
+        if wall.sign < 0:
+            corners.reverse()
+        for u, v in corners:
+            point = [0.0, 0.0, 0.0]
+            point[wall.axis], point[b], point[c] = wall.position_m, u * extent[b], v * extent[c]
+            points.append(point)
+    n = len(walls)
+    is_gate = np.array([w.name == "gate" for w in walls], dtype="u1")
+    removed = np.where(is_gate == 1, 0.0, np.nan).astype("<f8")
+    return _vtk_file("PolyData", "", [
+        f'<Piece NumberOfPoints="{4 * n}" NumberOfVerts="0" NumberOfLines="0"'
+        f' NumberOfStrips="0" NumberOfPolys="{n}">',
+        '<CellData Scalars="wall_id">',
+        _string_array("wall", [w.name for w in walls]),
+        _data_array("wall_id", np.arange(n, dtype="<i8")),
+        _data_array("gate", is_gate),
+        _data_array("removed_at_s", removed),
+        "</CellData>",
+        "<Points>",
+        _data_array("position", np.array(points, dtype="<f8"), 3),
+        "</Points>",
+        "<Polys>",
+        _data_array("connectivity", np.arange(4 * n, dtype="<i8")),
+        _data_array("offsets", 4 * np.arange(1, n + 1, dtype="<i8")),
+        "</Polys>",
+        "</Piece>",
+    ])
+
+
+def write_channel(channel: dict, out_dir: str | os.PathLike) -> str:
+    """Write out_dir/paraview/channel.vtp from a request's `scene.channel`; return its path."""
+    reservoir = channel.get("reservoir_length_m")
+    atomic_write_bytes(Path(out_dir) / PARAVIEW_DIR / CHANNEL_NAME, channel_vtp(
+        channel["length_m"], channel["width_m"], channel["height_m"],
+        None if reservoir is None else float(reservoir)))
+    return f"{PARAVIEW_DIR}/{CHANNEL_NAME}"
+
+
+def _peak_min_density_kg_m3(record: RunRecord) -> float | None:
+    """The peak table's density mask: the summary's, else the request material's default."""
+    peaks_block = record.summary.get("peaks") if isinstance(record.summary, dict) else None
+    if isinstance(peaks_block, dict) and peaks_block.get("min_density_kg_m3") is not None:
+        return float(peaks_block["min_density_kg_m3"])
+    material = (record.request.get("scene") or {}).get("material") or {}
+    if material.get("density_kg_m3") is None:
+        return None
+    from engine.observables.peaks import bulk_density_threshold_kg_m3
+
+    return bulk_density_threshold_kg_m3(float(material["density_kg_m3"]))
+
+
+def write_paraview(record: RunRecord, out_dir: str | os.PathLike) -> dict[str, str]:
+    """Every ParaView file the record allows; {artifact: path relative to out_dir}:
+    "paraview_pvd" (particles, with trajectories), "paraview_fields_pvd" (with fields),
+    "paraview_channel" (with either, when the request names the channel)."""
+    artifacts = {}
+    if record.trajectories is not None:
+        artifacts["paraview_pvd"] = write_vtk(record.trajectories, out_dir)[-1]
+    channel = record.channel
+    if record.fields is not None:
+        x_m = 0.5 * float(channel["width_m"]) if channel and "width_m" in channel else 0.0
+        artifacts["paraview_fields_pvd"] = write_fields(
+            record.fields, out_dir, x_m=x_m,
+            peak_min_density_kg_m3=_peak_min_density_kg_m3(record))[-1]
+    if artifacts and channel and all(k in channel for k in ("length_m", "width_m", "height_m")):
+        artifacts["paraview_channel"] = write_channel(channel, out_dir)
+    return artifacts

@@ -18,6 +18,8 @@ def test_writes_every_artifact(make_record, tmp_path):
         "plot_velocity_vy": "plots/velocity_vy.png",
         "plot_velocity_vz": "plots/velocity_vz.png",
         "paraview_pvd": "paraview/particles.pvd",
+        "paraview_fields_pvd": "paraview/fields.pvd",
+        "paraview_channel": "paraview/channel.vtp",
         "peaks_csv": "peaks.csv",
         "runout_csv": "runout.csv",
         "result_json": "result.json",
