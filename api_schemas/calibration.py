@@ -24,6 +24,7 @@ from pydantic import Field, model_validator
 from .limits import Range, bounded
 from .base import RequestModel, ResultModel
 from .errors import Problem, raise_problems
+from .metadata import Labels, Notify, top_level_only
 from .paths import PathError, resolve_numeric, with_values
 from .request import SimulationRequest
 from .run import SeedValue
@@ -159,6 +160,9 @@ class CalibrationBudget(RequestModel):
         "interval).", DEFAULT_CALIBRATION_MIN_RELATIVE_SHRINK)
 
 
+METADATA_RULE = "labels and notify are the parent's own, at its top level: scene.labels and scene.notify are refused"
+
+
 class CalibrationRequest(RequestModel):
     """Body of `runout calibrate SPEC.json` (and `POST /v1/calibrations`)."""
 
@@ -169,6 +173,7 @@ class CalibrationRequest(RequestModel):
         "scene has no run.seeds and no run.companion_run (the calibration picks its seeds)",
         "budget.max_runs covers at least the first round (initial points x seeds_per_point) plus the "
         "confirmation runs",
+        METADATA_RULE,
     )
 
     scene: SimulationRequest = Field(description="The lab test as a simulation request: geometry, PSD, "
@@ -189,6 +194,9 @@ class CalibrationRequest(RequestModel):
     design_seed: SeedValue = Field(0, description="Seed of the design's random choices (space-filling "
                                    "design, candidate points, MCMC): the same spec and runs give the "
                                    "same calibration.")
+    labels: Labels | None = Field(None, description="The calibration's labels; its runs carry them too.")
+    notify: Notify | None = Field(None, description="A webhook called once the calibration has ended (its runs "
+                                  "call none; service only, `runout calibrate` ignores it).")
 
     @model_validator(mode="after")
     def _consistent(self) -> CalibrationRequest:
@@ -223,6 +231,7 @@ class CalibrationRequest(RequestModel):
                                     f"({initial_points(len(self.parameters))} points x {self.seeds_per_point} "
                                     f"seeds) plus {self.budget.confirmation_runs} confirmation runs = {need}",
                                     self.budget.max_runs))
+        problems += top_level_only(self.scene, "calibration", "runs")
         raise_problems("CalibrationRequest", problems)
         return self
 
@@ -406,6 +415,16 @@ class PredictionRequest(RequestModel):
                                       DEFAULT_PREDICTION_SEEDS_PER_SAMPLE)
     first_seed: SeedValue = DEFAULT_PREDICTION_FIRST_SEED
     design_seed: SeedValue = 0
+    labels: Labels | None = Field(None, description="The prediction's labels; its runs carry them too.")
+    notify: Notify | None = Field(None, description="A webhook called once the prediction has ended (its runs "
+                                  "call none; service only, `runout predict` ignores it).")
+
+    cross_field_rules = (METADATA_RULE,)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> PredictionRequest:
+        raise_problems("PredictionRequest", top_level_only(self.scene, "prediction", "runs"))
+        return self
 
 
 class PredictedQuantity(ResultModel):

@@ -17,6 +17,7 @@ from pydantic import Field, StringConstraints, field_validator
 
 from . import limits as L
 from .base import RequestModel
+from .errors import Problem
 
 LabelKey = Annotated[str, StringConstraints(min_length=int(L.LABEL_KEY_CHARS.low),
                                             max_length=int(L.LABEL_KEY_CHARS.high),
@@ -70,3 +71,18 @@ class Notify(RequestModel):
         if problem is not None:
             raise ValueError(problem)
         return url
+
+
+def top_level_only(scene, parent: str, children: str) -> list[Problem]:
+    """`scene.labels` and `scene.notify` of a parent request (a sweep, a calibration, a
+    prediction), refused: the parent takes them at its top level, beside `scene`, its
+    `children` carry its labels and its webhook is called once, when it ends."""
+    problems = []
+    for name, why in (("labels", f"its {children} carry them"), ("notify", f"called once, when the {parent} ends")):
+        value = getattr(scene, name)
+        if value is not None:
+            problems.append(Problem(("scene", name), "unused_parameter",
+                                    f"a {parent} takes {name} at its top level, beside scene ({why}); "
+                                    f"move scene.{name} there",
+                                    value.model_dump(mode="json") if name == "notify" else value))
+    return problems

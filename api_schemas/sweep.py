@@ -28,7 +28,7 @@ from pydantic import Field, ValidationError, model_validator
 from . import limits as L
 from .base import RequestModel, ResultModel
 from .errors import Problem, raise_problems
-from .metadata import Labels, Notify
+from .metadata import Labels, Notify, top_level_only
 from .paths import PathError, resolve_numeric, with_values
 from .request import SimulationRequest
 from .run import SeedValue
@@ -131,14 +131,7 @@ class SweepRequest(RequestModel):
                                     "error bar); remove scene.run.companion_run", True))
         problems += [Problem(("seeds", i), "duplicate", f"seeds[{i}] = {s} is listed twice", s)
                      for i, s in enumerate(self.seeds or []) if s in self.seeds[:i]]
-        for name, why in (("labels", "its point runs carry them"), ("notify", "called once, when the sweep ends")):
-            value = getattr(self.scene, name)
-            if value is not None:
-                problems.append(Problem(("scene", name), "unused_parameter",
-                                        f"a sweep takes {name} at its top level, beside scene ({why}); "
-                                        f"move scene.{name} there",
-                                        value.model_dump(mode="json") if name == "notify" else value))
-        return problems
+        return problems + top_level_only(self.scene, "sweep", "point runs")
 
     def _parameter_problems(self, i: int, parameter: SweepParameter, paths: list[str]) -> list[Problem]:
         """Unknown, non-numeric or reserved path; duplicate values; values outside the

@@ -332,21 +332,26 @@ class RunoutClient:
         return folder
 
     # -- calibrations and predictions (issue 12) -----------------------------------------
-    def submit_calibration(self, request: Any, idempotency_key: str | None = None) -> dict:
+    def submit_calibration(self, request: Any, idempotency_key: str | None = None, *,
+                           labels: Mapping[str, str] | None = None, notify_url: str | None = None) -> dict:
         """Queue a calibration (a CalibrationRequest or its JSON dict); the calibration
-        resource, its first round of runs in `jobs`."""
-        return self._submit("/v1/calibrations", request, idempotency_key, None, None)
+        resource, its first round of runs in `jobs`. `labels` and `notify_url` are the
+        calibration's own (its top level), and every run of it carries the labels."""
+        return self._submit("/v1/calibrations", request, idempotency_key, labels, notify_url)
 
     def get_calibration(self, calibration_id: str) -> dict:
         return self._json("GET", f"/v1/calibrations/{calibration_id}")
 
-    def list_calibrations(self, state: str | None = None, limit: int = 20, cursor: str | None = None,
-                          **filters) -> dict:
-        """One page `{items, next_cursor}` of calibrations, newest first (labels and the
-        created range as list_simulations)."""
-        params = _list_params(state, limit, cursor, filters.get("labels"), filters.get("created_after"),
-                              filters.get("created_before"))
-        return self._json("GET", "/v1/calibrations", params=params)
+    def list_calibrations(self, state: str | None = None, limit: int = 20, cursor: str | None = None, *,
+                          labels: Mapping[str, str] | None = None,
+                          created_after: float | str | datetime | None = None,
+                          created_before: float | str | datetime | None = None) -> dict:
+        """One page `{items, next_cursor}` of calibrations, newest first (filters as list_studies)."""
+        return self._json("GET", "/v1/calibrations", params=_list_params(state, limit, cursor, labels, created_after,
+                                                                         created_before))
+
+    def iter_calibrations(self, state: str | None = None, *, page_size: int = 100, **filters) -> Iterator[dict]:
+        return self._pages(self.list_calibrations, {"state": state, "limit": page_size, **filters})
 
     def wait_calibration(self, calibration_id: str, on_progress: Callable[[dict], None] | None = None,
                          timeout_s: float | None = None, poll_s: float = 1.0) -> dict:
@@ -366,19 +371,34 @@ class RunoutClient:
         one is removed with them and their files (None)."""
         return self._delete(f"/v1/calibrations/{calibration_id}")
 
-    def submit_prediction(self, calibration_id: str, request: Any, idempotency_key: str | None = None) -> dict:
+    cancel_calibration = delete_calibration
+
+    def submit_prediction(self, calibration_id: str, request: Any, idempotency_key: str | None = None, *,
+                          labels: Mapping[str, str] | None = None, notify_url: str | None = None) -> dict:
         """Run a target scene at posterior draws of a succeeded calibration: `request` is a
         PredictionRequest (or its JSON dict; a plain simulation request is taken as its
-        `scene`). The prediction resource (read it with get_prediction)."""
+        `scene`). The prediction resource (read it with get_prediction). `labels` and
+        `notify_url` are the prediction's own (its top level); its runs carry the labels."""
         body = dict(request.as_json() if hasattr(request, "as_json") else request)
         if "scene" in body and "run" in body:  # a plain scene
             body = {"scene": body}
-        headers = {"Idempotency-Key": idempotency_key} if idempotency_key else {}
-        return self._json("POST", f"/v1/calibrations/{calibration_id}/predictions", json=body, headers=headers)
+        return self._submit(f"/v1/calibrations/{calibration_id}/predictions", body, idempotency_key, labels,
+                            notify_url)
 
     def get_prediction(self, prediction_id: str) -> dict:
         """The prediction resource: state, progress, its runs (draw, values, seed)."""
         return self._json("GET", f"/v1/predictions/{prediction_id}")
+
+    def list_predictions(self, state: str | None = None, limit: int = 20, cursor: str | None = None, *,
+                         labels: Mapping[str, str] | None = None,
+                         created_after: float | str | datetime | None = None,
+                         created_before: float | str | datetime | None = None) -> dict:
+        """One page `{items, next_cursor}` of predictions, newest first (filters as list_studies)."""
+        return self._json("GET", "/v1/predictions", params=_list_params(state, limit, cursor, labels, created_after,
+                                                                        created_before))
+
+    def iter_predictions(self, state: str | None = None, *, page_size: int = 100, **filters) -> Iterator[dict]:
+        return self._pages(self.list_predictions, {"state": state, "limit": page_size, **filters})
 
     def prediction_result(self, prediction_id: str) -> dict:
         """prediction.json: each quantity with its interval split into parameters and seed scatter."""
@@ -395,6 +415,8 @@ class RunoutClient:
     def delete_prediction(self, prediction_id: str) -> dict | None:
         """DELETE: cancel an active prediction with its runs, or remove an ended one (None)."""
         return self._delete(f"/v1/predictions/{prediction_id}")
+
+    cancel_prediction = delete_prediction
 
     # -- results -----------------------------------------------------------------------
     def result(self, job_id: str) -> dict:

@@ -10,8 +10,10 @@ towards the tenant's active-jobs limit.
 
 `POST /v1/calibrations/{id}/predictions` runs a target scene at posterior draws x seeds of a
 succeeded calibration: a `prediction` job with all its children inserted at once, read at
-`/v1/predictions/{id}`. Reading, cancelling and deleting work as for sweeps
-(service.parents).
+`/v1/predictions/{id}`. Both take `labels` and `notify` at their top level, as a sweep
+does: the labels are stored on the parent and on every run of it, the webhook is called
+once the parent has ended (service.webhooks). Reading, listing (label and created
+filters), cancelling and deleting work as for sweeps (service.parents).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from .calibration_jobs import (CALIBRATION, CALIBRATION_JSON, PREDICTION, PREDIC
 from .deps import DispatcherDep, SettingsDep, StoreDep, TenantDep
 from .parents import add_parent_routes
 from .problems import validation_problem
-from .simulations import ERRORS, IdempotencyKey, cost_or_422, enqueue
+from .simulations import ERRORS, IdempotencyKey, cost_or_422, enqueue, notify_or_422
 from .strict import StrictRoute
 from .studies import _resource, _succeeded, children_within_limits, too_large
 
@@ -57,8 +59,10 @@ def _budget_within_limits(body: CalibrationRequest, settings) -> tuple[list[tupl
 def submit_calibration(body: CalibrationRequest, response: Response, settings: SettingsDep, store: StoreDep,
                        dispatcher: DispatcherDep, tenant: TenantDep, idempotency_key: IdempotencyKey = None) -> dict:
     children, total = _budget_within_limits(body, settings)
+    notify_url = notify_or_422(body, settings, store, tenant)
     calibration = enqueue(store, dispatcher, settings, tenant, body.model_dump(mode="json", exclude_none=True), total,
-                          response, idempotency_key, kind=CALIBRATION, children=children)
+                          response, idempotency_key, kind=CALIBRATION, children=children, labels=body.labels,
+                          notify_url=notify_url)
     return _resource(store, calibration, settings)
 
 
@@ -81,8 +85,9 @@ def submit_prediction(calibration_id: str, body: PredictionRequest, response: Re
                                              settings, "prediction", "posterior_samples")
     request = {"calibration_id": parent.id, "calibration_parameters": calibration["parameters"],
                "prediction": body.model_dump(mode="json", exclude_none=True)}
+    notify_url = notify_or_422(body, settings, store, tenant)
     prediction = enqueue(store, dispatcher, settings, tenant, request, total, response, idempotency_key,
-                         kind=PREDICTION, children=children)
+                         kind=PREDICTION, children=children, labels=body.labels, notify_url=notify_url)
     return _resource(store, prediction, settings)
 
 

@@ -138,6 +138,7 @@ COLLECTIONS = {"simulation": SIMULATIONS, "study": STUDIES, "sweep": SWEEPS, "ca
 STUDY_JSON, STUDY_H5, WORK_PRECISION = "study.json", "study.h5", "work_precision"
 SWEEP_JSON, SWEEP_H5 = "sweep.json", "sweep.h5"
 WITH_H5 = ("study", "sweep")  # the parents that have a result.h5
+PARENT_KINDS = tuple(kind for kind in COLLECTIONS if kind != "simulation")  # answered by study_resource
 
 
 def study_state(study: Job, children: list[Job]) -> str:

@@ -44,7 +44,7 @@ from urllib.parse import urlsplit
 
 import httpx
 
-from .resources import job_resource, study_resource
+from .resources import PARENT_KINDS, job_resource, study_resource
 from .store import Job, JobStore
 
 log = logging.getLogger(__name__)
@@ -134,9 +134,10 @@ def destination_problem(url: str, allowed: list[str], resolver=resolve) -> str |
 
 # -- the payload and one attempt --------------------------------------------------------
 def resource_of(store: JobStore, job: Job, artifacts_dir: Path) -> dict:
-    """The job's resource, as GET on it answers (a study's, a sweep's or an ensemble's with its children)."""
+    """The job's resource, as GET on it answers (a parent's, i.e. a study's, a sweep's, a
+    calibration's or a prediction's, or an ensemble's, with its children)."""
     children = store.children(job.id)
-    if job.kind in ("study", "sweep"):
+    if job.kind in PARENT_KINDS:
         return study_resource(job, children, artifacts_dir)
     return job_resource(job, artifacts_dir, runs=children)
 

@@ -9,19 +9,11 @@ from datetime import datetime, timedelta, timezone
 
 import h5py
 import pytest
-from service_support import PNG, LiveServer, play_worker, tiny_request
+from client_support import cancel_then_delete
+from service_support import PNG, play_worker, tiny_request
 
-from runout.client import Conflict, JobTimeout, NotFound, ValidationFailed, verify_webhook_signature
+from runout.client import NotFound, ValidationFailed, verify_webhook_signature
 from service import artifacts, webhooks
-from service.settings import Settings
-
-
-@pytest.fixture
-def server(tmp_path):
-    settings = Settings(data_dir=tmp_path / ".runout", max_active_jobs_per_tenant=50,
-                        webhook_allowed_hosts=["127.0.0.1"])
-    with LiveServer(settings) as live:
-        yield live
 
 
 
@@ -78,19 +70,7 @@ def test_studies_submit_get_wait_list_cancel_delete(server, client):
     assert {j["id"] for j in client.iter_simulations(parent=study["id"])} == set(levels)
     assert {j["id"] for j in client.iter_simulations(kind="study_child")} == set(levels)
     assert list(client.iter_simulations()) == []  # the plain list leaves a study's levels out
-    with pytest.raises(JobTimeout):
-        client.wait_study(study["id"], timeout_s=0.2, poll_s=0.05)
-    with pytest.raises(Conflict) as early:
-        client.study_result(study["id"])
-    assert early.value.state == "queued"
-    assert client.cancel_study(study["id"])["state"] == "cancelled"
-    assert client.wait_study(study["id"], timeout_s=10)["state"] == "cancelled"
-    assert all(client.get(level)["state"] == "cancelled" for level in levels)
-    assert client.delete_study(study["id"]) is None
-    with pytest.raises(NotFound):
-        client.get_study(study["id"])
-    with pytest.raises(NotFound):
-        client.get(levels[0])
+    cancel_then_delete(client, "study", study)
 
 
 def test_study_result_and_files(server, client, tmp_path):

@@ -9,18 +9,10 @@ import json
 
 import h5py
 import pytest
-from service_support import LiveServer, play_sweep_runs, tiny_request
+from client_support import cancel_then_delete
+from service_support import play_sweep_runs, tiny_request
 
-from runout.client import Conflict, JobTimeout, NotFound, ValidationFailed
-from service.settings import Settings
-
-
-@pytest.fixture
-def server(tmp_path):
-    settings = Settings(data_dir=tmp_path / ".runout", max_active_jobs_per_tenant=50,
-                        webhook_allowed_hosts=["127.0.0.1"])
-    with LiveServer(settings) as live:
-        yield live
+from runout.client import NotFound, ValidationFailed
 
 
 def sweep_body(values=(0.3, 0.6), seeds=(1,)):
@@ -48,19 +40,7 @@ def test_sweeps_submit_get_list_wait_cancel_delete(server, client):
     assert [s["id"] for s in client.iter_sweeps(created_before=created)] == [sweep["id"]]
     assert list(client.iter_studies()) == []  # a sweep is not a study
 
-    with pytest.raises(JobTimeout):
-        client.wait_sweep(sweep["id"], timeout_s=0.2, poll_s=0.05)
-    with pytest.raises(Conflict) as early:
-        client.sweep_result(sweep["id"])
-    assert early.value.state == "queued"
-    assert client.cancel_sweep(sweep["id"])["state"] == "cancelled"
-    assert client.wait_sweep(sweep["id"], timeout_s=10)["state"] == "cancelled"
-    assert {client.get(j["id"])["state"] for j in sweep["jobs"]} == {"cancelled"}
-    assert client.delete_sweep(sweep["id"]) is None  # ended: removed with its runs
-    with pytest.raises(NotFound):
-        client.get_sweep(sweep["id"])
-    with pytest.raises(NotFound):
-        client.get(sweep["jobs"][0]["id"])
+    cancel_then_delete(client, "sweep", sweep)
 
 
 def test_sweep_result_h5_and_charts(server, client, tmp_path):
@@ -98,3 +78,4 @@ def test_a_refused_sweep_names_the_field(client):
         client.submit_sweep(sweep_body(), notify_url="http://127.0.0.1:9/hook")  # the tenant has no secret
     assert refused.value.errors[0]["field"] == "notify.url"
     assert list(client.iter_sweeps()) == []
+

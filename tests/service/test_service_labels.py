@@ -164,30 +164,50 @@ def sweep(labels=None):
     return out if labels is None else {**out, "labels": labels}
 
 
-def test_sweeps_carry_labels_to_their_runs_and_list_by_label_and_created_range(server, a):
-    dam = post(a, "/v1/sweeps", sweep({"project": "dam-7", "stage": "design"}))
-    weir = post(a, "/v1/sweeps", sweep({"project": "weir"}))
-    plain = post(a, "/v1/sweeps", sweep())
+def parent_submission(server, collection: str):
+    """The POST path and a body builder (labels or none) of a parent of that collection; a
+    prediction's calibration is one that has succeeded."""
+    from test_service_calibrations import _succeeded_calibration, calibration_body
+
+    def with_labels(make):
+        return lambda labels=None: make() if labels is None else {**make(), "labels": labels}
+
+    if collection == "sweeps":
+        return "/v1/sweeps", sweep
+    if collection == "calibrations":
+        return "/v1/calibrations", with_labels(calibration_body)
+    done = _succeeded_calibration(server, "team-a")
+    return f"/v1/calibrations/{done}/predictions", with_labels(
+        lambda: {"scene": body(), "posterior_samples": 2, "seeds_per_sample": 1})
+
+
+@pytest.mark.parametrize("collection", ["sweeps", "calibrations", "predictions"])
+def test_parents_carry_labels_to_their_runs_and_list_by_label_and_created_range(server, a, collection):
+    path, make = parent_submission(server, collection)
+    listing = f"/v1/{collection}"
+    dam = post(a, path, make({"project": "dam-7", "stage": "design"}))
+    weir = post(a, path, make({"project": "weir"}))
+    plain = post(a, path, make())
     assert dam["labels"] == {"project": "dam-7", "stage": "design"} and plain["labels"] == {}
-    assert a.get(f"/v1/sweeps/{dam['id']}").json()["labels"] == dam["labels"]
-    for job in dam["jobs"]:  # each point run carries the sweep's labels
+    assert a.get(f"{listing}/{dam['id']}").json()["labels"] == dam["labels"]
+    for job in dam["jobs"]:  # each run carries its parent's labels
         assert a.get(job["links"]["self"]).json()["labels"] == dam["labels"]
     assert set(listed(a, kind="child", label="project:dam-7")) == {j["id"] for j in dam["jobs"]}
-    assert listed(a, "/v1/sweeps") == [plain["id"], weir["id"], dam["id"]]
-    assert listed(a, "/v1/sweeps", label="project:dam-7") == [dam["id"]]
-    assert listed(a, "/v1/sweeps", label=["project:dam-7", "stage:other"]) == []
-    assert listed(a, "/v1/studies", label="project:dam-7") == []  # a sweep is not a study
+    assert listed(a, listing) == [plain["id"], weir["id"], dam["id"]]
+    assert listed(a, listing, label="project:dam-7") == [dam["id"]]
+    assert listed(a, listing, label=["project:dam-7", "stage:other"]) == []
+    assert listed(a, "/v1/studies", label="project:dam-7") == []  # it is not a study
     t_weir = server.app.state.store.get_job(weir["id"]).created_at
-    assert listed(a, "/v1/sweeps", created_after=repr(t_weir)) == [plain["id"], weir["id"]]
-    assert listed(a, "/v1/sweeps", created_before=repr(t_weir)) == [dam["id"]]
-    page = a.get("/v1/sweeps", params={"label": "project:weir", "limit": 1, "created_before": repr(t_weir + 1e3)})
+    assert listed(a, listing, created_after=repr(t_weir)) == [plain["id"], weir["id"]]
+    assert listed(a, listing, created_before=repr(t_weir)) == [dam["id"]]
+    page = a.get(listing, params={"label": "project:weir", "limit": 1, "created_before": repr(t_weir + 1e3)})
     assert [s["id"] for s in page.json()["items"]] == [weir["id"]] and page.json()["next_cursor"] is None
-    assert_problem(a.get("/v1/sweeps", params={"label": "no-colon"}), 422)
-    # the sweep's labels and webhook sit at its top level; in its scene they are refused
+    assert_problem(a.get(listing, params={"label": "no-colon"}), 422)
+    # the parent's labels and webhook sit at its top level; in its scene they are refused
     for field, value in (("scene.labels", {"k": "v"}), ("scene.notify", {"url": "https://hooks.example.com/x"})):
-        refused = sweep()
+        refused = make()
         refused["scene"][field.split(".")[1]] = value
-        problem = assert_problem(a.post("/v1/sweeps", json=refused), 422)
+        problem = assert_problem(a.post(path, json=refused), 422)
         assert [e["field"] for e in problem["errors"]] == [field] and "top level" in problem["errors"][0]["message"]
 
 

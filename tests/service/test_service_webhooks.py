@@ -14,6 +14,8 @@ import pytest
 from service_support import (LiveServer, ServiceProcesses, assert_problem, play_sweep_runs, play_worker, tiny_request,
                              wait_until)
 
+from test_service_calibrations import assemble, calibration_body, play_round
+
 from runout.client import RunoutClient, verify_webhook_signature
 from service import auth, webhooks
 from service.settings import Settings
@@ -112,6 +114,13 @@ def tenant_client(server, tenant="team-a", secret=True):
     return client, (webhooks.rotate_secret(store, tenant) if secret else None)
 
 
+def the_one_post(receiver, secret) -> dict:
+    """The one webhook the receiver got, its signature checked: its body."""
+    [post] = receiver.posts
+    assert verify_webhook_signature(secret, post["body"], post["headers"]["X-Runout-Signature"])
+    return json.loads(post["body"])
+
+
 def test_submission_refuses_urls_the_service_may_not_call_naming_notify_url(tmp_path):
     with Receiver() as receiver, live(tmp_path / "1", webhook_allowed_hosts=[]) as server:
         a, _ = tenant_client(server)
@@ -123,6 +132,8 @@ def test_submission_refuses_urls_the_service_may_not_call_naming_notify_url(tmp_
                 assert problem["errors"][0]["type"] == kind and "RUNOUT_WEBHOOK_ALLOWED_HOSTS" in problem["detail"]
         study = {**with_notify(receiver.url), "levels_dt_fraction_of_tc": [0.05, 0.02]}
         assert assert_problem(a.post("/v1/studies", json=study), 422)["errors"][0]["field"] == "notify.url"
+        calibration = calibration_body(notify={"url": receiver.url})
+        assert assert_problem(a.post("/v1/calibrations", json=calibration), 422)["errors"][0]["field"] == "notify.url"
         assert server.app.state.store.list_jobs("team-a", kind="simulation", scope="any") == []
     with Receiver() as receiver, live(tmp_path / "2", webhook_allowed_hosts=["10.0.0.0/8"]) as server:
         a, _ = tenant_client(server)
@@ -168,9 +179,7 @@ def test_a_study_posts_its_resource_and_its_levels_post_nothing(tmp_path):
         assert all(c.notify is None and "notify" not in c.request for c in store.children(study["id"]))
         assert a.delete(f"/v1/studies/{study['id']}").status_code == 202  # queued: cancelled at once
         assert webhooks.deliver_due(store, server.app.state.settings) == {study["id"]: "delivered"}
-        [post] = receiver.posts
-        assert verify_webhook_signature(secret, post["body"], post["headers"]["X-Runout-Signature"])
-        sent = json.loads(post["body"])
+        sent = the_one_post(receiver, secret)
         assert sent["id"] == study["id"] and sent["kind"] == "study" and sent["state"] == "cancelled"
         assert sent["labels"] == {"p": "q"} and len(sent["jobs"]) == 2
         got = a.get(f"/v1/studies/{study['id']}").json()["notify"]
@@ -197,13 +206,46 @@ def test_a_sweep_posts_its_resource_once_assembled_and_its_runs_post_nothing(tmp
         assert webhooks.deliver_due(store, settings) == {}  # the runs have ended, the sweep has not
         execute_job(store, sweep["id"], settings.resolved_artifacts_dir, "test-worker")  # the assembly ends it
         assert webhooks.deliver_due(store, settings) == {sweep["id"]: "delivered"}
-        [post] = receiver.posts
-        assert verify_webhook_signature(secret, post["body"], post["headers"]["X-Runout-Signature"])
-        sent = json.loads(post["body"])
+        sent = the_one_post(receiver, secret)
         assert sent["id"] == sweep["id"] and sent["kind"] == "sweep" and sent["state"] == "succeeded"
         assert sent["labels"] == {"p": "q"} and [j["point"] for j in sent["jobs"]] == [0, 1]
         assert sent["links"]["result"] == f"/v1/sweeps/{sweep['id']}/result"
         assert a.get(f"/v1/sweeps/{sweep['id']}").json()["notify"]["state"] == "delivered"
+
+
+def test_a_calibration_and_its_prediction_post_their_resources_once_they_end(tmp_path):
+    """Each webhook is posted once its parent has ended (after the assembly that ends it,
+    on fake runs), its runs carrying the labels and posting nothing."""
+    with Receiver() as receiver, live(tmp_path) as server:
+        a, secret = tenant_client(server)
+        store, settings = server.app.state.store, server.app.state.settings
+        calibration = a.post("/v1/calibrations", json=calibration_body(labels={"p": "q"},
+                                                                       notify={"url": receiver.url})).json()
+        assert calibration["notify"]["state"] == "pending" and calibration["labels"] == {"p": "q"}
+        for _ in range(2):  # round 0, then the confirmation round the job driver adds
+            play_round(server, calibration, a)
+            assert webhooks.deliver_due(store, settings) == {}  # its runs have ended, the calibration has not
+            assemble(server, calibration["id"])
+        assert all(c.notify is None and c.labels == {"p": "q"} for c in store.children(calibration["id"]))
+        assert webhooks.deliver_due(store, settings) == {calibration["id"]: "delivered"}
+        sent = the_one_post(receiver, secret)
+        assert (sent["id"], sent["kind"], sent["state"]) == (calibration["id"], "calibration", "succeeded")
+        assert sent["labels"] == {"p": "q"} and len(sent["jobs"]) == 12
+        assert sent["links"]["result"] == f"/v1/calibrations/{calibration['id']}/result"
+
+        receiver.posts.clear()
+        body = {"scene": tiny_request(), "posterior_samples": 2, "seeds_per_sample": 1, "labels": {"p": "r"},
+                "notify": {"url": receiver.url}}
+        prediction = a.post(f"/v1/calibrations/{calibration['id']}/predictions", json=body).json()
+        assert all(c.notify is None and c.labels == {"p": "r"} for c in store.children(prediction["id"]))
+        play_round(server, prediction, a)
+        assert webhooks.deliver_due(store, settings) == {}
+        assemble(server, prediction["id"])
+        assert webhooks.deliver_due(store, settings) == {prediction["id"]: "delivered"}
+        sent = the_one_post(receiver, secret)
+        assert (sent["id"], sent["kind"], sent["state"]) == (prediction["id"], "prediction", "succeeded")
+        assert sent["labels"] == {"p": "r"} and [j["sample"] for j in sent["jobs"]] == [0, 1]
+        assert a.get(prediction["links"]["self"]).json()["notify"]["state"] == "delivered"
 
 
 def test_the_destination_is_checked_again_at_delivery(tmp_path):
