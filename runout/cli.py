@@ -316,18 +316,18 @@ def cmd_predict(args) -> int:
 
 
 def calibration_runs(spec) -> list[tuple[str, object]]:
-    """The runs a calibration is admitted by, as the service admits it: its first round and
-    the scene at every corner of the prior range (the dearest a later round may ask for)."""
-    from itertools import product
-
+    """The runs a calibration is admitted by, the ones the service admits it by: its first
+    round and the scene at every corner of the prior range (the dearest a later round may
+    ask for; service.calibration_jobs.prior_corners), each named."""
     from runout.calibration import propose
-    from runout.calibration.space import from_unit, run_request
+    from service.calibration_jobs import CALIBRATION_RUN, calibration_requests, prior_corners
 
-    first = [(f"first-round run ({_values(item['values'])}), seed {item['seed']}",
-              run_request(spec, item["values"], item["seed"])) for item in propose(spec, []).items]
-    corners = [from_unit(spec, u) for u in product((0.0, 1.0), repeat=len(spec.parameters))]
-    return first + [(f"the prior's corner ({_values(values)}), seed {spec.first_seed}",
-                     run_request(spec, values, spec.first_seed)) for values in corners]
+    def named(what: str, runs) -> list[tuple[str, object]]:
+        return [(f"{what} ({_values(item[CALIBRATION_RUN]['values'])}), seed {item[CALIBRATION_RUN]['seed']}",
+                 request) for request, item in runs]
+
+    return (named("first-round run", calibration_requests(spec, propose(spec, []).items))
+            + named("the prior's corner", prior_corners(spec)))
 
 
 def _values(values: dict) -> str:

@@ -66,15 +66,17 @@ def prediction_requests(request: PredictionRequest, items: list[dict]) -> list[t
     return [(prediction_request(request, item), {PREDICTION_RUN: item}) for item in items]
 
 
-def prior_corners(spec: CalibrationRequest) -> list[SimulationRequest]:
-    """The scene at every corner of the prior range (the dearest runs a later round may ask
-    for are bounded by them where the cost is monotonic in each parameter)."""
+def prior_corners(spec: CalibrationRequest) -> list[tuple[SimulationRequest, dict]]:
+    """The scene at every corner of the prior range, at the first seed, with its item (values,
+    seed) beside it as calibration_requests gives them: the dearest runs a later round may
+    ask for are bounded by them where the cost is monotonic in each parameter. The service
+    and `runout calibrate` are admitted by them."""
     from itertools import product
 
     from runout.calibration.space import from_unit
 
-    return [calibration_requests(spec, [{"values": from_unit(spec, u), "seed": spec.first_seed}])[0][0]
-            for u in product((0.0, 1.0), repeat=len(spec.parameters))]
+    return calibration_requests(spec, [{"values": from_unit(spec, u), "seed": spec.first_seed}
+                                       for u in product((0.0, 1.0), repeat=len(spec.parameters))])
 
 
 def admitted_at_run_time(requests: list[tuple[SimulationRequest, dict]], settings) -> list[tuple[dict, dict]]:

@@ -46,7 +46,7 @@ def _budget_within_limits(body: CalibrationRequest, settings) -> tuple[list[tupl
     first = propose(body, [])
     children, _ = children_within_limits(calibration_requests(body, first.items), settings, "calibration",
                                          "budget.max_runs")
-    dearest = max([cost for _, cost in children] + [cost_or_422(r, settings).as_dict() for r in prior_corners(body)],
+    dearest = max([cost for _, cost in children] + [cost_or_422(r, settings).as_dict() for r, _ in prior_corners(body)],
                   key=lambda cost: cost["particle_steps"])
     runs = body.budget.max_runs
     total = {"particle_steps": dearest["particle_steps"] * runs,
