@@ -70,7 +70,7 @@ def one(job: tuple) -> dict:
     body["run"]["settling"].update(settling)
     body["run"].update(run, seed=seed)
     if not collapse:
-        body["run"]["end_time_s"] = body["run"]["output_interval_s"]
+        body["run"]["end_time_s"] = 2 * body["run"]["output_interval_s"]  # just past the release
     request = SimulationRequest.model_validate(body)
     channel = request.scene.channel
     packing = {}
