@@ -40,6 +40,8 @@ FIELD_WORK_BYTES_PER_POINT = 16 * 8
 #: (12 x 8 bytes a particle) in base64 (4/3), plus the XML around them.
 VTK_BYTES_PER_PARTICLE = 128
 VTK_FRAME_OVERHEAD_BYTES = 2048
+#: One ParaView field frame (.vti): density, v_y, v_z (3 float64 a grid node) in base64.
+VTI_BYTES_PER_POINT = 32
 #: Small series kept in memory and in result.json per output frame (time, step, run-out,
 #: front, furthest, three energies, as Python floats and as JSON text).
 SERIES_BYTES_PER_FRAME = 512
@@ -105,7 +107,8 @@ def footprint(request: SimulationRequest, the_plan: Plan) -> Footprint:
     parts = {
         "fields": field_frames * (3 * points + 1) * FLOAT,
         "trajectories": traj_frames * (9 * n * FLOAT + 2 * FLOAT) + 2 * n * FLOAT,
-        "paraview": traj_frames * (VTK_BYTES_PER_PARTICLE * n + VTK_FRAME_OVERHEAD_BYTES),
+        "paraview": traj_frames * (VTK_BYTES_PER_PARTICLE * n + VTK_FRAME_OVERHEAD_BYTES)
+        + field_frames * (VTI_BYTES_PER_POINT * points + VTK_FRAME_OVERHEAD_BYTES),
         "profiles": frames * bins * FLOAT,
         "series": frames * SERIES_BYTES_PER_FRAME,
         "fixed": FIXED_OUTPUT_BYTES,

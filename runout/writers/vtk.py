@@ -30,11 +30,12 @@ release, so the gate is already gone in every frame shown: the file is static (i
 .pvd), the gate is drawn closed where it stood, and a Threshold on `gate` = 0 hides it.
 A scene without a reservoir has no gate cell.
 
-Why by hand: the `vtk` wheel's vtkXMLPolyDataWriter writes the same format, but it is a
-566 MB install, and on a 10,000-particle frame the hand-written file is as small (1.08 MB
-either way, zlib) and faster to write (37 ms against 52 ms, best of 15 on this 2-core
-machine; docs/architecture.md).
-The same holds for the field frames and the channel (benchmarks/bench_vtk_writers.py).
+Why by hand: the `vtk` wheel's XML writers write the same format, but it is a 566 MB
+install, and at the same compression (zlib level 1) every hand-written file is smaller
+and written in less CPU time: a 10,000-particle frame 1.084 MB in 21 ms against 1.086 MB
+in 25 ms, an 861 x 141 field frame 304 kB in 7.0 ms against 9.6 ms, the channel 1.7 kB
+against 3.3 kB (best of 30 on this 2-core machine; benchmarks/bench_vtk_writers.py,
+docs/architecture.md).
 Tests load every file with VTK's own reader where the wheel is installed.
 """
 
@@ -77,7 +78,8 @@ def encode_binary(array: np.ndarray) -> str:
 
 def encode_compressed(array: np.ndarray) -> str:
     """VTK's zlib-compressed inline form: base64(UInt64 block header) + base64(blocks)."""
-    data = np.ascontiguousarray(array, dtype=array.dtype.newbyteorder("<")).tobytes()
+    data = memoryview(np.ascontiguousarray(array, dtype=array.dtype.newbyteorder("<"))).cast("B")
+    # the blocks are views of the array: no copy before zlib's
     blocks = [data[i:i + BLOCK_BYTES] for i in range(0, len(data), BLOCK_BYTES)]
     compressed = [zlib.compress(block, ZLIB_LEVEL) for block in blocks]
     last = len(blocks[-1]) if blocks else 0
@@ -246,11 +248,11 @@ def write_fields(fields: FieldSeries, out_dir: str | os.PathLike, *, x_m: float 
     return [f"{PARAVIEW_DIR}/{name}" for name in [*names, FIELDS_INDEX_NAME]]
 
 
-def channel_vtp(length_m: float, width_m: float, height_m: float,
-                reservoir_length_m: float | None) -> bytes:
-    """The PolyData XML of the channel: one quad a wall of engine.walls.channel_walls (the
-    gate last, when there is one), each spanning the channel's other two extents, its
-    vertices ordered so that its normal points to the particles' side."""
+def channel_quads(length_m: float, width_m: float, height_m: float,
+                  reservoir_length_m: float | None) -> tuple[list, np.ndarray]:
+    """The walls of engine.walls.channel_walls (the gate last, when there is one) and their
+    quads' corners (4 a wall, (4 walls, 3)): each spans the channel's other two extents,
+    its vertices ordered so that its normal points to the particles' side."""
     walls = channel_walls(length_m, width_m, reservoir_length_m)
     extent = (float(width_m), float(length_m), float(height_m))
     points = []
@@ -263,6 +265,13 @@ def channel_vtp(length_m: float, width_m: float, height_m: float,
             point = [0.0, 0.0, 0.0]
             point[wall.axis], point[b], point[c] = wall.position_m, u * extent[b], v * extent[c]
             points.append(point)
+    return walls, np.array(points, dtype="<f8")
+
+
+def channel_vtp(length_m: float, width_m: float, height_m: float,
+                reservoir_length_m: float | None) -> bytes:
+    """The PolyData XML of the channel: a quad a wall (`channel_quads`) with cell data."""
+    walls, points = channel_quads(length_m, width_m, height_m, reservoir_length_m)
     n = len(walls)
     is_gate = np.array([w.name == "gate" for w in walls], dtype="u1")
     removed = np.where(is_gate == 1, 0.0, np.nan).astype("<f8")
@@ -276,7 +285,7 @@ def channel_vtp(length_m: float, width_m: float, height_m: float,
         _data_array("removed_at_s", removed),
         "</CellData>",
         "<Points>",
-        _data_array("position", np.array(points, dtype="<f8"), 3),
+        _data_array("position", points, 3),
         "</Points>",
         "<Polys>",
         _data_array("connectivity", np.arange(4 * n, dtype="<i8")),
