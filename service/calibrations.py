@@ -29,9 +29,9 @@ from .calibration_jobs import (CALIBRATION, CALIBRATION_JSON, PREDICTION, PREDIC
 from .deps import DispatcherDep, SettingsDep, StoreDep, TenantDep
 from .parents import add_parent_routes
 from .problems import validation_problem
-from .simulations import ERRORS, IdempotencyKey, cost_or_422, enqueue, notify_or_422
+from .simulations import ERRORS, IdempotencyKey, cost_or_422
 from .strict import StrictRoute
-from .studies import _resource, _succeeded, children_within_limits, too_large
+from .studies import _succeeded, children_within_limits, enqueue_parent, too_large
 
 router = APIRouter(prefix="/v1/calibrations", tags=["calibrations"], route_class=StrictRoute)
 predictions = APIRouter(prefix="/v1/predictions", tags=["calibrations"], route_class=StrictRoute)
@@ -59,11 +59,8 @@ def _budget_within_limits(body: CalibrationRequest, settings) -> tuple[list[tupl
 def submit_calibration(body: CalibrationRequest, response: Response, settings: SettingsDep, store: StoreDep,
                        dispatcher: DispatcherDep, tenant: TenantDep, idempotency_key: IdempotencyKey = None) -> dict:
     children, total = _budget_within_limits(body, settings)
-    notify_url = notify_or_422(body, settings, store, tenant)
-    calibration = enqueue(store, dispatcher, settings, tenant, body.model_dump(mode="json", exclude_none=True), total,
-                          response, idempotency_key, kind=CALIBRATION, children=children, labels=body.labels,
-                          notify_url=notify_url)
-    return _resource(store, calibration, settings)
+    return enqueue_parent(store, dispatcher, settings, tenant, body, body.model_dump(mode="json", exclude_none=True),
+                          CALIBRATION, children, total, response, idempotency_key)
 
 
 @router.post("/{calibration_id}/predictions", status_code=202, responses=ERRORS,
@@ -85,10 +82,8 @@ def submit_prediction(calibration_id: str, body: PredictionRequest, response: Re
                                              settings, "prediction", "posterior_samples")
     request = {"calibration_id": parent.id, "calibration_parameters": calibration["parameters"],
                "prediction": body.model_dump(mode="json", exclude_none=True)}
-    notify_url = notify_or_422(body, settings, store, tenant)
-    prediction = enqueue(store, dispatcher, settings, tenant, request, total, response, idempotency_key,
-                         kind=PREDICTION, children=children, labels=body.labels, notify_url=notify_url)
-    return _resource(store, prediction, settings)
+    return enqueue_parent(store, dispatcher, settings, tenant, body, request, PREDICTION, children, total, response,
+                          idempotency_key)
 
 
 add_parent_routes(router, CALIBRATION, "calibrations", CALIBRATION_JSON)

@@ -12,19 +12,14 @@ with them: service.studies.cancel_or_remove).
 from __future__ import annotations
 
 import inspect
-from typing import Annotated
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter
 
 from . import artifacts
 from .deps import SettingsDep, StoreDep, TenantDep
 from .problems import ProblemException
-from .simulations import (DELETE_RESPONSES, ERRORS, CreatedAfter, CreatedBefore, LabelQuery, State, file_response,
-                          get_and_head, owned_job)
-from .studies import _resource, _succeeded, cancel_or_remove, list_parents
-
-Limit = Annotated[int, Query(ge=1, le=100)]
-Cursor = Annotated[str | None, Query(max_length=200)]
+from .simulations import DELETE_RESPONSES, ERRORS, file_response, get_and_head, owned_job
+from .studies import _resource, _succeeded, add_list_route, cancel_or_remove
 
 
 def parent_plot(store, settings, job_id: str, tenant: str, kind: str, name: str):
@@ -57,11 +52,6 @@ def add_parent_routes(router: APIRouter, kind: str, plural: str, result_file: st
     param = f"{kind}_id"
     item = f"/{{{param}}}"
 
-    def listing(settings: SettingsDep, store: StoreDep, tenant: TenantDep, limit: Limit = 20, cursor: Cursor = None,
-                state: State | None = None, label: LabelQuery = None, created_after: CreatedAfter = None,
-                created_before: CreatedBefore = None) -> dict:
-        return list_parents(store, settings, tenant, kind, limit, cursor, state, label, created_after, created_before)
-
     def one(job_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep) -> dict:
         return _resource(store, owned_job(store, job_id, tenant, kind), settings)
 
@@ -77,8 +67,7 @@ def add_parent_routes(router: APIRouter, kind: str, plural: str, result_file: st
         resource). Ended with all its simulations: removed with their files (204; then 404)."""
         return cancel_or_remove(store, settings, owned_job(store, job_id, tenant, kind), tenant)
 
-    listing.__name__ = f"list_{plural}"
-    router.get("", responses=ERRORS, summary=f"The caller's {plural}, newest first")(listing)
+    add_list_route(router, kind, plural)
     router.get(item, responses=ERRORS, summary=f"One {kind}: state, progress, its jobs")(
         _named(one, param, f"get_{kind}"))
     get_and_head(router, item + "/result", responses=ERRORS, summary=result_file)(

@@ -69,23 +69,43 @@ def too_large(total: dict, settings, what: str, field: str) -> None:
                                                         "type": "limit_exceeded"}])
 
 
+def enqueue_parent(store: JobStore, dispatcher, settings, tenant: str, body, stored: dict, kind: str,
+                   children: list[tuple[dict, dict]], total: dict, response: Response,
+                   idempotency_key: str | None) -> dict:
+    """Store a parent (a study, a sweep, a calibration, a prediction: `stored`, its request as
+    kept) with its children and queue them; its labels and webhook are the top level of the
+    validated `body` (the webhook's URL checked first: 422 naming notify.url). Its resource."""
+    notify_url = notify_or_422(body, settings, store, tenant)
+    parent = enqueue(store, dispatcher, settings, tenant, stored, total, response, idempotency_key, kind=kind,
+                     children=children, labels=body.labels, notify_url=notify_url)
+    return _resource(store, parent, settings)
+
+
 @router.post("", status_code=202, responses=ERRORS, summary="Submit an error-against-run-time study")
 def submit_study(body: StudyRequest, response: Response, settings: SettingsDep, store: StoreDep,
                  dispatcher: DispatcherDep, tenant: TenantDep, idempotency_key: IdempotencyKey = None) -> dict:
     children, total = _limits_per_level(body, settings)
-    notify_url = notify_or_422(body, settings, store, tenant)
-    study = enqueue(store, dispatcher, settings, tenant, body.as_json(), total, response, idempotency_key,
-                    kind="study", children=children, labels=body.labels, notify_url=notify_url)
-    return _resource(store, study, settings)
+    return enqueue_parent(store, dispatcher, settings, tenant, body, body.as_json(), "study", children, total,
+                          response, idempotency_key)
 
 
-@router.get("", responses=ERRORS, summary="The caller's studies, newest first")
-def list_studies(settings: SettingsDep, store: StoreDep, tenant: TenantDep,
-                 limit: Annotated[int, Query(ge=1, le=100)] = 20,
-                 cursor: Annotated[str | None, Query(max_length=200)] = None,
-                 state: State | None = None, label: LabelQuery = None,
-                 created_after: CreatedAfter = None, created_before: CreatedBefore = None) -> dict:
-    return list_parents(store, settings, tenant, "study", limit, cursor, state, label, created_after, created_before)
+Limit = Annotated[int, Query(ge=1, le=100)]
+Cursor = Annotated[str | None, Query(max_length=200)]
+
+
+def add_list_route(router: APIRouter, kind: str, plural: str) -> None:
+    """GET "" of a parent's collection: one page of the caller's parents of `kind`, newest
+    first, filtered by state, labels and the created range (list_parents)."""
+    def listing(settings: SettingsDep, store: StoreDep, tenant: TenantDep, limit: Limit = 20, cursor: Cursor = None,
+                state: State | None = None, label: LabelQuery = None, created_after: CreatedAfter = None,
+                created_before: CreatedBefore = None) -> dict:
+        return list_parents(store, settings, tenant, kind, limit, cursor, state, label, created_after, created_before)
+
+    listing.__name__ = listing.__qualname__ = f"list_{plural}"
+    router.get("", responses=ERRORS, summary=f"The caller's {plural}, newest first")(listing)
+
+
+add_list_route(router, "study", "studies")
 
 
 def list_parents(store: JobStore, settings, tenant: str, kind: str, limit: int, cursor: str | None,

@@ -14,9 +14,7 @@ Reading, listing (label and created filters), cancelling and deleting work as fo
 
 from __future__ import annotations
 
-from typing import Annotated
-
-from fastapi import APIRouter, Query, Response
+from fastapi import APIRouter, Response
 
 from api_schemas.sweep import SweepRequest
 from runout.sweep import point_requests
@@ -24,10 +22,9 @@ from runout.sweep import point_requests
 from .deps import DispatcherDep, SettingsDep, StoreDep, TenantDep
 from .parents import parent_plot
 from .resources import SWEEP_H5, SWEEP_JSON, SWEEPS
-from .simulations import (DELETE_RESPONSES, ERRORS, CreatedAfter, CreatedBefore, IdempotencyKey, LabelQuery, State,
-                          enqueue, file_response, get_and_head, notify_or_422, owned_job)
+from .simulations import DELETE_RESPONSES, ERRORS, IdempotencyKey, file_response, get_and_head, owned_job
 from .strict import StrictRoute
-from .studies import _resource, _succeeded, cancel_or_remove, children_within_limits, list_parents
+from .studies import _resource, _succeeded, add_list_route, cancel_or_remove, children_within_limits, enqueue_parent
 
 router = APIRouter(prefix=SWEEPS, tags=["sweeps"], route_class=StrictRoute)
 KIND = "sweep"
@@ -45,20 +42,11 @@ def _limits_per_point(body: SweepRequest, settings) -> tuple[list[tuple[dict, di
 def submit_sweep(body: SweepRequest, response: Response, settings: SettingsDep, store: StoreDep,
                  dispatcher: DispatcherDep, tenant: TenantDep, idempotency_key: IdempotencyKey = None) -> dict:
     children, total = _limits_per_point(body, settings)
-    notify_url = notify_or_422(body, settings, store, tenant)
-    sweep = enqueue(store, dispatcher, settings, tenant, body.model_dump(mode="json", exclude_none=True), total,
-                    response, idempotency_key, kind=KIND, children=children, labels=body.labels,
-                    notify_url=notify_url)
-    return _resource(store, sweep, settings)
+    return enqueue_parent(store, dispatcher, settings, tenant, body, body.model_dump(mode="json", exclude_none=True),
+                          KIND, children, total, response, idempotency_key)
 
 
-@router.get("", responses=ERRORS, summary="The caller's sweeps, newest first")
-def list_sweeps(settings: SettingsDep, store: StoreDep, tenant: TenantDep,
-                limit: Annotated[int, Query(ge=1, le=100)] = 20,
-                cursor: Annotated[str | None, Query(max_length=200)] = None,
-                state: State | None = None, label: LabelQuery = None,
-                created_after: CreatedAfter = None, created_before: CreatedBefore = None) -> dict:
-    return list_parents(store, settings, tenant, KIND, limit, cursor, state, label, created_after, created_before)
+add_list_route(router, KIND, "sweeps")
 
 
 @router.get("/{sweep_id}", responses=ERRORS, summary="One sweep: state, progress, its jobs")
