@@ -56,6 +56,40 @@ def test_run_writes_all_files_with_the_contract_paths(tiny_run):
         np.testing.assert_allclose(h5["observables/runout_m/value"][()], summary["runout"]["length_m"])
 
 
+def test_paraview_fields_and_channel_match_result_h5(tiny_run):
+    """The streamed fields reach ParaView: every .vti frame fields.pvd lists equals
+    result.h5's, and channel.vtp spans the scene's channel with its gate."""
+    import xml.etree.ElementTree as ET
+
+    vtk = pytest.importorskip("vtkmodules.vtkIOXML")
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+
+    entries = ET.parse(tiny_run / "paraview" / "fields.pvd").getroot().findall("Collection/DataSet")
+    channel = tiny()["scene"]["channel"]
+    with h5py.File(tiny_run / "result.h5", "r") as h5:
+        fields = h5["fields"]
+        assert [float(e.get("timestep")) for e in entries] == fields["time_s"][()].tolist()
+        nz, ny = fields["density_kg_m3"].shape[1:]
+        for frame, entry in enumerate(entries):
+            reader = vtk.vtkXMLImageDataReader()
+            reader.SetFileName(str(tiny_run / "paraview" / entry.get("file")))
+            reader.Update()
+            image = reader.GetOutput()
+            assert image.GetDimensions() == (1, ny, nz)
+            assert image.GetOrigin()[0] == channel["width_m"] / 2
+            for name in ("density_kg_m3", "vy_m_s", "vz_m_s"):
+                np.testing.assert_array_equal(
+                    vtk_to_numpy(image.GetPointData().GetArray(name)).reshape(nz, ny),
+                    fields[name][frame])
+    reader = vtk.vtkXMLPolyDataReader()
+    reader.SetFileName(str(tiny_run / "paraview" / "channel.vtp"))
+    reader.Update()
+    walls = reader.GetOutput()
+    assert walls.GetNumberOfPolys() == 6
+    np.testing.assert_allclose(walls.GetBounds(), (0, channel["width_m"], 0, channel["length_m"],
+                                                   0, channel["height_m"]))
+
+
 def test_only_what_was_asked_is_computed_and_stored(tmp_path):
     req = SimulationRequest.model_validate(tiny(outputs=["runout"]))
     summary = run_request(req, tmp_path)
