@@ -251,7 +251,7 @@ def write_fields(fields: FieldSeries, out_dir: str | os.PathLike, *, x_m: float 
 def channel_quads(length_m: float, width_m: float, height_m: float,
                   reservoir_length_m: float | None) -> tuple[list, np.ndarray]:
     """The walls of engine.walls.channel_walls (the gate last, when there is one) and their
-    quads' corners (4 a wall, (4 walls, 3)): each spans the channel's other two extents,
+    quads' corners, (4 x walls, 3), four a wall: each spans the channel's other two extents,
     its vertices ordered so that its normal points to the particles' side."""
     walls = channel_walls(length_m, width_m, reservoir_length_m)
     extent = (float(width_m), float(length_m), float(height_m))
