@@ -58,9 +58,8 @@ def _budget_within_limits(body: CalibrationRequest, settings) -> tuple[list[tupl
 @router.post("", status_code=202, responses=ERRORS, summary="Submit a calibration (parameters from lab measurements)")
 def submit_calibration(body: CalibrationRequest, response: Response, settings: SettingsDep, store: StoreDep,
                        dispatcher: DispatcherDep, tenant: TenantDep, idempotency_key: IdempotencyKey = None) -> dict:
-    children, total = _budget_within_limits(body, settings)
-    return enqueue_parent(store, dispatcher, settings, tenant, body, body.model_dump(mode="json", exclude_none=True),
-                          CALIBRATION, children, total, response, idempotency_key)
+    return enqueue_parent(store, dispatcher, settings, tenant, body, CALIBRATION, _budget_within_limits(body, settings),
+                          response, idempotency_key)
 
 
 @router.post("/{calibration_id}/predictions", status_code=202, responses=ERRORS,
@@ -78,12 +77,12 @@ def submit_prediction(calibration_id: str, body: PredictionRequest, response: Re
     if problems:
         raise validation_problem([{"field": "scene", "in": "body", "type": "parameter_path", "message": m}
                                   for m in problems])
-    children, total = children_within_limits(prediction_requests(body, prediction_items(calibration, body)),
-                                             settings, "prediction", "posterior_samples")
+    admitted = children_within_limits(prediction_requests(body, prediction_items(calibration, body)),
+                                      settings, "prediction", "posterior_samples")
     request = {"calibration_id": parent.id, "calibration_parameters": calibration["parameters"],
                "prediction": body.model_dump(mode="json", exclude_none=True)}
-    return enqueue_parent(store, dispatcher, settings, tenant, body, request, PREDICTION, children, total, response,
-                          idempotency_key)
+    return enqueue_parent(store, dispatcher, settings, tenant, body, PREDICTION, admitted, response, idempotency_key,
+                          stored=request)
 
 
 add_parent_routes(router, CALIBRATION, "calibrations", CALIBRATION_JSON)

@@ -69,14 +69,18 @@ def too_large(total: dict, settings, what: str, field: str) -> None:
                                                         "type": "limit_exceeded"}])
 
 
-def enqueue_parent(store: JobStore, dispatcher, settings, tenant: str, body, stored: dict, kind: str,
-                   children: list[tuple[dict, dict]], total: dict, response: Response,
-                   idempotency_key: str | None) -> dict:
-    """Store a parent (a study, a sweep, a calibration, a prediction: `stored`, its request as
-    kept) with its children and queue them; its labels and webhook are the top level of the
-    validated `body` (the webhook's URL checked first: 422 naming notify.url). Its resource."""
+def enqueue_parent(store: JobStore, dispatcher, settings, tenant: str, body, kind: str,
+                   admitted: tuple[list[tuple[dict, dict]], dict], response: Response,
+                   idempotency_key: str | None, stored: dict | None = None) -> dict:
+    """Store a parent (a study, a sweep, a calibration, a prediction) with its children and
+    queue them: `admitted` is (children, total) as children_within_limits gives them,
+    `stored` the request as kept (default: the validated `body` as JSON). Its labels and
+    webhook are the top level of `body` (the webhook's URL checked first: 422 naming
+    notify.url). Its resource."""
+    children, total = admitted
     notify_url = notify_or_422(body, settings, store, tenant)
-    parent = enqueue(store, dispatcher, settings, tenant, stored, total, response, idempotency_key, kind=kind,
+    parent = enqueue(store, dispatcher, settings, tenant, body.model_dump(mode="json", exclude_none=True)
+                     if stored is None else stored, total, response, idempotency_key, kind=kind,
                      children=children, labels=body.labels, notify_url=notify_url)
     return _resource(store, parent, settings)
 
@@ -84,8 +88,7 @@ def enqueue_parent(store: JobStore, dispatcher, settings, tenant: str, body, sto
 @router.post("", status_code=202, responses=ERRORS, summary="Submit an error-against-run-time study")
 def submit_study(body: StudyRequest, response: Response, settings: SettingsDep, store: StoreDep,
                  dispatcher: DispatcherDep, tenant: TenantDep, idempotency_key: IdempotencyKey = None) -> dict:
-    children, total = _limits_per_level(body, settings)
-    return enqueue_parent(store, dispatcher, settings, tenant, body, body.as_json(), "study", children, total,
+    return enqueue_parent(store, dispatcher, settings, tenant, body, "study", _limits_per_level(body, settings),
                           response, idempotency_key)
 
 

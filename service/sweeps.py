@@ -41,9 +41,8 @@ def _limits_per_point(body: SweepRequest, settings) -> tuple[list[tuple[dict, di
 @router.post("", status_code=202, responses=ERRORS, summary="Submit a sweep (design charts)")
 def submit_sweep(body: SweepRequest, response: Response, settings: SettingsDep, store: StoreDep,
                  dispatcher: DispatcherDep, tenant: TenantDep, idempotency_key: IdempotencyKey = None) -> dict:
-    children, total = _limits_per_point(body, settings)
-    return enqueue_parent(store, dispatcher, settings, tenant, body, body.model_dump(mode="json", exclude_none=True),
-                          KIND, children, total, response, idempotency_key)
+    return enqueue_parent(store, dispatcher, settings, tenant, body, KIND, _limits_per_point(body, settings),
+                          response, idempotency_key)
 
 
 add_list_route(router, KIND, "sweeps")
