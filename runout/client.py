@@ -114,6 +114,60 @@ def _list_params(state, limit, cursor, labels, created_after, created_before, **
     return out
 
 
+def _submitter(collection: str, doc: str):
+    """submit_<kind>(request, idempotency_key=None, *, labels=None, notify_url=None) of a
+    parent posted to /v1/<collection>: its resource."""
+    def submit(self, request: Any, idempotency_key: str | None = None, *, labels: Mapping[str, str] | None = None,
+               notify_url: str | None = None) -> dict:
+        return self._submit(f"/v1/{collection}", request, idempotency_key, labels, notify_url)
+
+    submit.__doc__ = doc
+    return submit
+
+
+def _parent_calls(collection: str, kind: str, result_file: str, poll_s: float = 0.5) -> tuple:
+    """The calls every parent of simulations has, written once for studies, sweeps,
+    calibrations and predictions: get_<kind>, list_<collection> (one page), iter_<collection>
+    (every page), wait_<kind>, <kind>_result and cancel_<kind> (also delete_<kind>)."""
+    base = f"/v1/{collection}"
+
+    def get(self, job_id: str) -> dict:
+        return self._json("GET", f"{base}/{job_id}")
+
+    def listing(self, state: str | None = None, limit: int = 20, cursor: str | None = None, *,
+                labels: Mapping[str, str] | None = None, created_after: float | str | datetime | None = None,
+                created_before: float | str | datetime | None = None) -> dict:
+        return self._json("GET", base, params=_list_params(state, limit, cursor, labels, created_after,
+                                                           created_before))
+
+    def every(self, state: str | None = None, *, page_size: int = 100, **filters) -> Iterator[dict]:
+        return self._pages(getattr(self, f"list_{collection}"), {"state": state, "limit": page_size, **filters})
+
+    def wait(self, job_id: str, on_progress: Callable[[dict], None] | None = None, timeout_s: float | None = None,
+             poll_s: float = poll_s) -> dict:
+        return self._wait(getattr(self, f"get_{kind}"), job_id, on_progress, timeout_s, poll_s)
+
+    def result(self, job_id: str) -> dict:
+        return self._json("GET", f"{base}/{job_id}/result")
+
+    def cancel(self, job_id: str) -> dict | None:
+        return self._delete(f"{base}/{job_id}")
+
+    docs = {get: (f"get_{kind}", f"The {kind} resource: state, progress, its runs in `jobs`."),
+            listing: (f"list_{collection}", f"One page `{{items, next_cursor}}` of {collection}, newest first; filters: "
+                      "state, labels (every key: value must match), created_after <= created < created_before "
+                      "(epoch seconds, RFC 3339 text or an aware datetime)."),
+            every: (f"iter_{collection}", f"Every one of the {collection} that list_{collection}'s filters select, "
+                    "page after page."),
+            wait: (f"wait_{kind}", f"Poll until the {kind} has ended (JobTimeout after timeout_s); the final resource."),
+            result: (f"{kind}_result", f"{result_file} of a succeeded {kind} (Conflict before that)."),
+            cancel: (f"cancel_{kind}", f"DELETE: an active {kind} is cancelled with its runs (its resource); an "
+                     "ended one is removed with them and their files (None).")}
+    for call, (name, doc) in docs.items():
+        call.__name__, call.__doc__ = name, doc
+    return get, listing, every, wait, result, cancel
+
+
 _BY_STATUS = {401: Unauthorized, 404: NotFound, 409: Conflict, 413: PayloadTooLarge, 422: ValidationFailed}
 
 
@@ -235,32 +289,11 @@ class RunoutClient:
     delete = cancel
 
     # -- studies -----------------------------------------------------------------------
-    def submit_study(self, request: Any, idempotency_key: str | None = None, *,
-                     labels: Mapping[str, str] | None = None, notify_url: str | None = None) -> dict:
-        """Queue a study (a StudyRequest or its JSON dict); the study resource."""
-        return self._submit("/v1/studies", request, idempotency_key, labels, notify_url)
+    submit_study = _submitter("studies", "Queue a study (a StudyRequest or its JSON dict); the study resource.")
 
-    def get_study(self, study_id: str) -> dict:
-        return self._json("GET", f"/v1/studies/{study_id}")
-
-    def list_studies(self, state: str | None = None, limit: int = 20, cursor: str | None = None, *,
-                     labels: Mapping[str, str] | None = None, created_after: float | str | datetime | None = None,
-                     created_before: float | str | datetime | None = None) -> dict:
-        """One page `{items, next_cursor}` of studies, newest first (filters as list_simulations)."""
-        params = _list_params(state, limit, cursor, labels, created_after, created_before)
-        return self._json("GET", "/v1/studies", params=params)
-
-    def iter_studies(self, state: str | None = None, *, page_size: int = 100, **filters) -> Iterator[dict]:
-        return self._pages(self.list_studies, {"state": state, "limit": page_size, **filters})
-
-    def wait_study(self, study_id: str, on_progress: Callable[[dict], None] | None = None,
-                   timeout_s: float | None = None, poll_s: float = 0.5) -> dict:
-        """Poll until the study has ended; the final study resource."""
-        return self._wait(self.get_study, study_id, on_progress, timeout_s, poll_s)
-
-    def study_result(self, study_id: str) -> dict:
-        """study.json of a succeeded study (Conflict before that)."""
-        return self._json("GET", f"/v1/studies/{study_id}/result")
+    get_study, list_studies, iter_studies, wait_study, study_result, cancel_study = _parent_calls(
+        "studies", "study", "study.json")
+    delete_study = cancel_study
 
     def download_study_h5(self, study_id: str, path: str | Path) -> Path:
         return self._download(f"/v1/studies/{study_id}/result.h5", path)
@@ -268,49 +301,14 @@ class RunoutClient:
     def download_study_plot(self, study_id: str, path: str | Path, name: str = "work_precision") -> Path:
         return self._download(f"/v1/studies/{study_id}/plots/{name}.png", path)
 
-    def cancel_study(self, study_id: str) -> dict | None:
-        """DELETE: an active study is cancelled with its simulations (its resource); an
-        ended one is removed with them and their files (None)."""
-        return self._delete(f"/v1/studies/{study_id}")
-
-    delete_study = cancel_study
-
     # -- sweeps ------------------------------------------------------------------------
-    def submit_sweep(self, request: Any, idempotency_key: str | None = None, *,
-                     labels: Mapping[str, str] | None = None, notify_url: str | None = None) -> dict:
-        """Queue a sweep (a SweepRequest or its JSON dict: scene, parameters, seeds); the sweep
-        resource, one simulation job a point and seed in its `jobs`. `labels` and `notify_url`
-        are the sweep's own (its top level), and its point runs carry the labels."""
-        return self._submit("/v1/sweeps", request, idempotency_key, labels, notify_url)
+    submit_sweep = _submitter("sweeps", """Queue a sweep (a SweepRequest or its JSON dict: scene, parameters,
+        seeds); the sweep resource, one simulation job a point and seed in its `jobs`. `labels` and
+        `notify_url` are the sweep's own (its top level), and its point runs carry the labels.""")
 
-    def get_sweep(self, sweep_id: str) -> dict:
-        return self._json("GET", f"/v1/sweeps/{sweep_id}")
-
-    def wait_sweep(self, sweep_id: str, on_progress: Callable[[dict], None] | None = None,
-                   timeout_s: float | None = None, poll_s: float = 0.5) -> dict:
-        """Poll until the sweep has ended; the final sweep resource."""
-        return self._wait(self.get_sweep, sweep_id, on_progress, timeout_s, poll_s)
-
-    def cancel_sweep(self, sweep_id: str) -> dict | None:
-        """DELETE: an active sweep is cancelled with its runs (its resource); an ended one is
-        removed with them and their files (None)."""
-        return self._delete(f"/v1/sweeps/{sweep_id}")
-
+    get_sweep, list_sweeps, iter_sweeps, wait_sweep, sweep_result, cancel_sweep = _parent_calls(
+        "sweeps", "sweep", "sweep.json (the points, the fit)")
     delete_sweep = cancel_sweep
-
-    def list_sweeps(self, state: str | None = None, limit: int = 20, cursor: str | None = None, *,
-                    labels: Mapping[str, str] | None = None, created_after: float | str | datetime | None = None,
-                    created_before: float | str | datetime | None = None) -> dict:
-        """One page `{items, next_cursor}` of sweeps, newest first (filters as list_studies)."""
-        return self._json("GET", "/v1/sweeps", params=_list_params(state, limit, cursor, labels, created_after,
-                                                                   created_before))
-
-    def iter_sweeps(self, state: str | None = None, *, page_size: int = 100, **filters) -> Iterator[dict]:
-        return self._pages(self.list_sweeps, {"state": state, "limit": page_size, **filters})
-
-    def sweep_result(self, sweep_id: str) -> dict:
-        """sweep.json of a succeeded sweep: the points, the fit (Conflict before that)."""
-        return self._json("GET", f"/v1/sweeps/{sweep_id}/result")
 
     def download_sweep_h5(self, sweep_id: str, path: str | Path) -> Path:
         return self._download(f"/v1/sweeps/{sweep_id}/result.h5", path)
@@ -332,46 +330,17 @@ class RunoutClient:
         return folder
 
     # -- calibrations and predictions (issue 12) -----------------------------------------
-    def submit_calibration(self, request: Any, idempotency_key: str | None = None, *,
-                           labels: Mapping[str, str] | None = None, notify_url: str | None = None) -> dict:
-        """Queue a calibration (a CalibrationRequest or its JSON dict); the calibration
-        resource, its first round of runs in `jobs`. `labels` and `notify_url` are the
-        calibration's own (its top level), and every run of it carries the labels."""
-        return self._submit("/v1/calibrations", request, idempotency_key, labels, notify_url)
+    submit_calibration = _submitter("calibrations", """Queue a calibration (a CalibrationRequest or its JSON
+        dict); the calibration resource, its first round of runs in `jobs`. `labels` and `notify_url` are
+        the calibration's own (its top level), and every run of it carries the labels.""")
 
-    def get_calibration(self, calibration_id: str) -> dict:
-        return self._json("GET", f"/v1/calibrations/{calibration_id}")
-
-    def list_calibrations(self, state: str | None = None, limit: int = 20, cursor: str | None = None, *,
-                          labels: Mapping[str, str] | None = None,
-                          created_after: float | str | datetime | None = None,
-                          created_before: float | str | datetime | None = None) -> dict:
-        """One page `{items, next_cursor}` of calibrations, newest first (filters as list_studies)."""
-        return self._json("GET", "/v1/calibrations", params=_list_params(state, limit, cursor, labels, created_after,
-                                                                         created_before))
-
-    def iter_calibrations(self, state: str | None = None, *, page_size: int = 100, **filters) -> Iterator[dict]:
-        return self._pages(self.list_calibrations, {"state": state, "limit": page_size, **filters})
-
-    def wait_calibration(self, calibration_id: str, on_progress: Callable[[dict], None] | None = None,
-                         timeout_s: float | None = None, poll_s: float = 1.0) -> dict:
-        """Poll until the calibration has ended (all its rounds); the final resource."""
-        return self._wait(self.get_calibration, calibration_id, on_progress, timeout_s, poll_s)
-
-    def calibration_result(self, calibration_id: str) -> dict:
-        """calibration.json of a succeeded calibration (Conflict before that)."""
-        return self._json("GET", f"/v1/calibrations/{calibration_id}/result")
+    (get_calibration, list_calibrations, iter_calibrations, wait_calibration, calibration_result,
+     cancel_calibration) = _parent_calls("calibrations", "calibration", "calibration.json", poll_s=1.0)
+    delete_calibration = cancel_calibration
 
     def download_calibration_plot(self, calibration_id: str, path: str | Path, name: str = "posterior") -> Path:
         """`posterior` or `observables` (links.plots of the resource) as a PNG file."""
         return self._download(f"/v1/calibrations/{calibration_id}/plots/{name}.png", path)
-
-    def delete_calibration(self, calibration_id: str) -> dict | None:
-        """DELETE: an active calibration is cancelled with its runs (its resource); an ended
-        one is removed with them and their files (None)."""
-        return self._delete(f"/v1/calibrations/{calibration_id}")
-
-    cancel_calibration = delete_calibration
 
     def submit_prediction(self, calibration_id: str, request: Any, idempotency_key: str | None = None, *,
                           labels: Mapping[str, str] | None = None, notify_url: str | None = None) -> dict:
@@ -385,38 +354,13 @@ class RunoutClient:
         return self._submit(f"/v1/calibrations/{calibration_id}/predictions", body, idempotency_key, labels,
                             notify_url)
 
-    def get_prediction(self, prediction_id: str) -> dict:
-        """The prediction resource: state, progress, its runs (draw, values, seed)."""
-        return self._json("GET", f"/v1/predictions/{prediction_id}")
-
-    def list_predictions(self, state: str | None = None, limit: int = 20, cursor: str | None = None, *,
-                         labels: Mapping[str, str] | None = None,
-                         created_after: float | str | datetime | None = None,
-                         created_before: float | str | datetime | None = None) -> dict:
-        """One page `{items, next_cursor}` of predictions, newest first (filters as list_studies)."""
-        return self._json("GET", "/v1/predictions", params=_list_params(state, limit, cursor, labels, created_after,
-                                                                        created_before))
-
-    def iter_predictions(self, state: str | None = None, *, page_size: int = 100, **filters) -> Iterator[dict]:
-        return self._pages(self.list_predictions, {"state": state, "limit": page_size, **filters})
-
-    def prediction_result(self, prediction_id: str) -> dict:
-        """prediction.json: each quantity with its interval split into parameters and seed scatter."""
-        return self._json("GET", f"/v1/predictions/{prediction_id}/result")
-
-    def wait_prediction(self, prediction_id: str, on_progress: Callable[[dict], None] | None = None,
-                        timeout_s: float | None = None, poll_s: float = 1.0) -> dict:
-        """Poll until the prediction has ended; the final resource."""
-        return self._wait(self.get_prediction, prediction_id, on_progress, timeout_s, poll_s)
+    (get_prediction, list_predictions, iter_predictions, wait_prediction, prediction_result,
+     cancel_prediction) = _parent_calls("predictions", "prediction", "prediction.json (each quantity with its "
+                                        "interval split into parameters and seed scatter)", poll_s=1.0)
+    delete_prediction = cancel_prediction
 
     def download_prediction_plot(self, prediction_id: str, path: str | Path) -> Path:
         return self._download(f"/v1/predictions/{prediction_id}/plots/prediction.png", path)
-
-    def delete_prediction(self, prediction_id: str) -> dict | None:
-        """DELETE: cancel an active prediction with its runs, or remove an ended one (None)."""
-        return self._delete(f"/v1/predictions/{prediction_id}")
-
-    cancel_prediction = delete_prediction
 
     # -- results -----------------------------------------------------------------------
     def result(self, job_id: str) -> dict:
