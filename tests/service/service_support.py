@@ -88,6 +88,16 @@ def play_sweep_runs(server, sweep: dict) -> None:
         (root / job["id"] / "result.json").write_text(json.dumps(POINT_RESULT))
 
 
+def cancelled_with_its_jobs(client, parent: dict) -> dict:
+    """DELETE of a queued parent (a study, a sweep, ...): 202, it and every job of it cancelled;
+    the answer's body."""
+    response = client.delete(parent["links"]["self"])
+    assert response.status_code == 202
+    body = response.json()
+    assert body["state"] == "cancelled" and {j["state"] for j in body["jobs"]} == {"cancelled"}
+    return body
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from service_support import LiveServer, assert_problem, tiny_request
+from service_support import LiveServer, assert_problem, cancelled_with_its_jobs, tiny_request
 
 from service import auth
 from service.settings import Settings
@@ -60,10 +60,7 @@ def test_study_result_before_it_exists_is_409_and_others_get_404(server, clients
 def test_cancelling_a_study_cancels_its_jobs(server, clients):
     a, _ = clients
     study = a.post("/v1/studies", json=study_body()).json()
-    response = a.delete(f"/v1/studies/{study['id']}")
-    assert response.status_code == 202
-    assert response.json()["state"] == "cancelled"
-    assert {j["state"] for j in response.json()["jobs"]} == {"cancelled"}
+    cancelled_with_its_jobs(a, study)
 
 
 def test_invalid_studies_are_refused_with_the_field(clients):

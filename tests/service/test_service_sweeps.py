@@ -8,7 +8,8 @@ import json
 import h5py
 import httpx
 import pytest
-from service_support import LiveServer, ServiceProcesses, assert_problem, play_sweep_runs, tiny_request, wait_until
+from service_support import (LiveServer, ServiceProcesses, assert_problem, cancelled_with_its_jobs, play_sweep_runs,
+                             tiny_request, wait_until)
 from test_service_studies import clients, server  # noqa: F401 (the same fixtures: two tenants, one active job)
 
 from service import auth, models
@@ -59,10 +60,7 @@ def test_every_sweep_endpoint_is_isolated_between_tenants(server, clients):
 def test_deleting_a_sweep_cancels_its_jobs_then_removes_them(server, clients):
     a, _ = clients
     sweep = a.post("/v1/sweeps", json=sweep_body()).json()
-    response = a.delete(f"/v1/sweeps/{sweep['id']}")
-    assert response.status_code == 202
-    assert response.json()["state"] == "cancelled"
-    assert {j["state"] for j in response.json()["jobs"]} == {"cancelled"}
+    cancelled_with_its_jobs(a, sweep)
     for job in sweep["jobs"]:
         assert a.get(job["links"]["self"]).json()["state"] == "cancelled"
     assert a.delete(f"/v1/sweeps/{sweep['id']}").status_code == 204  # ended: removed with its jobs
