@@ -56,6 +56,26 @@ def check_runs_limits(runs, what: str, field: str, total=sum) -> None:
               f"{settings.max_particle_steps:.4g} (raise RUNOUT_MAX_PARTICLE_STEPS or pass --ignore-limits)")
 
 
+def admitted_out(args, runs, what: str, field: str, total=sum):
+    """The out folder (created) and the --jobs of a local study, sweep, calibration or
+    prediction: `--out` checked first, then, unless --ignore-limits, its runs (`runs()`:
+    (name, request)) admitted as the service admits them (check_runs_limits)."""
+    from runout.cores import available_cores
+
+    prepare_out(args.out, create=False)
+    if not args.ignore_limits:
+        check_runs_limits(runs(), what, field, total)
+    jobs = getattr(args, "jobs", None)
+    return prepare_out(args.out), available_cores() if jobs is None else jobs
+
+
+def printed_as_json(args, result) -> bool:
+    """With --json the result is printed as the one JSON document on stdout, and nothing else is."""
+    if args.json:
+        print_json(result)
+    return bool(args.json)
+
+
 def cmd_run(args) -> int:
     request = load_request(args.preset, args.scene, overrides=args.set or ())
     with _threads_setting(args.threads):
@@ -171,20 +191,16 @@ def cmd_presets(args) -> int:
 
 def cmd_study(args) -> int:
     from api_schemas import StudyRequest
+    from runout.study import level_requests
     from runout.study_runner import run_study_locally
 
     request = load_request(args.preset, args.scene, model=StudyRequest, overrides=args.set or ())
-    prepare_out(args.out, create=False)
-    if not args.ignore_limits:
-        from runout.study import level_requests
-
-        check_runs_limits([(f"level dt_fraction_of_tc={level:g}, seed {seed}", run)
-                           for level, seed, run in level_requests(request)], "study", "levels_dt_fraction_of_tc")
-    out = prepare_out(args.out)
+    out, _ = admitted_out(args, lambda: [(f"level dt_fraction_of_tc={level:g}, seed {seed}", run)
+                                         for level, seed, run in level_requests(request)],
+                          "study", "levels_dt_fraction_of_tc")
     with working(args, request) as progress:
         result = run_study_locally(request, out, progress=progress)
-    if args.json:
-        print_json(result)
+    if printed_as_json(args, result):
         return EXIT_OK
     for row in result["levels"]:
         print(f"dt=t_c*{row['dt_fraction_of_tc']:<6g} wall={row['wall_time_s']:7.1f} s  "
@@ -196,20 +212,14 @@ def cmd_study(args) -> int:
 def cmd_sweep(args) -> int:
     from api_schemas.sweep import SweepRequest
     from engine.errors import SimulationFailed
-    from runout.cores import available_cores
+    from runout.sweep import point_requests
     from runout.sweep_runner import run_sweep_locally
 
     request = load_request(args.preset, args.scene, model=SweepRequest, overrides=args.set or ())
-    prepare_out(args.out, create=False)
-    if not args.ignore_limits:
-        from runout.sweep import point_requests
-
-        points = request.points()
-        check_runs_limits([(f"point {index} ({', '.join(f'{k}={v:g}' for k, v in points[index].items())}), "
-                            f"seed {seed}", run) for index, seed, run in point_requests(request)],
-                          "sweep", "parameters")
-    out = prepare_out(args.out)
-    jobs = args.jobs if args.jobs is not None else available_cores()
+    points = request.points()
+    out, jobs = admitted_out(args, lambda: [
+        (f"point {index} ({', '.join(f'{k}={v:g}' for k, v in points[index].items())}), seed {seed}", run)
+        for index, seed, run in point_requests(request)], "sweep", "parameters")
 
     def progress(done: int, total: int, wall_s: float) -> None:
         print(f"sweep: {done}/{total} runs done, {wall_s:.1f} s", file=sys.stderr, flush=True)
@@ -218,8 +228,7 @@ def cmd_sweep(args) -> int:
         result = run_sweep_locally(request, out, jobs=jobs, progress=None if args.quiet else progress)
     except SimulationFailed as exc:
         _fail(f"a run of the sweep failed at t={exc.time_s:.4g} s: {exc.reason} ({exc.quantity})", EXIT_FAILED)
-    if args.json:
-        print_json(result)
+    if printed_as_json(args, result):
         return EXIT_OK
     for p in result["points"]:
         values = "  ".join(f"{k}={v:g}" for k, v in p["values"].items())
@@ -238,21 +247,15 @@ def cmd_calibrate(args) -> int:
     from api_schemas.calibration import CalibrationRequest
     from runout.calibration import CalibrationFailed
     from runout.calibration.local import CALIBRATION_JSON, calibrate_locally
-    from runout.cores import available_cores
 
     spec = load_request(None, args.spec, model=CalibrationRequest, overrides=args.set or ())
-    prepare_out(args.out, create=False)
-    if not args.ignore_limits:
-        check_runs_limits(calibration_runs(spec), "calibration", "budget.max_runs",
-                          total=lambda steps: max(steps) * spec.budget.max_runs)
-    out = prepare_out(args.out)
-    jobs = args.jobs if args.jobs is not None else available_cores()
+    out, jobs = admitted_out(args, lambda: calibration_runs(spec), "calibration", "budget.max_runs",
+                             total=lambda steps: max(steps) * spec.budget.max_runs)
     try:
         result = calibrate_locally(spec, out, jobs, log=None if args.quiet or args.json else _log_line)
     except CalibrationFailed as exc:
         _fail(f"the calibration failed: {exc}", EXIT_FAILED)
-    if args.json:
-        print_json(result)
+    if printed_as_json(args, result):
         return EXIT_OK
     for p in result["parameters"]:
         print(f"{p['path']} = {p['estimate']:.4g}  68%: [{p['interval_68'][0]:.4g}, {p['interval_68'][1]:.4g}]"
@@ -274,9 +277,8 @@ def cmd_predict(args) -> int:
 
     from api_schemas.calibration import PredictionRequest
     from runout.calibration.local import CALIBRATION_JSON, PREDICTION_JSON, predict_locally
-    from runout.calibration.prediction import check_paths
+    from runout.calibration.prediction import check_paths, prediction_items, prediction_request
     from runout.cli_common import describe_validation_error, read_scene_file
-    from runout.cores import available_cores
 
     path = Path(args.calibration) / CALIBRATION_JSON
     if not path.is_file():
@@ -296,18 +298,12 @@ def cmd_predict(args) -> int:
     problems = check_paths(calibration, request)
     if problems:
         _fail("the target scene cannot take the calibrated parameters:\n  " + "\n  ".join(problems))
-    prepare_out(args.out, create=False)
-    if not args.ignore_limits:
-        from runout.calibration.prediction import prediction_items, prediction_request
-
-        check_runs_limits([(f"posterior draw {item['sample']} ({_values(item['values'])}), seed {item['seed']}",
-                            prediction_request(request, item)) for item in prediction_items(calibration, request)],
-                          "prediction", "posterior_samples")
-    out = prepare_out(args.out)
-    jobs = args.jobs if args.jobs is not None else available_cores()
+    out, jobs = admitted_out(args, lambda: [
+        (f"posterior draw {item['sample']} ({_values(item['values'])}), seed {item['seed']}",
+         prediction_request(request, item)) for item in prediction_items(calibration, request)],
+        "prediction", "posterior_samples")
     result = predict_locally(calibration, request, out, jobs, log=None if args.quiet or args.json else _log_line)
-    if args.json:
-        print_json(result)
+    if printed_as_json(args, result):
         return EXIT_OK
     for q in result["quantities"]:
         print(q["sentence"])

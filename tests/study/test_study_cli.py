@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from api_schemas import StudyResult
-from runout.cli import main
+from tests.cli_support import run_on_spec
 
 CONTRACT = ("dt_s", "dt_fraction_of_tc", "wall_time_s", "particle_steps", "runout_m",
             "runout_error_m", "runout_seed_spread_m")
@@ -29,12 +29,7 @@ TINY = {
 
 @pytest.fixture(scope="module")
 def study_dir(tmp_path_factory):
-    root = tmp_path_factory.mktemp("study")
-    scene = root / "tiny.json"
-    scene.write_text(json.dumps(TINY))
-    out = root / "out"
-    assert main(["study", str(scene), "--out", str(out), "--quiet"]) == 0
-    return out
+    return run_on_spec(tmp_path_factory.mktemp("study"), "study", TINY, "--quiet")
 
 
 def test_study_json_contract(study_dir):

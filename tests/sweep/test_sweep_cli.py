@@ -10,6 +10,7 @@ import pytest
 
 from api_schemas.sweep import SweepResult
 from runout.cli import main
+from tests.cli_support import run_on_spec
 
 from .conftest import TINY
 
@@ -18,12 +19,7 @@ SPEC = {"scene": TINY, "parameters": [{"path": "aspect_ratio", "values": [0.5, 1
 
 @pytest.fixture(scope="module")
 def sweep_dir(tmp_path_factory):
-    root = tmp_path_factory.mktemp("sweep")
-    spec = root / "spec.json"
-    spec.write_text(json.dumps(SPEC))
-    out = root / "out"
-    assert main(["sweep", str(spec), "--out", str(out), "--quiet", "--jobs", "2"]) == 0
-    return out
+    return run_on_spec(tmp_path_factory.mktemp("sweep"), "sweep", SPEC, "--quiet", "--jobs", "2")
 
 
 def test_sweep_json_contract(sweep_dir):
