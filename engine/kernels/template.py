@@ -468,6 +468,61 @@ def kick_range(i0, i1, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass,
 
 
 @njit(cache=True, parallel=THREADED)
+def kick_kick_drift(pos, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass, gravity,
+                    pos_ref, dt):
+    """The end of one step and the start of the next in one pass over the particles:
+    half_kick ending a step, half_kick starting the next, drift. Each particle's arithmetic
+    and each sum's order are those of the three calls, so the trajectory is bitwise theirs;
+    the arrays are read once instead of three times. Returns (power at the end of the
+    step, power at the start of the next, largest squared displacement)."""
+    n = vel.shape[0]
+    if THREADED:
+        n_blocks = (n + BLOCK - 1) // BLOCK
+        p_end = np.zeros(n_blocks)
+        p_start = np.zeros(n_blocks)
+        part = np.zeros(n_blocks)
+        for b in prange(n_blocks):
+            p_end[b], p_start[b], part[b] = kick_kick_drift_range(
+                b * BLOCK, min(n, (b + 1) * BLOCK), pos, vel, omg, frc, trq, inv_mass,
+                inv_inertia, half_dt, mass, gravity, pos_ref, dt)
+        power_end = 0.0
+        power_start = 0.0
+        worst = 0.0
+        for b in range(n_blocks):
+            power_end += p_end[b]
+            power_start += p_start[b]
+            worst = max(worst, part[b])
+        return power_end, power_start, worst
+    return kick_kick_drift_range(0, n, pos, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt,
+                                 mass, gravity, pos_ref, dt)
+
+
+@njit(cache=True)
+def kick_kick_drift_range(i0, i1, pos, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass,
+                          gravity, pos_ref, dt):
+    """kick_range (power before), kick_range (power after) and drift_range, particle by
+    particle, for the particles in [i0, i1)."""
+    power_end = 0.0
+    power_start = 0.0
+    worst = 0.0
+    for i in range(i0, i1):
+        a = half_dt * inv_mass[i]
+        b = half_dt * inv_inertia[i]
+        for c in range(3):
+            power_end += (frc[i, c] - mass[i] * gravity[c]) * vel[i, c] + trq[i, c] * omg[i, c]
+        for c in range(3):
+            vel[i, c] += a * frc[i, c]
+            omg[i, c] += b * trq[i, c]
+        for c in range(3):
+            vel[i, c] += a * frc[i, c]
+            omg[i, c] += b * trq[i, c]
+        for c in range(3):
+            power_start += (frc[i, c] - mass[i] * gravity[c]) * vel[i, c] + trq[i, c] * omg[i, c]
+        worst = max(worst, drift_range(i, i + 1, pos, vel, pos_ref, dt))
+    return power_end, power_start, worst
+
+
+@njit(cache=True, parallel=THREADED)
 def drift(pos, vel, pos_ref, dt):
     """x += v dt; returns the largest squared displacement since the last list build."""
     n = pos.shape[0]
@@ -504,6 +559,8 @@ def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mas
             gravity, dt, skin, stats):
     """Velocity Verlet for n_steps: half kick, drift, [rebuild], forces, half kick.
 
+    Between two steps of one call the closing half kick and the next step's half kick and
+    drift run as one pass (kick_kick_drift), bitwise the same as the three calls.
     Returns (status, steps_done). On OVERFLOW the current step is half done (kicked and
     drifted, list not rebuilt): the caller grows the list buffers, rebuilds, and calls
     again with resume_midstep=True.
@@ -511,15 +568,21 @@ def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mas
     half_dt = 0.5 * dt
     limit_sq = (0.5 * skin) ** 2
     done = 0
+    started = False  # this step's opening kick and drift done by the last step's fused pass
+    power_next = 0.0
+    worst_next = 0.0
     while done < n_steps:
-        if not resume_midstep:
-            power_start = half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass,
-                                    gravity, True)
-            worst = drift(pos, vel, pos_ref, dt)
-        else:  # the caller already kicked and drifted this step
+        if resume_midstep:  # the caller already kicked and drifted this step
             power_start = stats[ST_PENDING_POWER]
             worst = limit_sq + 1.0
             resume_midstep = False
+        elif started:
+            power_start = power_next
+            worst = worst_next
+        else:
+            power_start = half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass,
+                                    gravity, True)
+            worst = drift(pos, vel, pos_ref, dt)
         if worst > limit_sq:
             count = rebuild(pos, rad, skin, nb_start, nb_j, hist, pflag, scratch_start,
                             scratch_j, scratch_hist, scratch_flag, pos_ref, inc_start, inc_p)
@@ -530,8 +593,14 @@ def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mas
         compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist, pflag,
                        inc_start, inc_p, slot, w_axis, w_pos, w_sign, whist, wflag, law, wlaw,
                        gravity, dt, stats)
-        power_end = half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass, gravity,
-                              False)
+        if done + 1 < n_steps:
+            power_end, power_next, worst_next = kick_kick_drift(
+                pos, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass, gravity, pos_ref,
+                dt)
+            started = True
+        else:
+            power_end = half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass,
+                                  gravity, False)
         stats[ST_CONTACT_WORK] += half_dt * (power_start + power_end)
         done += 1
         stats[ST_STEPS] += 1.0
@@ -543,7 +612,11 @@ def build_pairs(pos, rad, skin, out_start, out_j):
     """Verlet list i<j with d < r_i + r_j + skin from a cell list; per-i lists sorted by j.
 
     Cells have the edge 2 r_max + skin, so every candidate is in the 27 surrounding
-    cells for any size ratio. Returns the pair count, or -(needed) if out_j is too small.
+    cells for any size ratio. The particles are counting-sorted into their cells and each
+    pair of cells is visited once (a cell, then its 13 forward neighbours: half the
+    candidates of a full 27-cell sweep); each pair found goes to the row of its smaller
+    index, and the rows are sorted. Returns the pair count, or -(needed) if out_j is too
+    small.
     """
     n = pos.shape[0]
     if n == 0:
@@ -574,53 +647,114 @@ def build_pairs(pos, rad, skin, out_start, out_j):
         if total <= 4 * n + 64:
             break
         h *= 1.5
-    head = np.full(total, -1, dtype=np.int64)
-    nxt = np.empty(n, dtype=np.int64)
-    cell = np.empty((n, 3), dtype=np.int64)
-    for i in range(n - 1, -1, -1):
-        for c in range(3):
-            cell[i, c] = min(dims[c] - 1, int((pos[i, c] - lo[c]) / h))
-        k = (cell[i, 0] * dims[1] + cell[i, 1]) * dims[2] + cell[i, 2]
-        nxt[i] = head[k]
-        head[k] = i
-    cap = out_j.shape[0]
-    count = 0
-    buf = np.empty(64, dtype=np.int64)
+    d0, d1, d2 = dims[0], dims[1], dims[2]
+    # counting sort into cells, ascending index within a cell
+    cid = np.empty(n, dtype=np.int64)
+    cstart = np.zeros(total + 1, dtype=np.int64)
     for i in range(n):
-        out_start[i] = count
-        m = 0
-        for ox in range(max(0, cell[i, 0] - 1), min(dims[0], cell[i, 0] + 2)):
-            for oy in range(max(0, cell[i, 1] - 1), min(dims[1], cell[i, 1] + 2)):
-                for oz in range(max(0, cell[i, 2] - 1), min(dims[2], cell[i, 2] + 2)):
-                    j = head[(ox * dims[1] + oy) * dims[2] + oz]
-                    while j >= 0:
-                        if j > i:
-                            dx = pos[i, 0] - pos[j, 0]
-                            dy = pos[i, 1] - pos[j, 1]
-                            dz = pos[i, 2] - pos[j, 2]
-                            cut = rad[i] + rad[j] + skin
+        cx = min(d0 - 1, int((pos[i, 0] - lo[0]) / h))
+        cy = min(d1 - 1, int((pos[i, 1] - lo[1]) / h))
+        cz = min(d2 - 1, int((pos[i, 2] - lo[2]) / h))
+        k = (cx * d1 + cy) * d2 + cz
+        cid[i] = k
+        cstart[k + 1] += 1
+    for k in range(total):
+        cstart[k + 1] += cstart[k]
+    fill = cstart[:total].copy()
+    member = np.empty(n, dtype=np.int64)
+    cpos = np.empty((n, 4))
+    for i in range(n):
+        q = fill[cid[i]]
+        fill[cid[i]] += 1
+        member[q] = i
+        cpos[q, 0] = pos[i, 0]
+        cpos[q, 1] = pos[i, 1]
+        cpos[q, 2] = pos[i, 2]
+        cpos[q, 3] = rad[i]
+    # the 13 forward neighbour offsets (the other 13 are their negatives)
+    offs = np.empty((13, 3), dtype=np.int64)
+    m = 0
+    for ox in range(-1, 2):
+        for oy in range(-1, 2):
+            for oz in range(-1, 2):
+                if 9 * ox + 3 * oy + oz > 0:
+                    offs[m, 0] = ox
+                    offs[m, 1] = oy
+                    offs[m, 2] = oz
+                    m += 1
+    # pairs as found, into the rows of their smaller index afterwards
+    # (int32: 8 bytes a pair found, about 64 a particle, while the list is built)
+    cap_tmp = 8 * n + 64
+    pa = np.empty(cap_tmp, dtype=np.int32)
+    pb = np.empty(cap_tmp, dtype=np.int32)
+    found = 0
+    for cx in range(d0):
+        for cy in range(d1):
+            for cz in range(d2):
+                k = (cx * d1 + cy) * d2 + cz
+                s0 = cstart[k]
+                s1 = cstart[k + 1]
+                if s0 == s1:
+                    continue
+                for o in range(-1, 13):
+                    if o < 0:
+                        k2 = k
+                    else:
+                        ex = cx + offs[o, 0]
+                        ey = cy + offs[o, 1]
+                        ez = cz + offs[o, 2]
+                        if ex < 0 or ex >= d0 or ey < 0 or ey >= d1 or ez < 0 or ez >= d2:
+                            continue
+                        k2 = (ex * d1 + ey) * d2 + ez
+                    t1 = cstart[k2 + 1]
+                    for a in range(s0, s1):
+                        xa = cpos[a, 0]
+                        ya = cpos[a, 1]
+                        za = cpos[a, 2]
+                        ra = cpos[a, 3]
+                        b0 = a + 1 if o < 0 else cstart[k2]
+                        for b in range(b0, t1):
+                            dx = xa - cpos[b, 0]
+                            dy = ya - cpos[b, 1]
+                            dz = za - cpos[b, 2]
+                            cut = ra + cpos[b, 3] + skin  # rad[i] + rad[j] + skin, as ever
                             if dx * dx + dy * dy + dz * dz < cut * cut:
-                                if m == buf.shape[0]:
-                                    bigger = np.empty(2 * m, dtype=np.int64)
-                                    bigger[:m] = buf
-                                    buf = bigger
-                                buf[m] = j
-                                m += 1
-                        j = nxt[j]
-        # insertion sort: lists are short
-        for a in range(1, m):
-            v = buf[a]
+                                if found == cap_tmp:
+                                    cap_tmp *= 2
+                                    bigger = np.empty(cap_tmp, dtype=np.int32)
+                                    bigger[:found] = pa[:found]
+                                    pa = bigger
+                                    bigger = np.empty(cap_tmp, dtype=np.int32)
+                                    bigger[:found] = pb[:found]
+                                    pb = bigger
+                                pa[found] = member[a]
+                                pb[found] = member[b]
+                                found += 1
+    for i in range(n + 1):
+        out_start[i] = 0
+    for f in range(found):
+        out_start[min(pa[f], pb[f]) + 1] += 1
+    for i in range(n):
+        out_start[i + 1] += out_start[i]
+    cap = out_j.shape[0]
+    if found > cap:
+        return -found
+    cursor = out_start[:n].copy()
+    for f in range(found):
+        i = min(pa[f], pb[f])
+        out_j[cursor[i]] = max(pa[f], pb[f])
+        cursor[i] += 1
+    # insertion sort of each row: rows are short
+    for i in range(n):
+        r0 = out_start[i]
+        for a in range(r0 + 1, out_start[i + 1]):
+            v = out_j[a]
             b = a - 1
-            while b >= 0 and buf[b] > v:
-                buf[b + 1] = buf[b]
+            while b >= r0 and out_j[b] > v:
+                out_j[b + 1] = out_j[b]
                 b -= 1
-            buf[b + 1] = v
-        for a in range(m):
-            if count < cap:
-                out_j[count] = buf[a]
-            count += 1
-    out_start[n] = count
-    return count if count <= cap else -count
+            out_j[b + 1] = v
+    return found
 
 
 @njit(cache=True, parallel=THREADED)
