@@ -219,7 +219,8 @@ def test_rounds_are_added_by_the_job_driver_then_the_result_and_a_prediction(ser
     assert set(done["links"]["plots"]) == {"posterior", "observables"} and "result_h5" not in done["links"]
     assert a.get(done["links"]["plots"]["posterior"]).content[:8] == PNG
     result = a.get(done["links"]["result"]).json()
-    assert result["runs"] and len(result["runs"]) == 12 and result["cost"]["elapsed_s"] > 0
+    assert result["runs"] and len(result["runs"]) == 12
+    assert result["cost"]["runs"] == 12 and result["cost"]["failed_runs"] == 0  # what it cost, in runs
     lo, hi = result["parameters"][0]["interval_95"]
     assert 0.2 <= lo < result["parameters"][0]["estimate"] < hi <= 0.8  # run-out 0.1 at friction ~ 0.5
     assert 0.4 < result["parameters"][0]["estimate"] < 0.6

@@ -30,11 +30,13 @@ def reference(sim) -> float:
     m = sim.nb_start[-1]
     i = np.repeat(np.arange(sim.particle_count), np.diff(sim.nb_start))
     j = sim.nb_j[:m]
-    delta = sim.rad[i] + sim.rad[j] - np.linalg.norm(sim.pos[i] - sim.pos[j], axis=1)
-    e = springs(sim.law, delta[delta > 0], sim.hist[:m][delta > 0])
+    overlap_m = sim.rad[i] + sim.rad[j] - np.linalg.norm(sim.pos[i] - sim.pos[j], axis=1)
+    touching = overlap_m > 0
+    e = springs(sim.law, overlap_m[touching], sim.hist[:m][touching])
     for w, (axis, pos, sign) in enumerate(zip(sim.w_axis, sim.w_pos, sim.w_sign)):
-        d = sim.rad - sign * (sim.pos[:, axis] - pos)
-        e += springs(sim.wall_law or sim.law, d[d > 0], sim.whist[d > 0, w])
+        overlap_m = sim.rad - sign * (sim.pos[:, axis] - pos)  # a particle's penetration of wall w
+        touching = overlap_m > 0
+        e += springs(sim.wall_law or sim.law, overlap_m[touching], sim.whist[touching, w])
     return e
 
 
