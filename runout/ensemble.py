@@ -179,28 +179,49 @@ def summary_of(request: SimulationRequest) -> dict:
         return run_request(request, Path(scratch), write_files=False)
 
 
-def _child_request(index: int, request_json: dict) -> dict:
-    summary = summary_of(SimulationRequest.model_validate(request_json))
+def attempt(request: SimulationRequest) -> dict:
+    """One run that may fail without ending its batch: {"summary": result.json tree} or, when
+    an engine guard tripped, {"error": what tripped}; with "wall_time_s" either way."""
+    from engine.errors import SimulationFailed
+
+    t0 = time.perf_counter()
+    try:
+        outcome = {"summary": summary_of(request)}
+    except SimulationFailed as exc:
+        outcome = {"error": f"{exc.reason} ({exc.quantity}) at t = {exc.time_s:.4g} s"}
+    return {**outcome, "wall_time_s": time.perf_counter() - t0}
+
+
+#: What each of run_requests' runs computes: its summary (a failure ends the batch), or its
+#: attempt (a tripped guard is an answer, as a calibration needs).
+_ONE_RUN = {"summary": summary_of, "attempt": attempt}
+
+
+def _child_request(index: int, request_json: dict, kind: str) -> dict:
+    result = _ONE_RUN[kind](SimulationRequest.model_validate(request_json))
     if _progress_queue is not None:
-        _progress_queue.put((index, summary))
-    return summary
+        _progress_queue.put((index, result))
+    return result
 
 
 def run_requests(requests: list[SimulationRequest], jobs: int, *,
-                 on_done: Callable[[int, dict], None] | None = None) -> list[dict]:
+                 on_done: Callable[[int, dict], None] | None = None, keep_going: bool = False) -> list[dict]:
     """The result summaries (run_request, no files) of independent requests, in their
     order, up to `jobs` of them at once in forked processes (in this process for one job
-    or one request). `on_done(index, summary)` is called in this process as each one
-    ends. The first failure is raised; the requests not started by then are dropped."""
+    or one request). `on_done(index, result)` is called in this process as each one
+    ends. The first failure is raised; the requests not started by then are dropped.
+    With `keep_going`, each result is the run's `attempt` instead, and a run whose guard
+    tripped does not stop the others."""
     from .pipeline import features_of, scene_laws
 
+    kind = "attempt" if keep_going else "summary"
     if jobs <= 1 or len(requests) <= 1:
-        summaries = []
+        results = []
         for i, request in enumerate(requests):
-            summaries.append(summary_of(request))
+            results.append(_ONE_RUN[kind](request))
             if on_done is not None:
-                on_done(i, summaries[-1])
-        return summaries
+                on_done(i, results[-1])
+        return results
     for request in {features_of(*scene_laws(r)): r for r in requests}.values():
         _load_kernels(request)  # before the fork: the children inherit the loaded kernels
     context = multiprocessing.get_context("fork")
@@ -216,7 +237,7 @@ def run_requests(requests: list[SimulationRequest], jobs: int, *,
         workers = min(jobs, len(requests))
         with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_child_init,
                                  initargs=(updates, max(1, available_cores() // workers))) as pool:
-            futures = [pool.submit(_child_request, i, r.as_json()) for i, r in enumerate(requests)]
+            futures = [pool.submit(_child_request, i, r.as_json(), kind) for i, r in enumerate(requests)]
             reader.start()  # after the forks
             return _gather(futures)
     finally:

@@ -1,9 +1,10 @@
 """The CLI's drivers: `runout calibrate` and `runout predict` with DEM runs in a process pool.
 
 Each forward run is an ordinary single-seed `SimulationRequest` (`space.run_request`) run
-by `runout.pipeline.run_request` without files; its result.json tree is reduced to the
-calibration's observables (`observables.extract`). The kernels are loaded before the pool
-forks, so no child compiles. After every batch the runs so far are written to
+by `runout.pipeline.run_request` without files, in the one process pool of independent
+runs (`runout.ensemble.run_requests`, which loads the kernels before it forks and gives
+each process its share of the cores); its result.json tree is reduced to the
+calibration's observables (`observables.extract`). After every batch the runs so far are written to
 `DIR/runs.json` (atomically), and a calibration started again on the same DIR with the
 same spec resumes from them (`propose` is a pure function of the spec and the runs).
 """
@@ -11,11 +12,8 @@ same spec resumes from them (`propose` is a pure function of the spec and the ru
 from __future__ import annotations
 
 import json
-import multiprocessing
 import sys
-import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Callable
 
@@ -34,36 +32,13 @@ OBSERVABLES_PNG = "observables.png"
 PREDICTION_PNG = "prediction.png"
 
 
-def _one(request_json: dict) -> dict:
-    """One forward run in a child: its result.json tree (without files) or its failure."""
-    from engine.errors import SimulationFailed
-    from runout.pipeline import run_request
-
-    request = SimulationRequest.model_validate(request_json)
-    t0 = time.perf_counter()
-    try:
-        with tempfile.TemporaryDirectory() as tmp:
-            summary = run_request(request, Path(tmp), write_files=False)
-    except SimulationFailed as exc:
-        return {"error": f"{exc.reason} ({exc.quantity}) at t = {exc.time_s:.4g} s",
-                "wall_time_s": time.perf_counter() - t0}
-    return {"summary": summary, "wall_time_s": time.perf_counter() - t0}
-
-
 def run_requests(requests: list[SimulationRequest], jobs: int) -> list[dict]:
-    """Every request once, up to `jobs` at a time; {"summary" | "error", "wall_time_s"} each.
-    Unlike runout.ensemble.run_requests, a failed run (a guard tripped) is an answer, not
-    the end: a calibration leaves it out and goes on."""
-    from runout.pipeline import _load_kernels, features_of, scene_laws
+    """Every request once, up to `jobs` at a time; {"summary" | "error", "wall_time_s"} each
+    (runout.ensemble.attempt): a failed run (a guard tripped) is an answer, not the end, so
+    a calibration leaves it out and goes on."""
+    from runout.ensemble import run_requests as run_all
 
-    for request in {features_of(*scene_laws(r)): r for r in requests}.values():
-        _load_kernels(request)  # before the fork: the children inherit the loaded kernels
-    bodies = [r.as_json() for r in requests]
-    if jobs <= 1 or len(requests) == 1:
-        return [_one(b) for b in bodies]
-    with ProcessPoolExecutor(max_workers=min(jobs, len(bodies)),
-                             mp_context=multiprocessing.get_context("fork")) as pool:
-        return list(pool.map(_one, bodies))
+    return run_all(requests, jobs, keep_going=True)
 
 
 def evaluate_items(spec: CalibrationRequest, items: list[dict], jobs: int) -> list[dict]:
