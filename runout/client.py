@@ -19,8 +19,6 @@ the `X-Runout-Signature` of a webhook the service sent (`notify.url`).
 
 from __future__ import annotations
 
-import hashlib
-import hmac
 import json
 import time
 from datetime import datetime
@@ -28,6 +26,8 @@ from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping
 
 import httpx
+
+from api_schemas import webhook_signature
 
 FINAL_STATES = ("succeeded", "failed", "cancelled")
 
@@ -88,10 +88,7 @@ def verify_webhook_signature(secret: str, body: bytes, header: str | None) -> bo
     """Whether a webhook's `X-Runout-Signature` header (`sha256=<hex>`) is the HMAC-SHA256
     of its raw `body` under the tenant's webhook secret; constant-time. Check the raw bytes
     as received, before parsing the JSON."""
-    if not header or not isinstance(body, (bytes, bytearray)):
-        return False
-    expected = "sha256=" + hmac.new(secret.encode(), bytes(body), hashlib.sha256).hexdigest()
-    return hmac.compare_digest(expected.encode(), header.strip().encode())
+    return webhook_signature.verify(secret, body, header)
 
 
 def _timestamp(value: float | str | datetime | None) -> str | None:

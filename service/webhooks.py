@@ -30,8 +30,6 @@ attempt, after resolving the name anew (DNS may have changed):
 
 from __future__ import annotations
 
-import hashlib
-import hmac
 import ipaddress
 import json
 import logging
@@ -44,23 +42,19 @@ from urllib.parse import urlsplit
 
 import httpx
 
+from api_schemas.webhook_signature import SIGNATURE_HEADER, sign
+
 from .resources import PARENT_KINDS, job_resource, study_resource
 from .store import Job, JobStore
 
 log = logging.getLogger(__name__)
 
-SIGNATURE_HEADER = "X-Runout-Signature"
 CLAIM_MARGIN_S = 30.0  # a claimed delivery is held this long beyond the POST timeout
 BATCH = 20  # deliveries taken per pass
 
 
 def new_secret() -> str:
     return "whsec_" + secrets.token_urlsafe(32)
-
-
-def sign(secret: str, body: bytes) -> str:
-    """The X-Runout-Signature value of `body`."""
-    return "sha256=" + hmac.new(secret.encode(), body, hashlib.sha256).hexdigest()
 
 
 def rotate_secret(store: JobStore, tenant: str) -> str:
@@ -229,8 +223,3 @@ def start_delivery_thread(settings, stop: threading.Event) -> threading.Thread:
     thread = threading.Thread(target=delivery_loop, args=(settings, stop), name="webhooks", daemon=True)
     thread.start()
     return thread
-
-
-def verify(secret: str, body: bytes, header: str | None) -> bool:
-    """Whether `header` is the signature of `body` under `secret` (constant-time)."""
-    return header is not None and hmac.compare_digest(sign(secret, body), header.strip())
