@@ -21,32 +21,19 @@ from typing import Any, Literal
 
 from pydantic import Field, model_validator
 
-from .limits import Range, bounded
+from .limits import (CALIBRATION_CONFIRMATION_RUNS, CALIBRATION_MAX_RUNS, CALIBRATION_MIN_RELATIVE_SHRINK,
+                     CALIBRATION_PARAMETERS, CALIBRATION_POINTS_PER_ROUND, CALIBRATION_PROFILE_POINTS,
+                     CALIBRATION_SEEDS_PER_POINT, DEFAULT_CALIBRATION_CONFIRMATION_RUNS,
+                     DEFAULT_CALIBRATION_FIRST_SEED, DEFAULT_CALIBRATION_MIN_RELATIVE_SHRINK,
+                     DEFAULT_CALIBRATION_SEEDS_PER_POINT, DEFAULT_PREDICTION_FIRST_SEED,
+                     DEFAULT_PREDICTION_SAMPLES, DEFAULT_PREDICTION_SEEDS_PER_SAMPLE, PREDICTION_SAMPLES,
+                     PREDICTION_SEEDS_PER_SAMPLE, bounded)
 from .base import RequestModel, ResultModel
 from .errors import Problem, raise_problems
 from .metadata import Labels, Notify, top_level_only
 from .paths import PathError, resolve_numeric, with_values
 from .request import SimulationRequest
 from .run import SeedValue
-
-# allowed ranges and defaults (api_schemas.limits style)
-CALIBRATION_PARAMETERS = Range(1, 3, "parameters")
-CALIBRATION_MAX_RUNS = Range(4, 400, "forward runs")
-CALIBRATION_SEEDS_PER_POINT = Range(2, 16, "seeds")
-CALIBRATION_POINTS_PER_ROUND = Range(1, 32, "points")
-CALIBRATION_CONFIRMATION_RUNS = Range(2, 32, "runs")
-CALIBRATION_MIN_RELATIVE_SHRINK = Range(0.0, 1.0, low_exclusive=True)
-CALIBRATION_PROFILE_POINTS = Range(2, 200, "points")
-PREDICTION_SAMPLES = Range(2, 64, "posterior samples")
-PREDICTION_SEEDS_PER_SAMPLE = Range(1, 16, "seeds")
-
-DEFAULT_CALIBRATION_SEEDS_PER_POINT = 2
-DEFAULT_CALIBRATION_CONFIRMATION_RUNS = 4
-DEFAULT_CALIBRATION_MIN_RELATIVE_SHRINK = 0.05
-DEFAULT_CALIBRATION_FIRST_SEED = 1000
-DEFAULT_PREDICTION_SAMPLES = 8
-DEFAULT_PREDICTION_SEEDS_PER_SAMPLE = 2
-DEFAULT_PREDICTION_FIRST_SEED = 5000
 
 Observable = Literal["runout_m", "front_m", "deposit_height_at_back_wall_m", "collapse_time_s",
                      "final_profile"]

@@ -119,6 +119,25 @@ PACKING_FRACTION = Range(0.1, 0.74)
 # phi = 0.545 poured ("scene"), 0.617 dense ("off"). docs/sweeps.md: how close a gets.
 SWEEP_PACKING_FRACTION = {"scene": 0.545, "off": 0.617}
 
+# --- calibration and prediction (issue 12 sections 2-3) ------------------------------
+CALIBRATION_PARAMETERS = Range(1, 3, "parameters")
+CALIBRATION_MAX_RUNS = Range(4, 400, "forward runs")
+CALIBRATION_SEEDS_PER_POINT = Range(2, 16, "seeds")
+CALIBRATION_POINTS_PER_ROUND = Range(1, 32, "points")
+CALIBRATION_CONFIRMATION_RUNS = Range(2, 32, "runs")
+CALIBRATION_MIN_RELATIVE_SHRINK = Range(0.0, 1.0, low_exclusive=True)
+CALIBRATION_PROFILE_POINTS = Range(2, 200, "points")
+PREDICTION_SAMPLES = Range(2, 64, "posterior samples")
+PREDICTION_SEEDS_PER_SAMPLE = Range(1, 16, "seeds")
+
+DEFAULT_CALIBRATION_SEEDS_PER_POINT = 2
+DEFAULT_CALIBRATION_CONFIRMATION_RUNS = 4
+DEFAULT_CALIBRATION_MIN_RELATIVE_SHRINK = 0.05
+DEFAULT_CALIBRATION_FIRST_SEED = 1000
+DEFAULT_PREDICTION_SAMPLES = 8
+DEFAULT_PREDICTION_SEEDS_PER_SAMPLE = 2
+DEFAULT_PREDICTION_FIRST_SEED = 5000
+
 # --- studies ---------------------------------------------------------------------------
 STUDY_LEVELS = Range(2, 8, "levels")
 STUDY_SEEDS = Range(1, 32, "seeds")
