@@ -88,6 +88,7 @@ def test_serve_prints_the_local_key_only_when_it_creates_it(tmp_path):
     first, second = outputs
     key, key_file = service.key, str(service.data_dir / "local-api-key")
     assert f"API key: {key}" in first and "created a local API key" in first
-    assert key not in second and key.split("_")[2] not in second
+    secret = key.split("_", 2)[2]  # rk_<id>_<secret>; the secret itself may contain "_"
+    assert key not in second and secret not in second
     assert f"local API key (tenant 'local'): in {key_file}" in second
     assert f"$(cat {key_file})" in second
