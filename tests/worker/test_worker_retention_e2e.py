@@ -26,8 +26,10 @@ def service(tmp_path_factory):
 
 
 def long_request() -> dict:
-    """A job that runs for tens of seconds (to its end time, not stopped once at rest)."""
-    body = medium_request(end_time_s=30.0)
+    """A job that runs for tens of seconds (to its end time, not stopped once at rest): about
+    45 s estimated, well past the test's waits (up to 5 x RETENTION_S) before it cancels it;
+    100 particles for 30 s (about 12 s) ended before the cancel once the engine got faster."""
+    body = medium_request(end_time_s=55.0, count=200)
     if "stop_at_rest" in RunControl.model_fields:
         body["run"]["stop_at_rest"] = False
     return body
