@@ -84,6 +84,8 @@ class SettlingCriterion(ResultModel):
     friction: Literal["scene", "off"] = Field(
         "scene", description='"scene": settled with the full contact law (a poured column); "off": '
         'with friction off, a denser packing (docs/validation.md).')
+    dt_fraction_of_tc: float | None = Field(
+        None, gt=0.0, description="The settling's own time step / t_c (null: it stepped with the run's dt).")
 
 
 class SettlingSummary(ResultModel):

@@ -33,6 +33,12 @@ class Settling(RequestModel):
                                   L.DEFAULT_SETTLING_MIN_TIME_S)
     max_time_s: float = L.bounded(L.SETTLING_MAX_TIME_S, "Settle at most this long, s.",
                                   L.DEFAULT_SETTLING_MAX_TIME_S)
+    dt_fraction_of_tc: float | None = L.bounded(
+        L.DT_FRACTION_OF_TC, "Time step while settling, as a fraction of the collision time t_c "
+        "(null: the run's own time step). Settling only builds the packing, so a coarser step "
+        "there saves steps; docs/accuracy.md (\"Settling protocol\") measures what it does to "
+        "H, the solid fraction and the run-out. The collapse keeps the run's time step. "
+        "Refused above the stable limit like the run's.", None)
     friction: Literal["scene", "off"] = Field(
         "scene", description='"scene": settle with the scene\'s own contact law (a poured, '
         'looser column); "off": sliding, rolling and torsion friction switched off while '

@@ -6,9 +6,9 @@
 
 The scene: the seed's spheres and law (paper-mono-a1.1) in a wider, longer reservoir,
 0.6 m long and 0.5 m wide, N = 2e4, so that H is about 0.42 m (docs/accuracy.md). Each
-protocol changes only `run.settling` (and, for the time-step rows, `run.dt_fraction_of_tc`,
-which sets the time step of settling and collapse alike: settling has no time step of its
-own). For each protocol and seed, through the product path (`runout.pipeline.run_request`,
+protocol changes only `run.settling` (and, for one time-step row, `run.dt_fraction_of_tc`,
+which sets the time step of settling and collapse alike; the "settling dt" rows set
+`run.settling.dt_fraction_of_tc`, the settling's own step, and collapse at t_c/50). For each protocol and seed, through the product path (`runout.pipeline.run_request`,
 outputs `runout`, stop at rest, settled-column cache off): the column height H (top of the
 highest sphere, as result.json's column.height_m), the bulk solid fraction (sphere volume
 over width x reservoir length x H) and the core solid fraction (sphere centres inside the
@@ -41,6 +41,8 @@ PROTOCOLS = {
     "min 0.05 s, E_kin < 1e-3": ({"kinetic_energy_ratio": 1e-3, "min_time_s": 0.05}, {}),
     "friction off while settling": ({"friction": "off"}, {}),
     "dt = t_c/25 (settling and collapse)": ({}, {"dt_fraction_of_tc": 0.04}),
+    "settling dt = t_c/25 (collapse t_c/50)": ({"dt_fraction_of_tc": 0.04}, {}),
+    "settling dt = t_c/12.5 (collapse t_c/50)": ({"dt_fraction_of_tc": 0.08}, {}),
 }
 DEFAULT = next(iter(PROTOCOLS))
 

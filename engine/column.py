@@ -130,16 +130,20 @@ def prepare_column(
     criterion: SettlingCriterion = SettlingCriterion(),
     *,
     frictionless_settling: bool = False,
+    settling_dt_s: float | None = None,
     on_chunk: Callable[[ChunkReport], None] | None = None,
     should_cancel: Callable[[], bool] | None = None,
 ) -> PreparedColumn:
     """Fill, settle with the gate closed, measure H, then release: t = 0 from here on.
 
     With frictionless_settling the column settles under the normal law alone (a dense
-    packing) and the scene's full law is switched on at the release.
+    packing) and the scene's full law is switched on at the release. settling_dt_s, if
+    given, is the time step until the release; the collapse steps with scene.dt_s.
     """
     rng = np.random.default_rng(seed)
     sim = build_column(scene, rng)
+    if settling_dt_s is not None:
+        sim.set_time_step(settling_dt_s)
     if frictionless_settling:
         sim.set_law(_normal_only(scene.law),
                     _normal_only(scene.wall_law) if scene.wall_law is not None else None)
@@ -151,6 +155,8 @@ def prepare_column(
     if frictionless_settling:
         sim.set_law(scene.law, scene.wall_law)
     sim.remove_wall("gate")
+    if sim.dt_s != scene.dt_s:
+        sim.set_time_step(scene.dt_s)
     sim.time_s = 0.0
     return PreparedColumn(sim, report, height, height / scene.channel.reservoir_length_m, overlap)
 

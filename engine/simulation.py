@@ -28,6 +28,7 @@ from .observables.energy import kinetic_energy_j, sphere_inertia_kg_m2
 from .walls import Wall, wall_arrays
 
 HISTORY_WIDTH = 9  # [xi_t, xi_r, xi_o]
+SKIN_RATIO = 0.2  # default Verlet skin / smallest radius
 
 
 @dataclass(frozen=True)
@@ -104,7 +105,11 @@ class Simulation:
                         else np.asarray(gravity_vector_m_s2, dtype=np.float64).reshape(3))
         self.gravity_m_s2 = float(-self.gravity[2])
         self.dt_s = float(dt_s)
-        self.skin_m = float(skin_m if skin_m is not None else 0.5 * self.rad.min()) if n else 0.0
+        # Verlet skin 0.2 R_min: the two-pass kernel computes every listed pair in full, so
+        # a thinner shell of non-touching pairs beats the rebuilds it costs (docs/benchmarks.md
+        # section i: 1.10-1.18x over 0.5 R_min in a flowing column); the trajectory does not
+        # depend on the skin, bitwise (tests/engine/test_neighbours.py)
+        self.skin_m = float(skin_m if skin_m is not None else SKIN_RATIO * self.rad.min()) if n else 0.0
         self.time_s = float(time_s)
         self.steps = 0
         self.stepping_wall_s = 0.0
@@ -133,11 +138,23 @@ class Simulation:
         return state
 
     def __setstate__(self, state: dict) -> None:
+        state = dict(state)
+        if "hist" in state:  # checkpoints from before the two-pass kernel: a row per pair
+            state["hist_t"] = np.ascontiguousarray(state.pop("hist").T)
+            state["scratch_hist"] = np.zeros_like(state["hist_t"])
         self.__dict__.update(state)
         self.threads = state.get("threads", 1)  # checkpoints from before the threaded kernel
+        self.k = load_variant(self.features)
         if not hasattr(self, "inc_p"):
             self._alloc_incoming(len(self.nb_j))
-        self.k = load_variant(self.features)
+        if not hasattr(self, "pair_i"):
+            self._alloc_pair_rows(len(self.nb_j))
+
+    @property
+    def hist(self) -> np.ndarray:
+        """Each listed pair's springs, one row per pair [xi_t, xi_r, xi_o] (a view of the
+        kernel's column layout hist_t)."""
+        return self.hist_t.T
 
     def set_threads(self, threads: int, threaded: bool | None = None) -> None:
         """Step with `threads` threads from now on; the kernel as in __init__. Switching
@@ -166,19 +183,30 @@ class Simulation:
         old = getattr(self, "nb_j", None)
         self.nb_start = getattr(self, "nb_start", np.zeros(n + 1, dtype=np.int64))
         new_j = np.zeros(capacity, dtype=np.int64)
-        new_hist = np.zeros((capacity, HISTORY_WIDTH))
+        new_hist = np.zeros((HISTORY_WIDTH, capacity))
         new_flag = np.zeros(capacity, dtype=np.uint8)
         if old is not None:
             m = self.nb_start[-1]
             new_j[:m] = old[:m]
-            new_hist[:m] = self.hist[:m]
+            new_hist[:, :m] = self.hist_t[:, :m]
             new_flag[:m] = self.pflag[:m]
-        self.nb_j, self.hist, self.pflag = new_j, new_hist, new_flag
+        self.nb_j, self.hist_t, self.pflag = new_j, new_hist, new_flag
         self.scratch_start = np.zeros(n + 1, dtype=np.int64)
         self.scratch_j = np.zeros(capacity, dtype=np.int64)
-        self.scratch_hist = np.zeros((capacity, HISTORY_WIDTH))
+        self.scratch_hist = np.zeros((HISTORY_WIDTH, capacity))
         self.scratch_flag = np.zeros(capacity, dtype=np.uint8)
         self._alloc_incoming(capacity)
+        self._alloc_pair_rows(capacity)
+
+    def _alloc_pair_rows(self, capacity: int) -> None:
+        """Each listed pair's row index (set by every list build; kept when buffers grow)."""
+        old = getattr(self, "pair_i", None)
+        self.pair_i = np.zeros(capacity, dtype=np.int32)
+        m = int(self.nb_start[-1])
+        if old is not None and len(old) >= m:
+            self.pair_i[:m] = old[:m]
+        else:  # a checkpoint from before pair_i
+            self.pair_i[:m] = np.repeat(np.arange(len(self.rad), dtype=np.int32), np.diff(self.nb_start))
 
     def _alloc_incoming(self, capacity: int) -> None:
         """The threaded kernel's incoming-pair index and pair slots (empty for the serial
@@ -190,9 +218,10 @@ class Simulation:
         self.slot = np.zeros((size, 6))
 
     def _rebuild(self) -> None:
-        while self.k.rebuild(self.pos, self.rad, self.skin_m, self.nb_start, self.nb_j, self.hist,
-                             self.pflag, self.scratch_start, self.scratch_j, self.scratch_hist,
-                             self.scratch_flag, self.pos_ref, self.inc_start, self.inc_p) < 0:
+        while self.k.rebuild(self.pos, self.rad, self.skin_m, self.nb_start, self.nb_j, self.pair_i,
+                             self.hist_t, self.pflag, self.scratch_start, self.scratch_j,
+                             self.scratch_hist, self.scratch_flag, self.pos_ref, self.inc_start,
+                             self.inc_p) < 0:
             self._alloc_pairs(2 * len(self.nb_j))
 
     def set_walls(self, walls: list[Wall]) -> None:
@@ -237,14 +266,20 @@ class Simulation:
         """
         vel, omg = self._velocity_of_forces()
         m = int(self.nb_start[-1])
-        self.scratch_hist[:m] = self.hist[:m]  # scratch: dead between rebuilds
+        self.scratch_hist[:, :m] = self.hist_t[:, :m]  # scratch: dead between rebuilds
         self.scratch_flag[:m] = self.pflag[:m]
         self._set_numba_threads()
         self.k.compute_forces(self.pos, vel, omg, self.rad, self.mass, self.frc, self.trq,
-                              self.nb_start, self.nb_j, self.scratch_hist, self.scratch_flag,
-                              self.inc_start, self.inc_p, self.slot, self.w_axis, self.w_pos,
-                              self.w_sign, self.whist.copy(), self.wflag.copy(), self._law,
-                              self._wlaw, self.gravity, 0.0, self.stats)
+                              self.nb_start, self.nb_j, self.pair_i, self.scratch_hist,
+                              self.scratch_flag, self.inc_start, self.inc_p, self.slot,
+                              self.w_axis, self.w_pos, self.w_sign, self.whist.copy(),
+                              self.wflag.copy(), self._law, self._wlaw, self.gravity, 0.0, self.stats)
+
+    def set_time_step(self, dt_s: float) -> None:
+        """Step with dt_s from now on (settling may use its own). The velocities the stored
+        forces were computed with are derived first, with the step that computed them."""
+        self._velocity_of_forces()
+        self.dt_s = float(dt_s)
 
     def _velocity_of_forces(self) -> tuple[np.ndarray, np.ndarray]:
         """(v, omega) the stored forces were computed with.
@@ -272,7 +307,7 @@ class Simulation:
             status, done = self.k.advance(
                 remaining, resume, self.pos, self.vel, self.omg, self.frc, self.trq, self.rad,
                 self.mass, self.inv_mass, self.inv_inertia, self.pos_ref, self.nb_start,
-                self.nb_j, self.hist, self.pflag, self.scratch_start, self.scratch_j,
+                self.nb_j, self.pair_i, self.hist_t, self.pflag, self.scratch_start, self.scratch_j,
                 self.scratch_hist, self.scratch_flag, self.inc_start, self.inc_p, self.slot,
                 self.w_axis, self.w_pos, self.w_sign,
                 self.whist, self.wflag, self._law, self._wlaw,

@@ -258,6 +258,7 @@ class TimeStepTooLarge(ValueError):
     def __init__(self, dt_s: float, timing: ContactTiming, safety: float):
         mode = timing.limiting_mode
         self.dt_s = dt_s
+        self.field: str | None = None  # the request field that set this dt, where the caller knows it
         self.max_dt_s = safety * mode.dt_limit_s
         self.limiting_mode = mode.name
         super().__init__(

@@ -31,7 +31,7 @@ def check_limits(request, settings=None, run: str = ""):
     try:
         estimate = cost.estimate(request, settings)
     except TimeStepTooLarge as exc:
-        _fail(f"{where}{cost.dt_field(request)}: {exc}")
+        _fail(f"{where}{cost.dt_field(request, exc)}: {exc}")
     except cost.RequestNotRunnable as exc:
         _fail(f"{where}{exc.field}: {exc}")
     broken = cost.exceeded_limits(request, estimate, settings)

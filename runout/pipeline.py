@@ -163,7 +163,8 @@ def _settle(request: SimulationRequest, the_plan: Plan, seed: int, *, on_chunk, 
     st = request.run.settling
     criterion = SettlingCriterion(st.kinetic_energy_ratio, st.min_time_s, st.max_time_s)
     return prepare_column(scene, seed, criterion, frictionless_settling=(st.friction == "off"),
-                          on_chunk=on_chunk, should_cancel=should_cancel)
+                          settling_dt_s=the_plan.settling_dt_s or None, on_chunk=on_chunk,
+                          should_cancel=should_cancel)
 
 
 def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_stored: bool,

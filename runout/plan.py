@@ -14,7 +14,7 @@ import numpy as np
 from api_schemas.request import SimulationRequest
 from engine import psd as psd_mod
 from engine.contact_law import ContactLaw, FrictionSpring
-from engine.timestep import ContactTiming, check_time_step, contact_timing
+from engine.timestep import ContactTiming, TimeStepTooLarge, check_time_step, contact_timing
 
 # Expected settling duration, used for cost estimates and progress before the criterion is met.
 SETTLING_GUESS_S = 0.8
@@ -49,11 +49,17 @@ class Plan:
     settling_steps_max: int
     runs: int  # main + companion + ensemble members
     collapse_steps_expected: int = 0  # with the stop at rest; 0: collapse_steps
+    settling_dt_s: float = 0.0  # run.settling.dt_fraction_of_tc applied; 0: dt_s
+
+    @property
+    def settle_dt_s(self) -> float:
+        """The time step of the settling phase."""
+        return self.settling_dt_s or self.dt_s
 
     @property
     def expected_steps(self) -> int:
         """Steps of one run: the expected settling and the expected collapse."""
-        settle = min(int(SETTLING_GUESS_S / self.dt_s), self.settling_steps_max)
+        settle = min(int(SETTLING_GUESS_S / self.settle_dt_s), self.settling_steps_max)
         return (self.collapse_steps_expected or self.collapse_steps) + settle
 
     @property
@@ -122,12 +128,21 @@ def plan(request: SimulationRequest, dt_scale: float = 1.0) -> Plan:
         dt = run.dt_fraction_of_tc * timing.reference_time_s * dt_scale
     dt_field = "run.dt_s" if run.dt_s is not None else "run.dt_fraction_of_tc"
     collapse_steps = step_count(run.end_time_s, dt, dt_field)
-    settling_steps = step_count(run.settling.max_time_s, dt, dt_field)
     check_time_step(dt, timing)
+    settle_dt, settle_field = dt, dt_field
+    if run.settling.dt_fraction_of_tc is not None:
+        settle_dt = run.settling.dt_fraction_of_tc * timing.reference_time_s * dt_scale
+        settle_field = "run.settling.dt_fraction_of_tc"
+        try:
+            check_time_step(settle_dt, timing)
+        except TimeStepTooLarge as exc:
+            exc.field = settle_field
+            raise
+    settling_steps = step_count(run.settling.max_time_s, settle_dt, settle_field)
     runs = 1 + int(run.companion_run) + len(run.seeds)
     expected = collapse_steps
     if run.stop_at_rest:
         rest_s = EXPECTED_REST_SQRT_H_G * math.sqrt(scene.estimated_column_height_m() / scene.gravity_m_s2)
         expected = min(collapse_steps, step_count(rest_s, dt, dt_field))
     return Plan(particle_count(request), timing, dt, dt / timing.reference_time_s,
-                collapse_steps, settling_steps, runs, expected)
+                collapse_steps, settling_steps, runs, expected, settle_dt if settle_dt != dt else 0.0)

@@ -245,7 +245,8 @@ def build_summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: f
                          "criterion": {"kinetic_energy_ratio": main.settling.criterion.kinetic_energy_ratio,
                                        "min_time_s": main.settling.criterion.min_time_s,
                                        "max_time_s": main.settling.criterion.max_time_s,
-                                       "friction": request.run.settling.friction},
+                                       "friction": request.run.settling.friction,
+                                       "dt_fraction_of_tc": request.run.settling.dt_fraction_of_tc},
                          "fill_method": "random sequential addition in the closed reservoir, "
                                         "largest first, seeded (engine/fill.py); settled with "
                                         + ("the scene's contact law" if request.run.settling.friction == "scene"

@@ -58,7 +58,10 @@ class LimitExceeded:
     limit: float
 
 
-def dt_field(request) -> str:
+def dt_field(request, exc: TimeStepTooLarge | None = None) -> str:
+    """The field whose time step is refused (the settling's own, where exc names it)."""
+    if exc is not None and getattr(exc, "field", None):
+        return exc.field
     return "run.dt_s" if request.run.dt_s is not None else "run.dt_fraction_of_tc"
 
 

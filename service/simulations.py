@@ -87,7 +87,7 @@ def cost_or_422(request: SimulationRequest, settings) -> cost.CostEstimate:
     except cost.TimeStepTooLarge as exc:
         raise ProblemException(
             422, "Time step too large", str(exc), kind="unstable-time-step",
-            errors=[{"field": cost.dt_field(request), "in": "body", "message": str(exc),
+            errors=[{"field": cost.dt_field(request, exc), "in": "body", "message": str(exc),
                      "type": "unstable_time_step", "max_dt_s": exc.max_dt_s,
                      "limiting_contact": exc.limiting_mode}]) from None
     except cost.RequestNotRunnable as exc:

@@ -6,26 +6,34 @@ away and an absent friction mode costs nothing (shared/reference/numba-performan
 Helpers take and return scalars or tuples only (no arrays), which keeps reference
 counting out of the pair loop.
 
-THREADED compiles the threaded kernel (numba prange over fixed blocks of BLOCK particles,
-which the Morton order of the fill makes compact in space): a block runs the serial pair
-loop over its particles i, adding both sides of each pair (i < j) as the serial kernel
-does, except that the other side of a pair whose j lies in a later block goes into the
-pair's slot; a second parallel pass lets each particle gather those slots in the list's
-order (inc_start, inc_p: the block-crossing pairs only). Every sum therefore has one
-order, set by the list and the blocks, never by the threads, so a trajectory is bitwise
-the same with any thread count. It differs from the serial kernel's by the order in which
-the block-crossing pairs are added only. The serial variant (THREADED False) compiles
-prange as range and none of the threaded branches.
+Pair forces in two passes over chunks of CHUNK listed pairs (pair_forces): pair_terms
+computes each pair's force, torques and springs into columns (the chunk's terms, hist),
+reading the particles only, in a loop LLVM vectorises; add_pair_terms then adds the
+chunk's terms to the particles in list order, the order in which the one-pass kernel
+before it added them.
 
-Contact conventions: shared/reference/contact-law.md (MercuryDPM). History row layout
-per contact: [xi_t (3), xi_r (3), xi_o (3)]; a one-byte flag per contact says whether it
-touched last step, so a non-touching pair or wall costs one byte of memory traffic.
+THREADED compiles the threaded kernel (numba prange over fixed blocks of BLOCK particles,
+which the Morton order of the fill makes compact in space): a block computes the terms
+of its particles' pairs (i < j) and adds both sides of each, except that the other side
+of a pair whose j lies in a later block goes into the pair's slot; a second parallel pass
+lets each particle gather those slots in the list's order (inc_start, inc_p: the
+block-crossing pairs only). Every sum therefore has one order, set by the list and the
+blocks, never by the threads, so a trajectory is bitwise the same with any thread count.
+It differs from the serial kernel's by the order in which the block-crossing pairs are
+added only. The serial variant (THREADED False) compiles prange as range and none of the
+threaded branches.
+
+Contact conventions: shared/reference/contact-law.md (MercuryDPM). History: one column
+per listed pair, rows [xi_t (3), xi_r (3), xi_o (3)] (hist[:, p]: contiguous in p for the
+vectorised loop); a one-byte flag per pair says whether it touched at the last force
+evaluation. Walls keep one row per particle and wall (whist[i, w]).
 """
 
 import math
 
 import numpy as np
 from numba import njit, prange
+from numba.core.compiler import Compiler
 
 SLIDING = True  # FLAG
 ROLLING = True  # FLAG
@@ -41,6 +49,11 @@ BLOCK = 1024
 # LLVM may reassociate and contract (fma) in the force loops, but NaN and inf keep their
 # meaning, so a blow-up still surfaces as non-finite state for the guards.
 FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
+# pair_terms: IEEE arithmetic in program order (no fma contraction, no reassociation), so
+# that a pair's terms are bitwise the same in the vectorised loop body and in its scalar
+# remainder: which pairs land in the remainder depends on the list's length, and the
+# trajectory must not (the skin, the blocks of the threaded kernel)
+EXACT = {"nsz"}
 
 # law vector indices (engine.contact_law.LAW_*)
 KN, GN, KT, GT, MUT, KR, GR, MUR, KO, GO, MUO = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10
@@ -72,23 +85,31 @@ def add_torques(ax, ay, az, s, tx, ty, tz, u, rx, ry, rz, ox, oy, oz):
 
 
 @njit(inline="always", cache=True)
-def capped_spring(xx, xy, xz, vx, vy, vz, k, g, mu, fn_abs):
-    """Trial f = -k xi - g v; beyond mu |f_n| slide: cap f, reset xi to match (Luding 2008)."""
+def capped_spring(xx, xy, xz, vx, vy, vz, k, g, mu, inv_k, fn_abs):
+    """Trial f = -k xi - g v; beyond mu |f_n| slide: cap f, reset xi to match (Luding 2008).
+
+    inv_k = 1/k (0 for k = 0, where xi stores nothing). Written as selects, with no
+    division in a branch, so that the pair loop vectorises (the scale's division is
+    selected, not branched on)."""
     fx = -k * xx - g * vx
     fy = -k * xy - g * vy
     fz = -k * xz - g * vz
     f_sq = fx * fx + fy * fy + fz * fz
     cap = mu * fn_abs
-    if f_sq > cap * cap:
-        scale = cap / math.sqrt(f_sq)
-        fx *= scale
-        fy *= scale
-        fz *= scale
-        if k > 0.0:
-            xx = -(fx + g * vx) / k
-            xy = -(fy + g * vy) / k
-            xz = -(fz + g * vz) / k
+    slip = f_sq > cap * cap
+    scale = cap / math.sqrt(f_sq) if slip else 1.0
+    fx *= scale
+    fy *= scale
+    fz *= scale
+    xx = -(fx + g * vx) * inv_k if slip else xx
+    xy = -(fy + g * vy) * inv_k if slip else xy
+    xz = -(fz + g * vz) * inv_k if slip else xz
     return xx, xy, xz, fx, fy, fz
+
+
+@njit(inline="always", cache=True)
+def inverse(k):
+    return 1.0 / k if k > 0.0 else 0.0
 
 
 @njit(inline="always", cache=True)
@@ -99,12 +120,13 @@ def turn_with_contact(xx, xy, xz, nx, ny, nz, dvx, dvy, dvz, dt_over_d):
 
 
 @njit(cache=True, parallel=THREADED)
-def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist, pflag, inc_start,
-                   inc_p, slot, w_axis, w_pos, w_sign, whist, wflag, law, wlaw, gravity, dt, stats):
+def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i, hist, pflag,
+                   inc_start, inc_p, slot, w_axis, w_pos, w_sign, whist, wflag, law, wlaw,
+                   gravity, dt, stats):
     """Forces and torques at the current positions with the (half-step) velocities.
 
-    inc_start, inc_p, slot: the threaded kernel's incoming-pair index and pair slots
-    (build_incoming); the serial kernel ignores them (empty arrays will do).
+    inc_start, inc_p, slot: the threaded kernel's incoming-pair index (build_incoming)
+    and the other side of its block-crossing pairs; the serial kernel ignores them.
     """
     n = pos.shape[0]
     nw = w_axis.shape[0]
@@ -116,22 +138,21 @@ def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist, pfl
             i0 = b * BLOCK
             i1 = min(n, i0 + BLOCK)
             init_forces(i0, i1, mass, gravity, frc, trq)
-            r = pair_forces(i0, i1, pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist,
-                            pflag, slot, law, gravity, dt, 0.0)
+            r = pair_forces(nb_start[i0], nb_start[i1], i1, pos, vel, omg, rad, nb_j, pair_i, hist,
+                            pflag, slot, frc, trq, law, dt, 0.0)
             if nw > 0:
                 r = wall_forces(i0, i1, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign,
                                 whist, wflag, wlaw, dt, r)
             worst[b] = r
         for b in prange(n_blocks):
-            gather_slots(b * BLOCK, min(n, (b + 1) * BLOCK), frc, trq, pflag, inc_start, inc_p,
-                         slot)
+            gather_slots(b * BLOCK, min(n, (b + 1) * BLOCK), frc, trq, inc_start, inc_p, slot)
         for b in range(n_blocks):
             if worst[b] > max_ratio:
                 max_ratio = worst[b]
     else:
         init_forces(0, n, mass, gravity, frc, trq)
-        max_ratio = pair_forces(0, n, pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist,
-                                pflag, slot, law, gravity, dt, max_ratio)
+        max_ratio = pair_forces(0, nb_start[n], n, pos, vel, omg, rad, nb_j, pair_i, hist, pflag,
+                                slot, frc, trq, law, dt, max_ratio)
         if nw > 0:
             max_ratio = wall_forces(0, n, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign,
                                     whist, wflag, wlaw, dt, max_ratio)
@@ -150,11 +171,206 @@ def init_forces(i0, i1, mass, gravity, frc, trq):
         trq[i, 2] = 0.0
 
 
+# rows of a chunk's pair terms: the force on i (its negative acts on j), the torque on i,
+# the torque on j, and the overlap ratio; all zero for a listed pair that does not touch
+OUT_F, OUT_TI, OUT_TJ, OUT_RATIO, OUT_ROWS = 0, 3, 6, 9, 10
+# pairs per chunk: the terms of a chunk (10 x CHUNK doubles, 160 kB) are added while they
+# are still in cache; one array of every pair's terms cost 1.3 kB/particle and, at N = 1e5,
+# a second trip through memory
+CHUNK = 2048
+
+
+@njit(cache=True)
+def pair_forces(p0, p1, i_end, pos, vel, omg, rad, nb_j, pair_i, hist, pflag, slot, frc, trq,
+                law, dt, max_ratio):
+    """The pairs [p0, p1) in chunks: their terms (pair_terms), then added to the particles
+    in list order (add_pair_terms). Returns the largest overlap ratio."""
+    terms = np.empty((OUT_ROWS, CHUNK))
+    for c0 in range(p0, p1, CHUNK):
+        c1 = min(p1, c0 + CHUNK)
+        pair_terms(np.uint64(c0), np.uint64(c1), pos, vel, omg, rad, nb_j, pair_i, hist, pflag,
+                   terms, law, dt)
+        max_ratio = add_pair_terms(c0, c1, i_end, pair_i, nb_j, terms, slot, frc, trq, max_ratio)
+    return max_ratio
+
+
+class NoAliasCompiler(Compiler):
+    """numba's pipeline with every array argument marked noalias: the kernel's arrays never
+    overlap, and without the mark LLVM must assume the stores to hist and the terms may
+    change pos or vel, which keeps it from vectorising the pair loop (docs/benchmarks.md)."""
+
+    def define_pipelines(self):
+        self.state.flags.noalias = True
+        return super().define_pipelines()
+
+
+@njit(cache=True, fastmath=EXACT, error_model="numpy", pipeline_class=NoAliasCompiler)
+def pair_terms(p0, p1, pos, vel, omg, rad, nb_j, pair_i, hist, pflag, out, law, dt):
+    """Each listed pair p in [p0, p1) (unsigned, so that no index wraps): its force and
+    torques into out[:, p - p0], its springs advanced in hist[:, p] (zeroed once it does
+    not touch), pflag[p] = touching.
+
+    Written for LLVM's loop vectoriser (four pairs per AVX2 instruction here): the
+    particles are only read (gathers), hist and out are columns (contiguous in p),
+    everything a pair does not touch is multiplied by 0 instead of branched around, and
+    no division sits in a branch (error_model numpy: a division by zero gives inf/nan,
+    which the guards report, instead of raising). Contact conventions:
+    shared/reference/contact-law.md.
+    """
+    kn, gn = law[KN], law[GN]
+    kt, gt, mut, ikt = law[KT], law[GT], law[MUT], inverse(law[KT])
+    kr, gr, mur, ikr = law[KR], law[GR], law[MUR], inverse(law[KR])
+    ko, go, muo, iko = law[KO], law[GO], law[MUO], inverse(law[KO])
+    for p in range(p0, p1):
+        q = p - p0
+        i = pair_i[p]
+        j = nb_j[p]
+        dx = pos[i, 0] - pos[j, 0]
+        dy = pos[i, 1] - pos[j, 1]
+        dz = pos[i, 2] - pos[j, 2]
+        ri = rad[i]
+        rj = rad[j]
+        rsum = ri + rj
+        d_sq = dx * dx + dy * dy + dz * dz
+        touching = d_sq < rsum * rsum
+        on = 1.0 if touching else 0.0
+        pflag[p] = 1 if touching else 0
+        d = math.sqrt(d_sq)
+        inv_d = 1.0 / d
+        delta = rsum - d
+        nx = dx * inv_d
+        ny = dy * inv_d
+        nz = dz * inv_d
+        ai = ri - 0.5 * delta
+        aj = rj - 0.5 * delta
+        # relative velocity at the contact point: v_P(c) - v_I(c)
+        wix, wiy, wiz = cross(omg[i, 0], omg[i, 1], omg[i, 2], nx, ny, nz)
+        wjx, wjy, wjz = cross(omg[j, 0], omg[j, 1], omg[j, 2], nx, ny, nz)
+        dvx = vel[i, 0] - vel[j, 0]
+        dvy = vel[i, 1] - vel[j, 1]
+        dvz = vel[i, 2] - vel[j, 2]
+        vrx = dvx - ai * wix - aj * wjx
+        vry = dvy - ai * wiy - aj * wjy
+        vrz = dvz - ai * wiz - aj * wjz
+        vn = vrx * nx + vry * ny + vrz * nz
+        fn = kn * delta - gn * vn
+        fx = fn * nx
+        fy = fn * ny
+        fz = fn * nz
+        # the torque lever arms of the modes compiled out stay zero
+        ctx, cty, ctz = 0.0, 0.0, 0.0
+        crx, cry, crz = 0.0, 0.0, 0.0
+        fox, foy, foz = 0.0, 0.0, 0.0
+        d_eff = 0.0
+        if SLIDING or ROLLING or TORSION:
+            fn_abs = abs(fn)
+            dt_over_d = dt * inv_d
+        if SLIDING:
+            vtx = vrx - vn * nx
+            vty = vry - vn * ny
+            vtz = vrz - vn * nz
+            sx, sy, sz = turn_with_contact(hist[0, p], hist[1, p], hist[2, p],
+                                           nx, ny, nz, dvx, dvy, dvz, dt_over_d)
+            sx, sy, sz, ftx, fty, ftz = capped_spring(
+                sx + vtx * dt, sy + vty * dt, sz + vtz * dt, vtx, vty, vtz, kt, gt, mut, ikt, fn_abs)
+            hist[0, p] = sx * on
+            hist[1, p] = sy * on
+            hist[2, p] = sz * on
+            fx += ftx
+            fy += fty
+            fz += ftz
+            ctx, cty, ctz = cross(nx, ny, nz, ftx, fty, ftz)
+        if ROLLING or TORSION:
+            d_eff = 2.0 * ri * rj / rsum
+            dwx = omg[i, 0] - omg[j, 0]
+            dwy = omg[i, 1] - omg[j, 1]
+            dwz = omg[i, 2] - omg[j, 2]
+        if ROLLING:
+            ux, uy, uz = cross(nx, ny, nz, dwx, dwy, dwz)
+            vrlx = -d_eff * ux
+            vrly = -d_eff * uy
+            vrlz = -d_eff * uz
+            sx, sy, sz = turn_with_contact(hist[3, p], hist[4, p], hist[5, p],
+                                           nx, ny, nz, dvx, dvy, dvz, dt_over_d)
+            sx, sy, sz, frx, fry, frz = capped_spring(
+                sx + vrlx * dt, sy + vrly * dt, sz + vrlz * dt, vrlx, vrly, vrlz, kr, gr, mur, ikr,
+                fn_abs)
+            hist[3, p] = sx * on
+            hist[4, p] = sy * on
+            hist[5, p] = sz * on
+            crx, cry, crz = cross(nx, ny, nz, frx, fry, frz)
+        if TORSION:
+            wn = d_eff * (dwx * nx + dwy * ny + dwz * nz)
+            von_x = wn * nx
+            von_y = wn * ny
+            von_z = wn * nz
+            s = (hist[6, p] + von_x * dt) * nx + (hist[7, p] + von_y * dt) * ny \
+                + (hist[8, p] + von_z * dt) * nz
+            sx, sy, sz, fox, foy, foz = capped_spring(
+                s * nx, s * ny, s * nz, von_x, von_y, von_z, ko, go, muo, iko, fn_abs)
+            hist[6, p] = sx * on
+            hist[7, p] = sy * on
+            hist[8, p] = sz * on
+        out[OUT_F, q] = fx * on
+        out[OUT_F + 1, q] = fy * on
+        out[OUT_F + 2, q] = fz * on
+        if SLIDING or ROLLING or TORSION:  # sliding, rolling, torsion (the serial order)
+            out[OUT_TI, q] = ((-ai * ctx + d_eff * crx) + d_eff * fox) * on
+            out[OUT_TI + 1, q] = ((-ai * cty + d_eff * cry) + d_eff * foy) * on
+            out[OUT_TI + 2, q] = ((-ai * ctz + d_eff * crz) + d_eff * foz) * on
+            out[OUT_TJ, q] = ((-aj * ctx - d_eff * crx) - d_eff * fox) * on
+            out[OUT_TJ + 1, q] = ((-aj * cty - d_eff * cry) - d_eff * foy) * on
+            out[OUT_TJ + 2, q] = ((-aj * ctz - d_eff * crz) - d_eff * foz) * on
+        r_min = ri if ri < rj else rj
+        out[OUT_RATIO, q] = delta / r_min * on
+
+
 @njit(cache=True, fastmath=FAST)
-def gather_slots(i0, i1, frc, trq, pflag, inc_start, inc_p, slot):
+def add_pair_terms(p0, p1, i_end, pair_i, nb_j, out, slot, frc, trq, max_ratio):
+    """Add the terms of the pairs [p0, p1) (out[:, p - p0]) to their particles in list
+    order: both sides, except that the other side of a pair whose j is at or beyond i_end
+    (the threaded kernel's block end) goes into its slot for gather_slots. A pair that
+    does not touch adds zeros. Returns the largest overlap ratio."""
+    for p in range(p0, p1):
+        q = p - p0
+        i = pair_i[p]
+        j = nb_j[p]
+        fx = out[OUT_F, q]
+        fy = out[OUT_F + 1, q]
+        fz = out[OUT_F + 2, q]
+        frc[i, 0] += fx
+        frc[i, 1] += fy
+        frc[i, 2] += fz
+        if SLIDING or ROLLING or TORSION:
+            trq[i, 0] += out[OUT_TI, q]
+            trq[i, 1] += out[OUT_TI + 1, q]
+            trq[i, 2] += out[OUT_TI + 2, q]
+        if THREADED and j >= i_end:
+            slot[p, 0] = fx
+            slot[p, 1] = fy
+            slot[p, 2] = fz
+            if SLIDING or ROLLING or TORSION:
+                slot[p, 3] = out[OUT_TJ, q]
+                slot[p, 4] = out[OUT_TJ + 1, q]
+                slot[p, 5] = out[OUT_TJ + 2, q]
+        else:
+            frc[j, 0] -= fx
+            frc[j, 1] -= fy
+            frc[j, 2] -= fz
+            if SLIDING or ROLLING or TORSION:
+                trq[j, 0] += out[OUT_TJ, q]
+                trq[j, 1] += out[OUT_TJ + 1, q]
+                trq[j, 2] += out[OUT_TJ + 2, q]
+        if out[OUT_RATIO, q] > max_ratio:
+            max_ratio = out[OUT_RATIO, q]
+    return max_ratio
+
+
+@njit(cache=True, fastmath=FAST)
+def gather_slots(i0, i1, frc, trq, inc_start, inc_p, slot):
     """Threaded kernel: add to each particle k in [i0, i1) the other side of its pairs
-    (i, k) from other blocks, in the order of inc_p (ascending i), from the slots of the
-    touching ones."""
+    (i, k) from earlier blocks, in the order of inc_p (ascending i), from their slots
+    (zeros for a pair that does not touch)."""
     for k in range(i0, i1):
         fx = frc[k, 0]
         fy = frc[k, 1]
@@ -164,10 +380,10 @@ def gather_slots(i0, i1, frc, trq, pflag, inc_start, inc_p, slot):
         tz = trq[k, 2]
         for q in range(inc_start[k], inc_start[k + 1]):
             p = inc_p[q]
-            if pflag[p]:
-                fx -= slot[p, 0]
-                fy -= slot[p, 1]
-                fz -= slot[p, 2]
+            fx -= slot[p, 0]
+            fy -= slot[p, 1]
+            fz -= slot[p, 2]
+            if SLIDING or ROLLING or TORSION:
                 tx += slot[p, 3]
                 ty += slot[p, 4]
                 tz += slot[p, 5]
@@ -179,158 +395,14 @@ def gather_slots(i0, i1, frc, trq, pflag, inc_start, inc_p, slot):
         trq[k, 2] = tz
 
 
-@njit(cache=True, fastmath=FAST)
-def pair_forces(i0, i1, pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist, pflag, slot,
-                law, gravity, dt, max_ratio):
-    """The pairs (i, j > i) of the particles i in [i0, i1); returns the largest overlap ratio.
-
-    Adds both sides of each pair to frc, trq (set by init_forces), except, in the
-    threaded kernel, the other side of a pair whose j lies beyond the block: that goes into
-    the pair's slot (the force on i, which j subtracts, and the torque on j) for
-    gather_slots.
-    """
-    kn = law[KN]
-    gn = law[GN]
-    for i in range(i0, i1):
-        xi0 = pos[i, 0]
-        xi1 = pos[i, 1]
-        xi2 = pos[i, 2]
-        ri = rad[i]
-        for p in range(nb_start[i], nb_start[i + 1]):
-            j = nb_j[p]
-            dx = xi0 - pos[j, 0]
-            dy = xi1 - pos[j, 1]
-            dz = xi2 - pos[j, 2]
-            rsum = ri + rad[j]
-            d_sq = dx * dx + dy * dy + dz * dz
-            if d_sq >= rsum * rsum:
-                if SLIDING or ROLLING or TORSION:
-                    if pflag[p]:  # the contact just ended: delete its springs
-                        for c in range(9):
-                            hist[p, c] = 0.0
-                        pflag[p] = 0
-                elif THREADED:
-                    pflag[p] = 0  # its slot is stale: the gather skips it
-                continue
-            d = math.sqrt(d_sq)
-            delta = rsum - d
-            nx = dx / d
-            ny = dy / d
-            nz = dz / d
-            rj = rad[j]
-            ratio = delta / min(ri, rj)
-            if ratio > max_ratio:
-                max_ratio = ratio
-            ai = ri - 0.5 * delta
-            aj = rj - 0.5 * delta
-            # relative velocity at the contact point: v_P(c) - v_I(c)
-            wix, wiy, wiz = cross(omg[i, 0], omg[i, 1], omg[i, 2], nx, ny, nz)
-            wjx, wjy, wjz = cross(omg[j, 0], omg[j, 1], omg[j, 2], nx, ny, nz)
-            dvx = vel[i, 0] - vel[j, 0]
-            dvy = vel[i, 1] - vel[j, 1]
-            dvz = vel[i, 2] - vel[j, 2]
-            vrx = dvx - ai * wix - aj * wjx
-            vry = dvy - ai * wiy - aj * wjy
-            vrz = dvz - ai * wiz - aj * wjz
-            vn = vrx * nx + vry * ny + vrz * nz
-            fn = kn * delta - gn * vn
-            fx = fn * nx
-            fy = fn * ny
-            fz = fn * nz
-            if THREADED:
-                pflag[p] = 1  # the gather reads the slot of a touching pair only
-            # the torque lever arms of the modes compiled out stay zero
-            ctx, cty, ctz = 0.0, 0.0, 0.0
-            crx, cry, crz = 0.0, 0.0, 0.0
-            fox, foy, foz = 0.0, 0.0, 0.0
-            d_eff = 0.0
-            if SLIDING or ROLLING or TORSION:
-                fn_abs = abs(fn)
-                dt_over_d = dt / d
-                pflag[p] = 1
-            if SLIDING:
-                vtx = vrx - vn * nx
-                vty = vry - vn * ny
-                vtz = vrz - vn * nz
-                sx, sy, sz = turn_with_contact(hist[p, 0], hist[p, 1], hist[p, 2],
-                                               nx, ny, nz, dvx, dvy, dvz, dt_over_d)
-                sx, sy, sz, ftx, fty, ftz = capped_spring(
-                    sx + vtx * dt, sy + vty * dt, sz + vtz * dt, vtx, vty, vtz,
-                    law[KT], law[GT], law[MUT], fn_abs)
-                hist[p, 0] = sx
-                hist[p, 1] = sy
-                hist[p, 2] = sz
-                fx += ftx
-                fy += fty
-                fz += ftz
-                ctx, cty, ctz = cross(nx, ny, nz, ftx, fty, ftz)
-            if ROLLING or TORSION:
-                d_eff = 2.0 * ri * rj / rsum
-                dwx = omg[i, 0] - omg[j, 0]
-                dwy = omg[i, 1] - omg[j, 1]
-                dwz = omg[i, 2] - omg[j, 2]
-            if ROLLING:
-                ux, uy, uz = cross(nx, ny, nz, dwx, dwy, dwz)
-                vrlx = -d_eff * ux
-                vrly = -d_eff * uy
-                vrlz = -d_eff * uz
-                sx, sy, sz = turn_with_contact(hist[p, 3], hist[p, 4], hist[p, 5],
-                                               nx, ny, nz, dvx, dvy, dvz, dt_over_d)
-                sx, sy, sz, frx, fry, frz = capped_spring(
-                    sx + vrlx * dt, sy + vrly * dt, sz + vrlz * dt, vrlx, vrly, vrlz,
-                    law[KR], law[GR], law[MUR], fn_abs)
-                hist[p, 3] = sx
-                hist[p, 4] = sy
-                hist[p, 5] = sz
-                crx, cry, crz = cross(nx, ny, nz, frx, fry, frz)
-            if TORSION:
-                wn = d_eff * (dwx * nx + dwy * ny + dwz * nz)
-                von_x = wn * nx
-                von_y = wn * ny
-                von_z = wn * nz
-                s = (hist[p, 6] + von_x * dt) * nx + (hist[p, 7] + von_y * dt) * ny \
-                    + (hist[p, 8] + von_z * dt) * nz
-                sx, sy, sz, fox, foy, foz = capped_spring(
-                    s * nx, s * ny, s * nz, von_x, von_y, von_z,
-                    law[KO], law[GO], law[MUO], fn_abs)
-                hist[p, 6] = sx
-                hist[p, 7] = sy
-                hist[p, 8] = sz
-            frc[i, 0] += fx
-            frc[i, 1] += fy
-            frc[i, 2] += fz
-            if SLIDING or ROLLING or TORSION:  # the serial order: sliding, rolling, torsion
-                trq[i, 0], trq[i, 1], trq[i, 2] = add_torques(
-                    trq[i, 0], trq[i, 1], trq[i, 2], -ai, ctx, cty, ctz, d_eff, crx, cry, crz,
-                    fox, foy, foz)
-            # threaded: j's row belongs to a later block, so its side goes to the slot
-            if THREADED and j >= i1:
-                slot[p, 0] = fx
-                slot[p, 1] = fy
-                slot[p, 2] = fz
-                if SLIDING or ROLLING or TORSION:
-                    slot[p, 3], slot[p, 4], slot[p, 5] = add_torques(
-                        0.0, 0.0, 0.0, -aj, ctx, cty, ctz, -d_eff, crx, cry, crz, fox, foy, foz)
-                else:
-                    slot[p, 3], slot[p, 4], slot[p, 5] = 0.0, 0.0, 0.0
-            else:
-                frc[j, 0] -= fx
-                frc[j, 1] -= fy
-                frc[j, 2] -= fz
-                if SLIDING or ROLLING or TORSION:
-                    trq[j, 0], trq[j, 1], trq[j, 2] = add_torques(
-                        trq[j, 0], trq[j, 1], trq[j, 2], -aj, ctx, cty, ctz, -d_eff, crx, cry, crz,
-                        fox, foy, foz)
-    return max_ratio
-
-
-@njit(cache=True, fastmath=FAST)
+@njit(cache=True, fastmath=FAST, error_model="numpy")
 def wall_forces(i0, i1, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whist, wflag, law,
                 dt, max_ratio):
     """Planar axis-aligned walls: R_eff = r, m_eff = m, d_eff = 2r; n fixed, so no turning."""
     nw = w_axis.shape[0]
     kn = law[KN]
     gn = law[GN]
+    ikt, ikr, iko = inverse(law[KT]), inverse(law[KR]), inverse(law[KO])
     for i in range(i0, i1):
         ri = rad[i]
         for w in range(nw):
@@ -371,7 +443,7 @@ def wall_forces(i0, i1, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whi
                 sx, sy, sz, ftx, fty, ftz = capped_spring(
                     whist[i, w, 0] + vtx * dt, whist[i, w, 1] + vty * dt,
                     whist[i, w, 2] + vtz * dt, vtx, vty, vtz,
-                    law[KT], law[GT], law[MUT], fn_abs)
+                    law[KT], law[GT], law[MUT], ikt, fn_abs)
                 whist[i, w, 0] = sx
                 whist[i, w, 1] = sy
                 whist[i, w, 2] = sz
@@ -392,7 +464,7 @@ def wall_forces(i0, i1, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whi
                 sx, sy, sz, frx, fry, frz = capped_spring(
                     whist[i, w, 3] + vrlx * dt, whist[i, w, 4] + vrly * dt,
                     whist[i, w, 5] + vrlz * dt, vrlx, vrly, vrlz,
-                    law[KR], law[GR], law[MUR], fn_abs)
+                    law[KR], law[GR], law[MUR], ikr, fn_abs)
                 whist[i, w, 3] = sx
                 whist[i, w, 4] = sy
                 whist[i, w, 5] = sz
@@ -409,7 +481,7 @@ def wall_forces(i0, i1, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whi
                     + (whist[i, w, 8] + von_z * dt) * nz
                 sx, sy, sz, fox, foy, foz = capped_spring(
                     s * nx, s * ny, s * nz, von_x, von_y, von_z,
-                    law[KO], law[GO], law[MUO], fn_abs)
+                    law[KO], law[GO], law[MUO], iko, fn_abs)
                 whist[i, w, 6] = sx
                 whist[i, w, 7] = sy
                 whist[i, w, 8] = sz
@@ -554,9 +626,9 @@ def drift_range(i0, i1, pos, vel, pos_ref, dt):
 
 @njit(cache=True)
 def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mass, inv_inertia,
-            pos_ref, nb_start, nb_j, hist, pflag, scratch_start, scratch_j, scratch_hist,
-            scratch_flag, inc_start, inc_p, slot, w_axis, w_pos, w_sign, whist, wflag, law, wlaw,
-            gravity, dt, skin, stats):
+            pos_ref, nb_start, nb_j, pair_i, hist, pflag, scratch_start, scratch_j, scratch_hist,
+            scratch_flag, inc_start, inc_p, slot, w_axis, w_pos, w_sign, whist, wflag, law,
+            wlaw, gravity, dt, skin, stats):
     """Velocity Verlet for n_steps: half kick, drift, [rebuild], forces, half kick.
 
     Between two steps of one call the closing half kick and the next step's half kick and
@@ -584,15 +656,15 @@ def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mas
                                     gravity, True)
             worst = drift(pos, vel, pos_ref, dt)
         if worst > limit_sq:
-            count = rebuild(pos, rad, skin, nb_start, nb_j, hist, pflag, scratch_start,
+            count = rebuild(pos, rad, skin, nb_start, nb_j, pair_i, hist, pflag, scratch_start,
                             scratch_j, scratch_hist, scratch_flag, pos_ref, inc_start, inc_p)
             if count < 0:
                 stats[ST_PENDING_POWER] = power_start
                 return OVERFLOW, done
             stats[ST_REBUILDS] += 1.0
-        compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, hist, pflag,
-                       inc_start, inc_p, slot, w_axis, w_pos, w_sign, whist, wflag, law, wlaw,
-                       gravity, dt, stats)
+        compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i, hist, pflag,
+                       inc_start, inc_p, slot, w_axis, w_pos, w_sign, whist, wflag, law,
+                       wlaw, gravity, dt, stats)
         if done + 1 < n_steps:
             power_end, power_next, worst_next = kick_kick_drift(
                 pos, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass, gravity, pos_ref,
@@ -770,11 +842,11 @@ def carry_history(old_start, old_j, old_hist, old_flag, new_start, new_j, new_hi
                 a += 1
             if a < a_end and old_j[a] == j:
                 for c in range(9):
-                    new_hist[p, c] = old_hist[a, c]
+                    new_hist[c, p] = old_hist[c, a]
                 new_flag[p] = old_flag[a]
             else:
                 for c in range(9):
-                    new_hist[p, c] = 0.0
+                    new_hist[c, p] = 0.0
                 new_flag[p] = 0
 
 
@@ -803,10 +875,11 @@ def build_incoming(nb_start, nb_j, inc_start, inc_p):
 
 
 @njit(cache=True, parallel=THREADED)
-def rebuild(pos, rad, skin, nb_start, nb_j, hist, pflag, scratch_start, scratch_j, scratch_hist,
-            scratch_flag, pos_ref, inc_start, inc_p):
-    """New Verlet list with history carried over; -1 if the buffers are too small.
-    The threaded kernel also rebuilds the incoming-pair index (inc_start, inc_p)."""
+def rebuild(pos, rad, skin, nb_start, nb_j, pair_i, hist, pflag, scratch_start, scratch_j,
+            scratch_hist, scratch_flag, pos_ref, inc_start, inc_p):
+    """New Verlet list with history carried over (hist: one column per pair) and each
+    pair's row index pair_i; -1 if the buffers are too small. The threaded kernel also
+    rebuilds the incoming-pair index (inc_start, inc_p)."""
     count = build_pairs(pos, rad, skin, scratch_start, scratch_j)
     if count < 0:
         return -1
@@ -817,9 +890,12 @@ def rebuild(pos, rad, skin, nb_start, nb_j, hist, pflag, scratch_start, scratch_
     for p in prange(count):
         nb_j[p] = scratch_j[p]
         pflag[p] = scratch_flag[p]
-        for c in range(9):
-            hist[p, c] = scratch_hist[p, c]
+    for c in range(9):
+        for p in prange(count):
+            hist[c, p] = scratch_hist[c, p]
     for i in prange(n):
+        for p in range(nb_start[i], nb_start[i + 1]):
+            pair_i[p] = i
         for c in range(3):
             pos_ref[i, c] = pos[i, c]
     if THREADED:

@@ -97,3 +97,23 @@ def test_frictionless_settling_packs_denser_and_releases_with_the_full_law():
         heights[frictionless] = column.height_m
         assert column.sim.features.tag == "SRT"  # the scene's law runs the collapse
     assert heights[True] < 0.97 * heights[False]
+
+
+def test_settling_with_its_own_time_step_then_collapses_with_the_scene_s():
+    """settling_dt_s steps the settling only: twice the step, about half the steps; the
+    released column steps with scene.dt_s, and its springs and forces carry over."""
+    scene = small_scene(n=60)
+    criterion = SettlingCriterion(min_time_s=0.2, max_time_s=0.2)  # the same settling time for both
+    fine = prepare_column(scene, seed=3, criterion=criterion)
+    coarse = prepare_column(scene, seed=3, criterion=criterion, settling_dt_s=2 * scene.dt_s)
+    assert coarse.sim.dt_s == scene.dt_s == fine.sim.dt_s
+    # the same settling time, to the criterion's check interval, in about half the steps
+    assert coarse.settling.settling_time_s == pytest.approx(fine.settling.settling_time_s,
+                                                            abs=criterion.check_interval_s)
+    assert 0.45 * fine.settling.steps < coarse.settling.steps < 0.56 * fine.settling.steps
+    assert coarse.sim.time_s == 0.0
+    assert abs(coarse.height_m - fine.height_m) < 0.1 * fine.height_m  # a packing of the same column
+    steps_before = coarse.sim.steps
+    run_collapse(coarse, SMALL, 0.05)
+    assert coarse.sim.steps - steps_before == round(0.05 / scene.dt_s)
+    assert np.isfinite(coarse.sim.pos).all()

@@ -114,16 +114,17 @@ def test_the_window_must_hold_throughout():
 
 
 def test_stray_grains_rolling_ahead_do_not_keep_the_run_going():
-    col = column(channel=LONG)
+    runway = Channel(length_m=4.0, width_m=0.06, height_m=0.2, reservoir_length_m=0.06)  # no end wall in reach
+    col = column(channel=runway)
     sim = col.sim
     strays = np.argsort(sim.pos[:, 2])[-3:]  # the top three grains, put far ahead, rolling fast
     for k, i in enumerate(strays):
         sim.pos[i] = [0.03, 0.6 + 0.1 * k, sim.rad[i]]
-        sim.vel[i] = [0.0, 1.5, 0.0]
-        sim.omg[i] = [1.5 / sim.rad[i], 0.0, 0.0]
-    report = run_collapse(col, LONG, 3.0, rest=RestCriterion(), stop_at_rest=True)
+        sim.vel[i] = [0.0, 2.5, 0.0]
+        sim.omg[i] = [2.5 / sim.rad[i], 0.0, 0.0]
+    report = run_collapse(col, runway, 3.0, rest=RestCriterion(), stop_at_rest=True)
     assert report.stop_reason == "at_rest" and report.stopped_at_s < 1.5
-    assert np.all(np.linalg.norm(sim.vel[strays], axis=1) > 0.1)  # still rolling at the stop
+    assert np.all(np.linalg.norm(sim.vel[strays], axis=1) > 0.2)  # still rolling at the stop
     everything = kinetic_energy_j(sim.mass, sim.vel, sphere_inertia_kg_m2(sim.mass, sim.rad), sim.omg)
     scale = sim.mass.sum() * 9.81 * 2 * sim.rad.mean()
     assert everything / scale > 10 * RestCriterion().kinetic_energy_ratio  # all grains: far from rest

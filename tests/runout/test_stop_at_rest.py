@@ -50,7 +50,9 @@ def test_without_stop_at_rest_the_run_covers_end_time_and_says_when_it_was_at_re
     assert r["rest_criterion"]["stop_at_rest"] is False and r["rest_criterion"]["met"]
     assert r["rest_criterion"]["first_met_at_s"] == stopped["runout"]["stopped_at_s"]
     assert abs(r["final_m"] - stopped["runout"]["final_m"]) <= 1e-3  # the bound of docs/accuracy.md
-    assert full["numerics"]["collapse_steps"] > 2 * stopped["numerics"]["collapse_steps"]
+    dt = full["numerics"]["dt_s"]
+    assert full["numerics"]["collapse_steps"] == pytest.approx(1.5 / dt, abs=1)
+    assert full["numerics"]["collapse_steps"] > 1.5 * stopped["numerics"]["collapse_steps"]  # stopped by 1 s
     assert not any("still moving" in w for w in full["warnings"])
 
 

@@ -100,3 +100,17 @@ def test_step_counts_that_cannot_be_counted_are_refused():
             assert exc.field == "run.dt_s" and "finite" in str(exc)
         else:
             raise AssertionError(f"dt_s = {dt} was estimated")
+
+
+def test_the_settling_time_step_counts_its_own_steps_and_is_refused_by_its_own_field():
+    base = cost.estimate(get_preset("paper-mono-a1.1"), Settings())
+    coarse = cost.estimate(preset_with(run={"settling": {"dt_fraction_of_tc": 0.04}}), Settings())
+    # 10 s of settling at most, now at t_c/25 (dt_fraction 0.04 of the same reference time)
+    assert coarse.dt_s == base.dt_s
+    assert coarse.steps == math.ceil(2.5 / base.dt_s) + math.ceil(10.0 / (2 * base.dt_s))
+    try:
+        cost.estimate(preset_with(run={"settling": {"dt_fraction_of_tc": 0.9}}), Settings())
+    except cost.TimeStepTooLarge as exc:
+        assert cost.dt_field(preset_with(), exc) == "run.settling.dt_fraction_of_tc"
+    else:
+        raise AssertionError("an unstable settling time step was estimated")

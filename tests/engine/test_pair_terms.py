@@ -1,0 +1,133 @@
+"""The two-pass pair kernel (pair_terms, then add_pair_terms) against a plain per-pair
+loop written from shared/reference/contact-law.md, and the vectorisation it was written for.
+
+The reference sums each particle's contacts in list order, as the kernel does; the kernel
+groups a contact's three torques before adding them (a rounding-level difference), hence
+the tolerance."""
+
+import llvmlite.binding as llvm
+import numpy as np
+import pytest
+from numba import njit
+
+from engine.contact_law import ContactLaw, FrictionSpring, seed_table1_law
+from engine.simulation import Simulation
+
+
+def capped(xi, v, k, g, mu, fn_abs):
+    """f = -k xi - g v, capped at mu |f_n|; a capped spring is reset to match (Luding 2008)."""
+    f = -k * xi - g * v
+    norm = np.linalg.norm(f)
+    if norm > mu * fn_abs:
+        f = f * (mu * fn_abs) / norm
+        xi = -(f + g * v) / k if k > 0 else np.zeros(3)
+    return xi, f
+
+
+def reference(sim: Simulation, dt: float):
+    """Forces, torques and springs after one evaluation, pair by pair in list order."""
+    law = sim.law
+    s, r, o = law.sliding, law.rolling, law.torsion
+    frc = sim.mass[:, None] * sim.gravity[None, :]
+    trq = np.zeros_like(frc)
+    hist = sim.hist.copy()
+    for i in range(len(sim.rad)):
+        for p in range(sim.nb_start[i], sim.nb_start[i + 1]):
+            j = int(sim.nb_j[p])
+            x = sim.pos[i] - sim.pos[j]
+            d = np.linalg.norm(x)
+            ri, rj = sim.rad[i], sim.rad[j]
+            delta = ri + rj - d
+            if delta <= 0:  # not touching: no force, springs deleted
+                hist[p] = 0.0
+                continue
+            n = x / d
+            ai, aj = ri - delta / 2, rj - delta / 2
+            dv = sim.vel[i] - sim.vel[j]
+            vr = dv - ai * np.cross(sim.omg[i], n) - aj * np.cross(sim.omg[j], n)
+            vn = np.dot(vr, n)
+            fn = law.normal_stiffness_n_m * delta - law.normal_damping_n_s_m * vn
+            vt = vr - vn * n
+            d_eff = 2 * ri * rj / (ri + rj)
+            dw = sim.omg[i] - sim.omg[j]
+            v_roll = -d_eff * np.cross(n, dw)
+            v_tor = d_eff * np.dot(dw, n) * n
+
+            def turned(xi):  # the spring turned with the contact (first order in dt)
+                return xi - np.dot(xi, dv) * dt / d * n
+
+            xi_t, ft = capped(turned(hist[p, 0:3]) + vt * dt, vt, s.stiffness_n_m, s.damping_n_s_m, s.friction,
+                              abs(fn))
+            xi_r, fr = capped(turned(hist[p, 3:6]) + v_roll * dt, v_roll, r.stiffness_n_m, r.damping_n_s_m,
+                              r.friction, abs(fn))
+            xi_o, fo = capped(np.dot(hist[p, 6:9] + v_tor * dt, n) * n, v_tor, o.stiffness_n_m, o.damping_n_s_m,
+                              o.friction, abs(fn))
+            hist[p] = np.concatenate([xi_t, xi_r, xi_o])
+            f = fn * n + ft
+            frc[i] += f
+            frc[j] -= f
+            trq[i] += -ai * np.cross(n, ft) + d_eff * np.cross(n, fr) + d_eff * fo
+            trq[j] += -aj * np.cross(n, ft) - d_eff * np.cross(n, fr) - d_eff * fo
+    return frc, trq, hist
+
+
+def evaluate(sim: Simulation) -> None:
+    """One force evaluation at the current state with the kernel, springs advanced by dt."""
+    sim.k.compute_forces(sim.pos, sim.vel, sim.omg, sim.rad, sim.mass, sim.frc, sim.trq, sim.nb_start, sim.nb_j,
+                         sim.pair_i, sim.hist_t, sim.pflag, sim.inc_start, sim.inc_p, sim.slot, sim.w_axis,
+                         sim.w_pos, sim.w_sign, sim.whist, sim.wflag, sim._law, sim._wlaw, sim.gravity, sim.dt_s,
+                         sim.stats)
+
+
+def cloud(law, n, rng, **options):
+    """A dense random cloud of spheres, moving and spinning: many overlaps."""
+    rad = rng.uniform(0.004, 0.006, n)
+    return Simulation(rng.random((n, 3)) * 0.055, rad, 2000.0, law, [], 1e-5,
+                      velocity_m_s=rng.normal(0, 0.5, (n, 3)), angular_velocity_rad_s=rng.normal(0, 50.0, (n, 3)),
+                      **options)
+
+
+@pytest.mark.parametrize("threaded", [False, True])
+def test_two_pass_kernel_matches_a_per_pair_loop(threaded):
+    rng = np.random.default_rng(21)
+    sim = cloud(seed_table1_law(), 300, rng, threads=1, threaded=threaded)
+    m = int(sim.nb_start[-1])
+    sim.hist[:m] = rng.normal(0, 2e-4, (m, 9))  # stretched springs, many beyond their cap
+    frc, trq, hist = reference(sim, sim.dt_s)
+    evaluate(sim)
+    touching = sim.pflag[:m].astype(bool)
+    assert 200 < touching.sum() < m  # touching and listed-only pairs both present
+    assert np.all(sim.hist[:m][~touching] == 0.0)
+    np.testing.assert_allclose(sim.hist[:m], hist[:m], rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(sim.frc, frc, rtol=0, atol=1e-11 * np.abs(frc).max())
+    np.testing.assert_allclose(sim.trq, trq, rtol=0, atol=1e-11 * np.abs(trq).max())
+    assert sim.stats[sim.k.ST_MAX_OVERLAP_RATIO] == pytest.approx(max(
+        (sim.rad[i] + sim.rad[j] - np.linalg.norm(sim.pos[i] - sim.pos[j])) / min(sim.rad[i], sim.rad[j])
+        for i in range(len(sim.rad)) for j in sim.nb_j[sim.nb_start[i]:sim.nb_start[i + 1]]), rel=1e-12)
+
+
+def test_frictionless_law_matches_the_per_pair_loop_with_no_torque():
+    law = ContactLaw(2.0e4, 0.5, FrictionSpring(), FrictionSpring(), FrictionSpring())
+    sim = cloud(law, 200, np.random.default_rng(3))
+    assert sim.features.tag == "---"
+    frc, _, _ = reference(sim, sim.dt_s)
+    evaluate(sim)
+    np.testing.assert_allclose(sim.frc, frc, rtol=0, atol=1e-12 * np.abs(frc).max())
+    assert np.all(sim.trq == 0.0)
+
+
+@pytest.mark.skipif("avx2" not in llvm.get_host_cpu_features().flatten(), reason="needs AVX2 gathers")
+def test_pair_terms_is_vectorised():
+    """The conditions the vectoriser needs are easy to break without noticing (a division
+    inside a branch, a signed index, a missing noalias): look for the gathers in the code."""
+    sim = Simulation(np.array([[0.0, 0.0, 0.0], [0.019, 0.0, 0.0]]), np.full(2, 0.01), 2000.0,
+                     seed_table1_law(), [], 1e-5)
+    kernel = sim.k.pair_terms
+    options = {k: v for k, v in kernel.targetoptions.items() if k in ("fastmath", "error_model")}
+    fresh = njit(pipeline_class=sim.k.NoAliasCompiler, **options)(kernel.py_func)  # compiled here, not cached
+    terms = np.zeros((sim.k.OUT_ROWS, 1))
+    fresh(np.uint64(0), np.uint64(1), sim.pos, sim.vel, sim.omg, sim.rad, sim.nb_j, sim.pair_i, sim.hist_t,
+          sim.pflag, terms, sim._law, sim.dt_s)
+    asm = next(iter(fresh.inspect_asm().values()))
+    assert "vgather" in asm, "pair_terms was not vectorised"
+    assert terms[0, 0] == pytest.approx(-20.0)  # k_n x 1 mm of overlap, pushing the first away
