@@ -140,7 +140,7 @@ def profile(sim, reps: int) -> dict:
     out["drift"] = timeit(lambda: k.drift(s.pos, s.vel, s.pos_ref, 0.0))
     s = copy.deepcopy(sim)
     out["rebuild"] = timeit(lambda: k.rebuild(s.pos, s.rad, s.skin_m, s.nb_start, s.nb_j, s.pair_i,
-                                              s.hist_t, s.pflag, s.scratch_start, s.scratch_j,
+                                              s.hist, s.pflag, s.scratch_start, s.scratch_j,
                                               s.scratch_hist, s.scratch_flag, s.pos_ref, s.inc_start,
                                               s.inc_p))
     sc = np.empty(1000, dtype=np.int64)
@@ -153,7 +153,7 @@ def profile(sim, reps: int) -> dict:
         e = np.empty(0, dtype=np.int64)
         wa = s.w_axis if walls else e
         k.compute_forces(s.pos, s.vel, s.omg, s.rad, s.mass, s.frc, s.trq, s.nb_start, s.nb_j,
-                         s.pair_i, s.hist_t, s.pflag, s.inc_start, s.inc_p, s.slot, wa, s.w_pos,
+                         s.pair_i, s.hist, s.pflag, s.inc_start, s.inc_p, s.slot, wa, s.w_pos,
                          s.w_sign, s.whist, s.wflag, s._law, s._wlaw, s.gravity, s.dt_s, s.stats)
 
     s = copy.deepcopy(sim)
@@ -230,7 +230,7 @@ def bench(n: int, flow_steps: int, steps: int, repeats: int, skins: list[float],
     for name, r in rates.items():
         s = cands[name]
         med = statistics.median(r)
-        lb = (s.nb_j.nbytes + s.hist_t.nbytes + s.pflag.nbytes + s.scratch_j.nbytes
+        lb = (s.nb_j.nbytes + s.hist.nbytes + s.pflag.nbytes + s.scratch_j.nbytes
               + s.scratch_hist.nbytes + s.scratch_flag.nbytes + s.pair_i.nbytes + s.slot.nbytes) / n
         paired = np.array(r) / np.array(rates["base"])
         q1, q2, q3 = np.percentile(paired, [25, 50, 75])

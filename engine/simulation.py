@@ -138,10 +138,6 @@ class Simulation:
         return state
 
     def __setstate__(self, state: dict) -> None:
-        state = dict(state)
-        if "hist" in state:  # checkpoints from before the two-pass kernel: a row per pair
-            state["hist_t"] = np.ascontiguousarray(state.pop("hist").T)
-            state["scratch_hist"] = np.zeros_like(state["hist_t"])
         self.__dict__.update(state)
         self.threads = state.get("threads", 1)  # checkpoints from before the threaded kernel
         self.k = load_variant(self.features)
@@ -150,11 +146,6 @@ class Simulation:
         if not hasattr(self, "pair_i"):
             self._alloc_pair_rows(len(self.nb_j))
 
-    @property
-    def hist(self) -> np.ndarray:
-        """Each listed pair's springs, one row per pair [xi_t, xi_r, xi_o] (a view of the
-        kernel's column layout hist_t)."""
-        return self.hist_t.T
 
     def set_threads(self, threads: int, threaded: bool | None = None) -> None:
         """Step with `threads` threads from now on; the kernel as in __init__. Switching
@@ -183,17 +174,17 @@ class Simulation:
         old = getattr(self, "nb_j", None)
         self.nb_start = getattr(self, "nb_start", np.zeros(n + 1, dtype=np.int64))
         new_j = np.zeros(capacity, dtype=np.int64)
-        new_hist = np.zeros((HISTORY_WIDTH, capacity))
+        new_hist = np.zeros((capacity, HISTORY_WIDTH))
         new_flag = np.zeros(capacity, dtype=np.uint8)
         if old is not None:
             m = self.nb_start[-1]
             new_j[:m] = old[:m]
-            new_hist[:, :m] = self.hist_t[:, :m]
+            new_hist[:m] = self.hist[:m]
             new_flag[:m] = self.pflag[:m]
-        self.nb_j, self.hist_t, self.pflag = new_j, new_hist, new_flag
+        self.nb_j, self.hist, self.pflag = new_j, new_hist, new_flag
         self.scratch_start = np.zeros(n + 1, dtype=np.int64)
         self.scratch_j = np.zeros(capacity, dtype=np.int64)
-        self.scratch_hist = np.zeros((HISTORY_WIDTH, capacity))
+        self.scratch_hist = np.zeros((capacity, HISTORY_WIDTH))
         self.scratch_flag = np.zeros(capacity, dtype=np.uint8)
         self._alloc_incoming(capacity)
         self._alloc_pair_rows(capacity)
@@ -219,7 +210,7 @@ class Simulation:
 
     def _rebuild(self) -> None:
         while self.k.rebuild(self.pos, self.rad, self.skin_m, self.nb_start, self.nb_j, self.pair_i,
-                             self.hist_t, self.pflag, self.scratch_start, self.scratch_j,
+                             self.hist, self.pflag, self.scratch_start, self.scratch_j,
                              self.scratch_hist, self.scratch_flag, self.pos_ref, self.inc_start,
                              self.inc_p) < 0:
             self._alloc_pairs(2 * len(self.nb_j))
@@ -266,7 +257,7 @@ class Simulation:
         """
         vel, omg = self._velocity_of_forces()
         m = int(self.nb_start[-1])
-        self.scratch_hist[:, :m] = self.hist_t[:, :m]  # scratch: dead between rebuilds
+        self.scratch_hist[:m] = self.hist[:m]  # scratch: dead between rebuilds
         self.scratch_flag[:m] = self.pflag[:m]
         self._set_numba_threads()
         self.k.compute_forces(self.pos, vel, omg, self.rad, self.mass, self.frc, self.trq,
@@ -307,7 +298,7 @@ class Simulation:
             status, done = self.k.advance(
                 remaining, resume, self.pos, self.vel, self.omg, self.frc, self.trq, self.rad,
                 self.mass, self.inv_mass, self.inv_inertia, self.pos_ref, self.nb_start,
-                self.nb_j, self.pair_i, self.hist_t, self.pflag, self.scratch_start, self.scratch_j,
+                self.nb_j, self.pair_i, self.hist, self.pflag, self.scratch_start, self.scratch_j,
                 self.scratch_hist, self.scratch_flag, self.inc_start, self.inc_p, self.slot,
                 self.w_axis, self.w_pos, self.w_sign,
                 self.whist, self.wflag, self._law, self._wlaw,

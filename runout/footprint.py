@@ -27,12 +27,13 @@ from .plan import Plan
 #: peak RSS measured (`/usr/bin/time -v runout run`); rounded up.
 PROCESS_BASE_BYTES = 384 * 2**20
 #: Engine state per particle (positions, velocities, forces, 16 neighbour slots with
-#: their row index, springs and the two-pass kernel's pair terms, cell list): 4,493 B
-#: measured (benchmarks/_scenes.array_bytes, N = 1e4 box); rounded up.
-ENGINE_BYTES_PER_PARTICLE = 4608
-#: The threaded kernel's incoming-pair index (an int64 a neighbour slot and the index
-#: start): 136 B/particle measured beside the serial kernel's arrays; rounded up.
-THREADED_BYTES_PER_PARTICLE = 256
+#: their row index and springs, cell list): 3,213 B measured (benchmarks/_scenes.array_bytes,
+#: N = 1e4 box); rounded up.
+ENGINE_BYTES_PER_PARTICLE = 4096
+#: The threaded kernel's incoming-pair index and pair slots (an int64 and 6 float64 a
+#: neighbour slot, and the index start): 904 B/particle measured beside the serial
+#: kernel's arrays; rounded up.
+THREADED_BYTES_PER_PARTICLE = 1024
 #: Working set per field grid point while one frame is coarse-grained, masked for the peak
 #: table and written (deposits, velocities, masks, temporaries): 16 float64.
 FIELD_WORK_BYTES_PER_POINT = 16 * 8

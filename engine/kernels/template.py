@@ -6,8 +6,8 @@ away and an absent friction mode costs nothing (shared/reference/numba-performan
 Helpers take and return scalars or tuples only (no arrays), which keeps reference
 counting out of the pair loop.
 
-Pair forces in two passes over chunks of CHUNK listed pairs (pair_forces): pair_terms
-computes each pair's force, torques and springs into columns (the chunk's terms, hist),
+Pair forces in chunks of CHUNK listed pairs (pair_forces): the touching pairs are found
+in list order, pair_terms computes their force, torques and springs into columns,
 reading the particles only, in a loop LLVM vectorises; add_pair_terms then adds the
 chunk's terms to the particles in list order, the order in which the one-pass kernel
 before it added them.
@@ -23,10 +23,10 @@ It differs from the serial kernel's by the order in which the block-crossing pai
 added only. The serial variant (THREADED False) compiles prange as range and none of the
 threaded branches.
 
-Contact conventions: shared/reference/contact-law.md (MercuryDPM). History: one column
-per listed pair, rows [xi_t (3), xi_r (3), xi_o (3)] (hist[:, p]: contiguous in p for the
-vectorised loop); a one-byte flag per pair says whether it touched at the last force
-evaluation. Walls keep one row per particle and wall (whist[i, w]).
+Contact conventions: shared/reference/contact-law.md (MercuryDPM). History row layout
+per contact: [xi_t (3), xi_r (3), xi_o (3)] (copied into columns for pair_terms); a
+one-byte flag per contact says whether it touched at the last force evaluation. Walls
+keep one row per particle and wall (whist[i, w]).
 """
 
 import math
@@ -145,7 +145,8 @@ def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i, h
                                 whist, wflag, wlaw, dt, r)
             worst[b] = r
         for b in prange(n_blocks):
-            gather_slots(b * BLOCK, min(n, (b + 1) * BLOCK), frc, trq, inc_start, inc_p, slot)
+            gather_slots(b * BLOCK, min(n, (b + 1) * BLOCK), frc, trq, pflag, inc_start, inc_p,
+                         slot)
         for b in range(n_blocks):
             if worst[b] > max_ratio:
                 max_ratio = worst[b]
@@ -172,31 +173,75 @@ def init_forces(i0, i1, mass, gravity, frc, trq):
 
 
 # rows of a chunk's pair terms: the force on i (its negative acts on j), the torque on i,
-# the torque on j, and the overlap ratio; all zero for a listed pair that does not touch
+# the torque on j, and the overlap ratio
 OUT_F, OUT_TI, OUT_TJ, OUT_RATIO, OUT_ROWS = 0, 3, 6, 9, 10
-# pairs per chunk: the terms of a chunk (10 x CHUNK doubles, 160 kB) are added while they
-# are still in cache; one array of every pair's terms cost 1.3 kB/particle and, at N = 1e5,
-# a second trip through memory
+# listed pairs per chunk: a chunk's touching pairs, their springs and terms (about 0.2 MB)
+# stay in cache from the pass that computes them to the pass that adds them
 CHUNK = 2048
+HISTORY = SLIDING or ROLLING or TORSION
 
 
 @njit(cache=True)
 def pair_forces(p0, p1, i_end, pos, vel, omg, rad, nb_j, pair_i, hist, pflag, slot, frc, trq,
                 law, dt, max_ratio):
-    """The pairs [p0, p1) in chunks: their terms (pair_terms), then added to the particles
-    in list order (add_pair_terms). Returns the largest overlap ratio."""
+    """The listed pairs [p0, p1), a chunk at a time: the touching ones in list order
+    (touching_pairs), their springs copied into columns, their terms computed in one
+    vectorised loop (pair_terms), the springs copied back, the terms added to the
+    particles in list order (add_pair_terms). Returns the largest overlap ratio.
+
+    Measured against computing every listed pair with the grazing ones masked to zero
+    (springs kept in columns, no copies): that won by 1.15x in a settled box (64% of the
+    listed pairs touching) and lost by 1.27x in the seed's flowing collapse (41%); this
+    one wins in both against the one-pass kernel before it (docs/benchmarks.md i)."""
+    now = np.empty(CHUNK, dtype=np.uint8)
+    touch = np.empty(CHUNK, dtype=np.int64)
+    ti = np.empty(CHUNK, dtype=np.int64)
+    tj = np.empty(CHUNK, dtype=np.int64)
+    springs = np.empty((9 if HISTORY else 0, CHUNK))
     terms = np.empty((OUT_ROWS, CHUNK))
     for c0 in range(p0, p1, CHUNK):
         c1 = min(p1, c0 + CHUNK)
-        pair_terms(np.uint64(c0), np.uint64(c1), pos, vel, omg, rad, nb_j, pair_i, hist, pflag,
-                   terms, law, dt)
-        max_ratio = add_pair_terms(c0, c1, i_end, pair_i, nb_j, terms, slot, frc, trq, max_ratio)
+        m = touching_pairs(c0, c1, pos, rad, nb_j, pair_i, hist, pflag, now, touch, ti, tj)
+        if HISTORY:
+            for q in range(m):
+                p = touch[q]
+                for c in range(9):
+                    springs[c, q] = hist[p, c]
+        pair_terms(np.uint64(m), ti, tj, pos, vel, omg, rad, springs, terms, law, dt)
+        if HISTORY:
+            for q in range(m):
+                p = touch[q]
+                for c in range(9):
+                    hist[p, c] = springs[c, q]
+        max_ratio = add_pair_terms(m, touch, ti, tj, i_end, terms, slot, frc, trq, max_ratio)
     return max_ratio
+
+
+@njit(cache=True)
+def touching_pairs(p0, p1, pos, rad, nb_j, pair_i, hist, pflag, now, touch, ti, tj):
+    """The touching pairs of [p0, p1) into touch, ti, tj in list order (their count is
+    returned); pflag[p] = touching; a pair that stopped touching loses its springs. The
+    test runs vectorised (touch_flags); the compaction stores unconditionally and advances
+    by the flag, so that touching and grazing pairs in no pattern cost no mispredicted
+    branch."""
+    touch_flags(np.uint64(p0), np.uint64(p1), pos, rad, nb_j, pair_i, now)
+    m = 0
+    for p in range(p0, p1):
+        t = now[p - p0]
+        if HISTORY and pflag[p] and not t:  # the contact just ended
+            for c in range(9):
+                hist[p, c] = 0.0
+        pflag[p] = t
+        ti[m] = pair_i[p]
+        tj[m] = nb_j[p]
+        touch[m] = p
+        m += t
+    return m
 
 
 class NoAliasCompiler(Compiler):
     """numba's pipeline with every array argument marked noalias: the kernel's arrays never
-    overlap, and without the mark LLVM must assume the stores to hist and the terms may
+    overlap, and without the mark LLVM must assume the stores to the springs and terms may
     change pos or vel, which keeps it from vectorising the pair loop (docs/benchmarks.md)."""
 
     def define_pipelines(self):
@@ -205,37 +250,42 @@ class NoAliasCompiler(Compiler):
 
 
 @njit(cache=True, fastmath=EXACT, error_model="numpy", pipeline_class=NoAliasCompiler)
-def pair_terms(p0, p1, pos, vel, omg, rad, nb_j, pair_i, hist, pflag, out, law, dt):
-    """Each listed pair p in [p0, p1) (unsigned, so that no index wraps): its force and
-    torques into out[:, p - p0], its springs advanced in hist[:, p] (zeroed once it does
-    not touch), pflag[p] = touching.
+def touch_flags(p0, p1, pos, rad, nb_j, pair_i, flags):
+    """flags[p - p0] = 1 if the listed pair p in [p0, p1) touches, else 0 (vectorised)."""
+    for p in range(p0, p1):
+        i = pair_i[p]
+        j = nb_j[p]
+        dx = pos[i, 0] - pos[j, 0]
+        dy = pos[i, 1] - pos[j, 1]
+        dz = pos[i, 2] - pos[j, 2]
+        rsum = rad[i] + rad[j]
+        flags[p - p0] = 1 if dx * dx + dy * dy + dz * dz < rsum * rsum else 0
+
+
+@njit(cache=True, fastmath=EXACT, error_model="numpy", pipeline_class=NoAliasCompiler)
+def pair_terms(m, ti, tj, pos, vel, omg, rad, springs, out, law, dt):
+    """The touching pairs q < m (ti[q], tj[q]; m unsigned, so that no index wraps): their
+    force and torques into out[:, q], their springs (springs[:, q]) advanced.
 
     Written for LLVM's loop vectoriser (four pairs per AVX2 instruction here): the
-    particles are only read (gathers), hist and out are columns (contiguous in p),
-    everything a pair does not touch is multiplied by 0 instead of branched around, and
-    no division sits in a branch (error_model numpy: a division by zero gives inf/nan,
-    which the guards report, instead of raising). Contact conventions:
-    shared/reference/contact-law.md.
+    particles are only read (gathers), the springs and terms are columns, and no division
+    sits in a branch (error_model numpy: a division by zero gives inf/nan, which the guards
+    report, instead of raising). Contact conventions: shared/reference/contact-law.md.
     """
     kn, gn = law[KN], law[GN]
     kt, gt, mut, ikt = law[KT], law[GT], law[MUT], inverse(law[KT])
     kr, gr, mur, ikr = law[KR], law[GR], law[MUR], inverse(law[KR])
     ko, go, muo, iko = law[KO], law[GO], law[MUO], inverse(law[KO])
-    for p in range(p0, p1):
-        q = p - p0
-        i = pair_i[p]
-        j = nb_j[p]
+    for q in range(m):
+        i = ti[q]
+        j = tj[q]
         dx = pos[i, 0] - pos[j, 0]
         dy = pos[i, 1] - pos[j, 1]
         dz = pos[i, 2] - pos[j, 2]
         ri = rad[i]
         rj = rad[j]
         rsum = ri + rj
-        d_sq = dx * dx + dy * dy + dz * dz
-        touching = d_sq < rsum * rsum
-        on = 1.0 if touching else 0.0
-        pflag[p] = 1 if touching else 0
-        d = math.sqrt(d_sq)
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
         inv_d = 1.0 / d
         delta = rsum - d
         nx = dx * inv_d
@@ -262,20 +312,20 @@ def pair_terms(p0, p1, pos, vel, omg, rad, nb_j, pair_i, hist, pflag, out, law, 
         crx, cry, crz = 0.0, 0.0, 0.0
         fox, foy, foz = 0.0, 0.0, 0.0
         d_eff = 0.0
-        if SLIDING or ROLLING or TORSION:
+        if HISTORY:
             fn_abs = abs(fn)
             dt_over_d = dt * inv_d
         if SLIDING:
             vtx = vrx - vn * nx
             vty = vry - vn * ny
             vtz = vrz - vn * nz
-            sx, sy, sz = turn_with_contact(hist[0, p], hist[1, p], hist[2, p],
+            sx, sy, sz = turn_with_contact(springs[0, q], springs[1, q], springs[2, q],
                                            nx, ny, nz, dvx, dvy, dvz, dt_over_d)
             sx, sy, sz, ftx, fty, ftz = capped_spring(
                 sx + vtx * dt, sy + vty * dt, sz + vtz * dt, vtx, vty, vtz, kt, gt, mut, ikt, fn_abs)
-            hist[0, p] = sx * on
-            hist[1, p] = sy * on
-            hist[2, p] = sz * on
+            springs[0, q] = sx
+            springs[1, q] = sy
+            springs[2, q] = sz
             fx += ftx
             fy += fty
             fz += ftz
@@ -290,66 +340,66 @@ def pair_terms(p0, p1, pos, vel, omg, rad, nb_j, pair_i, hist, pflag, out, law, 
             vrlx = -d_eff * ux
             vrly = -d_eff * uy
             vrlz = -d_eff * uz
-            sx, sy, sz = turn_with_contact(hist[3, p], hist[4, p], hist[5, p],
+            sx, sy, sz = turn_with_contact(springs[3, q], springs[4, q], springs[5, q],
                                            nx, ny, nz, dvx, dvy, dvz, dt_over_d)
             sx, sy, sz, frx, fry, frz = capped_spring(
                 sx + vrlx * dt, sy + vrly * dt, sz + vrlz * dt, vrlx, vrly, vrlz, kr, gr, mur, ikr,
                 fn_abs)
-            hist[3, p] = sx * on
-            hist[4, p] = sy * on
-            hist[5, p] = sz * on
+            springs[3, q] = sx
+            springs[4, q] = sy
+            springs[5, q] = sz
             crx, cry, crz = cross(nx, ny, nz, frx, fry, frz)
         if TORSION:
             wn = d_eff * (dwx * nx + dwy * ny + dwz * nz)
             von_x = wn * nx
             von_y = wn * ny
             von_z = wn * nz
-            s = (hist[6, p] + von_x * dt) * nx + (hist[7, p] + von_y * dt) * ny \
-                + (hist[8, p] + von_z * dt) * nz
+            s = (springs[6, q] + von_x * dt) * nx + (springs[7, q] + von_y * dt) * ny \
+                + (springs[8, q] + von_z * dt) * nz
             sx, sy, sz, fox, foy, foz = capped_spring(
                 s * nx, s * ny, s * nz, von_x, von_y, von_z, ko, go, muo, iko, fn_abs)
-            hist[6, p] = sx * on
-            hist[7, p] = sy * on
-            hist[8, p] = sz * on
-        out[OUT_F, q] = fx * on
-        out[OUT_F + 1, q] = fy * on
-        out[OUT_F + 2, q] = fz * on
-        if SLIDING or ROLLING or TORSION:  # sliding, rolling, torsion (the serial order)
-            out[OUT_TI, q] = ((-ai * ctx + d_eff * crx) + d_eff * fox) * on
-            out[OUT_TI + 1, q] = ((-ai * cty + d_eff * cry) + d_eff * foy) * on
-            out[OUT_TI + 2, q] = ((-ai * ctz + d_eff * crz) + d_eff * foz) * on
-            out[OUT_TJ, q] = ((-aj * ctx - d_eff * crx) - d_eff * fox) * on
-            out[OUT_TJ + 1, q] = ((-aj * cty - d_eff * cry) - d_eff * foy) * on
-            out[OUT_TJ + 2, q] = ((-aj * ctz - d_eff * crz) - d_eff * foz) * on
+            springs[6, q] = sx
+            springs[7, q] = sy
+            springs[8, q] = sz
+        out[OUT_F, q] = fx
+        out[OUT_F + 1, q] = fy
+        out[OUT_F + 2, q] = fz
+        if HISTORY:  # sliding, rolling, torsion (the one-pass kernel's order)
+            out[OUT_TI, q] = (-ai * ctx + d_eff * crx) + d_eff * fox
+            out[OUT_TI + 1, q] = (-ai * cty + d_eff * cry) + d_eff * foy
+            out[OUT_TI + 2, q] = (-ai * ctz + d_eff * crz) + d_eff * foz
+            out[OUT_TJ, q] = (-aj * ctx - d_eff * crx) - d_eff * fox
+            out[OUT_TJ + 1, q] = (-aj * cty - d_eff * cry) - d_eff * foy
+            out[OUT_TJ + 2, q] = (-aj * ctz - d_eff * crz) - d_eff * foz
         r_min = ri if ri < rj else rj
-        out[OUT_RATIO, q] = delta / r_min * on
+        out[OUT_RATIO, q] = delta / r_min
 
 
 @njit(cache=True, fastmath=FAST)
-def add_pair_terms(p0, p1, i_end, pair_i, nb_j, out, slot, frc, trq, max_ratio):
-    """Add the terms of the pairs [p0, p1) (out[:, p - p0]) to their particles in list
-    order: both sides, except that the other side of a pair whose j is at or beyond i_end
-    (the threaded kernel's block end) goes into its slot for gather_slots. A pair that
-    does not touch adds zeros. Returns the largest overlap ratio."""
-    for p in range(p0, p1):
-        q = p - p0
-        i = pair_i[p]
-        j = nb_j[p]
+def add_pair_terms(m, touch, ti, tj, i_end, out, slot, frc, trq, max_ratio):
+    """Add the terms of the touching pairs q < m to their particles in list order: both
+    sides, except that the other side of a pair whose j is at or beyond i_end (the threaded
+    kernel's block end) goes into its slot for gather_slots. Returns the largest overlap
+    ratio."""
+    for q in range(m):
+        i = ti[q]
+        j = tj[q]
         fx = out[OUT_F, q]
         fy = out[OUT_F + 1, q]
         fz = out[OUT_F + 2, q]
         frc[i, 0] += fx
         frc[i, 1] += fy
         frc[i, 2] += fz
-        if SLIDING or ROLLING or TORSION:
+        if HISTORY:
             trq[i, 0] += out[OUT_TI, q]
             trq[i, 1] += out[OUT_TI + 1, q]
             trq[i, 2] += out[OUT_TI + 2, q]
         if THREADED and j >= i_end:
+            p = touch[q]
             slot[p, 0] = fx
             slot[p, 1] = fy
             slot[p, 2] = fz
-            if SLIDING or ROLLING or TORSION:
+            if HISTORY:
                 slot[p, 3] = out[OUT_TJ, q]
                 slot[p, 4] = out[OUT_TJ + 1, q]
                 slot[p, 5] = out[OUT_TJ + 2, q]
@@ -357,7 +407,7 @@ def add_pair_terms(p0, p1, i_end, pair_i, nb_j, out, slot, frc, trq, max_ratio):
             frc[j, 0] -= fx
             frc[j, 1] -= fy
             frc[j, 2] -= fz
-            if SLIDING or ROLLING or TORSION:
+            if HISTORY:
                 trq[j, 0] += out[OUT_TJ, q]
                 trq[j, 1] += out[OUT_TJ + 1, q]
                 trq[j, 2] += out[OUT_TJ + 2, q]
@@ -367,10 +417,10 @@ def add_pair_terms(p0, p1, i_end, pair_i, nb_j, out, slot, frc, trq, max_ratio):
 
 
 @njit(cache=True, fastmath=FAST)
-def gather_slots(i0, i1, frc, trq, inc_start, inc_p, slot):
+def gather_slots(i0, i1, frc, trq, pflag, inc_start, inc_p, slot):
     """Threaded kernel: add to each particle k in [i0, i1) the other side of its pairs
-    (i, k) from earlier blocks, in the order of inc_p (ascending i), from their slots
-    (zeros for a pair that does not touch)."""
+    (i, k) from earlier blocks, in the order of inc_p (ascending i), from the slots of the
+    touching ones."""
     for k in range(i0, i1):
         fx = frc[k, 0]
         fy = frc[k, 1]
@@ -380,13 +430,14 @@ def gather_slots(i0, i1, frc, trq, inc_start, inc_p, slot):
         tz = trq[k, 2]
         for q in range(inc_start[k], inc_start[k + 1]):
             p = inc_p[q]
-            fx -= slot[p, 0]
-            fy -= slot[p, 1]
-            fz -= slot[p, 2]
-            if SLIDING or ROLLING or TORSION:
-                tx += slot[p, 3]
-                ty += slot[p, 4]
-                tz += slot[p, 5]
+            if pflag[p]:
+                fx -= slot[p, 0]
+                fy -= slot[p, 1]
+                fz -= slot[p, 2]
+                if HISTORY:
+                    tx += slot[p, 3]
+                    ty += slot[p, 4]
+                    tz += slot[p, 5]
         frc[k, 0] = fx
         frc[k, 1] = fy
         frc[k, 2] = fz
@@ -842,11 +893,11 @@ def carry_history(old_start, old_j, old_hist, old_flag, new_start, new_j, new_hi
                 a += 1
             if a < a_end and old_j[a] == j:
                 for c in range(9):
-                    new_hist[c, p] = old_hist[c, a]
+                    new_hist[p, c] = old_hist[a, c]
                 new_flag[p] = old_flag[a]
             else:
                 for c in range(9):
-                    new_hist[c, p] = 0.0
+                    new_hist[p, c] = 0.0
                 new_flag[p] = 0
 
 
@@ -877,8 +928,8 @@ def build_incoming(nb_start, nb_j, inc_start, inc_p):
 @njit(cache=True, parallel=THREADED)
 def rebuild(pos, rad, skin, nb_start, nb_j, pair_i, hist, pflag, scratch_start, scratch_j,
             scratch_hist, scratch_flag, pos_ref, inc_start, inc_p):
-    """New Verlet list with history carried over (hist: one column per pair) and each
-    pair's row index pair_i; -1 if the buffers are too small. The threaded kernel also
+    """New Verlet list with history carried over and each pair's row index pair_i; -1 if
+    the buffers are too small. The threaded kernel also
     rebuilds the incoming-pair index (inc_start, inc_p)."""
     count = build_pairs(pos, rad, skin, scratch_start, scratch_j)
     if count < 0:
@@ -890,9 +941,8 @@ def rebuild(pos, rad, skin, nb_start, nb_j, pair_i, hist, pflag, scratch_start, 
     for p in prange(count):
         nb_j[p] = scratch_j[p]
         pflag[p] = scratch_flag[p]
-    for c in range(9):
-        for p in prange(count):
-            hist[c, p] = scratch_hist[c, p]
+        for c in range(9):
+            hist[p, c] = scratch_hist[p, c]
     for i in prange(n):
         for p in range(nb_start[i], nb_start[i + 1]):
             pair_i[p] = i

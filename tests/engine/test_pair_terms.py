@@ -74,7 +74,7 @@ def reference(sim: Simulation, dt: float):
 def evaluate(sim: Simulation) -> None:
     """One force evaluation at the current state with the kernel, springs advanced by dt."""
     sim.k.compute_forces(sim.pos, sim.vel, sim.omg, sim.rad, sim.mass, sim.frc, sim.trq, sim.nb_start, sim.nb_j,
-                         sim.pair_i, sim.hist_t, sim.pflag, sim.inc_start, sim.inc_p, sim.slot, sim.w_axis,
+                         sim.pair_i, sim.hist, sim.pflag, sim.inc_start, sim.inc_p, sim.slot, sim.w_axis,
                          sim.w_pos, sim.w_sign, sim.whist, sim.wflag, sim._law, sim._wlaw, sim.gravity, sim.dt_s,
                          sim.stats)
 
@@ -93,6 +93,7 @@ def test_two_pass_kernel_matches_a_per_pair_loop(threaded):
     sim = cloud(seed_table1_law(), 300, rng, threads=1, threaded=threaded)
     m = int(sim.nb_start[-1])
     sim.hist[:m] = rng.normal(0, 2e-4, (m, 9))  # stretched springs, many beyond their cap
+    sim.pflag[:m] = 1  # all touched last step: those that do not touch now lose their springs
     frc, trq, hist = reference(sim, sim.dt_s)
     evaluate(sim)
     touching = sim.pflag[:m].astype(bool)
@@ -126,8 +127,8 @@ def test_pair_terms_is_vectorised():
     options = {k: v for k, v in kernel.targetoptions.items() if k in ("fastmath", "error_model")}
     fresh = njit(pipeline_class=sim.k.NoAliasCompiler, **options)(kernel.py_func)  # compiled here, not cached
     terms = np.zeros((sim.k.OUT_ROWS, 1))
-    fresh(np.uint64(0), np.uint64(1), sim.pos, sim.vel, sim.omg, sim.rad, sim.nb_j, sim.pair_i, sim.hist_t,
-          sim.pflag, terms, sim._law, sim.dt_s)
+    fresh(np.uint64(1), np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64), sim.pos, sim.vel, sim.omg, sim.rad,
+          np.zeros((9, 1)), terms, sim._law, sim.dt_s)
     asm = next(iter(fresh.inspect_asm().values()))
     assert "vgather" in asm, "pair_terms was not vectorised"
     assert terms[0, 0] == pytest.approx(-20.0)  # k_n x 1 mm of overlap, pushing the first away
