@@ -28,7 +28,7 @@ from .observables.energy import kinetic_energy_j, sphere_inertia_kg_m2
 from .walls import Wall, wall_arrays
 
 HISTORY_WIDTH = 9  # [xi_t, xi_r, xi_o]
-SKIN_RATIO = 0.2  # default Verlet skin / smallest radius
+SKIN_RATIO = 0.5  # default Verlet skin / smallest radius
 
 
 @dataclass(frozen=True)
@@ -105,9 +105,8 @@ class Simulation:
                         else np.asarray(gravity_vector_m_s2, dtype=np.float64).reshape(3))
         self.gravity_m_s2 = float(-self.gravity[2])
         self.dt_s = float(dt_s)
-        # Verlet skin 0.2 R_min: the two-pass kernel computes every listed pair in full, so
-        # a thinner shell of non-touching pairs beats the rebuilds it costs (docs/benchmarks.md
-        # section i: 1.10-1.18x over 0.5 R_min in a flowing column); the trajectory does not
+        # Verlet skin 0.5 R_min: 0.2-0.7 R_min are within 3% of each other with the
+        # compacting pair kernel (docs/benchmarks.md section i); the trajectory does not
         # depend on the skin, bitwise (tests/engine/test_neighbours.py)
         self.skin_m = float(skin_m if skin_m is not None else SKIN_RATIO * self.rad.min()) if n else 0.0
         self.time_s = float(time_s)
