@@ -131,7 +131,7 @@ def run_lammps(spec: dict) -> dict:
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
-def compare(n: int, variant: str, particle_steps: float, repeats: int) -> dict:
+def compare(n: int, variant: str, particle_steps: float, repeats: int, lammps_skins=()) -> dict:
     import _scenes as S
 
     packing = S.settled_box(n)
@@ -151,6 +151,12 @@ def compare(n: int, variant: str, particle_steps: float, repeats: int) -> dict:
             "skin_m": sim.skin_m, "dt_s": sim.dt_s, "gravity_m_s2": S.GRAVITY_M_S2,
             "law": law_dict(law), "steps": steps, "repeats": repeats, "warmup_steps": warmup}
     lmp = run_lammps(spec)
+    skins = {sim.skin_m / S.RADIUS_M: lmp["cpu_s"]}
+    for ratio in lammps_skins:  # LAMMPS at other skins: its best rate is the one compared
+        other = run_lammps({**spec, "skin_m": ratio * S.RADIUS_M})
+        skins[ratio] = other["cpu_s"]
+        if other["cpu_s"] < lmp["cpu_s"]:
+            lmp = other
     if lmp["natoms"] != n:
         raise RuntimeError(f"LAMMPS lost atoms: {lmp['natoms']} of {n}")
     row = {"N": n, "law": variant, "kernel": sim.features.tag, "steps": steps, "repeats": repeats,
@@ -158,10 +164,12 @@ def compare(n: int, variant: str, particle_steps: float, repeats: int) -> dict:
            "ours_cpu_s": ours_cpu, "ours_wall_s": ours_wall, "lammps_cpu_s": lmp["cpu_s"],
            "lammps_wall_s": lmp["wall_s"], "ours_rate": S.rate(n, steps, ours_cpu),
            "lammps_rate": S.rate(n, steps, lmp["cpu_s"]), "ours_ke_j": ours_ke,
-           "lammps_ke_j": lmp["kinetic_energy_j"], "lammps_version": lmp["version"]}
+           "lammps_ke_j": lmp["kinetic_energy_j"], "lammps_version": lmp["version"],
+           "lammps_rate_by_skin": {f"{k:g}R": S.rate(n, steps, v) for k, v in skins.items()}}
     row["ratio"] = row["ours_rate"] / row["lammps_rate"]
     print(f"  N={n} {variant}: ours {row['ours_rate']:.3g}, LAMMPS {row['lammps_rate']:.3g} "
-          f"particle-steps/CPU-s, ratio {row['ratio']:.2f}", flush=True)
+          f"particle-steps/CPU-s (by skin: {', '.join(f'{k} {v:.3g}' for k, v in row['lammps_rate_by_skin'].items())}), "
+          f"ratio {row['ratio']:.2f}", flush=True)
     return row
 
 
@@ -173,6 +181,8 @@ def main() -> None:
     ap.add_argument("--laws", nargs="*", default=["full"], choices=["full", "sliding", "normal"])
     ap.add_argument("--particle-steps", type=float, default=3e6, help="per timed repeat")
     ap.add_argument("--repeats", type=int, default=3, help="best of this many")
+    ap.add_argument("--lammps-skins", type=float, nargs="*", default=[],
+                    help="also run LAMMPS with these skins (x R) and compare against its fastest")
     ap.add_argument("--json", type=Path, help="write the rows here")
     args = ap.parse_args()
     if args.worker:
@@ -183,7 +193,7 @@ def main() -> None:
 
     sizes, pst, reps = ([1000], 5e5, 1) if args.quick else (args.sizes, args.particle_steps, args.repeats)
     print(f"load average before: {S.load_average()}; one core each, CPU time of each process")
-    rows = [compare(n, variant, pst, reps) for n in sizes for variant in args.laws]
+    rows = [compare(n, variant, pst, reps, args.lammps_skins) for n in sizes for variant in args.laws]
     print(table(["N", "law", "kernel", f"steps (best of {reps})", "contacts/particle",
                  "ours particle-steps/CPU-s", "LAMMPS particle-steps/CPU-s", "ours/LAMMPS",
                  "ours wall [s]", "LAMMPS wall [s]", "E_kin ours [J]", "E_kin LAMMPS [J]"],

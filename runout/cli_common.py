@@ -34,6 +34,18 @@ Errors are one line on stderr starting `runout: error:`; with --json, stdout car
 JSON document and nothing else. `runout COMMAND --help` describes each command."""
 
 
+def preload_plotting() -> None:
+    """Import matplotlib (about 0.4 s) in a thread while the run steps: the engine's step
+    loop releases the GIL, so on a machine with a free core the import costs no wall time
+    (docs/benchmarks.md section h). A run that fails first leaves it unused."""
+    import threading
+
+    def load() -> None:
+        import runout.writers.plots  # noqa: F401
+
+    threading.Thread(target=load, name="preload-plots", daemon=True).start()
+
+
 def exit_quickly(status: int) -> None:
     """End a finished command-line process now, without the interpreter's teardown.
 
