@@ -80,6 +80,11 @@ DEFAULT_DT_FRACTION_OF_TC = 0.02  # t_c / 50, the seed's engine default
 DEFAULT_KINETIC_ENERGY_RATIO = 1e-4
 DEFAULT_SETTLING_MIN_TIME_S = 0.2
 DEFAULT_SETTLING_MAX_TIME_S = 10.0
+# The settling's time step, t_c/25 unless the run steps coarser: twice the run's default
+# step, half the settling steps; H, the solid fraction and the run-out stayed within the
+# seed spread at N = 2e4 and on the seed's presets, t_c/12.5 did not (docs/accuracy.md,
+# "Settling protocol").
+DEFAULT_SETTLING_DT_FRACTION_OF_TC = 0.04
 
 # at-rest criterion (run.rest; engine.rest.RestCriterion has the same defaults). Chosen from
 # the four presets x 3 seeds, see docs/accuracy.md ("Stop when the deposit is at rest").

@@ -85,7 +85,10 @@ class SettlingCriterion(ResultModel):
         "scene", description='"scene": settled with the full contact law (a poured column); "off": '
         'with friction off, a denser packing (docs/validation.md).')
     dt_fraction_of_tc: float | None = Field(
-        None, gt=0.0, description="The settling's own time step / t_c (null: it stepped with the run's dt).")
+        None, gt=0.0, description="The time step the settling stepped with / the reference collision time "
+        "(the coarser of run.settling.dt_fraction_of_tc and the run's own; the run's own where the law is too "
+        "stiff for the default).")
+    dt_s: float | None = Field(None, gt=0.0, description="The settling's time step, s.")
 
 
 class SettlingSummary(ResultModel):

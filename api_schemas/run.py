@@ -34,11 +34,13 @@ class Settling(RequestModel):
     max_time_s: float = L.bounded(L.SETTLING_MAX_TIME_S, "Settle at most this long, s.",
                                   L.DEFAULT_SETTLING_MAX_TIME_S)
     dt_fraction_of_tc: float | None = L.bounded(
-        L.DT_FRACTION_OF_TC, "Time step while settling, as a fraction of the collision time t_c "
-        "(null: the run's own time step). Settling only builds the packing, so a coarser step "
-        "there saves steps; docs/accuracy.md (\"Settling protocol\") measures what it does to "
-        "H, the solid fraction and the run-out. The collapse keeps the run's time step. "
-        "Refused above the stable limit like the run's.", None)
+        L.DT_FRACTION_OF_TC, "Time step while settling, as a fraction of the collision time t_c; "
+        "the settling steps with the coarser of this and the run's own time step (null: the "
+        "run's own, as before issue 9). Settling only builds the packing: at t_c/25 it takes "
+        "half the steps of the run's default t_c/50 and H, the solid fraction and the run-out "
+        "stay within the seed spread (docs/accuracy.md, \"Settling protocol\"). The collapse "
+        "keeps the run's time step. Refused above the stable limit like the run's.",
+        L.DEFAULT_SETTLING_DT_FRACTION_OF_TC)
     friction: Literal["scene", "off"] = Field(
         "scene", description='"scene": settle with the scene\'s own contact law (a poured, '
         'looser column); "off": sliding, rolling and torsion friction switched off while '

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from api_schemas.limits import DEFAULT_SETTLING_DT_FRACTION_OF_TC
 from api_schemas.request import SimulationRequest
 from engine import psd as psd_mod
 from engine.contact_law import ContactLaw, FrictionSpring
@@ -130,14 +131,16 @@ def plan(request: SimulationRequest, dt_scale: float = 1.0) -> Plan:
     collapse_steps = step_count(run.end_time_s, dt, dt_field)
     check_time_step(dt, timing)
     settle_dt, settle_field = dt, dt_field
-    if run.settling.dt_fraction_of_tc is not None:
-        settle_dt = run.settling.dt_fraction_of_tc * timing.reference_time_s * dt_scale
-        settle_field = "run.settling.dt_fraction_of_tc"
+    if run.settling.dt_fraction_of_tc is not None:  # the coarser of the two
+        coarse = max(dt, run.settling.dt_fraction_of_tc * timing.reference_time_s * dt_scale)
         try:
-            check_time_step(settle_dt, timing)
+            check_time_step(coarse, timing)
+            settle_dt, settle_field = coarse, "run.settling.dt_fraction_of_tc"
         except TimeStepTooLarge as exc:
-            exc.field = settle_field
-            raise
+            if run.settling.dt_fraction_of_tc != DEFAULT_SETTLING_DT_FRACTION_OF_TC:  # asked for
+                exc.field = "run.settling.dt_fraction_of_tc"
+                raise
+            # the default too coarse for this stiff a law: settle with the run's own step
     settling_steps = step_count(run.settling.max_time_s, settle_dt, settle_field)
     runs = 1 + int(run.companion_run) + len(run.seeds)
     expected = collapse_steps

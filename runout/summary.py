@@ -246,7 +246,8 @@ def build_summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: f
                                        "min_time_s": main.settling.criterion.min_time_s,
                                        "max_time_s": main.settling.criterion.max_time_s,
                                        "friction": request.run.settling.friction,
-                                       "dt_fraction_of_tc": request.run.settling.dt_fraction_of_tc},
+                                       "dt_fraction_of_tc": the_plan.settle_dt_s / timing.reference_time_s,
+                                       "dt_s": the_plan.settle_dt_s},
                          "fill_method": "random sequential addition in the closed reservoir, "
                                         "largest first, seeded (engine/fill.py); settled with "
                                         + ("the scene's contact law" if request.run.settling.friction == "scene"

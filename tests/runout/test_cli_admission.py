@@ -50,13 +50,14 @@ def test_a_sweep_is_admitted_run_by_run_and_as_a_whole(tmp_path, monkeypatch, ca
     spec = tmp_path / "sweep.json"
     spec.write_text(json.dumps(SWEEP))
     out = tmp_path / "out"
-    monkeypatch.setenv("RUNOUT_MAX_PARTICLE_STEPS", "5e6")  # the 20-particle runs fit, the 40-particle ones not
+    # at most 1.9e6 particle-steps a 20-particle run, 3.8e6 a 40-particle one, 1.15e7 all four
+    monkeypatch.setenv("RUNOUT_MAX_PARTICLE_STEPS", "3e6")  # the 20-particle runs fit, the 40-particle ones not
     err = refused(["sweep", str(spec), "--out", str(out), "--quiet"], capsys)
     assert err.startswith("runout: error: point 1 (scene.particles.count=40), seed 1: the request exceeds the limits")
     assert "--ignore-limits" in err and "particle" in err
-    monkeypatch.setenv("RUNOUT_MAX_PARTICLE_STEPS", "1e7")  # each run fits, the four together do not
+    monkeypatch.setenv("RUNOUT_MAX_PARTICLE_STEPS", "5e6")  # each run fits, the four together do not
     err = refused(["sweep", str(spec), "--out", str(out), "--quiet"], capsys)
-    assert "parameters: particle-steps of the whole sweep" in err and "allowed at most 1e+07" in err
+    assert "parameters: particle-steps of the whole sweep" in err and "allowed at most 5e+06" in err
     assert not out.exists() and ran == []
     assert main(["sweep", str(spec), "--out", str(out), "--quiet", "--ignore-limits"]) == EXIT_OK
     assert [kind for kind, _ in ran] == ["sweep"] and out.is_dir()

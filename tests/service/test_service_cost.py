@@ -21,8 +21,9 @@ def test_seed_case_time_step_and_steps_by_hand():
     assert math.isclose(t_c, 1.4383e-3, rel_tol=1e-4)
     assert math.isclose(estimate.collision_time_s, t_c, rel_tol=1e-9)
     assert math.isclose(estimate.dt_s, 0.02 * t_c, rel_tol=1e-9)
-    # settling at most 10 s (default) + 2.5 s collapse, each rounded up to whole steps
-    expected_steps = math.ceil(2.5 / estimate.dt_s) + math.ceil(10.0 / estimate.dt_s)
+    # settling at most 10 s (default) at its own step t_c/25 + 2.5 s collapse at t_c/50,
+    # each rounded up to whole steps
+    expected_steps = math.ceil(2.5 / estimate.dt_s) + math.ceil(10.0 / (0.04 * t_c))
     assert estimate.steps == expected_steps and estimate.particles == 500
     assert estimate.particle_steps == 500 * expected_steps
 
@@ -103,14 +104,36 @@ def test_step_counts_that_cannot_be_counted_are_refused():
 
 
 def test_the_settling_time_step_counts_its_own_steps_and_is_refused_by_its_own_field():
-    base = cost.estimate(get_preset("paper-mono-a1.1"), Settings())
-    coarse = cost.estimate(preset_with(run={"settling": {"dt_fraction_of_tc": 0.04}}), Settings())
-    # 10 s of settling at most, now at t_c/25 (dt_fraction 0.04 of the same reference time)
+    base = cost.estimate(preset_with(run={"settling": {"dt_fraction_of_tc": None}}), Settings())
+    coarse = cost.estimate(preset_with(run={"settling": {"dt_fraction_of_tc": 0.08}}), Settings())
+    # 10 s of settling at most: null steps it with the run's t_c/50, 0.08 at t_c/12.5
     assert coarse.dt_s == base.dt_s
-    assert coarse.steps == math.ceil(2.5 / base.dt_s) + math.ceil(10.0 / (2 * base.dt_s))
+    assert base.steps == math.ceil(2.5 / base.dt_s) + math.ceil(10.0 / base.dt_s)
+    assert coarse.steps == math.ceil(2.5 / base.dt_s) + math.ceil(10.0 / (4 * base.dt_s))
+    # never finer than the run's own step: a run at t_c/10 settles at t_c/10
+    slow = cost.estimate(preset_with(run={"dt_fraction_of_tc": 0.1}), Settings())
+    assert slow.steps == math.ceil(2.5 / slow.dt_s) + math.ceil(10.0 / slow.dt_s)
     try:
         cost.estimate(preset_with(run={"settling": {"dt_fraction_of_tc": 0.9}}), Settings())
     except cost.TimeStepTooLarge as exc:
         assert cost.dt_field(preset_with(), exc) == "run.settling.dt_fraction_of_tc"
     else:
         raise AssertionError("an unstable settling time step was estimated")
+
+
+def test_a_law_too_stiff_for_the_default_settling_step_settles_with_the_run_s():
+    """The default t_c/25 is dropped, not refused, when a stiff spring makes it unstable;
+    another coarse step asked for is refused, naming its field."""
+    from runout.plan import plan
+
+    body = get_preset("paper-mono-a1.1").as_json()
+    body["scene"]["contact"]["tangential"]["stiffness_n_m"] = 4e5
+    p = plan(SimulationRequest.model_validate(body))
+    assert p.settle_dt_s == p.dt_s  # t_c/25 exceeds this law's stable limit
+    body["run"]["settling"]["dt_fraction_of_tc"] = 0.05
+    try:
+        cost.estimate(SimulationRequest.model_validate(body), Settings())
+    except cost.TimeStepTooLarge as exc:
+        assert cost.dt_field(preset_with(), exc) == "run.settling.dt_fraction_of_tc"
+    else:
+        raise AssertionError("an explicit unstable settling step was estimated")
