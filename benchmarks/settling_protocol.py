@@ -36,6 +36,7 @@ os.environ.setdefault("RUNOUT_SETTLED_CACHE_DIR", "off")
 # name -> (run.settling overrides, run overrides)
 PROTOCOLS = {
     "default (E_kin < 1e-4 M g d, min 0.2 s)": ({}, {}),
+    "settling dt = t_c/50, the run's (the default before issue 9)": ({"dt_fraction_of_tc": None}, {}),
     "E_kin < 1e-3 M g d": ({"kinetic_energy_ratio": 1e-3}, {}),
     "E_kin < 1e-2 M g d": ({"kinetic_energy_ratio": 1e-2}, {}),
     "min 0.05 s, E_kin < 1e-3": ({"kinetic_energy_ratio": 1e-3, "min_time_s": 0.05}, {}),
@@ -117,14 +118,20 @@ def main() -> None:
     ap.add_argument("--no-collapse", action="store_true", help="settle only: H and solid fraction, no run-out")
     ap.add_argument("--jobs", type=int, default=len(os.sched_getaffinity(0)))
     ap.add_argument("--quick", action="store_true", help="N = 2e3 in a 0.3 m x 0.25 m reservoir, 2 seeds")
+    ap.add_argument("--preset", help="settle this preset's own column instead (H and L; outputs runout)")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     if args.quick:
         args.count, args.reservoir_m, args.width_m, args.seeds = 2000, 0.3, 0.25, args.seeds[:2]
     body = scene_body(args.count, args.reservoir_m, args.width_m)
+    if args.preset:
+        from api_schemas import get_preset
+
+        body = {**get_preset(args.preset).as_json(), "outputs": ["runout"]}
     protocols = [DEFAULT] + [p for p in args.protocols if p != DEFAULT]
     jobs = [(body, p, s, not args.no_collapse) for p in protocols for s in args.seeds]
-    print(f"N = {args.count}, reservoir {args.reservoir_m} m x {args.width_m} m, seeds {args.seeds}, "
+    print(f"{args.preset or f'N = {args.count}'}, reservoir {body['scene']['channel']['reservoir_length_m']} m x "
+          f"{body['scene']['channel']['width_m']} m, seeds {args.seeds}, "
           f"{len(jobs)} runs on {args.jobs} processes; load average {os.getloadavg()}", flush=True)
     rows = []
     with ProcessPoolExecutor(args.jobs) as pool:
