@@ -19,7 +19,8 @@ collapse is stepped). `--settling-max-time` caps the settling (the run then warn
 the column was released unsettled): for N = 1e6, where settling alone takes over an hour
 here, it measures the cost, not a physical answer.
 
-LAMMPS (`--lammps-ranks`): the serial kernel's settled packing from that cache (positions,
+LAMMPS (`--lammps-ranks`): the serial kernel's settled packing (the threaded kernel's when
+only threaded runs were asked for) from that cache (positions,
 velocities, spins; the contact springs start from zero) as a data file, the channel's
 floor, sides and ends as `fix wall/gran granular` planes, no gate (released), the same
 dt, skin and contact-law mapping as bench_time_to_answer.py, stepped for our cached run's
@@ -87,8 +88,9 @@ def run(scene_path: Path, out: Path, threads: int, cache: Path) -> dict:
 # --- LAMMPS on the same packing ---------------------------------------------------------
 
 
-def lammps_input(body: dict, cache: Path, steps: int, tmp: Path) -> tuple[Path, int]:
-    """A LAMMPS input stepping the serial kernel's cached released packing for `steps` steps."""
+def lammps_input(body: dict, cache: Path, steps: int, tmp: Path, threaded: bool = False) -> tuple[Path, int]:
+    """A LAMMPS input stepping the cached released packing (the serial kernel's, or the
+    threaded one's when no serial run was made) for `steps` steps."""
     import numpy as np
 
     sys.path.insert(0, str(HERE))
@@ -101,7 +103,7 @@ def lammps_input(body: dict, cache: Path, steps: int, tmp: Path) -> tuple[Path, 
 
     request = SimulationRequest.model_validate(body)
     law, wall_law = scene_laws(request)
-    address = settled_cache.key(request, plan(request), request.run.all_seeds[0])
+    address = settled_cache.key(request, plan(request), request.run.all_seeds[0], threaded=threaded)
     sim = pickle.loads((cache / f"{address}.pickle").read_bytes()).sim
     ch = request.scene.channel
     n = len(sim.rad)
@@ -195,11 +197,12 @@ def main() -> None:
                           f"{r['particle_steps']:.3g} particle-steps, {r['particle_steps_per_s']:.3g} particle-steps/s, "
                           f"cost.threads {r['threads']}, peak RSS {r['peak_rss_bytes'] / 2**20:.0f} MB, "
                           f"load {os.getloadavg()[0]:.2f}", flush=True)
-                serial = [r for r in rows if r["n"] == n and "threaded" not in r["kernel"]]
+                done = [r for r in rows if r["n"] == n]
+                serial = [r for r in done if "threaded" not in r["kernel"]]
                 ranks = [k for k in args.lammps_ranks if k == t or (t == args.threads[-1] and k not in args.threads)]
-                if ranks and infile is None and serial:
-                    steps = serial[0]["collapse_steps"]
-                    infile, natoms = lammps_input(body, cache, steps, tmp)
+                if ranks and infile is None and done:
+                    steps = (serial or done)[0]["collapse_steps"]
+                    infile, natoms = lammps_input(body, cache, steps, tmp, threaded=not serial)
                 for k in ranks if infile is not None else []:
                     r = {"n": n, **lammps_run(infile, k, natoms, steps)}
                     lammps_rows.append(r)
