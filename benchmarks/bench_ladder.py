@@ -3,7 +3,7 @@ with LAMMPS on the same packing at 1 and 2 MPI ranks.
 
     python benchmarks/bench_ladder.py                         # N = 1e3, 1e4; threads 1, 2
     python benchmarks/bench_ladder.py --sizes 100000 --threads 1 2 --lammps-ranks 1 2
-    python benchmarks/bench_ladder.py --sizes 1000000 --settling-max-time 0.02 --end-time 0.02
+    python benchmarks/bench_ladder.py --sizes 200000 --settling-max-time 0.02 --end-time 0.02
 
 The seed's paper-mono-a1.1 column with its reservoir length, column and channel height
 and channel length scaled by sqrt(N / 500) (the width stays 0.15 m: quasi-2D), a short
@@ -16,8 +16,9 @@ Rows per N and thread count: "settles" (a cache miss: the process fills and sett
 column, then collapses; the packing is stored in a private settled-column cache) and
 "cached" (the same request again: the packing is read from that cache, so only the
 collapse is stepped). `--settling-max-time` caps the settling (the run then warns that
-the column was released unsettled): for N = 1e6, where settling alone takes over an hour
-here, it measures the cost, not a physical answer.
+the column was released unsettled): it measures the cost, not a physical answer. The
+sqrt(N) scaling keeps the channel below the schema's 10 m height up to N of about 2e5; a
+1e6 point would need a wider channel.
 
 LAMMPS (`--lammps-ranks`): the serial kernel's settled packing (the threaded kernel's when
 only threaded runs were asked for) from that cache (positions,
