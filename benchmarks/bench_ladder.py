@@ -17,7 +17,7 @@ column, then collapses; the packing is stored in a private settled-column cache)
 "cached" (the same request again: the packing is read from that cache, so only the
 collapse is stepped). `--settling-max-time` caps the settling (the run then warns that
 the column was released unsettled): it measures the cost, not a physical answer. The
-sqrt(N) scaling keeps the channel below the schema's 10 m height up to N of about 2e5; a
+sqrt(N) scaling keeps the channel below the schema's 10 m height up to N of about 4e5; a
 1e6 point would need a wider channel.
 
 LAMMPS (`--lammps-ranks`): the serial kernel's settled packing (the threaded kernel's when
