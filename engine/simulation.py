@@ -106,7 +106,7 @@ class Simulation:
         self.gravity_m_s2 = float(-self.gravity[2])
         self.dt_s = float(dt_s)
         # Verlet skin 0.5 R_min: 0.2-0.7 R_min are within 3% of each other with the
-        # compacting pair kernel (docs/benchmarks.md section i); the trajectory does not
+        # compacting pair kernel (docs/benchmarks.md section j); the trajectory does not
         # depend on the skin, bitwise (tests/engine/test_neighbours.py)
         self.skin_m = float(skin_m if skin_m is not None else SKIN_RATIO * self.rad.min()) if n else 0.0
         self.time_s = float(time_s)

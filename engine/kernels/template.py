@@ -190,9 +190,9 @@ def pair_forces(p0, p1, i_end, pos, vel, omg, rad, nb_j, pair_i, hist, pflag, sl
     particles in list order (add_pair_terms). Returns the largest overlap ratio.
 
     Measured against computing every listed pair with the grazing ones masked to zero
-    (springs kept in columns, no copies): that won by 1.15x in a settled box (64% of the
-    listed pairs touching) and lost by 1.27x in the seed's flowing collapse (41%); this
-    one wins in both against the one-pass kernel before it (docs/benchmarks.md i)."""
+    (springs kept in columns, no copies): that was 1.02x faster in a settled box (64% of
+    the listed pairs touching) and 1.27x slower in the seed's flowing collapse (41%); this
+    one beats the one-pass kernel before it in both (docs/benchmarks.md section j)."""
     now = np.empty(CHUNK, dtype=np.uint8)
     touch = np.empty(CHUNK, dtype=np.int64)
     ti = np.empty(CHUNK, dtype=np.int64)
