@@ -15,9 +15,12 @@ pytestmark = pytest.mark.slow
 
 
 
-def ensemble(end_time_s=0.3, seeds=(2, 3)):
+def ensemble(end_time_s=0.3, seeds=(2, 3), stop_at_rest=True):
+    """`stop_at_rest=False` for a family that must still be running when the test acts on it:
+    the tiny deposit comes to rest within a few seconds, and a run that has ended can no
+    longer be cancelled."""
     body = tiny_request(end_time_s=end_time_s)
-    body["run"].update(seeds=list(seeds), companion_run=True)
+    body["run"].update(seeds=list(seeds), companion_run=True, stop_at_rest=stop_at_rest)
     return body
 
 
@@ -57,7 +60,7 @@ def test_the_runs_spread_over_the_workers_and_gather_into_the_sequential_result(
 
 def test_a_failed_run_fails_its_simulation_naming_the_run(service):
     with service.client() as client:
-        job = client.submit(ensemble(end_time_s=20.0, seeds=(2,)))
+        job = client.submit(ensemble(end_time_s=20.0, seeds=(2,), stop_at_rest=False))
         companion = next(r for r in job["runs"] if r["kind"] == "companion")
         wait_until(lambda: client.get(job["id"])["state"] == "running", 120, 0.1, what="ensemble running")
         client.cancel(companion["id"])  # one run alone: it ends cancelled, the others go on
@@ -70,7 +73,7 @@ def test_a_failed_run_fails_its_simulation_naming_the_run(service):
 
 def test_cancelling_the_simulation_cancels_every_run(service):
     with service.client() as client:
-        job = client.submit(ensemble(end_time_s=30.0))
+        job = client.submit(ensemble(end_time_s=30.0, stop_at_rest=False))
         wait_until(lambda: client.get(job["id"])["progress"]["fraction"] > 0, 120, 0.1, what="ensemble running")
         client.cancel(job["id"])
         final = watch(client, job["id"], timeout_s=60)[-1]
