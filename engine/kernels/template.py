@@ -7,8 +7,9 @@ Helpers take and return scalars or tuples only (no arrays), which keeps referenc
 counting out of the pair loop.
 
 Pair forces in chunks of CHUNK listed pairs (pair_forces): the touching pairs are found
-in list order, pair_terms computes their force, torques and springs into columns,
-reading the particles only, in a loop LLVM vectorises; add_pair_terms then adds the
+in list order, pair_terms computes their force, torques and advanced springs into
+columns, reading the particles and the pairs' history rows only, in a loop LLVM vectorises (padded to whole vector iterations,
+PAD, so that a pair's bits do not depend on where in the chunk it falls); add_pair_terms then adds the
 chunk's terms to the particles in list order, the order in which the one-pass kernel
 before it added them.
 
@@ -24,7 +25,8 @@ added only. The serial variant (THREADED False) compiles prange as range and non
 threaded branches.
 
 Contact conventions: shared/reference/contact-law.md (MercuryDPM). History row layout
-per contact: [xi_t (3), xi_r (3), xi_o (3)] (copied into columns for pair_terms); a
+per contact: [xi_t (3), xi_r (3), xi_o (3)] (pair_terms gathers a pair's row and writes
+its advanced springs into a column, which pair_forces copies back into the row); a
 one-byte flag per contact says whether it touched at the last force evaluation. Walls
 keep one row per particle and wall (whist[i, w]).
 """
@@ -49,11 +51,16 @@ BLOCK = 1024
 # LLVM may reassociate and contract (fma) in the force loops, but NaN and inf keep their
 # meaning, so a blow-up still surfaces as non-finite state for the guards.
 FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
-# pair_terms: IEEE arithmetic in program order (no fma contraction, no reassociation), so
-# that a pair's terms are bitwise the same in the vectorised loop body and in its scalar
-# remainder: which pairs land in the remainder depends on the list's length, and the
-# trajectory must not (the skin, the blocks of the threaded kernel)
+# touch_flags: IEEE arithmetic in program order, so that the contact test reads the same
+# in the vectorised body and in its scalar remainder
 EXACT = {"nsz"}
+# pair_terms runs FAST, but only in its vectorised body: fma contraction and approximate
+# functions make the scalar remainder's bits differ from a vector lane's, and which pairs
+# would land in the remainder depends on the list's length, which the trajectory must not
+# (the skin, the blocks of the threaded kernel). So a chunk's touching pairs are padded to
+# a multiple of PAD (pad_pairs), a multiple of any vector width times interleave LLVM picks
+# here (AVX2: 4 doubles x at most 4), and the loop has no remainder to run.
+PAD = 64
 
 # law vector indices (engine.contact_law.LAW_*)
 KN, GN, KT, GT, MUT, KR, GR, MUR, KO, GO, MUO = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10
@@ -185,29 +192,29 @@ HISTORY = SLIDING or ROLLING or TORSION
 def pair_forces(p0, p1, i_end, pos, vel, omg, rad, nb_j, pair_i, hist, pflag, slot, frc, trq,
                 law, dt, max_ratio):
     """The listed pairs [p0, p1), a chunk at a time: the touching ones in list order
-    (touching_pairs), their springs copied into columns, their terms computed in one
-    vectorised loop (pair_terms), the springs copied back, the terms added to the
+    (touching_pairs), their terms and advanced springs computed in one vectorised loop
+    (pair_terms), the springs copied back into the history rows, the terms added to the
     particles in list order (add_pair_terms). Returns the largest overlap ratio.
+
+    pair_terms gathers the springs from the history rows itself: copying them into columns
+    first, in a loop of its own, cost about a fifth of a step at N = 1e5 (docs/benchmarks.md
+    section k).
 
     Measured against computing every listed pair with the grazing ones masked to zero
     (springs kept in columns, no copies): that was 1.02x faster in a settled box (64% of
     the listed pairs touching) and 1.27x slower in the seed's flowing collapse (41%); this
     one beats the one-pass kernel before it in both (docs/benchmarks.md section j)."""
     now = np.empty(CHUNK, dtype=np.uint8)
-    touch = np.empty(CHUNK, dtype=np.int64)
-    ti = np.empty(CHUNK, dtype=np.int64)
-    tj = np.empty(CHUNK, dtype=np.int64)
-    springs = np.empty((9 if HISTORY else 0, CHUNK))
-    terms = np.empty((OUT_ROWS, CHUNK))
+    touch = np.empty(CHUNK + PAD, dtype=np.int64)
+    ti = np.empty(CHUNK + PAD, dtype=np.int64)
+    tj = np.empty(CHUNK + PAD, dtype=np.int64)
+    springs = np.empty((9 if HISTORY else 0, CHUNK + PAD))
+    terms = np.empty((OUT_ROWS, CHUNK + PAD))
     for c0 in range(p0, p1, CHUNK):
         c1 = min(p1, c0 + CHUNK)
         m = touching_pairs(c0, c1, pos, rad, nb_j, pair_i, hist, pflag, now, touch, ti, tj)
-        if HISTORY:
-            for q in range(m):
-                p = touch[q]
-                for c in range(9):
-                    springs[c, q] = hist[p, c]
-        pair_terms(np.uint64(m), ti, tj, pos, vel, omg, rad, springs, terms, law, dt)
+        pair_terms(np.uint64(pad_pairs(m, ti, tj, touch)), ti, tj, touch, hist, pos, vel, omg, rad,
+                   springs, terms, law, dt)
         if HISTORY:
             for q in range(m):
                 p = touch[q]
@@ -239,6 +246,18 @@ def touching_pairs(p0, p1, pos, rad, nb_j, pair_i, hist, pflag, now, touch, ti, 
     return m
 
 
+@njit(cache=True)
+def pad_pairs(m, ti, tj, touch):
+    """Repeat the last of the m touching pairs up to the next multiple of PAD (their terms
+    are computed and never read); the padded count."""
+    mp = (m + PAD - 1) // PAD * PAD
+    for q in range(m, mp):
+        ti[q] = ti[m - 1]
+        tj[q] = tj[m - 1]
+        touch[q] = touch[m - 1]
+    return mp
+
+
 class NoAliasCompiler(Compiler):
     """numba's pipeline with every array argument marked noalias: the kernel's arrays never
     overlap, and without the mark LLVM must assume the stores to the springs and terms may
@@ -262,13 +281,16 @@ def touch_flags(p0, p1, pos, rad, nb_j, pair_i, flags):
         flags[p - p0] = 1 if dx * dx + dy * dy + dz * dz < rsum * rsum else 0
 
 
-@njit(cache=True, fastmath=EXACT, error_model="numpy", pipeline_class=NoAliasCompiler)
-def pair_terms(m, ti, tj, pos, vel, omg, rad, springs, out, law, dt):
-    """The touching pairs q < m (ti[q], tj[q]; m unsigned, so that no index wraps): their
-    force and torques into out[:, q], their springs (springs[:, q]) advanced.
+@njit(cache=True, fastmath=FAST, error_model="numpy", pipeline_class=NoAliasCompiler)
+def pair_terms(m, ti, tj, touch, hist, pos, vel, omg, rad, springs, out, law, dt):
+    """The touching pairs q < m (ti[q], tj[q]; m unsigned, so that no index wraps, and a
+    multiple of PAD, so that every pair runs in the vector body): their force and torques
+    into out[:, q], their springs read from hist[touch[q]] and written advanced into
+    springs[:, q].
 
     Written for LLVM's loop vectoriser (four pairs per AVX2 instruction here): the
-    particles are only read (gathers), the springs and terms are columns, and no division
+    particles and hist are only read (gathers), the springs and terms written are columns,
+    and no division
     sits in a branch (error_model numpy: a division by zero gives inf/nan, which the guards
     report, instead of raising). Contact conventions: shared/reference/contact-law.md.
     """
@@ -279,6 +301,7 @@ def pair_terms(m, ti, tj, pos, vel, omg, rad, springs, out, law, dt):
     for q in range(m):
         i = ti[q]
         j = tj[q]
+        p = touch[q]
         dx = pos[i, 0] - pos[j, 0]
         dy = pos[i, 1] - pos[j, 1]
         dz = pos[i, 2] - pos[j, 2]
@@ -319,7 +342,7 @@ def pair_terms(m, ti, tj, pos, vel, omg, rad, springs, out, law, dt):
             vtx = vrx - vn * nx
             vty = vry - vn * ny
             vtz = vrz - vn * nz
-            sx, sy, sz = turn_with_contact(springs[0, q], springs[1, q], springs[2, q],
+            sx, sy, sz = turn_with_contact(hist[p, 0], hist[p, 1], hist[p, 2],
                                            nx, ny, nz, dvx, dvy, dvz, dt_over_d)
             sx, sy, sz, ftx, fty, ftz = capped_spring(
                 sx + vtx * dt, sy + vty * dt, sz + vtz * dt, vtx, vty, vtz, kt, gt, mut, ikt, fn_abs)
@@ -340,7 +363,7 @@ def pair_terms(m, ti, tj, pos, vel, omg, rad, springs, out, law, dt):
             vrlx = -d_eff * ux
             vrly = -d_eff * uy
             vrlz = -d_eff * uz
-            sx, sy, sz = turn_with_contact(springs[3, q], springs[4, q], springs[5, q],
+            sx, sy, sz = turn_with_contact(hist[p, 3], hist[p, 4], hist[p, 5],
                                            nx, ny, nz, dvx, dvy, dvz, dt_over_d)
             sx, sy, sz, frx, fry, frz = capped_spring(
                 sx + vrlx * dt, sy + vrly * dt, sz + vrlz * dt, vrlx, vrly, vrlz, kr, gr, mur, ikr,
@@ -354,8 +377,8 @@ def pair_terms(m, ti, tj, pos, vel, omg, rad, springs, out, law, dt):
             von_x = wn * nx
             von_y = wn * ny
             von_z = wn * nz
-            s = (springs[6, q] + von_x * dt) * nx + (springs[7, q] + von_y * dt) * ny \
-                + (springs[8, q] + von_z * dt) * nz
+            s = (hist[p, 6] + von_x * dt) * nx + (hist[p, 7] + von_y * dt) * ny \
+                + (hist[p, 8] + von_z * dt) * nz
             sx, sy, sz, fox, foy, foz = capped_spring(
                 s * nx, s * ny, s * nz, von_x, von_y, von_z, ko, go, muo, iko, fn_abs)
             springs[6, q] = sx

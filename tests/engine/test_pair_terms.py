@@ -127,8 +127,42 @@ def test_pair_terms_is_vectorised():
     options = {k: v for k, v in kernel.targetoptions.items() if k in ("fastmath", "error_model")}
     fresh = njit(pipeline_class=sim.k.NoAliasCompiler, **options)(kernel.py_func)  # compiled here, not cached
     terms = np.zeros((sim.k.OUT_ROWS, 1))
-    fresh(np.uint64(1), np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64), sim.pos, sim.vel, sim.omg, sim.rad,
-          np.zeros((9, 1)), terms, sim._law, sim.dt_s)
+    fresh(np.uint64(1), np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64), np.zeros(1, dtype=np.int64),
+          np.zeros((1, 9)), sim.pos, sim.vel, sim.omg, sim.rad, np.zeros((9, 1)), terms, sim._law, sim.dt_s)
     asm = next(iter(fresh.inspect_asm().values()))
     assert "vgather" in asm, "pair_terms was not vectorised"
     assert terms[0, 0] == pytest.approx(-20.0)  # k_n x 1 mm of overlap, pushing the first away
+
+
+def test_a_pairs_terms_do_not_depend_on_where_it_falls_in_the_chunk():
+    """pair_terms runs fastmath (fma, approximate functions), which would give a scalar
+    remainder other bits than a vector lane; pad_pairs puts every pair in the vector body,
+    so a pair's terms and springs are bitwise the same wherever it sits in a chunk and
+    however many pairs the chunk has (the skin and thread independence rest on this)."""
+    rng = np.random.default_rng(5)
+    sim = cloud(seed_table1_law(), 300, rng)
+    k = sim.k
+    listed = int(sim.nb_start[-1])
+    pi, pj = sim.pair_i[:listed].astype(np.int64), sim.nb_j[:listed].astype(np.int64)
+    gap = np.linalg.norm(sim.pos[pi] - sim.pos[pj], axis=1) - sim.rad[pi] - sim.rad[pj]
+    touching = np.flatnonzero(gap < 0)
+    hist = rng.normal(0, 2e-4, (listed, 9))
+
+    def terms_of(order):
+        n = len(order)
+        ti, tj, touch = (np.zeros(n + k.PAD, dtype=np.int64) for _ in range(3))
+        ti[:n], tj[:n], touch[:n] = pi[touching[order]], pj[touching[order]], touching[order]
+        springs = np.zeros((9, n + k.PAD))
+        out = np.zeros((k.OUT_ROWS, n + k.PAD))
+        padded = k.pad_pairs(n, ti, tj, touch)
+        assert padded % k.PAD == 0 and padded >= n
+        k.pair_terms(np.uint64(padded), ti, tj, touch, hist, sim.pos, sim.vel, sim.omg, sim.rad, springs, out,
+                     sim._law, sim.dt_s)
+        return out[:, :n], springs[:, :n]
+
+    every = np.arange(touching.size)
+    assert touching.size > 3 * k.PAD
+    out, springs = terms_of(every)
+    for order in (every[::-1], every[5:42], every[1:2 * k.PAD + 3], *[[q] for q in range(0, touching.size, 17)]):
+        part_out, part_springs = terms_of(np.asarray(order))
+        assert np.array_equal(part_out, out[:, order]) and np.array_equal(part_springs, springs[:, order])
