@@ -3,3 +3,7 @@
 It imports no web, queue or storage code, so a plain script can build a scene, run it and
 read the particles (engine.column, engine.simulation); see docs/architecture.md.
 """
+
+from .numba_startup import answer_the_blas_check_without_importing_scipy
+
+answer_the_blas_check_without_importing_scipy()
