@@ -26,7 +26,9 @@ velocities, spins; the contact springs start from zero) as a data file, the chan
 floor, sides and ends as `fix wall/gran granular` planes, no gate (released), the same
 dt, skin and contact-law mapping as bench_time_to_answer.py, stepped for our cached run's
 collapse steps. Whole `lmp` process, one OpenMP thread; `mpirun -np K` from the LAMMPS
-wheel's MPI for K > 1. Its particle-steps/s is from its own "Loop time" (stepping only).
+wheel's MPI for K > 1, the domain cut across the column's height and balanced
+(`processors 1 1 *`, `balance 1.0 shift z 20 1.0`). Its particle-steps/s is from its own
+"Loop time" (stepping only).
 """
 
 from __future__ import annotations
@@ -123,8 +125,12 @@ def lammps_input(body: dict, cache: Path, steps: int, tmp: Path, threaded: bool 
     r_lever = float(np.mean(sim.rad))
     pair = lammps_coeffs(law_dict(law), r_lever)
     wall = lammps_coeffs(law_dict(wall_law or law), 2.0 * r_lever)
-    script = (f"# ladder N={n}: our settled packing, released, {steps} steps\n"
-              + preamble(data, sim.skin_m, pair, abs(request.scene.gravity_m_s2)) + f"""fix integrate all nve/sphere
+    # several ranks: the domain cut across the column's height (`processors 1 1 *`), the
+    # cuts then moved to even the particles (`balance ... shift z`): LAMMPS's default cut
+    # halves the channel along its length, where every particle sat in the first half
+    script = (f"# ladder N={n}: our settled packing, released, {steps} steps\nprocessors 1 1 *\n"
+              + preamble(data, sim.skin_m, pair, abs(request.scene.gravity_m_s2)) + f"""balance 1.0 shift z 20 1.0
+fix integrate all nve/sphere
 fix floor all wall/gran granular {wall} zplane 0.0 NULL
 fix sides all wall/gran granular {wall} xplane 0.0 {ch.width_m!r}
 fix ends all wall/gran granular {wall} yplane 0.0 {ch.length_m!r}

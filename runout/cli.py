@@ -116,10 +116,11 @@ def _run(args, request) -> int:
     jobs = args.jobs if args.jobs is not None else available_cores()
     try:
         with working(args, request) as progress:
+            plots = min(2, jobs)  # the plots drawn in two processes where a second core is free
             if jobs > 1 and len(planned_runs(request)) > 1:
-                summary = run_parallel(request, out, jobs, progress=progress)
+                summary = run_parallel(request, out, jobs, progress=progress, plot_processes=plots)
             else:
-                summary = run_request(request, out, progress=progress)
+                summary = run_request(request, out, progress=progress, plot_processes=plots)
     except TimeStepTooLarge as exc:
         _fail(f"run.dt: {exc}")
     except RequestNotRunnable as exc:

@@ -116,7 +116,8 @@ def _gather(futures: list) -> list:
 
 
 def run_parallel(request: SimulationRequest, out_dir: Path, jobs: int, *,
-                 progress: Callable[[Progress], None] | None = None, write_files: bool = True) -> dict:
+                 progress: Callable[[Progress], None] | None = None, write_files: bool = True,
+                 plot_processes: int = 1) -> dict:
     """run_request's result with the runs in up to `jobs` processes at once."""
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
@@ -150,7 +151,8 @@ def run_parallel(request: SimulationRequest, out_dir: Path, jobs: int, *,
                                       prior_study=None, resumed_at_s=None, t_start=t_start,
                                       stepping_wall_s=sum(o.sim.stepping_wall_s for o in outcomes),
                                       write_files=write_files,
-                                      cost_extra={"parallel_runs": min(jobs, len(runs))})
+                                      cost_extra={"parallel_runs": min(jobs, len(runs))},
+                                      plot_processes=plot_processes)
     except BaseException:
         for o in outcomes:
             if o.observers.stream is not None:

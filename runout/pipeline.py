@@ -230,6 +230,7 @@ def run_request(
     write_files: bool = True,
     prior_study: tuple[str, dict] | None = None,
     checkpoint: Checkpoint | None = None,
+    plot_processes: int = 1,
 ) -> dict:
     """Run the request (plus companion/ensemble runs it asks for), write files, return summary.
 
@@ -237,6 +238,7 @@ def run_request(
     (runout.study.scene_fingerprint); the level matching this dt gives error estimates.
     checkpoint: resume from its file if there is one, and write it at output stops at most
     every checkpoint.interval_s (the caller removes it once the job has ended).
+    plot_processes: processes that draw the plots (runout.writers.plots.write_plots).
     """
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
@@ -277,7 +279,8 @@ def run_request(
             stepping_wall[0] += outcome.sim.stepping_wall_s
         summary = summarise_and_write(request, outcomes, out_dir, compile_s=compile_s, prior_study=prior_study,
                                       resumed_at_s=_resumed_at(restored), t_start=t_start,
-                                      stepping_wall_s=stepping_wall[0], write_files=write_files)
+                                      stepping_wall_s=stepping_wall[0], write_files=write_files,
+                                      plot_processes=plot_processes)
     except BaseException:
         if checkpoint is None:  # a job's checkpointer removes its frames file when the job ends
             for s in {id(x): x for x in [stream, *_streams(outcomes)] if x is not None}.values():
@@ -341,7 +344,8 @@ def _streams(outcomes: dict) -> list:
 
 def summarise_and_write(request: SimulationRequest, outcomes: dict, out_dir: Path, *, compile_s: float,
                         prior_study, resumed_at_s: float | None, t_start: float, stepping_wall_s: float,
-                        write_files: bool = True, cost_extra: dict | None = None) -> dict:
+                        write_files: bool = True, cost_extra: dict | None = None,
+                        plot_processes: int = 1) -> dict:
     """The result of the request's runs (outcomes by kind, in planned order): summary checked
     against the contract, then every file (the main run's frames finalised into result.h5)."""
     main = outcomes["main"][0]
@@ -356,7 +360,7 @@ def summarise_and_write(request: SimulationRequest, outcomes: dict, out_dir: Pat
     if write_files:
         from .writers import write_all
 
-        write_all(record, out_dir)
+        write_all(record, out_dir, plot_processes=plot_processes)
         summary = record.summary
     return summary
 

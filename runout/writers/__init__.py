@@ -22,22 +22,22 @@ __all__ = ["read_result_h5", "write_all", "write_paraview", "write_plots", "writ
            "write_result_json", "write_vtk"]
 
 
-def write_plots(record: RunRecord, out_dir: str | os.PathLike) -> list[str]:
+def write_plots(record: RunRecord, out_dir: str | os.PathLike, processes: int = 1) -> list[str]:
     """`runout.writers.plots.write_plots`, imported on first use: matplotlib takes about
     0.5 s to import, and a process that writes no plots (a warm-up, an ensemble's extra
     runs, a service that never plots) need not pay it."""
     from runout.writers.plots import write_plots as write
 
-    return write(record, out_dir)
+    return write(record, out_dir, processes)
 
 
-def write_all(record: RunRecord, out_dir: str | os.PathLike) -> dict[str, str]:
+def write_all(record: RunRecord, out_dir: str | os.PathLike, *, plot_processes: int = 1) -> dict[str, str]:
     """Write every artifact the record allows; return {artifact: path relative to out_dir}.
 
     Keys: "result_h5", "plot_<name>" per plot (`plots/<name>.png`), "paraview_pvd" when
     trajectories exist, "paraview_fields_pvd" when fields exist, "paraview_channel" with
     either (`runout.writers.vtk.write_paraview`), "runout_csv" and "peaks_csv" (when peaks
-    were asked for), and "result_json" (written last).
+    were asked for), and "result_json" (written last). plot_processes: see write_plots.
     """
     out = Path(out_dir)
     record.validate()
@@ -46,7 +46,7 @@ def write_all(record: RunRecord, out_dir: str | os.PathLike) -> dict[str, str]:
     artifacts = {}
     # plots and ParaView first: they read streamed frames from the still-open file, which
     # result.h5's writer then completes and moves into place
-    for relative in write_plots(record, out):
+    for relative in write_plots(record, out, plot_processes):
         artifacts[f"plot_{Path(relative).stem}"] = relative
     artifacts.update(write_paraview(record, out))
     artifacts["result_h5"] = write_result_h5(out / RESULT_H5, record).relative_to(out).as_posix()

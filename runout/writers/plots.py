@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import numbers
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import matplotlib
@@ -349,21 +350,63 @@ def _peak_defined(peaks: dict | None, component: str) -> bool:
     )
 
 
-def write_plots(record: RunRecord, out_dir: str | os.PathLike) -> list[str]:
-    """Write the plots the record's outputs allow; return their paths relative to out_dir.
+def plot_tasks(record: RunRecord, out_dir: str | os.PathLike) -> list[tuple[Path, Callable[[], object]]]:
+    """The plots the record's outputs allow, as (path, draw) in their written order.
 
     run-out always; profiles when present; velocity maps when fields are present and a
     defined peak table is known (`record.peaks`, else `summary["peaks"]`).
     """
-    out = Path(out_dir)
-    written = [plot_runout(record, out / PLOTS_DIR / "runout.png")]
+    out = Path(out_dir) / PLOTS_DIR
+    tasks = [(out / "runout.png", lambda: plot_runout(record, out / "runout.png"))]
     if record.profiles is not None:
-        written.append(plot_profiles(record, out / PLOTS_DIR / "profiles.png"))
+        tasks.append((out / "profiles.png", lambda: plot_profiles(record, out / "profiles.png")))
     if record.fields is not None:
-        written += plot_velocity_maps(
-            record,
-            record.peaks if record.peaks is not None else record.summary.get("peaks"),
-            out / PLOTS_DIR / "velocity_vy.png",
-            out / PLOTS_DIR / "velocity_vz.png",
-        )
-    return [path.relative_to(out).as_posix() for path in written]
+        peaks = record.peaks if record.peaks is not None else record.summary.get("peaks")
+        for component in ("vy", "vz"):
+            if _peak_defined(peaks, component):
+                path = out / f"velocity_{component}.png"
+                tasks.append((path, lambda c=component, path=path: _velocity_map(
+                    record.fields, peaks[c], c, path, _seed_of(record))))
+    return tasks
+
+
+def write_plots(record: RunRecord, out_dir: str | os.PathLike, processes: int = 1) -> list[str]:
+    """Write the plots the record's outputs allow (plot_tasks); return their paths relative
+    to out_dir.
+
+    processes > 1 (a command-line run with a free core): a forked child draws the later
+    half (the velocity maps, which read the fields from the still-open frames file, while
+    this process draws the run-out and profiles from memory and touches no HDF5), about
+    halving the plots' wall time (docs/benchmarks.md section k). A child that fails leaves
+    its plots to this process, which draws them again, so the files are those of a serial
+    write either way.
+    """
+    out = Path(out_dir)
+    tasks = plot_tasks(record, out)
+    mine, theirs = tasks, []
+    if processes > 1 and len(tasks) > 1 and hasattr(os, "fork"):
+        mine, theirs = tasks[:len(tasks) // 2], tasks[len(tasks) // 2:]
+    child = _draw_in_child(theirs) if theirs else None
+    for _, draw in mine:
+        draw()
+    if child is not None:
+        _, status = os.waitpid(child, 0)
+        if status != 0 or not all(path.is_file() for path, _ in theirs):
+            for _, draw in theirs:
+                draw()
+    return [path.relative_to(out).as_posix() for path, _ in tasks]
+
+
+def _draw_in_child(tasks) -> int:
+    """Fork a child that draws `tasks` and exits at once (no interpreter teardown, no
+    handler of the parent's, no flush of its open HDF5 files): its pid."""
+    pid = os.fork()
+    if pid == 0:
+        status = 1
+        try:
+            for _, draw in tasks:
+                draw()
+            status = 0
+        finally:
+            os._exit(status)
+    return pid

@@ -1,9 +1,11 @@
 """Plots: valid PNGs, and only those the record's outputs allow."""
 
 import math
+import os
 
 import pytest
 
+from runout.writers import plots
 from runout.writers.plots import plot_velocity_maps, write_plots
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -71,3 +73,22 @@ def test_degenerate_records_still_plot(make_record, tmp_path):
     assert len(written) == 4
     for relative in written:
         assert (tmp_path / relative).read_bytes()[:8] == PNG_MAGIC
+
+
+def test_a_failed_child_leaves_its_plots_to_the_parent(make_record, tmp_path, monkeypatch):
+    """write_plots(processes=2) forks a child for the velocity maps; where it fails, the
+    parent draws them again and the files are the serial write's."""
+    parent = os.getpid()
+    real = plots._velocity_map
+
+    def fails_in_the_child(*args):
+        if os.getpid() != parent:
+            raise RuntimeError("the child's drawing failed")
+        return real(*args)
+
+    serial = plots.write_plots(make_record(trajectories=False), tmp_path / "serial")
+    monkeypatch.setattr(plots, "_velocity_map", fails_in_the_child)
+    written = plots.write_plots(make_record(trajectories=False), tmp_path / "parallel", processes=2)
+    assert written == serial
+    for relative in written:
+        assert (tmp_path / "parallel" / relative).read_bytes() == (tmp_path / "serial" / relative).read_bytes()
