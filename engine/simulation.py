@@ -137,6 +137,10 @@ class Simulation:
         return state
 
     def __setstate__(self, state: dict) -> None:
+        state = dict(state)
+        if "hist_t" in state:  # a checkpoint of the 6a25451 kernel: one column per pair
+            state["hist"] = np.ascontiguousarray(state.pop("hist_t").T)
+            state["scratch_hist"] = np.ascontiguousarray(state["scratch_hist"].T)
         self.__dict__.update(state)
         self.threads = state.get("threads", 1)  # checkpoints from before the threaded kernel
         self.k = load_variant(self.features)

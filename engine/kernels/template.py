@@ -8,10 +8,10 @@ counting out of the pair loop.
 
 Pair forces in chunks of CHUNK listed pairs (pair_forces): the touching pairs are found
 in list order, pair_terms computes their force, torques and advanced springs into
-columns, reading the particles and the pairs' history rows only, in a loop LLVM vectorises (padded to whole vector iterations,
-PAD, so that a pair's bits do not depend on where in the chunk it falls); add_pair_terms then adds the
-chunk's terms to the particles in list order, the order in which the one-pass kernel
-before it added them.
+columns, reading the particles and the pairs' history rows only, in a loop LLVM
+vectorises (padded to whole vector iterations, PAD, so that a pair's bits do not depend
+on where in the chunk it falls); add_pair_terms then adds the chunk's terms to the
+particles in list order, the order in which the one-pass kernel before it added them.
 
 THREADED compiles the threaded kernel (numba prange over fixed blocks of BLOCK particles,
 which the Morton order of the fill makes compact in space): a block computes the terms
@@ -290,9 +290,9 @@ def pair_terms(m, ti, tj, touch, hist, pos, vel, omg, rad, springs, out, law, dt
 
     Written for LLVM's loop vectoriser (four pairs per AVX2 instruction here): the
     particles and hist are only read (gathers), the springs and terms written are columns,
-    and no division
-    sits in a branch (error_model numpy: a division by zero gives inf/nan, which the guards
-    report, instead of raising). Contact conventions: shared/reference/contact-law.md.
+    and no division sits in a branch (error_model numpy: a division by zero gives inf/nan,
+    which the guards report, instead of raising). Contact conventions:
+    shared/reference/contact-law.md.
     """
     kn, gn = law[KN], law[GN]
     kt, gt, mut, ikt = law[KT], law[GT], law[MUT], inverse(law[KT])

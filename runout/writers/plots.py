@@ -330,12 +330,14 @@ def plot_velocity_maps(
     """
     if record.fields is None:
         raise ValueError("record has no fields")
-    written = []
-    for component, path in (("vy", path_vy), ("vz", path_vz)):
-        if _peak_defined(peaks, component):
-            written.append(_velocity_map(record.fields, peaks[component], component, path,
-                                         _seed_of(record)))
-    return written
+    return [draw() for _, draw in _velocity_map_tasks(record, peaks, Path(path_vy), Path(path_vz))]
+
+
+def _velocity_map_tasks(record: RunRecord, peaks: dict | None, path_vy: Path, path_vz: Path):
+    """(path, draw) for each velocity map with a defined peak, v_y first."""
+    return [(path, lambda c=component, path=path: _velocity_map(record.fields, peaks[c], c, path,
+                                                                 _seed_of(record)))
+            for component, path in (("vy", path_vy), ("vz", path_vz)) if _peak_defined(peaks, component)]
 
 
 def _peak_defined(peaks: dict | None, component: str) -> bool:
@@ -362,11 +364,7 @@ def plot_tasks(record: RunRecord, out_dir: str | os.PathLike) -> list[tuple[Path
         tasks.append((out / "profiles.png", lambda: plot_profiles(record, out / "profiles.png")))
     if record.fields is not None:
         peaks = record.peaks if record.peaks is not None else record.summary.get("peaks")
-        for component in ("vy", "vz"):
-            if _peak_defined(peaks, component):
-                path = out / f"velocity_{component}.png"
-                tasks.append((path, lambda c=component, path=path: _velocity_map(
-                    record.fields, peaks[c], c, path, _seed_of(record))))
+        tasks += _velocity_map_tasks(record, peaks, out / "velocity_vy.png", out / "velocity_vz.png")
     return tasks
 
 

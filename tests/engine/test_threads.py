@@ -111,3 +111,21 @@ def test_switching_kernels_and_a_checkpoint_keep_every_spring():
     assert not resumed.features.threaded and resumed.inc_p.size == 0
     resumed.step(10)
     assert np.isfinite(resumed.pos).all()
+
+
+def test_a_checkpoint_of_the_column_history_layout_resumes_the_same():
+    """A checkpoint written by the 6a25451 kernel keeps the springs one column per pair
+    (hist_t, scratch_hist transposed): it loads into the row layout and steps on the same."""
+    sim = packed_heap()
+    sim.step(100)
+    old = pickle.loads(pickle.dumps(sim.__getstate__()))  # a copy, as a checkpoint file is
+    old["hist_t"] = np.ascontiguousarray(old.pop("hist").T)
+    old["scratch_hist"] = np.ascontiguousarray(old["scratch_hist"].T)
+    resumed = Simulation.__new__(Simulation)
+    resumed.__setstate__(old)
+    assert resumed.hist.shape == sim.hist.shape and resumed.scratch_hist.shape == sim.scratch_hist.shape
+    sim.step(50)
+    resumed.step(50)
+    a, b = state(sim), state(resumed)
+    for name in a:
+        assert np.array_equal(a[name], b[name]), name
