@@ -130,10 +130,29 @@ class Simulation:
         self._refresh_forces()
         self.reset_energy_account()
 
-    # -- checkpoints: the whole state pickles; the compiled kernels are reloaded ----------
+    # -- checkpoints: the state pickles; the compiled kernels are reloaded --------------
+    # Between steps the pair buffers' rows past the list's length and the scratch buffers
+    # are dead: a rebuild writes the scratch list and its springs before it reads them,
+    # then copies them over the list's rows [0, count); the threaded kernel writes its
+    # pair slots in every force evaluation before it gathers them. So a checkpoint or a
+    # settled column carries the listed rows only, and the buffers are laid out again, at
+    # the same capacity, when it loads: at N = 1e6 a settled column's pickle went from
+    # 4.2 GB to about a tenth (docs/benchmarks.md section l), bitwise the same run on
+    # (tests/engine/test_threads.py, tests/runout/test_settled_cache.py).
+    _LISTED = ("nb_j", "hist", "pflag", "pair_i")
+    _SCRATCH = ("scratch_start", "scratch_j", "scratch_hist", "scratch_flag", "slot")
+
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
         del state["k"]
+        listed = int(self.nb_start[-1])
+        state["pair_capacity"] = len(self.nb_j)
+        for name in self._LISTED:
+            state[name] = self.__dict__[name][:listed]
+        if len(self.inc_start):
+            state["inc_p"] = self.inc_p[:int(self.inc_start[-1])]
+        for name in self._SCRATCH:
+            del state[name]
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -141,14 +160,29 @@ class Simulation:
         if "hist_t" in state:  # a checkpoint of the 6a25451 kernel: one column per pair
             state["hist"] = np.ascontiguousarray(state.pop("hist_t").T)
             state["scratch_hist"] = np.ascontiguousarray(state["scratch_hist"].T)
+        capacity = state.pop("pair_capacity", None)  # None: a checkpoint with whole buffers
         self.__dict__.update(state)
         self.threads = state.get("threads", 1)  # checkpoints from before the threaded kernel
         self.k = load_variant(self.features)
+        if capacity is not None:
+            self._lay_out_buffers(capacity)
         if not hasattr(self, "inc_p"):
             self._alloc_incoming(len(self.nb_j))
         if not hasattr(self, "pair_i"):
             self._alloc_pair_rows(len(self.nb_j))
 
+    def _lay_out_buffers(self, capacity: int) -> None:
+        """The pair buffers of a loaded state, at its capacity: its listed rows, then zeros."""
+        for name in self._LISTED:
+            rows = self.__dict__[name]
+            full = np.zeros((capacity, *rows.shape[1:]), dtype=rows.dtype)
+            full[:len(rows)] = rows
+            setattr(self, name, full)
+        incoming, inc_start = self.inc_p, self.inc_start
+        self._alloc_scratch(capacity)
+        self._alloc_incoming(capacity)
+        self.inc_start = inc_start
+        self.inc_p[:len(incoming)] = incoming
 
     def set_threads(self, threads: int, threaded: bool | None = None) -> None:
         """Step with `threads` threads from now on; the kernel as in __init__. Switching
@@ -185,12 +219,17 @@ class Simulation:
             new_hist[:m] = self.hist[:m]
             new_flag[:m] = self.pflag[:m]
         self.nb_j, self.hist, self.pflag = new_j, new_hist, new_flag
+        self._alloc_scratch(capacity)
+        self._alloc_incoming(capacity)
+        self._alloc_pair_rows(capacity)
+
+    def _alloc_scratch(self, capacity: int) -> None:
+        """The list a rebuild builds (with its springs) before it copies it over the list."""
+        n = len(self.rad)
         self.scratch_start = np.zeros(n + 1, dtype=np.int64)
         self.scratch_j = np.zeros(capacity, dtype=np.int64)
         self.scratch_hist = np.zeros((capacity, HISTORY_WIDTH))
         self.scratch_flag = np.zeros(capacity, dtype=np.uint8)
-        self._alloc_incoming(capacity)
-        self._alloc_pair_rows(capacity)
 
     def _alloc_pair_rows(self, capacity: int) -> None:
         """Each listed pair's row index (set by every list build; kept when buffers grow)."""

@@ -20,11 +20,10 @@ import hashlib
 import json
 import logging
 import os
-import pickle
 from functools import lru_cache
 from pathlib import Path
 
-from .writers.atomic import atomic_write_bytes
+from .pickle_files import read_pickle, write_pickle
 
 log = logging.getLogger(__name__)
 
@@ -90,7 +89,7 @@ def load(address: str):
         return None
     path = folder / f"{address}.pickle"
     try:
-        column = pickle.loads(path.read_bytes())
+        column = read_pickle(path)
         os.utime(path)  # recently used
         return column
     except FileNotFoundError:
@@ -107,7 +106,7 @@ def store(address: str, column) -> None:
     if folder is None:
         return
     try:
-        atomic_write_bytes(folder / f"{address}.pickle", pickle.dumps(column, protocol=pickle.HIGHEST_PROTOCOL))
+        write_pickle(folder / f"{address}.pickle", column)
         _evict(folder, max_bytes())
     except OSError as exc:  # a full or read-only disk costs the reuse, not the run
         log.warning("could not cache a settled column in %s: %s", folder, exc)

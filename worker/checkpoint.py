@@ -10,12 +10,11 @@ interchange format and is deleted when the job ends.
 from __future__ import annotations
 
 import logging
-import pickle
 import time
 from pathlib import Path
 
+from runout.pickle_files import read_pickle, write_pickle
 from runout.resume import FORMAT_VERSION, JobState
-from runout.writers.atomic import atomic_write_bytes
 
 log = logging.getLogger(__name__)
 
@@ -31,7 +30,7 @@ class Checkpointer:
 
     def load(self) -> JobState | None:
         try:
-            state = pickle.loads(self.path.read_bytes())
+            state = read_pickle(self.path)
         except FileNotFoundError:
             return None
         except Exception as exc:  # a torn or foreign file is no state: start over, loudly
@@ -46,7 +45,7 @@ class Checkpointer:
         return time.monotonic() - self._last >= self.interval_s
 
     def save(self, state: JobState) -> None:
-        atomic_write_bytes(self.path, pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL))
+        write_pickle(self.path, state)
         self._last = time.monotonic()
         self.saved += 1
 

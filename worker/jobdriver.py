@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
-import pickle
 import threading
 import time
 from pathlib import Path
@@ -25,14 +24,14 @@ from typing import Any, Callable
 
 from engine.errors import Cancelled as EngineCancelled
 from engine.errors import SimulationFailed
-from worker.checkpoint import Checkpointer
-from runout.writers.atomic import atomic_write_bytes
+from runout.pickle_files import read_pickle, write_pickle
 from runout.writers.jsonable import to_jsonable
 from service import artifacts
 from service.calibration_jobs import (NextRound, ParentFailed, build_calibration, build_prediction, child_label,
                                       failed_run)
 from service.families import RUN_INDEX, is_run, run_label
 from service.store import Job, JobStore
+from worker.checkpoint import Checkpointer
 
 log = logging.getLogger(__name__)
 
@@ -354,8 +353,7 @@ def _run_of_ensemble(store: JobStore, job: Job, artifacts_dir: Path, lease: "_Le
     frames = artifacts.frames_path(artifacts_dir, parent.id) if index == 0 else None
     outcome = run_one(request, index, frames_path=frames, should_cancel=lease.should_cancel, checkpoint=checkpointer,
                       on_chunk=lambda report, phase: meter(report.steps, report.wall_time_s, report.time_s, phase))
-    atomic_write_bytes(artifacts.outcome_path(artifacts_dir, job.id),
-                       pickle.dumps(outcome, protocol=pickle.HIGHEST_PROTOCOL))
+    write_pickle(artifacts.outcome_path(artifacts_dir, job.id), outcome)
     sim = outcome.sim
     return {"run": {"index": index, "kind": kind, "seed": seed},
             "runout": {"final_m": float(outcome.observers.runout[-1])},
@@ -400,7 +398,7 @@ def gather_claimed_ensemble(store: JobStore, job: Job, artifacts_dir: Path, work
         outcomes = []
         try:
             request = SimulationRequest.model_validate(job.request)
-            outcomes = [pickle.loads(artifacts.outcome_path(artifacts_dir, r.id).read_bytes()) for r in runs]
+            outcomes = [read_pickle(artifacts.outcome_path(artifacts_dir, r.id)) for r in runs]
             started = min(r.started_at for r in runs)
             out_dir.mkdir(parents=True, exist_ok=True)
             result = summarise_and_write(

@@ -118,7 +118,8 @@ def test_a_checkpoint_of_the_column_history_layout_resumes_the_same():
     (hist_t, scratch_hist transposed): it loads into the row layout and steps on the same."""
     sim = packed_heap()
     sim.step(100)
-    old = pickle.loads(pickle.dumps(sim.__getstate__()))  # a copy, as a checkpoint file is
+    # a copy of the whole state, as a checkpoint file of that kernel is
+    old = pickle.loads(pickle.dumps({k: v for k, v in sim.__dict__.items() if k != "k"}))
     old["hist_t"] = np.ascontiguousarray(old.pop("hist").T)
     old["scratch_hist"] = np.ascontiguousarray(old["scratch_hist"].T)
     resumed = Simulation.__new__(Simulation)
@@ -126,6 +127,35 @@ def test_a_checkpoint_of_the_column_history_layout_resumes_the_same():
     assert resumed.hist.shape == sim.hist.shape and resumed.scratch_hist.shape == sim.scratch_hist.shape
     sim.step(50)
     resumed.step(50)
+    a, b = state(sim), state(resumed)
+    for name in a:
+        assert np.array_equal(a[name], b[name]), name
+
+
+@pytest.mark.parametrize("threaded", [False, True])
+def test_a_checkpoint_carries_the_listed_pairs_only_and_resumes_the_same(threaded):
+    """The pair buffers' rows past the list and the scratch buffers are dead between steps:
+    a pickle leaves them out (a fraction of the buffers' bytes), a loaded state lays them
+    out again at the same capacity, and it steps on bitwise as the original, list
+    rebuilds included."""
+    sim = packed_heap(threads=1, threaded=threaded)
+    sim.step(120)
+    blob = pickle.dumps(sim, protocol=pickle.HIGHEST_PROTOCOL)
+    names = ("nb_j", "hist", "pflag", "pair_i", "scratch_start", "scratch_j", "scratch_hist",
+             "scratch_flag", "inc_start", "inc_p", "slot")
+    buffers = sum(getattr(sim, name).nbytes for name in names)
+    listed = int(sim.nb_start[-1])
+    assert listed < len(sim.nb_j) / 2
+    assert len(blob) < buffers / 3
+    resumed = pickle.loads(blob)
+    for name in names:
+        mine, theirs = getattr(sim, name), getattr(resumed, name)
+        assert theirs.shape == mine.shape and theirs.dtype == mine.dtype, name
+    assert resumed.inc_p.size == (len(sim.nb_j) if threaded else 0)
+    rebuilds = sim.rebuilds
+    sim.step(150)
+    resumed.step(150)
+    assert sim.rebuilds > rebuilds
     a, b = state(sim), state(resumed)
     for name in a:
         assert np.array_equal(a[name], b[name]), name
