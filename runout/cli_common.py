@@ -34,16 +34,39 @@ Errors are one line on stderr starting `runout: error:`; with --json, stdout car
 JSON document and nothing else. `runout COMMAND --help` describes each command."""
 
 
-def preload_plotting() -> None:
-    """Import matplotlib (about 0.4 s) in a thread while the run steps: the engine's step
-    loop releases the GIL, so on a machine with a free core the import costs no wall time
-    (docs/benchmarks.md section h). A run that fails first leaves it unused."""
+#: The GIL's switch interval while matplotlib is imported beside a run (Python's default: 5 ms).
+PRELOAD_SWITCH_INTERVAL_S = 1e-4
+
+
+def preload_plotting_once_stepping(progress):
+    """`progress`, wrapped so that its first event (the run's first stepped chunk) starts
+    importing matplotlib (about 0.4 s) in a thread: the engine's step loop releases the
+    GIL, so on a machine with a free core the import costs no wall time (docs/benchmarks.md
+    section h). Started any earlier it would share the GIL with the imports and the kernel
+    load before the stepping, which hold it (section l). Also given with --quiet (progress
+    None), where it only starts the import. A run that fails first leaves it unused."""
     import threading
 
-    def load() -> None:
-        import runout.writers.plots  # noqa: F401
+    started = []
 
-    threading.Thread(target=load, name="preload-plots", daemon=True).start()
+    def load() -> None:
+        # hand the GIL back within 0.1 ms, not 5, each time the run's thread returns from
+        # the step loop and asks for it (section l); the interval is restored after
+        interval = sys.getswitchinterval()
+        sys.setswitchinterval(PRELOAD_SWITCH_INTERVAL_S)
+        try:
+            import runout.writers.plots  # noqa: F401
+        finally:
+            sys.setswitchinterval(interval)
+
+    def forward(event) -> None:
+        if not started:
+            started.append(threading.Thread(target=load, name="preload-plots", daemon=True))
+            started[0].start()
+        if progress is not None:
+            progress(event)
+
+    return forward
 
 
 def exit_quickly(status: int) -> None:

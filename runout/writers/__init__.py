@@ -7,6 +7,7 @@ last, so its presence means every other artifact of the run is complete.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 from runout.record import RunRecord
@@ -22,13 +23,14 @@ __all__ = ["read_result_h5", "write_all", "write_paraview", "write_plots", "writ
            "write_result_json", "write_vtk"]
 
 
-def write_plots(record: RunRecord, out_dir: str | os.PathLike, processes: int = 1) -> list[str]:
+def write_plots(record: RunRecord, out_dir: str | os.PathLike, processes: int = 1,
+                meanwhile: Callable[[], object] | None = None) -> list[str]:
     """`runout.writers.plots.write_plots`, imported on first use: matplotlib takes about
     0.5 s to import, and a process that writes no plots (a warm-up, an ensemble's extra
     runs, a service that never plots) need not pay it."""
     from runout.writers.plots import write_plots as write
 
-    return write(record, out_dir, processes)
+    return write(record, out_dir, processes, meanwhile)
 
 
 def write_all(record: RunRecord, out_dir: str | os.PathLike, *, plot_processes: int = 1) -> dict[str, str]:
@@ -44,11 +46,14 @@ def write_all(record: RunRecord, out_dir: str | os.PathLike, *, plot_processes: 
     # a result.json left by an earlier attempt must not vouch for this one's files
     (out / RESULT_JSON).unlink(missing_ok=True)
     artifacts = {}
+    paraview = {}
     # plots and ParaView first: they read streamed frames from the still-open file, which
-    # result.h5's writer then completes and moves into place
-    for relative in write_plots(record, out, plot_processes):
+    # result.h5's writer then completes and moves into place. ParaView's files are written
+    # while a plot child draws (write_plots' meanwhile).
+    for relative in write_plots(record, out, plot_processes,
+                                meanwhile=lambda: paraview.update(write_paraview(record, out))):
         artifacts[f"plot_{Path(relative).stem}"] = relative
-    artifacts.update(write_paraview(record, out))
+    artifacts.update(paraview)
     artifacts["result_h5"] = write_result_h5(out / RESULT_H5, record).relative_to(out).as_posix()
     for relative in write_csv_tables(record, out):
         artifacts[f"{Path(relative).stem}_csv"] = relative

@@ -368,16 +368,19 @@ def plot_tasks(record: RunRecord, out_dir: str | os.PathLike) -> list[tuple[Path
     return tasks
 
 
-def write_plots(record: RunRecord, out_dir: str | os.PathLike, processes: int = 1) -> list[str]:
+def write_plots(record: RunRecord, out_dir: str | os.PathLike, processes: int = 1,
+                meanwhile: Callable[[], object] | None = None) -> list[str]:
     """Write the plots the record's outputs allow (plot_tasks); return their paths relative
     to out_dir.
 
     processes > 1 (a command-line run with a free core): a forked child draws the later
-    half (the velocity maps, which read the fields from the still-open frames file, while
-    this process draws the run-out and profiles from memory and touches no HDF5), about
-    halving the plots' wall time (docs/benchmarks.md section k). A child that fails leaves
-    its plots to this process, which draws them again, so the files are those of a serial
-    write either way.
+    half (the velocity maps) while this process draws the run-out and profiles from memory
+    and then runs `meanwhile` (write_all: the ParaView files), about halving the wall time
+    of both (docs/benchmarks.md sections k and l). Both processes may read the streamed
+    frames of the still-open HDF5 file at once: HDF5 reads with pread, so the descriptor
+    they share has no offset to race on, and neither writes to it. A child that fails
+    leaves its plots to this process, which draws them again, so the files are those of a
+    serial write either way. `meanwhile` runs once in any case, after this process's plots.
     """
     out = Path(out_dir)
     tasks = plot_tasks(record, out)
@@ -387,6 +390,8 @@ def write_plots(record: RunRecord, out_dir: str | os.PathLike, processes: int = 
     child = _draw_in_child(theirs) if theirs else None
     for _, draw in mine:
         draw()
+    if meanwhile is not None:
+        meanwhile()
     if child is not None:
         _, status = os.waitpid(child, 0)
         if status != 0 or not all(path.is_file() for path, _ in theirs):

@@ -1,8 +1,9 @@
 """Plots drawn in two processes (runout.writers.plots.write_plots with processes=2, what
 `runout run` asks for where a second core is free) are the serial write's files, byte for
 byte: from a real run, whose velocity maps read the fields from the still-open frames
-file in the forked child (tests/writers/test_plots.py: a child that fails leaves its
-plots to the parent)."""
+file in the forked child while the parent reads them for ParaView's field files (the same
+bytes too); tests/writers/test_plots.py: a child that fails leaves its plots to the
+parent."""
 
 import h5py
 import numpy as np
@@ -29,6 +30,10 @@ def test_two_processes_write_the_serial_files(tmp_path, monkeypatch):
     for name in PLOTS:
         assert (tmp_path / "parallel/plots" / name).read_bytes() == (tmp_path / "serial/plots" / name).read_bytes()
     assert sorted(p.name for p in (tmp_path / "parallel" / "plots").iterdir()) == PLOTS  # no temporary files
+    paraview = sorted(p.relative_to(tmp_path / "serial") for p in (tmp_path / "serial" / "paraview").rglob("*.vti"))
+    assert len(paraview) > 3  # a field frame each output
+    for relative in paraview:
+        assert (tmp_path / "parallel" / relative).read_bytes() == (tmp_path / "serial" / relative).read_bytes()
     with h5py.File(tmp_path / "serial" / "result.h5") as a, h5py.File(tmp_path / "parallel" / "result.h5") as b:
         fields = list(a["fields"])
         assert "vy_m_s" in fields

@@ -92,3 +92,21 @@ def test_a_failed_child_leaves_its_plots_to_the_parent(make_record, tmp_path, mo
     assert written == serial
     for relative in written:
         assert (tmp_path / "parallel" / relative).read_bytes() == (tmp_path / "serial" / relative).read_bytes()
+
+
+def test_meanwhile_runs_once_in_this_process_while_the_child_draws(make_record, tmp_path):
+    """write_plots' `meanwhile` (write_all's ParaView files) runs in the calling process,
+    after its own plots, once with a plot child and once without; the plots are the same."""
+    for processes in (1, 2):
+        calls = []
+
+        def meanwhile():
+            out = tmp_path / f"p{processes}" / "plots"
+            calls.append((os.getpid(), sorted(p.name for p in out.iterdir() if p.suffix == ".png")))
+
+        written = plots.write_plots(make_record(trajectories=False), tmp_path / f"p{processes}", processes,
+                                    meanwhile=meanwhile)
+        assert [pid for pid, _ in calls] == [os.getpid()]
+        assert {"runout.png", "profiles.png"} <= set(calls[0][1])  # this process's plots came first
+    for relative in written:
+        assert (tmp_path / "p2" / relative).read_bytes() == (tmp_path / "p1" / relative).read_bytes()
