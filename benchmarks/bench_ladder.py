@@ -4,9 +4,12 @@ with LAMMPS on the same packing at 1 and 2 MPI ranks.
     python benchmarks/bench_ladder.py                         # N = 1e3, 1e4; threads 1, 2
     python benchmarks/bench_ladder.py --sizes 100000 --threads 1 2 --lammps-ranks 1 2
     python benchmarks/bench_ladder.py --sizes 200000 --settling-max-time 0.02 --end-time 0.02
+    python benchmarks/bench_ladder.py --sizes 1000000 --width-factor 8 --settling-max-time 0.02 \
+        --end-time 0.02 --threads 2 1 --lammps-ranks 2 1
 
 The seed's paper-mono-a1.1 column with its reservoir length, column and channel height
-and channel length scaled by sqrt(N / 500) (the width stays 0.15 m: quasi-2D), a short
+and channel length scaled by sqrt(N / (500 W)) and its width (0.15 m) by W, the
+`--width-factor` (default 1: quasi-2D), a short
 collapse (`--end-time`, default 0.2 s, stop at rest off), outputs ["runout"]. Each point is
 a fresh process; reported: its wall time to the answer, the particle-steps/s of its
 stepping (result.json cost), the threads that ran (cost.threads) and its peak RSS
@@ -16,9 +19,9 @@ Rows per N and thread count: "settles" (a cache miss: the process fills and sett
 column, then collapses; the packing is stored in a private settled-column cache) and
 "cached" (the same request again: the packing is read from that cache, so only the
 collapse is stepped). `--settling-max-time` caps the settling (the run then warns that
-the column was released unsettled): it measures the cost, not a physical answer. The
-sqrt(N) scaling keeps the channel below the schema's 10 m height up to N of about 4e5; a
-1e6 point would need a wider channel.
+the column was released unsettled): it measures the cost, not a physical answer. At W = 1
+the channel stays below the schema's 10 m height up to N of about 4e5; the 1e6 point uses
+W = 8 (a 1.2 m wide channel, 60 grains across).
 
 LAMMPS (`--lammps-ranks`): the serial kernel's settled packing (the threaded kernel's when
 only threaded runs were asked for) from that cache (positions,
@@ -51,14 +54,16 @@ REPO = HERE.parent
 LAMMPS_VENV = Path(os.environ.get("LAMMPS_VENV", "/tmp/lammps-venv"))
 
 
-def scene(n: int, end_time_s: float, settling_max_time_s: float | None = None) -> dict:
+def scene(n: int, end_time_s: float, settling_max_time_s: float | None = None,
+          width_factor: float = 1.0) -> dict:
     from api_schemas import get_preset
 
     body = get_preset("paper-mono-a1.1").as_json()
-    s = math.sqrt(n / 500.0)
+    s = math.sqrt(n / (500.0 * width_factor))
     ch = body["scene"]["channel"]
     for k in ("length_m", "height_m", "reservoir_length_m"):
         ch[k] = round(ch[k] * s, 4)
+    ch["width_m"] = round(ch["width_m"] * width_factor, 4)
     body["scene"]["particles"]["count"] = n
     body["run"].update(end_time_s=end_time_s, stop_at_rest=False, output_interval_s=end_time_s / 4)
     if settling_max_time_s is not None:
@@ -173,6 +178,8 @@ def main() -> None:
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--end-time", type=float, default=0.2)
     ap.add_argument("--settling-max-time", type=float, default=None)
+    ap.add_argument("--width-factor", type=float, default=1.0,
+                    help="channel width x W, the other lengths x sqrt(N / (500 W))")
     ap.add_argument("--lammps-ranks", type=int, nargs="*", default=[])
     ap.add_argument("--no-cached", action="store_true", help="settling rows only")
     ap.add_argument("--json")
@@ -187,7 +194,7 @@ def main() -> None:
         for t in args.threads:  # compile (or load) each kernel variant before anything is timed
             run(warm, tmp / f"warm_{t}", t, tmp / "warm-cache")
         for n in args.sizes:
-            body = scene(n, args.end_time, args.settling_max_time)
+            body = scene(n, args.end_time, args.settling_max_time, args.width_factor)
             path = tmp / f"scene_{n}.json"
             path.write_text(json.dumps(body))
             modes = ["settles"] + ([] if args.no_cached else ["cached"])

@@ -62,7 +62,6 @@ def scene_body(count: int, reservoir_m: float, width_m: float) -> dict:
 
 def one(job: tuple) -> dict:
     """One protocol and seed: the packing at the release and the run-out."""
-    import numpy as np
 
     import runout.pipeline as pipeline
     from api_schemas.request import SimulationRequest

@@ -28,7 +28,7 @@ from engine.simulation import ChunkReport, features_of
 
 from .resume import Checkpoint, InProgress, JobState
 from .observers import Observers, Outcome
-from .plan import SETTLING_GUESS_S, Plan, engine_law, engine_psd, particle_count, plan, scene_laws
+from .plan import Plan, engine_law, engine_psd, particle_count, plan, scene_laws
 from .record import ProfileSeries, RunRecord
 from . import cores, settled_cache
 from .writers.h5frames import FrameStream

@@ -21,7 +21,6 @@ from importlib import resources
 import pytest
 from service_support import REPO, LiveServer, ServiceProcesses, tiny_request, wait_until
 
-from service import auth
 from service.settings import Settings
 from service.ui import CONTENT_SECURITY_POLICY
 
