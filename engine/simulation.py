@@ -170,6 +170,8 @@ class Simulation:
             self._alloc_incoming(len(self.nb_j))
         if not hasattr(self, "pair_i"):
             self._alloc_pair_rows(len(self.nb_j))
+        if not hasattr(self, "wl_start"):  # a checkpoint from before the wall list
+            self._build_wall_list()
 
     def _lay_out_buffers(self, capacity: int) -> None:
         """The pair buffers of a loaded state, at its capacity: its listed rows, then zeros."""
@@ -256,6 +258,18 @@ class Simulation:
                              self.scratch_hist, self.scratch_flag, self.pos_ref, self.inc_start,
                              self.inc_p) < 0:
             self._alloc_pairs(2 * len(self.nb_j))
+        self._build_wall_list()
+
+    def _build_wall_list(self) -> None:
+        """Each particle's walls within reach until the next rebuild (kernel build_wall_list;
+        from the current positions, which is safe at any instant: a particle is within half
+        the skin of its position at the last rebuild, which the next one waits for)."""
+        n, nw = len(self.rad), len(self.walls)
+        if getattr(self, "wl_w", None) is None or len(self.wl_w) != n * nw:
+            self.wl_start = np.zeros(n + 1, dtype=np.int64)
+            self.wl_w = np.zeros(n * nw, dtype=np.int32)
+        self.k.build_wall_list(self.pos, self.rad, self.skin_m, self.w_axis, self.w_pos, self.w_sign,
+                               self.wl_start, self.wl_w)
 
     def set_walls(self, walls: list[Wall]) -> None:
         """Replace the wall set; history of walls that stay is kept, of removed ones deleted."""
@@ -269,6 +283,7 @@ class Simulation:
         self.walls = list(walls)
         self.whist, self.wflag = whist, wflag
         self.w_axis, self.w_pos, self.w_sign = wall_arrays(self.walls)
+        self._build_wall_list()
 
     def set_law(self, law: ContactLaw, wall_law: ContactLaw | None = None) -> None:
         """Switch the contact law (and its kernel variant), keeping every contact's history.
@@ -306,7 +321,8 @@ class Simulation:
                               self.nb_start, self.nb_j, self.pair_i, self.scratch_hist,
                               self.scratch_flag, self.inc_start, self.inc_p, self.slot,
                               self.w_axis, self.w_pos, self.w_sign, self.whist.copy(),
-                              self.wflag.copy(), self._law, self._wlaw, self.gravity, 0.0, self.stats)
+                              self.wflag.copy(), self.wl_start, self.wl_w, self._law, self._wlaw,
+                              self.gravity, 0.0, self.stats)
 
     def set_time_step(self, dt_s: float) -> None:
         """Step with dt_s from now on (settling may use its own). The velocities the stored
@@ -342,9 +358,8 @@ class Simulation:
                 self.mass, self.inv_mass, self.inv_inertia, self.pos_ref, self.nb_start,
                 self.nb_j, self.pair_i, self.hist, self.pflag, self.scratch_start, self.scratch_j,
                 self.scratch_hist, self.scratch_flag, self.inc_start, self.inc_p, self.slot,
-                self.w_axis, self.w_pos, self.w_sign,
-                self.whist, self.wflag, self._law, self._wlaw,
-                self.gravity, self.dt_s, self.skin_m, self.stats)
+                self.w_axis, self.w_pos, self.w_sign, self.whist, self.wflag, self.wl_start,
+                self.wl_w, self._law, self._wlaw, self.gravity, self.dt_s, self.skin_m, self.stats)
             remaining -= done
             if status == self.k.OVERFLOW:
                 self._alloc_pairs(2 * len(self.nb_j))

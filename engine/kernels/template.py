@@ -128,8 +128,8 @@ def turn_with_contact(xx, xy, xz, nx, ny, nz, dvx, dvy, dvz, dt_over_d):
 
 @njit(cache=True, parallel=THREADED)
 def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i, hist, pflag,
-                   inc_start, inc_p, slot, w_axis, w_pos, w_sign, whist, wflag, law, wlaw,
-                   gravity, dt, stats):
+                   inc_start, inc_p, slot, w_axis, w_pos, w_sign, whist, wflag, wl_start, wl_w,
+                   law, wlaw, gravity, dt, stats):
     """Forces and torques at the current positions with the (half-step) velocities.
 
     inc_start, inc_p, slot: the threaded kernel's incoming-pair index (build_incoming)
@@ -149,7 +149,7 @@ def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i, h
                             pflag, slot, frc, trq, law, dt, 0.0)
             if nw > 0:
                 r = wall_forces(i0, i1, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign,
-                                whist, wflag, wlaw, dt, r)
+                                whist, wflag, wl_start, wl_w, wlaw, dt, r)
             worst[b] = r
         for b in prange(n_blocks):
             gather_slots(b * BLOCK, min(n, (b + 1) * BLOCK), frc, trq, pflag, inc_start, inc_p,
@@ -163,7 +163,7 @@ def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i, h
                                 slot, frc, trq, law, dt, max_ratio)
         if nw > 0:
             max_ratio = wall_forces(0, n, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign,
-                                    whist, wflag, wlaw, dt, max_ratio)
+                                    whist, wflag, wl_start, wl_w, wlaw, dt, max_ratio)
     stats[ST_MAX_OVERLAP_RATIO] = max_ratio
 
 
@@ -469,17 +469,38 @@ def gather_slots(i0, i1, frc, trq, pflag, inc_start, inc_p, slot):
         trq[k, 2] = tz
 
 
-@njit(cache=True, fastmath=FAST, error_model="numpy")
-def wall_forces(i0, i1, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whist, wflag, law,
-                dt, max_ratio):
-    """Planar axis-aligned walls: R_eff = r, m_eff = m, d_eff = 2r; n fixed, so no turning."""
+@njit(cache=True)
+def build_wall_list(pos, rad, margin, w_axis, w_pos, w_sign, wl_start, wl_w):
+    """Each particle's walls nearer than its radius + margin, in wall order: rows
+    [wl_start[i], wl_start[i + 1]) of wl_w (capacity particles x walls: never short). Built
+    with the pair list, margin = skin: until the next rebuild a particle moves less than
+    half the skin (advance's criterion), so no other wall can touch it. A particle's wall
+    test then costs its listed walls, not all of them (docs/benchmarks.md section l)."""
+    n = pos.shape[0]
     nw = w_axis.shape[0]
+    m = 0
+    for i in range(n):
+        wl_start[i] = m
+        reach = rad[i] + margin
+        for w in range(nw):
+            if not (w_sign[w] * (pos[i, w_axis[w]] - w_pos[w]) >= reach):  # NaN: listed
+                wl_w[m] = w
+                m += 1
+    wl_start[n] = m
+
+
+@njit(cache=True, fastmath=FAST, error_model="numpy")
+def wall_forces(i0, i1, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whist, wflag,
+                wl_start, wl_w, law, dt, max_ratio):
+    """Planar axis-aligned walls: R_eff = r, m_eff = m, d_eff = 2r; n fixed, so no turning.
+    Each particle against its listed walls (build_wall_list), in wall order."""
     kn = law[KN]
     gn = law[GN]
     ikt, ikr, iko = inverse(law[KT]), inverse(law[KR]), inverse(law[KO])
     for i in range(i0, i1):
         ri = rad[i]
-        for w in range(nw):
+        for q in range(wl_start[i], wl_start[i + 1]):
+            w = wl_w[q]
             ax = w_axis[w]
             sg = w_sign[w]
             dist = sg * (pos[i, ax] - w_pos[w])
@@ -701,8 +722,8 @@ def drift_range(i0, i1, pos, vel, pos_ref, dt):
 @njit(cache=True, nogil=True)  # another thread may run meanwhile (runout.cli preloads the plots')
 def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mass, inv_inertia,
             pos_ref, nb_start, nb_j, pair_i, hist, pflag, scratch_start, scratch_j, scratch_hist,
-            scratch_flag, inc_start, inc_p, slot, w_axis, w_pos, w_sign, whist, wflag, law,
-            wlaw, gravity, dt, skin, stats):
+            scratch_flag, inc_start, inc_p, slot, w_axis, w_pos, w_sign, whist, wflag, wl_start,
+            wl_w, law, wlaw, gravity, dt, skin, stats):
     """Velocity Verlet for n_steps: half kick, drift, [rebuild], forces, half kick.
 
     Between two steps of one call the closing half kick and the next step's half kick and
@@ -735,10 +756,11 @@ def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mas
             if count < 0:
                 stats[ST_PENDING_POWER] = power_start
                 return OVERFLOW, done
+            build_wall_list(pos, rad, skin, w_axis, w_pos, w_sign, wl_start, wl_w)
             stats[ST_REBUILDS] += 1.0
         compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i, hist, pflag,
-                       inc_start, inc_p, slot, w_axis, w_pos, w_sign, whist, wflag, law,
-                       wlaw, gravity, dt, stats)
+                       inc_start, inc_p, slot, w_axis, w_pos, w_sign, whist, wflag, wl_start, wl_w,
+                       law, wlaw, gravity, dt, stats)
         if done + 1 < n_steps:
             power_end, power_next, worst_next = kick_kick_drift(
                 pos, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass, gravity, pos_ref,

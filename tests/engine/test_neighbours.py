@@ -62,3 +62,51 @@ def test_history_survives_rebuilds_bitwise():
     assert many.rebuilds > 20 * max(few.rebuilds, 1)
     np.testing.assert_array_equal(few.pos, many.pos)
     np.testing.assert_array_equal(few.omg, many.omg)
+
+
+def every_wall_listed(sim):
+    """The brute-force wall list: every particle against every wall."""
+    n, nw = len(sim.rad), len(sim.walls)
+    return np.arange(0, n * nw + 1, nw, dtype=np.int64)[: n + 1], np.tile(np.arange(nw, dtype=np.int32), n)
+
+
+def forces_with(sim, wl_start, wl_w):
+    frc, trq = sim.frc.copy(), sim.trq.copy()
+    whist, wflag = sim.whist.copy(), sim.wflag.copy()
+    sim.k.compute_forces(sim.pos, sim.vel, sim.omg, sim.rad, sim.mass, frc, trq, sim.nb_start, sim.nb_j,
+                         sim.pair_i, sim.hist.copy(), sim.pflag.copy(), sim.inc_start, sim.inc_p, sim.slot.copy(),
+                         sim.w_axis, sim.w_pos, sim.w_sign, whist, wflag, wl_start, wl_w, sim._law, sim._wlaw,
+                         sim.gravity, sim.dt_s, sim.stats.copy())
+    return frc, trq, whist, wflag
+
+
+@pytest.mark.parametrize("threaded", [False, True])
+def test_the_wall_list_holds_every_wall_contact_and_gives_the_brute_force_forces(threaded):
+    """Each particle is tested against its listed walls only (build_wall_list, rebuilt with
+    the pair list). Through a collapse with the gate removed and list rebuilds, every
+    touching (particle, wall) contact is listed after every step, far walls are left out,
+    and the forces, torques and wall springs are bitwise those of testing every wall."""
+    from tests.engine.test_threads import packed_heap
+
+    sim = packed_heap(threads=1, threaded=threaded)
+    n, nw = len(sim.rad), len(sim.walls)
+    rebuilds = sim.rebuilds
+    for step in range(240):
+        if step == 60:
+            sim.remove_wall("gate")
+            nw = len(sim.walls)
+        sim.step(1)
+        dist = sim.w_sign * (sim.pos[:, sim.w_axis] - sim.w_pos)  # (n, walls)
+        listed = np.zeros((n, nw), dtype=bool)
+        rows = np.repeat(np.arange(n), np.diff(sim.wl_start))
+        listed[rows, sim.wl_w[: sim.wl_start[-1]]] = True
+        touching = dist < sim.rad[:, None]
+        assert touching.sum() > 50
+        assert not (touching & ~listed).any(), step
+    assert sim.rebuilds > rebuilds
+    assert sim.wl_start[-1] < 0.5 * n * nw  # the list leaves most (particle, wall) pairs out
+    fast = forces_with(sim, sim.wl_start, sim.wl_w)
+    brute = forces_with(sim, *every_wall_listed(sim))
+    for a, b in zip(fast, brute):
+        np.testing.assert_array_equal(a, b)
+    assert (fast[3] == 1).sum() > 50

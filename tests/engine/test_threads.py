@@ -141,12 +141,18 @@ def test_a_checkpoint_carries_the_listed_pairs_only_and_resumes_the_same(threade
     sim = packed_heap(threads=1, threaded=threaded)
     sim.step(120)
     blob = pickle.dumps(sim, protocol=pickle.HIGHEST_PROTOCOL)
+    whole = pickle.dumps({k: v for k, v in sim.__dict__.items() if k != "k"}, protocol=pickle.HIGHEST_PROTOCOL)
     names = ("nb_j", "hist", "pflag", "pair_i", "scratch_start", "scratch_j", "scratch_hist",
              "scratch_flag", "inc_start", "inc_p", "slot")
-    buffers = sum(getattr(sim, name).nbytes for name in names)
     listed = int(sim.nb_start[-1])
     assert listed < len(sim.nb_j) / 2
-    assert len(blob) < buffers / 3
+    dead = sum(getattr(sim, name).nbytes for name in ("scratch_start", "scratch_j", "scratch_hist",
+                                                          "scratch_flag", "slot"))
+    dead += sum(getattr(sim, name)[listed:].nbytes for name in ("nb_j", "hist", "pflag", "pair_i"))
+    if threaded:
+        dead += sim.inc_p[int(sim.inc_start[-1]):].nbytes
+    assert len(whole) - len(blob) > 0.99 * dead  # every dead byte left out
+    assert len(blob) < len(whole) / 2
     resumed = pickle.loads(blob)
     for name in names:
         mine, theirs = getattr(sim, name), getattr(resumed, name)
