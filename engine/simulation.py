@@ -137,7 +137,7 @@ class Simulation:
     # pair slots in every force evaluation before it gathers them. So a checkpoint or a
     # settled column carries the listed rows only, and the buffers are laid out again, at
     # the same capacity, when it loads: at N = 1e6 a settled column's pickle went from
-    # 4.2 GB to about a tenth (docs/benchmarks.md section l), bitwise the same run on
+    # 4.2 GB to 1.0 GB (docs/benchmarks.md section l), bitwise the same run on
     # (tests/engine/test_threads.py, tests/runout/test_settled_cache.py).
     _LISTED = ("nb_j", "hist", "pflag", "pair_i")
     _SCRATCH = ("scratch_start", "scratch_j", "scratch_hist", "scratch_flag", "slot")
