@@ -174,15 +174,10 @@ class Simulation:
             self._build_wall_list()
 
     def _lay_out_buffers(self, capacity: int) -> None:
-        """The pair buffers of a loaded state, at its capacity: its listed rows, then zeros."""
-        for name in self._LISTED:
-            rows = self.__dict__[name]
-            full = np.zeros((capacity, *rows.shape[1:]), dtype=rows.dtype)
-            full[:len(rows)] = rows
-            setattr(self, name, full)
+        """The pair buffers of a loaded state, at its capacity: its listed rows, then zeros
+        (as when the list grows), and its incoming-pair index."""
         incoming, inc_start = self.inc_p, self.inc_start
-        self._alloc_scratch(capacity)
-        self._alloc_incoming(capacity)
+        self._alloc_pairs(capacity)
         self.inc_start = inc_start
         self.inc_p[:len(incoming)] = incoming
 
