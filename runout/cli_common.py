@@ -34,10 +34,6 @@ Errors are one line on stderr starting `runout: error:`; with --json, stdout car
 JSON document and nothing else. `runout COMMAND --help` describes each command."""
 
 
-#: The GIL's switch interval while matplotlib is imported beside a run (Python's default: 5 ms).
-PRELOAD_SWITCH_INTERVAL_S = 1e-4
-
-
 def preload_plotting_once_stepping(progress):
     """`progress`, wrapped so that its first event (the run's first stepped chunk) starts
     importing matplotlib (about 0.4 s) in a thread: the engine's step loop releases the
@@ -49,15 +45,15 @@ def preload_plotting_once_stepping(progress):
 
     started = []
 
+    from runout.gil import restore_switch_interval, shorten_switch_interval
+
     def load() -> None:
-        # hand the GIL back within 0.1 ms, not 5, each time the run's thread returns from
-        # the step loop and asks for it (section l); the interval is restored after
-        interval = sys.getswitchinterval()
-        sys.setswitchinterval(PRELOAD_SWITCH_INTERVAL_S)
+        # hand the GIL back promptly each time the run's thread returns from the step loop
+        shorten_switch_interval()
         try:
             import runout.writers.plots  # noqa: F401
         finally:
-            sys.setswitchinterval(interval)
+            restore_switch_interval()
 
     def forward(event) -> None:
         if not started:

@@ -2,10 +2,20 @@
 
 HOOMD-style: the step loop knows nothing of these; `engine.column.run_collapse` fires
 `Observers.output` (and `Observers.trajectory`) on their schedules between chunks.
+
+The measurements of a frame (run-out, front, profiles, coarse-grained fields, peaks, the
+streamed HDF5 frames) need only its snapshot, so they are made on one helper thread, in
+frame order, while the step loop (which releases the GIL) goes on with the next steps: on
+a machine with a free core they cost the run no wall time (docs/benchmarks.md section m).
+What reads the simulation itself (the elastic energy in its springs) is taken at the
+trigger. `drain()` waits for them; whoever reads the series or pickles the observers
+drains first, and a helper's error is raised there or at the next trigger.
 """
 
 from __future__ import annotations
 
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,7 +26,12 @@ from engine.observables import coarse_grain, peaks, profiles, runout
 from engine.observables.energy import kinetic_energy_j, potential_energy_j, sphere_inertia_kg_m2
 from engine.simulation import Simulation, Snapshot
 
+from .gil import restore_switch_interval, shorten_switch_interval
 from .record import FieldSeries, TrajectorySeries
+
+#: Frames measured on the helper thread that may wait at once; a trigger beyond them waits
+#: for the oldest, so the snapshots held never grow with the run.
+MAX_PENDING_FRAMES = 4
 
 
 class Observers:
@@ -58,9 +73,47 @@ class Observers:
         self.contact_tol = 0.05 * r_max
         self.inertia = sphere_inertia_kg_m2(sim.mass, sim.rad)
 
+    # -- the helper thread ----------------------------------------------------------
+    def _submit(self, measure, snap: Snapshot) -> None:
+        pending = self.__dict__.setdefault("_pending", deque())
+        while pending and (pending[0].done() or len(pending) >= MAX_PENDING_FRAMES):
+            pending.popleft().result()  # raises a helper's error here, at the next trigger
+        if self.__dict__.get("_helper") is None:
+            self._helper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="observers")
+            shorten_switch_interval()
+        pending.append(self._helper.submit(measure, snap))
+
+    def drain(self, *, raise_errors: bool = True) -> None:
+        """Wait for every frame's measurements and stop the helper thread; raise the first
+        error of one (unless raise_errors is False: the run has failed already)."""
+        pending: deque[Future] = self.__dict__.get("_pending") or deque()
+        helper = self.__dict__.get("_helper")
+        error = None
+        while pending:
+            failure = pending.popleft().exception()
+            error = error or failure
+        if helper is not None:
+            helper.shutdown(wait=True)
+            self._helper = None
+            restore_switch_interval()
+        if error is not None and raise_errors:
+            raise error
+
+    def __getstate__(self) -> dict:
+        self.drain()
+        state = dict(self.__dict__)
+        state.pop("_pending", None)
+        state.pop("_helper", None)
+        return state
+
+    # -- triggers -------------------------------------------------------------------
     def output(self, snap: Snapshot) -> None:
         self.times.append(snap.time_s)
         self.steps.append(snap.step)
+        self.energy["elastic_j"].append(self.sim.elastic_energy_j())  # the springs of now
+        self._submit(self._measure, snap)
+
+    def _measure(self, snap: Snapshot) -> None:
         self.runout.append(runout.mass_quantile_runout(snap.position_m, snap.radius_m, snap.mass_kg,
                                                        self.mass_fraction))
         self.front.append(runout.connected_front(snap.position_m, snap.radius_m, self.contact_tol))
@@ -69,7 +122,6 @@ class Observers:
         self.energy["kinetic_j"].append(kinetic_energy_j(snap.mass_kg, snap.velocity_m_s, self.inertia,
                                                          snap.angular_velocity_rad_s))
         self.energy["potential_j"].append(potential_energy_j(snap.mass_kg, snap.position_m[:, 2], g))
-        self.energy["elastic_j"].append(self.sim.elastic_energy_j())
         if self.want_profiles:
             self.profile_heights.append(profiles.free_surface_profile(
                 snap.position_m, snap.radius_m, self.y_edges, self.channel.width_m))
@@ -83,8 +135,11 @@ class Observers:
 
     def trajectory(self, snap: Snapshot) -> None:
         if self.stream is not None:
-            self.stream.append_particles(snap.step, snap.time_s, snap.position_m, snap.velocity_m_s,
-                                         snap.angular_velocity_rad_s)
+            self._submit(self._write_particles, snap)  # after the frames before it: one file
+
+    def _write_particles(self, snap: Snapshot) -> None:
+        self.stream.append_particles(snap.step, snap.time_s, snap.position_m, snap.velocity_m_s,
+                                     snap.angular_velocity_rad_s)
 
     # -- derived ------------------------------------------------------------------------
     def field_series(self) -> FieldSeries | None:

@@ -204,12 +204,17 @@ def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_s
     if traj_interval is not None:
         triggers.append(Trigger(traj_interval, obs.trajectory))
     def offer(steps_since_release: int) -> None:
-        save(InProgress(column, obs, steps_since_release, released, settling_steps))
+        save(InProgress(column, obs, steps_since_release, released, settling_steps))  # pickling drains obs
 
-    report = run_collapse(column, channel, request.run.end_time_s, triggers, on_chunk=chunk("collapse"),
-                          should_cancel=should_cancel, start_step=start_step,
-                          after_stop=offer if save is not None else None,
-                          rest=rest_criterion(request), stop_at_rest=request.run.stop_at_rest)
+    try:
+        report = run_collapse(column, channel, request.run.end_time_s, triggers, on_chunk=chunk("collapse"),
+                              should_cancel=should_cancel, start_step=start_step,
+                              after_stop=offer if save is not None else None,
+                              rest=rest_criterion(request), stop_at_rest=request.run.stop_at_rest)
+    except BaseException:
+        obs.drain(raise_errors=False)  # before the caller discards the frames file it writes
+        raise
+    obs.drain()
     energy = {"at_release_j": released, **{f"final_{k}": v for k, v in sim.energy_terms().items()}}
     wants_table = "peaks" in request.outputs or ("fields" in request.outputs and outputs_stored)
     table = obs.peak_table() if wants_table else None

@@ -113,7 +113,7 @@ def _axis_kernel(centre, nodes, quad, w, reach):
     return j0, values
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)  # runs on the observers thread beside the step loop
 def _deposit(pos, vel, m, y_nodes, z_nodes, w, cutoff, quad_y, quad_z):
     """Unscaled sums (times width): sum m g g, sum m v_y g g, sum m v_z g g."""
     ny, nz = y_nodes.size, z_nodes.size

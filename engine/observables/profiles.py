@@ -58,7 +58,7 @@ def free_surface_profile(
                     float(threshold_solid_fraction), dz, nodes)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)  # runs on the observers thread beside the step loop
 def _profile(y, z, r, edges, width, threshold, dz, nodes):
     bins = edges.size - 1
     area = np.zeros((bins, nodes))  # summed cross-section area at node heights k * dz

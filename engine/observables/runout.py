@@ -79,7 +79,7 @@ def _connected_surface(position_m, radius_m, contact_tolerance_m) -> np.ndarray:
     return np.where(reached, pos[:, 1] + r, np.nan)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)  # runs on the observers thread beside the step loop
 def _bfs_from_back_wall(pos, r, tol):
     n = r.size
     cell = 2.0 * r.max() + tol
