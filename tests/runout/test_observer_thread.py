@@ -19,7 +19,7 @@ from engine.observables import coarse_grain, profiles, runout
 from engine.observables.energy import kinetic_energy_j, potential_energy_j
 from runout import observers as observers_module
 from runout.observers import MAX_PENDING_FRAMES, Observers
-from runout.pipeline import prepared_column, request_channel, rest_criterion, simulate
+from runout.pipeline import prepared_column, request_channel, simulate
 from runout.plan import plan
 from runout.writers.h5frames import FrameStream
 
