@@ -28,6 +28,9 @@ from .observables.energy import kinetic_energy_j, sphere_inertia_kg_m2
 from .walls import Wall, wall_arrays
 
 HISTORY_WIDTH = 9  # [xi_t, xi_r, xi_o]
+#: dtype of a listed pair's partner index (nb_j) and of the rebuild's copy: 4 bytes, not 8,
+#: of what the force loop streams for every listed pair (docs/benchmarks.md section m)
+PAIR_INDEX = np.int32
 SKIN_RATIO = 0.5  # default Verlet skin / smallest radius
 
 
@@ -166,6 +169,8 @@ class Simulation:
         self.k = load_variant(self.features)
         if capacity is not None:
             self._lay_out_buffers(capacity)
+        for name in ("nb_j", "scratch_j"):  # int64 in checkpoints before PAIR_INDEX
+            self.__dict__[name] = self.__dict__[name].astype(PAIR_INDEX, copy=False)
         if not hasattr(self, "inc_p"):
             self._alloc_incoming(len(self.nb_j))
         if not hasattr(self, "pair_i"):
@@ -207,7 +212,7 @@ class Simulation:
         n = len(self.rad)
         old = getattr(self, "nb_j", None)
         self.nb_start = getattr(self, "nb_start", np.zeros(n + 1, dtype=np.int64))
-        new_j = np.zeros(capacity, dtype=np.int64)
+        new_j = np.zeros(capacity, dtype=PAIR_INDEX)
         new_hist = np.zeros((capacity, HISTORY_WIDTH))
         new_flag = np.zeros(capacity, dtype=np.uint8)
         if old is not None:
@@ -224,7 +229,7 @@ class Simulation:
         """The list a rebuild builds (with its springs) before it copies it over the list."""
         n = len(self.rad)
         self.scratch_start = np.zeros(n + 1, dtype=np.int64)
-        self.scratch_j = np.zeros(capacity, dtype=np.int64)
+        self.scratch_j = np.zeros(capacity, dtype=PAIR_INDEX)
         self.scratch_hist = np.zeros((capacity, HISTORY_WIDTH))
         self.scratch_flag = np.zeros(capacity, dtype=np.uint8)
 
