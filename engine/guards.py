@@ -233,9 +233,10 @@ class RunGuards:
     # -- the checks ----------------------------------------------------------------------
     def _record(self, sim) -> dict:
         kin, pot, ela = sim.kinetic_energy_j(), sim.potential_energy_j(), recoverable_elastic_energy_j(sim)
+        stored = sim.elastic_energy_j()
         entry = {"time_s": sim.time_s, "kinetic_j": kin, "potential_j": pot, "elastic_j": ela,
-                 "elastic_stored_j": sim.elastic_energy_j(), "total_j": kin + pot + ela,
-                 "dissipated_j": sim.dissipated_energy_j(),
+                 "elastic_stored_j": stored, "total_j": kin + pot + ela,
+                 "dissipated_j": sim.dissipated_energy_j(stored),
                  "max_overlap_ratio": sim.max_overlap_ratio}
         log = getattr(sim, "energy_log", None)
         if log is None:

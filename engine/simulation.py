@@ -148,6 +148,7 @@ class Simulation:
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
         del state["k"]
+        state.pop("_inertia", None)  # kinetic_energy_j's cache of 2/5 m r^2
         listed = int(self.nb_start[-1])
         state["pair_capacity"] = len(self.nb_j)
         for name in self._LISTED:
@@ -399,7 +400,14 @@ class Simulation:
 
     # -- diagnostics ------------------------------------------------------------------
     def check_finite(self) -> None:
-        """Fail loudly on NaN/inf rather than carry garbage forward."""
+        """Fail loudly on NaN/inf rather than carry garbage forward.
+
+        Run after every chunk: finite sums mean finite arrays (one pass each, no
+        temporaries: 3 us instead of 36 at N = 500), and only a sum that is not finite
+        (a NaN or inf, or finite values beyond 1e308) makes it look for the particle."""
+        if math.isfinite(float(self.pos.sum())) and math.isfinite(float(self.vel.sum())) \
+                and math.isfinite(float(self.omg.sum())):
+            return
         for name, arr in (("position", self.pos), ("velocity", self.vel),
                           ("angular velocity", self.omg)):
             bad = ~np.isfinite(arr).all(axis=1)
@@ -428,7 +436,9 @@ class Simulation:
                                               self.w_axis, self.w_pos, self.w_sign))
 
     def kinetic_energy_j(self) -> float:
-        return kinetic_energy_j(self.mass, self.vel, sphere_inertia_kg_m2(self.mass, self.rad), self.omg)
+        if getattr(self, "_inertia", None) is None or len(self._inertia) != len(self.rad):
+            self._inertia = sphere_inertia_kg_m2(self.mass, self.rad)  # the particles never change
+        return kinetic_energy_j(self.mass, self.vel, self._inertia, self.omg)
 
     def potential_energy_j(self) -> float:
         """-sum m g.x: the potential of the (possibly tilted) gravity field."""
@@ -445,16 +455,18 @@ class Simulation:
         self.stats[self.k.ST_CONTACT_WORK] = 0.0
         self._elastic_at_reset_j = self.elastic_energy_j()
 
-    def dissipated_energy_j(self) -> float:
+    def dissipated_energy_j(self, elastic_j: float | None = None) -> float:
         """Energy taken out by dashpots and sliding since reset_energy_account().
 
         Contact forces (everything in F and T but gravity) do work W_c on the particles,
         accumulated in the step loop by the trapezoid rule over the half-step velocities;
         what of it is not stored in the springs was dissipated: D = -W_c - (E_el - E_el,0).
         It includes slip at the Coulomb cap (the spring reset) and every dashpot.
+        `elastic_j`: the caller's elastic_energy_j() of this state, if it has it.
         """
         work = float(self.stats[self.k.ST_CONTACT_WORK])
-        return -work - (self.elastic_energy_j() - getattr(self, "_elastic_at_reset_j", 0.0))
+        stored = self.elastic_energy_j() if elastic_j is None else elastic_j
+        return -work - (stored - getattr(self, "_elastic_at_reset_j", 0.0))
 
     def energy_terms(self) -> dict[str, float]:
         """Each term of the balance, in J; `total_j` stays at its initial value up to Verlet's error."""
