@@ -405,9 +405,10 @@ class Simulation:
         Run after every chunk: finite sums mean finite arrays (one pass each, no
         temporaries: 3 us instead of 36 at N = 500), and only a sum that is not finite
         (a NaN or inf, or finite values beyond 1e308) makes it look for the particle."""
-        if math.isfinite(float(self.pos.sum())) and math.isfinite(float(self.vel.sum())) \
-                and math.isfinite(float(self.omg.sum())):
-            return
+        with np.errstate(over="ignore", invalid="ignore"):
+            if math.isfinite(float(self.pos.sum())) and math.isfinite(float(self.vel.sum())) \
+                    and math.isfinite(float(self.omg.sum())):
+                return
         for name, arr in (("position", self.pos), ("velocity", self.vel),
                           ("angular velocity", self.omg)):
             bad = ~np.isfinite(arr).all(axis=1)

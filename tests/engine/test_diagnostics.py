@@ -97,3 +97,22 @@ def test_a_change_of_law_or_walls_keeps_every_spring_and_the_velocities():
         assert np.array_equal(state(sim)[name], before[name]), name
     assert np.array_equal(sim.whist, before["whist"][:, kept])
     assert np.array_equal(sim.wflag, before["wflag"][:, kept])
+
+
+@pytest.mark.parametrize("name, quantity", [("pos", "position"), ("vel", "velocity"),
+                                            ("omg", "angular velocity")])
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_check_finite_names_the_first_particle_with_a_non_finite_value(name, quantity, bad):
+    from engine.errors import SimulationFailed
+
+    sim = falling_heap()
+    getattr(sim, name)[[9, 40], 1] = bad
+    with pytest.raises(SimulationFailed) as failure:
+        sim.check_finite()
+    assert failure.value.particle == 9 and failure.value.quantity == quantity
+
+
+def test_check_finite_passes_finite_values_whose_sum_overflows():
+    sim = falling_heap()
+    sim.vel[:, 0] = 1.5e308  # each one finite, the sum is inf: the slow path finds nothing
+    sim.check_finite()
