@@ -27,8 +27,8 @@ from .plan import Plan
 #: peak RSS measured (`/usr/bin/time -v runout run`); rounded up.
 PROCESS_BASE_BYTES = 384 * 2**20
 #: Engine state per particle (positions, velocities, forces, 16 neighbour slots with
-#: their row index and springs, cell list): 3,213 B measured (benchmarks/_scenes.array_bytes,
-#: N = 1e4 box); rounded up.
+#: their row index and springs, cell list): 3,113 B measured (benchmarks/_scenes.array_bytes,
+#: N = 1e4 box; 3,241 B before the partner index went to int32); rounded up.
 ENGINE_BYTES_PER_PARTICLE = 4096
 #: The threaded kernel's incoming-pair index and pair slots (an int64 and 6 float64 a
 #: neighbour slot, and the index start): 904 B/particle measured beside the serial
