@@ -43,9 +43,9 @@ def preload_plotting_once_stepping(progress):
     None), where it only starts the import. A run that fails first leaves it unused."""
     import threading
 
-    started = []
-
     from runout.gil import restore_switch_interval, shorten_switch_interval
+
+    started = []
 
     def load() -> None:
         # hand the GIL back promptly each time the run's thread returns from the step loop

@@ -73,29 +73,32 @@ class Observers:
         self.contact_tol = 0.05 * r_max
         self.inertia = sphere_inertia_kg_m2(sim.mass, sim.rad)
 
-    # -- the helper thread ----------------------------------------------------------
+    # -- the helper thread (started by the first trigger, stopped by drain) ------------
+    _helper: ThreadPoolExecutor | None = None  # class defaults: also for unpickled observers
+    _pending: deque[Future] | None = None
+
     def _submit(self, measure, snap: Snapshot) -> None:
-        pending = self.__dict__.setdefault("_pending", deque())
+        if self._helper is None:
+            self._helper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="observers")
+            self._pending = deque()
+            shorten_switch_interval()
+        pending = self._pending
         while pending and (pending[0].done() or len(pending) >= MAX_PENDING_FRAMES):
             pending.popleft().result()  # raises a helper's error here, at the next trigger
-        if self.__dict__.get("_helper") is None:
-            self._helper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="observers")
-            shorten_switch_interval()
         pending.append(self._helper.submit(measure, snap))
 
     def drain(self, *, raise_errors: bool = True) -> None:
         """Wait for every frame's measurements and stop the helper thread; raise the first
         error of one (unless raise_errors is False: the run has failed already)."""
-        pending: deque[Future] = self.__dict__.get("_pending") or deque()
-        helper = self.__dict__.get("_helper")
+        if self._helper is None:
+            return
         error = None
-        while pending:
-            failure = pending.popleft().exception()
+        while self._pending:
+            failure = self._pending.popleft().exception()
             error = error or failure
-        if helper is not None:
-            helper.shutdown(wait=True)
-            self._helper = None
-            restore_switch_interval()
+        self._helper.shutdown(wait=True)
+        self._helper = self._pending = None
+        restore_switch_interval()
         if error is not None and raise_errors:
             raise error
 
