@@ -143,6 +143,7 @@ class Simulation:
     # 4.2 GB to 1.0 GB (docs/benchmarks.md section l), bitwise the same run on
     # (tests/engine/test_threads.py, tests/runout/test_settled_cache.py).
     _LISTED = ("nb_j", "hist", "pflag", "pair_i")
+    _inertia: np.ndarray | None = None  # kinetic_energy_j's 2/5 m r^2, made on first use
     _SCRATCH = ("scratch_start", "scratch_j", "scratch_hist", "scratch_flag", "slot")
 
     def __getstate__(self) -> dict:
@@ -437,8 +438,8 @@ class Simulation:
                                               self.w_axis, self.w_pos, self.w_sign))
 
     def kinetic_energy_j(self) -> float:
-        if getattr(self, "_inertia", None) is None or len(self._inertia) != len(self.rad):
-            self._inertia = sphere_inertia_kg_m2(self.mass, self.rad)  # the particles never change
+        if self._inertia is None:  # the particles never change; not pickled
+            self._inertia = sphere_inertia_kg_m2(self.mass, self.rad)
         return kinetic_energy_j(self.mass, self.vel, self._inertia, self.omg)
 
     def potential_energy_j(self) -> float:
