@@ -5,5 +5,7 @@ read the particles (engine.column, engine.simulation); see docs/architecture.md.
 """
 
 from .numba_startup import answer_the_blas_check_without_importing_scipy
+from .numba_target import choose_cpu_model
 
+choose_cpu_model()
 answer_the_blas_check_without_importing_scipy()

@@ -136,15 +136,17 @@ class Simulation:
     # -- checkpoints: the state pickles; the compiled kernels are reloaded --------------
     # Between steps the pair buffers' rows past the list's length and the scratch buffers
     # are dead: a rebuild writes the scratch list and its springs before it reads them,
-    # then copies them over the list's rows [0, count); the threaded kernel writes its
-    # pair slots in every force evaluation before it gathers them. So a checkpoint or a
+    # then copies them over the list's rows [0, count); the threaded kernel's incoming-pair
+    # index follows from the list, and its slots hold the last force evaluation's terms,
+    # which only that evaluation reads (zero slots are as good). So a checkpoint or a
     # settled column carries the listed rows only, and the buffers are laid out again, at
     # the same capacity, when it loads: at N = 1e6 a settled column's pickle went from
     # 4.2 GB to 1.0 GB (docs/benchmarks.md section l), bitwise the same run on
     # (tests/engine/test_threads.py, tests/runout/test_settled_cache.py).
     _LISTED = ("nb_j", "hist", "pflag", "pair_i")
     _inertia: np.ndarray | None = None  # kinetic_energy_j's 2/5 m r^2, made on first use
-    _SCRATCH = ("scratch_start", "scratch_j", "scratch_hist", "scratch_flag", "slot")
+    _SCRATCH = ("scratch_start", "scratch_j", "scratch_hist", "scratch_flag", "inc_start",
+                "slot_of", "slot")
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
@@ -154,8 +156,6 @@ class Simulation:
         state["pair_capacity"] = len(self.nb_j)
         for name in self._LISTED:
             state[name] = self.__dict__[name][:listed]
-        if len(self.inc_start):
-            state["inc_p"] = self.inc_p[:int(self.inc_start[-1])]
         for name in self._SCRATCH:
             del state[name]
         return state
@@ -166,6 +166,7 @@ class Simulation:
             state["hist"] = np.ascontiguousarray(state.pop("hist_t").T)
             state["scratch_hist"] = np.ascontiguousarray(state["scratch_hist"].T)
         capacity = state.pop("pair_capacity", None)  # None: a checkpoint with whole buffers
+        state.pop("inc_p", None)  # the threaded kernel's index before slot_of: rebuilt below
         self.__dict__.update(state)
         self.threads = state.get("threads", 1)  # checkpoints from before the threaded kernel
         self.k = load_variant(self.features)
@@ -173,20 +174,18 @@ class Simulation:
             self._lay_out_buffers(capacity)
         for name in ("nb_j", "scratch_j"):  # int64 in checkpoints before PAIR_INDEX
             self.__dict__[name] = self.__dict__[name].astype(PAIR_INDEX, copy=False)
-        if not hasattr(self, "inc_p"):
+        if capacity is None:  # whole buffers, from before slot_of
             self._alloc_incoming(len(self.nb_j))
         if not hasattr(self, "pair_i"):
             self._alloc_pair_rows(len(self.nb_j))
         if not hasattr(self, "wl_start"):  # a checkpoint from before the wall list
             self._build_wall_list()
+        self._build_incoming()
 
     def _lay_out_buffers(self, capacity: int) -> None:
         """The pair buffers of a loaded state, at its capacity: its listed rows, then zeros
-        (as when the list grows), and its incoming-pair index."""
-        incoming, inc_start = self.inc_p, self.inc_start
+        (as when the list grows)."""
         self._alloc_pairs(capacity)
-        self.inc_start = inc_start
-        self.inc_p[:len(incoming)] = incoming
 
     def set_threads(self, threads: int, threaded: bool | None = None) -> None:
         """Step with `threads` threads from now on; the kernel as in __init__. Switching
@@ -197,8 +196,12 @@ class Simulation:
             self.features = dataclasses.replace(self.features, threaded=want)
             self.k = load_variant(self.features)
             self._alloc_incoming(len(self.nb_j))
-            if want:
-                self.k.build_incoming(self.nb_start, self.nb_j, self.inc_start, self.inc_p)
+            self._build_incoming()
+
+    def _build_incoming(self) -> None:
+        """The threaded kernel's incoming-pair index and zero slots, from the list."""
+        if self.features.threaded:
+            self.k.build_incoming(self.nb_start, self.nb_j, self.inc_start, self.slot_of, self.slot)
 
     def _set_numba_threads(self) -> None:
         if self.features.threaded:
@@ -251,14 +254,14 @@ class Simulation:
         n = len(self.rad)
         size = capacity if self.features.threaded else 0
         self.inc_start = np.zeros(n + 1 if self.features.threaded else 0, dtype=np.int64)
-        self.inc_p = np.zeros(size, dtype=np.int64)
+        self.slot_of = np.zeros(size, dtype=np.int32)
         self.slot = np.zeros((size, 6))
 
     def _rebuild(self) -> None:
         while self.k.rebuild(self.pos, self.rad, self.skin_m, self.nb_start, self.nb_j, self.pair_i,
                              self.hist, self.pflag, self.scratch_start, self.scratch_j,
                              self.scratch_hist, self.scratch_flag, self.pos_ref, self.inc_start,
-                             self.inc_p) < 0:
+                             self.slot_of, self.slot) < 0:
             self._alloc_pairs(2 * len(self.nb_j))
         self._build_wall_list()
 
@@ -308,9 +311,10 @@ class Simulation:
     def _refresh_forces(self) -> None:
         """Recompute frc and trq for the current law and walls; nothing else changes.
 
-        No spring is advanced (dt = 0), and the kernel's spring and flag updates (a Coulomb
-        cap's reset, a finished contact's deletion) go to scratch copies that are dropped,
-        so the springs stay those of the last step. The forces are evaluated with the
+        No spring is advanced (dt = 0), and the kernel's spring, flag and slot updates (a
+        Coulomb cap's reset, a finished contact's deletion) go to scratch copies that are
+        dropped, so the springs stay those of the last step, and a slot stays zero unless
+        its pair touched at the last step (gather_slots sums them all). The forces are evaluated with the
         velocities the stored ones belong to (`_velocity_of_forces`): the law or the wall
         set changes at this instant of velocity Verlet and the next half kick is its own.
         """
@@ -318,10 +322,11 @@ class Simulation:
         m = int(self.nb_start[-1])
         self.scratch_hist[:m] = self.hist[:m]  # scratch: dead between rebuilds
         self.scratch_flag[:m] = self.pflag[:m]
+        slot = self.slot[:int(self.inc_start[-1])].copy() if len(self.inc_start) else self.slot
         self._set_numba_threads()
         self.k.compute_forces(self.pos, vel, omg, self.rad, self.mass, self.frc, self.trq,
                               self.nb_start, self.nb_j, self.pair_i, self.scratch_hist,
-                              self.scratch_flag, self.inc_start, self.inc_p, self.slot,
+                              self.scratch_flag, self.inc_start, self.slot_of, slot,
                               self.w_axis, self.w_pos, self.w_sign, self.whist.copy(),
                               self.wflag.copy(), self.wl_start, self.wl_w, self._law, self._wlaw,
                               self.gravity, 0.0, self.stats)
@@ -359,7 +364,7 @@ class Simulation:
                 remaining, resume, self.pos, self.vel, self.omg, self.frc, self.trq, self.rad,
                 self.mass, self.inv_mass, self.inv_inertia, self.pos_ref, self.nb_start,
                 self.nb_j, self.pair_i, self.hist, self.pflag, self.scratch_start, self.scratch_j,
-                self.scratch_hist, self.scratch_flag, self.inc_start, self.inc_p, self.slot,
+                self.scratch_hist, self.scratch_flag, self.inc_start, self.slot_of, self.slot,
                 self.w_axis, self.w_pos, self.w_sign, self.whist, self.wflag, self.wl_start,
                 self.wl_w, self._law, self._wlaw, self.gravity, self.dt_s, self.skin_m, self.stats)
             remaining -= done

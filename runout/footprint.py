@@ -30,9 +30,9 @@ PROCESS_BASE_BYTES = 384 * 2**20
 #: their row index and springs, cell list): 3,113 B measured (benchmarks/_scenes.array_bytes,
 #: N = 1e4 box; 3,241 B before the partner index went to int32); rounded up.
 ENGINE_BYTES_PER_PARTICLE = 4096
-#: The threaded kernel's incoming-pair index and pair slots (an int64 and 6 float64 a
-#: neighbour slot, and the index start): 904 B/particle measured beside the serial
-#: kernel's arrays; rounded up.
+#: The threaded kernel's incoming-pair index and pair slots (an int32 and 6 float64 a
+#: neighbour slot, and the index start): 840 B/particle measured (904 B with the
+#: int64 index before slot_of) beside the serial kernel's arrays; rounded up.
 THREADED_BYTES_PER_PARTICLE = 1024
 #: Working set per field grid point while one frame is coarse-grained, masked for the peak
 #: table and written (deposits, velocities, masks, temporaries): 16 float64.

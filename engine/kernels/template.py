@@ -17,8 +17,9 @@ THREADED compiles the threaded kernel (numba prange over fixed blocks of BLOCK p
 which the Morton order of the fill makes compact in space): a block computes the terms
 of its particles' pairs (i < j) and adds both sides of each, except that the other side
 of a pair whose j lies in a later block goes into the pair's slot; a second parallel pass
-lets each particle gather those slots in the list's order (inc_start, inc_p: the
-block-crossing pairs only). Every sum therefore has one order, set by the list and the
+lets each particle gather those slots in the list's order (inc_start, slot_of: the
+block-crossing pairs only, their slots laid out in the order they are gathered, and a
+slot holds zero unless its pair touched at the last force evaluation). Every sum therefore has one order, set by the list and the
 blocks, never by the threads, so a trajectory is bitwise the same with any thread count.
 It differs from the serial kernel's by the order in which the block-crossing pairs are
 added only. The serial variant (THREADED False) compiles prange as range and none of the
@@ -128,11 +129,11 @@ def turn_with_contact(xx, xy, xz, nx, ny, nz, dvx, dvy, dvz, dt_over_d):
 
 @njit(cache=True, parallel=THREADED)
 def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i, hist, pflag,
-                   inc_start, inc_p, slot, w_axis, w_pos, w_sign, whist, wflag, wl_start, wl_w,
+                   inc_start, slot_of, slot, w_axis, w_pos, w_sign, whist, wflag, wl_start, wl_w,
                    law, wlaw, gravity, dt, stats):
     """Forces and torques at the current positions with the (half-step) velocities.
 
-    inc_start, inc_p, slot: the threaded kernel's incoming-pair index (build_incoming)
+    inc_start, slot_of, slot: the threaded kernel's incoming-pair index (build_incoming)
     and the other side of its block-crossing pairs; the serial kernel ignores them.
     """
     n = pos.shape[0]
@@ -146,21 +147,20 @@ def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i, h
             i1 = min(n, i0 + BLOCK)
             init_forces(i0, i1, mass, gravity, frc, trq)
             r = pair_forces(nb_start[i0], nb_start[i1], i1, pos, vel, omg, rad, nb_j, pair_i, hist,
-                            pflag, slot, frc, trq, law, dt, 0.0)
+                            pflag, slot_of, slot, frc, trq, law, dt, 0.0)
             if nw > 0:
                 r = wall_forces(i0, i1, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign,
                                 whist, wflag, wl_start, wl_w, wlaw, dt, r)
             worst[b] = r
         for b in prange(n_blocks):
-            gather_slots(b * BLOCK, min(n, (b + 1) * BLOCK), frc, trq, pflag, inc_start, inc_p,
-                         slot)
+            gather_slots(b * BLOCK, min(n, (b + 1) * BLOCK), frc, trq, inc_start, slot)
         for b in range(n_blocks):
             if worst[b] > max_ratio:
                 max_ratio = worst[b]
     else:
         init_forces(0, n, mass, gravity, frc, trq)
         max_ratio = pair_forces(0, nb_start[n], n, pos, vel, omg, rad, nb_j, pair_i, hist, pflag,
-                                slot, frc, trq, law, dt, max_ratio)
+                                slot_of, slot, frc, trq, law, dt, max_ratio)
         if nw > 0:
             max_ratio = wall_forces(0, n, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign,
                                     whist, wflag, wl_start, wl_w, wlaw, dt, max_ratio)
@@ -189,8 +189,8 @@ HISTORY = SLIDING or ROLLING or TORSION
 
 
 @njit(cache=True)
-def pair_forces(p0, p1, i_end, pos, vel, omg, rad, nb_j, pair_i, hist, pflag, slot, frc, trq,
-                law, dt, max_ratio):
+def pair_forces(p0, p1, i_end, pos, vel, omg, rad, nb_j, pair_i, hist, pflag, slot_of, slot, frc,
+                trq, law, dt, max_ratio):
     """The listed pairs [p0, p1), a chunk at a time: the touching ones in list order
     (touching_pairs), their terms and advanced springs computed in one vectorised loop
     (pair_terms), the springs copied back into the history rows, the terms added to the
@@ -212,7 +212,8 @@ def pair_forces(p0, p1, i_end, pos, vel, omg, rad, nb_j, pair_i, hist, pflag, sl
     terms = np.empty((OUT_ROWS, CHUNK + PAD))
     for c0 in range(p0, p1, CHUNK):
         c1 = min(p1, c0 + CHUNK)
-        m = touching_pairs(c0, c1, pos, rad, nb_j, pair_i, hist, pflag, now, touch, ti, tj)
+        m = touching_pairs(c0, c1, pos, rad, nb_j, pair_i, hist, pflag, slot_of, slot, now, touch,
+                           ti, tj)
         pair_terms(np.uint64(pad_pairs(m, ti, tj, touch)), ti, tj, touch, hist, pos, vel, omg, rad,
                    springs, terms, law, dt)
         if HISTORY:
@@ -220,14 +221,16 @@ def pair_forces(p0, p1, i_end, pos, vel, omg, rad, nb_j, pair_i, hist, pflag, sl
                 p = touch[q]
                 for c in range(9):
                     hist[p, c] = springs[c, q]
-        max_ratio = add_pair_terms(m, touch, ti, tj, i_end, terms, slot, frc, trq, max_ratio)
+        max_ratio = add_pair_terms(m, touch, ti, tj, i_end, terms, slot_of, slot, frc, trq,
+                                   max_ratio)
     return max_ratio
 
 
 @njit(cache=True)
-def touching_pairs(p0, p1, pos, rad, nb_j, pair_i, hist, pflag, now, touch, ti, tj):
+def touching_pairs(p0, p1, pos, rad, nb_j, pair_i, hist, pflag, slot_of, slot, now, touch, ti, tj):
     """The touching pairs of [p0, p1) into touch, ti, tj in list order (their count is
-    returned); pflag[p] = touching; a pair that stopped touching loses its springs. The
+    returned); pflag[p] = touching; a pair that stopped touching loses its springs (and, in
+    the threaded kernel, the other side in its slot, if it crosses blocks). The
     test runs vectorised (touch_flags); the compaction stores unconditionally and advances
     by the flag, so that touching and grazing pairs in no pattern cost no mispredicted
     branch."""
@@ -235,9 +238,16 @@ def touching_pairs(p0, p1, pos, rad, nb_j, pair_i, hist, pflag, now, touch, ti, 
     m = 0
     for p in range(p0, p1):
         t = now[p - p0]
-        if HISTORY and pflag[p] and not t:  # the contact just ended
-            for c in range(9):
-                hist[p, c] = 0.0
+        # the contact just ended: one comparison of the two flags (0 or 1), rarely true, so
+        # well predicted; `pflag[p] and not t` branched on pflag first, which is as random
+        # as touching, and its mispredictions cost 60% of this loop (docs/benchmarks.md n)
+        if (HISTORY or THREADED) and pflag[p] > t:
+            if HISTORY:
+                for c in range(9):
+                    hist[p, c] = 0.0
+            if THREADED and slot_of[p] >= 0:
+                for c in range(6):
+                    slot[slot_of[p], c] = 0.0
         pflag[p] = t
         ti[m] = pair_i[p]
         tj[m] = nb_j[p]
@@ -399,11 +409,12 @@ def pair_terms(m, ti, tj, touch, hist, pos, vel, omg, rad, springs, out, law, dt
 
 
 @njit(cache=True, fastmath=FAST)
-def add_pair_terms(m, touch, ti, tj, i_end, out, slot, frc, trq, max_ratio):
+def add_pair_terms(m, touch, ti, tj, i_end, out, slot_of, slot, frc, trq, max_ratio):
     """Add the terms of the touching pairs q < m to their particles in list order: both
     sides, except that the other side of a pair whose j is at or beyond i_end (the threaded
-    kernel's block end) goes into its slot for gather_slots. Returns the largest overlap
-    ratio."""
+    kernel's block end) goes into its slot for gather_slots, the torque negated (gather_slots
+    subtracts every slot, and x - (-t) is x + t to the last bit). Returns the largest
+    overlap ratio."""
     for q in range(m):
         i = ti[q]
         j = tj[q]
@@ -418,14 +429,14 @@ def add_pair_terms(m, touch, ti, tj, i_end, out, slot, frc, trq, max_ratio):
             trq[i, 1] += out[OUT_TI + 1, q]
             trq[i, 2] += out[OUT_TI + 2, q]
         if THREADED and j >= i_end:
-            p = touch[q]
-            slot[p, 0] = fx
-            slot[p, 1] = fy
-            slot[p, 2] = fz
+            s = slot_of[touch[q]]
+            slot[s, 0] = fx
+            slot[s, 1] = fy
+            slot[s, 2] = fz
             if HISTORY:
-                slot[p, 3] = out[OUT_TJ, q]
-                slot[p, 4] = out[OUT_TJ + 1, q]
-                slot[p, 5] = out[OUT_TJ + 2, q]
+                slot[s, 3] = -out[OUT_TJ, q]
+                slot[s, 4] = -out[OUT_TJ + 1, q]
+                slot[s, 5] = -out[OUT_TJ + 2, q]
         else:
             frc[j, 0] -= fx
             frc[j, 1] -= fy
@@ -439,11 +450,15 @@ def add_pair_terms(m, touch, ti, tj, i_end, out, slot, frc, trq, max_ratio):
     return max_ratio
 
 
-@njit(cache=True, fastmath=FAST)
-def gather_slots(i0, i1, frc, trq, pflag, inc_start, inc_p, slot):
+@njit(cache=True)
+def gather_slots(i0, i1, frc, trq, inc_start, slot):
     """Threaded kernel: add to each particle k in [i0, i1) the other side of its pairs
-    (i, k) from earlier blocks, in the order of inc_p (ascending i), from the slots of the
-    touching ones."""
+    (i, k) from earlier blocks, by ascending i: slot rows [inc_start[k], inc_start[k + 1]).
+
+    Every slot is subtracted, in order and without fastmath's reassociation: one that did
+    not touch holds zero, and x - 0 is x, so the sum is that of the touching ones. Reading
+    the rows in order, with no flag to test, replaced a gather through the pair index and
+    a branch as random as touching (docs/benchmarks.md section n)."""
     for k in range(i0, i1):
         fx = frc[k, 0]
         fy = frc[k, 1]
@@ -452,15 +467,13 @@ def gather_slots(i0, i1, frc, trq, pflag, inc_start, inc_p, slot):
         ty = trq[k, 1]
         tz = trq[k, 2]
         for q in range(inc_start[k], inc_start[k + 1]):
-            p = inc_p[q]
-            if pflag[p]:
-                fx -= slot[p, 0]
-                fy -= slot[p, 1]
-                fz -= slot[p, 2]
-                if HISTORY:
-                    tx += slot[p, 3]
-                    ty += slot[p, 4]
-                    tz += slot[p, 5]
+            fx -= slot[q, 0]
+            fy -= slot[q, 1]
+            fz -= slot[q, 2]
+            if HISTORY:
+                tx -= slot[q, 3]
+                ty -= slot[q, 4]
+                tz -= slot[q, 5]
         frc[k, 0] = fx
         frc[k, 1] = fy
         frc[k, 2] = fz
@@ -722,7 +735,7 @@ def drift_range(i0, i1, pos, vel, pos_ref, dt):
 @njit(cache=True, nogil=True)  # another thread may run meanwhile (runout.cli preloads the plots')
 def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mass, inv_inertia,
             pos_ref, nb_start, nb_j, pair_i, hist, pflag, scratch_start, scratch_j, scratch_hist,
-            scratch_flag, inc_start, inc_p, slot, w_axis, w_pos, w_sign, whist, wflag, wl_start,
+            scratch_flag, inc_start, slot_of, slot, w_axis, w_pos, w_sign, whist, wflag, wl_start,
             wl_w, law, wlaw, gravity, dt, skin, stats):
     """Velocity Verlet for n_steps: half kick, drift, [rebuild], forces, half kick.
 
@@ -752,15 +765,16 @@ def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mas
             worst = drift(pos, vel, pos_ref, dt)
         if worst > limit_sq:
             count = rebuild(pos, rad, skin, nb_start, nb_j, pair_i, hist, pflag, scratch_start,
-                            scratch_j, scratch_hist, scratch_flag, pos_ref, inc_start, inc_p)
+                            scratch_j, scratch_hist, scratch_flag, pos_ref, inc_start, slot_of,
+                            slot)
             if count < 0:
                 stats[ST_PENDING_POWER] = power_start
                 return OVERFLOW, done
             build_wall_list(pos, rad, skin, w_axis, w_pos, w_sign, wl_start, wl_w)
             stats[ST_REBUILDS] += 1.0
         compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i, hist, pflag,
-                       inc_start, inc_p, slot, w_axis, w_pos, w_sign, whist, wflag, wl_start, wl_w,
-                       law, wlaw, gravity, dt, stats)
+                       inc_start, slot_of, slot, w_axis, w_pos, w_sign, whist, wflag, wl_start,
+                       wl_w, law, wlaw, gravity, dt, stats)
         if done + 1 < n_steps:
             power_end, power_next, worst_next = kick_kick_drift(
                 pos, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass, gravity, pos_ref,
@@ -947,9 +961,11 @@ def carry_history(old_start, old_j, old_hist, old_flag, new_start, new_j, new_hi
 
 
 @njit(cache=True)
-def build_incoming(nb_start, nb_j, inc_start, inc_p):
-    """The threaded kernel's reverse list of the pairs that cross a block: for each k the
-    pairs p = (i, k) with i in an earlier block, by ascending i."""
+def build_incoming(nb_start, nb_j, inc_start, slot_of, slot):
+    """The threaded kernel's slots of the pairs that cross a block: the pairs p = (i, k)
+    with i in a block before k's get the slot rows [inc_start[k], inc_start[k + 1]), by
+    ascending i, the order gather_slots adds them in; slot_of[p] is p's row (-1 for a pair
+    within a block). Every used row starts at zero (no pair has touched since)."""
     n = nb_start.shape[0] - 1
     for k in range(n + 1):
         inc_start[k] = 0
@@ -966,16 +982,21 @@ def build_incoming(nb_start, nb_j, inc_start, inc_p):
         for p in range(nb_start[i], nb_start[i + 1]):
             k = nb_j[p]
             if k >= end:
-                inc_p[cursor[k]] = p
+                slot_of[p] = cursor[k]
                 cursor[k] += 1
+            else:
+                slot_of[p] = -1
+    for q in range(inc_start[n]):
+        for c in range(6):
+            slot[q, c] = 0.0
 
 
 @njit(cache=True, parallel=THREADED)
 def rebuild(pos, rad, skin, nb_start, nb_j, pair_i, hist, pflag, scratch_start, scratch_j,
-            scratch_hist, scratch_flag, pos_ref, inc_start, inc_p):
+            scratch_hist, scratch_flag, pos_ref, inc_start, slot_of, slot):
     """New Verlet list with history carried over and each pair's row index pair_i; -1 if
     the buffers are too small. The threaded kernel also
-    rebuilds the incoming-pair index (inc_start, inc_p)."""
+    rebuilds the incoming-pair index and its slots (inc_start, slot_of, slot)."""
     count = build_pairs(pos, rad, skin, scratch_start, scratch_j)
     if count < 0:
         return -1
@@ -994,7 +1015,7 @@ def rebuild(pos, rad, skin, nb_start, nb_j, pair_i, hist, pflag, scratch_start, 
         for c in range(3):
             pos_ref[i, c] = pos[i, c]
     if THREADED:
-        build_incoming(nb_start, nb_j, inc_start, inc_p)
+        build_incoming(nb_start, nb_j, inc_start, slot_of, slot)
     return count
 
 

@@ -5,6 +5,12 @@ The reference sums each particle's contacts in list order, as the kernel does; t
 groups a contact's three torques before adding them (a rounding-level difference), hence
 the tolerance."""
 
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import llvmlite.binding as llvm
 import numpy as np
 import pytest
@@ -12,6 +18,8 @@ from numba import njit
 
 from engine.contact_law import ContactLaw, FrictionSpring, seed_table1_law
 from engine.simulation import Simulation
+
+REPO = Path(__file__).resolve().parents[2]
 
 
 def capped(xi, v, k, g, mu, fn_abs):
@@ -74,7 +82,7 @@ def reference(sim: Simulation, dt: float):
 def evaluate(sim: Simulation) -> None:
     """One force evaluation at the current state with the kernel, springs advanced by dt."""
     sim.k.compute_forces(sim.pos, sim.vel, sim.omg, sim.rad, sim.mass, sim.frc, sim.trq, sim.nb_start, sim.nb_j,
-                         sim.pair_i, sim.hist, sim.pflag, sim.inc_start, sim.inc_p, sim.slot, sim.w_axis,
+                         sim.pair_i, sim.hist, sim.pflag, sim.inc_start, sim.slot_of, sim.slot, sim.w_axis,
                          sim.w_pos, sim.w_sign, sim.whist, sim.wflag, sim.wl_start, sim.wl_w, sim._law, sim._wlaw,
                          sim.gravity, sim.dt_s, sim.stats)
 
@@ -117,21 +125,42 @@ def test_frictionless_law_matches_the_per_pair_loop_with_no_torque():
     assert np.all(sim.trq == 0.0)
 
 
+# LLVM vectorises pair_terms with gathers only where its cost model takes gathers to be
+# fast (Intel since Skylake); for AMD Zen 1-3 it keeps the loop scalar whatever the code.
+# So the check compiles it for Skylake's model (AVX2, so it runs on any AVX2 host), in a
+# process of its own: numba's target CPU is fixed per process.
+VECTORISING_CPU = "skylake"
+VECTORISE_CHECK = """
+import json
+import numpy as np
+from numba import njit
+from engine.contact_law import seed_table1_law
+from engine.kernels import Features, load_variant
+k = load_variant(Features(True, True, True))
+kernel = k.pair_terms
+options = {o: v for o, v in kernel.targetoptions.items() if o in ("fastmath", "error_model")}
+fresh = njit(pipeline_class=k.NoAliasCompiler, **options)(kernel.py_func)  # compiled here, not cached
+pos = np.array([[0.0, 0.0, 0.0], [0.019, 0.0, 0.0]])
+terms = np.zeros((k.OUT_ROWS, 1))
+fresh(np.uint64(1), np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64), np.zeros(1, dtype=np.int64),
+      np.zeros((1, 9)), pos, np.zeros((2, 3)), np.zeros((2, 3)), np.full(2, 0.01), np.zeros((9, 1)), terms,
+      seed_table1_law().as_array(), 1e-5)
+asm = next(iter(fresh.inspect_asm().values()))
+print(json.dumps({"gathers": asm.count("vgather"), "force": terms[0, 0]}))
+"""
+
+
 @pytest.mark.skipif("avx2" not in llvm.get_host_cpu_features().flatten(), reason="needs AVX2 gathers")
 def test_pair_terms_is_vectorised():
     """The conditions the vectoriser needs are easy to break without noticing (a division
     inside a branch, a signed index, a missing noalias): look for the gathers in the code."""
-    sim = Simulation(np.array([[0.0, 0.0, 0.0], [0.019, 0.0, 0.0]]), np.full(2, 0.01), 2000.0,
-                     seed_table1_law(), [], 1e-5)
-    kernel = sim.k.pair_terms
-    options = {k: v for k, v in kernel.targetoptions.items() if k in ("fastmath", "error_model")}
-    fresh = njit(pipeline_class=sim.k.NoAliasCompiler, **options)(kernel.py_func)  # compiled here, not cached
-    terms = np.zeros((sim.k.OUT_ROWS, 1))
-    fresh(np.uint64(1), np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64), np.zeros(1, dtype=np.int64),
-          np.zeros((1, 9)), sim.pos, sim.vel, sim.omg, sim.rad, np.zeros((9, 1)), terms, sim._law, sim.dt_s)
-    asm = next(iter(fresh.inspect_asm().values()))
-    assert "vgather" in asm, "pair_terms was not vectorised"
-    assert terms[0, 0] == pytest.approx(-20.0)  # k_n x 1 mm of overlap, pushing the first away
+    env = dict(os.environ, NUMBA_CPU_NAME=VECTORISING_CPU)
+    done = subprocess.run([sys.executable, "-c", VECTORISE_CHECK], env=env, cwd=REPO, capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    found = json.loads(done.stdout.strip().splitlines()[-1])
+    assert found["gathers"] > 0, "pair_terms was not vectorised"
+    assert found["force"] == pytest.approx(-20.0)  # k_n x 1 mm of overlap, pushing the first away
 
 
 def test_a_pairs_terms_do_not_depend_on_where_it_falls_in_the_chunk():

@@ -108,7 +108,7 @@ def test_switching_kernels_and_a_checkpoint_keep_every_spring():
     for name in a:
         assert np.array_equal(a[name], b[name]), name
     resumed.set_threads(1)  # back to the serial kernel
-    assert not resumed.features.threaded and resumed.inc_p.size == 0
+    assert not resumed.features.threaded and resumed.slot_of.size == 0
     resumed.step(10)
     assert np.isfinite(resumed.pos).all()
 
@@ -143,21 +143,19 @@ def test_a_checkpoint_carries_the_listed_pairs_only_and_resumes_the_same(threade
     blob = pickle.dumps(sim, protocol=pickle.HIGHEST_PROTOCOL)
     whole = pickle.dumps({k: v for k, v in sim.__dict__.items() if k != "k"}, protocol=pickle.HIGHEST_PROTOCOL)
     names = ("nb_j", "hist", "pflag", "pair_i", "scratch_start", "scratch_j", "scratch_hist",
-             "scratch_flag", "inc_start", "inc_p", "slot")
+             "scratch_flag", "inc_start", "slot_of", "slot")
     listed = int(sim.nb_start[-1])
     assert listed < len(sim.nb_j) / 2
     dead = sum(getattr(sim, name).nbytes for name in ("scratch_start", "scratch_j", "scratch_hist",
-                                                          "scratch_flag", "slot"))
+                                                          "scratch_flag", "inc_start", "slot_of", "slot"))
     dead += sum(getattr(sim, name)[listed:].nbytes for name in ("nb_j", "hist", "pflag", "pair_i"))
-    if threaded:
-        dead += sim.inc_p[int(sim.inc_start[-1]):].nbytes
     assert len(whole) - len(blob) > 0.99 * dead  # every dead byte left out
     assert len(blob) < len(whole) / 2
     resumed = pickle.loads(blob)
     for name in names:
         mine, theirs = getattr(sim, name), getattr(resumed, name)
         assert theirs.shape == mine.shape and theirs.dtype == mine.dtype, name
-    assert resumed.inc_p.size == (len(sim.nb_j) if threaded else 0)
+    assert resumed.slot_of.size == (len(sim.nb_j) if threaded else 0)
     rebuilds = sim.rebuilds
     sim.step(150)
     resumed.step(150)

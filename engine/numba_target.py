@@ -1,0 +1,36 @@
+"""The CPU model numba compiles the engine for, chosen once at engine import.
+
+numba compiles for the host's CPU model, and LLVM's model of AMD Zen 1-3 (znver1-3)
+costs the kernels' loops so that they came out 7-25% slower on a znver3 host than the
+same code compiled for Haswell's model with the host's own instruction set
+(docs/benchmarks.md section n: settled box, N = 1e3 to 1e5, interleaved). So on those
+hosts the engine asks numba for Haswell's model, unless NUMBA_CPU_NAME says otherwise;
+every other host keeps its own. numba keys its on-disk cache on the model, and the
+environment variable carries the choice to child processes (the plots', workers').
+"""
+
+from __future__ import annotations
+
+import os
+
+#: host CPU models (LLVM's names) on which Haswell's model compiled faster kernels
+RETUNED_HOSTS = frozenset({"znver1", "znver2", "znver3"})
+TUNE_AS = "haswell"
+
+
+def choose_cpu_model() -> str | None:
+    """Set numba's CPU model for this process where RETUNED_HOSTS says so, if numba has
+    not compiled anything yet; returns the model set, or None (the host's own)."""
+    if os.environ.get("NUMBA_CPU_NAME"):
+        return None
+    import llvmlite.binding as llvm
+    import numba.core.config as config
+    from numba.core.registry import cpu_target
+
+    if llvm.get_host_cpu_name() not in RETUNED_HOSTS:
+        return None
+    if "_toplevel_target_context" in vars(cpu_target):  # codegen made: too late to change
+        return None
+    os.environ["NUMBA_CPU_NAME"] = TUNE_AS
+    config.CPU_NAME = TUNE_AS
+    return TUNE_AS
