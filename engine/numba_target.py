@@ -24,7 +24,7 @@ def choose_cpu_model() -> str | None:
     if os.environ.get("NUMBA_CPU_NAME"):
         return None
     import llvmlite.binding as llvm
-    import numba.core.config as config
+    from numba.core import config
     from numba.core.registry import cpu_target
 
     if llvm.get_host_cpu_name() not in RETUNED_HOSTS:

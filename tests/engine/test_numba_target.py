@@ -24,7 +24,7 @@ def model_after_import(before: str = "", **env) -> dict:
     environ = {k: v for k, v in os.environ.items() if k != "NUMBA_CPU_NAME"}
     environ.update(env)
     done = subprocess.run([sys.executable, "-c", REPORT.format(before=before)], env=environ,
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=120, check=False)
     assert done.returncode == 0, done.stderr[-2000:]
     return json.loads(done.stdout.strip().splitlines()[-1])
 

@@ -14,7 +14,6 @@ from pathlib import Path
 import llvmlite.binding as llvm
 import numpy as np
 import pytest
-from numba import njit
 
 from engine.contact_law import ContactLaw, FrictionSpring, seed_table1_law
 from engine.simulation import Simulation
@@ -156,7 +155,7 @@ def test_pair_terms_is_vectorised():
     inside a branch, a signed index, a missing noalias): look for the gathers in the code."""
     env = dict(os.environ, NUMBA_CPU_NAME=VECTORISING_CPU)
     done = subprocess.run([sys.executable, "-c", VECTORISE_CHECK], env=env, cwd=REPO, capture_output=True,
-                          text=True, timeout=600)
+                          text=True, timeout=600, check=False)
     assert done.returncode == 0, done.stderr[-3000:]
     found = json.loads(done.stdout.strip().splitlines()[-1])
     assert found["gathers"] > 0, "pair_terms was not vectorised"
