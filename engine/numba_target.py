@@ -1,12 +1,13 @@
 """The CPU model numba compiles the engine for, chosen once at engine import.
 
-numba compiles for the host's CPU model, and LLVM's model of AMD Zen 1-3 (znver1-3)
-costs the kernels' loops so that they came out 7-25% slower on a znver3 host than the
-same code compiled for Haswell's model with the host's own instruction set
-(docs/benchmarks.md section n: settled box, N = 1e3 to 1e5, interleaved). So on those
-hosts the engine asks numba for Haswell's model, unless NUMBA_CPU_NAME says otherwise;
-every other host keeps its own. numba keys its on-disk cache on the model, and the
-environment variable carries the choice to child processes (the plots', workers').
+numba compiles for the host's CPU model, and with LLVM's model of AMD Zen 3 (znver3)
+the kernels stepped 14-18% slower on a znver3 host than the same code compiled for
+Haswell's model with the host's own instruction set, to the same bits
+(docs/benchmarks.md section n: settled box, N = 1e3 to 1e5). So on such hosts the
+engine asks numba for Haswell's model, unless NUMBA_CPU_NAME says otherwise; every other
+host (Zen 1, 2 and 4 among them: not measured) keeps its own. numba keys its on-disk
+cache on the model, and the environment variable carries the choice to child processes
+(the plots', workers').
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from __future__ import annotations
 import os
 
 #: host CPU models (LLVM's names) on which Haswell's model compiled faster kernels
-RETUNED_HOSTS = frozenset({"znver1", "znver2", "znver3"})
+RETUNED_HOSTS = frozenset({"znver3"})
 TUNE_AS = "haswell"
 
 

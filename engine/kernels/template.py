@@ -18,9 +18,10 @@ which the Morton order of the fill makes compact in space): a block computes the
 of its particles' pairs (i < j) and adds both sides of each, except that the other side
 of a pair whose j lies in a later block goes into the pair's slot; a second parallel pass
 lets each particle gather those slots in the list's order (inc_start, slot_of: the
-block-crossing pairs only, their slots laid out in the order they are gathered, and a
-slot holds zero unless its pair touched at the last force evaluation). Every sum therefore has one order, set by the list and the
-blocks, never by the threads, so a trajectory is bitwise the same with any thread count.
+block-crossing pairs only, their slots laid out in the order they are gathered; a slot
+holds zero unless its pair touched at the last force evaluation). Every sum therefore
+has one order, set by the list and the blocks, never by the threads, so a trajectory is
+bitwise the same with any thread count.
 It differs from the serial kernel's by the order in which the block-crossing pairs are
 added only. The serial variant (THREADED False) compiles prange as range and none of the
 threaded branches.
@@ -240,7 +241,7 @@ def touching_pairs(p0, p1, pos, rad, nb_j, pair_i, hist, pflag, slot_of, slot, n
         t = now[p - p0]
         # the contact just ended: one comparison of the two flags (0 or 1), rarely true, so
         # well predicted; `pflag[p] and not t` branched on pflag first, which is as random
-        # as touching, and its mispredictions cost 60% of this loop (docs/benchmarks.md n)
+        # as touching, and its mispredictions were 60% of this loop (docs/benchmarks.md n)
         if (HISTORY or THREADED) and pflag[p] > t:
             if HISTORY:
                 for c in range(9):

@@ -1,4 +1,4 @@
-"""engine.numba_target: Haswell's CPU model on AMD Zen 1-3 hosts, the host's elsewhere, and
+"""engine.numba_target: Haswell's CPU model on AMD Zen 3 hosts, the host's elsewhere, and
 never over the user's NUMBA_CPU_NAME or after numba has compiled (each case a fresh
 process: numba's model is fixed per process)."""
 

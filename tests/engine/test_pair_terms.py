@@ -125,7 +125,7 @@ def test_frictionless_law_matches_the_per_pair_loop_with_no_torque():
 
 
 # LLVM vectorises pair_terms with gathers only where its cost model takes gathers to be
-# fast (Intel since Skylake); for AMD Zen 1-3 it keeps the loop scalar whatever the code.
+# fast (Intel since Skylake); for AMD Zen 3 (and Haswell) it keeps the loop scalar.
 # So the check compiles it for Skylake's model (AVX2, so it runs on any AVX2 host), in a
 # process of its own: numba's target CPU is fixed per process.
 VECTORISING_CPU = "skylake"
