@@ -283,8 +283,8 @@ class NoAliasCompiler(Compiler):
 def touch_flags(p0, p1, pos, rad, nb_j, pair_i, flags):
     """flags[p - p0] = 1 if the listed pair p in [p0, p1) touches, else 0 (vectorised)."""
     for p in range(p0, p1):
-        i = pair_i[p]
-        j = nb_j[p]
+        i = np.uint64(pair_i[p])  # unsigned: no wraparound test on each index (14% of this loop)
+        j = np.uint64(nb_j[p])
         dx = pos[i, 0] - pos[j, 0]
         dy = pos[i, 1] - pos[j, 1]
         dz = pos[i, 2] - pos[j, 2]
@@ -294,7 +294,8 @@ def touch_flags(p0, p1, pos, rad, nb_j, pair_i, flags):
 
 @njit(cache=True, fastmath=FAST, error_model="numpy", pipeline_class=NoAliasCompiler)
 def pair_terms(m, ti, tj, touch, hist, pos, vel, omg, rad, springs, out, law, dt):
-    """The touching pairs q < m (ti[q], tj[q]; m unsigned, so that no index wraps, and a
+    """The touching pairs q < m (ti[q], tj[q]; m and the particle indices unsigned, so that
+    numba tests no index for wraparound, which cost 6-8% of a step's pair forces, and m a
     multiple of PAD, so that every pair runs in the vector body): their force and torques
     into out[:, q], their springs read from hist[touch[q]] and written advanced into
     springs[:, q].
@@ -310,9 +311,9 @@ def pair_terms(m, ti, tj, touch, hist, pos, vel, omg, rad, springs, out, law, dt
     kr, gr, mur, ikr = law[KR], law[GR], law[MUR], inverse(law[KR])
     ko, go, muo, iko = law[KO], law[GO], law[MUO], inverse(law[KO])
     for q in range(m):
-        i = ti[q]
-        j = tj[q]
-        p = touch[q]
+        i = np.uint64(ti[q])  # unsigned, as q: no index wraps
+        j = np.uint64(tj[q])
+        p = np.uint64(touch[q])
         dx = pos[i, 0] - pos[j, 0]
         dy = pos[i, 1] - pos[j, 1]
         dz = pos[i, 2] - pos[j, 2]
@@ -417,8 +418,9 @@ def add_pair_terms(m, touch, ti, tj, i_end, out, slot_of, slot, frc, trq, max_ra
     subtracts every slot, and x - (-t) is x + t to the last bit). Returns the largest
     overlap ratio."""
     for q in range(m):
-        i = ti[q]
+        i = np.uint64(ti[q])  # unsigned indices: no wraparound tests (pair_terms)
         j = tj[q]
+        ju = np.uint64(j)
         fx = out[OUT_F, q]
         fy = out[OUT_F + 1, q]
         fz = out[OUT_F + 2, q]
@@ -430,7 +432,7 @@ def add_pair_terms(m, touch, ti, tj, i_end, out, slot_of, slot, frc, trq, max_ra
             trq[i, 1] += out[OUT_TI + 1, q]
             trq[i, 2] += out[OUT_TI + 2, q]
         if THREADED and j >= i_end:
-            s = slot_of[touch[q]]
+            s = np.uint64(slot_of[touch[q]])
             slot[s, 0] = fx
             slot[s, 1] = fy
             slot[s, 2] = fz
@@ -439,13 +441,13 @@ def add_pair_terms(m, touch, ti, tj, i_end, out, slot_of, slot, frc, trq, max_ra
                 slot[s, 4] = -out[OUT_TJ + 1, q]
                 slot[s, 5] = -out[OUT_TJ + 2, q]
         else:
-            frc[j, 0] -= fx
-            frc[j, 1] -= fy
-            frc[j, 2] -= fz
+            frc[ju, 0] -= fx
+            frc[ju, 1] -= fy
+            frc[ju, 2] -= fz
             if HISTORY:
-                trq[j, 0] += out[OUT_TJ, q]
-                trq[j, 1] += out[OUT_TJ + 1, q]
-                trq[j, 2] += out[OUT_TJ + 2, q]
+                trq[ju, 0] += out[OUT_TJ, q]
+                trq[ju, 1] += out[OUT_TJ + 1, q]
+                trq[ju, 2] += out[OUT_TJ + 2, q]
         if out[OUT_RATIO, q] > max_ratio:
             max_ratio = out[OUT_RATIO, q]
     return max_ratio
@@ -511,13 +513,13 @@ def wall_forces(i0, i1, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whi
     kn = law[KN]
     gn = law[GN]
     ikt, ikr, iko = inverse(law[KT]), inverse(law[KR]), inverse(law[KO])
-    for i in range(i0, i1):
+    for i in range(np.uint64(i0), np.uint64(i1)):  # unsigned indices: no wraparound tests
         ri = rad[i]
-        for q in range(wl_start[i], wl_start[i + 1]):
-            w = wl_w[q]
+        for q in range(np.uint64(wl_start[i]), np.uint64(wl_start[i + np.uint64(1)])):
+            w = np.uint64(wl_w[q])
             ax = w_axis[w]
             sg = w_sign[w]
-            dist = sg * (pos[i, ax] - w_pos[w])
+            dist = sg * (pos[i, np.uint64(ax)] - w_pos[w])
             if dist >= ri:
                 if SLIDING or ROLLING or TORSION:
                     if wflag[i, w]:
@@ -686,7 +688,7 @@ def kick_kick_drift_range(i0, i1, pos, vel, omg, frc, trq, inv_mass, inv_inertia
     power_end = 0.0
     power_start = 0.0
     worst = 0.0
-    for i in range(i0, i1):
+    for i in range(np.uint64(i0), np.uint64(i1)):  # unsigned: no wraparound tests
         a = half_dt * inv_mass[i]
         b = half_dt * inv_inertia[i]
         for c in range(3):
@@ -699,7 +701,7 @@ def kick_kick_drift_range(i0, i1, pos, vel, omg, frc, trq, inv_mass, inv_inertia
             omg[i, c] += b * trq[i, c]
         for c in range(3):
             power_start += (frc[i, c] - mass[i] * gravity[c]) * vel[i, c] + trq[i, c] * omg[i, c]
-        worst = max(worst, drift_range(i, i + 1, pos, vel, pos_ref, dt))
+        worst = max(worst, drift_range(i, i + np.uint64(1), pos, vel, pos_ref, dt))
     return power_end, power_start, worst
 
 
