@@ -3,7 +3,9 @@
 Settling is a third of the steps of the seed's case and most of a tall column's. A
 settled column depends only on the scene, the seed, the settling protocol, the time step
 and the engine's code, so it is stored under the SHA-256 of exactly those (the engine
-by the hash of its source files and the numpy/numba versions) as a pickle of the released
+by the hash of its source files, the numpy/numba versions and the machine code numba
+makes on this host: workers of other CPUs sharing the artifacts round differently) as a
+pickle of the released
 `engine.column.PreparedColumn`, the same object a checkpoint carries. Continuing from
 an unpickled column is bitwise the same run (tests/runout/test_settled_cache.py): a
 cached request gives the same result as a fresh one, but for the time it took.
@@ -32,14 +34,25 @@ OFF = "off"
 _ENGINE_DIR = Path(__file__).resolve().parent.parent / "engine"
 
 
+def codegen_identity() -> str:
+    """numba's description of the code it makes here (target triple, CPU model, instruction
+    set): kernels compiled for another model, with vector gathers for one, round in other
+    places, and the same packing settles to other bits (docs/benchmarks.md section n)."""
+    import engine  # noqa: F401  (its choice of CPU model comes first)
+    from numba.core.registry import cpu_target
+
+    return repr(cpu_target.target_context.codegen().magic_tuple())
+
+
 @lru_cache(maxsize=1)
 def engine_fingerprint() -> str:
-    """Hash of the engine's source and the numeric libraries: a changed engine never
-    reuses a packing an older one settled."""
+    """Hash of the engine's source, the numeric libraries and the code they make here: a
+    changed engine, or another machine's, never reuses a packing an older one settled."""
     import numba
     import numpy
 
     digest = hashlib.sha256(f"numpy {numpy.__version__} numba {numba.__version__}".encode())
+    digest.update(codegen_identity().encode())
     for path in sorted(_ENGINE_DIR.rglob("*.py")):
         digest.update(path.relative_to(_ENGINE_DIR).as_posix().encode())
         digest.update(path.read_bytes())

@@ -61,6 +61,20 @@ def test_what_settling_depends_on_is_in_the_key_and_what_it_does_not_is_not(cach
     assert settled_cache.key(changed, plan(changed), 1) != address
 
 
+def test_the_address_depends_on_the_machine_code_numba_makes(monkeypatch):
+    """A worker of another CPU model (another instruction set, or vector gathers) settles the
+    same request to other bits, so it has its own entries."""
+    here = settled_cache.engine_fingerprint()
+    assert "x86_64" in settled_cache.codegen_identity() or "aarch64" in settled_cache.codegen_identity()
+    settled_cache.engine_fingerprint.cache_clear()
+    monkeypatch.setattr(settled_cache, "codegen_identity",
+                        lambda: "('x86_64-unknown-linux-gnu', 'skylake-avx512', '+avx512f')")
+    try:
+        assert settled_cache.engine_fingerprint() != here
+    finally:
+        settled_cache.engine_fingerprint.cache_clear()
+
+
 def test_an_unreadable_entry_is_dropped_and_settled_afresh(cache, tmp_path):
     from runout.plan import plan
 
