@@ -72,6 +72,20 @@ def test_the_threaded_kernel_is_bitwise_the_same_with_one_and_two_threads():
         assert np.array_equal(a[name], b[name]), name
 
 
+def test_a_slot_holds_zero_unless_its_pair_touched_at_the_last_evaluation():
+    """gather_slots subtracts every slot of a particle's incoming pairs, so the slot of a pair
+    that does not touch must hold zero: through rebuilds, contacts that end and the gate's
+    removal (a refresh of the forces)."""
+    sim = run(packed_heap(threads=1, threaded=True))
+    m = sim.nb_start[-1]
+    rows, touching = sim.slot_of[:m], sim.pflag[:m] == 1
+    crossing = rows >= 0
+    idle, touched = rows[crossing & ~touching], rows[crossing & touching]
+    assert len(idle) > 100 and len(touched) > 10
+    assert np.all(sim.slot[idle] == 0.0)
+    assert np.all(np.abs(sim.slot[touched]).max(axis=1) > 0.0)
+
+
 def test_the_threaded_kernel_follows_the_serial_one_to_rounding():
     serial = packed_heap()
     threaded = packed_heap(threads=1, threaded=True)
