@@ -313,8 +313,9 @@ class Simulation:
 
         No spring is advanced (dt = 0), and the kernel's spring, flag and slot updates (a
         Coulomb cap's reset, a finished contact's deletion) go to scratch copies that are
-        dropped, so the springs stay those of the last step, and a slot stays zero unless
-        its pair touched at the last step (gather_slots sums them all). The forces are evaluated with the
+        dropped: the springs stay those of the last step, and a slot stays zero unless its
+        pair touched at the last step (gather_slots sums them all; a pair touching here but
+        not at the next step would otherwise keep its slot). The forces are evaluated with the
         velocities the stored ones belong to (`_velocity_of_forces`): the law or the wall
         set changes at this instant of velocity Verlet and the next half kick is its own.
         """
