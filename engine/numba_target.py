@@ -30,8 +30,9 @@ def choose_cpu_model() -> str | None:
 
     if llvm.get_host_cpu_name() not in RETUNED_HOSTS:
         return None
-    if "_toplevel_target_context" in vars(cpu_target):  # codegen made: too late to change
-        return None
+    made = "_toplevel_target_context"  # numba's lazily made code generator (0.60-0.68)
+    if not hasattr(type(cpu_target), made) or made in vars(cpu_target):
+        return None  # numba's internals differ, or its code generator exists: too late
     os.environ["NUMBA_CPU_NAME"] = TUNE_AS
     config.CPU_NAME = TUNE_AS
     return TUNE_AS
