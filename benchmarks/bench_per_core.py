@@ -67,6 +67,7 @@ def permuted(sim, perm):
     s = copy.deepcopy(sim)
     for name in PER_PARTICLE:
         setattr(s, name, np.ascontiguousarray(getattr(s, name)[perm]))
+    s._pack_particles(s.pos, s.vel, s.omg, s.rad)  # one record a particle, as the engine keeps them
     s.pos_ref = s.pos.copy()
     s.hist[:] = 0.0
     s.pflag[:] = 0

@@ -32,6 +32,10 @@ HISTORY_WIDTH = 9  # [xi_t, xi_r, xi_o]
 #: of what the force loop streams for every listed pair (docs/benchmarks.md section m)
 PAIR_INDEX = np.int32
 SKIN_RATIO = 0.5  # default Verlet skin / smallest radius
+#: One particle's record in Simulation.particles: position, velocity, angular velocity
+#: (each x, y, z) and radius; Simulation.pos, vel, omg and rad are its column views.
+POS, VEL, OMG, RAD = slice(0, 3), slice(3, 6), slice(6, 9), 9
+PARTICLE_RECORD = 10
 
 
 @dataclass(frozen=True)
@@ -89,12 +93,10 @@ class Simulation:
         threaded: bool | None = None,
     ):
         n = len(radius_m)
-        self.rad = np.ascontiguousarray(radius_m, dtype=np.float64)
-        self.pos = np.array(position_m, dtype=np.float64, order="C").reshape(n, 3)
-        self.vel = (np.zeros((n, 3)) if velocity_m_s is None
-                    else np.array(velocity_m_s, dtype=np.float64, order="C").reshape(n, 3))
-        self.omg = (np.zeros((n, 3)) if angular_velocity_rad_s is None
-                    else np.array(angular_velocity_rad_s, dtype=np.float64, order="C").reshape(n, 3))
+        self._pack_particles(np.reshape(position_m, (n, 3)),
+                             0.0 if velocity_m_s is None else np.reshape(velocity_m_s, (n, 3)),
+                             0.0 if angular_velocity_rad_s is None else np.reshape(angular_velocity_rad_s, (n, 3)),
+                             radius_m)
         self.mass = 4.0 / 3.0 * math.pi * self.rad**3 * density_kg_m3
         self.inv_mass = 1.0 / self.mass
         self.inv_inertia = 1.0 / (0.4 * self.mass * self.rad**2)
@@ -148,9 +150,25 @@ class Simulation:
     _SCRATCH = ("scratch_start", "scratch_j", "scratch_hist", "scratch_flag", "inc_start",
                 "slot_of", "slot")
 
+    def _pack_particles(self, position_m, velocity_m_s, angular_velocity_rad_s, radius_m) -> None:
+        """pos, vel, omg and rad as views of one record a particle (PARTICLE_RECORD): a
+        contact reads all four of both particles, and in one record they share one or two
+        cache lines instead of four. The same bits; steps 7% faster at N = 1e4 and 1e5 and
+        15% in the seed's flowing channel (N = 500) than four arrays (docs/benchmarks.md
+        section o)."""
+        n = len(radius_m)
+        record = np.empty((n, PARTICLE_RECORD))
+        record[:, POS] = position_m
+        record[:, VEL] = velocity_m_s
+        record[:, OMG] = angular_velocity_rad_s
+        record[:, RAD] = radius_m
+        self.particles = record
+        self.pos, self.vel, self.omg, self.rad = record[:, POS], record[:, VEL], record[:, OMG], record[:, RAD]
+
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
         del state["k"]
+        del state["particles"]  # pos, vel, omg and rad pickle as arrays of their own, as before
         state.pop("_inertia", None)  # kinetic_energy_j's cache of 2/5 m r^2
         listed = int(self.nb_start[-1])
         state["pair_capacity"] = len(self.nb_j)
@@ -168,6 +186,9 @@ class Simulation:
         capacity = state.pop("pair_capacity", None)  # None: a checkpoint with whole buffers
         state.pop("inc_p", None)  # the threaded kernel's index before slot_of: rebuilt below
         self.__dict__.update(state)
+        self._pack_particles(self.pos, self.vel, self.omg, self.rad)
+        if state.get("_half_step_velocity") is not None:
+            self._half_step_velocity = self._velocity_record(*state["_half_step_velocity"])
         self.threads = state.get("threads", 1)  # checkpoints from before the threaded kernel
         self.k = load_variant(self.features)
         if capacity is not None:
@@ -349,9 +370,18 @@ class Simulation:
             return self.vel, self.omg
         if getattr(self, "_half_step_velocity", None) is None:
             half = 0.5 * self.dt_s
-            self._half_step_velocity = (self.vel - half * self.inv_mass[:, None] * self.frc,
-                                        self.omg - half * self.inv_inertia[:, None] * self.trq)
+            self._half_step_velocity = self._velocity_record(
+                self.vel - half * self.inv_mass[:, None] * self.frc,
+                self.omg - half * self.inv_inertia[:, None] * self.trq)
         return self._half_step_velocity
+
+    def _velocity_record(self, vel, omg) -> tuple[np.ndarray, np.ndarray]:
+        """(vel, omg) as the velocity columns of a particle record like `particles`, so
+        that the kernels get them in the layout of pos and rad (one compiled signature)."""
+        record = np.zeros_like(self.particles)
+        record[:, VEL] = vel
+        record[:, OMG] = omg
+        return record[:, VEL], record[:, OMG]
 
     # -- stepping ---------------------------------------------------------------------
     def step(self, n_steps: int) -> None:
