@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from api_schemas.presets import seed_case
 from api_schemas.request import SimulationRequest
 from engine.column import Channel
 from engine.observables import coarse_grain, peaks, profiles, runout
@@ -27,6 +28,7 @@ from engine.observables.energy import kinetic_energy_j, potential_energy_j, sphe
 from engine.simulation import Simulation, Snapshot
 
 from .gil import restore_switch_interval, shorten_switch_interval
+from .plot_drafts import COMPONENTS, PlotDrafts
 from .record import FieldSeries, TrajectorySeries
 
 #: Frames measured on the helper thread that may wait at once; a trigger beyond them waits
@@ -42,7 +44,7 @@ class Observers:
     only into the running peak table: memory does not grow with the frame count."""
 
     def __init__(self, request: SimulationRequest, sim: Simulation, channel: Channel, fields_needed: bool,
-                 stream=None):
+                 stream=None, *, draft_plots: bool = False):
         self.request = request
         self.stream = stream
         self.sim = sim
@@ -72,10 +74,15 @@ class Observers:
                 request.scene.material.density_kg_m3))
         self.contact_tol = 0.05 * r_max
         self.inertia = sphere_inertia_kg_m2(sim.mass, sim.rad)
+        if draft_plots and fields_needed and stream is not None and "fields" in request.outputs:
+            seed = seed_case(request.as_json())
+            self.drafts = PlotDrafts(self.field_y, self.field_z,
+                                     {c: seed.peak_line(c) for c in COMPONENTS} if seed else None)
 
     # -- the helper thread (started by the first trigger, stopped by drain) ------------
     _helper: ThreadPoolExecutor | None = None  # class defaults: also for unpickled observers
     _pending: deque[Future] | None = None
+    drafts: PlotDrafts | None = None  # velocity maps drawn ahead (none after a checkpoint)
 
     def _submit(self, measure, snap: Snapshot) -> None:
         if self._helper is None:
@@ -107,7 +114,13 @@ class Observers:
         state = dict(self.__dict__)
         state.pop("_pending", None)
         state.pop("_helper", None)
+        state.pop("drafts", None)
         return state
+
+    def close_drafts(self) -> None:
+        """Stop drawing ahead (at the end of the job, written or not)."""
+        if self.drafts is not None:
+            self.drafts.close()
 
     # -- triggers -------------------------------------------------------------------
     def output(self, snap: Snapshot) -> None:
@@ -133,6 +146,9 @@ class Observers:
                                              self.field_y, self.field_z, self.channel.width_m,
                                              self.grid.kernel_width_m, self.grid.cutoff_multiple)
             self.peaks.add(snap.time_s, f.density_kg_m3, f.vy_m_s, f.vz_m_s)
+            if self.drafts is not None:
+                self.drafts.offer(snap.time_s, f.density_kg_m3, f.vy_m_s, f.vz_m_s, self.peaks.table(),
+                                  self.peaks.max_density_kg_m3)
             if self.stream is not None and "fields" in self.request.outputs:
                 self.stream.append_fields(snap.time_s, self.field_y, self.field_z, *f)
 

@@ -172,12 +172,14 @@ def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_s
              should_cancel: Callable[[], bool] | None = None,
              resume: InProgress | None = None,
              save: Callable[[InProgress], None] | None = None,
-             stream=None) -> Outcome:
+             stream=None, draft_plots: bool = False) -> Outcome:
     """Fill, settle, release and collapse one column; observers as the request asks.
 
     With `resume`, go on from a checkpointed collapse instead; `save` is offered a
     complete InProgress at every output stop (the caller decides whether to write it).
     `stream` (a FrameStream) receives the field and particle frames of a stored run.
+    `draft_plots`: this process plots the run's velocity maps, so draw them ahead
+    (runout.plot_drafts; the caller closes `observers.close_drafts()`).
     """
     channel = request_channel(request)
 
@@ -189,7 +191,8 @@ def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_s
                                  should_cancel=should_cancel)
         settling_steps = column.sim.steps
         column.sim.reset_overlap_record()
-        obs = Observers(request, column.sim, channel, request.computes_fields, stream=stream)
+        obs = Observers(request, column.sim, channel, request.computes_fields, stream=stream,
+                        draft_plots=draft_plots)
         sim = column.sim
         released = sim.kinetic_energy_j() + sim.potential_energy_j() + sim.elastic_energy_j()
         start_step = 0
@@ -278,7 +281,8 @@ def run_request(
             outcome = simulate(request, p, seed, outputs_stored=(kind == "main"), on_chunk=on_chunk,
                                should_cancel=should_cancel, resume=resume,
                                save=save if checkpoint is not None else None,
-                               stream=stream if kind == "main" else None)
+                               stream=stream if kind == "main" else None,
+                               draft_plots=kind == "main" and write_files)
             outcomes[kind].append(outcome)
             done_before[0] += outcome.sim.steps
             stepping_wall[0] += outcome.sim.stepping_wall_s
@@ -291,6 +295,9 @@ def run_request(
             for s in {id(x): x for x in [stream, *_streams(outcomes)] if x is not None}.values():
                 s.discard()
         raise
+    finally:
+        for outcome in outcomes["main"]:
+            outcome.observers.close_drafts()
     meter.done(done_before[0], stepping_wall[0], summary)
     return summary
 
@@ -413,7 +420,7 @@ def _record(request: SimulationRequest, main: Outcome, summary: dict) -> RunReco
         request=request.as_json(), summary=summary, times_s=np.array(obs.times),
         runout_m=np.array(obs.runout), front_m=np.array(obs.front), furthest_m=np.array(obs.furthest),
         energies={k: np.array(v) for k, v in obs.energy.items()},
-        profiles=prof, fields=fields, trajectories=traj, frames=obs.stream,
+        profiles=prof, fields=fields, trajectories=traj, frames=obs.stream, drafts=obs.drafts,
         steps=np.array(obs.steps, dtype=np.int64), peaks=main.peaks).validate()
 
 

@@ -114,6 +114,8 @@ class RunRecord:
     # the FrameStream (runout.writers.h5frames) whose file already holds `fields` and
     # `trajectories` (then these are views of its datasets, read a frame at a time)
     frames: object | None = None
+    # velocity maps drawn ahead while the run went on (runout.plot_drafts.PlotDrafts)
+    drafts: object | None = None
 
     @property
     def channel(self) -> dict | None:

@@ -8,10 +8,13 @@ a long-running worker, and the host process's own matplotlib backend is left alo
 
 from __future__ import annotations
 
+import hashlib
+import io
 import math
 import numbers
 import os
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -25,7 +28,7 @@ from matplotlib.ticker import MaxNLocator
 from api_schemas.presets import seed_case
 from api_schemas.seed_reference import SeedCase
 from runout.record import FieldSeries, RunRecord
-from runout.writers.atomic import atomic_write
+from runout.writers.atomic import atomic_write, atomic_write_bytes
 
 PLOTS_DIR = "plots"
 DPI = 130
@@ -42,13 +45,20 @@ _TIME_CMAP = ListedColormap(
 )
 
 
+#: How every figure is rendered: PNG at DPI, cropped to its contents.
+SAVE_OPTIONS = {"dpi": DPI, "format": "png", "bbox_inches": "tight", "pad_inches": 0.12}
+
+
 def _save(fig: Figure, path: str | os.PathLike) -> Path:
     """Render `fig` to a PNG at `path` atomically, cropped to its contents."""
-    return atomic_write(
-        path,
-        lambda temp: fig.savefig(temp, dpi=DPI, format="png", bbox_inches="tight",
-                                 pad_inches=0.12),
-    )
+    return atomic_write(path, lambda temp: fig.savefig(temp, **SAVE_OPTIONS))
+
+
+def png_bytes(fig: Figure) -> bytes:
+    """The PNG `_save` would write for `fig`, in memory."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, **SAVE_OPTIONS)
+    return buffer.getvalue()
 
 
 def _colorbar(fig: Figure, ax, mappable, label: str, **options):
@@ -259,23 +269,65 @@ def max_over_frames(series) -> float:
     return float(max(tops)) if tops else math.nan
 
 
+@dataclass(frozen=True, eq=False)
+class VelocityMapInputs:
+    """Everything one velocity map is drawn from: maps of equal `digest` are the same PNG
+    (runout.plot_drafts draws them ahead from the frames as they come)."""
+
+    component: str  # "vy" or "vz"
+    peak: dict  # value_m_s, time_s, y_m, z_m
+    time_s: float  # of the frame drawn: the output time closest to the peak's
+    y_m: np.ndarray
+    z_m: np.ndarray
+    values_m_s: np.ndarray  # (Nz, Ny) the component at that frame
+    density_kg_m3: np.ndarray  # (Nz, Ny) at that frame
+    threshold_kg_m3: float  # MIN_DENSITY_FRACTION x the largest density of the series
+    seed_line: str | None  # the seed paper's value underneath, or None
+
+    def digest(self) -> str:
+        scalars = (self.component, sorted((k, float(v)) for k, v in self.peak.items()), float(self.time_s),
+                   float(self.threshold_kg_m3), self.seed_line)
+        h = hashlib.sha256(repr(scalars).encode())
+        for a in (self.y_m, self.z_m, self.values_m_s, self.density_kg_m3):
+            a = np.ascontiguousarray(a, dtype=np.float64)
+            h.update(repr(a.shape).encode())
+            h.update(a.tobytes())
+        return h.hexdigest()
+
+
+def velocity_map_inputs(fields: FieldSeries, peak: dict, component: str,
+                        seed: SeedCase | None = None) -> VelocityMapInputs:
+    """What the velocity map of `component` at its peak reads of a whole field series."""
+    frame = int(np.argmin(np.abs(fields.times_s - peak["time_s"])))
+    series = fields.vy_m_s if component == "vy" else fields.vz_m_s
+    return VelocityMapInputs(
+        component, dict(peak), float(fields.times_s[frame]), np.asarray(fields.y_m),
+        np.asarray(fields.z_m), np.asarray(series[frame]), np.asarray(fields.density_kg_m3[frame]),
+        MIN_DENSITY_FRACTION * max_over_frames(fields.density_kg_m3),
+        seed.peak_line(component) if seed is not None else None)
+
+
 def _velocity_map(
     fields: FieldSeries, peak: dict, component: str, path: str | os.PathLike,
     seed: SeedCase | None = None,
 ) -> Path:
     """One coarse-grained velocity map at the output time closest to the peak's time."""
-    return _save(velocity_figure(fields, peak, component, seed), path)
+    return _save(velocity_map_figure(velocity_map_inputs(fields, peak, component, seed)), path)
 
 
 def velocity_figure(fields: FieldSeries, peak: dict, component: str,
                     seed: SeedCase | None = None) -> Figure:
     """The figure of one velocity map, not yet rendered; with the seed paper's Table 2
     value of that component underneath when `seed` is given."""
-    frame = int(np.argmin(np.abs(fields.times_s - peak["time_s"])))
-    series = fields.vy_m_s if component == "vy" else fields.vz_m_s
-    threshold = MIN_DENSITY_FRACTION * max_over_frames(fields.density_kg_m3)
-    negligible = ~(fields.density_kg_m3[frame] >= threshold)
-    values = np.ma.masked_array(series[frame], mask=negligible | ~np.isfinite(series[frame]))
+    return velocity_map_figure(velocity_map_inputs(fields, peak, component, seed))
+
+
+def velocity_map_figure(inputs: VelocityMapInputs) -> Figure:
+    """The figure of one velocity map from its inputs, not yet rendered."""
+    component, peak, threshold = inputs.component, inputs.peak, inputs.threshold_kg_m3
+    y_m, z_m, density = inputs.y_m, inputs.z_m, inputs.density_kg_m3
+    negligible = ~(density >= threshold)
+    values = np.ma.masked_array(inputs.values_m_s, mask=negligible | ~np.isfinite(inputs.values_m_s))
     symbol = "$v_y$" if component == "vy" else "$v_z$"
     if component == "vz":  # diverging, centred on zero: up and down read at a glance
         limit = float(np.ma.max(np.ma.abs(values))) if values.count() else 1.0
@@ -285,16 +337,16 @@ def velocity_figure(fields: FieldSeries, peak: dict, component: str,
         norm = Normalize(float(values.min()), float(values.max())) if values.count() else None
     cmap = matplotlib.colormaps[cmap].with_extremes(bad="white")
 
-    occupied_y = fields.y_m[np.any(~negligible, axis=0)]
-    occupied_z = fields.z_m[np.any(~negligible, axis=1)]
-    y_edges, z_edges = _cell_edges(fields.y_m), _cell_edges(fields.z_m)
+    occupied_y = y_m[np.any(~negligible, axis=0)]
+    occupied_z = z_m[np.any(~negligible, axis=1)]
+    y_edges, z_edges = _cell_edges(y_m), _cell_edges(z_m)
     y_max = min(1.1 * occupied_y.max(), y_edges[-1]) if occupied_y.size else y_edges[-1]
     z_max = min(1.2 * occupied_z.max(), z_edges[-1]) if occupied_z.size else z_edges[-1]
     fig, ax = _geometry_figure(y_max, z_max)
     mesh = ax.pcolormesh(y_edges, z_edges, values, cmap=cmap, norm=norm, shading="flat")
     # outline of the material, since near-zero velocities are nearly white too
-    if fields.y_m.size > 1 and fields.z_m.size > 1 and 0 < values.count() < values.size:
-        ax.contour(fields.y_m, fields.z_m, fields.density_kg_m3[frame], levels=[threshold],
+    if y_m.size > 1 and z_m.size > 1 and 0 < values.count() < values.size:
+        ax.contour(y_m, z_m, density, levels=[threshold],
                    colors="0.35", linewidths=0.8)
     (marker,) = ax.plot(
         peak["y_m"], peak["z_m"], marker="*", ms=16, mfc="gold", mec="black", ls="none",
@@ -308,13 +360,13 @@ def velocity_figure(fields: FieldSeries, peak: dict, component: str,
     ax.set_facecolor("white")
     ax.set_xlabel("y [m]")
     ax.set_ylabel("z [m]")
-    ax.set_title(f"Coarse-grained {symbol} at t = {fields.times_s[frame]:.3f} s "
+    ax.set_title(f"Coarse-grained {symbol} at t = {inputs.time_s:.3f} s "
                  f"(time of peak {symbol})")
     ax.legend(handles=[marker, outline], loc="upper center", bbox_to_anchor=(0.5, -0.16), ncols=2,
               fontsize="small", frameon=False)
     _colorbar(fig, ax, mesh, f"{symbol} [m/s]")
-    if seed is not None:
-        ax.annotate(seed.peak_line(component), xy=(0.5, 0.0), xycoords="axes fraction",
+    if inputs.seed_line is not None:
+        ax.annotate(inputs.seed_line, xy=(0.5, 0.0), xycoords="axes fraction",
                     xytext=(0, -58), textcoords="offset points", ha="center", va="top",
                     fontsize="small", color="0.3", annotation_clip=False)
     return fig
@@ -330,14 +382,26 @@ def plot_velocity_maps(
     """
     if record.fields is None:
         raise ValueError("record has no fields")
-    return [draw() for _, draw in _velocity_map_tasks(record, peaks, Path(path_vy), Path(path_vz))]
+    return [draw() for _, draw, _ in _velocity_map_tasks(record, peaks, Path(path_vy), Path(path_vz))]
 
 
 def _velocity_map_tasks(record: RunRecord, peaks: dict | None, path_vy: Path, path_vz: Path):
-    """(path, draw) for each velocity map with a defined peak, v_y first."""
-    return [(path, lambda c=component, path=path: _velocity_map(record.fields, peaks[c], c, path,
-                                                                 _seed_of(record)))
-            for component, path in (("vy", path_vy), ("vz", path_vz)) if _peak_defined(peaks, component)]
+    """(path, draw, drawn ahead) for each velocity map with a defined peak, v_y first; a
+    map drawn ahead from the same inputs (record.drafts) is only written."""
+    tasks = []
+    for component, path in (("vy", path_vy), ("vz", path_vz)):
+        if not _peak_defined(peaks, component):
+            continue
+        drawn = None
+        if record.drafts is not None:
+            drawn = record.drafts.png_for(velocity_map_inputs(record.fields, peaks[component], component,
+                                                              _seed_of(record)))
+        if drawn is not None:
+            tasks.append((path, lambda path=path, drawn=drawn: atomic_write_bytes(path, drawn), True))
+        else:
+            tasks.append((path, lambda c=component, path=path: _velocity_map(
+                record.fields, peaks[c], c, path, _seed_of(record)), False))
+    return tasks
 
 
 def _peak_defined(peaks: dict | None, component: str) -> bool:
@@ -352,16 +416,17 @@ def _peak_defined(peaks: dict | None, component: str) -> bool:
     )
 
 
-def plot_tasks(record: RunRecord, out_dir: str | os.PathLike) -> list[tuple[Path, Callable[[], object]]]:
-    """The plots the record's outputs allow, as (path, draw) in their written order.
+def plot_tasks(record: RunRecord, out_dir: str | os.PathLike) -> list[tuple[Path, Callable[[], object], bool]]:
+    """The plots the record's outputs allow, as (path, draw, drawn ahead) in their written
+    order.
 
     run-out always; profiles when present; velocity maps when fields are present and a
     defined peak table is known (`record.peaks`, else `summary["peaks"]`).
     """
     out = Path(out_dir) / PLOTS_DIR
-    tasks = [(out / "runout.png", lambda: plot_runout(record, out / "runout.png"))]
+    tasks = [(out / "runout.png", lambda: plot_runout(record, out / "runout.png"), False)]
     if record.profiles is not None:
-        tasks.append((out / "profiles.png", lambda: plot_profiles(record, out / "profiles.png")))
+        tasks.append((out / "profiles.png", lambda: plot_profiles(record, out / "profiles.png"), False))
     if record.fields is not None:
         peaks = record.peaks if record.peaks is not None else record.summary.get("peaks")
         tasks += _velocity_map_tasks(record, peaks, out / "velocity_vy.png", out / "velocity_vz.png")
@@ -374,21 +439,24 @@ def write_plots(record: RunRecord, out_dir: str | os.PathLike, processes: int = 
     to out_dir.
 
     processes > 1 (a command-line run with a free core): a forked child draws the later
-    half (the velocity maps) while this process draws the run-out and profiles from memory
-    and then runs `meanwhile` (write_all: the ParaView files), about halving the wall time
-    of both (docs/benchmarks.md sections k and l). Both processes may read the streamed
-    frames of the still-open HDF5 file at once: HDF5 reads with pread, so the descriptor
-    they share has no offset to race on, and neither writes to it. A child that fails
-    leaves its plots to this process, which draws them again, so the files are those of a
-    serial write either way. `meanwhile` runs once in any case, after this process's plots.
+    half of the plots still to draw (the velocity maps, or the profiles when the maps were
+    drawn ahead) while this process draws the first half from memory, writes the maps drawn
+    ahead and then runs `meanwhile` (write_all: the ParaView files), about halving the wall
+    time of both (docs/benchmarks.md sections k, l and o). Both processes may read the
+    streamed frames of the still-open HDF5 file at once: HDF5 reads with pread, so the
+    descriptor they share has no offset to race on, and neither writes to it. A child that
+    fails leaves its plots to this process, which draws them again, so the files are those
+    of a serial write either way. `meanwhile` runs once in any case, after this process's
+    plots.
     """
     out = Path(out_dir)
     tasks = plot_tasks(record, out)
-    mine, theirs = tasks, []
-    if processes > 1 and len(tasks) > 1 and hasattr(os, "fork"):
-        mine, theirs = tasks[:len(tasks) // 2], tasks[len(tasks) // 2:]
+    ready = [(path, draw) for path, draw, ahead in tasks if ahead]
+    mine, theirs = [(path, draw) for path, draw, ahead in tasks if not ahead], []
+    if processes > 1 and len(mine) > 1 and hasattr(os, "fork"):
+        mine, theirs = mine[:len(mine) // 2], mine[len(mine) // 2:]
     child = _draw_in_child(theirs) if theirs else None
-    for _, draw in mine:
+    for _, draw in mine + ready:
         draw()
     if meanwhile is not None:
         meanwhile()
@@ -397,7 +465,7 @@ def write_plots(record: RunRecord, out_dir: str | os.PathLike, processes: int = 
         if status != 0 or not all(path.is_file() for path, _ in theirs):
             for _, draw in theirs:
                 draw()
-    return [path.relative_to(out).as_posix() for path, _ in tasks]
+    return [path.relative_to(out).as_posix() for path, _, _ in tasks]
 
 
 def _draw_in_child(tasks) -> int:

@@ -1,0 +1,82 @@
+"""Velocity maps drawn ahead while the run goes on (runout.plot_drafts) are written only
+where they were drawn from the inputs the end would draw from, so the files are those of
+drawing at the end, byte for byte; a draft gone stale (a later peak, a denser frame) is
+drawn again; and no helper thread outlives the job."""
+
+import threading
+
+import numpy as np
+
+from api_schemas import SimulationRequest
+from engine.observables.peaks import PeakTracker
+from runout.pipeline import run_request
+from runout.plot_drafts import DRAFT_AFTER_S, PlotDrafts
+from runout.writers import plots
+from runout.writers.h5md import read_result_h5
+from tests.runout.scenes import tiny
+
+MAPS = ("velocity_vy.png", "velocity_vz.png")
+
+
+def drafted_then_drawn(record, tmp_path, *, change=None):
+    """Feed the record's frames to PlotDrafts as the observers would; optionally `change`
+    the stored series afterwards; write the plots with and without the drafts."""
+    f = record.fields
+    tracker = PeakTracker(f.y_m, f.z_m, 0.0)
+    drafts = PlotDrafts(f.y_m, f.z_m, None)
+    for t in range(len(f.times_s)):
+        tracker.add(f.times_s[t], f.density_kg_m3[t], f.vy_m_s[t], f.vz_m_s[t])
+        drafts.offer(f.times_s[t], f.density_kg_m3[t], f.vy_m_s[t], f.vz_m_s[t], tracker.table(),
+                     tracker.max_density_kg_m3)
+    record.peaks = tracker.table()
+    if change is not None:
+        change(record)
+    used = []
+    real = drafts.png_for
+    drafts.png_for = lambda inputs: used.append(real(inputs) is not None) or real(inputs)
+    record.drafts = drafts
+    plots.write_plots(record, tmp_path / "ahead", processes=2)
+    drafts.close()
+    record.drafts = None
+    plots.write_plots(record, tmp_path / "end")
+    return used
+
+
+def test_a_map_drawn_ahead_is_the_map_drawn_at_the_end(make_record, tmp_path):
+    record = make_record(trajectories=False)
+    assert record.fields.times_s[-1] - DRAFT_AFTER_S > max(p["time_s"] for p in record.summary["peaks"].values())
+    assert drafted_then_drawn(record, tmp_path) == [True, True]
+    for name in MAPS:
+        assert (tmp_path / "ahead/plots" / name).read_bytes() == (tmp_path / "end/plots" / name).read_bytes()
+
+
+def test_a_stale_draft_is_drawn_again(make_record, tmp_path):
+    """A denser last frame moves the mask's threshold: both drafts are stale."""
+    def denser_last_frame(record):
+        f = record.fields
+        density = np.array(f.density_kg_m3)
+        density[-1] *= 1.5
+        f.density_kg_m3 = density
+
+    record = make_record(trajectories=False)
+    assert drafted_then_drawn(record, tmp_path, change=denser_last_frame) == [False, False]
+    for name in MAPS:
+        assert (tmp_path / "ahead/plots" / name).read_bytes() == (tmp_path / "end/plots" / name).read_bytes()
+
+
+def test_a_run_writes_its_drafts_and_leaves_no_helper(tmp_path, monkeypatch):
+    used = []
+    real = PlotDrafts.png_for
+    monkeypatch.setattr(PlotDrafts, "png_for", lambda self, inputs: used.append(
+        real(self, inputs) is not None) or real(self, inputs))
+    body = tiny()
+    body["run"].update(end_time_s=1.0, stop_at_rest=False)  # the densest frame at 0.5 s
+    summary = run_request(SimulationRequest.model_validate(body), tmp_path / "run", plot_processes=2)
+    assert used == [True, True]
+    assert not [t.name for t in threading.enumerate() if t.name.startswith("plot-drafts")]
+    # the same maps drawn afresh from the result file
+    record = read_result_h5(tmp_path / "run" / "result.h5")
+    record.peaks = summary["peaks"]
+    plots.write_plots(record, tmp_path / "again")
+    for name in MAPS:
+        assert (tmp_path / "run/plots" / name).read_bytes() == (tmp_path / "again/plots" / name).read_bytes()
