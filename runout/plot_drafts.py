@@ -5,29 +5,46 @@ A velocity map shows the frame of its component's peak, and a collapse reaches i
 long before its deposit stops (paper-mono-a1.1: v_z at 0.2 s and v_y at 0.3 s of a run
 that stops at about 1.2-1.5 s). So once a frame has held a component's peak, and the
 series' largest density (the scale of the map's mask) has stood, for DRAFT_AFTER_S of
-simulated time, a helper thread draws that map from the frame in memory. At the end `runout.writers.plots` computes the
+simulated time, a forked process draws that map from the frame in memory. At the end `runout.writers.plots` computes the
 map's inputs from the stored series (`VelocityMapInputs.digest`: the frame's arrays, the
 peak, the mask's threshold, the seed paper's line) and writes the draft only where they
 are the draft's, so the file is bitwise the one it would draw; otherwise it draws as
 before. A later peak or a denser frame makes the draft stale, and it is drawn again, at
-most MAX_DRAFTS times a component. Drawing ahead takes the free core's time, not the
-run's: about 0.4-0.9 s of the seed case's wall time (docs/benchmarks.md section o).
+most MAX_DRAFTS times a component.
+
+A process, not a thread: matplotlib holds the GIL through its drawing, C parts included,
+and a drawing thread slowed the step loop by more than the drafts saved at the end
+(docs/benchmarks.md section o). The observers' thread forks once the plotting module is
+imported (never mid-import), and the child only draws from the arrays it was given into
+a file of its own, then leaves with os._exit: it touches no lock, file or thread of the
+run's. Where there is no fork, nothing is drawn ahead.
 """
 
 from __future__ import annotations
 
 import math
-from concurrent.futures import Future, ThreadPoolExecutor
+import os
+import signal
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
-
-from .gil import restore_switch_interval, shorten_switch_interval
 
 #: Simulated time a frame must have held a peak before its map is drawn ahead.
 DRAFT_AFTER_S = 0.2
 #: Most maps drawn ahead for one component in one run.
 MAX_DRAFTS = 2
 COMPONENTS = ("vy", "vz")
+
+
+@dataclass
+class _Draft:
+    state: tuple  # (peak frame's time, mask threshold) it was drawn for
+    digest: str  # of its VelocityMapInputs
+    pid: int | None  # the drawing child, until reaped
+    path: Path  # where the child writes the PNG
+    png: bytes | None = None
 
 
 class PlotDrafts:
@@ -38,11 +55,10 @@ class PlotDrafts:
         self.z_m = np.array(z_m, dtype=np.float64)
         self.seed_lines = seed_lines
         self._peak_frames: dict[str, tuple] = {}  # component -> (time_s, values, density, peak)
-        self._drafts: dict[str, tuple[tuple, Future]] = {}  # component -> (what it drew, (digest, png))
+        self._drafts: dict[str, _Draft] = {}
         self._drawn = {c: 0 for c in COMPONENTS}
         self._max_density_kg_m3 = math.nan  # the largest density so far, and since when
         self._max_density_since_s = math.nan
-        self._helper: ThreadPoolExecutor | None = None
 
     def offer(self, time_s: float, density: np.ndarray, vy: np.ndarray, vz: np.ndarray,
               peaks: dict, max_density_kg_m3: float) -> None:
@@ -54,58 +70,81 @@ class PlotDrafts:
             if peak.get("time_s") == time_s:
                 self._peak_frames[component] = (time_s, np.array(values, dtype=np.float64),
                                                 np.array(density, dtype=np.float64), dict(peak))
-        if not math.isfinite(max_density_kg_m3):
+        if not math.isfinite(max_density_kg_m3) or not hasattr(os, "fork"):
             return
         if max_density_kg_m3 != self._max_density_kg_m3:  # the mask's scale moved
             self._max_density_kg_m3, self._max_density_since_s = max_density_kg_m3, time_s
         if time_s - self._max_density_since_s < DRAFT_AFTER_S:
             return
-        from .writers.plots import MIN_DENSITY_FRACTION
+        from .writers.plots import MIN_DENSITY_FRACTION, VelocityMapInputs
 
         threshold = MIN_DENSITY_FRACTION * max_density_kg_m3
         for component, (peak_time, values, dens, peak) in self._peak_frames.items():
             state = (peak_time, threshold)
             drafted = self._drafts.get(component)
-            if (time_s - peak_time < DRAFT_AFTER_S or (drafted is not None and drafted[0] == state)
+            if (time_s - peak_time < DRAFT_AFTER_S or (drafted is not None and drafted.state == state)
                     or self._drawn[component] >= MAX_DRAFTS):
                 continue
             self._drawn[component] += 1
+            if drafted is not None:
+                _discard(drafted, kill=True)
             line = self.seed_lines.get(component) if self.seed_lines else None
-            self._drafts[component] = (state, self._submit(component, peak, peak_time, values, dens,
-                                                           threshold, line))
-
-    def _submit(self, component, peak, time_s, values, density, threshold, line) -> Future:
-        if self._helper is None:
-            self._helper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="plot-drafts")
-            shorten_switch_interval()  # the run's thread gets the GIL back promptly
-        return self._helper.submit(_draw, component, peak, time_s, self.y_m, self.z_m, values, density,
-                                   threshold, line)
+            inputs = VelocityMapInputs(component, peak, peak_time, self.y_m, self.z_m, values, dens,
+                                       threshold, line)
+            self._drafts[component] = _draw_in_child(inputs, state)
 
     def png_for(self, inputs) -> bytes | None:
         """The PNG drawn ahead from exactly these inputs (plots.VelocityMapInputs), or None;
         waits for a draft still being drawn."""
-        drafted = self._drafts.get(inputs.component)
-        if drafted is None:
+        draft = self._drafts.get(inputs.component)
+        if draft is None:
             return None
-        try:
-            digest, png = drafted[1].result()
-        except Exception:  # noqa: BLE001 (a draft that failed is drawn again at the end, which reports it)
-            return None
-        return png if digest == inputs.digest() else None
+        _collect(draft)
+        return draft.png if draft.digest == inputs.digest() else None
 
     def close(self) -> None:
-        """Wait for the drafts being drawn and stop the helper thread (idempotent)."""
-        if self._helper is not None:
-            self._helper.shutdown(wait=True)
-            self._helper = None
-            restore_switch_interval()
+        """End every drawing child (the plots are written, or never will be), reap it and
+        remove its file (idempotent)."""
+        for draft in self._drafts.values():
+            _discard(draft, kill=True)
 
     def __getstate__(self) -> dict:
         raise TypeError("PlotDrafts do not pickle: a checkpoint drops them")
 
 
-def _draw(component, peak, time_s, y_m, z_m, values, density, threshold, line) -> tuple[str, bytes]:
-    from .writers.plots import VelocityMapInputs, png_bytes, velocity_map_figure
+def _draw_in_child(inputs, state: tuple) -> _Draft:
+    """Fork a child that draws `inputs` into a temporary PNG and leaves at once."""
+    from .writers.plots import png_bytes, velocity_map_figure
 
-    inputs = VelocityMapInputs(component, peak, time_s, y_m, z_m, values, density, threshold, line)
-    return inputs.digest(), png_bytes(velocity_map_figure(inputs))
+    fd, name = tempfile.mkstemp(prefix="runout-draft-", suffix=".png")
+    os.close(fd)
+    pid = os.fork()
+    if pid == 0:
+        status = 1
+        try:
+            os.nice(19)  # idle time only: the run's threads come first on a busy core
+            Path(name).write_bytes(png_bytes(velocity_map_figure(inputs)))
+            status = 0
+        finally:
+            os._exit(status)
+    return _Draft(state, inputs.digest(), pid, Path(name))
+
+
+def _collect(draft: _Draft) -> None:
+    """Wait for the draft's child; keep its PNG if it drew one."""
+    if draft.pid is not None:
+        _, status = os.waitpid(draft.pid, 0)
+        draft.pid = None
+        if status == 0:
+            draft.png = draft.path.read_bytes() or None
+        draft.path.unlink(missing_ok=True)
+
+
+def _discard(draft: _Draft, *, kill: bool) -> None:
+    if draft.pid is not None and kill:
+        try:
+            os.kill(draft.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    _collect(draft)
+    draft.path.unlink(missing_ok=True)

@@ -1,9 +1,7 @@
 """Velocity maps drawn ahead while the run goes on (runout.plot_drafts) are written only
 where they were drawn from the inputs the end would draw from, so the files are those of
 drawing at the end, byte for byte; a draft gone stale (a later peak, a denser frame) is
-drawn again; and no helper thread outlives the job."""
-
-import threading
+drawn again; and no drawing child or file outlives the job."""
 
 import numpy as np
 
@@ -64,16 +62,17 @@ def test_a_stale_draft_is_drawn_again(make_record, tmp_path):
         assert (tmp_path / "ahead/plots" / name).read_bytes() == (tmp_path / "end/plots" / name).read_bytes()
 
 
-def test_a_run_writes_its_drafts_and_leaves_no_helper(tmp_path, monkeypatch):
-    used = []
+def test_a_run_writes_its_drafts_and_leaves_no_child_behind(tmp_path, monkeypatch):
+    used, drafts = [], []
     real = PlotDrafts.png_for
-    monkeypatch.setattr(PlotDrafts, "png_for", lambda self, inputs: used.append(
+    monkeypatch.setattr(PlotDrafts, "png_for", lambda self, inputs: drafts.append(self) or used.append(
         real(self, inputs) is not None) or real(self, inputs))
     body = tiny()
     body["run"].update(end_time_s=1.0, stop_at_rest=False)  # the densest frame at 0.5 s
     summary = run_request(SimulationRequest.model_validate(body), tmp_path / "run", plot_processes=2)
     assert used == [True, True]
-    assert not [t.name for t in threading.enumerate() if t.name.startswith("plot-drafts")]
+    for draft in drafts[0]._drafts.values():
+        assert draft.pid is None and not draft.path.exists()
     # the same maps drawn afresh from the result file
     record = read_result_h5(tmp_path / "run" / "result.h5")
     record.peaks = summary["peaks"]
