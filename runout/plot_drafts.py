@@ -87,26 +87,32 @@ class PlotDrafts:
                 continue
             self._drawn[component] += 1
             if drafted is not None:
-                _discard(drafted, kill=True)
+                _end(drafted)
             line = self.seed_lines.get(component) if self.seed_lines else None
             inputs = VelocityMapInputs(component, peak, peak_time, self.y_m, self.z_m, values, dens,
                                        threshold, line)
             self._drafts[component] = _draw_in_child(inputs, state)
 
     def png_for(self, inputs) -> bytes | None:
-        """The PNG drawn ahead from exactly these inputs (plots.VelocityMapInputs), or None;
-        waits for a draft still being drawn."""
+        """The PNG drawn ahead from exactly these inputs (plots.VelocityMapInputs), or None.
+        A draft still being drawn is ended and drawn at the end instead: at nice 19 on a
+        worker whose cores are busy with other jobs it could take arbitrarily long."""
         draft = self._drafts.get(inputs.component)
         if draft is None:
             return None
-        _collect(draft)
+        _collect(draft, wait=False)
         return draft.png if draft.digest == inputs.digest() else None
+
+    def wait(self) -> None:
+        """Wait until every draft is drawn (for a caller that can afford it, as the tests)."""
+        for draft in self._drafts.values():
+            _collect(draft)
 
     def close(self) -> None:
         """End every drawing child (the plots are written, or never will be), reap it and
         remove its file (idempotent)."""
         for draft in self._drafts.values():
-            _discard(draft, kill=True)
+            _end(draft)
 
     def __getstate__(self) -> dict:
         raise TypeError("PlotDrafts do not pickle: a checkpoint drops them")
@@ -130,21 +136,28 @@ def _draw_in_child(inputs, state: tuple) -> _Draft:
     return _Draft(state, inputs.digest(), pid, Path(name))
 
 
-def _collect(draft: _Draft) -> None:
-    """Wait for the draft's child; keep its PNG if it drew one."""
+def _collect(draft: _Draft, *, wait: bool = True) -> None:
+    """Reap the draft's child (waiting for it, or ending it if it has not finished) and
+    keep its PNG if it drew one."""
+    if draft.pid is None:
+        return
+    pid, status = os.waitpid(draft.pid, 0 if wait else os.WNOHANG)
+    if pid == 0:  # still drawing
+        _end(draft)
+        return
+    draft.pid = None
+    if status == 0:
+        draft.png = draft.path.read_bytes() or None
+    draft.path.unlink(missing_ok=True)
+
+
+def _end(draft: _Draft) -> None:
+    """End the draft's child if it is still drawing, reap it, remove its file."""
     if draft.pid is not None:
-        _, status = os.waitpid(draft.pid, 0)
-        draft.pid = None
-        if status == 0:
-            draft.png = draft.path.read_bytes() or None
-        draft.path.unlink(missing_ok=True)
-
-
-def _discard(draft: _Draft, *, kill: bool) -> None:
-    if draft.pid is not None and kill:
         try:
             os.kill(draft.pid, signal.SIGKILL)
-        except ProcessLookupError:
+        except ProcessLookupError:  # already gone; reaped below
             pass
-    _collect(draft)
+        os.waitpid(draft.pid, 0)
+        draft.pid = None
     draft.path.unlink(missing_ok=True)

@@ -1,7 +1,10 @@
 """Velocity maps drawn ahead while the run goes on (runout.plot_drafts) are written only
 where they were drawn from the inputs the end would draw from, so the files are those of
 drawing at the end, byte for byte; a draft gone stale (a later peak, a denser frame) is
-drawn again; and no drawing child or file outlives the job."""
+drawn again; a draft still being drawn at the end is ended and the map drawn there; and no
+drawing child or file outlives the job."""
+
+import time
 
 import numpy as np
 
@@ -16,9 +19,10 @@ from tests.runout.scenes import tiny
 MAPS = ("velocity_vy.png", "velocity_vz.png")
 
 
-def drafted_then_drawn(record, tmp_path, *, change=None):
+def drafted_then_drawn(record, tmp_path, *, change=None, wait=True):
     """Feed the record's frames to PlotDrafts as the observers would; optionally `change`
-    the stored series afterwards; write the plots with and without the drafts."""
+    the stored series afterwards; write the plots with the drafts (once they are drawn,
+    if `wait`) and without them."""
     f = record.fields
     tracker = PeakTracker(f.y_m, f.z_m, 0.0)
     drafts = PlotDrafts(f.y_m, f.z_m, None)
@@ -29,12 +33,16 @@ def drafted_then_drawn(record, tmp_path, *, change=None):
     record.peaks = tracker.table()
     if change is not None:
         change(record)
+    if wait:
+        drafts.wait()
     used = []
     real = drafts.png_for
     drafts.png_for = lambda inputs: used.append(real(inputs) is not None) or real(inputs)
     record.drafts = drafts
     plots.write_plots(record, tmp_path / "ahead", processes=2)
     drafts.close()
+    for draft in drafts._drafts.values():
+        assert draft.pid is None and not draft.path.exists()
     record.drafts = None
     plots.write_plots(record, tmp_path / "end")
     return used
@@ -62,11 +70,30 @@ def test_a_stale_draft_is_drawn_again(make_record, tmp_path):
         assert (tmp_path / "ahead/plots" / name).read_bytes() == (tmp_path / "end/plots" / name).read_bytes()
 
 
+def test_a_draft_still_being_drawn_at_the_end_is_ended_and_drawn_there(make_record, tmp_path, monkeypatch):
+    def slow(fig):
+        time.sleep(60)
+        return real_png(fig)
+
+    real_png = plots.png_bytes
+    monkeypatch.setattr(plots, "png_bytes", slow)  # what the drafts' children render with
+    record = make_record(trajectories=False)
+    assert drafted_then_drawn(record, tmp_path, wait=False) == [False, False]  # ended, not waited for
+    for name in MAPS:
+        assert (tmp_path / "ahead/plots" / name).read_bytes() == (tmp_path / "end/plots" / name).read_bytes()
+
+
 def test_a_run_writes_its_drafts_and_leaves_no_child_behind(tmp_path, monkeypatch):
     used, drafts = [], []
     real = PlotDrafts.png_for
-    monkeypatch.setattr(PlotDrafts, "png_for", lambda self, inputs: drafts.append(self) or used.append(
-        real(self, inputs) is not None) or real(self, inputs))
+
+    def ready_then_used(self, inputs):  # waits: the test must not depend on the machine's speed
+        self.wait()
+        drafts.append(self)
+        used.append(real(self, inputs) is not None)
+        return real(self, inputs)
+
+    monkeypatch.setattr(PlotDrafts, "png_for", ready_then_used)
     body = tiny()
     body["run"].update(end_time_s=1.0, stop_at_rest=False)  # the densest frame at 0.5 s
     summary = run_request(SimulationRequest.model_validate(body), tmp_path / "run", plot_processes=2)
