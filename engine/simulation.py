@@ -153,9 +153,8 @@ class Simulation:
     def _pack_particles(self, position_m, velocity_m_s, angular_velocity_rad_s, radius_m) -> None:
         """pos, vel, omg and rad as views of one record a particle (PARTICLE_RECORD): a
         contact reads all four of both particles, and in one record they share one or two
-        cache lines instead of four. The same bits; steps 7% faster at N = 1e4 and 1e5 and
-        15% in the seed's flowing channel (N = 500) than four arrays (docs/benchmarks.md
-        section o)."""
+        cache lines instead of four. The same bits, and 1-3% faster a step than four
+        contiguous arrays (N = 500 to 1e5, docs/benchmarks.md section o)."""
         n = len(radius_m)
         record = np.empty((n, PARTICLE_RECORD))
         record[:, POS] = position_m

@@ -216,6 +216,7 @@ def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_s
                               rest=rest_criterion(request), stop_at_rest=request.run.stop_at_rest)
     except BaseException:
         obs.drain(raise_errors=False)  # before the caller discards the frames file it writes
+        obs.close_drafts()  # no child nor file left behind by a failed run
         raise
     obs.drain()
     energy = {"at_release_j": released, **{f"final_{k}": v for k, v in sim.energy_terms().items()}}
