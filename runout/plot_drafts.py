@@ -124,13 +124,18 @@ def _draw_in_child(inputs, state: tuple) -> _Draft:
 
     fd, name = tempfile.mkstemp(prefix="runout-draft-", suffix=".png")
     os.close(fd)
+    parent = os.getpid()
     pid = os.fork()
     if pid == 0:
         status = 1
         try:
             os.nice(19)  # idle time only: the run's threads come first on a busy core
-            Path(name).write_bytes(png_bytes(velocity_map_figure(inputs)))
-            status = 0
+            png = png_bytes(velocity_map_figure(inputs))
+            if os.getppid() == parent:
+                Path(name).write_bytes(png)
+                status = 0
+            else:  # the run's process was killed: nobody will read or remove the file
+                Path(name).unlink(missing_ok=True)
         finally:
             os._exit(status)
     return _Draft(state, inputs.digest(), pid, Path(name))
