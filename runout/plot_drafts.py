@@ -120,25 +120,21 @@ class PlotDrafts:
 
 def _draw_in_child(inputs, state: tuple) -> _Draft:
     """Fork a child that draws `inputs` into a temporary PNG and leaves at once."""
-    from .writers.plots import png_bytes, velocity_map_figure
+    from .writers.plots import png_bytes, run_in_child, velocity_map_figure
 
     fd, name = tempfile.mkstemp(prefix="runout-draft-", suffix=".png")
     os.close(fd)
     parent = os.getpid()
-    pid = os.fork()
-    if pid == 0:
-        status = 1
-        try:
-            os.nice(19)  # idle time only: the run's threads come first on a busy core
-            png = png_bytes(velocity_map_figure(inputs))
-            if os.getppid() == parent:
-                Path(name).write_bytes(png)
-                status = 0
-            else:  # the run's process was killed: nobody will read or remove the file
-                Path(name).unlink(missing_ok=True)
-        finally:
-            os._exit(status)
-    return _Draft(state, inputs.digest(), pid, Path(name))
+
+    def draw() -> None:
+        os.nice(19)  # idle time only: the run's threads come first on a busy core
+        png = png_bytes(velocity_map_figure(inputs))
+        if os.getppid() != parent:  # the run's process was killed: nobody will read the file
+            Path(name).unlink(missing_ok=True)
+            raise SystemExit(1)
+        Path(name).write_bytes(png)
+
+    return _Draft(state, inputs.digest(), run_in_child(draw), Path(name))
 
 
 def _collect(draft: _Draft, *, wait: bool = True) -> None:

@@ -392,15 +392,16 @@ def _velocity_map_tasks(record: RunRecord, peaks: dict | None, path_vy: Path, pa
     for component, path in (("vy", path_vy), ("vz", path_vz)):
         if not _peak_defined(peaks, component):
             continue
-        drawn = None
-        if record.drafts is not None:
-            drawn = record.drafts.png_for(velocity_map_inputs(record.fields, peaks[component], component,
-                                                              _seed_of(record)))
-        if drawn is not None:
-            tasks.append((path, lambda path=path, drawn=drawn: atomic_write_bytes(path, drawn), True))
-        else:
+        if record.drafts is None:
             tasks.append((path, lambda c=component, path=path: _velocity_map(
                 record.fields, peaks[c], c, path, _seed_of(record)), False))
+            continue
+        inputs = velocity_map_inputs(record.fields, peaks[component], component, _seed_of(record))
+        drawn = record.drafts.png_for(inputs)
+        if drawn is not None:
+            tasks.append((path, lambda path=path, drawn=drawn: atomic_write_bytes(path, drawn), True))
+        else:  # drawn from the inputs read for the comparison, not read again
+            tasks.append((path, lambda path=path, inputs=inputs: _save(velocity_map_figure(inputs), path), False))
     return tasks
 
 
@@ -469,14 +470,19 @@ def write_plots(record: RunRecord, out_dir: str | os.PathLike, processes: int = 
 
 
 def _draw_in_child(tasks) -> int:
-    """Fork a child that draws `tasks` and exits at once (no interpreter teardown, no
-    handler of the parent's, no flush of its open HDF5 files): its pid."""
+    """Fork a child that draws `tasks` and exits at once: its pid (run_in_child)."""
+    return run_in_child(lambda: [draw() for _, draw in tasks])
+
+
+def run_in_child(work: Callable[[], object]) -> int:
+    """Fork a child that runs `work` and exits at once, with status 0 if `work` returned
+    (no interpreter teardown, no handler of the parent's, no flush of its open HDF5
+    files): its pid. Also runout.plot_drafts' drawing children."""
     pid = os.fork()
     if pid == 0:
         status = 1
         try:
-            for _, draw in tasks:
-                draw()
+            work()
             status = 0
         finally:
             os._exit(status)
