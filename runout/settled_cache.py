@@ -6,8 +6,9 @@ and the engine's code, so it is stored under the SHA-256 of exactly those (the e
 by the hash of its source files, the numpy/numba versions and the machine code numba
 makes on this host: workers of other CPUs sharing the artifacts round differently) as a
 pickle of the released `engine.column.PreparedColumn`, the same object a checkpoint
-carries. Continuing from an unpickled column is bitwise the same run (tests/runout/test_settled_cache.py): a
-cached request gives the same result as a fresh one, but for the time it took.
+carries. Continuing from an unpickled column is bitwise the same run
+(tests/runout/test_settled_cache.py): a cached request gives the same result as a fresh
+one, but for the time it took.
 
 Where: `RUNOUT_SETTLED_CACHE_DIR` (the CLI's default `~/.cache/runout/settled`; the
 service's workers use `<artifacts>/settled`), at most `RUNOUT_SETTLED_CACHE_BYTES`
