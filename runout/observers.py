@@ -44,7 +44,7 @@ class Observers:
     only into the running peak table: memory does not grow with the frame count."""
 
     def __init__(self, request: SimulationRequest, sim: Simulation, channel: Channel, fields_needed: bool,
-                 stream=None, *, draft_plots: bool = False):
+                 stream=None, *, draft_plots: bool = False, paraview_dir=None):
         self.request = request
         self.stream = stream
         self.sim = sim
@@ -78,11 +78,26 @@ class Observers:
             seed = seed_case(request.as_json())
             self.drafts = PlotDrafts(self.field_y, self.field_z,
                                      {c: seed.peak_line(c) for c in COMPONENTS} if seed else None)
+        if paraview_dir is not None and stream is not None:
+            self.paraview = self._paraview_ahead(paraview_dir)
+
+    def _paraview_ahead(self, out_dir):
+        """The ParaView frames of the streamed series, written as they come (vtk_ahead)."""
+        from runout.writers.vtk import fields_plane_x_m
+        from runout.writers.vtk_ahead import ParaViewAhead
+
+        fields = None
+        if self.fields_needed and "fields" in self.request.outputs:
+            fields = (self.field_y, self.field_z, fields_plane_x_m({"width_m": self.channel.width_m}),
+                      self.peaks.min_density_kg_m3)
+        radius = self.sim.rad.copy() if self.request.trajectory_interval_s() is not None else None
+        return ParaViewAhead(out_dir, fields=fields, radius_m=radius)
 
     # -- the helper thread (started by the first trigger, stopped by drain) ------------
     _helper: ThreadPoolExecutor | None = None  # class defaults: also for unpickled observers
     _pending: deque[Future] | None = None
     drafts: PlotDrafts | None = None  # velocity maps drawn ahead (none after a checkpoint)
+    paraview = None  # ParaView frames written ahead (vtk_ahead; none after a checkpoint)
 
     def _submit(self, measure, snap: Snapshot) -> None:
         if self._helper is None:
@@ -115,6 +130,7 @@ class Observers:
         state.pop("_pending", None)
         state.pop("_helper", None)
         state.pop("drafts", None)
+        state.pop("paraview", None)
         return state
 
     def close_drafts(self) -> None:
@@ -151,6 +167,8 @@ class Observers:
                                   self.peaks.max_density_kg_m3)
             if self.stream is not None and "fields" in self.request.outputs:
                 self.stream.append_fields(snap.time_s, self.field_y, self.field_z, *f)
+                if self.paraview is not None:
+                    self.paraview.append_fields(snap.time_s, *f)
 
     def trajectory(self, snap: Snapshot) -> None:
         if self.stream is not None:
@@ -159,6 +177,9 @@ class Observers:
     def _write_particles(self, snap: Snapshot) -> None:
         self.stream.append_particles(snap.step, snap.time_s, snap.position_m, snap.velocity_m_s,
                                      snap.angular_velocity_rad_s)
+        if self.paraview is not None:
+            self.paraview.append_particles(snap.time_s, snap.position_m, snap.velocity_m_s,
+                                           snap.angular_velocity_rad_s)
 
     # -- derived ------------------------------------------------------------------------
     def field_series(self) -> FieldSeries | None:

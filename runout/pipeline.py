@@ -32,6 +32,7 @@ from .plan import Plan, engine_law, engine_psd, particle_count, plan, scene_laws
 from .record import ProfileSeries, RunRecord
 from . import cores, settled_cache
 from .writers.h5frames import FrameStream
+from .writers.vtk_ahead import remove_stage
 from .summary import build_summary
 
 __all__ = ["Cancelled", "SimulationFailed", "Progress", "Plan", "plan", "run_request", "warm_up",
@@ -172,7 +173,7 @@ def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_s
              should_cancel: Callable[[], bool] | None = None,
              resume: InProgress | None = None,
              save: Callable[[InProgress], None] | None = None,
-             stream=None, draft_plots: bool = False) -> Outcome:
+             stream=None, draft_plots: bool = False, paraview_dir: Path | None = None) -> Outcome:
     """Fill, settle, release and collapse one column; observers as the request asks.
 
     With `resume`, go on from a checkpointed collapse instead; `save` is offered a
@@ -180,6 +181,8 @@ def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_s
     `stream` (a FrameStream) receives the field and particle frames of a stored run.
     `draft_plots`: this process plots the run's velocity maps, so draw them ahead
     (runout.plot_drafts; the caller closes `observers.close_drafts()`).
+    `paraview_dir`: the output folder, where the ParaView frames of `stream`'s series are
+    written as they come (runout.writers.vtk_ahead).
     """
     channel = request_channel(request)
 
@@ -192,7 +195,7 @@ def simulate(request: SimulationRequest, the_plan: Plan, seed: int, *, outputs_s
         settling_steps = column.sim.steps
         column.sim.reset_overlap_record()
         obs = Observers(request, column.sim, channel, request.computes_fields, stream=stream,
-                        draft_plots=draft_plots)
+                        draft_plots=draft_plots, paraview_dir=paraview_dir)
         sim = column.sim
         released = sim.kinetic_energy_j() + sim.potential_energy_j() + sim.elastic_energy_j()
         start_step = 0
@@ -283,7 +286,8 @@ def run_request(
                                should_cancel=should_cancel, resume=resume,
                                save=save if checkpoint is not None else None,
                                stream=stream if kind == "main" else None,
-                               draft_plots=kind == "main" and write_files)
+                               draft_plots=kind == "main" and write_files,
+                               paraview_dir=out_dir if kind == "main" else None)
             outcomes[kind].append(outcome)
             done_before[0] += outcome.sim.steps
             stepping_wall[0] += outcome.sim.stepping_wall_s
@@ -295,6 +299,8 @@ def run_request(
         if checkpoint is None:  # a job's checkpointer removes its frames file when the job ends
             for s in {id(x): x for x in [stream, *_streams(outcomes)] if x is not None}.values():
                 s.discard()
+        if stream is not None:
+            remove_stage(out_dir)  # the ParaView frames written ahead
         raise
     finally:
         for outcome in outcomes["main"]:
@@ -422,6 +428,7 @@ def _record(request: SimulationRequest, main: Outcome, summary: dict) -> RunReco
         runout_m=np.array(obs.runout), front_m=np.array(obs.front), furthest_m=np.array(obs.furthest),
         energies={k: np.array(v) for k, v in obs.energy.items()},
         profiles=prof, fields=fields, trajectories=traj, frames=obs.stream, drafts=obs.drafts,
+        paraview_ahead=obs.paraview,
         steps=np.array(obs.steps, dtype=np.int64), peaks=main.peaks).validate()
 
 

@@ -116,6 +116,8 @@ class RunRecord:
     frames: object | None = None
     # velocity maps drawn ahead while the run went on (runout.plot_drafts.PlotDrafts)
     drafts: object | None = None
+    # ParaView frames written while the run went on (runout.writers.vtk_ahead.ParaViewAhead)
+    paraview_ahead: object | None = None
 
     @property
     def channel(self) -> dict | None:

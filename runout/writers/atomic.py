@@ -72,6 +72,15 @@ def move_into_place(temp: Path, target: Path) -> None:
     _fsync_path(target.parent, directory=True)
 
 
+def move_flushed_into(directory: Path, names: list[str], source: Path) -> None:
+    """Rename files that atomic_write finished (complete and flushed) from `source` into
+    `directory` under the same names, then flush `directory` once: each file appears whole."""
+    directory.mkdir(parents=True, exist_ok=True)
+    for name in names:
+        os.replace(source / name, directory / name)
+    _fsync_path(directory, directory=True)
+
+
 def atomic_write(path: str | os.PathLike, writer_fn: Callable[[Path], object]) -> Path:
     """Call `writer_fn(temp_path)` and atomically move the result to `path`; return it."""
     with atomic_path(path) as temp:

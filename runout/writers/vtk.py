@@ -173,21 +173,24 @@ def collection_pvd(times_s: np.ndarray, file_names: list[str]) -> bytes:
     return ("\n".join(lines) + "\n").encode("ascii")
 
 
-def write_vtk(trajectories: TrajectorySeries, out_dir: str | os.PathLike) -> list[str]:
-    """Write out_dir/paraview/*.vtp and the .pvd index (last); return paths relative to out_dir."""
+def write_vtk(trajectories: TrajectorySeries, out_dir: str | os.PathLike, *, ahead=None) -> list[str]:
+    """Write out_dir/paraview/*.vtp and the .pvd index (last); return paths relative to
+    out_dir. `ahead`: as write_fields'."""
     trajectories.validate()
     out = Path(out_dir)
-    names = [FRAME_PATTERN.format(index=i) for i in range(len(trajectories.time_s))]
-    for i, name in enumerate(names):
-        atomic_write_bytes(
-            out / PARAVIEW_DIR / name,
-            frame_vtp(
-                trajectories.position_m[i],
-                trajectories.velocity_m_s[i],
-                trajectories.angular_velocity_rad_s[i],
-                trajectories.radius_m,
-            ),
-        )
+    names = ahead.adopt_particles(out, trajectories.time_s, trajectories.radius_m) if ahead is not None else None
+    if names is None:
+        names = [FRAME_PATTERN.format(index=i) for i in range(len(trajectories.time_s))]
+        for i, name in enumerate(names):
+            atomic_write_bytes(
+                out / PARAVIEW_DIR / name,
+                frame_vtp(
+                    trajectories.position_m[i],
+                    trajectories.velocity_m_s[i],
+                    trajectories.angular_velocity_rad_s[i],
+                    trajectories.radius_m,
+                ),
+            )
     atomic_write_bytes(out / PARAVIEW_DIR / INDEX_NAME, collection_pvd(trajectories.time_s, names))
     return [f"{PARAVIEW_DIR}/{name}" for name in [*names, INDEX_NAME]]
 
@@ -229,21 +232,31 @@ def field_vti(y_m: np.ndarray, z_m: np.ndarray, x_m: float, frame: dict[str, np.
     ])
 
 
+def field_frame_vti(y_m: np.ndarray, z_m: np.ndarray, x_m: float, time_s: float,
+                    peak_min_density_kg_m3: float | None, frame: dict[str, np.ndarray]) -> bytes:
+    """The .vti of one field frame of a series: field_vti with its time and density mask."""
+    field_data = {"TimeValue": float(time_s)}
+    if peak_min_density_kg_m3 is not None:
+        field_data["peak_min_density_kg_m3"] = float(peak_min_density_kg_m3)
+    return field_vti(y_m, z_m, x_m, {key: np.asarray(frame[key]) for key in FIELD_NAMES}, field_data)
+
+
 def write_fields(fields: FieldSeries, out_dir: str | os.PathLike, *, x_m: float = 0.0,
-                 peak_min_density_kg_m3: float | None = None) -> list[str]:
+                 peak_min_density_kg_m3: float | None = None, ahead=None) -> list[str]:
     """Write out_dir/paraview/fields_*.vti and fields.pvd (last), reading one frame at a
-    time; return the paths relative to out_dir."""
+    time; return the paths relative to out_dir. `ahead` (runout.writers.vtk_ahead.
+    ParaViewAhead): frames written during the run, moved into place where they are these."""
     fields.validate()
     out = Path(out_dir)
     y_m, z_m = _f8(fields.y_m), _f8(fields.z_m)
     times = _f8(fields.times_s)
-    names = [FIELD_PATTERN.format(index=i) for i in range(len(times))]
-    for i, name in enumerate(names):
-        field_data = {"TimeValue": float(times[i])}
-        if peak_min_density_kg_m3 is not None:
-            field_data["peak_min_density_kg_m3"] = float(peak_min_density_kg_m3)
-        frame = {key: np.asarray(getattr(fields, key)[i]) for key in FIELD_NAMES}
-        atomic_write_bytes(out / PARAVIEW_DIR / name, field_vti(y_m, z_m, x_m, frame, field_data))
+    names = ahead.adopt_fields(out, times, y_m, z_m, x_m, peak_min_density_kg_m3) if ahead is not None else None
+    if names is None:
+        names = [FIELD_PATTERN.format(index=i) for i in range(len(times))]
+        for i, name in enumerate(names):
+            frame = {key: getattr(fields, key)[i] for key in FIELD_NAMES}
+            atomic_write_bytes(out / PARAVIEW_DIR / name,
+                               field_frame_vti(y_m, z_m, x_m, times[i], peak_min_density_kg_m3, frame))
     atomic_write_bytes(out / PARAVIEW_DIR / FIELDS_INDEX_NAME, collection_pvd(times, names))
     return [f"{PARAVIEW_DIR}/{name}" for name in [*names, FIELDS_INDEX_NAME]]
 
@@ -321,15 +334,23 @@ def write_paraview(record: RunRecord, out_dir: str | os.PathLike) -> dict[str, s
     """Every ParaView file the record allows; {artifact: path relative to out_dir}:
     "paraview_pvd" (particles, with trajectories), "paraview_fields_pvd" (with fields),
     "paraview_channel" (with either, when the request names the channel)."""
+    from runout.writers.vtk_ahead import remove_stage
+
     artifacts = {}
+    ahead = record.paraview_ahead
     if record.trajectories is not None:
-        artifacts["paraview_pvd"] = write_vtk(record.trajectories, out_dir)[-1]
+        artifacts["paraview_pvd"] = write_vtk(record.trajectories, out_dir, ahead=ahead)[-1]
     channel = record.channel
     if record.fields is not None:
-        x_m = 0.5 * float(channel["width_m"]) if channel and "width_m" in channel else 0.0
         artifacts["paraview_fields_pvd"] = write_fields(
-            record.fields, out_dir, x_m=x_m,
-            peak_min_density_kg_m3=_peak_min_density_kg_m3(record))[-1]
+            record.fields, out_dir, x_m=fields_plane_x_m(channel),
+            peak_min_density_kg_m3=_peak_min_density_kg_m3(record), ahead=ahead)[-1]
     if artifacts and channel and all(k in channel for k in ("length_m", "width_m", "height_m")):
         artifacts["paraview_channel"] = write_channel(channel, out_dir)
+    remove_stage(out_dir)  # what was not adopted (and a crashed attempt's frames)
     return artifacts
+
+
+def fields_plane_x_m(channel: dict | None) -> float:
+    """x of the plane the field frames are drawn in: the channel's mid-width."""
+    return 0.5 * float(channel["width_m"]) if channel and "width_m" in channel else 0.0
