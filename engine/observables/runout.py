@@ -57,7 +57,8 @@ def connected_front(position_m: np.ndarray, radius_m: np.ndarray, contact_tolera
     connected when their centre distance is <= r_i + r_j + `contact_tolerance_m`, so a
     positive tolerance bridges the small gaps of a dilute flowing front. O(N log N):
     particles are sorted into cells of size 2 max(r) + tolerance, and a breadth-first
-    search visits the 27 neighbouring cells of each reached particle.
+    search visits the 27 neighbouring cells of each reached particle (nine runs of three
+    consecutive cells, found in a table of cell starts: DENSE_CELLS_PER_PARTICLE).
     """
     return float(np.nanmax(_connected_surface(position_m, radius_m, contact_tolerance_m)))
 
@@ -75,12 +76,20 @@ def _connected_surface(position_m, radius_m, contact_tolerance_m) -> np.ndarray:
     r = np.ascontiguousarray(radius_m, dtype=np.float64)
     if r.size == 0:
         raise ValueError("no particles")
-    reached = _bfs_from_back_wall(pos, r, float(contact_tolerance_m))
+    reached = _bfs_from_back_wall(pos, r, float(contact_tolerance_m), DENSE_CELLS_PER_PARTICLE)
     return np.where(reached, pos[:, 1] + r, np.nan)
 
 
+#: Cells a particle up to which the cluster search indexes its cells in a dense table (one
+#: start offset a cell: a neighbour's cells are found in O(1)); a sparser domain (a long
+#: channel with a small deposit) binary-searches the sorted cell keys instead. The dense
+#: table made the at-rest check, which runs on the step loop's thread, 0.47 -> 0.05 ms at
+#: N = 500 (docs/benchmarks.md section p).
+DENSE_CELLS_PER_PARTICLE = 8
+
+
 @numba.njit(cache=True, nogil=True)  # runs on the observers thread beside the step loop
-def _bfs_from_back_wall(pos, r, tol):
+def _bfs_from_back_wall(pos, r, tol, dense_cells_per_particle):
     n = r.size
     cell = 2.0 * r.max() + tol
     lo = np.empty(3)
@@ -97,6 +106,14 @@ def _bfs_from_back_wall(pos, r, tol):
         key[i] = (ix * dims[1] + iy) * dims[2] + iz
     order = np.argsort(key, kind="mergesort")
     sorted_key = key[order]
+    cells = dims[0] * dims[1] * dims[2]
+    dense = cells <= dense_cells_per_particle * n + 1024
+    start = np.zeros(cells + 1 if dense else 0, dtype=np.int64)
+    if dense:  # the particles of cell c are order[start[c]:start[c + 1]]
+        for i in range(n):
+            start[key[i] + 1] += 1
+        for c in range(cells):
+            start[c + 1] += start[c]
 
     reached = np.zeros(n, dtype=np.bool_)
     queue = np.empty(n, dtype=np.int64)
@@ -116,21 +133,23 @@ def _bfs_from_back_wall(pos, r, tol):
         head += 1
         for dx in range(-1, 2):
             for dy in range(-1, 2):
-                for dz in range(-1, 2):
-                    k = key[i] + (dx * dims[1] + dy) * dims[2] + dz
-                    s = np.searchsorted(sorted_key, k)
-                    while s < n and sorted_key[s] == k:
-                        j = order[s]
-                        s += 1
-                        if reached[j]:
-                            continue
-                        d2 = 0.0
-                        for a in range(3):
-                            d = pos[i, a] - pos[j, a]
-                            d2 += d * d
-                        reach = r[i] + r[j] + tol
-                        if d2 <= reach * reach:
-                            reached[j] = True
-                            queue[tail] = j
-                            tail += 1
+                # the cells dz = -1, 0, 1 have consecutive keys: one run of sorted particles
+                k = key[i] + (dx * dims[1] + dy) * dims[2] - 1
+                if dense:
+                    s, e = start[k], start[k + 3]
+                else:
+                    s, e = np.searchsorted(sorted_key, k), np.searchsorted(sorted_key, k + 3)
+                for q in range(s, e):
+                    j = order[q]
+                    if reached[j]:
+                        continue
+                    d2 = 0.0
+                    for a in range(3):
+                        d = pos[i, a] - pos[j, a]
+                        d2 += d * d
+                    reach = r[i] + r[j] + tol
+                    if d2 <= reach * reach:
+                        reached[j] = True
+                        queue[tail] = j
+                        tail += 1
     return reached

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from engine.observables import runout as runout_module
 from engine.observables.runout import (
     connected_front,
     connected_mask,
@@ -101,8 +102,11 @@ def brute_force_cluster(pos, r, tol):
         reached = grown
 
 
+@pytest.mark.parametrize("cells", ["dense table", "sorted keys"])
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_connected_cluster_matches_brute_force_on_polydisperse_sets(seed):
+def test_connected_cluster_matches_brute_force_on_polydisperse_sets(seed, cells, monkeypatch):
+    if cells == "sorted keys":  # as a long, sparse domain would be searched
+        monkeypatch.setattr(runout_module, "DENSE_CELLS_PER_PARTICLE", -10**9)
     rng = np.random.default_rng(seed)
     n = 600
     r = rng.uniform(0.001, 0.01, n)  # size ratio 10
