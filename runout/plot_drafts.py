@@ -16,18 +16,18 @@ A process, not a thread: matplotlib holds the GIL through its drawing, C parts i
 and a drawing thread slowed the step loop by more than the drafts saved at the end
 (docs/benchmarks.md section o). The observers' thread forks once the plotting module is
 imported (never mid-import), and the child only draws from the arrays it was given into
-a file of its own, then leaves with os._exit: it touches no lock, file or thread of the
-run's. Where there is no fork, nothing is drawn ahead.
+anonymous memory shared with the run's process (no file: a job killed outright leaves
+nothing behind, where a temporary file was left), then leaves with os._exit: it touches
+no lock, file or thread of the run's. Where there is no fork, nothing is drawn ahead.
 """
 
 from __future__ import annotations
 
 import math
+import mmap
 import os
 import signal
-import tempfile
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -36,6 +36,10 @@ DRAFT_AFTER_S = 0.2
 #: Most maps drawn ahead for one component in one run.
 MAX_DRAFTS = 2
 COMPONENTS = ("vy", "vz")
+#: Bytes of shared memory a draft may fill (a map's PNG is about 80 kB; only the pages
+#: written are ever backed). A larger PNG is not drafted: the end draws it.
+DRAFT_CAPACITY = 16 << 20
+_LENGTH = 8  # the PNG's length, little-endian, before its bytes
 
 
 @dataclass
@@ -43,7 +47,7 @@ class _Draft:
     state: tuple  # (peak frame's time, mask threshold) it was drawn for
     digest: str  # of its VelocityMapInputs
     pid: int | None  # the drawing child, until reaped
-    path: Path  # where the child writes the PNG
+    shared: mmap.mmap  # where the child writes the PNG (anonymous, shared with the child)
     png: bytes | None = None
 
 
@@ -119,22 +123,21 @@ class PlotDrafts:
 
 
 def _draw_in_child(inputs, state: tuple) -> _Draft:
-    """Fork a child that draws `inputs` into a temporary PNG and leaves at once."""
+    """Fork a child that draws `inputs` into shared memory and leaves at once."""
     from .writers.plots import png_bytes, run_in_child, velocity_map_figure
 
-    fd, name = tempfile.mkstemp(prefix="runout-draft-", suffix=".png")
-    os.close(fd)
+    shared = mmap.mmap(-1, DRAFT_CAPACITY)  # anonymous and shared: the child's writes are ours
     parent = os.getpid()
 
     def draw() -> None:
         os.nice(19)  # idle time only: the run's threads come first on a busy core
         png = png_bytes(velocity_map_figure(inputs))
-        if os.getppid() != parent:  # the run's process was killed: nobody will read the file
-            Path(name).unlink(missing_ok=True)
-            raise SystemExit(1)
-        Path(name).write_bytes(png)
+        if os.getppid() != parent or len(png) > DRAFT_CAPACITY - _LENGTH:
+            raise SystemExit(1)  # the run's process is gone, or the map does not fit
+        shared[_LENGTH:_LENGTH + len(png)] = png
+        shared[:_LENGTH] = len(png).to_bytes(_LENGTH, "little")
 
-    return _Draft(state, inputs.digest(), run_in_child(draw), Path(name))
+    return _Draft(state, inputs.digest(), run_in_child(draw), shared)
 
 
 def _collect(draft: _Draft, *, wait: bool = True) -> None:
@@ -148,12 +151,13 @@ def _collect(draft: _Draft, *, wait: bool = True) -> None:
         return
     draft.pid = None
     if status == 0:
-        draft.png = draft.path.read_bytes() or None
-    draft.path.unlink(missing_ok=True)
+        length = int.from_bytes(draft.shared[:_LENGTH], "little")
+        draft.png = draft.shared[_LENGTH:_LENGTH + length] or None
+    draft.shared.close()
 
 
 def _end(draft: _Draft) -> None:
-    """End the draft's child if it is still drawing, reap it, remove its file."""
+    """End the draft's child if it is still drawing, reap it, free its memory."""
     if draft.pid is not None:
         try:
             os.kill(draft.pid, signal.SIGKILL)
@@ -161,4 +165,4 @@ def _end(draft: _Draft) -> None:
             pass
         os.waitpid(draft.pid, 0)
         draft.pid = None
-    draft.path.unlink(missing_ok=True)
+    draft.shared.close()

@@ -4,6 +4,9 @@ drawing at the end, byte for byte; a draft gone stale (a later peak, a denser fr
 drawn again; a draft still being drawn at the end is ended and the map drawn there; and no
 drawing child or file outlives the job."""
 
+import os
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -42,7 +45,7 @@ def drafted_then_drawn(record, tmp_path, *, change=None, wait=True):
     plots.write_plots(record, tmp_path / "ahead", processes=2)
     drafts.close()
     for draft in drafts._drafts.values():
-        assert draft.pid is None and not draft.path.exists()
+        assert draft.pid is None and draft.shared.closed
     record.drafts = None
     plots.write_plots(record, tmp_path / "end")
     return used
@@ -99,10 +102,36 @@ def test_a_run_writes_its_drafts_and_leaves_no_child_behind(tmp_path, monkeypatc
     summary = run_request(SimulationRequest.model_validate(body), tmp_path / "run", plot_processes=2)
     assert used == [True, True]
     for draft in drafts[0]._drafts.values():
-        assert draft.pid is None and not draft.path.exists()
+        assert draft.pid is None and draft.shared.closed
     # the same maps drawn afresh from the result file
     record = read_result_h5(tmp_path / "run" / "result.h5")
     record.peaks = summary["peaks"]
     plots.write_plots(record, tmp_path / "again")
     for name in MAPS:
         assert (tmp_path / "run/plots" / name).read_bytes() == (tmp_path / "again/plots" / name).read_bytes()
+
+
+KILLED_MID_RUN = """
+import os, signal
+from engine.observables.peaks import PeakTracker
+from runout.plot_drafts import PlotDrafts
+from tests.writers.conftest import synthetic_record
+f = synthetic_record(trajectories=False).fields
+tracker, drafts = PeakTracker(f.y_m, f.z_m, 0.0), PlotDrafts(f.y_m, f.z_m, None)
+for t in range(len(f.times_s)):
+    tracker.add(f.times_s[t], f.density_kg_m3[t], f.vy_m_s[t], f.vz_m_s[t])
+    drafts.offer(f.times_s[t], f.density_kg_m3[t], f.vy_m_s[t], f.vz_m_s[t], tracker.table(),
+                 tracker.max_density_kg_m3)
+assert all(d.pid is not None for d in drafts._drafts.values()) and len(drafts._drafts) == 2
+os.killpg(0, signal.SIGKILL)  # the job killed outright with its drafts, still drawing
+"""
+
+
+def test_a_job_killed_outright_leaves_no_draft_behind(tmp_path):
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    env = dict(os.environ, TMPDIR=str(temp))
+    proc = subprocess.run([sys.executable, "-c", KILLED_MID_RUN], env=env, capture_output=True, text=True,
+                          timeout=120, start_new_session=True, check=False)  # own group: killpg spares pytest
+    assert proc.returncode == -9, proc.stderr
+    assert list(temp.iterdir()) == []  # nothing written where a temporary file would go
