@@ -399,6 +399,11 @@ def main() -> None:
         args.json.write_text(json.dumps(results, indent=1, default=str))
 
 
+def paired(base: list[float], new: list[float]) -> float:
+    """Median of new / base over the repeats, each pair measured one after the other."""
+    return statistics.median(b2 / b1 for b1, b2 in zip(base, new, strict=True))
+
+
 def report(results: list[dict], trees, modes, k: int, lrep: int, clock: str = "wall") -> None:
     med = statistics.median
     last = trees[-1][0]
@@ -422,9 +427,11 @@ def report(results: list[dict], trees, modes, k: int, lrep: int, clock: str = "w
                   + f" | {lr} |")
         if len(trees) > 1:
             first = trees[0][0]
-            print(f"{last} / {first} ({unit}): " + "; ".join(
+            print(f"{last} / {first} ({unit}; of the medians, then the median of the repeats' own "
+                  "ratios, which a host whose speed drifts between repeats moves less): " + "; ".join(
                 f"{r['preset']} " + ", ".join(
                     f"{name[m]} {med(r['ours'][f'{last}/{m}'][what]) / med(r['ours'][f'{first}/{m}'][what]):.2f}"
+                    f" (paired {paired(r['ours'][f'{first}/{m}'][what], r['ours'][f'{last}/{m}'][what]):.3f})"
                     for m in modes) for r in results))
     print("\nall repeats, wall [s] (CPU [s]):")
     for r in results:
