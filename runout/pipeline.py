@@ -32,7 +32,7 @@ from .plan import Plan, engine_law, engine_psd, particle_count, plan, scene_laws
 from .record import ProfileSeries, RunRecord
 from . import cores, settled_cache
 from .writers.h5frames import FrameStream
-from .writers.vtk_ahead import remove_stage
+from .writers.vtk import remove_stage
 from .summary import build_summary
 
 __all__ = ["Cancelled", "SimulationFailed", "Progress", "Plan", "plan", "run_request", "warm_up",

@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import base64
 import os
+import shutil
 import zlib
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
@@ -58,6 +59,9 @@ FRAME_PATTERN = "particles_{index:06d}.vtp"
 INDEX_NAME = "particles.pvd"
 FIELD_PATTERN = "fields_{index:06d}.vti"
 FIELDS_INDEX_NAME = "fields.pvd"
+#: Where the frames written during the run wait (runout.writers.vtk_ahead; hidden, never an
+#: artifact, removed by write_paraview)
+STAGE_DIR = ".paraview-ahead"
 CHANNEL_NAME = "channel.vtp"
 FIELD_NAMES = ("density_kg_m3", "vy_m_s", "vz_m_s")
 
@@ -334,8 +338,6 @@ def write_paraview(record: RunRecord, out_dir: str | os.PathLike) -> dict[str, s
     """Every ParaView file the record allows; {artifact: path relative to out_dir}:
     "paraview_pvd" (particles, with trajectories), "paraview_fields_pvd" (with fields),
     "paraview_channel" (with either, when the request names the channel)."""
-    from runout.writers.vtk_ahead import remove_stage
-
     artifacts = {}
     ahead = record.paraview_ahead
     if record.trajectories is not None:
@@ -349,6 +351,11 @@ def write_paraview(record: RunRecord, out_dir: str | os.PathLike) -> dict[str, s
         artifacts["paraview_channel"] = write_channel(channel, out_dir)
     remove_stage(out_dir)  # what was not adopted (and a crashed attempt's frames)
     return artifacts
+
+
+def remove_stage(out_dir: str | os.PathLike) -> None:
+    """Remove the frames staged during a run (what was not adopted, an earlier attempt's)."""
+    shutil.rmtree(Path(out_dir) / STAGE_DIR, ignore_errors=True)
 
 
 def fields_plane_x_m(channel: dict | None) -> float:

@@ -19,7 +19,6 @@ run's staged frames are removed with its other partial files.
 from __future__ import annotations
 
 import os
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -29,17 +28,11 @@ from runout.writers.vtk import (
     FIELD_PATTERN,
     FRAME_PATTERN,
     PARAVIEW_DIR,
+    STAGE_DIR,
     field_frame_vti,
     frame_vtp,
+    remove_stage,
 )
-
-#: The staging folder in the output folder (hidden: never an artifact).
-STAGE_DIR = ".paraview-ahead"
-
-
-def remove_stage(out_dir: str | os.PathLike) -> None:
-    """Remove the staging folder of an earlier or failed attempt, if any."""
-    shutil.rmtree(Path(out_dir) / STAGE_DIR, ignore_errors=True)
 
 
 def _f8(array) -> np.ndarray:
