@@ -12,6 +12,7 @@ import pytest
 from api_schemas import SimulationRequest
 from worker.checkpoint import Checkpointer
 from runout.pipeline import FRAMES_FILE, run_request
+from runout.writers.vtk import PARAVIEW_DIR, STAGE_DIR
 
 from .scenes import tiny
 
@@ -79,6 +80,12 @@ def test_a_resumed_job_writes_the_same_frames_as_an_uninterrupted_one(tmp_path):
     for name in whole:
         numeric = np.asarray(whole[name]).dtype.kind in "fc"
         assert np.array_equal(whole[name], again[name], equal_nan=numeric), name
+    # the ParaView frames: written during the uninterrupted run, from the stored series in
+    # the resumed one (it staged none), the same bytes; no staging folder left by either
+    sidecar = {run: {f.name: f.read_bytes() for f in sorted((tmp_path / run / PARAVIEW_DIR).iterdir())}
+               for run in ("whole", "b")}
+    assert sidecar["whole"] and sidecar["whole"] == sidecar["b"]
+    assert not any((tmp_path / run / STAGE_DIR).exists() for run in ("whole", "a", "b"))
     Checkpointer(ckpt.path, 1.0).clear()
     assert not ckpt.frames_path.exists()
 

@@ -1,7 +1,8 @@
 """ParaView frames written while the run goes on (runout.writers.vtk_ahead) are moved into
 place only where they are the files the end would write, so the sidecar is that of writing
 at the end, byte for byte; otherwise the end writes every frame; and no staging folder
-outlives the job, written, failed or resumed."""
+outlives the job, written, failed or resumed (the resumed job:
+tests/runout/test_streamed_frames.py)."""
 
 import os
 
