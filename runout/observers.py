@@ -88,7 +88,7 @@ class Observers:
 
         fields = None
         if self.fields_needed and "fields" in self.request.outputs:
-            fields = (self.field_y, self.field_z, fields_plane_x_m({"width_m": self.channel.width_m}),
+            fields = (self.field_y, self.field_z, fields_plane_x_m(self.channel.width_m),
                       self.peaks.min_density_kg_m3)
         radius = self.sim.rad.copy() if self.request.trajectory_interval_s() is not None else None
         return ParaViewAhead(out_dir, fields=fields, radius_m=radius)

@@ -296,23 +296,30 @@ class VelocityMapInputs:
 
 
 def velocity_map_inputs(fields: FieldSeries, peak: dict, component: str,
-                        seed: SeedCase | None = None) -> VelocityMapInputs:
-    """What the velocity map of `component` at its peak reads of a whole field series."""
+                        seed: SeedCase | None = None, threshold_kg_m3: float | None = None) -> VelocityMapInputs:
+    """What the velocity map of `component` at its peak reads of a whole field series
+    (`threshold_kg_m3`: the mask's, if the caller has it: a pass over every frame)."""
     frame = int(np.argmin(np.abs(fields.times_s - peak["time_s"])))
     series = fields.vy_m_s if component == "vy" else fields.vz_m_s
     return VelocityMapInputs(
         component, dict(peak), float(fields.times_s[frame]), np.asarray(fields.y_m),
         np.asarray(fields.z_m), np.asarray(series[frame]), np.asarray(fields.density_kg_m3[frame]),
-        MIN_DENSITY_FRACTION * max_over_frames(fields.density_kg_m3),
+        map_threshold_kg_m3(fields) if threshold_kg_m3 is None else threshold_kg_m3,
         seed.peak_line(component) if seed is not None else None)
+
+
+def map_threshold_kg_m3(fields: FieldSeries) -> float:
+    """The velocity maps' density mask: MIN_DENSITY_FRACTION x the series' largest density."""
+    return MIN_DENSITY_FRACTION * max_over_frames(fields.density_kg_m3)
 
 
 def _velocity_map(
     fields: FieldSeries, peak: dict, component: str, path: str | os.PathLike,
-    seed: SeedCase | None = None,
+    seed: SeedCase | None = None, threshold_kg_m3: float | None = None,
 ) -> Path:
     """One coarse-grained velocity map at the output time closest to the peak's time."""
-    return _save(velocity_map_figure(velocity_map_inputs(fields, peak, component, seed)), path)
+    return _save(velocity_map_figure(velocity_map_inputs(fields, peak, component, seed, threshold_kg_m3)),
+                 path)
 
 
 def velocity_figure(fields: FieldSeries, peak: dict, component: str,
@@ -389,14 +396,14 @@ def _velocity_map_tasks(record: RunRecord, peaks: dict | None, path_vy: Path, pa
     """(path, draw, drawn ahead) for each velocity map with a defined peak, v_y first; a
     map drawn ahead from the same inputs (record.drafts) is only written."""
     tasks = []
-    for component, path in (("vy", path_vy), ("vz", path_vz)):
-        if not _peak_defined(peaks, component):
-            continue
+    components = [(c, path) for c, path in (("vy", path_vy), ("vz", path_vz)) if _peak_defined(peaks, c)]
+    threshold = map_threshold_kg_m3(record.fields) if components else None  # once for both maps
+    for component, path in components:
         if record.drafts is None:
             tasks.append((path, lambda c=component, path=path: _velocity_map(
-                record.fields, peaks[c], c, path, _seed_of(record)), False))
+                record.fields, peaks[c], c, path, _seed_of(record), threshold), False))
             continue
-        inputs = velocity_map_inputs(record.fields, peaks[component], component, _seed_of(record))
+        inputs = velocity_map_inputs(record.fields, peaks[component], component, _seed_of(record), threshold)
         drawn = record.drafts.png_for(inputs)
         if drawn is not None:
             tasks.append((path, lambda path=path, drawn=drawn: atomic_write_bytes(path, drawn), True))

@@ -182,7 +182,8 @@ def write_vtk(trajectories: TrajectorySeries, out_dir: str | os.PathLike, *, ahe
     out_dir. `ahead`: as write_fields'."""
     trajectories.validate()
     out = Path(out_dir)
-    names = ahead.adopt_particles(out, trajectories.time_s, trajectories.radius_m) if ahead is not None else None
+    names = (ahead.adopt(out, "particles", trajectories.time_s, (trajectories.radius_m,))
+             if ahead is not None else None)
     if names is None:
         names = [FRAME_PATTERN.format(index=i) for i in range(len(trajectories.time_s))]
         for i, name in enumerate(names):
@@ -254,7 +255,8 @@ def write_fields(fields: FieldSeries, out_dir: str | os.PathLike, *, x_m: float 
     out = Path(out_dir)
     y_m, z_m = _f8(fields.y_m), _f8(fields.z_m)
     times = _f8(fields.times_s)
-    names = ahead.adopt_fields(out, times, y_m, z_m, x_m, peak_min_density_kg_m3) if ahead is not None else None
+    names = (ahead.adopt(out, "fields", times, (y_m, z_m, x_m, peak_min_density_kg_m3))
+             if ahead is not None else None)
     if names is None:
         names = [FIELD_PATTERN.format(index=i) for i in range(len(times))]
         for i, name in enumerate(names):
@@ -345,7 +347,7 @@ def write_paraview(record: RunRecord, out_dir: str | os.PathLike) -> dict[str, s
     channel = record.channel
     if record.fields is not None:
         artifacts["paraview_fields_pvd"] = write_fields(
-            record.fields, out_dir, x_m=fields_plane_x_m(channel),
+            record.fields, out_dir, x_m=fields_plane_x_m((channel or {}).get("width_m")),
             peak_min_density_kg_m3=_peak_min_density_kg_m3(record), ahead=ahead)[-1]
     if artifacts and channel and all(k in channel for k in ("length_m", "width_m", "height_m")):
         artifacts["paraview_channel"] = write_channel(channel, out_dir)
@@ -358,6 +360,6 @@ def remove_stage(out_dir: str | os.PathLike) -> None:
     shutil.rmtree(Path(out_dir) / STAGE_DIR, ignore_errors=True)
 
 
-def fields_plane_x_m(channel: dict | None) -> float:
-    """x of the plane the field frames are drawn in: the channel's mid-width."""
-    return 0.5 * float(channel["width_m"]) if channel and "width_m" in channel else 0.0
+def fields_plane_x_m(width_m: float | None) -> float:
+    """x of the plane the field frames are drawn in: the channel's mid-width (0 unknown)."""
+    return 0.5 * float(width_m) if width_m is not None else 0.0

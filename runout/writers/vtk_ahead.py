@@ -35,8 +35,11 @@ from runout.writers.vtk import (
 )
 
 
-def _f8(array) -> np.ndarray:
-    return np.array(array, dtype="<f8")
+def _key(parts) -> tuple:
+    """What a series' frames are made from besides their arrays (a grid, a plane, a mask,
+    the radii), comparable with ==: an array as its float64 bytes, a number as a float."""
+    return tuple(np.asarray(x, dtype="<f8").tobytes() if hasattr(x, "__len__")
+                 else None if x is None else float(x) for x in parts)
 
 
 class ParaViewAhead:
@@ -48,49 +51,38 @@ class ParaViewAhead:
 
     def __init__(self, out_dir: str | os.PathLike, *, fields: tuple | None = None,
                  radius_m: np.ndarray | None = None):
-        self.out = Path(out_dir)
-        self.stage = self.out / STAGE_DIR
-        remove_stage(self.out)  # a crashed attempt's frames are not this run's
-        self.grid = None
-        if fields is not None:
-            y_m, z_m, x_m, mask = fields
-            self.grid = (_f8(y_m), _f8(z_m), float(x_m), None if mask is None else float(mask))
-        self.radius_m = None if radius_m is None else _f8(radius_m)
+        self.stage = Path(out_dir) / STAGE_DIR
+        remove_stage(out_dir)  # a crashed attempt's frames are not this run's
+        self.fields = None if fields is None else (np.array(fields[0], dtype="<f8"),
+                                                   np.array(fields[1], dtype="<f8"), *fields[2:])
+        self.radius_m = None if radius_m is None else np.array(radius_m, dtype="<f8")
+        self.keys = {"fields": None if fields is None else _key(fields),
+                     "particles": None if radius_m is None else _key((radius_m,))}
         self.times = {"fields": [], "particles": []}
 
     def append_fields(self, time_s: float, density_kg_m3, vy_m_s, vz_m_s) -> None:
-        y_m, z_m, x_m, mask = self.grid
-        index = len(self.times["fields"])
+        y_m, z_m, x_m, mask = self.fields
         data = field_frame_vti(y_m, z_m, x_m, float(time_s), mask,
                                {"density_kg_m3": density_kg_m3, "vy_m_s": vy_m_s, "vz_m_s": vz_m_s})
-        atomic_write_bytes(self.stage / FIELD_PATTERN.format(index=index), data)
-        self.times["fields"].append(float(time_s))
+        self._stage("fields", FIELD_PATTERN, time_s, data)
 
     def append_particles(self, time_s: float, position_m, velocity_m_s, angular_velocity_rad_s) -> None:
-        index = len(self.times["particles"])
-        data = frame_vtp(position_m, velocity_m_s, angular_velocity_rad_s, self.radius_m)
-        atomic_write_bytes(self.stage / FRAME_PATTERN.format(index=index), data)
-        self.times["particles"].append(float(time_s))
+        self._stage("particles", FRAME_PATTERN,
+                    time_s, frame_vtp(position_m, velocity_m_s, angular_velocity_rad_s, self.radius_m))
 
-    def adopt_fields(self, out_dir, times_s, y_m, z_m, x_m: float, mask: float | None) -> list[str] | None:
-        """Move the staged field frames into out_dir/paraview/ if they are those of this
-        series: their names there, else None."""
-        if self.grid is None:
-            return None
-        same = (np.array_equal(self.grid[0], _f8(y_m)) and np.array_equal(self.grid[1], _f8(z_m))
-                and self.grid[2] == float(x_m) and self.grid[3] == (None if mask is None else float(mask)))
-        return self._adopt(out_dir, "fields", FIELD_PATTERN, times_s) if same else None
+    def _stage(self, kind: str, pattern: str, time_s: float, data: bytes) -> None:
+        atomic_write_bytes(self.stage / pattern.format(index=len(self.times[kind])), data)
+        self.times[kind].append(float(time_s))
 
-    def adopt_particles(self, out_dir, times_s, radius_m) -> list[str] | None:
-        """As adopt_fields, for the particle frames of these radii."""
-        if self.radius_m is None or not np.array_equal(self.radius_m, _f8(radius_m)):
-            return None
-        return self._adopt(out_dir, "particles", FRAME_PATTERN, times_s)
-
-    def _adopt(self, out_dir, kind: str, pattern: str, times_s) -> list[str] | None:
+    def adopt(self, out_dir, kind: str, times_s, made_from: tuple) -> list[str] | None:
+        """Move the staged frames of `kind` ("fields" or "particles") into out_dir/paraview/
+        if they are those of this series (the same times, and `made_from` the same as the
+        `fields` or `radius_m` they were made from): their names there, else None."""
         staged = self.times[kind]
-        if not staged or not np.array_equal(np.array(staged, dtype="<f8"), _f8(times_s)):
+        if not staged or self.keys[kind] != _key(made_from) \
+                or not np.array_equal(np.array(staged, dtype="<f8"), np.asarray(times_s, dtype="<f8")):
             return None
+        pattern = FIELD_PATTERN if kind == "fields" else FRAME_PATTERN
         names = [pattern.format(index=i) for i in range(len(staged))]
         if not all((self.stage / name).is_file() for name in names):
             return None

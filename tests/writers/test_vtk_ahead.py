@@ -30,19 +30,19 @@ def body_with_particles():
 
 def test_a_run_moves_its_frames_into_place_and_they_are_the_end_s(tmp_path, monkeypatch):
     adopted = []
-    real = ParaViewAhead._adopt
+    real = ParaViewAhead.adopt
 
-    def counted(self, out_dir, kind, pattern, times_s):
-        names = real(self, out_dir, kind, pattern, times_s)
+    def counted(self, out_dir, kind, times_s, made_from):
+        names = real(self, out_dir, kind, times_s, made_from)
         adopted.append((kind, None if names is None else len(names)))
         return names
 
-    monkeypatch.setattr(ParaViewAhead, "_adopt", counted)
+    monkeypatch.setattr(ParaViewAhead, "adopt", counted)
     run_request(SimulationRequest.model_validate(body_with_particles()), tmp_path / "run")
     record = read_result_h5(tmp_path / "run" / "result.h5")
     assert adopted == [("particles", len(record.trajectories.time_s)), ("fields", len(record.fields.times_s))]
     assert not (tmp_path / "run" / STAGE_DIR).exists()
-    monkeypatch.setattr(ParaViewAhead, "_adopt", real)
+    monkeypatch.setattr(ParaViewAhead, "adopt", real)
     vtk.write_paraview(record, tmp_path / "end")  # every frame written from the result file
     assert paraview_files(tmp_path / "run") == paraview_files(tmp_path / "end")
 
@@ -51,7 +51,7 @@ def test_frames_that_are_not_the_series_are_written_again(make_record, tmp_path)
     record = make_record(trajectories=True)
     f, tr = record.fields, record.trajectories
     channel = record.channel
-    ahead = ParaViewAhead(tmp_path / "ahead", fields=(f.y_m, f.z_m, vtk.fields_plane_x_m(channel), 1.0),
+    ahead = ParaViewAhead(tmp_path / "ahead", fields=(f.y_m, f.z_m, vtk.fields_plane_x_m(channel["width_m"]), 1.0),
                           radius_m=tr.radius_m)
     assert vtk._peak_min_density_kg_m3(record) != 1.0  # the field frames' mask is not the end's
     for t in range(len(f.times_s)):
@@ -70,11 +70,11 @@ def test_a_staged_frame_is_the_frame_written_at_the_end(make_record, tmp_path):
     record = make_record(trajectories=False)
     f = record.fields
     mask = vtk._peak_min_density_kg_m3(record)
-    ahead = ParaViewAhead(tmp_path / "ahead", fields=(f.y_m, f.z_m, vtk.fields_plane_x_m(record.channel), mask))
+    ahead = ParaViewAhead(tmp_path / "ahead", fields=(f.y_m, f.z_m, vtk.fields_plane_x_m(record.channel["width_m"]), mask))
     for t in range(len(f.times_s)):
         ahead.append_fields(f.times_s[t], f.density_kg_m3[t], f.vy_m_s[t], f.vz_m_s[t])
-    assert ahead.adopt_fields(tmp_path / "other", f.times_s[:-1], f.y_m, f.z_m,
-                              vtk.fields_plane_x_m(record.channel), mask) is None  # a frame more
+    assert ahead.adopt(tmp_path / "other", "fields", f.times_s[:-1],
+                       (f.y_m, f.z_m, vtk.fields_plane_x_m(record.channel["width_m"]), mask)) is None  # a frame more
     record.paraview_ahead = ahead
     vtk.write_paraview(record, tmp_path / "ahead")
     assert ahead.times["fields"] == []  # adopted
