@@ -1,12 +1,40 @@
 """api_schemas: the public request/result contract (pydantic v2), shared by the service,
-the worker, the CLI and the client. Ranges and defaults live in `api_schemas.limits`."""
+the worker, the CLI and the client. Ranges and defaults live in `api_schemas.limits`.
+
+The result and study models are imported on first use (`from api_schemas import
+RunResult` works as before): a local run validates its request before it steps, but
+needs the result's models only when it writes the result, and building them (pydantic
+compiles each model's validator when its class is made) took 30 ms of the command
+line's start (docs/benchmarks.md section q)."""
+
+from importlib import import_module
 
 from .presets import PRESET_DESCRIPTIONS, PRESETS, get_preset, preset_names
 from .request import DEFAULT_OUTPUTS, Output, SimulationRequest
-from .result import RunResult
-from .study import StudyRequest, StudyResult
+
+_LAZY = {"RunResult": ".result", "StudyRequest": ".study", "StudyResult": ".study"}
 
 __all__ = [
-    "DEFAULT_OUTPUTS", "Output", "PRESETS", "PRESET_DESCRIPTIONS", "RunResult",
-    "SimulationRequest", "StudyRequest", "StudyResult", "get_preset", "preset_names",
+    "DEFAULT_OUTPUTS",
+    "PRESETS",
+    "PRESET_DESCRIPTIONS",
+    "Output",
+    "RunResult",
+    "SimulationRequest",
+    "StudyRequest",
+    "StudyResult",
+    "get_preset",
+    "preset_names",
 ]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(import_module(_LAZY[name], __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

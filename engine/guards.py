@@ -70,16 +70,55 @@ def domain_guard(channel, tolerance: float = DOMAIN_TOLERANCE) -> Callable:
         bad = ((p[:, 0] < -slack) | (p[:, 0] > channel.width_m + slack)
                | (p[:, 1] < -slack) | (p[:, 1] > channel.length_m + slack) | (p[:, 2] < -slack))
         if bad.any():
-            i = int(np.argmax(bad))
-            raise SimulationFailed(
-                f"particle {i} left the channel at t={sim.time_s:.6g} s "
-                f"(position {p[i].tolist()} m): a wall was crossed, the time step is too large "
-                f"for the impact speed or the contact is too soft",
-                quantity="position", time_s=sim.time_s, particle=i,
-                diagnostics=_diagnostics(sim, position_m=p[i].tolist(),
-                                         velocity_m_s=sim.vel[i].tolist()))
+            _left_the_channel(sim, int(np.argmax(bad)))
 
     return check
+
+
+def _left_the_channel(sim, i: int) -> None:
+    p = sim.pos
+    raise SimulationFailed(
+        f"particle {i} left the channel at t={sim.time_s:.6g} s "
+        f"(position {p[i].tolist()} m): a wall was crossed, the time step is too large "
+        f"for the impact speed or the contact is too soft",
+        quantity="position", time_s=sim.time_s, particle=i,
+        diagnostics=_diagnostics(sim, position_m=p[i].tolist(), velocity_m_s=sim.vel[i].tolist()))
+
+
+def _channel_box(channel) -> np.ndarray:
+    """[[x, y, z] lower, [x, y, z] upper] bounds of the channel (no lid: z is open above)."""
+    if channel is None:
+        return np.array([[-np.inf] * 3, [np.inf] * 3])
+    return np.array([[0.0, 0.0, 0.0], [channel.width_m, channel.length_m, np.inf]])
+
+
+@njit(cache=True)
+def _state_pass(pos, vel, omg, mass, inertia, rad, gravity, box, tolerance):
+    """The guards' per-particle quantities in one compiled pass: (every coordinate finite,
+    kinetic energy, gravitational energy -sum m g.x, the first particle outside `box` by
+    more than tolerance x its radius, or -1). One call between chunks where the numpy
+    forms took eight, each a point at which the run's thread could lose the GIL to a
+    helper thread: 0.64 ms a check in a seed run, 0.19 ms alone (docs/benchmarks.md q)."""
+    finite = True
+    kinetic = 0.0
+    potential = 0.0
+    outside = -1
+    for i in range(rad.shape[0]):
+        v2 = 0.0
+        w2 = 0.0
+        gx = 0.0
+        for c in range(3):
+            finite = finite and math.isfinite(pos[i, c]) and math.isfinite(vel[i, c]) \
+                and math.isfinite(omg[i, c])
+            v2 += vel[i, c] * vel[i, c]
+            w2 += omg[i, c] * omg[i, c]
+            gx += gravity[c] * pos[i, c]
+            slack = tolerance * rad[i]
+            if outside < 0 and (pos[i, c] < box[0, c] - slack or pos[i, c] > box[1, c] + slack):
+                outside = i
+        kinetic += 0.5 * (mass[i] * v2 + inertia[i] * w2)
+        potential -= mass[i] * gx
+    return finite, kinetic, potential, outside
 
 
 def overlap_per_particle(sim) -> np.ndarray:
@@ -196,6 +235,7 @@ class RunGuards:
                  fail_overlap_ratio: float = FAIL_OVERLAP_RATIO,
                  energy_tolerance: float | None = None, omega_max_rad_s: float | None = None):
         self.domain = domain_guard(channel) if channel is not None else None
+        self._box = _channel_box(channel)
         self.warn_overlap_ratio = warn_overlap_ratio
         self.fail_overlap_ratio = fail_overlap_ratio
         self._fixed_tolerance = energy_tolerance
@@ -224,15 +264,21 @@ class RunGuards:
         if self.scale_j is None:
             self.start(sim)
             return
-        sim.check_finite()
-        if self.domain is not None:
-            self.domain(sim)
+        finite, kinetic, potential, outside = _state_pass(
+            sim.pos, sim.vel, sim.omg, sim.mass, sim.inertia_kg_m2, sim.rad, sim.gravity, self._box,
+            DOMAIN_TOLERANCE)
+        if not finite:
+            sim.check_finite()  # raises, naming the particle
+        if outside >= 0:
+            _left_the_channel(sim, outside)
         self._check_overlap(sim)
-        self._check_energy(sim)
+        self._check_energy(sim, kinetic, potential)
 
     # -- the checks ----------------------------------------------------------------------
-    def _record(self, sim) -> dict:
-        kin, pot, ela = sim.kinetic_energy_j(), sim.potential_energy_j(), recoverable_elastic_energy_j(sim)
+    def _record(self, sim, kin: float | None = None, pot: float | None = None) -> dict:
+        if kin is None:
+            kin, pot = sim.kinetic_energy_j(), sim.potential_energy_j()
+        ela = recoverable_elastic_energy_j(sim)
         stored = sim.elastic_energy_j()
         entry = {"time_s": sim.time_s, "kinetic_j": kin, "potential_j": pot, "elastic_j": ela,
                  "elastic_stored_j": stored, "total_j": kin + pot + ela,
@@ -267,9 +313,9 @@ class RunGuards:
                 f"the normal stiffness is low for this load, so the packing compresses; "
                 f"physics, not numerics"))
 
-    def _check_energy(self, sim) -> None:
+    def _check_energy(self, sim, kinetic_j: float, potential_j: float) -> None:
         reference = self.min_total_j
-        entry = self._record(sim)
+        entry = self._record(sim, kinetic_j, potential_j)
         rise = entry["total_j"] - reference
         allowed = self.tolerance_ratio * self.scale_j
         if rise > allowed:

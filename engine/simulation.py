@@ -438,13 +438,10 @@ class Simulation:
     def check_finite(self) -> None:
         """Fail loudly on NaN/inf rather than carry garbage forward.
 
-        Run after every chunk: finite sums mean finite arrays (one pass each, no
-        temporaries: 3 us instead of 36 at N = 500), and only a sum that is not finite
-        (a NaN or inf, or finite values beyond 1e308) makes it look for the particle."""
-        with np.errstate(over="ignore", invalid="ignore"):
-            if math.isfinite(float(self.pos.sum())) and math.isfinite(float(self.vel.sum())) \
-                    and math.isfinite(float(self.omg.sum())):
-                return
+        Run after every chunk: one compiled pass (the kernels' all_finite), and only a
+        state that is not finite makes it look for the particle."""
+        if self.k.all_finite(self.pos, self.vel, self.omg):
+            return
         for name, arr in (("position", self.pos), ("velocity", self.vel),
                           ("angular velocity", self.omg)):
             bad = ~np.isfinite(arr).all(axis=1)
@@ -472,10 +469,15 @@ class Simulation:
         return float(self.k.max_overlap_ratio(self.pos, self.rad, self.nb_start, self.nb_j,
                                               self.w_axis, self.w_pos, self.w_sign))
 
-    def kinetic_energy_j(self) -> float:
+    @property
+    def inertia_kg_m2(self) -> np.ndarray:
+        """2/5 m r^2 of each sphere."""
         if self._inertia is None:  # the particles never change; not pickled
             self._inertia = sphere_inertia_kg_m2(self.mass, self.rad)
-        return kinetic_energy_j(self.mass, self.vel, self._inertia, self.omg)
+        return self._inertia
+
+    def kinetic_energy_j(self) -> float:
+        return kinetic_energy_j(self.mass, self.vel, self.inertia_kg_m2, self.omg)
 
     def potential_energy_j(self) -> float:
         """-sum m g.x: the potential of the (possibly tilted) gravity field."""

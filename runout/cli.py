@@ -15,7 +15,7 @@ import sys
 # EXIT_* and the input helpers are also runout.cli's public names (tests and scripts use them)
 from runout.cli_common import (EPILOG, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK,  # noqa: F401
                                 EXIT_UNREACHABLE, _fail, add_scene_arguments, exit_quickly, load_request, parse_assignment,
-                                positive_int, preload_plotting_once_stepping, prepare_out, print_json, working)
+                                positive_int, preload_once_stepping, prepare_out, print_json, working)
 
 
 def check_limits(request, settings=None, run: str = ""):
@@ -115,7 +115,7 @@ def _run(args, request) -> int:
     jobs = args.jobs if args.jobs is not None else available_cores()
     try:
         with working(args, request) as shown:
-            progress = preload_plotting_once_stepping(shown)
+            progress = preload_once_stepping(shown)
             plots = min(2, jobs)  # the plots drawn in two processes where a second core is free
             if jobs > 1 and len(planned_runs(request)) > 1:
                 summary = run_parallel(request, out, jobs, progress=progress, plot_processes=plots)

@@ -34,13 +34,24 @@ Errors are one line on stderr starting `runout: error:`; with --json, stdout car
 JSON document and nothing else. `runout COMMAND --help` describes each command."""
 
 
-def preload_plotting_once_stepping(progress):
+#: What a run imports only to write its result, imported beside its step loop: the result's
+#: models, the writers, and matplotlib (about 0.4 s) with the plots, last; then a first
+#: throwaway figure is drawn (runout.writers.plots.warm_up).
+PRELOADED_MODULES = ("api_schemas.result", "runout.writers.h5md", "runout.writers.csv_tables",
+                     "runout.writers.result_json", "runout.writers.vtk", "runout.writers.vtk_ahead",
+                     "runout.writers.plots")
+
+
+def preload_once_stepping(progress):
     """`progress`, wrapped so that its first event (the run's first stepped chunk) starts
-    importing matplotlib (about 0.4 s) in a thread: the engine's step loop releases the
-    GIL, so on a machine with a free core the import costs no wall time (docs/benchmarks.md
-    section h). Started any earlier it would share the GIL with the imports and the kernel
-    load before the stepping, which hold it (section l). Also given with --quiet (progress
-    None), where it only starts the import. A run that fails first leaves it unused."""
+    importing PRELOADED_MODULES and warming matplotlib up in a thread: the engine's step
+    loop releases the GIL, so on a machine with a free core this costs no wall time
+    (docs/benchmarks.md sections h and q). Started any earlier it would share the GIL with
+    the imports and the kernel load before the stepping, which hold it (section l). Also
+    given with --quiet (progress None), where it only starts the thread. A run that fails
+    first leaves it unused. The run's own thread may import one of the modules meanwhile:
+    Python's import lock makes it wait for the module, never see half of it."""
+    import importlib
     import threading
 
     from runout.gil import restore_switch_interval, shorten_switch_interval
@@ -51,13 +62,15 @@ def preload_plotting_once_stepping(progress):
         # hand the GIL back promptly each time the run's thread returns from the step loop
         shorten_switch_interval()
         try:
-            import runout.writers.plots  # noqa: F401
+            for name in PRELOADED_MODULES:
+                importlib.import_module(name)
+            importlib.import_module("runout.writers.plots").warm_up()
         finally:
             restore_switch_interval()
 
     def forward(event) -> None:
         if not started:
-            started.append(threading.Thread(target=load, name="preload-plots", daemon=True))
+            started.append(threading.Thread(target=load, name="preload", daemon=True))
             started[0].start()
         if progress is not None:
             progress(event)

@@ -19,7 +19,6 @@ from typing import Callable
 import numpy as np
 
 from api_schemas.request import SimulationRequest
-from api_schemas.result import RunResult
 from engine import psd as psd_mod
 from engine.column import Channel, ColumnScene, SettlingCriterion, Trigger, prepare_column, run_collapse
 from engine.errors import Cancelled, SimulationFailed
@@ -32,7 +31,6 @@ from .plan import Plan, engine_law, engine_psd, particle_count, plan, scene_laws
 from .record import ProfileSeries, RunRecord
 from . import cores, settled_cache
 from .writers.h5frames import FrameStream
-from .writers.vtk import remove_stage
 from .summary import build_summary
 
 __all__ = ["Cancelled", "SimulationFailed", "Progress", "Plan", "plan", "run_request", "warm_up",
@@ -300,6 +298,8 @@ def run_request(
             for s in {id(x): x for x in [stream, *_streams(outcomes)] if x is not None}.values():
                 s.discard()
         if stream is not None:
+            from .writers.vtk import remove_stage
+
             remove_stage(out_dir)  # the ParaView frames written ahead
         raise
     finally:
@@ -373,6 +373,8 @@ def summarise_and_write(request: SimulationRequest, outcomes: dict, out_dir: Pat
                             wall_s=time.perf_counter() - t_start, stepping_wall_s=stepping_wall_s,
                        total_particle_steps=sum(stepped_particle_steps(o) for v in outcomes.values() for o in v))
     summary["cost"].update(cost_extra or {})
+    from api_schemas.result import RunResult  # imported at the end (api_schemas' docstring)
+
     # the contract holds before anything is written; every declared key is written (null when unused)
     summary = RunResult.model_validate(summary).model_dump(mode="python")
     record = _record(request, main, summary)

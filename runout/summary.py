@@ -13,7 +13,6 @@ from engine.observables import profiles
 
 from .observers import Outcome
 from .plan import Plan
-from .study import study_error_estimates
 
 # Overlap (relative to the smaller radius) above which a result carries a physics warning:
 # the contact is soft for the load and the column compresses visibly.
@@ -117,6 +116,8 @@ def _accuracy(the_plan: Plan, main: Outcome, outcomes: dict, prior_study=None, r
     estimates: dict[str, dict] = {}
     notes = []
     if prior_study is not None:
+        from .study import study_error_estimates  # a run without a prior study needs none of it
+
         label, study_result = prior_study
         estimates.update(study_error_estimates(study_result, the_plan.dt_s, label, rest))
         report = getattr(main, "collapse", None)

@@ -13,9 +13,11 @@ import io
 import math
 import numbers
 import os
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import matplotlib
 import numpy as np
@@ -59,6 +61,28 @@ def png_bytes(fig: Figure) -> bytes:
     buffer = io.BytesIO()
     fig.savefig(buffer, **SAVE_OPTIONS)
     return buffer.getvalue()
+
+
+#: Held while a thread of this process draws beside others (warm_up) and around each fork
+#: (run_in_child): a child forked mid-drawing would inherit matplotlib's drawing lock held
+#: by a thread it does not have, and its own drawing would wait on it for ever.
+_FORK_LOCK = threading.Lock()
+
+
+def warm_up() -> None:
+    """Draw a small throwaway figure in memory. matplotlib's first drawing in a process
+    builds its mathtext parser (the profiles' title) and finds and loads its fonts, 0.03-0.05 s
+    of the plots a run draws at its end; `runout run` does it beside its step loop, and
+    the plot children forked later inherit the result (runout.cli_common)."""
+    fig = Figure(figsize=(2.0, 1.5), layout="constrained")
+    ax = fig.add_subplot()
+    ax.plot([0.0, 1.0], [0.0, 1.0], label="L")
+    ax.set_title("$h(y)$")
+    ax.set_xlabel(TIME_LABEL)
+    _footnote(fig, ax, "seed")
+    ax.legend(loc="best")
+    with _FORK_LOCK:
+        png_bytes(fig)
 
 
 def _colorbar(fig: Figure, ax, mappable, label: str, **options):
@@ -389,26 +413,38 @@ def plot_velocity_maps(
     """
     if record.fields is None:
         raise ValueError("record has no fields")
-    return [draw() for _, draw, _ in _velocity_map_tasks(record, peaks, Path(path_vy), Path(path_vz))]
+    return [task.draw() for task in _velocity_map_tasks(record, peaks, Path(path_vy), Path(path_vz))]
+
+
+class PlotTask(NamedTuple):
+    """One plot to write: `draw()` writes it to `path`. `ahead`: drawn ahead (record.drafts),
+    only written here. `reads_frames`: drawing reads the streamed frames of the
+    still-open frames file (a map drawn from the record's fields at the end)."""
+
+    path: Path
+    draw: Callable[[], object]
+    ahead: bool = False
+    reads_frames: bool = False
 
 
 def _velocity_map_tasks(record: RunRecord, peaks: dict | None, path_vy: Path, path_vz: Path):
-    """(path, draw, drawn ahead) for each velocity map with a defined peak, v_y first; a
-    map drawn ahead from the same inputs (record.drafts) is only written."""
+    """A PlotTask for each velocity map with a defined peak, v_y first; a map drawn ahead
+    from the same inputs (record.drafts) is only written."""
     tasks = []
     components = [(c, path) for c, path in (("vy", path_vy), ("vz", path_vz)) if _peak_defined(peaks, c)]
     threshold = map_threshold_kg_m3(record.fields) if components else None  # once for both maps
     for component, path in components:
         if record.drafts is None:
-            tasks.append((path, lambda c=component, path=path: _velocity_map(
-                record.fields, peaks[c], c, path, _seed_of(record), threshold), False))
+            tasks.append(PlotTask(path, lambda c=component, path=path: _velocity_map(
+                record.fields, peaks[c], c, path, _seed_of(record), threshold), False,
+                record.frames is not None))
             continue
         inputs = velocity_map_inputs(record.fields, peaks[component], component, _seed_of(record), threshold)
         drawn = record.drafts.png_for(inputs)
         if drawn is not None:
-            tasks.append((path, lambda path=path, drawn=drawn: atomic_write_bytes(path, drawn), True))
+            tasks.append(PlotTask(path, lambda path=path, drawn=drawn: atomic_write_bytes(path, drawn), True))
         else:  # drawn from the inputs read for the comparison, not read again
-            tasks.append((path, lambda path=path, inputs=inputs: _save(velocity_map_figure(inputs), path), False))
+            tasks.append(PlotTask(path, lambda path=path, inputs=inputs: _save(velocity_map_figure(inputs), path)))
     return tasks
 
 
@@ -424,17 +460,16 @@ def _peak_defined(peaks: dict | None, component: str) -> bool:
     )
 
 
-def plot_tasks(record: RunRecord, out_dir: str | os.PathLike) -> list[tuple[Path, Callable[[], object], bool]]:
-    """The plots the record's outputs allow, as (path, draw, drawn ahead) in their written
-    order.
+def plot_tasks(record: RunRecord, out_dir: str | os.PathLike) -> list[PlotTask]:
+    """The plots the record's outputs allow, as PlotTasks in their written order.
 
     run-out always; profiles when present; velocity maps when fields are present and a
     defined peak table is known (`record.peaks`, else `summary["peaks"]`).
     """
     out = Path(out_dir) / PLOTS_DIR
-    tasks = [(out / "runout.png", lambda: plot_runout(record, out / "runout.png"), False)]
+    tasks = [PlotTask(out / "runout.png", lambda: plot_runout(record, out / "runout.png"))]
     if record.profiles is not None:
-        tasks.append((out / "profiles.png", lambda: plot_profiles(record, out / "profiles.png"), False))
+        tasks.append(PlotTask(out / "profiles.png", lambda: plot_profiles(record, out / "profiles.png")))
     if record.fields is not None:
         peaks = record.peaks if record.peaks is not None else record.summary.get("peaks")
         tasks += _velocity_map_tasks(record, peaks, out / "velocity_vy.png", out / "velocity_vz.png")
@@ -442,7 +477,8 @@ def plot_tasks(record: RunRecord, out_dir: str | os.PathLike) -> list[tuple[Path
 
 
 def write_plots(record: RunRecord, out_dir: str | os.PathLike, processes: int = 1,
-                meanwhile: Callable[[], object] | None = None) -> list[str]:
+                meanwhile: Callable[[], object] | None = None,
+                after_frames: Callable[[], object] | None = None) -> list[str]:
     """Write the plots the record's outputs allow (plot_tasks); return their paths relative
     to out_dir.
 
@@ -455,37 +491,48 @@ def write_plots(record: RunRecord, out_dir: str | os.PathLike, processes: int = 
     descriptor they share has no offset to race on, and neither writes to it. A child that
     fails leaves its plots to this process, which draws them again, so the files are those
     of a serial write either way. `meanwhile` runs once in any case, after this process's
-    plots.
+    plots. `after_frames` (write_all: result.h5, which completes and closes the frames
+    file) runs once no plot still to draw reads the streamed frames: also while the child
+    draws, when none of the child's plots reads them (its map drafts were current).
     """
     out = Path(out_dir)
     tasks = plot_tasks(record, out)
-    ready = [(path, draw) for path, draw, ahead in tasks if ahead]
-    mine, theirs = [(path, draw) for path, draw, ahead in tasks if not ahead], []
+    ready = [task for task in tasks if task.ahead]
+    mine, theirs = [task for task in tasks if not task.ahead], []
     if processes > 1 and len(mine) > 1 and hasattr(os, "fork"):
         mine, theirs = mine[:len(mine) // 2], mine[len(mine) // 2:]
     child = _draw_in_child(theirs) if theirs else None
-    for _, draw in mine + ready:
-        draw()
-    if meanwhile is not None:
-        meanwhile()
-    if child is not None:
-        _, status = os.waitpid(child, 0)
-        if status != 0 or not all(path.is_file() for path, _ in theirs):
-            for _, draw in theirs:
-                draw()
-    return [path.relative_to(out).as_posix() for path, _, _ in tasks]
+    status = 0
+    try:
+        for task in mine + ready:
+            task.draw()
+        if meanwhile is not None:
+            meanwhile()
+        if after_frames is not None and not any(task.reads_frames for task in theirs):
+            after_frames()
+            after_frames = None
+    finally:  # a failure here still waits for the child: no plot is written after it
+        if child is not None:
+            _, status = os.waitpid(child, 0)
+    if child is not None and (status != 0 or not all(task.path.is_file() for task in theirs)):
+        for task in theirs:
+            task.draw()
+    if after_frames is not None:
+        after_frames()
+    return [task.path.relative_to(out).as_posix() for task in tasks]
 
 
 def _draw_in_child(tasks) -> int:
     """Fork a child that draws `tasks` and exits at once: its pid (run_in_child)."""
-    return run_in_child(lambda: [draw() for _, draw in tasks])
+    return run_in_child(lambda: [task.draw() for task in tasks])
 
 
 def run_in_child(work: Callable[[], object]) -> int:
     """Fork a child that runs `work` and exits at once, with status 0 if `work` returned
     (no interpreter teardown, no handler of the parent's, no flush of its open HDF5
     files): its pid. Also runout.plot_drafts' drawing children."""
-    pid = os.fork()
+    with _FORK_LOCK:  # not while another thread draws (warm_up)
+        pid = os.fork()
     if pid == 0:
         status = 1
         try:

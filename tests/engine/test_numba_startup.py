@@ -1,10 +1,12 @@
-"""The engine's answer to numba's BLAS question (engine.numba_startup): no scipy.linalg
-import for kernels that need no BLAS, the same answer numba's own check gives, and numba's
-linear algebra still working. Fresh interpreters, since this test process has long
-imported both."""
+"""The engine's answers to numba's BLAS and CFFI questions (engine.numba_startup): no
+scipy.linalg import for kernels that need no BLAS, the same answer numba's own check gives,
+and numba's linear algebra still working; no cffi import, and cffi still importable. Fresh
+interpreters, since this test process has long imported all of them."""
 
 import subprocess
 import sys
+
+import pytest
 
 
 def fresh(code: str) -> str:
@@ -38,3 +40,24 @@ def test_nothing_is_done_when_numba_has_already_answered():
     out = fresh("import numba.np.arraymath, engine.numba_startup as s; "
                 "print(s.answer_the_blas_check_without_importing_scipy())")
     assert out.strip() == "False"
+
+
+def test_numbas_cffi_support_is_set_up_without_importing_cffi_which_still_imports():
+    pytest.importorskip("cffi")
+    out = fresh(
+        "import sys, numpy as np, engine\n"
+        "from engine.observables import runout\n"
+        "pos = np.array([[0.01, 0.01, 0.01], [0.01, 0.03, 0.01]])\n"
+        "runout.connected_front(pos, np.array([0.01, 0.01]), 1e-3)\n"
+        "import numba.core.typing.cffi_utils as c\n"
+        "print('cffi' in sys.modules, c.SUPPORTED)\n"
+        "import cffi\n"
+        "print(cffi.FFI().sizeof('int'))\n")
+    assert out.split() == ["False", "False", "4"]
+
+
+def test_cffi_imported_before_the_engine_keeps_numbas_cffi_support():
+    pytest.importorskip("cffi")
+    out = fresh("import cffi, engine, engine.numba_startup as s, numba.core.typing.cffi_utils as c; "
+                "print(c.SUPPORTED, s.leave_out_numbas_cffi_support())")
+    assert out.split() == ["True", "False"]

@@ -20,7 +20,7 @@ def test_two_processes_write_the_serial_files(tmp_path, monkeypatch):
     forks = []
     real = plots._draw_in_child
     monkeypatch.setattr(plots, "_draw_in_child",
-                        lambda tasks: forks.append([p.name for p, _ in tasks]) or real(tasks))
+                        lambda tasks: forks.append([t.path.name for t in tasks]) or real(tasks))
     request = SimulationRequest.model_validate(tiny())
     serial = run_request(request, tmp_path / "serial")
     assert forks == []

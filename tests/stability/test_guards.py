@@ -58,3 +58,56 @@ def test_overlap_warns_once_then_fails():
     with pytest.raises(SimulationFailed) as err:
         guard(sim)
     assert err.value.quantity == "overlap" and err.value.particle == 0
+
+
+def test_the_guards_one_pass_agrees_with_the_numpy_forms():
+    """RunGuards reads the state in one compiled pass (engine.guards._state_pass): its
+    kinetic and gravitational energies are the simulation's to rounding, and the particle
+    it finds outside the channel and its finiteness are domain_guard's and check_finite's,
+    on random states with particles beyond each face."""
+    from engine.guards import DOMAIN_TOLERANCE, _channel_box, _state_pass, domain_guard
+
+    rng = np.random.default_rng(7)
+    n = 300
+    pos = rng.uniform([0.0, 0.0, 0.0], [BOX.width_m, BOX.length_m, BOX.height_m], (n, 3))
+    sim = Simulation(pos, np.full(n, R * 0.5), 2000.0, ContactLaw(2e4), [], 1e-5)
+    sim.vel[:] = rng.normal(0.0, 0.3, (n, 3))
+    sim.omg[:] = rng.normal(0.0, 30.0, (n, 3))
+    box = _channel_box(BOX)
+
+    def one_pass():
+        return _state_pass(sim.pos, sim.vel, sim.omg, sim.mass, sim.inertia_kg_m2, sim.rad,
+                           sim.gravity, box, DOMAIN_TOLERANCE)
+
+    def first_outside():
+        try:
+            domain_guard(BOX)(sim)
+        except SimulationFailed as exc:
+            return exc.particle
+        return -1
+
+    finite, kinetic, potential, outside = one_pass()
+    assert finite and outside == -1 == first_outside()
+    assert kinetic == pytest.approx(sim.kinetic_energy_j(), rel=1e-13)
+    assert potential == pytest.approx(sim.potential_energy_j(), rel=1e-13)
+    slack = DOMAIN_TOLERANCE * sim.rad[0]
+    for axis, beyond in ((0, -1.01 * slack), (0, BOX.width_m + 1.01 * slack), (1, -1.01 * slack),
+                         (1, BOX.length_m + 1.01 * slack), (2, -1.01 * slack)):
+        for i in sorted(rng.choice(n, 3, replace=False)):
+            sim.pos[i, axis] = beyond
+        assert one_pass()[3] == first_outside() >= 0
+        sim.pos[:] = pos
+    inside_by_a_hair = sim.pos.copy()
+    sim.pos[5, 2] = -0.99 * slack  # within the tolerance: not outside
+    assert one_pass()[3] == -1 == first_outside()
+    sim.pos[:] = inside_by_a_hair
+    for array in (sim.pos, sim.vel, sim.omg):
+        kept = array[17, 1]
+        array[17, 1] = np.nan
+        assert not one_pass()[0]
+        with pytest.raises(SimulationFailed) as err:
+            sim.check_finite()
+        assert err.value.particle == 17
+        array[17, 1] = kept
+    sim.vel[3, 0] = np.inf
+    assert not one_pass()[0]

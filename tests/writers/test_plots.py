@@ -2,6 +2,10 @@
 
 import math
 import os
+import subprocess
+import sys
+import textwrap
+import threading
 
 import pytest
 
@@ -110,3 +114,71 @@ def test_meanwhile_runs_once_in_this_process_while_the_child_draws(make_record, 
         assert {"runout.png", "profiles.png"} <= set(calls[0][1])  # this process's plots came first
     for relative in written:
         assert (tmp_path / "p2" / relative).read_bytes() == (tmp_path / "p1" / relative).read_bytes()
+
+
+def test_after_frames_runs_while_the_child_draws_unless_the_child_reads_the_frames(
+        make_record, tmp_path, monkeypatch):
+    """write_all writes result.h5, which completes and closes the frames file, in
+    write_plots' `after_frames`: beside the child when none of its plots reads the frames
+    (its maps were drawn ahead, or the fields are in memory), after it otherwise."""
+    events = []
+    real_wait = os.waitpid
+    monkeypatch.setattr(plots.os, "waitpid", lambda pid, flags: events.append("child") or real_wait(pid, flags))
+    for streamed in (False, True):
+        events.clear()
+        record = make_record(trajectories=False)
+        if streamed:
+            record.frames = object()  # the fields in a frames file: the child's maps read it
+        plots.write_plots(record, tmp_path / str(streamed), 2, after_frames=lambda: events.append("after"))
+        assert events == (["child", "after"] if streamed else ["after", "child"])
+
+
+def test_a_failing_after_frames_still_waits_for_the_child(make_record, tmp_path, monkeypatch):
+    reaped = []
+    real_wait = os.waitpid
+    monkeypatch.setattr(plots.os, "waitpid", lambda pid, flags: reaped.append(pid) or real_wait(pid, flags))
+
+    def fails():
+        raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        plots.write_plots(make_record(trajectories=False), tmp_path, 2, after_frames=fails)
+    assert len(reaped) == 1  # no child left drawing after the failure
+
+
+def test_plots_drawn_after_the_warm_up_are_those_drawn_cold(tmp_path):
+    """`runout run` draws a throwaway figure beside its step loop (plots.warm_up); the
+    plots after it are byte for byte a cold process's. Fresh interpreters: this one has
+    drawn long ago."""
+    code = textwrap.dedent("""
+        import sys
+        from pathlib import Path
+        from runout.writers import plots
+        from tests.writers.conftest import synthetic_record
+        if sys.argv[1] == "warm":
+            plots.warm_up()
+        print(plots.write_plots(synthetic_record(trajectories=False), Path(sys.argv[2])))
+    """)
+    for mode in ("cold", "warm"):
+        done = subprocess.run([sys.executable, "-c", code, mode, str(tmp_path / mode)],
+                              capture_output=True, text=True, timeout=120, check=False)
+        assert done.returncode == 0, done.stderr
+    names = sorted(p.name for p in (tmp_path / "cold" / "plots").iterdir())
+    assert names == ["profiles.png", "runout.png", "velocity_vy.png", "velocity_vz.png"]
+    for name in names:
+        assert (tmp_path / "warm/plots" / name).read_bytes() == (tmp_path / "cold/plots" / name).read_bytes()
+
+
+def test_no_child_is_forked_while_a_thread_of_this_process_draws():
+    """warm_up draws in a thread beside the run's while the observers' thread may fork a
+    drawing child: a fork waits until the drawing is done (plots._FORK_LOCK), else the
+    child would inherit matplotlib's drawing lock held and wait on it for ever."""
+    forked = []
+    with plots._FORK_LOCK:  # as warm_up holds it while it draws
+        thread = threading.Thread(target=lambda: forked.append(plots.run_in_child(lambda: None)))
+        thread.start()
+        thread.join(0.3)
+        assert forked == []
+    thread.join(30)
+    assert len(forked) == 1
+    assert os.waitpid(forked[0], 0)[1] == 0

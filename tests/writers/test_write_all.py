@@ -57,7 +57,7 @@ def test_result_json_comes_after_everything_else(make_record, tmp_path, monkeypa
 
 
 def test_failure_before_the_end_leaves_no_result_json(make_record, tmp_path, monkeypatch):
-    def broken(record, out_dir, processes=1, meanwhile=None):
+    def broken(record, out_dir, processes=1, meanwhile=None, after_frames=None):
         raise OSError("disk full")
 
     monkeypatch.setattr(writers, "write_plots", broken)
