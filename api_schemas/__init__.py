@@ -7,12 +7,13 @@ needs the result's models only when it writes the result, and building them (pyd
 compiles each model's validator when its class is made) took 30 ms of the command
 line's start (docs/benchmarks.md section q)."""
 
-from importlib import import_module
+import lazy_loader
 
 from .presets import PRESET_DESCRIPTIONS, PRESETS, get_preset, preset_names
 from .request import DEFAULT_OUTPUTS, Output, SimulationRequest
 
-_LAZY = {"RunResult": ".result", "StudyRequest": ".study", "StudyResult": ".study"}
+__getattr__, _lazy_dir, _ = lazy_loader.attach(
+    __name__, submod_attrs={"result": ["RunResult"], "study": ["StudyRequest", "StudyResult"]})
 
 __all__ = [
     "DEFAULT_OUTPUTS",
@@ -28,13 +29,5 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        value = getattr(import_module(_LAZY[name], __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+    return sorted(set(globals()) | set(_lazy_dir()))

@@ -13,19 +13,17 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from importlib import import_module
 from pathlib import Path
 from typing import TYPE_CHECKING
+
+import lazy_loader
 
 if TYPE_CHECKING:
     from runout.record import RunRecord
 
-_LAZY = {"read_result_h5": ".h5md", "write_result_h5": ".h5md", "write_result_json": ".result_json",
-         "write_paraview": ".vtk", "write_vtk": ".vtk", "write_csv_tables": ".csv_tables"}
-
-#: What a command-line run imports beside its step loop (runout.cli_common).
-WRITER_MODULES = ("runout.writers.h5md", "runout.writers.csv_tables", "runout.writers.result_json",
-                  "runout.writers.vtk", "runout.writers.vtk_ahead")
+__getattr__, _lazy_dir, _ = lazy_loader.attach(__name__, submod_attrs={
+    "h5md": ["read_result_h5", "write_result_h5"], "result_json": ["write_result_json"],
+    "vtk": ["write_paraview", "write_vtk"], "csv_tables": ["write_csv_tables"]})
 
 RESULT_JSON = "result.json"
 RESULT_H5 = "result.h5"
@@ -87,13 +85,5 @@ def _writer(name: str):
     return globals()[name] if name in globals() else __getattr__(name)
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        value = getattr(import_module(_LAZY[name], __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+    return sorted(set(globals()) | set(_lazy_dir()))
