@@ -154,12 +154,20 @@ def recoverable_elastic_energy_j(sim) -> float:
     touching springs and a reduction per wall and mode) cost about 1.3 ms a call at
     N = 500, a tenth of a seed run's wall time. The same sum, in another order.
     """
+    return elastic_energies_j(sim)[1]
+
+
+def elastic_energies_j(sim) -> tuple[float, float]:
+    """(stored, recoverable) elastic energy of every contact, in one compiled pass: the
+    stored one is Simulation.elastic_energy_j's sum in another order (the guards' log and
+    dissipation account need no more), the recoverable one recoverable_elastic_energy_j's."""
     if sim.particle_count == 0:
-        return 0.0
+        return 0.0, 0.0
     m = int(sim.nb_start[-1])
-    return float(_elastic_energy(sim.pos, sim.rad, sim.nb_start, sim.nb_j[:m], sim.hist[:m], sim.w_axis,
-                                 sim.w_pos, sim.w_sign, sim.whist, _spring_table(sim.law),
-                                 _spring_table(sim.wall_law or sim.law)))
+    stored, recoverable = _elastic_energy(
+        sim.pos, sim.rad, sim.nb_start, sim.nb_j[:m], sim.hist[:m], sim.w_axis, sim.w_pos, sim.w_sign,
+        sim.whist, _spring_table(sim.law), _spring_table(sim.wall_law or sim.law))
+    return float(stored), float(recoverable)
 
 
 def _spring_table(law) -> np.ndarray:
@@ -173,21 +181,25 @@ def _spring_table(law) -> np.ndarray:
 
 @njit(inline="always", cache=True)
 def _contact_energy(delta, hist, row, table):
-    """0.5 k_n delta^2 plus each counted spring's 0.5 k |xi|^2, at most its static cap."""
+    """(stored, recoverable) of one contact: 0.5 k_n delta^2 plus each spring's
+    0.5 k |xi|^2; the recoverable one counts each counted spring at most up to its static
+    cap."""
     kn = table[0]
-    e = 0.5 * kn * delta * delta
+    stored = recoverable = 0.5 * kn * delta * delta
     for mode in range(3):
+        k = table[1 + 3 * mode]
+        c = 3 * mode
+        spring = 0.5 * k * (hist[row, c] ** 2 + hist[row, c + 1] ** 2 + hist[row, c + 2] ** 2)
+        stored += spring
         if table[3 + 3 * mode] != 0.0:
-            k, mu = table[1 + 3 * mode], table[2 + 3 * mode]
-            c = 3 * mode
-            stored = 0.5 * k * (hist[row, c] ** 2 + hist[row, c + 1] ** 2 + hist[row, c + 2] ** 2)
-            cap = (mu * kn * delta) ** 2 / (2.0 * k)
-            e += min(stored, cap)
-    return e
+            cap = (table[2 + 3 * mode] * kn * delta) ** 2 / (2.0 * k)
+            recoverable += min(spring, cap)
+    return stored, recoverable
 
 
 @njit(cache=True)
 def _elastic_energy(pos, rad, nb_start, nb_j, hist, w_axis, w_pos, w_sign, whist, pair_table, wall_table):
+    stored = 0.0
     e = 0.0
     n = rad.shape[0]
     for i in range(n):
@@ -198,15 +210,19 @@ def _elastic_energy(pos, rad, nb_start, nb_j, hist, w_axis, w_pos, w_sign, whist
             dz = pos[i, 2] - pos[j, 2]
             delta = rad[i] + rad[j] - np.sqrt(dx * dx + dy * dy + dz * dz)
             if delta > 0.0:
-                e += _contact_energy(delta, hist, p, pair_table)
+                s, r = _contact_energy(delta, hist, p, pair_table)
+                stored += s
+                e += r
     for w in range(w_axis.shape[0]):
         axis, plane, sign = w_axis[w], w_pos[w], w_sign[w]
         springs = whist[:, w, :]
         for i in range(n):
             delta = rad[i] - sign * (pos[i, axis] - plane)
             if delta > 0.0:
-                e += _contact_energy(delta, springs, i, wall_table)
-    return e
+                s, r = _contact_energy(delta, springs, i, wall_table)
+                stored += s
+                e += r
+    return stored, e
 
 
 def add_warning(sim, text: str, key: str | None = None) -> None:
@@ -278,8 +294,7 @@ class RunGuards:
     def _record(self, sim, kin: float | None = None, pot: float | None = None) -> dict:
         if kin is None:
             kin, pot = sim.kinetic_energy_j(), sim.potential_energy_j()
-        ela = recoverable_elastic_energy_j(sim)
-        stored = sim.elastic_energy_j()
+        stored, ela = elastic_energies_j(sim)
         entry = {"time_s": sim.time_s, "kinetic_j": kin, "potential_j": pot, "elastic_j": ela,
                  "elastic_stored_j": stored, "total_j": kin + pot + ela,
                  "dissipated_j": sim.dissipated_energy_j(stored),

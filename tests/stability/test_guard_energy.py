@@ -1,4 +1,5 @@
-"""The energy guard's recoverable elastic energy: the compiled sum equals the formula.
+"""The energy guard's recoverable elastic energy: the compiled sum equals the formula, and
+the stored energy the same pass gives equals the kernels' (Simulation.elastic_energy_j).
 
 engine.guards.recoverable_elastic_energy_j is one compiled pass; the reference here is the
 formula written out with numpy (pairs from the Verlet list, then each wall): normal
@@ -11,7 +12,7 @@ import pytest
 
 from engine.column import ColumnScene, Channel, SettlingCriterion, prepare_column, run_collapse
 from engine.contact_law import ContactLaw, FrictionSpring, seed_table1_law
-from engine.guards import recoverable_elastic_energy_j
+from engine.guards import elastic_energies_j, recoverable_elastic_energy_j
 from engine.simulation import Simulation
 from engine.walls import Wall
 
@@ -52,12 +53,17 @@ def test_compiled_sum_matches_the_formula_through_a_collapse(wall_law):
 
     def compare(snapshot):
         values.append((recoverable_elastic_energy_j(sim), reference(sim)))
+        stored.append((elastic_energies_j(sim)[0], sim.elastic_energy_j()))
 
+    stored = []
     from engine.column import Trigger
 
     run_collapse(column, channel, 0.1, [Trigger(0.01, compare)])
     got, want = np.array(values).T
     assert len(values) > 5 and want.max() > 0.0
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15 * want.max())
+    got, want = np.array(stored).T
+    assert np.all(want > np.array(values)[:, 1] * (1 - 1e-12))  # stored >= recoverable
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15 * want.max())
 
 
