@@ -114,8 +114,8 @@ class Simulation:
         # compacting pair kernel (docs/benchmarks.md section j); the trajectory does not
         # depend on the skin, bitwise (tests/engine/test_neighbours.py)
         self.skin_m = float(skin_m if skin_m is not None else SKIN_RATIO * self.rad.min()) if n else 0.0
-        self.time_s = float(time_s)
         self.steps = 0
+        self.time_s = float(time_s)
         self.stepping_wall_s = 0.0
         self.threads = max(1, int(threads))
         self.features = dataclasses.replace(
@@ -147,6 +147,7 @@ class Simulation:
     # (tests/engine/test_threads.py, tests/runout/test_settled_cache.py).
     _LISTED = ("nb_j", "hist", "pflag", "pair_i")
     _inertia: np.ndarray | None = None  # kinetic_energy_j's 2/5 m r^2, made on first use
+    _step_rate: float | None = None  # steps a wall second in the last chunk (run())
     _SCRATCH = ("scratch_start", "scratch_j", "scratch_hist", "scratch_flag", "inc_start",
                 "slot_of", "slot")
 
@@ -164,11 +165,24 @@ class Simulation:
         self.particles = record
         self.pos, self.vel, self.omg, self.rad = record[:, POS], record[:, VEL], record[:, OMG], record[:, RAD]
 
+    @property
+    def time_s(self) -> float:
+        """Simulated time: the last time set (or dt changed) plus the steps since, times
+        dt. One product and one sum, so it does not depend on how the steps were split into
+        calls, as adding n dt a call did (docs/benchmarks.md section q)."""
+        return self._time_origin_s + (self.steps - self._origin_steps) * self.dt_s
+
+    @time_s.setter
+    def time_s(self, value: float) -> None:
+        self._time_origin_s = float(value)
+        self._origin_steps = self.steps
+
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
         del state["k"]
         del state["particles"]  # pos, vel, omg and rad pickle as arrays of their own, as before
         state.pop("_inertia", None)  # kinetic_energy_j's cache of 2/5 m r^2
+        state.pop("_step_rate", None)  # this machine's, now: the loading process measures its own
         listed = int(self.nb_start[-1])
         state["pair_capacity"] = len(self.nb_j)
         for name in self._LISTED:
@@ -184,7 +198,10 @@ class Simulation:
             state["scratch_hist"] = np.ascontiguousarray(state["scratch_hist"].T)
         capacity = state.pop("pair_capacity", None)  # None: a checkpoint with whole buffers
         state.pop("inc_p", None)  # the threaded kernel's index before slot_of: rebuilt below
+        time_s = state.pop("time_s", None)  # a checkpoint from before the time's origin
         self.__dict__.update(state)
+        if time_s is not None:
+            self.time_s = time_s
         self._pack_particles(self.pos, self.vel, self.omg, self.rad)
         if state.get("_half_step_velocity") is not None:
             self._half_step_velocity = self._velocity_record(*state["_half_step_velocity"])
@@ -356,6 +373,7 @@ class Simulation:
         """Step with dt_s from now on (settling may use its own). The velocities the stored
         forces were computed with are derived first, with the step that computed them."""
         self._velocity_of_forces()
+        self.time_s = self.time_s  # the steps so far at the old dt
         self.dt_s = float(dt_s)
 
     def _velocity_of_forces(self) -> tuple[np.ndarray, np.ndarray]:
@@ -402,7 +420,6 @@ class Simulation:
                 self._alloc_pairs(2 * len(self.nb_j))
                 resume = True  # the interrupted step is kicked and drifted, not finished
         self.steps += int(n_steps)
-        self.time_s += n_steps * self.dt_s
         self._half_step_velocity = None  # forces and velocities moved on
         self.stepping_wall_s += time.perf_counter() - t0
 
@@ -415,8 +432,16 @@ class Simulation:
         should_cancel: Callable[[], bool] | None = None,
         check: Callable[["Simulation"], None] | None = None,
     ) -> None:
-        """n_steps in chunks of about chunk_wall_s; callbacks and guards between chunks."""
-        chunk = 50
+        """n_steps in chunks of about chunk_wall_s; callbacks and guards between chunks.
+
+        The step rate measured carries over from the last call, so a call's first chunk is
+        already about chunk_wall_s long: a run stopped every few milliseconds of its
+        simulated time for its outputs and checks (a seed run: 552 returns from the step
+        loop when each call began at 50 steps, 203 now) pays each return, where the run's
+        thread must get the GIL back from a helper thread, 0.7 ms on average
+        (docs/benchmarks.md section q). A simulation's first chunk is 50 steps."""
+        rate = self._step_rate
+        chunk = 50 if rate is None else int(max(50, rate * chunk_wall_s))
         remaining = int(n_steps)
         while remaining > 0:
             this = min(chunk, remaining)
@@ -431,7 +456,7 @@ class Simulation:
                 on_chunk(ChunkReport(self.time_s, self.steps, self.stepping_wall_s))
             if should_cancel is not None and should_cancel():
                 raise Cancelled(f"cancelled at t={self.time_s:.4g} s")
-            rate = this / max(elapsed, 1e-6)
+            rate = self._step_rate = this / max(elapsed, 1e-6)
             chunk = int(min(max(50, rate * chunk_wall_s), 4 * this + 50))
 
     # -- diagnostics ------------------------------------------------------------------
