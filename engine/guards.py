@@ -98,7 +98,8 @@ def _state_pass(pos, vel, omg, mass, inertia, rad, gravity, box, tolerance):
     kinetic energy, gravitational energy -sum m g.x, the first particle outside `box` by
     more than tolerance x its radius, or -1). One call between chunks where the numpy
     forms took eight, each a point at which the run's thread could lose the GIL to a
-    helper thread: 0.64 ms a check in a seed run, 0.19 ms alone (docs/benchmarks.md q)."""
+    helper thread: the guards took 0.47 ms a check in a seed run, 0.19 ms alone
+    (docs/benchmarks.md section q)."""
     finite = True
     kinetic = 0.0
     potential = 0.0
@@ -107,13 +108,13 @@ def _state_pass(pos, vel, omg, mass, inertia, rad, gravity, box, tolerance):
         v2 = 0.0
         w2 = 0.0
         gx = 0.0
+        slack = tolerance * rad[i]
         for c in range(3):
             finite = finite and math.isfinite(pos[i, c]) and math.isfinite(vel[i, c]) \
                 and math.isfinite(omg[i, c])
             v2 += vel[i, c] * vel[i, c]
             w2 += omg[i, c] * omg[i, c]
             gx += gravity[c] * pos[i, c]
-            slack = tolerance * rad[i]
             if outside < 0 and (pos[i, c] < box[0, c] - slack or pos[i, c] > box[1, c] + slack):
                 outside = i
         kinetic += 0.5 * (mass[i] * v2 + inertia[i] * w2)
@@ -250,8 +251,7 @@ class RunGuards:
     def __init__(self, channel, *, sim=None, warn_overlap_ratio: float = WARN_OVERLAP_RATIO,
                  fail_overlap_ratio: float = FAIL_OVERLAP_RATIO,
                  energy_tolerance: float | None = None, omega_max_rad_s: float | None = None):
-        self.domain = domain_guard(channel) if channel is not None else None
-        self._box = _channel_box(channel)
+        self._box = _channel_box(channel)  # domain_guard's bounds, for _state_pass
         self.warn_overlap_ratio = warn_overlap_ratio
         self.fail_overlap_ratio = fail_overlap_ratio
         self._fixed_tolerance = energy_tolerance

@@ -437,9 +437,9 @@ class Simulation:
         The step rate measured carries over from the last call, so a call's first chunk is
         already about chunk_wall_s long: a run stopped every few milliseconds of its
         simulated time for its outputs and checks (a seed run: 552 returns from the step
-        loop when each call began at 50 steps, 203 now) pays each return, where the run's
-        thread must get the GIL back from a helper thread, 0.7 ms on average
-        (docs/benchmarks.md section q). A simulation's first chunk is 50 steps."""
+        loop when each call began at 50 steps, 203 now) pays at each return the guards and
+        a wait for the GIL while a helper thread holds it (docs/benchmarks.md section q).
+        A simulation's first chunk is 50 steps."""
         rate = self._step_rate
         chunk = 50 if rate is None else int(max(50, rate * chunk_wall_s))
         remaining = int(n_steps)

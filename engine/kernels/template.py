@@ -701,8 +701,8 @@ def kick_kick_drift_range(i0, i1, pos, vel, omg, frc, trq, inv_mass, inv_inertia
             omg[i, c] += b * trq[i, c]
         for c in range(3):
             power_start += (frc[i, c] - mass[i] * gravity[c]) * vel[i, c] + trq[i, c] * omg[i, c]
-        s = 0.0  # drift_range's arithmetic, written out: calling it here, with array
-        for c in range(3):  # arguments, counted references a particle (2/3 of this pass)
+        s = 0.0  # drift_range's arithmetic, written out: a call a particle with array
+        for c in range(3):  # arguments counts their references (docs/benchmarks.md q)
             pos[i, c] += dt * vel[i, c]
             e = pos[i, c] - pos_ref[i, c]
             s += e * e

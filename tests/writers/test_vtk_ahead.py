@@ -84,16 +84,18 @@ def test_a_staged_frame_is_the_frame_written_at_the_end(make_record, tmp_path):
 
 
 def test_a_cancelled_run_leaves_no_staged_frames(tmp_path):
-    calls = []
+    stage = tmp_path / "run" / STAGE_DIR
+    staged = []
 
-    def cancel_after_a_while():
-        calls.append(1)
-        return len(calls) > 40
+    def cancel_once_frames_are_staged():
+        staged.append(stage.is_dir() and any(stage.iterdir()))
+        return staged[-1]
 
     with pytest.raises(Cancelled):
         run_request(SimulationRequest.model_validate(body_with_particles()), tmp_path / "run",
-                    should_cancel=cancel_after_a_while)
-    assert not (tmp_path / "run" / STAGE_DIR).exists()
+                    should_cancel=cancel_once_frames_are_staged)
+    assert staged[-1]  # cancelled with frames in the stage
+    assert not stage.exists()
 
 
 def test_an_earlier_attempt_s_staged_frames_are_not_this_run_s(tmp_path):
