@@ -12,9 +12,9 @@ import time
 
 os.environ.setdefault("RUNOUT_SETTLED_CACHE_DIR", "/tmp/runout-bench/settled")
 
-from api_schemas import get_preset  # noqa: E402
-from runout.pipeline import _load_kernels, prepared_column  # noqa: E402
-from runout.plan import plan  # noqa: E402
+from api_schemas import get_preset
+from runout.pipeline import _load_kernels, prepared_column
+from runout.plan import plan
 
 request = get_preset("paper-mono-a1.1")
 _load_kernels(request)
@@ -22,7 +22,7 @@ sim = prepared_column(request, plan(request), request.run.seed).sim
 n = len(sim.rad)
 line = []
 for t_s in (0.3, 1.2):
-    sim.step(int(round((t_s - sim.time_s) / sim.dt_s)))
+    sim.step(round((t_s - sim.time_s) / sim.dt_s))
     best = 1e9
     for _ in range(5):
         t0 = time.process_time()

@@ -16,8 +16,8 @@ import time
 
 os.environ["RUNOUT_SETTLED_CACHE_DIR"] = "off"
 
-import engine.guards as guards  # noqa: E402
-import engine.simulation as simulation  # noqa: E402
+from engine import guards
+from engine import simulation
 
 totals = {}
 
@@ -41,7 +41,7 @@ timed(simulation.Simulation, "check_finite", "check_finite")
 timed(simulation.Simulation, "kinetic_energy_j", "kinetic_energy_j")
 timed(simulation.Simulation, "step", "step")
 
-from runout.cli import main  # noqa: E402
+from runout.cli import main
 
 with tempfile.TemporaryDirectory() as out:
     t0 = time.perf_counter()
