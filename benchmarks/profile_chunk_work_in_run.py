@@ -16,8 +16,7 @@ import time
 
 os.environ["RUNOUT_SETTLED_CACHE_DIR"] = "off"
 
-from engine import guards
-from engine import simulation
+from engine import guards, simulation
 
 totals = {}
 
