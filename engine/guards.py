@@ -62,15 +62,15 @@ def energy_scale_j(sim) -> float:
 
 
 def domain_guard(channel, tolerance: float = DOMAIN_TOLERANCE) -> Callable:
-    """Fail when a particle leaves the channel (through a wall) by more than tolerance*r."""
+    """Fail when a particle leaves the channel (through a wall) by more than tolerance*r.
+    The check RunGuards makes, alone (the same compiled pass, _state_pass)."""
+    box = _channel_box(channel)
 
     def check(sim) -> None:
-        slack = tolerance * sim.rad
-        p = sim.pos
-        bad = ((p[:, 0] < -slack) | (p[:, 0] > channel.width_m + slack)
-               | (p[:, 1] < -slack) | (p[:, 1] > channel.length_m + slack) | (p[:, 2] < -slack))
-        if bad.any():
-            _left_the_channel(sim, int(np.argmax(bad)))
+        outside = _state_pass(sim.pos, sim.vel, sim.omg, sim.mass, sim.inertia_kg_m2, sim.rad,
+                              sim.gravity, box, tolerance)[3]
+        if outside >= 0:
+            _left_the_channel(sim, outside)
 
     return check
 
@@ -251,7 +251,7 @@ class RunGuards:
     def __init__(self, channel, *, sim=None, warn_overlap_ratio: float = WARN_OVERLAP_RATIO,
                  fail_overlap_ratio: float = FAIL_OVERLAP_RATIO,
                  energy_tolerance: float | None = None, omega_max_rad_s: float | None = None):
-        self._box = _channel_box(channel)  # domain_guard's bounds, for _state_pass
+        self._box = _channel_box(channel)  # domain_guard's bounds, checked in _state_pass
         self.warn_overlap_ratio = warn_overlap_ratio
         self.fail_overlap_ratio = fail_overlap_ratio
         self._fixed_tolerance = energy_tolerance

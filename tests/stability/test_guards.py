@@ -63,8 +63,8 @@ def test_overlap_warns_once_then_fails():
 def test_the_guards_one_pass_agrees_with_the_numpy_forms():
     """RunGuards reads the state in one compiled pass (engine.guards._state_pass): its
     kinetic and gravitational energies are the simulation's to rounding, and the particle
-    it finds outside the channel and its finiteness are domain_guard's and check_finite's,
-    on random states with particles beyond each face."""
+    it finds outside the channel and its finiteness are the numpy formula's (and
+    domain_guard's) and check_finite's, on random states with particles beyond each face."""
     from engine.guards import DOMAIN_TOLERANCE, _channel_box, _state_pass, domain_guard
 
     rng = np.random.default_rng(7)
@@ -80,11 +80,20 @@ def test_the_guards_one_pass_agrees_with_the_numpy_forms():
                            sim.gravity, box, DOMAIN_TOLERANCE)
 
     def first_outside():
+        """The numpy formula, and domain_guard's answer, which must agree with it."""
+        slack = DOMAIN_TOLERANCE * sim.rad
+        p = sim.pos
+        bad = ((p[:, 0] < -slack) | (p[:, 0] > BOX.width_m + slack)
+               | (p[:, 1] < -slack) | (p[:, 1] > BOX.length_m + slack) | (p[:, 2] < -slack))
+        expected = int(np.argmax(bad)) if bad.any() else -1
         try:
             domain_guard(BOX)(sim)
+            found = -1
         except SimulationFailed as exc:
-            return exc.particle
-        return -1
+            assert exc.quantity == "position"
+            found = exc.particle
+        assert found == expected
+        return expected
 
     finite, kinetic, potential, outside = one_pass()
     assert finite and outside == -1 == first_outside()
