@@ -137,6 +137,17 @@ def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i, h
     inc_start, slot_of, slot: the threaded kernel's incoming-pair index (build_incoming)
     and the other side of its block-crossing pairs; the serial kernel ignores them.
     """
+    add_forces(True, pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i, hist, pflag,
+               inc_start, slot_of, slot, w_axis, w_pos, w_sign, whist, wflag, wl_start, wl_w,
+               law, wlaw, gravity, dt, stats)
+
+
+@njit(cache=True, parallel=THREADED)
+def add_forces(reset, pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i, hist, pflag,
+               inc_start, slot_of, slot, w_axis, w_pos, w_sign, whist, wflag, wl_start, wl_w,
+               law, wlaw, gravity, dt, stats):
+    """compute_forces, from gravity alone (init_forces) if `reset`, else onto frc and trq
+    as they are: advance's fused kick_kick_drift leaves them at gravity and no torque."""
     n = pos.shape[0]
     nw = w_axis.shape[0]
     max_ratio = stats[ST_MAX_OVERLAP_RATIO]
@@ -146,7 +157,8 @@ def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i, h
         for b in prange(n_blocks):
             i0 = b * BLOCK
             i1 = min(n, i0 + BLOCK)
-            init_forces(i0, i1, mass, gravity, frc, trq)
+            if reset:
+                init_forces(i0, i1, mass, gravity, frc, trq)
             r = pair_forces(nb_start[i0], nb_start[i1], i1, pos, vel, omg, rad, nb_j, pair_i, hist,
                             pflag, slot_of, slot, frc, trq, law, dt, 0.0)
             if nw > 0:
@@ -159,7 +171,8 @@ def compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i, h
             if worst[b] > max_ratio:
                 max_ratio = worst[b]
     else:
-        init_forces(0, n, mass, gravity, frc, trq)
+        if reset:
+            init_forces(0, n, mass, gravity, frc, trq)
         max_ratio = pair_forces(0, nb_start[n], n, pos, vel, omg, rad, nb_j, pair_i, hist, pflag,
                                 slot_of, slot, frc, trq, law, dt, max_ratio)
         if nw > 0:
@@ -654,9 +667,11 @@ def kick_range(i0, i1, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass,
 def kick_kick_drift(pos, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass, gravity,
                     pos_ref, dt):
     """The end of one step and the start of the next in one pass over the particles:
-    half_kick ending a step, half_kick starting the next, drift. Each particle's arithmetic
-    and each sum's order are those of the three calls, so the trajectory is bitwise theirs;
-    the arrays are read once instead of three times. Returns (power at the end of the
+    half_kick ending a step, half_kick starting the next, drift; it also leaves frc and trq
+    at gravity and no torque, as init_forces would before the next force evaluation
+    (advance's add_forces then starts from them). Each particle's arithmetic and each sum's
+    order are those of the separate calls, so the trajectory is bitwise theirs; the arrays
+    are read once instead of four times. Returns (power at the end of the
     step, power at the start of the next, largest squared displacement)."""
     n = vel.shape[0]
     if THREADED:
@@ -683,8 +698,8 @@ def kick_kick_drift(pos, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mas
 @njit(cache=True, pipeline_class=NoAliasCompiler)
 def kick_kick_drift_range(i0, i1, pos, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass,
                           gravity, pos_ref, dt):
-    """kick_range (power before), kick_range (power after) and drift_range, particle by
-    particle, for the particles in [i0, i1)."""
+    """kick_range (power before), kick_range (power after), init_forces and drift_range,
+    particle by particle, for the particles in [i0, i1)."""
     power_end = 0.0
     power_start = 0.0
     worst = 0.0
@@ -701,6 +716,9 @@ def kick_kick_drift_range(i0, i1, pos, vel, omg, frc, trq, inv_mass, inv_inertia
             omg[i, c] += b * trq[i, c]
         for c in range(3):
             power_start += (frc[i, c] - mass[i] * gravity[c]) * vel[i, c] + trq[i, c] * omg[i, c]
+        for c in range(3):  # init_forces for the next force evaluation, read here for the last time
+            frc[i, c] = mass[i] * gravity[c]
+            trq[i, c] = 0.0
         s = 0.0  # drift_range's arithmetic, written out: a call a particle with array
         for c in range(3):  # arguments counts their references (docs/benchmarks.md q)
             pos[i, c] += dt * vel[i, c]
@@ -748,8 +766,9 @@ def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mas
             wl_w, law, wlaw, gravity, dt, skin, stats):
     """Velocity Verlet for n_steps: half kick, drift, [rebuild], forces, half kick.
 
-    Between two steps of one call the closing half kick and the next step's half kick and
-    drift run as one pass (kick_kick_drift), bitwise the same as the three calls.
+    Between two steps of one call the closing half kick and the next step's half kick,
+    forces' reset (init_forces) and drift run as one pass (kick_kick_drift), bitwise the
+    same as the separate calls.
     Returns (status, steps_done). On OVERFLOW the current step is half done (kicked and
     drifted, list not rebuilt): the caller grows the list buffers, rebuilds, and calls
     again with resume_midstep=True.
@@ -781,9 +800,10 @@ def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mas
                 return OVERFLOW, done
             build_wall_list(pos, rad, skin, w_axis, w_pos, w_sign, wl_start, wl_w)
             stats[ST_REBUILDS] += 1.0
-        compute_forces(pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i, hist, pflag,
-                       inc_start, slot_of, slot, w_axis, w_pos, w_sign, whist, wflag, wl_start,
-                       wl_w, law, wlaw, gravity, dt, stats)
+        # frc and trq are at gravity and no torque after the fused pass (started)
+        add_forces(not started, pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i, hist,
+                   pflag, inc_start, slot_of, slot, w_axis, w_pos, w_sign, whist, wflag, wl_start,
+                   wl_w, law, wlaw, gravity, dt, stats)
         if done + 1 < n_steps:
             power_end, power_next, worst_next = kick_kick_drift(
                 pos, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass, gravity, pos_ref,
