@@ -115,12 +115,15 @@ def _run(args, request) -> int:
     jobs = args.jobs if args.jobs is not None else available_cores()
     try:
         with working(args, request) as shown:
-            progress = preload_once_stepping(shown)
             plots = min(2, jobs)  # the plots drawn in two processes where a second core is free
             if jobs > 1 and len(planned_runs(request)) > 1:
-                summary = run_parallel(request, out, jobs, progress=progress, plot_processes=plots)
+                summary = run_parallel(request, out, jobs, progress=preload_once_stepping(shown),
+                                       plot_processes=plots)
             else:
-                summary = run_request(request, out, progress=progress, plot_processes=plots)
+                # the observables load beside the settling of a column, not before it (when
+                # the column comes from the settled-column cache, at the collapse's first chunk)
+                summary = run_request(request, out, progress=preload_once_stepping(shown, True),
+                                      plot_processes=plots, observables_loaded_beside=True)
     except TimeStepTooLarge as exc:
         _fail(f"run.dt: {exc}")
     except RequestNotRunnable as exc:

@@ -42,9 +42,12 @@ PRELOADED_MODULES = ("api_schemas.result", "runout.writers.h5md", "runout.writer
                      "runout.writers.plots")
 
 
-def preload_once_stepping(progress):
+def preload_once_stepping(progress, load_observables: bool = False):
     """`progress`, wrapped so that its first event (the run's first stepped chunk) starts
-    importing PRELOADED_MODULES and warming matplotlib up in a thread: the engine's step
+    loading the observables' machine code (with `load_observables`: the run was told so,
+    runout.pipeline.run_request's observables_loaded_beside; they are first called at the
+    collapse's first output, after the settling), importing PRELOADED_MODULES and warming
+    matplotlib up in a thread: the engine's step
     loop releases the GIL, so on a machine with a free core this costs no wall time
     (docs/benchmarks.md sections h and q). Started any earlier it would share the GIL with
     the imports and the kernel load before the stepping, which hold it (section l). Also
@@ -62,6 +65,8 @@ def preload_once_stepping(progress):
         # hand the GIL back promptly each time the run's thread returns from the step loop
         shorten_switch_interval()
         try:
+            if load_observables:
+                importlib.import_module("runout.pipeline").load_observables()
             for name in PRELOADED_MODULES:
                 importlib.import_module(name)
             importlib.import_module("runout.writers.plots").warm_up()

@@ -241,6 +241,7 @@ def run_request(
     prior_study: tuple[str, dict] | None = None,
     checkpoint: Checkpoint | None = None,
     plot_processes: int = 1,
+    observables_loaded_beside: bool = False,
 ) -> dict:
     """Run the request (plus companion/ensemble runs it asks for), write files, return summary.
 
@@ -249,11 +250,13 @@ def run_request(
     checkpoint: resume from its file if there is one, and write it at output stops at most
     every checkpoint.interval_s (the caller removes it once the job has ended).
     plot_processes: processes that draw the plots (runout.writers.plots.write_plots).
+    observables_loaded_beside: the caller loads the observables' machine code in a thread
+    beside the settling (runout.cli_common.preload_once_stepping), so not before it.
     """
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
     jobs = planned_runs(request)
-    compile_s = _load_kernels(request)
+    compile_s = _load_kernels(request, observables=not observables_loaded_beside)
     meter = ProgressMeter(request, jobs, progress)
     done_before = [0]
     stepping_wall = [0.0]
@@ -394,22 +397,29 @@ def _resumed_at(restored: JobState | None) -> float | None:
     return restored.in_progress.steps_since_release * sim.dt_s
 
 
-def _load_kernels(request: SimulationRequest) -> float:
-    """Time to load (or compile) this scene's kernels and the observables: cost.compile_time_s."""
+def _load_kernels(request: SimulationRequest, observables: bool = True) -> float:
+    """Time to load (or compile) this scene's kernels and, unless the caller loads them
+    beside the stepping (`observables` False: runout.cli_common.preload_once_stepping), the
+    observables': cost.compile_time_s."""
     from engine.kernels import load_variant
 
     law, wall_law = scene_laws(request)
     t0 = time.perf_counter()
     features = features_of(law, wall_law)
-    load_variant(features)
+    kernels = load_variant(features)
     if run_threads(particle_count(request))[1]:
         load_variant(dataclasses.replace(features, threaded=True))
-    _touch_observables()
+    if observables:
+        load_observables()
+    else:  # numba's set-up of its first dispatch in a process (0.1-0.2 s), counted here all the same
+        kernels.all_finite(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))
     return time.perf_counter() - t0
 
 
-def _touch_observables() -> None:
-    """Call each numba observable once on two particles so its machine code is loaded."""
+def load_observables() -> None:
+    """Call each numba observable once on two particles so that its machine code is loaded
+    (0.07-0.17 s in a new process, the first numba dispatch's set-up aside) before the
+    collapse's first output needs it."""
     pos = np.array([[0.01, 0.01, 0.01], [0.01, 0.03, 0.01]])
     rad = np.array([0.01, 0.01])
     mass = np.ones(2)

@@ -9,18 +9,24 @@ place atomically. Until then it carries a temporary name: no reader sees a half 
 
 A stream pickles as its path and frame counts (checkpoints): unpickling reopens the file
 and drops the frames written after the checkpoint, which the resumed run writes again.
+
+The file is created when first used (the first frame, on the observers' thread), and h5py
+(about 30 ms to import) is imported then: a run's own thread does not wait for either
+before its first step.
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import h5py
 import numpy as np
 
 from runout.record import FieldSeries, TrajectorySeries
-from runout.writers.h5md import FIELD_GRIDS, PARTICLE_SERIES, set_units
+
+if TYPE_CHECKING:
+    import h5py
 
 #: Frames per chunk of the 1-D time/step axes.
 AXIS_CHUNK = 256
@@ -30,6 +36,8 @@ MAX_FRAME_CHUNK_BYTES = 4 * 1024 * 1024
 
 def _extendable(group: h5py.Group, name: str, frame_shape: tuple[int, ...], dtype, units: str) -> h5py.Dataset:
     """An empty (0, *frame_shape) dataset that grows along its first axis."""
+    from runout.writers.h5md import set_units
+
     itemsize = np.dtype(dtype).itemsize
     frame_bytes = itemsize * int(np.prod(frame_shape, dtype=np.int64))
     if not frame_shape:
@@ -58,15 +66,32 @@ class FrameStream:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.counts = {"fields": 0, "particles": 0}
-        # The earliest file format on purpose: HDF5 1.10's (libver "v110") would keep the
-        # library's memory flatter while appending (+1.2 MB instead of +8.6 MB over 3000
-        # frames), but its superblock marks the file open for writing, so after a killed
-        # worker the next attempt could not reopen it to resume (tested).
-        self.file: h5py.File | None = h5py.File(self.path, "w")
+        self._file: h5py.File | None = None
+        self._opened = False  # once closed, a stream stays closed: its file is never made again
+
+    @property
+    def file(self) -> h5py.File | None:
+        """The open file, created (emptied, if a file of that name is left) on first use;
+        None once closed."""
+        if not self._opened:
+            import h5py
+
+            # The earliest file format on purpose: HDF5 1.10's (libver "v110") would keep
+            # the library's memory flatter while appending (+1.2 MB instead of +8.6 MB over
+            # 3000 frames), but its superblock marks the file open for writing, so after a
+            # killed worker the next attempt could not reopen it to resume (tested).
+            self.file = h5py.File(self.path, "w")
+        return self._file
+
+    @file.setter
+    def file(self, value: h5py.File | None) -> None:
+        self._file, self._opened = value, True
 
     # -- writing --------------------------------------------------------------------
     def append_fields(self, time_s: float, y_m: np.ndarray, z_m: np.ndarray,
                       density_kg_m3: np.ndarray, vy_m_s: np.ndarray, vz_m_s: np.ndarray) -> None:
+        from runout.writers.h5md import FIELD_GRIDS
+
         if "fields" not in self.file:
             group = self.file.create_group("fields")
             group.attrs["ny"], group.attrs["nz"] = len(y_m), len(z_m)
@@ -82,6 +107,8 @@ class FrameStream:
 
     def append_particles(self, step: int, time_s: float, position_m: np.ndarray,
                          velocity_m_s: np.ndarray, angular_velocity_rad_s: np.ndarray) -> None:
+        from runout.writers.h5md import PARTICLE_SERIES
+
         n = len(position_m)
         if "particles/all" not in self.file:
             particles = self.file.create_group("particles/all")
@@ -123,9 +150,9 @@ class FrameStream:
 
     # -- life cycle ---------------------------------------------------------------------
     def close(self) -> None:
-        if self.file is not None:
-            self.file.close()
-            self.file = None
+        if self._file is not None:
+            self._file.close()
+        self.file = None
 
     def discard(self) -> None:
         """Close and remove the file (the run failed: nothing of it may remain)."""
@@ -133,18 +160,22 @@ class FrameStream:
         self.path.unlink(missing_ok=True)
 
     def __getstate__(self) -> dict:
-        if self.file is not None:
+        if self.file is not None:  # made now if no frame came yet: the unpickled stream reopens it
             self.file.flush()
         return {"path": str(self.path), "counts": dict(self.counts)}
 
     def __setstate__(self, state: dict) -> None:
         self.path = Path(state["path"])
         self.counts = dict(state["counts"])
+        import h5py
+
         self.file = h5py.File(self.path, "r+")  # raises if gone or torn: the checkpoint is void
         self._truncate()
 
     def _truncate(self) -> None:
         """Drop frames written after the checkpoint this stream was restored from."""
+        from runout.writers.h5md import FIELD_GRIDS, PARTICLE_SERIES
+
         if "fields" in self.file:
             group = self.file["fields"]
             for name in ("time_s", *FIELD_GRIDS):

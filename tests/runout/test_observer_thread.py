@@ -75,7 +75,7 @@ def test_the_series_are_those_of_the_snapshots_the_triggers_saw_in_frame_order(t
 def test_a_failure_on_the_helper_thread_fails_the_run(tmp_path):
     req = request(end_time_s=0.2, output_interval_s=0.02)
     stream = FrameStream(tmp_path / "frames.h5")
-    stream.close()
+    h5py.File(stream.path, "w").close()
     stream.file = h5py.File(stream.path, "r")  # every frame written to it fails on the helper
     with pytest.raises(Exception) as failure:
         simulate(req, plan(req), req.run.seed, outputs_stored=True, stream=stream)

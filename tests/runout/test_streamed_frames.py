@@ -149,6 +149,40 @@ os._exit(0)  # killed: no close
         stream.close()
 
 
+def test_a_stream_makes_its_file_on_first_use_and_never_after_it_is_closed(tmp_path):
+    """The file (and h5py) wait for the first frame, off the run's own thread; a stream
+    pickled before any frame reopens a file all the same; a closed one stays closed."""
+    import pickle
+    import subprocess
+    import sys
+
+    from runout.writers.h5frames import FrameStream
+
+    code = ("import sys; from runout.writers.h5frames import FrameStream; "
+            f"s = FrameStream({str(tmp_path / 'lazy.h5')!r}); "
+            "import os; assert not os.path.exists(s.path); assert 'h5py' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+    unused = FrameStream(tmp_path / "unused.h5")
+    unused.discard()
+    assert not unused.path.exists()
+
+    early = FrameStream(tmp_path / "early.h5")
+    assert not early.path.exists()
+    restored = pickle.loads(pickle.dumps(early))  # a checkpoint before the first frame
+    try:
+        assert restored.path.exists() and restored.counts == {"fields": 0, "particles": 0}
+        y, z = np.linspace(0, 1, 5), np.linspace(0, 1, 4)
+        restored.append_fields(0.0, y, z, *(np.zeros((4, 5)),) * 3)
+        assert restored.file["fields/time_s"].shape == (1,)
+    finally:
+        restored.close()
+        early.close()
+    assert restored.file is None and early.file is None  # not made again, not emptied
+    with h5py.File(restored.path, "r") as f:
+        assert f["fields/time_s"].shape == (1,)
+
+
 def test_a_crash_right_after_the_first_checkpoint_resumes_identically(tmp_path):
     """The first checkpoint comes after the release's output (a checkpoint at step 0 would
     resume as a fresh start and record t = 0 twice: found by a family kill test)."""
