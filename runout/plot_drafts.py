@@ -107,6 +107,11 @@ class PlotDrafts:
         _collect(draft, wait=False)
         return draft.png if draft.digest == inputs.digest() else None
 
+    def drafted(self, component: str) -> bool:
+        """Whether a map of `component` was drawn ahead (or is being drawn): a hint, before
+        its inputs are read to compare (png_for decides)."""
+        return component in self._drafts
+
     def wait(self) -> None:
         """Wait until every draft is drawn (for a caller that can afford it, as the tests)."""
         for draft in self._drafts.values():

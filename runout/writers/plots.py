@@ -129,6 +129,14 @@ def _mass_fraction(record: RunRecord) -> float | None:
         return None
 
 
+#: The run-out plot's axes in figure coordinates (left, bottom, width, height): where
+#: matplotlib's constrained layout put them for the seed's case. Fixed, because that
+#: layout took a fifth of the figure's drawing (40 ms) at the end of every run
+#: (docs/benchmarks.md section r); the crop to the contents (SAVE_OPTIONS) keeps any
+#: longer label in the picture all the same.
+RUNOUT_AXES = (0.069, 0.165, 0.926, 0.778)
+
+
 def plot_runout(record: RunRecord, path: str | os.PathLike) -> Path:
     """Run-out L(t), the connected front and the furthest surface against time; for a seed
     preset's scene also the seed paper's L (read at t = 1 s) and where the difference is
@@ -138,8 +146,9 @@ def plot_runout(record: RunRecord, path: str | os.PathLike) -> Path:
 
 def runout_figure(record: RunRecord) -> Figure:
     """The figure of `plot_runout`, not yet rendered."""
-    fig = Figure(figsize=(8.0, 4.5), layout="constrained")
+    fig = Figure(figsize=(8.0, 4.5))
     ax = fig.add_subplot()
+    ax.set_position(RUNOUT_AXES)
     fraction = _mass_fraction(record)
     quantile = f" ({fraction:.0%} of mass)" if fraction is not None else ""
     ax.plot(record.times_s, record.runout_m, color="C0", lw=2.2, label=f"run-out L{quantile}")
@@ -286,11 +295,24 @@ def _cell_edges(centres: np.ndarray) -> np.ndarray:
     )
 
 
+#: Bytes of a series read at once by max_over_frames.
+READ_BLOCK_BYTES = 32 << 20
+
+
 def max_over_frames(series) -> float:
-    """nanmax of a (T, ...) series read a frame at a time (it may be a streamed dataset)."""
-    tops = [np.nanmax(series[t]) for t in range(len(series))
-            if np.any(np.isfinite(series[t]))]
-    return float(max(tops)) if tops else math.nan
+    """nanmax of a (T, ...) series read a block of frames at a time, READ_BLOCK_BYTES at
+    most (it may be a streamed dataset, too large for memory; one read a frame cost 40 ms
+    of the seed run's end, docs/benchmarks.md section r). Frames without a finite value
+    are left out; NaN if every frame is."""
+    frame_bytes = max(1, int(np.prod(series.shape[1:], dtype=np.int64)) * series.dtype.itemsize)
+    step = max(1, READ_BLOCK_BYTES // frame_bytes)
+    top = -math.inf
+    for t in range(0, len(series), step):
+        block = np.asarray(series[t:t + step])
+        counted = np.isfinite(block).reshape(len(block), -1).any(axis=1)  # frames with a value
+        if counted.any():
+            top = max(top, float(np.nanmax(block[counted])))
+    return top if top > -math.inf else math.nan
 
 
 @dataclass(frozen=True, eq=False)
@@ -466,14 +488,39 @@ def plot_tasks(record: RunRecord, out_dir: str | os.PathLike) -> list[PlotTask]:
     run-out always; profiles when present; velocity maps when fields are present and a
     defined peak table is known (`record.peaks`, else `summary["peaks"]`).
     """
+    return _series_tasks(record, out_dir) + _map_tasks(record, out_dir)
+
+
+def _series_tasks(record: RunRecord, out_dir: str | os.PathLike) -> list[PlotTask]:
+    """The run-out plot, and the profiles' when present: drawn from the record's series
+    in memory, never ahead."""
     out = Path(out_dir) / PLOTS_DIR
     tasks = [PlotTask(out / "runout.png", lambda: plot_runout(record, out / "runout.png"))]
     if record.profiles is not None:
         tasks.append(PlotTask(out / "profiles.png", lambda: plot_profiles(record, out / "profiles.png")))
-    if record.fields is not None:
-        peaks = record.peaks if record.peaks is not None else record.summary.get("peaks")
-        tasks += _velocity_map_tasks(record, peaks, out / "velocity_vy.png", out / "velocity_vz.png")
     return tasks
+
+
+def _map_tasks(record: RunRecord, out_dir: str | os.PathLike) -> list[PlotTask]:
+    """The velocity maps' PlotTasks (reading the stored field series: its densities, for
+    the mask's scale, and the peaks' frames)."""
+    if record.fields is None:
+        return []
+    out = Path(out_dir) / PLOTS_DIR
+    return _velocity_map_tasks(record, _peaks(record), out / "velocity_vy.png", out / "velocity_vz.png")
+
+
+def _peaks(record: RunRecord) -> dict | None:
+    return record.peaks if record.peaks is not None else record.summary.get("peaks")
+
+
+def _maps_drafted(record: RunRecord) -> bool:
+    """Whether every velocity map to draw was drawn ahead (record.drafts), as far as can be
+    told without reading the field series."""
+    if record.fields is None or record.drafts is None:
+        return False
+    components = [c for c in ("vy", "vz") if _peak_defined(_peaks(record), c)]
+    return bool(components) and all(record.drafts.drafted(c) for c in components)
 
 
 def write_plots(record: RunRecord, out_dir: str | os.PathLike, processes: int = 1,
@@ -486,37 +533,54 @@ def write_plots(record: RunRecord, out_dir: str | os.PathLike, processes: int = 
     half of the plots still to draw (the velocity maps, or the profiles when the maps were
     drawn ahead) while this process draws the first half from memory, writes the maps drawn
     ahead and then runs `meanwhile` (write_all: the ParaView files), about halving the wall
-    time of both (docs/benchmarks.md sections k, l and o). Both processes may read the
+    time of both (docs/benchmarks.md sections k, l, o and r). Where every map was drawn
+    ahead (record.drafts), the profiles' child is forked before the maps' inputs are read to
+    be compared with the drafts (a pass over the stored densities), and maps found stale
+    after all are split the same way, with a second child. Both processes may read the
     streamed frames of the still-open HDF5 file at once: HDF5 reads with pread, so the
     descriptor they share has no offset to race on, and neither writes to it. A child that
     fails leaves its plots to this process, which draws them again, so the files are those
     of a serial write either way. `meanwhile` runs once in any case, after this process's
     plots. `after_frames` (write_all: result.h5, which completes and closes the frames
-    file) runs once no plot still to draw reads the streamed frames: also while the child
-    draws, when none of the child's plots reads them (its map drafts were current).
+    file) runs once no plot still to draw reads the streamed frames: also while a child
+    draws, when none of the children's plots reads them (their map drafts were current).
     """
     out = Path(out_dir)
-    tasks = plot_tasks(record, out)
-    ready = [task for task in tasks if task.ahead]
-    mine, theirs = [task for task in tasks if not task.ahead], []
-    if processes > 1 and len(mine) > 1 and hasattr(os, "fork"):
-        mine, theirs = mine[:len(mine) // 2], mine[len(mine) // 2:]
-    child = _draw_in_child(theirs) if theirs else None
-    status = 0
+    parallel = processes > 1 and hasattr(os, "fork")
+    children: list[tuple[int, list[PlotTask]]] = []  # (pid, the plots it draws)
+
+    def fork_later_half(todo: list[PlotTask]) -> list[PlotTask]:
+        if not parallel or len(todo) < 2:
+            return todo
+        mine, theirs = todo[:len(todo) // 2], todo[len(todo) // 2:]
+        children.append((_draw_in_child(theirs), theirs))
+        return mine
+
+    series = _series_tasks(record, out)
+    mine: list[PlotTask] = []
     try:
-        for task in mine + ready:
-            task.draw()
+        if _maps_drafted(record):  # the maps are most likely written as drawn: profiles' child first
+            mine = fork_later_half(series)
+            maps = _map_tasks(record, out)
+            mine += fork_later_half([task for task in maps if not task.ahead])
+        else:
+            maps = _map_tasks(record, out)
+            mine = fork_later_half(series + [task for task in maps if not task.ahead])
+        tasks = series + maps
+        for task in mine + [task for task in maps if task.ahead]:
+            task.draw()  # the series' plots first, then the maps drawn ahead
         if meanwhile is not None:
             meanwhile()
-        if after_frames is not None and not any(task.reads_frames for task in theirs):
+        if after_frames is not None and not any(task.reads_frames for _, theirs in children
+                                                for task in theirs):
             after_frames()
             after_frames = None
-    finally:  # a failure here still waits for the child: no plot is written after it
-        if child is not None:
-            _, status = os.waitpid(child, 0)
-    if child is not None and (status != 0 or not all(task.path.is_file() for task in theirs)):
-        for task in theirs:
-            task.draw()
+    finally:  # a failure here still waits for the children: no plot is written after it
+        statuses = [os.waitpid(pid, 0)[1] for pid, _ in children]
+    for status, (_, theirs) in zip(statuses, children):
+        if status != 0 or not all(task.path.is_file() for task in theirs):
+            for task in theirs:
+                task.draw()
     if after_frames is not None:
         after_frames()
     return [task.path.relative_to(out).as_posix() for task in tasks]

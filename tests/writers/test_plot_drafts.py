@@ -10,6 +10,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 
 from api_schemas import SimulationRequest
 from engine.observables.peaks import PeakTracker
@@ -135,3 +136,30 @@ def test_a_job_killed_outright_leaves_no_draft_behind(tmp_path):
                           timeout=120, start_new_session=True, check=False)  # own group: killpg spares pytest
     assert proc.returncode == -9, proc.stderr
     assert list(temp.iterdir()) == []  # nothing written where a temporary file would go
+
+
+@pytest.mark.parametrize("stale", [False, True])
+def test_with_every_map_drafted_the_profiles_child_is_forked_before_the_maps_are_read(
+        make_record, tmp_path, monkeypatch, stale):
+    """The end of a run waits for the slower of its two plot processes: where the maps were
+    drawn ahead, the profiles' child starts before this process reads the stored densities
+    to compare the maps with their drafts; maps stale after all are split the same way."""
+    events = []
+    real_fork, real_maps = plots._draw_in_child, plots._velocity_map_tasks
+    monkeypatch.setattr(plots, "_draw_in_child",
+                        lambda tasks: events.append([t.path.name for t in tasks]) or real_fork(tasks))
+    monkeypatch.setattr(plots, "_velocity_map_tasks",
+                        lambda *args: events.append("maps read") or real_maps(*args))
+
+    def denser_last_frame(record):
+        density = np.array(record.fields.density_kg_m3)
+        density[-1] *= 1.5
+        record.fields.density_kg_m3 = density
+
+    record = make_record(trajectories=False)
+    used = drafted_then_drawn(record, tmp_path, change=denser_last_frame if stale else None)
+    assert used == [not stale, not stale]
+    # the write with the drafts, then the serial one without (no child, maps read)
+    assert events == [["profiles.png"], "maps read", *([["velocity_vz.png"]] if stale else []), "maps read"]
+    for name in ("profiles.png", "runout.png", *MAPS):
+        assert (tmp_path / "ahead/plots" / name).read_bytes() == (tmp_path / "end/plots" / name).read_bytes()

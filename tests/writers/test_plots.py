@@ -182,3 +182,24 @@ def test_no_child_is_forked_while_a_thread_of_this_process_draws():
     thread.join(30)
     assert len(forked) == 1
     assert os.waitpid(forked[0], 0)[1] == 0
+
+
+@pytest.mark.parametrize("block_bytes", [1, 48, plots.READ_BLOCK_BYTES])
+def test_the_series_maximum_read_in_blocks_is_the_frame_by_frame_one(monkeypatch, block_bytes):
+    """max_over_frames reads blocks of frames: the same value as nanmax a frame at a time,
+    frames without a finite value left out (NaN, infinities), whatever the block."""
+    import numpy as np
+
+    def frame_by_frame(series):
+        tops = [np.nanmax(series[t]) for t in range(len(series)) if np.any(np.isfinite(series[t]))]
+        return float(max(tops)) if tops else math.nan
+
+    monkeypatch.setattr(plots, "READ_BLOCK_BYTES", block_bytes)
+    rng = np.random.default_rng(7)
+    for _ in range(100):
+        series = rng.normal(size=(int(rng.integers(1, 7)), 3, 2))
+        for value, share in ((np.nan, 0.5), (np.inf, 0.05), (-np.inf, 0.05)):
+            series[rng.random(series.shape) < share] = value
+        expected, got = frame_by_frame(series), plots.max_over_frames(series)
+        assert got == expected or (math.isnan(got) and math.isnan(expected))
+    assert math.isnan(plots.max_over_frames(np.full((2, 2, 2), np.nan)))
