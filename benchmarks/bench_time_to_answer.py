@@ -32,6 +32,12 @@ imports), kernel load, fill + settling, collapse stepping, guards, observables
 (triggers, at-rest checks, peak table), summary and validation, and each writer
 (plots, with matplotlib's import when the tree imports it lazily, result.h5, VTK, CSV,
 result.json).
+
+Python's bytecode cache: where PYTHONDONTWRITEBYTECODE is set (this sandbox sets it), every
+process compiles runout's own modules from source, 0.07-0.1 s of a run that a machine
+without it reads from the .pyc files its first run wrote. `env -u PYTHONDONTWRITEBYTECODE
+python benchmarks/bench_time_to_answer.py ...` times ours that way (the warm-up run writes
+them); the header says which (docs/benchmarks.md section r).
 """
 
 from __future__ import annotations
@@ -339,7 +345,9 @@ def main() -> None:
     modes = {"off": ["off"], "on": ["on"], "both": ["off", "on"]}[args.settled_cache]
     lrep = args.repeats if args.lammps_repeats is None else args.lammps_repeats
     print(f"load average before: {load_average()}; cores: {len(os.sched_getaffinity(0))}; "
-          f"trees: {', '.join(f'{k}={v}' for k, v in trees)}", flush=True)
+          f"trees: {', '.join(f'{k}={v}' for k, v in trees)}; Python bytecode cache: "
+          f"{'off (PYTHONDONTWRITEBYTECODE)' if os.environ.get('PYTHONDONTWRITEBYTECODE') else 'on'}",
+          flush=True)
     for label, tree in trees:
         rev = subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
         dirty = subprocess.run(["git", "-C", str(tree), "status", "--porcelain", "--untracked-files=no"],

@@ -43,11 +43,10 @@ PRELOADED_MODULES = ("api_schemas.result", "runout.writers.h5md", "runout.writer
 
 
 def preload_once_stepping(progress, load_observables: bool = False):
-    """`progress`, wrapped so that its first event (the run's first stepped chunk) starts
-    loading the observables' machine code (with `load_observables`: the run was told so,
-    runout.pipeline.run_request's observables_loaded_beside; they are first called at the
-    collapse's first output, after the settling), importing PRELOADED_MODULES and warming
-    matplotlib up in a thread: the engine's step
+    """`progress`, wrapped so that its first event (the run's first stepped chunk) starts a
+    thread that loads the observables' machine code (with `load_observables`, for a run told
+    so: runout.pipeline.run_request's observables_loaded_beside; the collapse's first output
+    is their first call), imports PRELOADED_MODULES and warms matplotlib up: the engine's step
     loop releases the GIL, so on a machine with a free core this costs no wall time
     (docs/benchmarks.md sections h and q). Started any earlier it would share the GIL with
     the imports and the kernel load before the stepping, which hold it (section l). Also

@@ -418,8 +418,8 @@ def _load_kernels(request: SimulationRequest, observables: bool = True) -> float
 
 def load_observables() -> None:
     """Call each numba observable once on two particles so that its machine code is loaded
-    (0.07-0.17 s in a new process, the first numba dispatch's set-up aside) before the
-    collapse's first output needs it."""
+    before the collapse's first output needs it (about 0.02 s in a new process once numba's
+    first dispatch is set up, 0.15-0.2 s as that first dispatch)."""
     pos = np.array([[0.01, 0.01, 0.01], [0.01, 0.03, 0.01]])
     rad = np.array([0.01, 0.01])
     mass = np.ones(2)
