@@ -482,18 +482,9 @@ def _peak_defined(peaks: dict | None, component: str) -> bool:
     )
 
 
-def plot_tasks(record: RunRecord, out_dir: str | os.PathLike) -> list[PlotTask]:
-    """The plots the record's outputs allow, as PlotTasks in their written order.
-
-    run-out always; profiles when present; velocity maps when fields are present and a
-    defined peak table is known (`record.peaks`, else `summary["peaks"]`).
-    """
-    return _series_tasks(record, out_dir) + _map_tasks(record, out_dir)
-
-
 def _series_tasks(record: RunRecord, out_dir: str | os.PathLike) -> list[PlotTask]:
-    """The run-out plot, and the profiles' when present: drawn from the record's series
-    in memory, never ahead."""
+    """The run-out plot always, the profiles' when present: drawn from the record's series
+    in memory, never ahead (the plots a record allows: these, then _map_tasks')."""
     out = Path(out_dir) / PLOTS_DIR
     tasks = [PlotTask(out / "runout.png", lambda: plot_runout(record, out / "runout.png"))]
     if record.profiles is not None:
@@ -502,8 +493,9 @@ def _series_tasks(record: RunRecord, out_dir: str | os.PathLike) -> list[PlotTas
 
 
 def _map_tasks(record: RunRecord, out_dir: str | os.PathLike) -> list[PlotTask]:
-    """The velocity maps' PlotTasks (reading the stored field series: its densities, for
-    the mask's scale, and the peaks' frames)."""
+    """The velocity maps' PlotTasks, when fields are present and a defined peak table is
+    known (`record.peaks`, else `summary["peaks"]`); they read the stored field series (its
+    densities, for the mask's scale, and the peaks' frames)."""
     if record.fields is None:
         return []
     out = Path(out_dir) / PLOTS_DIR
@@ -526,8 +518,8 @@ def _maps_drafted(record: RunRecord) -> bool:
 def write_plots(record: RunRecord, out_dir: str | os.PathLike, processes: int = 1,
                 meanwhile: Callable[[], object] | None = None,
                 after_frames: Callable[[], object] | None = None) -> list[str]:
-    """Write the plots the record's outputs allow (plot_tasks); return their paths relative
-    to out_dir.
+    """Write the plots the record's outputs allow (_series_tasks, _map_tasks); return their
+    paths relative to out_dir.
 
     processes > 1 (a command-line run with a free core): a forked child draws the later
     half of the plots still to draw (the velocity maps, or the profiles when the maps were
