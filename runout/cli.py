@@ -120,10 +120,11 @@ def _run(args, request) -> int:
                 summary = run_parallel(request, out, jobs, progress=preload_once_stepping(shown),
                                        plot_processes=plots)
             else:
-                # the observables load beside the settling of a column, not before it (when
-                # the column comes from the settled-column cache, at the collapse's first chunk)
-                summary = run_request(request, out, progress=preload_once_stepping(shown, True),
-                                      plot_processes=plots, observables_loaded_beside=True)
+                # the observables load in the preload thread beside the settling of a column,
+                # not before it (a column from the settled-column cache: at the first chunk)
+                beside = True
+                summary = run_request(request, out, progress=preload_once_stepping(shown, beside),
+                                      plot_processes=plots, observables_loaded_beside=beside)
     except TimeStepTooLarge as exc:
         _fail(f"run.dt: {exc}")
     except RequestNotRunnable as exc:

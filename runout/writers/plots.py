@@ -453,7 +453,8 @@ def _velocity_map_tasks(record: RunRecord, peaks: dict | None, path_vy: Path, pa
     """A PlotTask for each velocity map with a defined peak, v_y first; a map drawn ahead
     from the same inputs (record.drafts) is only written."""
     tasks = []
-    components = [(c, path) for c, path in (("vy", path_vy), ("vz", path_vz)) if _peak_defined(peaks, c)]
+    paths = {"vy": path_vy, "vz": path_vz}
+    components = [(c, paths[c]) for c in _mapped_components(peaks)]
     threshold = map_threshold_kg_m3(record.fields) if components else None  # once for both maps
     for component, path in components:
         if record.drafts is None:
@@ -468,6 +469,11 @@ def _velocity_map_tasks(record: RunRecord, peaks: dict | None, path_vy: Path, pa
         else:  # drawn from the inputs read for the comparison, not read again
             tasks.append(PlotTask(path, lambda path=path, inputs=inputs: _save(velocity_map_figure(inputs), path)))
     return tasks
+
+
+def _mapped_components(peaks: dict | None) -> list[str]:
+    """The components with a velocity map to draw: those with a defined peak, v_y first."""
+    return [c for c in ("vy", "vz") if _peak_defined(peaks, c)]
 
 
 def _peak_defined(peaks: dict | None, component: str) -> bool:
@@ -511,7 +517,7 @@ def _maps_drafted(record: RunRecord) -> bool:
     told without reading the field series."""
     if record.fields is None or record.drafts is None:
         return False
-    components = [c for c in ("vy", "vz") if _peak_defined(_peaks(record), c)]
+    components = _mapped_components(_peaks(record))
     return bool(components) and all(record.drafts.drafted(c) for c in components)
 
 
