@@ -27,11 +27,10 @@ from api_schemas.calibration import CalibrationRequest, PredictionRequest
 from .calibration_jobs import (CALIBRATION, CALIBRATION_JSON, PREDICTION, PREDICTION_JSON, calibration_requests,
                                prediction_requests, prior_corners)
 from .deps import DispatcherDep, SettingsDep, StoreDep, TenantDep
-from .parents import add_parent_routes
+from .parents import add_parent_routes, children_within_limits, enqueue_parent, succeeded_parent, too_large
 from .problems import validation_problem
 from .simulations import ERRORS, IdempotencyKey, cost_or_422
 from .strict import StrictRoute
-from .studies import _succeeded, children_within_limits, enqueue_parent, too_large
 
 router = APIRouter(prefix="/v1/calibrations", tags=["calibrations"], route_class=StrictRoute)
 predictions = APIRouter(prefix="/v1/predictions", tags=["calibrations"], route_class=StrictRoute)
@@ -71,7 +70,7 @@ def submit_prediction(calibration_id: str, body: PredictionRequest, response: Re
     posterior, each at `seeds_per_sample` seeds; 409 before the calibration has succeeded."""
     from runout.calibration.prediction import check_paths, prediction_items
 
-    parent, folder = _succeeded(store, settings, calibration_id, tenant, CALIBRATION)
+    parent, folder = succeeded_parent(store, settings, calibration_id, tenant, CALIBRATION)
     calibration = json.loads((folder / CALIBRATION_JSON).read_text())
     problems = check_paths(calibration, body)
     if problems:

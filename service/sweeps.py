@@ -20,11 +20,11 @@ from api_schemas.sweep import SweepRequest
 from runout.sweep import point_requests
 
 from .deps import DispatcherDep, SettingsDep, StoreDep, TenantDep
-from .parents import parent_plot
+from .parents import (add_list_route, cancel_or_remove, children_within_limits, enqueue_parent, parent_plot,
+                      parent_resource, succeeded_parent)
 from .resources import SWEEP_H5, SWEEP_JSON, SWEEPS
 from .simulations import DELETE_RESPONSES, ERRORS, IdempotencyKey, file_response, get_and_head, owned_job
 from .strict import StrictRoute
-from .studies import _resource, _succeeded, add_list_route, cancel_or_remove, children_within_limits, enqueue_parent
 
 router = APIRouter(prefix=SWEEPS, tags=["sweeps"], route_class=StrictRoute)
 KIND = "sweep"
@@ -50,18 +50,18 @@ add_list_route(router, KIND, "sweeps")
 
 @router.get("/{sweep_id}", responses=ERRORS, summary="One sweep: state, progress, its jobs")
 def get_sweep(sweep_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep) -> dict:
-    return _resource(store, owned_job(store, sweep_id, tenant, KIND), settings)
+    return parent_resource(store, owned_job(store, sweep_id, tenant, KIND), settings)
 
 
 @get_and_head(router, "/{sweep_id}/result", responses=ERRORS, summary="sweep.json")
 def get_sweep_result(sweep_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
-    _, folder = _succeeded(store, settings, sweep_id, tenant, KIND)
+    _, folder = succeeded_parent(store, settings, sweep_id, tenant, KIND)
     return file_response(folder / SWEEP_JSON, media_type="application/json")
 
 
 @get_and_head(router, "/{sweep_id}/result.h5", responses=ERRORS, summary="sweep.h5")
 def get_sweep_h5(sweep_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
-    sweep, folder = _succeeded(store, settings, sweep_id, tenant, KIND)
+    sweep, folder = succeeded_parent(store, settings, sweep_id, tenant, KIND)
     return file_response(folder / SWEEP_H5, media_type="application/x-hdf5", filename=f"runout-sweep-{sweep.id}.h5")
 
 
