@@ -1,7 +1,8 @@
 """End to end with the scale-out setup: the API (`runout serve --no-worker`) dispatching to
 a real Celery worker process (`runout worker`, prefork pool) over the real Redis at
 127.0.0.1:6379 on a queue of its own, with the job store in PostgreSQL (a fresh schema;
-SQLite when PostgreSQL does not answer)."""
+SQLite when PostgreSQL does not answer): a simulation watched and downloaded, a cancel, a
+pool process killed mid-run, and a calibration whose second round the worker sends itself."""
 
 from __future__ import annotations
 
@@ -10,8 +11,8 @@ import uuid
 import h5py
 import pytest
 from service_support import (kill_mid_run_and_watch, PG_URL, REDIS_URL, ServiceProcesses, assert_watched_a_rising_run,
-                             medium_request, postgres_answers, postgres_schema, redis_answers, wait_until,
-                             watch)
+                             medium_request, postgres_answers, postgres_schema, redis_answers, tiny_request,
+                             wait_until, watch)
 
 pytestmark = pytest.mark.slow
 
@@ -52,6 +53,28 @@ def test_submit_watch_and_download_through_celery(service, tmp_path):
             assert "h5md" in f
         name = next(iter(seen[-1]["links"]["plots"]))
         assert client.download_plot(job["id"], name, tmp_path / "p.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_calibration_runs_its_rounds_through_celery(service):
+    """Round 0 goes to the broker at submission; the worker that assembles it adds the
+    confirmation round and sends that over the broker too (the job driver's dispatch hook
+    as Celery wires it; no embedded runner here to pick the jobs up otherwise)."""
+    from test_service_calibrations import calibration_body
+
+    body = calibration_body(max_runs=10, budget={"max_runs": 10, "confirmation_runs": 2})
+    body["scene"] = tiny_request(end_time_s=0.08)
+    body["measurements"][0]["value"] = 0.08
+    with service.client() as client:
+        calibration = client.submit_calibration(body)
+        assert [j["round"] for j in calibration["jobs"]] == [0] * 8
+        done = client.wait_calibration(calibration["id"], timeout_s=300)
+        assert done["state"] == "succeeded", (done["error"], service.log_tail())
+        assert [j["round"] for j in done["jobs"]] == [0] * 8 + [1] * 2
+        assert {j["state"] for j in done["jobs"]} == {"succeeded"}
+        result = client.calibration_result(calibration["id"])
+        assert [r["role"] for r in result["runs"]] == ["design"] * 8 + ["confirmation"] * 2
+        assert all(r["observables"]["runout_m"] > 0 for r in result["runs"])
+        assert client.delete_calibration(calibration["id"]) is None
 
 
 def test_cancel_a_running_celery_job(service):
