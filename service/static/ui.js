@@ -8,6 +8,8 @@ const KEY_ITEM = "runout.apiKey";
 const ACTIVE = new Set(["queued", "running"]);
 const POLL_ACTIVE_MS = 1000;
 const POLL_IDLE_MS = 10000;
+// the collections of parents of simulations (service/parents.py), listed below the jobs
+const PARENTS = ["/v1/studies", "/v1/sweeps", "/v1/calibrations", "/v1/predictions"];
 
 const $ = (id) => document.getElementById(id);
 let pollTimer = null;
@@ -116,9 +118,10 @@ async function refresh() {
   listing = true;
   let active = false;
   try {
-    const page = await apiJson("/v1/simulations?limit=50");
+    const [page, parents] = await Promise.all([apiJson("/v1/simulations?limit=50"), listParents()]);
     renderJobs(page.items || []);
-    active = (page.items || []).some((j) => ACTIVE.has(j.state));
+    renderParents(parents);
+    active = [...(page.items || []), ...parents].some((j) => ACTIVE.has(j.state));
     if (openId) {
       const job = page.items.find((j) => j.id === openId);
       if (job && (ACTIVE.has(openState) || job.state !== openState)) await showJob(openId);
@@ -149,6 +152,40 @@ function renderJobs(items) {
   });
   $("jobs").tBodies[0].replaceChildren(...rows);
   $("jobs-empty").hidden = items.length > 0;
+}
+
+// ---- the parents: studies, sweeps, calibrations, predictions ------------------------------
+
+async function listParents() {
+  const pages = await Promise.all(PARENTS.map((path) => apiJson(`${path}?limit=20`)));
+  return pages.flatMap((page) => page.items || [])
+    .sort((a, b) => (b.created_at || "").localeCompare(a.created_at || ""));
+}
+
+function renderParents(items) {
+  const rows = items.map((parent) => {
+    const p = parent.progress || {};
+    const progress = el("td", { class: "progress" });
+    if (ACTIVE.has(parent.state)) progress.append(el("progress", { max: "1", value: String(p.fraction || 0) }), " ");
+    progress.append(`${p.jobs_succeeded ?? 0} of ${p.jobs_total ?? 0} runs succeeded`);
+    if (parent.error) progress.append(el("span", { class: "error" }, ` ${typeof parent.error === "string"
+      ? parent.error : JSON.stringify(parent.error)}`));
+    const results = el("td", { class: "results" });
+    const name = `runout-${parent.kind}-${parent.id}`;
+    if (parent.links?.result) results.append(download(`${parent.kind}.json`, parent.links.result, `${name}.json`));
+    if (parent.links?.result_h5) results.append(" ", download(`${parent.kind}.h5`, parent.links.result_h5, `${name}.h5`));
+    for (const [plot, path] of Object.entries(parent.links?.plots || {}))
+      results.append(" ", download(`${plot}.png`, path, `${name}-${plot}.png`));
+    return el("tr", { dataset: { id: parent.id, kind: parent.kind, state: parent.state } },
+      el("td", {}, created(parent.created_at)),
+      el("td", {}, parent.kind),
+      el("td", {}, el("code", { title: parent.id }, parent.id.slice(0, 8))),
+      el("td", { class: "job-state" }, stateBadge(parent.state)),
+      progress,
+      results);
+  });
+  $("parents").tBodies[0].replaceChildren(...rows);
+  $("parents-empty").hidden = items.length > 0;
 }
 
 // ---- one job ----------------------------------------------------------------------------
@@ -358,6 +395,7 @@ document.addEventListener("DOMContentLoaded", () => {
     $("job").hidden = true;
     clearPlots();
     $("jobs").tBodies[0].replaceChildren();
+    $("parents").tBodies[0].replaceChildren();
     say("Key forgotten.");
   });
   $("refresh").addEventListener("click", refresh);

@@ -3,7 +3,8 @@ itself in a real browser (Debian's chromium + chromedriver through selenium) aga
 `runout serve` whose local runner really runs the job the page submits.
 
 The browser test is skipped, saying why, where chromium, chromedriver or selenium is missing
-(`.ci/run` installs them). RUNOUT_UI_SCREENSHOT=path saves a screenshot of the finished page.
+(`.ci/run` installs them). RUNOUT_UI_SCREENSHOT=path saves a screenshot of the finished page
+(and path-parents of the page with a sweep listed).
 """
 
 from __future__ import annotations
@@ -241,3 +242,48 @@ def test_a_person_pastes_a_key_submits_a_preset_watches_it_finish_and_opens_it(s
     driver.execute_script("sessionStorage.clear()")
     driver.refresh()
     wait_until(lambda: "API key" in text_of(driver, "#message"), 15, what="the page asking for a key again")
+
+
+@pytest.mark.slow
+def test_the_page_lists_a_sweep_below_the_jobs_until_it_ends_and_fetches_its_result(service, browser):
+    """Studies, sweeps, calibrations and predictions are listed too (service/parents.py): a
+    sweep submitted through the client after the page opened appears without a reload, goes
+    to succeeded with its runs counted, and its sweep.json link fetches what the API gives."""
+    from selenium.webdriver.common.by import By
+
+    driver = browser
+    driver.get(f"{service.url}/ui")
+    driver.find_element(By.ID, "key").send_keys(service.key)
+    driver.find_element(By.ID, "key-use").click()
+    wait_until(lambda: driver.find_element(By.ID, "parents-empty").is_displayed(), 15, what="no parents yet")
+
+    body = {"scene": tiny_request(end_time_s=0.1), "seeds": [1],
+            "parameters": [{"path": "scene.contact.tangential.friction", "values": [0.3, 0.6]}]}
+    with service.client() as client:
+        sweep = client.submit_sweep(body)
+    row = f"#parents tr[data-id='{sweep['id']}']"
+
+    def ended():
+        state = driver.execute_script("const r = document.querySelector(arguments[0]); return r && r.dataset.state", row)
+        return state in ("succeeded", "failed", "cancelled") and state
+
+    assert wait_until(ended, 240, 0.2, what="the sweep to end in the page") == "succeeded", \
+        service.log.read_text()[-3000:]
+    assert driver.execute_script("return document.querySelector(arguments[0]).dataset.kind", row) == "sweep"
+    assert "2 of 2 runs succeeded" in text_of(driver, f"{row} td.progress")
+    assert not driver.find_element(By.ID, "parents-empty").is_displayed()
+    links = {a.text: a.get_attribute("data-path") for a in driver.find_elements(By.CSS_SELECTOR, f"{row} td.results a")}
+    assert links["sweep.json"] == f"/v1/sweeps/{sweep['id']}/result", links
+    fetched = driver.execute_async_script(
+        "const done = arguments[arguments.length - 1];"
+        "fetch(arguments[0], {headers: {Authorization: 'Bearer ' + sessionStorage.getItem('runout.apiKey')}})"
+        ".then(r => r.json()).then(done, e => done('error ' + e));", links["sweep.json"])
+    with service.client() as client:
+        assert fetched == client.sweep_result(sweep["id"])
+    driver.find_element(By.CSS_SELECTOR, f"{row} td.results a[data-path$='/result']").click()
+    time.sleep(0.5)
+    assert not text_of(driver, "#message").startswith("Could not"), text_of(driver, "#message")
+    assert not severe_console_errors(driver)
+    if os.environ.get("RUNOUT_UI_SCREENSHOT"):
+        root, ext = os.path.splitext(os.environ["RUNOUT_UI_SCREENSHOT"])
+        driver.save_screenshot(f"{root}-parents{ext}")
