@@ -167,7 +167,7 @@ function renderParents(items) {
     const p = parent.progress || {};
     const progress = el("td", { class: "progress" });
     if (ACTIVE.has(parent.state)) progress.append(el("progress", { max: "1", value: String(p.fraction || 0) }), " ");
-    progress.append(`${p.jobs_succeeded ?? 0} of ${p.jobs_total ?? 0} runs succeeded`);
+    progress.append(`${p.jobs_succeeded ?? 0}/${p.jobs_total ?? 0} runs`);
     if (parent.error) progress.append(el("span", { class: "error" }, ` ${typeof parent.error === "string"
       ? parent.error : JSON.stringify(parent.error)}`));
     const results = el("td", { class: "results" });
@@ -178,8 +178,7 @@ function renderParents(items) {
       results.append(" ", download(`${plot}.png`, path, `${name}-${plot}.png`));
     return el("tr", { dataset: { id: parent.id, kind: parent.kind, state: parent.state } },
       el("td", {}, created(parent.created_at)),
-      el("td", {}, parent.kind),
-      el("td", {}, el("code", { title: parent.id }, parent.id.slice(0, 8))),
+      el("td", {}, `${parent.kind} `, el("code", { title: parent.id }, parent.id.slice(0, 8))),
       el("td", { class: "job-state" }, stateBadge(parent.state)),
       progress,
       results);

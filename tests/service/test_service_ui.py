@@ -4,7 +4,7 @@ itself in a real browser (Debian's chromium + chromedriver through selenium) aga
 
 The browser test is skipped, saying why, where chromium, chromedriver or selenium is missing
 (`.ci/run` installs them). RUNOUT_UI_SCREENSHOT=path saves a screenshot of the finished page
-(and path-parents of the page with a sweep listed).
+(and path-parents of the page with a sweep listed and a job opened).
 """
 
 from __future__ import annotations
@@ -270,7 +270,8 @@ def test_the_page_lists_a_sweep_below_the_jobs_until_it_ends_and_fetches_its_res
     assert wait_until(ended, 240, 0.2, what="the sweep to end in the page") == "succeeded", \
         service.log.read_text()[-3000:]
     assert driver.execute_script("return document.querySelector(arguments[0]).dataset.kind", row) == "sweep"
-    assert "2 of 2 runs succeeded" in text_of(driver, f"{row} td.progress")
+    assert text_of(driver, f"{row} td.progress").strip() == "2/2 runs"
+    assert text_of(driver, f"{row} td:nth-child(2)").split() == ["sweep", sweep["id"][:8]]
     assert not driver.find_element(By.ID, "parents-empty").is_displayed()
     links = {a.text: a.get_attribute("data-path") for a in driver.find_elements(By.CSS_SELECTOR, f"{row} td.results a")}
     assert links["sweep.json"] == f"/v1/sweeps/{sweep['id']}/result", links
@@ -284,6 +285,10 @@ def test_the_page_lists_a_sweep_below_the_jobs_until_it_ends_and_fetches_its_res
     time.sleep(0.5)
     assert not text_of(driver, "#message").startswith("Could not"), text_of(driver, "#message")
     assert not severe_console_errors(driver)
-    if os.environ.get("RUNOUT_UI_SCREENSHOT"):
+    if os.environ.get("RUNOUT_UI_SCREENSHOT"):  # with the earlier test's job opened beside the sweep
+        driver.find_element(By.CSS_SELECTOR, "#jobs tbody tr").click()
+        wait_until(lambda: driver.execute_script("const i = [...document.querySelectorAll('#plots img')];"
+                                                 "return i.length > 0 && i.every(x => x.complete && x.naturalWidth)"),
+                   30, what="the opened job's plots")
         root, ext = os.path.splitext(os.environ["RUNOUT_UI_SCREENSHOT"])
         driver.save_screenshot(f"{root}-parents{ext}")
