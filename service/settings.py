@@ -80,6 +80,9 @@ class Settings(BaseSettings):
         60.0, gt=0, description="Long jobs write a checkpoint at most this often; a redelivered job resumes from it.")
     poll_interval_s: float = Field(0.5, gt=0, description="Local runner: idle wait between looks at the queue.")
     reconcile_interval_s: float = Field(5.0, gt=0, description="Time between reconciler passes over expired leases.")
+    resend_unsent_after_s: float = Field(
+        60.0, gt=0, description="Scale-out mode: a queued job stored this long ago whose message was never sent "
+        "(the API or the worker that stored it stopped before sending) is sent by the reconciler.")
     shutdown_grace_s: float = Field(
         10.0, ge=0, description="On SIGTERM/SIGINT, the longest `runout serve` / `runout worker` (embedded) "
         "waits for busy workers to finish or checkpoint and hand their job back before killing them.")

@@ -156,6 +156,7 @@ def enqueue(store: JobStore, dispatcher, settings, tenant: str, body: dict, esti
         try:
             for item in runnable:
                 dispatcher.dispatch(item)
+            store.mark_sent([item.id for item in runnable])
         except Exception as exc:
             error = {"type": "urn:runout:problem:broker-unavailable", "title": "Broker unavailable",
                      "status": 503, "detail": str(exc)}

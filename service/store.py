@@ -92,6 +92,10 @@ class Job:
     notify: dict | None = None
     notify_state: str | None = None
     notify_next_at: float | None = None
+    # When the job was last handed to the workers (the scale-out mode's broker message); None:
+    # never, so a queued job with none was stored by a process that died before sending it
+    # (unsent_jobs, re-sent by the reconciler).
+    sent_at: float | None = None
 
 
 @dataclass(frozen=True)
@@ -139,7 +143,7 @@ JOB_COLUMNS = (
     "id", "tenant", "kind", "state", "request", "progress", "cost", "created_at", "started_at",
     "finished_at", "attempt", "lease_owner", "lease_expires_at", "error", "result", "warnings",
     "idempotency_key", "cancel_requested", "parent_id", "updated_at",
-    "labels", "notify", "notify_state", "notify_next_at",
+    "labels", "notify", "notify_state", "notify_next_at", "sent_at",
 )
 JSON_COLUMNS = ("request", "progress", "cost", "error", "result", "warnings", "labels", "notify")
 
@@ -242,6 +246,17 @@ class JobStore(abc.ABC):
         caller holds the parent's lease (running, this worker, this attempt) and no cancel
         was asked for; None (and no change) otherwise, so a redelivered or late assembler
         never adds a round twice. The new children, in order."""
+
+    @abc.abstractmethod
+    def mark_sent(self, job_ids: list[str], now: float | None = None) -> None:
+        """Record that these jobs were handed to the workers (sent_at)."""
+
+    @abc.abstractmethod
+    def unsent_jobs(self, stored_before: float, limit: int = 100) -> list[Job]:
+        """Queued jobs stored before `stored_before` and never handed to the workers (sent_at
+        unset, no cancel asked), oldest first: what a sender that died between storing and
+        sending left behind. Only jobs that run themselves: a parent with children is
+        dispatched by its children's end (ready_studies), not by a message of its own."""
 
     @abc.abstractmethod
     def ready_studies(self) -> list[str]:

@@ -43,6 +43,7 @@ CREATE TABLE IF NOT EXISTS jobs (
     notify JSONB,
     notify_state TEXT,
     notify_next_at DOUBLE PRECISION,
+    sent_at DOUBLE PRECISION,
     UNIQUE (tenant, idempotency_key)
 );
 ALTER TABLE jobs ADD COLUMN IF NOT EXISTS updated_at DOUBLE PRECISION;
@@ -50,6 +51,7 @@ ALTER TABLE jobs ADD COLUMN IF NOT EXISTS labels JSONB;
 ALTER TABLE jobs ADD COLUMN IF NOT EXISTS notify JSONB;
 ALTER TABLE jobs ADD COLUMN IF NOT EXISTS notify_state TEXT;
 ALTER TABLE jobs ADD COLUMN IF NOT EXISTS notify_next_at DOUBLE PRECISION;
+ALTER TABLE jobs ADD COLUMN IF NOT EXISTS sent_at DOUBLE PRECISION;
 CREATE INDEX IF NOT EXISTS jobs_notify_due ON jobs (notify_next_at) WHERE notify_state = 'pending';
 CREATE INDEX IF NOT EXISTS jobs_labels ON jobs USING GIN (labels jsonb_path_ops);
 CREATE INDEX IF NOT EXISTS jobs_tenant_created ON jobs (tenant, created_at DESC, id DESC);

@@ -123,7 +123,7 @@ class SqlJobStore(JobStore):
             "parent_id": parent_id, "updated_at": created_at,
             "labels": self._encode_json(labels or None), "notify": self._encode_json(notify),
             "notify_state": None if notify is None else "pending",
-            "notify_next_at": None if notify is None else created_at,
+            "notify_next_at": None if notify is None else created_at, "sent_at": None,
         }
 
     def _insert(self, row: dict) -> Job:
@@ -271,6 +271,17 @@ class SqlJobStore(JobStore):
             return [self._insert(self._new_row(parent.tenant, "simulation", request, child_cost, t + i * 1e-6,
                                                parent_id=parent_id, labels=parent.labels))
                     for i, (request, child_cost) in enumerate(children)]
+
+    def mark_sent(self, job_ids, now=None):
+        t = _now(now)
+        for job_id in job_ids:
+            self._query("UPDATE jobs SET sent_at = %(now)s WHERE id = %(id)s", {"id": job_id, "now": t})
+
+    def unsent_jobs(self, stored_before, limit=100):
+        return self._jobs(
+            "SELECT * FROM jobs j WHERE j.state = 'queued' AND j.sent_at IS NULL AND NOT j.cancel_requested "
+            "AND j.created_at < %(before)s AND NOT EXISTS (SELECT 1 FROM jobs c WHERE c.parent_id = j.id) "
+            "ORDER BY j.created_at, j.id LIMIT %(limit)s", {"before": stored_before, "limit": int(limit)})
 
     def ready_studies(self):
         rows = self._query(

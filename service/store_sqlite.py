@@ -42,6 +42,7 @@ CREATE TABLE IF NOT EXISTS jobs (
     notify TEXT,
     notify_state TEXT,
     notify_next_at REAL,
+    sent_at REAL,
     UNIQUE (tenant, idempotency_key)
 );
 CREATE INDEX IF NOT EXISTS jobs_tenant_created ON jobs (tenant, created_at DESC, id DESC);
@@ -67,7 +68,7 @@ CREATE INDEX IF NOT EXISTS jobs_notify_due ON jobs (notify_next_at) WHERE notify
 """
 
 ADDED_COLUMNS = (("updated_at", "REAL"), ("labels", "TEXT"), ("notify", "TEXT"), ("notify_state", "TEXT"),
-                 ("notify_next_at", "REAL"))
+                 ("notify_next_at", "REAL"), ("sent_at", "REAL"))
 
 _PLACEHOLDER = re.compile(r"%\((\w+)\)s")
 

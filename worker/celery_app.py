@@ -17,6 +17,7 @@ from __future__ import annotations
 import logging
 import os
 import threading
+import time
 
 from celery import Celery, signals
 
@@ -63,7 +64,7 @@ def make_celery(settings: Settings) -> Celery:
         execute_job(store, job_id, settings.resolved_artifacts_dir, wid, lease_s=settings.lease_s,
                     max_attempts=settings.max_attempts, progress_interval_s=settings.progress_interval_s,
                     checkpoint_interval_s=settings.checkpoint_interval_s,
-                    dispatch=lambda job: dispatch(app, job.id, job.cost))  # a calibration's next round
+                    dispatch=lambda job: send(app, store, job))  # a calibration's next round
 
     app.runout_settings = settings
     return app
@@ -77,8 +78,17 @@ def dispatch(app: Celery, job_id: str, cost: dict | None) -> None:
     app.send_task(TASK_NAME, args=[job_id], queue=app.runout_settings.queue_name, **limits)
 
 
+def send(app: Celery, store, job) -> None:
+    """dispatch, then the job marked as sent (a sender that dies between the two leaves it
+    unmarked, and the reconciler sends it again: a second message for a job is harmless, its
+    claim is taken once)."""
+    dispatch(app, job.id, None if job.kind != "simulation" else job.cost)  # a parent has no time limits
+    store.mark_sent([job.id])
+
+
 def reconcile_forever(app: Celery, stop: threading.Event) -> None:
-    """Re-queue expired leases and re-send their messages, until `stop` is set."""
+    """Re-queue expired leases and re-send their messages; send the queued jobs whose sender
+    died between storing and sending them (RUNOUT_RESEND_UNSENT_AFTER_S); until `stop` is set."""
     settings: Settings = app.runout_settings
     store = store_for(settings)
     while not stop.wait(settings.reconcile_interval_s):
@@ -87,7 +97,10 @@ def reconcile_forever(app: Celery, stop: threading.Event) -> None:
             for job_id in report.requeued:
                 job = store.get_job(job_id)
                 log.warning("job %s lost its worker; re-sent (attempt %d so far)", job_id, job.attempt)
-                dispatch(app, job_id, None if job.kind != "simulation" else job.cost)  # a parent has no time limits
+                send(app, store, job)
+            for job in store.unsent_jobs(time.time() - settings.resend_unsent_after_s):
+                log.warning("job %s was stored but never sent (its sender stopped in between); sent now", job.id)
+                send(app, store, job)
             for study_id in store.ready_studies():  # its last job's worker died before assembling it
                 dispatch(app, study_id, None)
             sweep(store, settings)  # ended jobs past RUNOUT_RETENTION_DAYS, with their files

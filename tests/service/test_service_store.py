@@ -127,6 +127,41 @@ def test_reconciler_requeues_expired_leases_and_fails_after_max_attempts(store):
     assert lost.state == "failed" and "2 attempt" in lost.error["detail"]
 
 
+def test_queued_jobs_never_sent_are_found_once_old_enough_until_marked_sent(store):
+    """What a sender that died between storing a job and sending its message leaves: queued
+    jobs with no sent_at. A parent with children is not one (its children are), nor a job
+    whose cancel was asked, nor one that has run."""
+    lone, _ = store.create_job("t", REQ, now=10.0)
+    study, _ = store.create_job("t", REQ, kind="study", children=[(REQ, {}), (REQ, {})], now=11.0)
+    first, second = store.children(study.id)
+    cancelled, _ = store.create_job("t", REQ, now=12.0)
+    store.request_cancel(cancelled.id, "t")
+    ran, _ = store.create_job("t", REQ, now=13.0)
+    store.claim(ran.id, "w", 30, 3, now=14.0)
+    late, _ = store.create_job("t", REQ, now=50.0)
+    assert store.get_job(lone.id).sent_at is None
+    assert [j.id for j in store.unsent_jobs(stored_before=20.0)] == [lone.id, first.id, second.id]
+    assert [j.id for j in store.unsent_jobs(stored_before=20.0, limit=1)] == [lone.id]
+    store.mark_sent([lone.id, first.id], now=21.0)
+    assert store.get_job(lone.id).sent_at == 21.0
+    assert [j.id for j in store.unsent_jobs(stored_before=60.0)] == [second.id, late.id]
+
+
+def test_a_sqlite_store_from_before_sent_at_gets_the_column_and_its_queued_jobs_count_as_unsent(tmp_path):
+    from service.store_sqlite import SqliteStore
+
+    old = SqliteStore(tmp_path / "jobs.sqlite3")
+    job, _ = old.create_job("t", REQ, now=1.0)
+    old._query("ALTER TABLE jobs DROP COLUMN sent_at")  # the table as an older version made it
+    old.close()
+    store = SqliteStore(tmp_path / "jobs.sqlite3")
+    try:
+        assert store.get_job(job.id).sent_at is None
+        assert [j.id for j in store.unsent_jobs(stored_before=2.0)] == [job.id]  # sent once more: harmless
+    finally:
+        store.close()
+
+
 def test_reconciler_cancels_an_expired_job_whose_cancel_was_requested(store):
     job, _ = store.create_job("t", REQ)
     store.claim(job.id, "w", lease_s=1, max_attempts=3, now=0.0)

@@ -2,7 +2,8 @@
 a real Celery worker process (`runout worker`, prefork pool) over the real Redis at
 127.0.0.1:6379 on a queue of its own, with the job store in PostgreSQL (a fresh schema;
 SQLite when PostgreSQL does not answer): a simulation watched and downloaded, a cancel, a
-pool process killed mid-run, and a calibration whose second round the worker sends itself."""
+pool process killed mid-run, a calibration whose second round the worker sends itself, and
+a job stored but never sent."""
 
 from __future__ import annotations
 
@@ -21,7 +22,8 @@ pytestmark = pytest.mark.slow
 def service(tmp_path_factory):
     if not redis_answers():
         pytest.skip(f"Redis does not answer at {REDIS_URL}")
-    env = {"RUNOUT_BROKER_URL": REDIS_URL, "RUNOUT_QUEUE_NAME": f"runout-test-{uuid.uuid4().hex[:10]}"}
+    env = {"RUNOUT_BROKER_URL": REDIS_URL, "RUNOUT_QUEUE_NAME": f"runout-test-{uuid.uuid4().hex[:10]}",
+           "RUNOUT_RESEND_UNSENT_AFTER_S": "2"}
     data_dir = tmp_path_factory.mktemp("celery") / ".runout"
     if postgres_answers():
         with postgres_schema() as schema:
@@ -75,6 +77,30 @@ def test_a_calibration_runs_its_rounds_through_celery(service):
         assert [r["role"] for r in result["runs"]] == ["design"] * 8 + ["confirmation"] * 2
         assert all(r["observables"]["runout_m"] > 0 for r in result["runs"])
         assert client.delete_calibration(calibration["id"]) is None
+
+
+def test_a_job_stored_but_never_sent_is_sent_by_the_reconciler_and_runs_once(service):
+    """The API (or a worker adding a calibration's round) stopped between storing a job and
+    sending its message: the job is queued and no message names it. The worker's reconciler
+    sends it RUNOUT_RESEND_UNSENT_AFTER_S (2 s here) after it was stored."""
+    from api_schemas import SimulationRequest
+    from service.auth import hash_key
+    from service.settings import Settings
+    from service.simulations import cost_or_422
+
+    request = SimulationRequest.model_validate(tiny_request())
+    store = service.store()
+    try:
+        tenant = store.tenant_for_key_hash(hash_key(service.key))
+        job, _ = store.create_job(tenant, request.as_json(), cost=cost_or_422(request, Settings()).as_dict())
+        with service.client() as client:
+            assert client.get(job.id)["state"] == "queued"
+            assert watch(client, job.id, timeout_s=120)[-1]["state"] == "succeeded", service.log_tail()
+        ran = store.get_job(job.id)
+        assert ran.attempt == 1 and ran.sent_at is not None and ran.sent_at >= job.created_at + 2.0
+        assert f"job {job.id} was stored but never sent" in service.log.read_text()
+    finally:
+        store.close()
 
 
 def test_cancel_a_running_celery_job(service):
