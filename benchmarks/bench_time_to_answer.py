@@ -24,6 +24,9 @@ skin; settling for `--lammps-settle-s` (1 s) with the gate closed, then 2.5 s af
 release, dumping id, radius, mass, position and velocity every 0.05 s. The 95%-mass
 run-out of LAMMPS's last frame is printed beside ours as a sanity check (different
 settling, so not the same number).
+LAMMPS runs in the first --lammps-repeats repeats, each right after ours; besides the
+ratio of the medians the report gives the paired ratio, the median of each such repeat's
+LAMMPS / ours, which a host whose speed drifts between repeats moves less.
 
 Breakdown (`--breakdown`, on by default): one more whole process per tree and preset, run
 through a driver that times the same `runout.cli.main` call with wrappers around the
@@ -412,6 +415,12 @@ def paired(base: list[float], new: list[float]) -> float:
     return statistics.median(b2 / b1 for b1, b2 in zip(base, new, strict=True))
 
 
+def lammps_paired(lammps: list[dict], ours: dict, what: str) -> float:
+    """Median of LAMMPS / ours over the repeats in which both ran (LAMMPS runs in the first
+    --lammps-repeats repeats, right after ours)."""
+    return statistics.median(x[what] / o for x, o in zip(lammps, ours[what]))
+
+
 def report(results: list[dict], trees, modes, k: int, lrep: int, clock: str = "wall") -> None:
     med = statistics.median
     last = trees[-1][0]
@@ -433,6 +442,12 @@ def report(results: list[dict], trees, modes, k: int, lrep: int, clock: str = "w
             print(f"| {r['preset']} | {r['N']} | {r['runout_m']:.4f} ({r['stop_reason']}, "
                   f"{r['stopped_at_s']:.2f} s) | " + " | ".join(cells) + f" | {lmp:.2f} | " + " | ".join(ratios)
                   + f" | {lr} |")
+        if any(r["lammps"] for r in results):
+            print(f"LAMMPS / {last}, paired ({unit}; the median over the repeats in which both ran of LAMMPS's time "
+                  "against ours in the same repeat, minutes apart, which a host whose speed drifts moves less): "
+                  + "; ".join(f"{r['preset']} " + ", ".join(
+                      f"{name[m]} {lammps_paired(r['lammps'], r['ours'][f'{last}/{m}'], what):.2f}x" for m in modes)
+                      for r in results if r["lammps"]))
         if len(trees) > 1:
             first = trees[0][0]
             print(f"{last} / {first} ({unit}; of the medians, then the median of the repeats' own "
