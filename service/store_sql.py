@@ -273,9 +273,10 @@ class SqlJobStore(JobStore):
                     for i, (request, child_cost) in enumerate(children)]
 
     def mark_sent(self, job_ids, now=None):
-        t = _now(now)
-        for job_id in job_ids:
-            self._query("UPDATE jobs SET sent_at = %(now)s WHERE id = %(id)s", {"id": job_id, "now": t})
+        if job_ids:  # one statement: one commit for a study's children
+            params = {f"j{i}": job_id for i, job_id in enumerate(job_ids)}
+            marks = ", ".join(f"%({name})s" for name in params)
+            self._query(f"UPDATE jobs SET sent_at = %(now)s WHERE id IN ({marks})", {**params, "now": _now(now)})
 
     def unsent_jobs(self, stored_before, limit=100):
         return self._jobs(

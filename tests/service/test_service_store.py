@@ -142,6 +142,7 @@ def test_queued_jobs_never_sent_are_found_once_old_enough_until_marked_sent(stor
     assert store.get_job(lone.id).sent_at is None
     assert [j.id for j in store.unsent_jobs(stored_before=20.0)] == [lone.id, first.id, second.id]
     assert [j.id for j in store.unsent_jobs(stored_before=20.0, limit=1)] == [lone.id]
+    store.mark_sent([], now=20.5)  # nothing to mark
     store.mark_sent([lone.id, first.id], now=21.0)
     assert store.get_job(lone.id).sent_at == 21.0
     assert [j.id for j in store.unsent_jobs(stored_before=60.0)] == [second.id, late.id]
