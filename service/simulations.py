@@ -156,7 +156,6 @@ def enqueue(store: JobStore, dispatcher, settings, tenant: str, body: dict, esti
         try:
             for item in runnable:
                 dispatcher.dispatch(item)
-            store.mark_sent([item.id for item in runnable])
         except Exception as exc:
             error = {"type": "urn:runout:problem:broker-unavailable", "title": "Broker unavailable",
                      "status": 503, "detail": str(exc)}
@@ -164,6 +163,7 @@ def enqueue(store: JobStore, dispatcher, settings, tenant: str, body: dict, esti
                 store.fail_queued(item.id, error)
             raise ProblemException(503, "Broker unavailable", "the job could not be queued; retry later",
                                    kind="broker-unavailable", headers={"Retry-After": "5"}) from None
+        store.mark_sent([item.id for item in runnable])  # (a store error here is not the broker's)
     else:
         response.headers["Idempotent-Replayed"] = "true"
     response.headers["Location"] = f"{COLLECTIONS[kind]}/{job.id}"

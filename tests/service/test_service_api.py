@@ -310,8 +310,9 @@ def test_unknown_routes_and_methods_are_problems(a):
 def test_submitted_request_is_stored_as_validated_json(server, a):
     body = copy.deepcopy(tiny_request())
     job = submit(a, body)
-    stored = server.app.state.store.get_job(job["id"]).request
-    assert SimulationRequest.model_validate(stored) == SimulationRequest.model_validate(body)
+    stored = server.app.state.store.get_job(job["id"])
+    assert SimulationRequest.model_validate(stored.request) == SimulationRequest.model_validate(body)
+    assert stored.sent_at is not None  # handed to the workers, so no reconciler sends it again
 
 
 def test_broker_down_fails_the_job_with_503_instead_of_leaving_it_queued(tmp_path):
@@ -324,6 +325,6 @@ def test_broker_down_fails_the_job_with_503_instead_of_leaving_it_queued(tmp_pat
         assert assert_problem(response, 503)["type"].endswith("broker-unavailable")
         assert response.headers["retry-after"]
         [job] = live.app.state.store.list_jobs("anonymous")
-        assert job.state == "failed" and job.error["title"] == "Broker unavailable"
+        assert job.state == "failed" and job.error["title"] == "Broker unavailable" and job.sent_at is None
         ready = assert_problem(anon.get("/readyz"), 503)
         assert ready["checks"]["broker"].startswith("unavailable") and ready["checks"]["store"] == "ok"
