@@ -32,17 +32,18 @@ from .simulations import (DELETE_RESPONSES, ERRORS, CreatedAfter, CreatedBefore,
 from .store import Job, JobStore
 
 
-def parent_resource(store: JobStore, study: Job, settings, children: list[Job] | None = None) -> dict:
-    children = store.children(study.id) if children is None else children
-    return study_resource(study, children, settings.resolved_artifacts_dir)
+def parent_resource(store: JobStore, parent: Job, settings, children: list[Job] | None = None) -> dict:
+    """The parent's resource, with its children (read here unless given)."""
+    children = store.children(parent.id) if children is None else children
+    return study_resource(parent, children, settings.resolved_artifacts_dir)
 
 
-def succeeded_parent(store: JobStore, settings, study_id: str, tenant: str, kind: str = "study"):
+def succeeded_parent(store: JobStore, settings, parent_id: str, tenant: str, kind: str = "study"):
     """The caller's succeeded parent (a study, a sweep) and its folder; 409 before, 404 not theirs."""
-    study = owned_job(store, study_id, tenant, kind)
-    if study.state != "succeeded":
-        raise not_ready(study, study_state(study, store.children(study.id)))
-    return study, artifacts.job_dir(settings.resolved_artifacts_dir, study.id)
+    parent = owned_job(store, parent_id, tenant, kind)
+    if parent.state != "succeeded":
+        raise not_ready(parent, study_state(parent, store.children(parent.id)))
+    return parent, artifacts.job_dir(settings.resolved_artifacts_dir, parent.id)
 
 
 def children_within_limits(requests: list[tuple[SimulationRequest, dict]], settings, what: str,
