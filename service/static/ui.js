@@ -104,6 +104,18 @@ function progressText(job) {
   return parts.join(" · ");
 }
 
+// a parent's error in its table cell: the problem details' title and detail (and the
+// engine's reason, where a guard stopped a run), else the text or JSON as stored; an opened
+// job shows its whole error, diagnostics included
+function errorText(error) {
+  if (typeof error === "string") return error;
+  if (error && (error.title || error.detail)) {
+    const reason = error.reason ? ` (${error.reason})` : "";
+    return `${error.title || "error"}: ${error.detail || ""}${reason}`;
+  }
+  return JSON.stringify(error);
+}
+
 function stateBadge(state) { return el("span", { class: `state ${state}` }, state); }
 
 // ---- the job list ---------------------------------------------------------------------
@@ -168,8 +180,7 @@ function renderParents(items) {
     const progress = el("td", { class: "progress" });
     if (ACTIVE.has(parent.state)) progress.append(el("progress", { max: "1", value: String(p.fraction || 0) }), " ");
     progress.append(`${p.jobs_succeeded ?? 0}/${p.jobs_total ?? 0} runs`);
-    if (parent.error) progress.append(el("span", { class: "error" }, ` ${typeof parent.error === "string"
-      ? parent.error : JSON.stringify(parent.error)}`));
+    if (parent.error) progress.append(el("span", { class: "error" }, ` ${errorText(parent.error)}`));
     const results = el("td", { class: "results" });
     const name = `runout-${parent.kind}-${parent.id}`;
     if (parent.links?.result) results.append(download(`${parent.kind}.json`, parent.links.result, `${name}.json`));

@@ -285,6 +285,10 @@ def test_the_page_lists_a_sweep_below_the_jobs_until_it_ends_and_fetches_its_res
     time.sleep(0.5)
     assert not text_of(driver, "#message").startswith("Could not"), text_of(driver, "#message")
     assert not severe_console_errors(driver)
+    # a failed parent's error, as its row shows it: the problem's title and detail, not raw JSON
+    shown = driver.execute_script("return [errorText(arguments[0]), errorText('lost'), errorText({a: 1})]",
+                                  {"type": "urn:x", "title": "Run failed", "detail": "energy grew", "reason": "energy"})
+    assert shown == ["Run failed: energy grew (energy)", "lost", '{"a":1}']
     if os.environ.get("RUNOUT_UI_SCREENSHOT"):  # with the earlier test's job opened beside the sweep
         driver.find_element(By.CSS_SELECTOR, "#jobs tbody tr").click()
         wait_until(lambda: driver.execute_script("const i = [...document.querySelectorAll('#plots img')];"
