@@ -166,6 +166,22 @@ function renderJobs(items) {
   $("jobs-empty").hidden = items.length > 0;
 }
 
+// ---- cancelling --------------------------------------------------------------------------
+
+// DELETE cancels an active job or parent but removes an ended one with its files, so the
+// resource is read again first and the DELETE sent only while it is still queued or running
+async function cancelActive(path, label) {
+  try {
+    const now = await apiJson(path);
+    if (!ACTIVE.has(now.state)) { say(`${label} has ended (${now.state}): nothing to cancel.`); return; }
+    await api(path, { method: "DELETE" });
+    say(`${label}: cancel requested.`);
+  } catch (error) {
+    if (!authFailed(error)) say(`Could not cancel ${label}: ${error.message}`);
+  }
+  await refresh();
+}
+
 // ---- the parents: studies, sweeps, calibrations, predictions ------------------------------
 
 async function listParents() {
@@ -187,6 +203,11 @@ function renderParents(items) {
     if (parent.links?.result_h5) results.append(" ", download(`${parent.kind}.h5`, parent.links.result_h5, `${name}.h5`));
     for (const [plot, path] of Object.entries(parent.links?.plots || {}))
       results.append(" ", download(`${plot}.png`, path, `${name}-${plot}.png`));
+    if (parent.links?.cancel) {
+      const cancel = el("button", { type: "button", class: "cancel" }, "cancel");
+      cancel.addEventListener("click", () => cancelActive(parent.links.cancel, `${parent.kind} ${parent.id.slice(0, 8)}`));
+      results.append(cancel);
+    }
     return el("tr", { dataset: { id: parent.id, kind: parent.kind, state: parent.state } },
       el("td", {}, created(parent.created_at)),
       el("td", {}, `${parent.kind} `, el("code", { title: parent.id }, parent.id.slice(0, 8))),
@@ -287,6 +308,7 @@ async function showJob(id) {
     $("job-id").textContent = id;
     $("job-state").replaceWith(Object.assign(stateBadge(job.state), { id: "job-state" }));
     $("job-progress").textContent = progressText(job);
+    $("job-cancel").hidden = !job.links?.cancel;
     $("job-error").hidden = !job.error;
     $("job-error").textContent = job.error ? (typeof job.error === "string" ? job.error : JSON.stringify(job.error)) : "";
     for (const row of $("jobs").tBodies[0].rows) row.classList.toggle("open", row.dataset.id === id);
@@ -409,6 +431,9 @@ document.addEventListener("DOMContentLoaded", () => {
     say("Key forgotten.");
   });
   $("refresh").addEventListener("click", refresh);
+  $("job-cancel").addEventListener("click", () => {
+    if (openId) cancelActive(`/v1/simulations/${encodeURIComponent(openId)}`, `job ${openId.slice(0, 8)}`);
+  });
   $("preset").addEventListener("change", () => loadPreset($("preset").value));
   $("body").addEventListener("change", fieldsFromBody);
   $("submit-form").addEventListener("submit", submit);

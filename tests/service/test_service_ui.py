@@ -20,7 +20,7 @@ import tomllib
 from importlib import resources
 
 import pytest
-from service_support import REPO, LiveServer, ServiceProcesses, tiny_request, wait_until
+from service_support import REPO, LiveServer, ServiceProcesses, medium_request, tiny_request, wait_until
 
 from service.settings import Settings
 from service.ui import CONTENT_SECURITY_POLICY
@@ -296,3 +296,42 @@ def test_the_page_lists_a_sweep_below_the_jobs_until_it_ends_and_fetches_its_res
                    30, what="the opened job's plots")
         root, ext = os.path.splitext(os.environ["RUNOUT_UI_SCREENSHOT"])
         driver.save_screenshot(f"{root}-parents{ext}")
+
+
+@pytest.mark.slow
+def test_a_person_cancels_a_running_job_and_a_sweep_from_the_page(service, browser):
+    """The opened job's "Cancel this job" and a parent row's "cancel": the run ends
+    cancelled (never removed: the page reads the resource again before its DELETE), and the
+    button goes once nothing is left to cancel."""
+    from selenium.webdriver.common.by import By
+
+    with service.client() as client:
+        job = client.submit(medium_request(end_time_s=30.0))
+        sweep = client.submit_sweep({"scene": medium_request(end_time_s=30.0), "seeds": [1],
+                                     "parameters": [{"path": "scene.contact.tangential.friction",
+                                                     "values": [0.3, 0.6]}]})
+        driver = browser
+        driver.get(f"{service.url}/ui")
+        driver.find_element(By.ID, "key").send_keys(service.key)
+        driver.find_element(By.ID, "key-use").click()
+
+        def state_of(css):
+            return driver.execute_script("const r = document.querySelector(arguments[0]); return r && r.dataset.state", css)
+
+        wait_until(lambda: state_of(f"#jobs tr[data-id='{job['id']}']") == "running", 120, 0.2, what="the job running")
+        driver.find_element(By.CSS_SELECTOR, f"#jobs tr[data-id='{job['id']}']").click()
+        wait_until(lambda: driver.find_element(By.ID, "job-cancel").is_displayed(), 15, what="the cancel button")
+        driver.find_element(By.ID, "job-cancel").click()
+        wait_until(lambda: state_of(f"#jobs tr[data-id='{job['id']}']") == "cancelled", 60, 0.2, what="the job cancelled")
+        wait_until(lambda: not driver.find_element(By.ID, "job-cancel").is_displayed(), 15, what="the button gone")
+        assert client.get(job["id"])["state"] == "cancelled"  # cancelled, not removed
+
+        row = f"#parents tr[data-id='{sweep['id']}']"
+        wait_until(lambda: driver.find_elements(By.CSS_SELECTOR, f"{row} button.cancel"), 60, 0.2,
+                   what="the sweep's cancel button")
+        driver.find_element(By.CSS_SELECTOR, f"{row} button.cancel").click()
+        wait_until(lambda: state_of(row) == "cancelled", 60, 0.2, what="the sweep cancelled")
+        assert not driver.find_elements(By.CSS_SELECTOR, f"{row} button.cancel")
+        assert client.get_sweep(sweep["id"])["state"] == "cancelled"
+        assert "cancel requested" in text_of(driver, "#message") or text_of(driver, "#message") == ""
+        assert not severe_console_errors(driver)
