@@ -135,12 +135,9 @@ def timed_steps(sim: Simulation, steps: int) -> tuple[float, float]:
     return time.perf_counter() - w0, time.process_time() - c0
 
 
-def array_bytes(obj) -> int:
-    """Bytes of every numpy array an object holds as an attribute (the particle state); a
-    view of another one it holds (pos of Simulation.particles) counts once, with its base."""
-    arrays = [v for v in vars(obj).values() if isinstance(v, np.ndarray)]
-    held = {id(a) for a in arrays}
-    return sum(a.nbytes for a in arrays if a.base is None or id(a.base) not in held)
+def array_bytes(sim: Simulation) -> int:
+    """Bytes of the engine's arrays (Simulation.array_bytes)."""
+    return sim.array_bytes
 
 
 def rss_bytes() -> int:

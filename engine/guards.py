@@ -30,6 +30,7 @@ import numpy as np
 from numba import njit
 
 from .errors import SimulationFailed
+from .kernels import history_columns
 
 WARN_OVERLAP_RATIO = 0.10
 FAIL_OVERLAP_RATIO = 0.50
@@ -165,18 +166,21 @@ def elastic_energies_j(sim) -> tuple[float, float]:
     if sim.particle_count == 0:
         return 0.0, 0.0
     m = int(sim.nb_start[-1])
+    columns = history_columns(sim.k)
     stored, recoverable = _elastic_energy(
         sim.pos, sim.rad, sim.nb_start, sim.nb_j[:m], sim.hist[:m], sim.w_axis, sim.w_pos, sim.w_sign,
-        sim.whist, _spring_table(sim.law), _spring_table(sim.wall_law or sim.law))
+        sim.whist, _spring_table(sim.law, columns), _spring_table(sim.wall_law or sim.law, columns))
     return float(stored), float(recoverable)
 
 
-def _spring_table(law) -> np.ndarray:
-    """[k_n, then (k, mu, counted) for sliding, rolling, torsion]: what _elastic_energy reads."""
+def _spring_table(law, columns: dict[str, int]) -> np.ndarray:
+    """[k_n, then (k, mu, counted, first history column or -1 where the kernel stores no
+    spring of the mode) for sliding, rolling, torsion]: what _elastic_energy reads."""
     table = [law.normal_stiffness_n_m]
-    for spring in (law.sliding, law.rolling, law.torsion):
+    for mode in ("sliding", "rolling", "torsion"):
+        spring = getattr(law, mode)
         counted = spring.stiffness_n_m > 0.0 and spring.active
-        table += [spring.stiffness_n_m, spring.friction, 1.0 if counted else 0.0]
+        table += [spring.stiffness_n_m, spring.friction, 1.0 if counted else 0.0, columns.get(mode, -1)]
     return np.array(table)
 
 
@@ -188,12 +192,15 @@ def _contact_energy(delta, hist, row, table):
     kn = table[0]
     stored = recoverable = 0.5 * kn * delta * delta
     for mode in range(3):
-        k = table[1 + 3 * mode]
-        c = 3 * mode
+        k, mu, counted, first = (table[1 + 4 * mode], table[2 + 4 * mode], table[3 + 4 * mode],
+                                 table[4 + 4 * mode])
+        if first < 0.0:  # no spring of this mode is stored: it has none
+            continue
+        c = int(first)
         spring = 0.5 * k * (hist[row, c] ** 2 + hist[row, c + 1] ** 2 + hist[row, c + 2] ** 2)
         stored += spring
-        if table[3 + 3 * mode] != 0.0:
-            cap = (table[2 + 3 * mode] * kn * delta) ** 2 / (2.0 * k)
+        if counted != 0.0:
+            cap = (mu * kn * delta) ** 2 / (2.0 * k)
             recoverable += min(spring, cap)
     return stored, recoverable
 

@@ -23,11 +23,13 @@ import numpy as np
 
 from .contact_law import ContactLaw
 from .errors import Cancelled, SimulationFailed
-from .kernels import Features, load_variant
+from .kernels import features_of, history_columns, load_variant
 from .observables.energy import kinetic_energy_j, sphere_inertia_kg_m2
 from .walls import Wall, wall_arrays
 
-HISTORY_WIDTH = 9  # [xi_t, xi_r, xi_o]
+#: The history row of a contact before the layout followed the modes compiled in: nine
+#: columns, [xi_t, xi_r, xi_o], whatever the law (checkpoints of then load into today's).
+LEGACY_HISTORY_COLUMNS = {"sliding": 0, "rolling": 3, "torsion": 6}
 #: dtype of a listed pair's partner index (nb_j) and of the rebuild's copy: 4 bytes, not 8,
 #: of what the force loop streams for every listed pair (docs/benchmarks.md section m)
 PAIR_INDEX = np.int32
@@ -58,16 +60,6 @@ class ChunkReport:
     time_s: float
     steps: int  # steps done by this Simulation so far
     wall_time_s: float  # stepping wall time so far (compilation excluded)
-
-
-def features_of(law: ContactLaw, wall_law: ContactLaw | None) -> Features:
-    """A friction mode is compiled in when any contact type (pair or wall) uses it."""
-    laws = [law] + ([wall_law] if wall_law is not None else [])
-    return Features(
-        sliding=any(lw.sliding.active for lw in laws),
-        rolling=any(lw.rolling.active for lw in laws),
-        torsion=any(lw.torsion.active for lw in laws),
-    )
 
 
 class Simulation:
@@ -127,7 +119,7 @@ class Simulation:
         self.pos_ref = self.pos.copy()
         self.stats = np.zeros(self.k.ST_SIZE)
         self._alloc_pairs(max(64, 16 * n))
-        self.whist = np.zeros((n, 0, HISTORY_WIDTH))
+        self.whist = np.zeros((n, 0, self.k.HISTORY_WIDTH))
         self.wflag = np.zeros((n, 0), dtype=np.uint8)
         self.set_walls(walls)
         self._rebuild()
@@ -207,6 +199,8 @@ class Simulation:
             self._half_step_velocity = self._velocity_record(*state["_half_step_velocity"])
         self.threads = state.get("threads", 1)  # checkpoints from before the threaded kernel
         self.k = load_variant(self.features)
+        if self.hist.shape[1] != self.k.HISTORY_WIDTH:  # nine columns, whatever the law
+            self._lay_out_history(LEGACY_HISTORY_COLUMNS)
         if capacity is not None:
             self._lay_out_buffers(capacity)
         for name in ("nb_j", "scratch_j"):  # int64 in checkpoints before PAIR_INDEX
@@ -255,7 +249,7 @@ class Simulation:
         old = getattr(self, "nb_j", None)
         self.nb_start = getattr(self, "nb_start", np.zeros(n + 1, dtype=np.int64))
         new_j = np.zeros(capacity, dtype=PAIR_INDEX)
-        new_hist = np.zeros((capacity, HISTORY_WIDTH))
+        new_hist = np.zeros((capacity, self.k.HISTORY_WIDTH))
         new_flag = np.zeros(capacity, dtype=np.uint8)
         if old is not None:
             m = self.nb_start[-1]
@@ -272,7 +266,7 @@ class Simulation:
         n = len(self.rad)
         self.scratch_start = np.zeros(n + 1, dtype=np.int64)
         self.scratch_j = np.zeros(capacity, dtype=PAIR_INDEX)
-        self.scratch_hist = np.zeros((capacity, HISTORY_WIDTH))
+        self.scratch_hist = np.zeros((capacity, self.k.HISTORY_WIDTH))
         self.scratch_flag = np.zeros(capacity, dtype=np.uint8)
 
     def _alloc_pair_rows(self, capacity: int) -> None:
@@ -316,7 +310,7 @@ class Simulation:
     def set_walls(self, walls: list[Wall]) -> None:
         """Replace the wall set; history of walls that stay is kept, of removed ones deleted."""
         old = {w.name: idx for idx, w in enumerate(self.walls)}
-        whist = np.zeros((len(self.rad), len(walls), HISTORY_WIDTH))
+        whist = np.zeros((len(self.rad), len(walls), self.k.HISTORY_WIDTH))
         wflag = np.zeros((len(self.rad), len(walls)), dtype=np.uint8)
         for idx, w in enumerate(walls):
             if w.name in old:
@@ -337,8 +331,27 @@ class Simulation:
         self._law = law.as_array()
         self._wlaw = (wall_law or law).as_array()
         self.features = dataclasses.replace(features_of(law, wall_law), threaded=self.features.threaded)
+        before = history_columns(self.k)
         self.k = load_variant(self.features)
+        if history_columns(self.k) != before:
+            self._lay_out_history(before)
         self._refresh_forces()
+
+    def _lay_out_history(self, columns: dict[str, int]) -> None:
+        """The pair and wall springs, stored in the layout `columns` (each mode's first
+        column), in this kernel's layout: a mode in both keeps its springs, a mode new to
+        the kernel starts at zero, a mode it compiles out is dropped."""
+        new = history_columns(self.k)
+        width = self.k.HISTORY_WIDTH
+        for name in ("hist", "scratch_hist", "whist"):
+            old = self.__dict__.get(name)  # a loading state has no scratch buffers yet
+            if old is None:
+                continue
+            arr = np.zeros(old.shape[:-1] + (width,))
+            for mode, start in new.items():
+                if mode in columns:
+                    arr[..., start:start + 3] = old[..., columns[mode]:columns[mode] + 3]
+            self.__dict__[name] = arr
 
     def remove_wall(self, name: str) -> None:
         """Instantaneous removal (the gate at release): forces are recomputed without it."""
@@ -542,6 +555,14 @@ class Simulation:
     def snapshot(self) -> Snapshot:
         return Snapshot(self.time_s, self.steps, self.pos.copy(), self.vel.copy(),
                         self.omg.copy(), self.rad.copy(), self.mass.copy())
+
+    @property
+    def array_bytes(self) -> int:
+        """Bytes of every numpy array the simulation holds (a view of another one it holds,
+        pos of `particles`, counts once, with its base): the engine's state in memory."""
+        arrays = [v for v in vars(self).values() if isinstance(v, np.ndarray)]
+        held = {id(a) for a in arrays}
+        return sum(a.nbytes for a in arrays if a.base is None or id(a.base) not in held)
 
     @property
     def particle_count(self) -> int:

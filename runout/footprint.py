@@ -18,18 +18,24 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from api_schemas.request import SimulationRequest
+from engine.kernels import features_of
 
 from .cores import engine_threads, threaded_kernel
-from .plan import Plan
+from .plan import Plan, scene_laws
 
 # -- measured constants (docs/reliability.md) -------------------------------------------
 #: A worker process with numba, h5py and matplotlib loaded, running a tiny scene: 257 MB
 #: peak RSS measured (`/usr/bin/time -v runout run`); rounded up.
 PROCESS_BASE_BYTES = 384 * 2**20
-#: Engine state per particle (positions, velocities, forces, 16 neighbour slots with
-#: their row index and springs, cell list): 3,113 B measured (benchmarks/_scenes.array_bytes,
-#: N = 1e4 box; 3,241 B before the partner index went to int32); rounded up.
-ENGINE_BYTES_PER_PARTICLE = 4096
+#: Engine state per particle without springs (positions, velocities, forces, 16 neighbour
+#: slots with their row index and flags, cell list): 449 B measured in a frictionless scene
+#: (engine.simulation.Simulation.array_bytes, N = 1e4 box); rounded up.
+ENGINE_BYTES_PER_PARTICLE = 640
+#: Each column of a contact's history row (three a friction mode the scene compiles in:
+#: engine.kernels.Features.history_width) costs the 16 neighbour slots' springs and their
+#: rebuild copy, and the walls' (five in the box): 296 B measured (3,113 B with all three
+#: modes, 1,337 B sliding alone); rounded up, so that the seed's law counts 4,096 B as before.
+SPRING_COLUMN_BYTES_PER_PARTICLE = 384
 #: The threaded kernel's incoming-pair index and pair slots (an int32 and 6 float64 a
 #: neighbour slot, and the index start): 840 B/particle measured (904 B with the
 #: int64 index before slot_of) beside the serial kernel's arrays; rounded up.
@@ -92,6 +98,13 @@ def threaded_run(particle_count: int) -> bool:
     return threaded_kernel(particle_count, engine_threads(particle_count))
 
 
+def engine_bytes_per_particle(request: SimulationRequest, threaded: bool) -> int:
+    """The engine's arrays a particle, bounded: the springs of the friction modes the
+    request's laws use only (a frictionless scene stores none)."""
+    springs = SPRING_COLUMN_BYTES_PER_PARTICLE * features_of(*scene_laws(request)).history_width
+    return ENGINE_BYTES_PER_PARTICLE + springs + (THREADED_BYTES_PER_PARTICLE if threaded else 0)
+
+
 def footprint(request: SimulationRequest, the_plan: Plan) -> Footprint:
     """Bytes stored and worker memory of the request's main run (companion and ensemble
     runs store nothing and run one after another in the same memory)."""
@@ -115,7 +128,7 @@ def footprint(request: SimulationRequest, the_plan: Plan) -> Footprint:
         "fixed": FIXED_OUTPUT_BYTES,
     }
     one_trajectory_frame = (9 * FLOAT + 4 * VTK_BYTES_PER_PARTICLE) * n if traj_frames else 0
-    engine = ENGINE_BYTES_PER_PARTICLE + (THREADED_BYTES_PER_PARTICLE if threaded_run(n) else 0)
+    engine = engine_bytes_per_particle(request, threaded_run(n))
     memory = (PROCESS_BASE_BYTES + engine * n + FIELD_WORK_BYTES_PER_POINT * points
               + one_trajectory_frame + frames * (SERIES_BYTES_PER_FRAME + bins * FLOAT))
     return Footprint(frames, points, field_frames, traj_frames, bins, parts, sum(parts.values()), memory)

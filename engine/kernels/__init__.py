@@ -40,9 +40,35 @@ class Features:
     threaded: bool = False
 
     @property
+    def history_width(self) -> int:
+        """Columns of a contact's history row: three springs a mode compiled in (the
+        template's HISTORY_WIDTH, which it computes from its own flags)."""
+        return 3 * (self.sliding + self.rolling + self.torsion)
+
+    @property
     def tag(self) -> str:
         return "".join(k[0].upper() if v else "-" for k, v in
                        (("sliding", self.sliding), ("rolling", self.rolling), ("torsion", self.torsion)))
+
+
+def features_of(law, wall_law) -> Features:
+    """A friction mode is compiled in when any contact type (pair or wall) uses it
+    (engine.contact_law.ContactLaw; wall_law None: the walls use `law`)."""
+    laws = [law] + ([wall_law] if wall_law is not None else [])
+    return Features(
+        sliding=any(lw.sliding.active for lw in laws),
+        rolling=any(lw.rolling.active for lw in laws),
+        torsion=any(lw.torsion.active for lw in laws),
+    )
+
+
+def history_columns(kernels: ModuleType) -> dict[str, int]:
+    """Each friction mode's first column in a contact's history row, for the modes the
+    kernel module compiles in (template.py: T0, R0, O0)."""
+    return {mode: start for mode, compiled, start in
+            (("sliding", kernels.SLIDING, kernels.T0), ("rolling", kernels.ROLLING, kernels.R0),
+             ("torsion", kernels.TORSION, kernels.O0))
+            if compiled}
 
 
 def cache_dir() -> Path:

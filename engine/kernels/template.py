@@ -27,10 +27,12 @@ added only. The serial variant (THREADED False) compiles prange as range and non
 threaded branches.
 
 Contact conventions: shared/reference/contact-law.md (MercuryDPM). History row layout
-per contact: [xi_t (3), xi_r (3), xi_o (3)] (pair_terms gathers a pair's row and writes
-its advanced springs into a column, which pair_forces copies back into the row); a
-one-byte flag per contact says whether it touched at the last force evaluation. Walls
-keep one row per particle and wall (whist[i, w]).
+per contact: the springs of the modes compiled in, in the order xi_t (3), xi_r (3), xi_o
+(3), from columns T0, R0 and O0, HISTORY_WIDTH in all (none in a frictionless scene,
+which so stores and copies no spring); pair_terms gathers a pair's row and writes its
+advanced springs into a column, which pair_forces copies back into the row. A one-byte
+flag per contact says whether it touched at the last force evaluation. Walls keep one
+row per particle and wall (whist[i, w]), in the same layout.
 """
 
 import math
@@ -43,6 +45,13 @@ SLIDING = True  # FLAG
 ROLLING = True  # FLAG
 TORSION = True  # FLAG
 THREADED = False  # FLAG
+
+# a history row's columns: each mode's three spring components from its first column, the
+# modes compiled out left out (engine.simulation lays the arrays out from these)
+T0 = 0
+R0 = T0 + 3 * SLIDING
+O0 = R0 + 3 * ROLLING
+HISTORY_WIDTH = O0 + 3 * TORSION
 
 # particles per block of the threaded kernel's parallel loops: the partition of every
 # parallel sum, fixed so that it does not depend on the thread count. Larger blocks leave
@@ -222,7 +231,7 @@ def pair_forces(p0, p1, i_end, pos, vel, omg, rad, nb_j, pair_i, hist, pflag, sl
     touch = np.empty(CHUNK + PAD, dtype=np.int64)
     ti = np.empty(CHUNK + PAD, dtype=np.int64)
     tj = np.empty(CHUNK + PAD, dtype=np.int64)
-    springs = np.empty((9 if HISTORY else 0, CHUNK + PAD))
+    springs = np.empty((HISTORY_WIDTH, CHUNK + PAD))
     terms = np.empty((OUT_ROWS, CHUNK + PAD))
     for c0 in range(p0, p1, CHUNK):
         c1 = min(p1, c0 + CHUNK)
@@ -233,7 +242,7 @@ def pair_forces(p0, p1, i_end, pos, vel, omg, rad, nb_j, pair_i, hist, pflag, sl
         if HISTORY:
             for q in range(m):
                 p = touch[q]
-                for c in range(9):
+                for c in range(HISTORY_WIDTH):
                     hist[p, c] = springs[c, q]
         max_ratio = add_pair_terms(m, touch, ti, tj, i_end, terms, slot_of, slot, frc, trq,
                                    max_ratio)
@@ -257,7 +266,7 @@ def touching_pairs(p0, p1, pos, rad, nb_j, pair_i, hist, pflag, slot_of, slot, n
         # as touching, and its mispredictions were 60% of this loop (docs/benchmarks.md n)
         if (HISTORY or THREADED) and pflag[p] > t:
             if HISTORY:
-                for c in range(9):
+                for c in range(HISTORY_WIDTH):
                     hist[p, c] = 0.0
             if THREADED and slot_of[p] >= 0:
                 for c in range(6):
@@ -367,13 +376,13 @@ def pair_terms(m, ti, tj, touch, hist, pos, vel, omg, rad, springs, out, law, dt
             vtx = vrx - vn * nx
             vty = vry - vn * ny
             vtz = vrz - vn * nz
-            sx, sy, sz = turn_with_contact(hist[p, 0], hist[p, 1], hist[p, 2],
+            sx, sy, sz = turn_with_contact(hist[p, T0], hist[p, T0 + 1], hist[p, T0 + 2],
                                            nx, ny, nz, dvx, dvy, dvz, dt_over_d)
             sx, sy, sz, ftx, fty, ftz = capped_spring(
                 sx + vtx * dt, sy + vty * dt, sz + vtz * dt, vtx, vty, vtz, kt, gt, mut, ikt, fn_abs)
-            springs[0, q] = sx
-            springs[1, q] = sy
-            springs[2, q] = sz
+            springs[T0, q] = sx
+            springs[T0 + 1, q] = sy
+            springs[T0 + 2, q] = sz
             fx += ftx
             fy += fty
             fz += ftz
@@ -388,27 +397,27 @@ def pair_terms(m, ti, tj, touch, hist, pos, vel, omg, rad, springs, out, law, dt
             vrlx = -d_eff * ux
             vrly = -d_eff * uy
             vrlz = -d_eff * uz
-            sx, sy, sz = turn_with_contact(hist[p, 3], hist[p, 4], hist[p, 5],
+            sx, sy, sz = turn_with_contact(hist[p, R0], hist[p, R0 + 1], hist[p, R0 + 2],
                                            nx, ny, nz, dvx, dvy, dvz, dt_over_d)
             sx, sy, sz, frx, fry, frz = capped_spring(
                 sx + vrlx * dt, sy + vrly * dt, sz + vrlz * dt, vrlx, vrly, vrlz, kr, gr, mur, ikr,
                 fn_abs)
-            springs[3, q] = sx
-            springs[4, q] = sy
-            springs[5, q] = sz
+            springs[R0, q] = sx
+            springs[R0 + 1, q] = sy
+            springs[R0 + 2, q] = sz
             crx, cry, crz = cross(nx, ny, nz, frx, fry, frz)
         if TORSION:
             wn = d_eff * (dwx * nx + dwy * ny + dwz * nz)
             von_x = wn * nx
             von_y = wn * ny
             von_z = wn * nz
-            s = (hist[p, 6] + von_x * dt) * nx + (hist[p, 7] + von_y * dt) * ny \
-                + (hist[p, 8] + von_z * dt) * nz
+            s = (hist[p, O0] + von_x * dt) * nx + (hist[p, O0 + 1] + von_y * dt) * ny \
+                + (hist[p, O0 + 2] + von_z * dt) * nz
             sx, sy, sz, fox, foy, foz = capped_spring(
                 s * nx, s * ny, s * nz, von_x, von_y, von_z, ko, go, muo, iko, fn_abs)
-            springs[6, q] = sx
-            springs[7, q] = sy
-            springs[8, q] = sz
+            springs[O0, q] = sx
+            springs[O0 + 1, q] = sy
+            springs[O0 + 2, q] = sz
         out[OUT_F, q] = fx
         out[OUT_F + 1, q] = fy
         out[OUT_F + 2, q] = fz
@@ -536,7 +545,7 @@ def wall_forces(i0, i1, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whi
             if dist >= ri:
                 if SLIDING or ROLLING or TORSION:
                     if wflag[i, w]:
-                        for c in range(9):
+                        for c in range(HISTORY_WIDTH):
                             whist[i, w, c] = 0.0
                         wflag[i, w] = 0
                 continue
@@ -565,12 +574,12 @@ def wall_forces(i0, i1, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whi
                 vty = vry - vn * ny
                 vtz = vrz - vn * nz
                 sx, sy, sz, ftx, fty, ftz = capped_spring(
-                    whist[i, w, 0] + vtx * dt, whist[i, w, 1] + vty * dt,
-                    whist[i, w, 2] + vtz * dt, vtx, vty, vtz,
+                    whist[i, w, T0] + vtx * dt, whist[i, w, T0 + 1] + vty * dt,
+                    whist[i, w, T0 + 2] + vtz * dt, vtx, vty, vtz,
                     law[KT], law[GT], law[MUT], ikt, fn_abs)
-                whist[i, w, 0] = sx
-                whist[i, w, 1] = sy
-                whist[i, w, 2] = sz
+                whist[i, w, T0] = sx
+                whist[i, w, T0 + 1] = sy
+                whist[i, w, T0 + 2] = sz
                 fx += ftx
                 fy += fty
                 fz += ftz
@@ -586,12 +595,12 @@ def wall_forces(i0, i1, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whi
                 vrly = -d_eff * uy
                 vrlz = -d_eff * uz
                 sx, sy, sz, frx, fry, frz = capped_spring(
-                    whist[i, w, 3] + vrlx * dt, whist[i, w, 4] + vrly * dt,
-                    whist[i, w, 5] + vrlz * dt, vrlx, vrly, vrlz,
+                    whist[i, w, R0] + vrlx * dt, whist[i, w, R0 + 1] + vrly * dt,
+                    whist[i, w, R0 + 2] + vrlz * dt, vrlx, vrly, vrlz,
                     law[KR], law[GR], law[MUR], ikr, fn_abs)
-                whist[i, w, 3] = sx
-                whist[i, w, 4] = sy
-                whist[i, w, 5] = sz
+                whist[i, w, R0] = sx
+                whist[i, w, R0 + 1] = sy
+                whist[i, w, R0 + 2] = sz
                 cx, cy, cz = cross(nx, ny, nz, frx, fry, frz)
                 trq[i, 0] += d_eff * cx
                 trq[i, 1] += d_eff * cy
@@ -601,14 +610,14 @@ def wall_forces(i0, i1, pos, vel, omg, rad, frc, trq, w_axis, w_pos, w_sign, whi
                 von_x = wn * nx
                 von_y = wn * ny
                 von_z = wn * nz
-                s = (whist[i, w, 6] + von_x * dt) * nx + (whist[i, w, 7] + von_y * dt) * ny \
-                    + (whist[i, w, 8] + von_z * dt) * nz
+                s = (whist[i, w, O0] + von_x * dt) * nx + (whist[i, w, O0 + 1] + von_y * dt) * ny \
+                    + (whist[i, w, O0 + 2] + von_z * dt) * nz
                 sx, sy, sz, fox, foy, foz = capped_spring(
                     s * nx, s * ny, s * nz, von_x, von_y, von_z,
                     law[KO], law[GO], law[MUO], iko, fn_abs)
-                whist[i, w, 6] = sx
-                whist[i, w, 7] = sy
-                whist[i, w, 8] = sz
+                whist[i, w, O0] = sx
+                whist[i, w, O0 + 1] = sy
+                whist[i, w, O0 + 2] = sz
                 trq[i, 0] += d_eff * fox
                 trq[i, 1] += d_eff * foy
                 trq[i, 2] += d_eff * foz
@@ -980,11 +989,11 @@ def carry_history(old_start, old_j, old_hist, old_flag, new_start, new_j, new_hi
             while a < a_end and old_j[a] < j:
                 a += 1
             if a < a_end and old_j[a] == j:
-                for c in range(9):
+                for c in range(HISTORY_WIDTH):
                     new_hist[p, c] = old_hist[a, c]
                 new_flag[p] = old_flag[a]
             else:
-                for c in range(9):
+                for c in range(HISTORY_WIDTH):
                     new_hist[p, c] = 0.0
                 new_flag[p] = 0
 
@@ -1036,7 +1045,7 @@ def rebuild(pos, rad, skin, nb_start, nb_j, pair_i, hist, pflag, scratch_start, 
     for p in prange(count):
         nb_j[p] = scratch_j[p]
         pflag[p] = scratch_flag[p]
-        for c in range(9):
+        for c in range(HISTORY_WIDTH):
             hist[p, c] = scratch_hist[p, c]
     for i in prange(n):
         for p in range(nb_start[i], nb_start[i + 1]):
@@ -1102,9 +1111,9 @@ def max_overlap_ratio(pos, rad, nb_start, nb_j, w_axis, w_pos, w_sign):
 def _spring_energy(h, p, law):
     e = 0.0
     if SLIDING:
-        e += 0.5 * law[KT] * (h[p, 0] ** 2 + h[p, 1] ** 2 + h[p, 2] ** 2)
+        e += 0.5 * law[KT] * (h[p, T0] ** 2 + h[p, T0 + 1] ** 2 + h[p, T0 + 2] ** 2)
     if ROLLING:
-        e += 0.5 * law[KR] * (h[p, 3] ** 2 + h[p, 4] ** 2 + h[p, 5] ** 2)
+        e += 0.5 * law[KR] * (h[p, R0] ** 2 + h[p, R0 + 1] ** 2 + h[p, R0 + 2] ** 2)
     if TORSION:
-        e += 0.5 * law[KO] * (h[p, 6] ** 2 + h[p, 7] ** 2 + h[p, 8] ** 2)
+        e += 0.5 * law[KO] * (h[p, O0] ** 2 + h[p, O0 + 1] ** 2 + h[p, O0 + 2] ** 2)
     return e

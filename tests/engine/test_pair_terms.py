@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from engine.contact_law import ContactLaw, FrictionSpring, seed_table1_law
-from engine.simulation import Simulation
+from engine.kernels import history_columns
+from engine.simulation import LEGACY_HISTORY_COLUMNS, Simulation
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -31,13 +32,30 @@ def capped(xi, v, k, g, mu, fn_abs):
     return xi, f
 
 
+def full_rows(sim: Simulation, rows: np.ndarray) -> np.ndarray:
+    """History rows of the kernel's layout as nine columns [xi_t, xi_r, xi_o], zero for a
+    mode it does not store."""
+    full = np.zeros(rows.shape[:-1] + (9,))
+    for mode, start in history_columns(sim.k).items():
+        c = LEGACY_HISTORY_COLUMNS[mode]
+        full[..., c:c + 3] = rows[..., start:start + 3]
+    return full
+
+
+def kernel_rows(sim: Simulation, full: np.ndarray) -> np.ndarray:
+    """full_rows' inverse: the columns of the modes the kernel stores."""
+    cols = [LEGACY_HISTORY_COLUMNS[mode] + c for mode in history_columns(sim.k) for c in range(3)]
+    return full[..., cols]
+
+
 def reference(sim: Simulation, dt: float):
-    """Forces, torques and springs after one evaluation, pair by pair in list order."""
+    """Forces, torques and springs (in the kernel's layout) after one evaluation, pair by
+    pair in list order."""
     law = sim.law
     s, r, o = law.sliding, law.rolling, law.torsion
     frc = sim.mass[:, None] * sim.gravity[None, :]
     trq = np.zeros_like(frc)
-    hist = sim.hist.copy()
+    hist = full_rows(sim, sim.hist)
     for i in range(len(sim.rad)):
         for p in range(sim.nb_start[i], sim.nb_start[i + 1]):
             j = int(sim.nb_j[p])
@@ -75,7 +93,7 @@ def reference(sim: Simulation, dt: float):
             frc[j] -= f
             trq[i] += -ai * np.cross(n, ft) + d_eff * np.cross(n, fr) + d_eff * fo
             trq[j] += -aj * np.cross(n, ft) - d_eff * np.cross(n, fr) - d_eff * fo
-    return frc, trq, hist
+    return frc, trq, kernel_rows(sim, hist)
 
 
 def evaluate(sim: Simulation) -> None:
@@ -114,10 +132,35 @@ def test_two_pass_kernel_matches_a_per_pair_loop(threaded):
         for i in range(len(sim.rad)) for j in sim.nb_j[sim.nb_start[i]:sim.nb_start[i + 1]]), rel=1e-12)
 
 
+@pytest.mark.parametrize("modes", ["S", "R", "T", "ST", "RT"])
+def test_a_law_with_some_modes_stores_and_advances_only_their_springs(modes):
+    """The history row holds the springs of the modes compiled in, packed (sliding,
+    rolling, torsion, each from its own first column): every mode must read and write its
+    own columns, whatever comes before it."""
+    full = seed_table1_law()
+    off = FrictionSpring()
+    law = ContactLaw(full.normal_stiffness_n_m, full.normal_damping_n_s_m,
+                     full.sliding if "S" in modes else off, full.rolling if "R" in modes else off,
+                     full.torsion if "T" in modes else off)
+    rng = np.random.default_rng(5)
+    sim = cloud(law, 300, rng)
+    assert sim.features.tag.replace("-", "") == modes
+    assert sim.hist.shape[1] == 3 * len(modes)
+    m = int(sim.nb_start[-1])
+    sim.hist[:m] = rng.normal(0, 2e-4, (m, 3 * len(modes)))
+    sim.pflag[:m] = 1
+    frc, trq, hist = reference(sim, sim.dt_s)
+    evaluate(sim)
+    np.testing.assert_allclose(sim.hist[:m], hist[:m], rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(sim.frc, frc, rtol=0, atol=1e-11 * np.abs(frc).max())
+    np.testing.assert_allclose(sim.trq, trq, rtol=0, atol=1e-11 * np.abs(trq).max())
+
+
 def test_frictionless_law_matches_the_per_pair_loop_with_no_torque():
     law = ContactLaw(2.0e4, 0.5, FrictionSpring(), FrictionSpring(), FrictionSpring())
     sim = cloud(law, 200, np.random.default_rng(3))
     assert sim.features.tag == "---"
+    assert sim.hist.shape[1] == sim.scratch_hist.shape[1] == 0  # no spring is stored
     frc, _, _ = reference(sim, sim.dt_s)
     evaluate(sim)
     np.testing.assert_allclose(sim.frc, frc, rtol=0, atol=1e-12 * np.abs(frc).max())

@@ -23,7 +23,7 @@ LAYERS = 10  # 2560 spheres: three blocks of the threaded kernel's parallel loop
 two_threads = pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="numba has one thread here")
 
 
-def packed_heap(*, threads=1, threaded=None, seed=3):
+def packed_heap(*, threads=1, threaded=None, seed=3, law=None):
     """A loose stack in a closed reservoir, shaken and spun: collisions, sliding, rolling and
     twisting contacts, every wall touched, list rebuilds (a thin skin)."""
     rng = np.random.default_rng(seed)
@@ -32,7 +32,7 @@ def packed_heap(*, threads=1, threaded=None, seed=3):
     grid = np.array([(x, y, z) for z in range(LAYERS) for y in range(ny) for x in range(nx)], float)
     pos = (grid + 0.5) * spacing + rng.uniform(-0.02 * R, 0.02 * R, grid.shape)
     width, reservoir = nx * spacing + 1e-4, ny * spacing + 1e-4
-    return Simulation(pos, np.full(len(grid), R), RHO, seed_table1_law(),
+    return Simulation(pos, np.full(len(grid), R), RHO, law or seed_table1_law(),
                       channel_walls(2 * reservoir, width, reservoir), DT,
                       velocity_m_s=rng.normal(0.0, 0.1, grid.shape),
                       angular_velocity_rad_s=rng.normal(0.0, 20.0, grid.shape),

@@ -13,15 +13,19 @@ import pytest
 from engine.column import ColumnScene, Channel, SettlingCriterion, prepare_column, run_collapse
 from engine.contact_law import ContactLaw, FrictionSpring, seed_table1_law
 from engine.guards import elastic_energies_j, recoverable_elastic_energy_j
+from engine.kernels import history_columns
 from engine.simulation import Simulation
 from engine.walls import Wall
 
 
 def reference(sim) -> float:
+    columns = history_columns(sim.k)  # the springs stored: those of the modes compiled in
+
     def springs(law, delta, hist):
         kn = law.normal_stiffness_n_m
         e = 0.5 * kn * float(np.sum(delta**2))
-        for col, spring in ((0, law.sliding), (3, law.rolling), (6, law.torsion)):
+        for mode, col in columns.items():
+            spring = getattr(law, mode)
             if spring.stiffness_n_m > 0.0 and spring.active:
                 stored = 0.5 * spring.stiffness_n_m * np.sum(hist[:, col:col + 3] ** 2, axis=1)
                 cap = (spring.friction * kn * delta) ** 2 / (2.0 * spring.stiffness_n_m)

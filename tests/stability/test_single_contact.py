@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from engine.contact_law import ContactLaw, FrictionSpring, sphere_mass_kg
+from engine.kernels import history_columns
 from engine.simulation import Simulation
 from engine.timestep import contact_timing
 from engine.walls import Wall
@@ -42,11 +43,11 @@ def trace(sim: Simulation, steps: int, getter) -> np.ndarray:
     ("normal", ContactLaw(2e4), dict(velocity=(0, 0, 1e-3)),
      lambda s: s.pos[0, 2] - (R - M * 9.81 / 2e4), 2e4 / M),
     ("sliding", ContactLaw(2e4, 0, FrictionSpring(2e3, 0, BIG_MU)), dict(velocity=(0, 1e-3, 0)),
-     lambda s: s.whist[0, 0, 1], 2e3 / (2 / 7 * M)),
+     lambda s: s.whist[0, 0, history_columns(s.k)["sliding"] + 1], 2e3 / (2 / 7 * M)),
     ("rolling", ContactLaw(2e4, 0, rolling=FrictionSpring(2e3, 0, BIG_MU)), dict(omega=(0.1, 0, 0)),
-     lambda s: s.whist[0, 0, 4], 10 * 2e3 / M),
+     lambda s: s.whist[0, 0, history_columns(s.k)["rolling"] + 1], 10 * 2e3 / M),
     ("torsion", ContactLaw(2e4, 0, torsion=FrictionSpring(2e3, 0, BIG_MU)), dict(omega=(0, 0, 0.1)),
-     lambda s: s.whist[0, 0, 8], 10 * 2e3 / M),
+     lambda s: s.whist[0, 0, history_columns(s.k)["torsion"] + 2], 10 * 2e3 / M),
 ])
 def test_mode_frequency_matches_its_effective_inertia(label, law, kick, getter, omega_sq):
     omega = math.sqrt(omega_sq)
