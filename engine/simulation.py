@@ -286,7 +286,7 @@ class Simulation:
         size = capacity if self.features.threaded else 0
         self.inc_start = np.zeros(n + 1 if self.features.threaded else 0, dtype=np.int64)
         self.slot_of = np.zeros(size, dtype=np.int32)
-        self.slot = np.zeros((size, 6))
+        self.slot = np.zeros((size, self.k.SLOT_WIDTH))
 
     def _rebuild(self) -> None:
         while self.k.rebuild(self.pos, self.rad, self.skin_m, self.nb_start, self.nb_j, self.pair_i,
@@ -340,7 +340,8 @@ class Simulation:
     def _lay_out_history(self, columns: dict[str, int]) -> None:
         """The pair and wall springs, stored in the layout `columns` (each mode's first
         column), in this kernel's layout: a mode in both keeps its springs, a mode new to
-        the kernel starts at zero, a mode it compiles out is dropped."""
+        the kernel starts at zero, a mode it compiles out is dropped. The threaded
+        kernel's slots gain or lose their torque columns likewise."""
         new = history_columns(self.k)
         width = self.k.HISTORY_WIDTH
         for name in ("hist", "scratch_hist", "whist"):
@@ -352,6 +353,12 @@ class Simulation:
                 if mode in columns:
                     arr[..., start:start + 3] = old[..., columns[mode]:columns[mode] + 3]
             self.__dict__[name] = arr
+        slot = self.__dict__.get("slot")  # the threaded kernel's: torque columns with a mode
+        if slot is not None and slot.shape[1] != self.k.SLOT_WIDTH:
+            arr = np.zeros((len(slot), self.k.SLOT_WIDTH))
+            shared = min(slot.shape[1], self.k.SLOT_WIDTH)
+            arr[:, :shared] = slot[:, :shared]
+            self.slot = arr
 
     def remove_wall(self, name: str) -> None:
         """Instantaneous removal (the gate at release): forces are recomputed without it."""

@@ -38,8 +38,11 @@ ENGINE_BYTES_PER_PARTICLE = 640
 SPRING_COLUMN_BYTES_PER_PARTICLE = 384
 #: The threaded kernel's incoming-pair index and pair slots (an int32 and 6 float64 a
 #: neighbour slot, and the index start): 840 B/particle measured (904 B with the
-#: int64 index before slot_of) beside the serial kernel's arrays; rounded up.
+#: int64 index before slot_of) beside the serial kernel's arrays; rounded up. A slot's
+#: torque (3 of the 6 float64) is stored only where a friction mode is on: a frictionless
+#: scene's threaded arrays are 456 B/particle, counted THREADED_TORQUE_BYTES_PER_PARTICLE less.
 THREADED_BYTES_PER_PARTICLE = 1024
+THREADED_TORQUE_BYTES_PER_PARTICLE = 448
 #: Working set per field grid point while one frame is coarse-grained, masked for the peak
 #: table and written (deposits, velocities, masks, temporaries): 16 float64.
 FIELD_WORK_BYTES_PER_POINT = 16 * 8
@@ -100,9 +103,10 @@ def threaded_run(particle_count: int) -> bool:
 
 def engine_bytes_per_particle(request: SimulationRequest, threaded: bool) -> int:
     """The engine's arrays a particle, bounded: the springs of the friction modes the
-    request's laws use only (a frictionless scene stores none)."""
-    springs = SPRING_COLUMN_BYTES_PER_PARTICLE * features_of(*scene_laws(request)).history_width
-    return ENGINE_BYTES_PER_PARTICLE + springs + (THREADED_BYTES_PER_PARTICLE if threaded else 0)
+    request's laws use only (a frictionless scene stores none, nor slot torques)."""
+    width = features_of(*scene_laws(request)).history_width
+    threaded_bytes = THREADED_BYTES_PER_PARTICLE - (0 if width else THREADED_TORQUE_BYTES_PER_PARTICLE)
+    return ENGINE_BYTES_PER_PARTICLE + SPRING_COLUMN_BYTES_PER_PARTICLE * width + (threaded_bytes if threaded else 0)
 
 
 def footprint(request: SimulationRequest, the_plan: Plan) -> Footprint:

@@ -209,6 +209,8 @@ OUT_F, OUT_TI, OUT_TJ, OUT_RATIO, OUT_ROWS = 0, 3, 6, 9, 10
 # stay in cache from the pass that computes them to the pass that adds them
 CHUNK = 2048
 HISTORY = SLIDING or ROLLING or TORSION
+# a threaded kernel's slot: the other side's force, and its torque where a mode has one
+SLOT_WIDTH = 6 if HISTORY else 3
 
 
 @njit(cache=True)
@@ -269,7 +271,7 @@ def touching_pairs(p0, p1, pos, rad, nb_j, pair_i, hist, pflag, slot_of, slot, n
                 for c in range(HISTORY_WIDTH):
                     hist[p, c] = 0.0
             if THREADED and slot_of[p] >= 0:
-                for c in range(6):
+                for c in range(SLOT_WIDTH):
                     slot[slot_of[p], c] = 0.0
         pflag[p] = t
         ti[m] = pair_i[p]
@@ -1025,7 +1027,7 @@ def build_incoming(nb_start, nb_j, inc_start, slot_of, slot):
             else:
                 slot_of[p] = -1
     for q in range(inc_start[n]):
-        for c in range(6):
+        for c in range(SLOT_WIDTH):
             slot[q, c] = 0.0
 
 

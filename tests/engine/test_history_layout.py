@@ -12,7 +12,7 @@ from engine.contact_law import ContactLaw, FrictionSpring, seed_table1_law
 from engine.kernels import Features, history_columns, load_variant
 from engine.simulation import LEGACY_HISTORY_COLUMNS, Simulation
 
-from .test_threads import packed_heap, run, state
+from .test_threads import packed_heap, run, state, two_threads
 
 
 def with_modes(modes: str) -> ContactLaw:
@@ -54,6 +54,23 @@ def test_a_law_switch_keeps_the_springs_of_the_modes_it_keeps():
     assert np.array_equal(sim.hist[:m], stretched[:, 0:3])
     sim.step(30)
     assert np.isfinite(sim.pos).all()
+
+
+@two_threads
+def test_a_threaded_scene_switching_on_friction_gains_its_torque_slots_and_keeps_its_bits():
+    """A frictionless threaded kernel's slots hold the other side's force only; switched to
+    the seed's law they gain torque columns, and 1 and 2 threads still step the same bits."""
+    runs = []
+    for threads in (1, 2):
+        sim = packed_heap(law=with_modes(""), threads=threads, threaded=True)
+        assert sim.slot.shape[1] == 3 and sim.hist.shape[1] == 0
+        run(sim, (40, 40))
+        sim.set_law(seed_table1_law())
+        assert sim.slot.shape == (len(sim.nb_j), 6) and sim.hist.shape[1] == 9
+        sim.step(80)
+        runs.append(state(sim))
+    for name, value in runs[0].items():
+        assert np.array_equal(value, runs[1][name]), name
 
 
 def test_a_checkpoint_of_the_nine_column_layout_resumes_the_same():

@@ -36,7 +36,8 @@ def test_the_engine_memory_estimate_bounds_the_arrays_of_the_laws_modes(modes, t
     import numpy as np
 
     from engine.column import ColumnScene, build_column
-    from runout.footprint import SPRING_COLUMN_BYTES_PER_PARTICLE, engine_bytes_per_particle
+    from runout.footprint import (SPRING_COLUMN_BYTES_PER_PARTICLE, THREADED_TORQUE_BYTES_PER_PARTICLE,
+                                  engine_bytes_per_particle)
     from runout.pipeline import request_channel
     from runout.plan import plan, scene_laws
 
@@ -53,4 +54,5 @@ def test_the_engine_memory_estimate_bounds_the_arrays_of_the_laws_modes(modes, t
     assert measured <= estimate < 1.5 * measured + 256
     if modes != "SRT":
         gap = engine_bytes_per_particle(_with_friction("SRT"), threaded) - estimate
-        assert gap == SPRING_COLUMN_BYTES_PER_PARTICLE * 3 * (3 - len(modes))
+        torque_slots = THREADED_TORQUE_BYTES_PER_PARTICLE if threaded and not modes else 0
+        assert gap == SPRING_COLUMN_BYTES_PER_PARTICLE * 3 * (3 - len(modes)) + torque_slots
