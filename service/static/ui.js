@@ -309,6 +309,7 @@ async function showJob(id) {
     $("job-state").replaceWith(Object.assign(stateBadge(job.state), { id: "job-state" }));
     $("job-progress").textContent = progressText(job);
     $("job-cancel").hidden = !job.links?.cancel;
+    $("job-cancel").dataset.href = job.links?.cancel || "";
     $("job-error").hidden = !job.error;
     $("job-error").textContent = job.error ? (typeof job.error === "string" ? job.error : JSON.stringify(job.error)) : "";
     for (const row of $("jobs").tBodies[0].rows) row.classList.toggle("open", row.dataset.id === id);
@@ -432,7 +433,8 @@ document.addEventListener("DOMContentLoaded", () => {
   });
   $("refresh").addEventListener("click", refresh);
   $("job-cancel").addEventListener("click", () => {
-    if (openId) cancelActive(`/v1/simulations/${encodeURIComponent(openId)}`, `job ${openId.slice(0, 8)}`);
+    const href = $("job-cancel").dataset.href;  // the opened job's links.cancel, as a parent row's
+    if (openId && href) cancelActive(href, `job ${openId.slice(0, 8)}`);
   });
   $("preset").addEventListener("change", () => loadPreset($("preset").value));
   $("body").addEventListener("change", fieldsFromBody);

@@ -1,9 +1,19 @@
 """runout.footprint counts without building: checked against what the run would build."""
 
+import numpy as np
 import pytest
 
-from engine.column import output_steps
-from runout.footprint import stops
+from api_schemas import get_preset
+from api_schemas.request import SimulationRequest
+from engine.column import ColumnScene, build_column, output_steps
+from runout.footprint import (
+    SPRING_COLUMN_BYTES_PER_PARTICLE,
+    THREADED_TORQUE_BYTES_PER_PARTICLE,
+    engine_bytes_per_particle,
+    stops,
+)
+from runout.pipeline import request_channel
+from runout.plan import plan, scene_laws
 
 
 @pytest.mark.parametrize("period_s,dt_s,total", [
@@ -16,14 +26,10 @@ def test_stop_count_bounds_the_schedule_the_collapse_fires(period_s, dt_s, total
 
 def _with_friction(modes: str):
     """paper-mono-a1.1 with only the named friction modes (S, R, T) on."""
-    from api_schemas import get_preset
-
     body = get_preset("paper-mono-a1.1").as_json()
     for letter, mode in (("S", "tangential"), ("R", "rolling"), ("T", "torsion")):
         if letter not in modes:
             body["scene"]["contact"][mode]["friction"] = 0.0
-    from api_schemas.request import SimulationRequest
-
     return SimulationRequest.model_validate(body)
 
 
@@ -33,14 +39,6 @@ def test_the_engine_memory_estimate_bounds_the_arrays_of_the_laws_modes(modes, t
     """The admission's engine bytes a particle bound what the engine builds for the law,
     and follow its springs: a frictionless scene is counted without the 9 columns it does
     not store, so that a large one is not refused for memory it never takes."""
-    import numpy as np
-
-    from engine.column import ColumnScene, build_column
-    from runout.footprint import (SPRING_COLUMN_BYTES_PER_PARTICLE, THREADED_TORQUE_BYTES_PER_PARTICLE,
-                                  engine_bytes_per_particle)
-    from runout.pipeline import request_channel
-    from runout.plan import plan, scene_laws
-
     request = _with_friction(modes)
     the_plan = plan(request)
     law, wall_law = scene_laws(request)
