@@ -21,6 +21,7 @@ from typing import Any, Literal
 
 from pydantic import Field, model_validator
 
+from . import limits as L
 from .limits import (CALIBRATION_CONFIRMATION_RUNS, CALIBRATION_MAX_RUNS, CALIBRATION_MIN_RELATIVE_SHRINK,
                      CALIBRATION_PARAMETERS, CALIBRATION_POINTS_PER_ROUND, CALIBRATION_PROFILE_POINTS,
                      CALIBRATION_SEEDS_PER_POINT, DEFAULT_CALIBRATION_CONFIRMATION_RUNS,
@@ -87,9 +88,11 @@ class Measurement(RequestModel):
     value: float | None = Field(None, description="The measured value (scalars), in the observable's unit.")
     sigma: float = Field(gt=0.0, description="Standard uncertainty of the measurement (of each height "
                          "for final_profile), same unit; > 0.")
-    y_m: list[float] | None = Field(None, description="final_profile: positions along the channel, "
+    y_m: list[float] | None = Field(None, max_length=int(L.PROFILE_POINTS_LISTED.high),
+                                    description="final_profile: positions along the channel, "
                                     "m from the back wall, increasing.")
-    height_m: list[float] | None = Field(None, description="final_profile: the deposit's height at each y_m, m.")
+    height_m: list[float] | None = Field(None, max_length=int(L.PROFILE_POINTS_LISTED.high),
+                                         description="final_profile: the deposit's height at each y_m, m.")
 
     @model_validator(mode="after")
     def _shape(self) -> Measurement:
@@ -169,7 +172,8 @@ class CalibrationRequest(RequestModel):
     parameters: list[CalibrationParameter] = Field(
         min_length=int(CALIBRATION_PARAMETERS.low), max_length=int(CALIBRATION_PARAMETERS.high),
         description="The unknowns, 1 to 3, distinct paths.")
-    measurements: list[Measurement] = Field(min_length=1, description="What the lab measured; "
+    measurements: list[Measurement] = Field(min_length=1, max_length=int(L.CALIBRATION_MEASUREMENTS.high),
+                                            description="What the lab measured; "
                                             "each observable at most once.")
     budget: CalibrationBudget
     seeds_per_point: int = bounded(CALIBRATION_SEEDS_PER_POINT, "Replicate seeds at every design "

@@ -156,6 +156,14 @@ LABEL_KEY_PATTERN = r"^[a-z0-9][a-z0-9_.-]{0,62}$"
 LABEL_VALUE_PATTERN = r"^[^\x00-\x1f\x7f]*$"  # no control characters (PostgreSQL refuses NUL in text)
 NOTIFY_URL_CHARS = Range(1, 2048, "characters")
 
+# --- list lengths checked before their items (issue 32: a hostile list of 10^5 bad items
+# cost seconds to validate and to report). Generous beyond each list's own rule, so that
+# the rule (distinct outputs, profile points, one measurement an observable) still names
+# the problem for any list a person would write.
+OUTPUTS_LISTED = Range(0, 64, "names")
+CALIBRATION_MEASUREMENTS = Range(1, 64, "measurements")
+PROFILE_POINTS_LISTED = Range(0, 10_000, "points")
+
 RANGES: dict[str, Range] = {
     name: value for name, value in globals().items() if isinstance(value, Range)
 }

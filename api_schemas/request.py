@@ -17,6 +17,7 @@ from typing import Any, Literal
 
 from pydantic import ConfigDict, Field, model_validator
 
+from . import limits as L
 from .base import RequestModel
 from .errors import Problem, raise_problems
 from .metadata import Labels, Notify
@@ -56,7 +57,7 @@ class SimulationRequest(RequestModel):
     scene: Scene
     run: RunControl
     outputs: list[Output] = Field(
-        default_factory=lambda: list(DEFAULT_OUTPUTS),
+        default_factory=lambda: list(DEFAULT_OUTPUTS), max_length=int(L.OUTPUTS_LISTED.high),
         description='What to compute and store: "runout", "profiles", "fields", "peaks", '
         '"particles"; distinct. Run-out is always computed; "peaks" computes the fields '
         'internally but they are stored only when "fields" is listed.')

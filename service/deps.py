@@ -44,20 +44,32 @@ bearer = HTTPBearer(auto_error=False, scheme_name="bearerAuth", bearerFormat="rk
                     "RUNOUT_ALLOW_ANONYMOUS) also answers requests without the header.")
 
 
-def get_tenant(
-    request: Request,
-    settings: SettingsDep,
-    store: StoreDep,
-    _credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)] = None,
-) -> str:
-    """The caller's tenant; 401 problem without a valid, unrevoked key."""
+_TENANT_STATE = "runout_tenant"
+
+
+def authenticate(request: Request) -> str:
+    """The caller's tenant, looked up once a request (StrictRoute asks before it reads the
+    body, `get_tenant` after); 401 problem without a valid, unrevoked key."""
+    known = request.scope.get(_TENANT_STATE)
+    if known is not None:
+        return known
+    settings, store = get_app_settings(request), get_store(request)
     tenant = auth.tenant_of(store, request.headers.get("authorization"), settings.allow_anonymous)
     if tenant is None:
         raise ProblemException(
             401, "Unauthorized", "send a valid API key as 'Authorization: Bearer <key>' "
             "(create one with `runout keys create TENANT`)", kind="unauthorized",
             headers={"WWW-Authenticate": 'Bearer realm="runout"'})
+    request.scope[_TENANT_STATE] = tenant
     return tenant
+
+
+def get_tenant(
+    request: Request,
+    _credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)] = None,
+) -> str:
+    """The caller's tenant; 401 problem without a valid, unrevoked key."""
+    return authenticate(request)
 
 
 TenantDep = Annotated[str, Depends(get_tenant)]

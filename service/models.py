@@ -46,7 +46,9 @@ class Problem(_Open):
     status: int = Field(ge=100, le=599)
     detail: str
     instance: str = Field(description="The request path.")
-    errors: list[ProblemField] | None = Field(None, description="Field errors (422, 400, 415).")
+    errors: list[ProblemField] | None = Field(None, description="Field errors (422, 400, 415): at most the first "
+                                              "20; `errors_total` counts them all.")
+    errors_total: int | None = Field(None, ge=0, description="422 validation errors: how many there are in all.")
 
 
 class Progress(_Closed):

@@ -121,10 +121,16 @@ def allowed_range(metadata: list) -> str | None:
     return f"{left}, {right}"
 
 
+MAX_REPORTED_ERRORS = 20
+"""Errors listed in a 422; the rest are counted (`errors_total`). A hostile body can carry
+10^5 invalid items: listing them all cost seconds of the event loop and 20 MB answers."""
+
+
 def field_errors(errors: list[dict], body_model: type[BaseModel] | None) -> list[dict]:
-    """pydantic / FastAPI errors as problem `errors` entries: field, in, message, type."""
+    """pydantic / FastAPI errors as problem `errors` entries: field, in, message, type
+    (the first MAX_REPORTED_ERRORS of them)."""
     out = []
-    for error in errors:
+    for error in errors[:MAX_REPORTED_ERRORS]:
         loc = tuple(error.get("loc", ()))
         where = loc[0] if loc and loc[0] in ("body", "query", "path", "header") else "body"
         rest = loc[1:] if loc and loc[0] == where else loc
@@ -141,11 +147,18 @@ def field_errors(errors: list[dict], body_model: type[BaseModel] | None) -> list
     return out
 
 
-def validation_problem(errors: list[dict]) -> ProblemException:
-    """The 422 `validation-error` problem for `errors` entries (field, in, message, type)."""
-    first = errors[0] if errors else {"field": "body", "message": "invalid request"}
-    detail = f"{len(errors)} invalid field(s); first: {first['field']}: {first['message']}"
-    return ProblemException(422, "Request validation failed", detail, kind="validation-error", errors=errors)
+def validation_problem(errors: list[dict], total: int | None = None) -> ProblemException:
+    """The 422 `validation-error` problem for `errors` entries (field, in, message, type):
+    at most MAX_REPORTED_ERRORS listed, `errors_total` counting all (`total`, when the caller
+    formatted only the first ones)."""
+    total = max(total or 0, len(errors))
+    listed = errors[:MAX_REPORTED_ERRORS]
+    first = listed[0] if listed else {"field": "body", "message": "invalid request"}
+    detail = f"{total} invalid field(s); first: {first['field']}: {first['message']}"
+    if total > len(listed):
+        detail += f" ({len(listed)} listed in errors, {total - len(listed)} more not shown)"
+    return ProblemException(422, "Request validation failed", detail, kind="validation-error", errors=listed,
+                            errors_total=total)
 
 
 # --- handlers ------------------------------------------------------------------------
@@ -171,7 +184,8 @@ def install_handlers(app, body_model: type[BaseModel] | None) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError):
-        return await _problem(request, validation_problem(field_errors(list(exc.errors()), body_model)))
+        errors = exc.errors()
+        return await _problem(request, validation_problem(field_errors(list(errors), body_model), len(errors)))
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException):

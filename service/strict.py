@@ -1,8 +1,8 @@
 """Strict HTTP input: what a /v1 route accepts before pydantic sees the request.
 
 - A request body must come with `Content-Type: application/json` (415 otherwise) and be
-  UTF-8 JSON (RFC 8259) nested at most MAX_JSON_DEPTH levels deep, with integers of at
-  most MAX_INTEGER_DIGITS digits. Anything else is a 400 `malformed-body` problem whose
+  UTF-8 JSON (RFC 8259) nested at most MAX_JSON_DEPTH levels deep, with objects of at most
+  MAX_OBJECT_MEMBERS members and integers of at most MAX_INTEGER_DIGITS digits. Anything else is a 400 `malformed-body` problem whose
   `reason` (and `errors[0].type`) says which rule it broke. NaN and ±Infinity tokens
   are parsed and left to the request models, which refuse them naming the field (422:
   the number must be finite).
@@ -11,6 +11,13 @@
 `StrictRoute` is the route class of the /v1 routers; it runs both checks before FastAPI
 reads the body (FastAPI would answer 422 "Input should be a valid dictionary" for
 another media type and a bare 400 for what `json.loads` cannot parse).
+
+Hostile bodies (issue 32): the caller is authenticated before the body is parsed (a
+request without a valid key costs a header check and one key lookup, whatever its body),
+and parsing and the body model's validation run in a worker thread, never on the event
+loop, with at most MAX_REPORTED_ERRORS errors formatted. A valid body is validated once
+more by FastAPI on the loop; the request models bound every list, so that costs
+microseconds to milliseconds.
 """
 
 from __future__ import annotations
@@ -20,12 +27,18 @@ from typing import Any, Callable, Coroutine
 
 from fastapi import Request, Response
 from fastapi.routing import APIRoute
+from pydantic import BaseModel, ValidationError
+from starlette.concurrency import run_in_threadpool
 
-from .problems import ProblemException, validation_problem
+from .deps import authenticate, get_tenant
+from .problems import MAX_REPORTED_ERRORS, ProblemException, field_errors, validation_problem
 
 JSON_MEDIA_TYPE = "application/json"
 MAX_JSON_DEPTH = 32
 """Arrays and objects inside each other; a request body needs about 6."""
+MAX_OBJECT_MEMBERS = 256
+"""Members of one JSON object; the widest request object (labels) takes 16. Refused before
+validation: 7e4 unknown keys cost 0.1 s of pydantic errors, holding the GIL."""
 MAX_INTEGER_DIGITS = 300
 """Longer integer literals are refused while parsing; every accepted one is a finite float."""
 
@@ -47,16 +60,20 @@ def _integer(literal: str) -> int:
     return int(literal)
 
 
-def _deeper_than(value: Any, limit: int) -> bool:
-    """Whether arrays and objects nest more than `limit` levels in a parsed JSON value."""
+def _structure_problem(value: Any) -> tuple[str, str] | None:
+    """(reason, message) when arrays and objects nest more than MAX_JSON_DEPTH levels, or an
+    object has more than MAX_OBJECT_MEMBERS members, in a parsed JSON value; else None."""
     stack = [(value, 1)] if isinstance(value, (dict, list)) else []
     while stack:
         node, depth = stack.pop()
-        if depth > limit:
-            return True
+        if depth > MAX_JSON_DEPTH:
+            return TOO_DEEP
+        if isinstance(node, dict) and len(node) > MAX_OBJECT_MEMBERS:
+            return ("too_many_members", f"an object in the body has {len(node)} members; at most "
+                    f"{MAX_OBJECT_MEMBERS} are accepted (no request object has that many fields)")
         children = node.values() if isinstance(node, dict) else node
         stack.extend((child, depth + 1) for child in children if isinstance(child, (dict, list)))
-    return False
+    return None
 
 
 TOO_DEEP = ("nesting_too_deep", f"the body nests arrays and objects more than {MAX_JSON_DEPTH} levels deep")
@@ -76,8 +93,9 @@ def parse_json_body(raw: bytes) -> Any:
         raise malformed_body("integer_too_long", str(exc)) from None
     except RecursionError:
         raise malformed_body(*TOO_DEEP) from None
-    if _deeper_than(value, MAX_JSON_DEPTH):
-        raise malformed_body(*TOO_DEEP)
+    problem = _structure_problem(value)
+    if problem is not None:
+        raise malformed_body(*problem)
     return value
 
 
@@ -116,21 +134,44 @@ def _query_names(dependant) -> set[str]:
     return {field.alias for field in dependant.query_params}.union(*map(_query_names, dependant.dependencies))
 
 
+def _calls(dependant) -> set:
+    return {dependant.call}.union(*map(_calls, dependant.dependencies))
+
+
+def checked_body(raw: bytes, body_field, model: type[BaseModel] | None) -> Any:
+    """The parsed body, once it validates against the route's body field; else the 400 or
+    422 problem, with the first MAX_REPORTED_ERRORS errors. Runs in a worker thread."""
+    value = parse_json_body(raw)
+    try:
+        body_field._type_adapter.validate_python(value, from_attributes=True)
+    except ValidationError as exc:
+        errors = exc.errors(include_url=False)
+        listed = [dict(error, loc=("body", *error.get("loc", ()))) for error in errors[:MAX_REPORTED_ERRORS]]
+        raise validation_problem(field_errors(listed, model), len(errors)) from None
+    return value
+
+
 class StrictRoute(APIRoute):
     """A route that refuses unknown query parameters and checks a JSON body (see above)."""
 
     def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
         handler = super().get_route_handler()
         known = sorted(_query_names(self.dependant))
-        takes_body = self.body_field is not None
+        body_field = self.body_field
+        annotation = getattr(getattr(body_field, "field_info", None), "annotation", None)
+        model = annotation if isinstance(annotation, type) and issubclass(annotation, BaseModel) else None
+        needs_tenant = get_tenant in _calls(self.dependant)
 
         async def strict_handler(request: Request) -> Response:
             refuse_unknown_query(request, known)
-            if takes_body:
+            if needs_tenant:  # before the body is looked at: a caller without a key pays nothing for it
+                await run_in_threadpool(authenticate, request)
+            if body_field is not None:
                 request = JsonBodyRequest(request.scope, request.receive)
-                if await request.body():  # an empty body is FastAPI's "Field required" (422)
+                raw = await request.body()
+                if raw:  # an empty body is FastAPI's "Field required" (422)
                     require_json_media_type(request)
-                    await request.json()  # problems raised here, outside FastAPI's own parsing
+                    request._json = await run_in_threadpool(checked_body, raw, body_field, model)
             return await handler(request)
 
         return strict_handler
