@@ -56,6 +56,33 @@ STIFFNESS_N_M = Range(1.0, 1e10, "N/m")
 DAMPING_N_S_M = Range(0.0, 1e6, "N s/m")
 FRICTION = Range(0.0, 10.0)
 GRAVITY_M_S2 = Range(0.0, 100.0, "m/s^2", low_exclusive=True)
+# The normal law in a designer's terms (issue 26 section 3): restitution e and collision
+# time t_c, from which k_n and gamma_n are derived on one reference effective mass
+# (docs/contact-laws.md). e = 1 is elastic (no dashpot); t_c spans what a DEM run can step:
+# 0.1 us (a run of 2.5 s at t_c/50 would take 1.25e9 steps, refused by cost) to 1 s (a
+# contact softer than any granular material). The derived k_n and gamma_n must still lie in
+# STIFFNESS_N_M and DAMPING_N_S_M (checked when the request is planned, naming the field).
+RESTITUTION = Range(0.0, 1.0, low_exclusive=True)
+COLLISION_TIME_S = Range(1e-7, 1.0, "s")
+# Analytic size distributions (issue 26 section 4): log-normal (d50, sigma_g) and
+# Rosin-Rammler (d63, n), truncated to the diameters between two fractions of their own
+# basis (number or mass), 1 % and 99 % by default. DIAMETER_M is 2 x RADIUS_M; the truncated
+# range must also lie in it. sigma_g from 1.01 (a narrow sieve cut; at 1 + epsilon the 1024
+# table segments would not be distinct doubles) to 5; n from 0.5 (very wide) to 20 (narrow).
+DIAMETER_M = Range(2e-5, 1.0, "m")
+GEOMETRIC_STD_DEV = Range(1.01, 5.0)
+ROSIN_RAMMLER_SPREAD = Range(0.5, 20.0)
+PSD_LOWER_FRACTION = Range(1e-4, 0.45)
+PSD_UPPER_FRACTION = Range(0.55, 0.9999)
+DEFAULT_PSD_LOWER_FRACTION = 0.01
+DEFAULT_PSD_UPPER_FRACTION = 0.99
+# An analytic PSD is sampled and measured as a piecewise-linear cumulative table of this many
+# segments, evenly spaced in log(d) between the truncation diameters (api_schemas.psd_moments,
+# engine.psd): the table's cumulative fractions differ from the analytic ones by at most 4e-6
+# in the PSD's own basis, and in the other basis (by mass for a PSD by number, or the reverse)
+# by at most 3e-5 (log-normal, sigma_g = 5) and 1e-4 (Rosin-Rammler, n = 0.5): far below what
+# 2e6 particles can resolve (Kolmogorov-Smirnov at 5 %: 1.36 / sqrt(2e6) = 1e-3).
+ANALYTIC_PSD_SEGMENTS = 1024
 
 # Solid fraction of a random loose-to-close packing of spheres, used only to estimate the
 # settled column height V_particles / (phi * reservoir_length * width) when a request is

@@ -6,6 +6,10 @@ collapse at dt = t_c/50 and seed 1. The polydisperse PSD interpolates the radius
 between 5e-3 and 1.5e-2 m by number (the seed's Figure 2); the seed keeps the total mass
 of the monodisperse columns, so it uses 405 and 809 particles instead of 500 and 1000.
 Outputs are every 0.02 s so that the peak-velocity times of Table 2 are resolved.
+
+`paper-mono-a1.1-restitution` (issue 26) is paper-mono-a1.1 with its normal law given as a
+designer would, restitution and collision time; PRESET_VARIANTS maps it to the seed case it
+restates, whose paper values it shares.
 """
 
 from __future__ import annotations
@@ -17,7 +21,17 @@ from .scene import Scene
 from .seed_reference import SEED_CASES, SeedCase
 
 
-def _seed_request(psd: dict[str, Any], count: int) -> SimulationRequest:
+_TABLE1_NORMAL = {"stiffness_n_m": 2.0e4, "damping_n_s_m": 0.5}
+#: Table 1's normal law as e and t_c: the restitution and collision time of two R = 0.01 m grains
+#: of 2000 kg/m^3 with k_n = 2e4 N/m, gamma_n = 0.5 N s/m (engine.contact_law.restitution and
+#: collision_time_s on m_eff = m / 2, repr-exact). Derived back on the same reference mass they
+#: give gamma_n = 0.5 exactly and k_n = 19999.999999999996 N/m, one double (3.6e-12 N/m) below
+#: 2e4: no pair of doubles (e, t_c) round-trips to both (docs/contact-laws.md).
+TABLE1_RESTITUTION = 0.9177405264356849
+TABLE1_COLLISION_TIME_S = 0.0014382727102508054
+
+
+def _seed_request(psd: dict[str, Any], count: int, normal: dict[str, float] = _TABLE1_NORMAL) -> SimulationRequest:
     friction = {"stiffness_n_m": 2.0e3, "damping_n_s_m": 0.1}
     return SimulationRequest.model_validate({
         "scene": {
@@ -25,7 +39,7 @@ def _seed_request(psd: dict[str, Any], count: int) -> SimulationRequest:
             "material": {"density_kg_m3": 2000.0},
             "particles": {"psd": psd, "count": count},
             "contact": {
-                "normal": {"stiffness_n_m": 2.0e4, "damping_n_s_m": 0.5},
+                "normal": dict(normal),
                 "tangential": {**friction, "friction": 0.5},
                 "rolling": {**friction, "friction": 0.05},
                 "torsion": {**friction, "friction": 0.05},
@@ -45,8 +59,15 @@ PRESETS: dict[str, SimulationRequest] = {
     "paper-poly-a1.1": _seed_request(_POLY, 405),
     "paper-mono-a2.2": _seed_request(_MONO, 1000),
     "paper-poly-a2.2": _seed_request(_POLY, 809),
+    # issue 26: the same scene as paper-mono-a1.1, its normal law in a designer's terms
+    "paper-mono-a1.1-restitution": _seed_request(
+        _MONO, 500, {"restitution": TABLE1_RESTITUTION, "collision_time_s": TABLE1_COLLISION_TIME_S}),
 }
 """Preset name -> validated request (frozen: share them, copy them to change them)."""
+
+PRESET_VARIANTS: dict[str, str] = {"paper-mono-a1.1-restitution": "paper-mono-a1.1"}
+"""A preset that restates a seed case in other terms -> that seed case's preset (the paper's
+values, api_schemas.seed_reference, are that case's)."""
 SCHEMA_EXAMPLES[:] = [request.as_json() for request in PRESETS.values()]
 
 _CASE_WORDS = {
@@ -59,6 +80,10 @@ PRESET_DESCRIPTIONS: dict[str, str] = {
            f"(paper: {case.values_line()}).")
     for name, case in SEED_CASES.items()
 }
+PRESET_DESCRIPTIONS["paper-mono-a1.1-restitution"] = (
+    f"paper-mono-a1.1 with its normal law as restitution e = {TABLE1_RESTITUTION:.4f} and collision time "
+    f"t_c = {1e3 * TABLE1_COLLISION_TIME_S:.4f} ms of two grains (k_n within one double of 2e4 N/m, "
+    f"gamma_n = 0.5 N s/m) (paper: {SEED_CASES['paper-mono-a1.1'].values_line()}).")
 """Preset name -> one line, with the seed paper's H and L (api_schemas.seed_reference)."""
 
 
@@ -110,4 +135,4 @@ def matching_preset(request: Any) -> str | None:
 def seed_case(request: Any) -> SeedCase | None:
     """The seed paper's reported values when `request` runs one of its four scenes."""
     name = matching_preset(request)
-    return SEED_CASES.get(name) if name is not None else None
+    return SEED_CASES.get(PRESET_VARIANTS.get(name, name)) if name is not None else None

@@ -10,16 +10,23 @@ dF_i) the table's density is constant, s_i = dF_i / (b_i - a_i):
   E[r^k] = sum_i s_i I(a_i, b_i, k - 3) / sum_i s_i I(a_i, b_i, -3),
 
 with I(a, b, p) = integral of r^p from a to b.
+
+The analytic distributions (log-normal, Rosin-Rammler; issue 26) are turned into such a
+table (`analytic_table`: ANALYTIC_PSD_SEGMENTS segments evenly spaced in log d between the
+truncation diameters), and engine.psd samples the same table: the moments the admission
+uses (column height, count from mass) are exactly those of what the engine draws from.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Literal
+from statistics import NormalDist
+from typing import Callable, Literal
 
 import numpy as np
 
 Basis = Literal["number", "mass"]
+_NORMAL = NormalDist()
 
 
 def power_integral(a: np.ndarray, b: np.ndarray, p: int) -> np.ndarray:
@@ -40,6 +47,42 @@ def table_number_moment(radius_m: np.ndarray, cumulative_fraction: np.ndarray,
         return float(np.sum(density * power_integral(a, b, k)))
     return float(np.sum(density * power_integral(a, b, k - 3))
                  / np.sum(density * power_integral(a, b, -3)))
+
+
+def lognormal_quantile_m(d50_m: float, sigma_g: float, fraction: float) -> float:
+    """d_F = d50 sigma_g^z, z = Phi^-1(F): ln d is normal with mean ln d50, deviation ln sigma_g."""
+    return math.exp(math.log(d50_m) + math.log(sigma_g) * _NORMAL.inv_cdf(fraction))
+
+
+def lognormal_cdf(d_m: float, d50_m: float, sigma_g: float) -> float:
+    """F(d) = Phi((ln d - ln d50) / ln sigma_g) = erfc(-(ln d - ln d50) / (sqrt 2 ln sigma_g)) / 2."""
+    return 0.5 * math.erfc(-(math.log(d_m) - math.log(d50_m)) / (math.sqrt(2.0) * math.log(sigma_g)))
+
+
+def rosin_rammler_quantile_m(d63_m: float, spread_n: float, fraction: float) -> float:
+    """d_F = d63 (-ln(1 - F))^(1/n), the inverse of F(d) = 1 - exp(-(d/d63)^n)."""
+    return d63_m * (-math.log1p(-fraction)) ** (1.0 / spread_n)
+
+
+def rosin_rammler_cdf(d_m: float, d63_m: float, spread_n: float) -> float:
+    """F(d) = 1 - exp(-(d/d63)^n) (Rosin-Rammler, a Weibull distribution of d)."""
+    return -math.expm1(-((d_m / d63_m) ** spread_n))
+
+
+def analytic_table(cdf: Callable[[float], float], low_d_m: float, high_d_m: float,
+                   segments: int) -> tuple[np.ndarray, np.ndarray]:
+    """(radius_m, cumulative_fraction) of the piecewise-linear table an analytic PSD is sampled
+    and measured as: `segments` + 1 diameters evenly spaced in log d from low_d_m to high_d_m
+    (the truncation), the cumulative fraction there renormalised to the truncated range,
+    exactly 0 and 1 at the ends. engine.psd builds the same table (the same doubles)."""
+    i = np.arange(segments + 1, dtype=np.float64)
+    lo, hi = math.log(low_d_m), math.log(high_d_m)
+    d = np.exp(lo + (hi - lo) * (i / segments))
+    d[0], d[-1] = low_d_m, high_d_m
+    f = np.array([cdf(float(x)) for x in d])
+    f = np.maximum.accumulate((f - f[0]) / (f[-1] - f[0]))
+    f[0], f[-1] = 0.0, 1.0
+    return 0.5 * d, f
 
 
 def sphere_volume_m3(radius_cubed_m3: float) -> float:

@@ -14,7 +14,10 @@ column.*                  particle_count, total_mass_kg, height_m, aspect_ratio,
                           settling.{settled, settling_time_s, kinetic_energy_ratio,
                           criterion.{kinetic_energy_ratio, min_time_s, max_time_s}, fill_method},
                           settled_max_overlap_ratio, estimated_height_m
-contact.*                 collision_time_s, restitution, limiting_contact, stable_dt_s, limiting_mode
+contact.*                 collision_time_s, restitution, limiting_contact, stable_dt_s, limiting_mode,
+                          derived.{particle_particle, particle_wall}.{given_as, stiffness_n_m,
+                          damping_n_s_m, reference_effective_mass_kg, tangential|rolling|torsion,
+                          pairs.{smallest, median, largest}.{radius_m, restitution, collision_time_s, ...}}
 numerics.*                dt_s, dt_fraction_of_tc, steps, settling_steps, collapse_steps,
                           max_overlap_ratio, neighbour_rebuilds, integrator, kernel_variant
 runout.*                  final_m, time_s[], length_m[], mass_fraction, front_final_m,
@@ -121,9 +124,67 @@ class ColumnSummary(ResultModel):
         None, description="The request-time estimate V / (phi A), m, for comparison.")
 
 
+class FrictionConstants(ResultModel):
+    """One friction mode's constants as the engine used them."""
+
+    stiffness_n_m: float = Field(description="Spring stiffness, N/m.")
+    damping_n_s_m: float = Field(description="Dashpot coefficient, N s/m.")
+    friction: float = Field(description="Coulomb coefficient, dimensionless.")
+
+
+class PairTiming(ResultModel):
+    """The normal law's collision of one representative contact (two grains of radius_m, or
+    one against a wall), as an isolated linear spring-dashpot."""
+
+    radius_m: float = Field(gt=0.0, description="Radius of the grain(s), m.")
+    effective_mass_kg: float = Field(gt=0.0, description="m_eff: m / 2 for two equal grains, m on a wall, kg.")
+    restitution: float = Field(ge=0.0, le=1.0, description="Normal restitution e (0 when over-damped).")
+    collision_time_s: float | None = Field(
+        None, gt=0.0, description="Collision time t_c, s; null when over-damped (it never rebounds).")
+    damping_ratio: float = Field(ge=0.0, description="gamma_n / (2 sqrt(k_n m_eff)); >= 1: over-damped.")
+
+
+class PairTimings(ResultModel):
+    """The smallest, the median (mass-median radius, d50 / 2) and the largest grains of the
+    PSD (its analytic radii, not the drawn ones)."""
+
+    smallest: PairTiming
+    median: PairTiming
+    largest: PairTiming
+
+
+class InteractionConstants(ResultModel):
+    """The constants the engine used for one interaction, however the request gave them."""
+
+    given_as: Literal["stiffness_damping", "restitution_collision_time", "restitution_stiffness"] = Field(
+        description='How the request gave the normal law: the raw constants ("stiffness_damping"), e and t_c '
+        '("restitution_collision_time") or e and k_n ("restitution_stiffness"); walls without a law of their '
+        "own say how the particle law was given.")
+    stiffness_n_m: float = Field(description="Normal stiffness k_n the engine used, N/m.")
+    damping_n_s_m: float = Field(description="Normal damping gamma_n the engine used, N s/m.")
+    reference_effective_mass_kg: float | None = Field(
+        None, description="The m_eff k_n and gamma_n were derived on from e (two grains of the smallest radius, "
+        "or the smallest grain on a wall), kg; null for raw constants.")
+    tangential: FrictionConstants | None = Field(None, description="Sliding friction; null = off.")
+    rolling: FrictionConstants | None = Field(None, description="Rolling resistance; null = off.")
+    torsion: FrictionConstants | None = Field(None, description="Torsion resistance; null = off.")
+    pairs: PairTimings
+
+
+class DerivedContact(ResultModel):
+    """The contact law as the engine ran it (issue 26), per interaction, with the collision of
+    the smallest, median and largest grains: one linear law has one k_n and gamma_n, so e and
+    t_c vary with the mass of the grains in contact."""
+
+    particle_particle: InteractionConstants
+    particle_wall: InteractionConstants
+    definition: str | None = None
+
+
 class ContactSummary(ResultModel):
     """How long one collision lasts and how bouncy it is, for the stiffest/lightest
-    contact present (particle pairs and walls): this sets the time step."""
+    contact present (particle pairs and walls): this sets the time step. `derived`: every
+    constant the engine used, and e and t_c of representative pairs."""
 
     collision_time_s: float | None = Field(
         gt=0.0, description="Contact duration t_c of the lightest contact, s; null when the contact is "
@@ -138,6 +199,9 @@ class ContactSummary(ResultModel):
     limiting_mode: str | None = Field(
         None, description='Engine name of the spring that sets stable_dt_s (the fastest oscillation), '
         'e.g. "particle-wall normal" or "particle-particle rolling" (docs/glossary.md).')
+    derived: DerivedContact | None = Field(
+        None, description="The constants the engine used per interaction (also for a law given as "
+        "restitution and collision time) and e, t_c of the smallest, median and largest grains.")
 
 
 class EnergyBalance(ResultModel):

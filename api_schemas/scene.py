@@ -8,15 +8,19 @@ reservoir, the settled column fits under the lid) run here, before anything is q
 
 from __future__ import annotations
 
+import functools
 import math
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, ClassVar, Literal, Union
+
+import numpy as np
 
 from pydantic import ConfigDict, Field, ValidationError, ValidatorFunctionWrapHandler, field_validator, model_validator
 
 from . import limits as L
 from .base import RequestModel
 from .errors import Problem, raise_problems, without_union_tag
-from .psd_moments import Basis, sphere_volume_m3, table_number_moment
+from .psd_moments import (Basis, analytic_table, lognormal_cdf, lognormal_quantile_m, rosin_rammler_cdf,
+                          rosin_rammler_quantile_m, sphere_volume_m3, table_number_moment)
 
 
 class Channel(RequestModel):
@@ -141,7 +145,139 @@ class TablePsd(RequestModel):
         return table_number_moment(self.radius_m, self.cumulative_fraction, self.basis, k)
 
 
-Psd = Annotated[Union[MonodispersePsd, TablePsd], Field(discriminator="kind")]
+@functools.lru_cache(maxsize=64)
+def _analytic_psd_table(kind: str, size_m: float, spread: float, lower_fraction: float,
+                        upper_fraction: float) -> tuple[np.ndarray, np.ndarray]:
+    """The table of a log-normal (size d50, spread sigma_g) or Rosin-Rammler (d63, n) PSD."""
+    if kind == "lognormal":
+        def cdf(d: float) -> float:
+            return lognormal_cdf(d, size_m, spread)
+        low, high = (lognormal_quantile_m(size_m, spread, f) for f in (lower_fraction, upper_fraction))
+    else:
+        def cdf(d: float) -> float:
+            return rosin_rammler_cdf(d, size_m, spread)
+        low, high = (rosin_rammler_quantile_m(size_m, spread, f) for f in (lower_fraction, upper_fraction))
+    radius_m, fraction = analytic_table(cdf, low, high, L.ANALYTIC_PSD_SEGMENTS)
+    radius_m.setflags(write=False)
+    fraction.setflags(write=False)
+    return radius_m, fraction
+
+
+class _AnalyticPsd(RequestModel):
+    """What the log-normal and Rosin-Rammler PSDs share: basis, truncation, their table."""
+
+    cross_field_rules = ("lower_fraction < upper_fraction",
+                         f"the truncated diameters (the lower_fraction and upper_fraction quantiles) lie in "
+                         f"{L.DIAMETER_M.text()}")
+
+    model_config = ConfigDict(**RequestModel.model_config, json_schema_extra=_kind_required)
+
+    basis: Basis = Field(description='"number": the distribution of the particle count; "mass": of the mass '
+                         "(a sieve analysis gives d50 by mass). The truncation fractions are in this basis too.")
+    lower_fraction: float = L.bounded(
+        L.PSD_LOWER_FRACTION, "Truncation: the smallest diameter is the quantile of this cumulative "
+        "fraction (dimensionless).", L.DEFAULT_PSD_LOWER_FRACTION)
+    upper_fraction: float = L.bounded(
+        L.PSD_UPPER_FRACTION, "Truncation: the largest diameter is the quantile of this cumulative "
+        "fraction (dimensionless).", L.DEFAULT_PSD_UPPER_FRACTION)
+
+    _size_field: ClassVar[str]
+
+    def quantile_m(self, fraction: float) -> float:  # pragma: no cover (abstract)
+        raise NotImplementedError
+
+    @model_validator(mode="after")
+    def _truncation(self) -> _AnalyticPsd:
+        where = "scene.particles.psd"
+        if self.lower_fraction >= self.upper_fraction:  # pragma: no cover (the two ranges do not overlap)
+            raise_problems(type(self).__name__, [Problem(
+                ("lower_fraction",), "psd_truncation",
+                f"{where}.lower_fraction = {self.lower_fraction:g} must be below upper_fraction = "
+                f"{self.upper_fraction:g}", self.lower_fraction)])
+        problems = []
+        low, high = self.quantile_m(self.lower_fraction), self.quantile_m(self.upper_fraction)
+        if not (math.isfinite(low) and low >= L.DIAMETER_M.low):
+            problems.append(Problem(
+                ("lower_fraction",), "psd_truncation",
+                f"{where}: the smallest diameter, the quantile of lower_fraction = {self.lower_fraction:g}, "
+                f"is {low:.4g} m, below the smallest allowed {L.DIAMETER_M.low:g} m (diameters "
+                f"{L.DIAMETER_M.text()}): raise lower_fraction or {self._size_field}", self.lower_fraction))
+        if not (math.isfinite(high) and high <= L.DIAMETER_M.high):
+            problems.append(Problem(
+                ("upper_fraction",), "psd_truncation",
+                f"{where}: the largest diameter, the quantile of upper_fraction = {self.upper_fraction:g}, "
+                f"is {high:.4g} m, above the largest allowed {L.DIAMETER_M.high:g} m (diameters "
+                f"{L.DIAMETER_M.text()}): lower upper_fraction or {self._size_field}", self.upper_fraction))
+        raise_problems(type(self).__name__, problems)
+        return self
+
+    def _parameters(self) -> tuple[float, float]:  # pragma: no cover (abstract)
+        raise NotImplementedError
+
+    @property
+    def table(self) -> tuple[np.ndarray, np.ndarray]:
+        """(radius_m, cumulative_fraction) of the table it is sampled as (psd_moments.analytic_table;
+        engine.psd builds the same doubles), read-only, computed once per distinct PSD."""
+        return _analytic_psd_table(self.kind, *self._parameters(), self.lower_fraction, self.upper_fraction)
+
+    @property
+    def min_radius_m(self) -> float:
+        return float(self.table[0][0])
+
+    @property
+    def max_radius_m(self) -> float:
+        return float(self.table[0][-1])
+
+    def number_moment(self, k: int) -> float:
+        """E[r^k] over the number distribution of the truncated table, m^k."""
+        radius_m, fraction = self.table
+        return table_number_moment(radius_m, fraction, self.basis, k)
+
+
+class LognormalPsd(_AnalyticPsd):
+    """Log-normal diameters: ln d is normal with median ln d50_m and standard deviation
+    ln sigma_g, by number or by mass (`basis`), truncated to the diameters between the
+    lower_fraction and upper_fraction quantiles (1 % and 99 % by default) and renormalised.
+    Sampled as a piecewise-linear table of 1024 segments evenly spaced in log d, within 4e-6
+    of the analytic cumulative fraction (docs/contact-laws.md)."""
+
+    kind: Literal["lognormal"] = "lognormal"
+    d50_m: float = L.bounded(L.DIAMETER_M, "Median DIAMETER in `basis` (by mass: the sieve d50), m.")
+    sigma_g: float = L.bounded(
+        L.GEOMETRIC_STD_DEV, "Geometric standard deviation sigma_g = d84 / d50 (dimensionless, > 1).")
+
+    _size_field: ClassVar[str] = "d50_m"
+
+    def _parameters(self) -> tuple[float, float]:
+        return self.d50_m, self.sigma_g
+
+    def quantile_m(self, fraction: float) -> float:
+        return lognormal_quantile_m(self.d50_m, self.sigma_g, fraction)
+
+
+class RosinRammlerPsd(_AnalyticPsd):
+    """Rosin-Rammler diameters: F(d) = 1 - exp(-(d / d63_m)^spread_n), by number or by mass
+    (`basis`), truncated to the diameters between the lower_fraction and upper_fraction
+    quantiles (1 % and 99 % by default) and renormalised. Sampled as a piecewise-linear table
+    of 1024 segments evenly spaced in log d (docs/contact-laws.md)."""
+
+    kind: Literal["rosin_rammler"] = "rosin_rammler"
+    d63_m: float = L.bounded(
+        L.DIAMETER_M, "Characteristic DIAMETER: 63.2 % (1 - 1/e) of `basis` is finer, m.")
+    spread_n: float = L.bounded(
+        L.ROSIN_RAMMLER_SPREAD, "Spread (uniformity) exponent n: larger is narrower (dimensionless).")
+
+    _size_field: ClassVar[str] = "d63_m"
+
+    def _parameters(self) -> tuple[float, float]:
+        return self.d63_m, self.spread_n
+
+    def quantile_m(self, fraction: float) -> float:
+        return rosin_rammler_quantile_m(self.d63_m, self.spread_n, fraction)
+
+
+PSD_KINDS = ("monodisperse", "table", "lognormal", "rosin_rammler")
+Psd = Annotated[Union[MonodispersePsd, TablePsd, LognormalPsd, RosinRammlerPsd], Field(discriminator="kind")]
 
 
 class Particles(RequestModel):
@@ -163,7 +299,7 @@ class Particles(RequestModel):
         try:
             return handler(value)
         except ValidationError as error:
-            raise without_union_tag(error, {"monodisperse", "table"}) from None
+            raise without_union_tag(error, set(PSD_KINDS)) from None
 
     @model_validator(mode="after")
     def _count_or_mass(self) -> Particles:
@@ -195,11 +331,83 @@ class Particles(RequestModel):
         return self.count * self.mean_particle_volume_m3()
 
 
-class NormalContact(RequestModel):
-    """Linear normal spring-dashpot (seed eq. 1b)."""
+#: The three ways to give the normal law, by name: the fields each takes, in words.
+NORMAL_FORMS: dict[str, tuple[str, str]] = {
+    "stiffness_damping": ("stiffness_n_m", "damping_n_s_m"),
+    "restitution_collision_time": ("restitution", "collision_time_s"),
+    "restitution_stiffness": ("restitution", "stiffness_n_m"),
+}
+_NORMAL_FIELDS = ("stiffness_n_m", "damping_n_s_m", "restitution", "collision_time_s")
+_NORMAL_FORMS_TEXT = ("{stiffness_n_m, damping_n_s_m} (the raw constants), {restitution, collision_time_s} "
+                      "(e and t_c) or {restitution, stiffness_n_m} (e and k_n)")
 
-    stiffness_n_m: float = L.bounded(L.STIFFNESS_N_M, "Normal spring stiffness k_n, N/m.")
-    damping_n_s_m: float = L.bounded(L.DAMPING_N_S_M, "Normal dashpot coefficient gamma_n, N s/m.")
+
+def _one_normal_form(schema: dict) -> None:
+    """The published schema says which pairs go together: exactly one of the three forms,
+    each with its two fields and neither of the other two."""
+    def given(name: str) -> dict:  # present and not null (null means absent, as everywhere)
+        return {"required": [name], "properties": {name: {"type": "number"}}}
+
+    schema["oneOf"] = [
+        {"allOf": [given(name) for name in pair],
+         "not": {"anyOf": [given(name) for name in _NORMAL_FIELDS if name not in pair]}}
+        for pair in NORMAL_FORMS.values()]
+
+
+class NormalContact(RequestModel):
+    """Linear normal spring-dashpot (seed eq. 1b), given in exactly one of three forms:
+    the raw constants {stiffness_n_m, damping_n_s_m}; or a designer's {restitution,
+    collision_time_s} (MercuryDPM's setCollisionTimeAndRestitutionCoefficient) or
+    {restitution, stiffness_n_m}, from which k_n and gamma_n are derived on ONE reference
+    effective mass: two grains of the PSD's smallest radius, m_eff = m_min / 2, for
+    particle-particle contacts, and the smallest grain itself, m_eff = m_min, for the wall
+    law (k_n = m_eff (pi^2 + ln^2 e) / t_c^2, gamma_n = -2 m_eff ln e / t_c; Luding 2008).
+    The given e and t_c are then exactly those of the lightest contact, the one the time
+    step is a fraction of; heavier pairs collide longer and bounce more (result.json
+    contact.derived lists them). docs/contact-laws.md."""
+
+    cross_field_rules = (f"exactly one of {_NORMAL_FORMS_TEXT}",
+                         "derived k_n and gamma_n lie in the ranges of stiffness_n_m and damping_n_s_m "
+                         "(checked when the request is planned)")
+
+    model_config = ConfigDict(**RequestModel.model_config, json_schema_extra=_one_normal_form)
+
+    stiffness_n_m: float | None = L.bounded(
+        L.STIFFNESS_N_M, "Normal spring stiffness k_n, N/m (with damping_n_s_m, or with restitution).", None)
+    damping_n_s_m: float | None = L.bounded(
+        L.DAMPING_N_S_M, "Normal dashpot coefficient gamma_n, N s/m (with stiffness_n_m).", None)
+    restitution: float | None = L.bounded(
+        L.RESTITUTION, "Normal coefficient of restitution e of the reference contact, rebound speed / "
+        "impact speed (1: elastic, no dashpot), dimensionless (with collision_time_s or stiffness_n_m).", None)
+    collision_time_s: float | None = L.bounded(
+        L.COLLISION_TIME_S, "Collision time t_c of the reference contact, s (with restitution).", None)
+
+    @property
+    def form(self) -> str:
+        """Which of NORMAL_FORMS this law is given in (a valid model is in exactly one)."""
+        given = {name for name in _NORMAL_FIELDS if getattr(self, name) is not None}
+        return next(name for name, pair in NORMAL_FORMS.items() if given == set(pair))
+
+    @model_validator(mode="after")
+    def _one_form(self) -> NormalContact:
+        given = [name for name in _NORMAL_FIELDS if getattr(self, name) is not None]
+        if any(set(given) == set(pair) for pair in NORMAL_FORMS.values()):
+            return self
+        # the form that shares most fields with what was given (ties: the order of NORMAL_FORMS)
+        best = max(NORMAL_FORMS.values(), key=lambda pair: len(set(pair) & set(given)))
+        extra = [name for name in given if name not in best]
+        missing = [name for name in best if name not in given]
+        got = "{" + ", ".join(given) + "}" if given else "none of them"
+        problems = [Problem((name,), "normal_law_form",
+                            f"normal.{name} does not go with normal.{' and normal.'.join(n for n in best if n in given)}: "
+                            f"the normal law takes exactly one of {_NORMAL_FORMS_TEXT}; got {got}",
+                            getattr(self, name)) for name in extra if set(best) & set(given)]
+        if not problems:
+            problems = [Problem((name,), "normal_law_form",
+                                f"normal.{name} is missing: the normal law takes exactly one of "
+                                f"{_NORMAL_FORMS_TEXT}; got {got}") for name in missing]
+        raise_problems("NormalContact", problems)
+        return self
 
 
 class FrictionContact(RequestModel):
@@ -272,11 +480,16 @@ class Scene(RequestModel):
         if not too_small:
             return []
         loc: tuple[str | int, ...] = ("particles", "psd", "radius_m")
+        source, value = "2 x scene.particles.psd.radius_m", self.particles.psd.max_radius_m
         if isinstance(self.particles.psd, TablePsd):
             loc += (len(self.particles.psd.radius_m) - 1,)
+        elif isinstance(self.particles.psd, _AnalyticPsd):  # the largest diameter is this quantile
+            loc = ("particles", "psd", "upper_fraction")
+            source, value = ("the quantile of scene.particles.psd.upper_fraction = "
+                             f"{self.particles.psd.upper_fraction:g}"), self.particles.psd.upper_fraction
         return [Problem(loc, "geometry",
-                        f"the largest particle diameter {diameter_m:g} m (2 x scene.particles.psd.radius_m) "
-                        f"must be below {' and '.join(too_small)}", self.particles.psd.max_radius_m)]
+                        f"the largest particle diameter {diameter_m:g} m ({source}) "
+                        f"must be below {' and '.join(too_small)}", value)]
 
     def _column_problems(self) -> list[Problem]:
         given = "count" if self.particles.count is not None else "total_mass_kg"

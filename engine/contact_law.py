@@ -99,3 +99,65 @@ def restitution(stiffness_n_m: float, damping_n_s_m: float, effective_mass_kg: f
     if math.isinf(t_c):
         return 0.0
     return math.exp(-damping_n_s_m * t_c / (2.0 * effective_mass_kg))
+
+
+# --- the inverse: a law given as restitution and collision time (issue 26) ----------------
+# The damping of a linear law fixes e only for one effective mass, so a law given as e is
+# derived on ONE reference m_eff (MercuryDPM's convention); docs/contact-laws.md says which.
+
+
+def stiffness_from_restitution_n_m(restitution_e: float, collision_time: float, effective_mass_kg: float) -> float:
+    """k = m_eff (pi^2 + ln^2 e) / t_c^2 (Luding 2008 eq. 6 solved for k; MercuryDPM's
+    setCollisionTimeAndRestitutionCoefficient with mass = 2 m_eff). Inverse of collision_time_s."""
+    log_e = math.log(restitution_e)
+    return effective_mass_kg * (math.pi**2 + log_e * log_e) / (collision_time * collision_time)
+
+
+def damping_from_restitution_n_s_m(restitution_e: float, collision_time: float, effective_mass_kg: float) -> float:
+    """gamma = -2 m_eff ln e / t_c (Luding 2008: r = exp(-gamma t_c / (2 m_eff)) solved for
+    gamma); 0 for e = 1. Inverse of restitution at the given t_c."""
+    return -2.0 * effective_mass_kg * math.log(restitution_e) / collision_time
+
+
+def collision_time_from_stiffness_s(restitution_e: float, stiffness_n_m: float, effective_mass_kg: float) -> float:
+    """t_c = sqrt(m_eff (pi^2 + ln^2 e) / k): the collision time at which k has restitution e
+    (stiffness_from_restitution_n_m solved for t_c)."""
+    log_e = math.log(restitution_e)
+    return math.sqrt(effective_mass_kg * (math.pi**2 + log_e * log_e) / stiffness_n_m)
+
+
+def damping_from_restitution_and_stiffness_n_s_m(restitution_e: float, stiffness_n_m: float,
+                                                 effective_mass_kg: float) -> float:
+    """gamma = -2 ln e sqrt(m_eff k / (pi^2 + ln^2 e)) (MercuryDPM's
+    setStiffnessAndRestitutionCoefficient, mass = 2 m_eff): the dashpot that gives k restitution e."""
+    t_c = collision_time_from_stiffness_s(restitution_e, stiffness_n_m, effective_mass_kg)
+    return damping_from_restitution_n_s_m(restitution_e, t_c, effective_mass_kg)
+
+
+def reference_effective_mass_kg(radius_m: float, density_kg_m3: float, wall: bool = False) -> float:
+    """The one m_eff a law given as restitution is derived on: two grains of `radius_m` (the
+    PSD's smallest), m_eff = m / 2, or that grain against a wall (infinite mass), m_eff = m.
+    m = 4/3 pi r^3 rho exactly as engine.timestep computes it, so that the collision time of
+    the derived law is the reference time the time step is a fraction of."""
+    mass = 4.0 / 3.0 * math.pi * radius_m**3 * density_kg_m3
+    return mass if wall else 0.5 * mass
+
+
+def normal_law_constants(*, stiffness_n_m: float | None = None, damping_n_s_m: float | None = None,
+                         restitution_e: float | None = None, collision_time: float | None = None,
+                         effective_mass_kg: float | None = None) -> tuple[float, float]:
+    """(k_n, gamma_n) of a normal law given as (k, gamma), (e, t_c) or (e, k); the raw
+    constants are returned as they are (the same doubles), the others derived on
+    `effective_mass_kg` (reference_effective_mass_kg)."""
+    if restitution_e is None:
+        if stiffness_n_m is None or damping_n_s_m is None:
+            raise ValueError("give stiffness and damping, restitution and collision time, or restitution and stiffness")
+        return stiffness_n_m, damping_n_s_m
+    if effective_mass_kg is None or not effective_mass_kg > 0.0:
+        raise ValueError(f"a law given as restitution needs a reference effective mass > 0, got {effective_mass_kg}")
+    if collision_time is not None:
+        return (stiffness_from_restitution_n_m(restitution_e, collision_time, effective_mass_kg),
+                damping_from_restitution_n_s_m(restitution_e, collision_time, effective_mass_kg))
+    if stiffness_n_m is None:
+        raise ValueError("restitution needs a collision time or a stiffness")
+    return stiffness_n_m, damping_from_restitution_and_stiffness_n_s_m(restitution_e, stiffness_n_m, effective_mass_kg)

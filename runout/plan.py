@@ -11,10 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from api_schemas.limits import DEFAULT_SETTLING_DT_FRACTION_OF_TC
+from api_schemas.limits import DAMPING_N_S_M, DEFAULT_SETTLING_DT_FRACTION_OF_TC, STIFFNESS_N_M
 from api_schemas.request import SimulationRequest
 from engine import psd as psd_mod
-from engine.contact_law import ContactLaw, FrictionSpring
+from engine.contact_law import ContactLaw, FrictionSpring, normal_law_constants, reference_effective_mass_kg
 from engine.timestep import ContactTiming, TimeStepTooLarge, check_time_step, contact_timing
 
 # Expected settling duration, used for cost estimates and progress before the criterion is met.
@@ -72,25 +72,67 @@ class Plan:
         return self.runs * self.particle_count * (self.collapse_steps + self.settling_steps_max)
 
 
-def engine_law(block) -> ContactLaw:
-    """api_schemas ContactLaw -> engine ContactLaw (a null mode is off)."""
+def engine_law(block, effective_mass_kg: float | None = None, where: str = "scene.contact") -> ContactLaw:
+    """api_schemas ContactLaw -> engine ContactLaw (a null mode is off). Raw normal constants
+    pass unchanged; a normal law given as restitution is derived on `effective_mass_kg`
+    (engine.contact_law.normal_law_constants; scene_laws passes the reference mass)."""
 
     def spring(b) -> FrictionSpring:
         return FrictionSpring() if b is None else FrictionSpring(b.stiffness_n_m, b.damping_n_s_m, b.friction)
 
-    return ContactLaw(block.normal.stiffness_n_m, block.normal.damping_n_s_m,
-                      spring(block.tangential), spring(block.rolling), spring(block.torsion))
+    n = block.normal
+    if n.restitution is None:
+        k_n, gamma_n = n.stiffness_n_m, n.damping_n_s_m
+    else:
+        k_n, gamma_n = _derived_normal(n, effective_mass_kg, f"{where}.normal")
+    return ContactLaw(k_n, gamma_n, spring(block.tangential), spring(block.rolling), spring(block.torsion))
+
+
+def _derived_normal(n, effective_mass_kg: float | None, where: str) -> tuple[float, float]:
+    """k_n, gamma_n of a law given as restitution, refused (naming the field) outside the
+    ranges raw constants are allowed."""
+    k_n, gamma_n = normal_law_constants(stiffness_n_m=n.stiffness_n_m, restitution_e=n.restitution,
+                                        collision_time=n.collision_time_s, effective_mass_kg=effective_mass_kg)
+    given = f"{where}.restitution = {n.restitution:g} with " + (
+        f"collision_time_s = {n.collision_time_s:g} s" if n.collision_time_s is not None
+        else f"stiffness_n_m = {n.stiffness_n_m:g} N/m")
+    on = f"on the reference effective mass {effective_mass_kg:.4g} kg (docs/contact-laws.md)"
+    if n.collision_time_s is not None and not STIFFNESS_N_M.contains(k_n):
+        raise RequestNotRunnable(f"{where}.collision_time_s", f"{given} gives k_n = {k_n:.4g} N/m {on}; "
+                                 f"allowed {STIFFNESS_N_M.text()}", n.collision_time_s)
+    if not DAMPING_N_S_M.contains(gamma_n):
+        raise RequestNotRunnable(f"{where}.restitution", f"{given} gives gamma_n = {gamma_n:.4g} N s/m {on}; "
+                                 f"allowed {DAMPING_N_S_M.text()}", n.restitution)
+    return k_n, gamma_n
+
+
+def reference_masses(request: SimulationRequest) -> tuple[float, float]:
+    """The effective masses a normal law given as restitution is derived on: two grains of the
+    PSD's smallest radius (particle-particle, m_min / 2) and that grain on a wall (m_min)."""
+    r_min = psd_mod.psd_statistics(engine_psd(request.scene.particles.psd)).min_radius_m
+    rho = request.scene.material.density_kg_m3
+    return reference_effective_mass_kg(r_min, rho), reference_effective_mass_kg(r_min, rho, wall=True)
 
 
 def scene_laws(request: SimulationRequest) -> tuple[ContactLaw, ContactLaw | None]:
     """The particle law and the wall override (None: walls use the particle law, as the seed)."""
     contact = request.scene.contact
-    return engine_law(contact), (engine_law(contact.walls) if contact.walls is not None else None)
+    pair_m = wall_m = None
+    if any(b is not None and b.normal.restitution is not None for b in (contact, contact.walls)):
+        pair_m, wall_m = reference_masses(request)
+    return (engine_law(contact, pair_m, "scene.contact"),
+            engine_law(contact.walls, wall_m, "scene.contact.walls") if contact.walls is not None else None)
 
 
-def engine_psd(block) -> psd_mod.Monodisperse | psd_mod.TablePSD:
+def engine_psd(block) -> psd_mod.PSD:
     if block.kind == "monodisperse":
         return psd_mod.Monodisperse(block.radius_m)
+    if block.kind == "lognormal":
+        return psd_mod.LogNormalPSD(d50_m=block.d50_m, sigma_g=block.sigma_g, basis=block.basis,
+                                    lower_fraction=block.lower_fraction, upper_fraction=block.upper_fraction)
+    if block.kind == "rosin_rammler":
+        return psd_mod.RosinRammlerPSD(d63_m=block.d63_m, spread_n=block.spread_n, basis=block.basis,
+                                       lower_fraction=block.lower_fraction, upper_fraction=block.upper_fraction)
     return psd_mod.TablePSD(np.array(block.radius_m), np.array(block.cumulative_fraction), block.basis)
 
 

@@ -7,16 +7,148 @@ import math
 
 import numpy as np
 
+from engine import contact_law
 from engine import psd as psd_mod
 from engine.observables import peaks as peaks_mod
 from engine.observables import profiles
 
 from .observers import Outcome
-from .plan import Plan
+from .plan import Plan, engine_psd, reference_masses, scene_laws
 
 # Overlap (relative to the smaller radius) above which a result carries a physics warning:
 # the contact is soft for the load and the column compresses visibly.
 SOFT_CONTACT_WARNING_RATIO = 0.10
+
+# A friction spring's stiffness over k_n outside this band gets a warning (issue 26). For
+# sliding, Hertz-Mindlin gives k_t/k_n = 2(1 - nu)/(2 - nu): 1 at nu = 0, 2/3 at nu = 0.5;
+# Luding's frequency matching takes 2/7; the seed uses 0.1 for all three modes. The band
+# reaches half the seed's ratio below and 1.5 above: the seed's presets pass, the issue's
+# material (k_n 100x stiffer, k_t/k_n = 1e-3, a 0.35 m run-out turned 1.91 m) does not.
+FRICTION_STIFFNESS_RATIO_BAND = (0.05, 1.5)
+# Restitution of two median grains below this: collisions nearly perfectly inelastic.
+LOW_RESTITUTION_WARNING = 0.1
+# A law given as restitution holds e for its reference pair (the smallest grains); when two
+# median grains rebound with an e this much higher, the result says so.
+RESTITUTION_SPREAD_WARNING = 0.1
+DERIVED_DEFINITION = (
+    "the constants the engine used; a normal law given as restitution e (with collision_time_s or "
+    "stiffness_n_m) is derived on one reference effective mass, two grains of the PSD's smallest radius "
+    "(m_min / 2; the smallest grain itself, m_min, for a wall law of its own): k_n = m_eff (pi^2 + ln^2 e) "
+    "/ t_c^2, gamma_n = -2 m_eff ln e / t_c (Luding 2008; docs/contact-laws.md). pairs: e and t_c of an "
+    "isolated contact of two grains of the PSD's smallest, mass-median and largest radius (particle_wall: "
+    "one grain against a wall), t_c = pi / sqrt(k_n / m_eff - (gamma_n / (2 m_eff))^2), "
+    "e = exp(-gamma_n t_c / (2 m_eff))")
+
+
+def _pair_timing(law, radius_m: float, density_kg_m3: float, wall: bool) -> dict:
+    m_eff = contact_law.reference_effective_mass_kg(radius_m, density_kg_m3, wall=wall)
+    k_n, gamma_n = law.normal_stiffness_n_m, law.normal_damping_n_s_m
+    t_c = contact_law.collision_time_s(k_n, gamma_n, m_eff)
+    return {"radius_m": radius_m, "effective_mass_kg": m_eff,
+            "restitution": contact_law.restitution(k_n, gamma_n, m_eff),
+            "collision_time_s": t_c if math.isfinite(t_c) else None,
+            "damping_ratio": contact_law.damping_ratio(k_n, gamma_n, m_eff)}
+
+
+def derived_contact(request) -> dict:
+    """result.json's contact.derived: per interaction the constants the engine used (raw
+    ones as given, a law given as restitution as derived), how the request gave them, and
+    e and t_c of the PSD's smallest, median (mass-median) and largest grains."""
+    sc = request.scene
+    law, wall_law = scene_laws(request)
+    stats = psd_mod.psd_statistics(engine_psd(sc.particles.psd))
+    radii = {"smallest": stats.min_radius_m, "median": 0.5 * stats.d50_m, "largest": stats.max_radius_m}
+    contact = sc.contact
+    masses = reference_masses(request) if any(
+        b is not None and b.normal.restitution is not None for b in (contact, contact.walls)) else (None, None)
+
+    def interaction(engine, block, wall: bool, m_ref) -> dict:
+        def mode(spring):
+            return None if not spring.active else {"stiffness_n_m": spring.stiffness_n_m,
+                                                   "damping_n_s_m": spring.damping_n_s_m,
+                                                   "friction": spring.friction}
+        return {"given_as": block.normal.form,
+                "stiffness_n_m": engine.normal_stiffness_n_m, "damping_n_s_m": engine.normal_damping_n_s_m,
+                "reference_effective_mass_kg": m_ref if block.normal.restitution is not None else None,
+                "tangential": mode(engine.sliding), "rolling": mode(engine.rolling), "torsion": mode(engine.torsion),
+                "pairs": {name: _pair_timing(engine, r, sc.material.density_kg_m3, wall) for name, r in radii.items()}}
+
+    walls = contact.walls if contact.walls is not None else contact
+    return {"particle_particle": interaction(law, contact, False, masses[0]),
+            "particle_wall": interaction(wall_law or law, walls, True,
+                                         masses[1] if contact.walls is not None else masses[0]),
+            "definition": DERIVED_DEFINITION}
+
+
+def _and(items: list[str]) -> str:
+    """"a", "a and b", "a, b and c"."""
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
+_MODE_WORDS = {"tangential": "sliding friction", "rolling": "rolling resistance", "torsion": "torsion resistance"}
+
+
+def contact_law_warnings(request, derived: dict) -> list[str]:
+    """Warnings for a law whose ratios leave the physical range: a friction spring far softer
+    or stiffer than the normal one (FRICTION_STIFFNESS_RATIO_BAND), an over-damped contact
+    among the representative pairs, two median grains rebounding with e below
+    LOW_RESTITUTION_WARNING, and for a law given as restitution median grains bouncing more
+    than RESTITUTION_SPREAD_WARNING above the e given to the reference (smallest) pair. Raw
+    constants stay accepted; the result says so."""
+    low, high = FRICTION_STIFFNESS_RATIO_BAND
+    warnings = []
+    own_walls = request.scene.contact.walls is not None
+    for key, label in (("particle_particle", "particle-particle"), ("particle_wall", "particle-wall")):
+        block = derived[key]
+        where = "scene.contact.walls" if key == "particle_wall" and own_walls else "scene.contact"
+        k_n = block["stiffness_n_m"]
+        if (key == "particle_particle" or own_walls) and k_n > 0.0:  # walls without their own law: the same
+            soft, stiff = [], []
+            for name, words in _MODE_WORDS.items():
+                spring = block[name]
+                if spring is None or spring["stiffness_n_m"] <= 0.0:
+                    continue
+                ratio = spring["stiffness_n_m"] / k_n
+                if not low <= ratio <= high:
+                    (soft if ratio < low else stiff).append(
+                        (f"{where}.{name}.stiffness_n_m / k_n = {spring['stiffness_n_m']:.4g} / {k_n:.4g} "
+                         f"N/m = {ratio:.3g}", words, name))
+            band = (f"outside [{low:g}, {high:g}] (Hertz-Mindlin's k_t/k_n is 2/3 to 1; the seed uses 0.1 "
+                    "for all three springs)")
+            if soft:
+                warnings.append(
+                    f"contact law: {'; '.join(t for t, _, _ in soft)}, {band}: a spring this soft against the "
+                    "normal one barely engages before a contact ends, so the material behaves almost without "
+                    f"{_and([w for _, w, _ in soft])}, whatever "
+                    f"{_and([f'{where}.{n}.friction' for _, _, n in soft])} say")
+            if stiff:
+                warnings.append(
+                    f"contact law: {'; '.join(t for t, _, _ in stiff)}, {band}: stiffer than elastic spheres "
+                    "allow (Hertz-Mindlin: k_t/k_n at most 1), and it shortens the time step")
+        pairs = block["pairs"]
+        given = block["reference_effective_mass_kg"] is not None and (key == "particle_particle" or own_walls)
+        if given and pairs["median"]["restitution"] - pairs["smallest"]["restitution"] > RESTITUTION_SPREAD_WARNING:
+            median, smallest = pairs["median"], pairs["smallest"]
+            warnings.append(
+                f"contact law: {where}.normal gives e = {smallest['restitution']:.3g} to the reference pair, two "
+                f"grains of the smallest radius {smallest['radius_m']:.4g} m; two median grains (r = "
+                f"{median['radius_m']:.4g} m) rebound with e = {median['restitution']:.3g} and collide for "
+                f"{median['collision_time_s'] / smallest['collision_time_s']:.3g} x t_c: one linear law has one "
+                "gamma_n, so heavier grains are bouncier (result.json contact.derived; docs/contact-laws.md)")
+        over = [name for name in ("smallest", "median", "largest") if pairs[name]["collision_time_s"] is None]
+        if over:
+            ratios = ", ".join(f"{pairs[name]['damping_ratio']:.3g}" for name in over)
+            warnings.append(
+                f"contact law: the {label} contact of the {', '.join(over)} grains is over-damped (damping "
+                f"ratio {ratios}): it never rebounds and has no collision time; gamma_n = "
+                f"{block['damping_n_s_m']:.4g} N s/m is above critical for k_n = {k_n:.4g} N/m on that mass "
+                f"({where}.normal; given as restitution, the law cannot over-damp any pair)")
+        elif pairs["median"]["restitution"] < LOW_RESTITUTION_WARNING:
+            warnings.append(
+                f"contact law: two median grains (r = {pairs['median']['radius_m']:.4g} m) of the {label} contact "
+                f"rebound with e = {pairs['median']['restitution']:.3g}, below {LOW_RESTITUTION_WARNING:g}: "
+                f"collisions are nearly perfectly inelastic; check {where}.normal (result.json contact.derived)")
+    return warnings
 
 
 def _energy_block(main: Outcome, gravity_m_s2: float) -> dict:
@@ -219,6 +351,8 @@ def build_summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: f
             f"(scene.channel.height_m = {sc.channel.height_m:g} m); the channel has no lid, so this "
             "only matters if the real equipment has one")
     warnings += _moving_warnings(request, main, outcomes)
+    derived = derived_contact(request)
+    warnings += contact_law_warnings(request, derived)
     warnings += [w for w in getattr(sim, "warnings", []) if w not in warnings]  # guards' own
     max_overlap = max(main.settled_overlap_ratio, sim.max_overlap_ratio)
     if max_overlap > SOFT_CONTACT_WARNING_RATIO and not any("soft contact" in w for w in warnings):
@@ -262,6 +396,7 @@ def build_summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: f
             "limiting_contact": timing.limiting_contact,
             "stable_dt_s": timing.stable_dt_s,
             "limiting_mode": timing.limiting_mode.name,
+            "derived": derived,
         },
         "numerics": {
             "dt_s": the_plan.dt_s,

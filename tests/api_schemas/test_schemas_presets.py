@@ -11,11 +11,13 @@ from pydantic import ValidationError
 from api_schemas import PRESET_DESCRIPTIONS, PRESETS, SimulationRequest, get_preset, preset_names
 
 NAMES = ["paper-mono-a1.1", "paper-poly-a1.1", "paper-mono-a2.2", "paper-poly-a2.2"]
+#: Presets that restate a seed case in other terms (issue 26), after the seed's four.
+VARIANTS = ["paper-mono-a1.1-restitution"]
 
 
 def test_names_in_the_seed_order():
-    assert preset_names() == NAMES
-    assert set(PRESET_DESCRIPTIONS) == set(NAMES)
+    assert preset_names() == NAMES + VARIANTS
+    assert set(PRESET_DESCRIPTIONS) == set(NAMES + VARIANTS)
     assert all(d and "\n" not in d for d in PRESET_DESCRIPTIONS.values())
 
 
@@ -86,6 +88,6 @@ def test_presets_cannot_be_changed_in_place():
 
 def test_schema_carries_the_four_cases_as_examples():
     examples = SimulationRequest.model_json_schema()["examples"]
-    assert len(examples) == 4
-    assert [SimulationRequest.model_validate(e) for e in examples] == [get_preset(n) for n in NAMES]
+    assert len(examples) == 4 + len(VARIANTS)
+    assert [SimulationRequest.model_validate(e) for e in examples] == [get_preset(n) for n in NAMES + VARIANTS]
     assert SimulationRequest.model_json_schema()["additionalProperties"] is False

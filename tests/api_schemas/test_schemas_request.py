@@ -118,7 +118,7 @@ def test_out_of_range_refused_with_its_loc(body, error_locs, path, value):
 
 
 def test_bad_psd_kind_is_refused_at_psd(body, error_locs):
-    body["scene"]["particles"]["psd"] = {"kind": "lognormal", "radius_m": 0.01}
+    body["scene"]["particles"]["psd"] = {"kind": "gaussian", "radius_m": 0.01}  # lognormal is one since issue 26
     assert error_locs(SimulationRequest, body)[("scene", "particles", "psd")]["type"] == "union_tag_invalid"
 
 
