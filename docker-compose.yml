@@ -1,10 +1,11 @@
 # Scale-out deployment: Redis (append-only) as the broker, PostgreSQL as the job store,
 # one API container and N workers sharing the artifacts volume.
+#   cp .env.example .env        # then set RUNOUT_DB_PASSWORD in .env (never committed)
 #   docker compose up --build --scale worker=4
-#   docker compose run --rm api runout keys create my-team
+#   docker compose exec api runout keys create my-team
 x-runout-env: &runout-env
   RUNOUT_BROKER_URL: redis://redis:6379/0
-  RUNOUT_STORE_URL: postgresql://runout:runout@postgres:5432/runout
+  RUNOUT_STORE_URL: postgresql://runout:${RUNOUT_DB_PASSWORD:?copy .env.example to .env and set RUNOUT_DB_PASSWORD}@postgres:5432/runout
   RUNOUT_DATA_DIR: /data
   RUNOUT_ARTIFACTS_DIR: /artifacts
   RUNOUT_QUEUE_NAME: runout
@@ -31,7 +32,7 @@ services:
     image: postgres:16
     environment:
       POSTGRES_USER: runout
-      POSTGRES_PASSWORD: runout
+      POSTGRES_PASSWORD: ${RUNOUT_DB_PASSWORD:?copy .env.example to .env and set RUNOUT_DB_PASSWORD}
       POSTGRES_DB: runout
     volumes:
       - postgres-data:/var/lib/postgresql/data
@@ -54,6 +55,13 @@ services:
         condition: service_healthy
       postgres:
         condition: service_healthy
+    restart: unless-stopped
+    # ready = the store and the broker answer and the results' disk is above its floor
+    healthcheck:
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/readyz', timeout=4)"]
+      interval: 10s
+      timeout: 5s
+      retries: 3
 
   worker:
     build: .
@@ -67,6 +75,16 @@ services:
       postgres:
         condition: service_healthy
     stop_grace_period: 60s
+    # a worker whose main process died is started again (its running jobs are re-queued by
+    # the reconciler once their leases expire)
+    restart: unless-stopped
+    # the Celery node of this container answers a ping (`runout worker` is PID 1 here, so its
+    # node name is runout-1@<container hostname>)
+    healthcheck:
+      test: ["CMD-SHELL", "celery -A worker.celery_app inspect ping --timeout 5 -d runout-1@$$HOSTNAME"]
+      interval: 30s
+      timeout: 10s
+      retries: 3
 
 volumes:
   redis-data:

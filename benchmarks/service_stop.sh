@@ -36,11 +36,17 @@ grep -E "handed back|runner stopped in" serve.log | sed 's/^.*INFO //'
 python -c "import sqlite3; print('stored state, attempt:', sqlite3.connect('.runout/jobs.sqlite3').execute(\"select state, attempt from jobs where id='$ID'\").fetchone())"
 start
 until [ "$(field "j['state']")" = succeeded ]; do sleep 0.5; done
-echo "after the restart: $(field "j['state'], 'attempt', j['attempt']"), resumed from t = $(curl -s -H "$H" "$URL/v1/simulations/$ID/result" | python -c 'import json,sys; print(round(json.load(sys.stdin)["cost"]["resumed_from_checkpoint_at_s"], 3))') s"
+echo "after the restart: $(field "j['state'], 'attempt', j['attempt']"), resumed from t = $(curl -s -H "$H" "$URL/v1/simulations/$ID/result" | python -c 'import json,sys; t=json.load(sys.stdin)["cost"]["resumed_from_checkpoint_at_s"]; print("(not resumed: the job ended before the stop)" if t is None else round(t, 3))') s"
 
 echo "== 2. SIGKILL to the worker mid-job"
 submit; past 0.2
-WORKER=$(ps -o pid=,args= --ppid $SERVE | grep -v resource_tracker | awk '{print $1}' | head -1)
+# The worker process that holds the job's lease (with several workers the first child of
+# runout serve may be an idle one, and the job would never go stale): the store's
+# lease_owner is the worker id host:pid:nonce (worker/process.py).
+OWNER=$(python -c "import sqlite3; print(sqlite3.connect('.runout/jobs.sqlite3').execute(\"select lease_owner from jobs where id='$ID'\").fetchone()[0] or '')")
+WORKER=${OWNER#*:}; WORKER=${WORKER%%:*}
+case "$WORKER" in ''|*[!0-9]*) echo "no lease owner for job $ID (got '$OWNER')"; kill -TERM $SERVE; exit 1;; esac
+echo "lease owner $OWNER: worker pid $WORKER (children of runout serve: $(ps -o pid= --ppid $SERVE | tr '\n' ' '))"
 T0=$(now); kill -KILL "$WORKER"
 until [ "$(field "j['progress']['stale']")" = True ]; do sleep 0.2; done; T1=$(now)
 echo "stale after $(secs $T0 $T1) s: $(field "j['state'], 'eta_s', j['progress']['eta_s'], 'updated_at', j['updated_at'], 'lease_expires_at', j['lease_expires_at']")"

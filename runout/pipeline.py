@@ -297,9 +297,12 @@ def run_request(
                                       stepping_wall_s=stepping_wall[0], write_files=write_files,
                                       plot_processes=plot_processes)
     except BaseException:
-        if checkpoint is None:  # a job's checkpointer removes its frames file when the job ends
-            for s in {id(x): x for x in [stream, *_streams(outcomes)] if x is not None}.values():
+        resumed = restored.in_progress.observers.stream if restored is not None and restored.in_progress else None
+        for s in {id(x): x for x in [stream, resumed, *_streams(outcomes)] if x is not None}.values():
+            if checkpoint is None:
                 s.discard()
+            else:  # kept for the job's next attempt (which goes on in a copy), closed: its lock let go now
+                s.close()
         if stream is not None:
             from .writers.vtk import remove_stage
 

@@ -14,6 +14,12 @@ Where: `RUNOUT_SETTLED_CACHE_DIR` (the CLI's default `~/.cache/runout/settled`; 
 service's workers use `<artifacts>/settled`), at most `RUNOUT_SETTLED_CACHE_BYTES`
 (default 1 GiB), least recently used first out; `RUNOUT_SETTLED_CACHE_DIR=off` turns it
 off. Files are written atomically; an unreadable entry is removed and recomputed.
+
+Who shares: the service's job driver scopes the cache to the job's tenant (`use_scope`),
+so a tenant reuses only the packings its own jobs settled: another tenant's identical
+scene and seed is a miss, and neither `column.settling.reused_from_cache` nor the run's
+time tells one tenant what another ran (issue 32, item 8). The entries still share one
+folder and its LRU budget. Without a scope (the CLI) the addresses are as they were.
 """
 
 from __future__ import annotations
@@ -59,14 +65,27 @@ def engine_fingerprint() -> str:
     return digest.hexdigest()
 
 
+_scope: str | None = None
+
+
+def use_scope(name: str | None) -> None:
+    """Scope the addresses to `name` (the service: the job's tenant) until changed; None: the
+    unscoped addresses of the CLI."""
+    global _scope
+    _scope = name
+
+
 def key(request, the_plan, seed: int, *, threaded: bool = False) -> str:
     """The content address of a settled column: everything settling depends on, the kernel
-    included (the threaded one's packing differs from the serial one's at rounding level)."""
+    included (the threaded one's packing differs from the serial one's at rounding level),
+    and the scope (`use_scope`) when one is set."""
     inputs = {"scene": request.scene.model_dump(mode="json"), "settling": request.run.settling.model_dump(mode="json"),
               "seed": int(seed), "dt_s": float(the_plan.dt_s).hex(), "count": int(the_plan.particle_count),
               "engine": engine_fingerprint()}
     if threaded:  # the serial kernel's addresses stay as they were
         inputs["kernel"] = "threaded"
+    if _scope is not None:
+        inputs["scope"] = _scope
     return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
 
 

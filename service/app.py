@@ -13,6 +13,7 @@ from fastapi import APIRouter, FastAPI, Request
 
 from api_schemas import PRESET_DESCRIPTIONS, SimulationRequest, get_preset, preset_names
 
+from . import disk
 from .deps import DispatcherDep, StoreDep, TenantDep
 from .calibrations import predictions as predictions_router
 from .calibrations import router as calibrations_router
@@ -52,7 +53,7 @@ def healthz() -> dict:
     return {"status": "ok"}
 
 
-@health_router.get("/readyz", summary="Readiness: the store and the broker answer")
+@health_router.get("/readyz", summary="Readiness: the store and the broker answer, the results' disk has room")
 def readyz(request: Request, store: StoreDep, dispatcher: DispatcherDep):
     checks, ready = {}, True
     for name, ping in (("store", store.ping), ("broker", dispatcher.ping)):
@@ -62,11 +63,21 @@ def readyz(request: Request, store: StoreDep, dispatcher: DispatcherDep):
         except Exception as exc:  # report, do not raise: readiness is an answer, not an error
             checks[name] = f"unavailable: {type(exc).__name__}"
             ready = False
+    settings = request.app.state.settings
+    try:
+        free = disk.free_bytes(settings.resolved_artifacts_dir)
+        checks["disk"] = "ok" if free >= settings.min_free_disk_bytes else \
+            f"low: {free} bytes free, below the floor of {settings.min_free_disk_bytes}"
+        disk_block = {"free_bytes": free, "min_free_bytes": settings.min_free_disk_bytes}
+        ready = ready and free >= settings.min_free_disk_bytes
+    except OSError as exc:
+        checks["disk"] = f"unavailable: {type(exc).__name__}"
+        disk_block, ready = None, False
     checks["queue"] = dispatcher.name
     if ready:
-        return {"status": "ready", "checks": checks}
-    return problem_response(request, 503, "Not ready", "a dependency does not answer", kind="not-ready",
-                            checks=checks)
+        return {"status": "ready", "checks": checks, "disk": disk_block}
+    return problem_response(request, 503, "Not ready", "a dependency does not answer or the results' disk is "
+                            "below its floor", kind="not-ready", checks=checks, disk=disk_block)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:

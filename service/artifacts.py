@@ -53,26 +53,84 @@ def plot_names(artifacts_dir: Path, job_id: str) -> list[str]:
     return sorted(p.stem for p in folder.glob("*.png") if PLOT_NAME.fullmatch(p.stem))
 
 
-def checkpoint_path(artifacts_dir: Path, job_id: str) -> Path:
-    """Where a running job keeps its checkpoint (beside, not inside, its result directory)."""
-    return Path(artifacts_dir) / f"{_checked(job_id)}.checkpoint"
+def _of_attempt(artifacts_dir: Path, job_id: str, what: str, attempt: int | None, suffix: str = "") -> Path:
+    tail = "" if attempt is None else f"-{int(attempt)}"
+    return Path(artifacts_dir) / f"{_checked(job_id)}.{what}{tail}{suffix}"
 
 
-def frames_path(artifacts_dir: Path, job_id: str) -> Path:
-    """Where an ensemble simulation's main run streams its frames until the simulation is
-    gathered (runout.writers.h5frames; beside the result directory, like checkpoints)."""
-    return Path(artifacts_dir) / f"{_checked(job_id)}.frames.h5"
+def checkpoint_path(artifacts_dir: Path, job_id: str, attempt: int | None = None) -> Path:
+    """Where attempt `attempt` of a running job keeps its checkpoint (beside, not inside, its
+    result directory), `<id>.checkpoint-<attempt>`; its streamed frames lie beside it
+    (worker.checkpoint). Every attempt writes only its own, so an attempt that stalled past
+    its lease never shares a file with the one that took over: that one copies what it
+    resumes from into its own paths. Without `attempt`: the name of the one checkpoint a job
+    had before (`<id>.checkpoint`), still resumed from."""
+    return _of_attempt(artifacts_dir, job_id, "checkpoint", attempt)
 
 
-def outcome_path(artifacts_dir: Path, job_id: str) -> Path:
-    """Where one run of an ensemble leaves its engine outcome for the gathering."""
-    return Path(artifacts_dir) / f"{_checked(job_id)}.outcome"
+_CHECKPOINT = re.compile(r"^\.checkpoint(?:-(\d+))?$")
 
 
-def remove_attempts(artifacts_dir: Path, job_id: str) -> None:
-    """Delete leftovers of earlier attempts (a worker that died mid-write)."""
-    for stale in Path(artifacts_dir).glob(f"{_checked(job_id)}.tmp-*"):
-        shutil.rmtree(stale, ignore_errors=True)
+def checkpoints(artifacts_dir: Path, job_id: str, before: int | None = None) -> list[Path]:
+    """The checkpoints of a job's attempts (before attempt `before`, if given), the latest
+    attempt's first; the one of the former single name counts as attempt 0."""
+    canonical = _checked(job_id)
+    found = []
+    for path in Path(artifacts_dir).glob(f"{canonical}.checkpoint*"):
+        match = _CHECKPOINT.match(path.name[len(canonical):])
+        attempt = int(match.group(1) or 0) if match else None
+        if attempt is not None and (before is None or attempt < before):
+            found.append((attempt, path))
+    return [path for _, path in sorted(found, reverse=True)]
+
+
+def frames_path(artifacts_dir: Path, job_id: str, attempt: int | None = None) -> Path:
+    """Where attempt `attempt` of an ensemble simulation's main run streams its frames until
+    the simulation is gathered (runout.writers.h5frames; beside the result directory, like
+    checkpoints): `<id>.frames-<attempt>.h5`, `job_id` the ensemble simulation's and
+    `attempt` its main run's. Without `attempt`: the former single name."""
+    return _of_attempt(artifacts_dir, job_id, "frames", attempt, ".h5")
+
+
+def outcome_path(artifacts_dir: Path, job_id: str, attempt: int | None = None) -> Path:
+    """Where attempt `attempt` of one run of an ensemble leaves its engine outcome for the
+    gathering, which reads the one of the attempt that published the run. Without
+    `attempt`: the former single name."""
+    return _of_attempt(artifacts_dir, job_id, "outcome", attempt)
+
+
+def remove_attempt(artifacts_dir: Path, job_id: str, attempt: int) -> None:
+    """Delete attempt `attempt`'s unpublished directory (an attempt removes its own only:
+    another attempt's may belong to the worker that holds the job now)."""
+    shutil.rmtree(attempt_dir(artifacts_dir, job_id, attempt), ignore_errors=True)
+
+
+def _remove(paths) -> None:
+    for path in paths:
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            path.unlink(missing_ok=True)
+
+
+def remove_leftovers(artifacts_dir: Path, job_id: str) -> None:
+    """Once a job has ended: every attempt's unpublished directory and checkpoint with its
+    frames (those of attempts that lost their lease included; no attempt needs them any
+    more). Not the result, nor what an ensemble's gathering still reads."""
+    canonical = _checked(job_id)
+    root = Path(artifacts_dir)
+    _remove([*root.glob(f"{canonical}.tmp-*"), *root.glob(f"{canonical}.checkpoint*"),
+             *root.glob(f"{canonical}.stale-*")])
+
+
+def remove_frames(artifacts_dir: Path, job_id: str) -> None:
+    """An ensemble simulation's streamed frames, of every attempt of its main run."""
+    _remove(Path(artifacts_dir).glob(f"{_checked(job_id)}.frames*.h5"))
+
+
+def remove_outcomes(artifacts_dir: Path, job_id: str) -> None:
+    """A run's outcomes, of every attempt (the gathering has read the one it needed)."""
+    _remove(Path(artifacts_dir).glob(f"{_checked(job_id)}.outcome*"))
 
 
 def publish(artifacts_dir: Path, job_id: str, attempt: int) -> Path:

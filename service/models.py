@@ -264,6 +264,13 @@ class Health(_Closed):
     status: Literal["ok"]
 
 
+class DiskSpace(_Closed):
+    free_bytes: int = Field(ge=0, description="Free bytes on the results' filesystem.")
+    min_free_bytes: int = Field(ge=0, description="The floor (RUNOUT_MIN_FREE_DISK_BYTES) below which no new "
+                                "work is taken.")
+
+
 class Readiness(_Closed):
     status: Literal["ready"]
     checks: dict[str, str]
+    disk: DiskSpace | None = None

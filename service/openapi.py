@@ -55,6 +55,7 @@ PROBLEM_TEXT = {
     422: "invalid request: field errors (`errors[]` names each field), limits, quota",
     429: "too many queued or running jobs for this tenant",
     503: "the broker could not take the job",
+    507: "the results' disk is below RUNOUT_MIN_FREE_DISK_BYTES: no new job until space is freed",
 }
 
 
@@ -90,6 +91,7 @@ def _post(resource, kind: str) -> dict:
         **{str(s): problem(s) for s in (400, 401, 413, 415, 422)},
         "429": problem(429, headers={"Retry-After": RETRY_AFTER}),
         "503": problem(503, headers={"Retry-After": RETRY_AFTER}),
+        "507": problem(507, headers={"Retry-After": RETRY_AFTER}),
     }
 
 

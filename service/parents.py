@@ -111,7 +111,7 @@ def list_parents(store: JobStore, settings, tenant: str, kind: str, limit: int, 
                  created_before: str | None) -> dict:
     """One page of the caller's parents of `kind` (studies, sweeps), newest first, filtered
     by state, labels and the created range."""
-    before = decode_cursor(cursor) if cursor else None
+    before = decode_cursor(cursor) if cursor is not None else None  # "" is no cursor this API returned
     stored_state = "queued" if state == "running" else state  # a running parent is stored queued
     jobs = store.list_jobs(tenant, state=stored_state, kind=kind, limit=limit + 1, before=before,
                            labels=label_filters(label), created_after=timestamp("created_after", created_after),

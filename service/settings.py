@@ -41,7 +41,8 @@ class Settings(BaseSettings):
         default_factory=list, description="Where webhooks may go, as JSON: host names, IP addresses, CIDR "
         'networks, e.g. \'["hooks.example.com", "10.20.0.0/16"]\'. Empty (the default): public addresses only '
         "(loopback, private, link-local, shared, reserved and multicast refused); else only what it names.")
-    webhook_timeout_s: float = Field(10.0, gt=0, description="Timeout of one webhook POST.")
+    webhook_timeout_s: float = Field(10.0, gt=0, description="Deadline of one webhook POST, from connect to the "
+                                     "last byte read (not per read).")
     webhook_backoff_s: float = Field(2.0, gt=0, description="Wait before the first retry; doubled every retry ...")
     webhook_backoff_max_s: float = Field(300.0, gt=0, description="... up to this wait between retries.")
     webhook_max_delivery_s: float = Field(
@@ -49,6 +50,12 @@ class Settings(BaseSettings):
         "this after the job ended.")
     webhook_poll_interval_s: float = Field(1.0, gt=0, description="Time between the deliverer's looks for due "
                                            "webhooks.")
+    webhook_concurrency: int = Field(8, ge=1, description="Webhook POSTs one deliverer has in flight at once ...")
+    webhook_tenant_concurrency: int = Field(
+        2, ge=1, description="... and at most this many of one tenant's (the others' webhooks go on meanwhile).")
+    webhook_max_response_bytes: int = Field(
+        65536, ge=0, description="Bytes of a receiver's answer body read (then the connection is closed; only the "
+        "status counts).")
 
     # Limits checked before a job is queued.
     max_particles: int = Field(200_000, ge=1, description="Particles per job.")
@@ -56,6 +63,9 @@ class Settings(BaseSettings):
     max_steps: int = Field(50_000_000, ge=1, description="Time steps per job (settling + collapse).")
     max_particle_steps: float = Field(2.0e11, gt=0, description="Particles x steps per job.")
     max_active_jobs_per_tenant: int = Field(20, ge=1, description="Queued + running jobs per tenant (429 beyond).")
+    max_active_runs_per_tenant: int = Field(
+        1000, ge=1, description="Queued + running runs per tenant, child runs of studies, sweeps and ensembles "
+        "counted one by one (429 beyond).")
     max_body_bytes: int = Field(1_000_000, ge=1024, description="Request body size limit (413 beyond).")
     max_output_bytes: int = Field(
         8 * 2**30, ge=1, description="Estimated bytes a job stores (result.h5 uncompressed, ParaView, plots).")
@@ -68,6 +78,9 @@ class Settings(BaseSettings):
         None, gt=0, description="Ended jobs (succeeded, failed, cancelled) are removed with their files this "
         "many days after they finished, by the reconciler; unset = kept until deleted (DELETE).")
     retry_after_s: int = Field(10, ge=1, description="Retry-After sent with 429.")
+    min_free_disk_bytes: int = Field(
+        512 * 2**20, ge=0, description="Free space the artifacts' filesystem must keep: below it /readyz is not "
+        "ready, submissions are refused (507) and workers claim no new job; 0 = not checked.")
 
     # Workers.
     worker_concurrency: int | None = Field(
@@ -83,6 +96,12 @@ class Settings(BaseSettings):
     resend_unsent_after_s: float = Field(
         60.0, gt=0, description="Scale-out mode: a queued job stored this long ago whose message was never sent "
         "(the API or the worker that stored it stopped before sending) is sent by the reconciler.")
+    resend_queued_after_s: float = Field(
+        300.0, gt=0, description="Scale-out mode: a queued job last sent this long ago and not claimed since (its "
+        "message lost: Redis restarted without persistence, a delivery acknowledged on an error) is sent again by "
+        "the reconciler, at most once per this interval, and only while the broker holds fewer waiting messages "
+        "than there are queued jobs sent; a ready parent (study, sweep, ...) likewise gets one message per "
+        "interval, not one per pass. A duplicate message is dropped (the claim is a guarded UPDATE).")
     shutdown_grace_s: float = Field(
         10.0, ge=0, description="On SIGTERM/SIGINT, the longest `runout serve` / `runout worker` (embedded) "
         "waits for busy workers to finish or checkpoint and hand their job back before killing them.")

@@ -63,11 +63,45 @@ def succeeded_dir(store: JobStore, settings, job_id: str, tenant: str) -> tuple[
     return job, artifacts.job_dir(settings.resolved_artifacts_dir, job.id)
 
 
+def _no_file(path: Path) -> ProblemException:
+    return ProblemException(404, "Not Found", f"no file {path.name!r} in this simulation's results",
+                            kind="not-found")
+
+
+class ResultFileResponse(FileResponse):
+    """A FileResponse for result files, which a DELETE (or the retention) may remove at any
+    moment: one gone before it is opened is answered 404 (problem+json), not 500 (Starlette
+    raises RuntimeError "File at path ... does not exist"); once opened it is sent whole from
+    the open file, even if its name goes meanwhile."""
+
+    async def __call__(self, scope, receive, send) -> None:
+        started = False
+
+        async def tracking_send(message) -> None:
+            nonlocal started
+            started = started or message["type"] == "http.response.start"
+            await send(message)
+
+        try:
+            await super().__call__(scope, receive, tracking_send)
+        except (RuntimeError, FileNotFoundError, NotADirectoryError):
+            if started or Path(self.path).is_file():
+                raise  # not a vanished file, or too late to answer otherwise
+            from starlette.requests import Request
+
+            from .problems import problem_response
+
+            gone = _no_file(Path(self.path))
+            await problem_response(Request(scope), gone.status, gone.title, gone.detail, kind=gone.kind)(
+                scope, receive, send)
+
+
 def file_response(path: Path, **kwargs) -> FileResponse:
+    """A result file's download (every download endpoint: simulations, studies, sweeps,
+    calibrations, predictions); 404 if it is not there, or no longer by the time it is sent."""
     if not path.is_file():
-        raise ProblemException(404, "Not Found", f"no file {path.name!r} in this simulation's results",
-                               kind="not-found")
-    return FileResponse(path, **kwargs)
+        raise _no_file(path)
+    return ResultFileResponse(path, **kwargs)
 
 
 def get_and_head(router: APIRouter, path: str, **kwargs):
@@ -132,11 +166,20 @@ def enqueue(store: JobStore, dispatcher, settings, tenant: str, body: dict, esti
         job, created = store.create_job(tenant, body, kind=kind, cost=estimate, idempotency_key=idempotency_key,
                                         max_active=settings.max_active_jobs_per_tenant, children=children,
                                         max_stored_bytes=settings.max_stored_bytes_per_tenant, labels=labels,
-                                        notify_url=notify_url)
+                                        notify_url=notify_url, max_active_runs=settings.max_active_runs_per_tenant)
     except TooManyActiveJobs as exc:
+        what = getattr(exc, "what", "jobs")  # TooManyActiveRuns: RUNOUT_MAX_ACTIVE_RUNS_PER_TENANT
+        requested = getattr(exc, "requested", 0)
+        if requested > exc.limit:  # never admissible, however long the client waits: not a 429
+            message = (f"this request has {requested} runs; a tenant may have at most {exc.limit} queued or "
+                       "running (RUNOUT_MAX_ACTIVE_RUNS_PER_TENANT): ask for fewer seeds, points or levels")
+            raise ProblemException(
+                422, "Too many runs in one request", message, kind="limits-exceeded",
+                errors=[{"field": "body", "in": "body", "message": message, "type": "too_many_runs",
+                         "value": requested, "limit": exc.limit}]) from None
         raise ProblemException(
-            429, "Too many active jobs",
-            f"this tenant has {exc.active} queued or running jobs (limit {exc.limit}); retry later",
+            429, f"Too many active {what}",
+            f"this tenant has {exc.active} queued or running {what} (limit {exc.limit}); retry later",
             kind="too-many-jobs", headers={"Retry-After": str(settings.retry_after_s)},
             active=exc.active, limit=exc.limit) from None
     except StorageQuotaExceeded as exc:
@@ -159,8 +202,10 @@ def enqueue(store: JobStore, dispatcher, settings, tenant: str, body: dict, esti
         except Exception as exc:
             error = {"type": "urn:runout:problem:broker-unavailable", "title": "Broker unavailable",
                      "status": 503, "detail": str(exc)}
-            for item in [job, *runnable]:
-                store.fail_queued(item.id, error)
+            for item in [job, *runnable]:  # its messages already sent find it failed and are dropped
+                # The key is let go of: the client's retry with it (the 503 asks for one) stores a
+                # new job, instead of replaying this one, which never ran.
+                store.fail_queued(item.id, error, forget_idempotency_key=True)
             raise ProblemException(503, "Broker unavailable", "the job could not be queued; retry later",
                                    kind="broker-unavailable", headers={"Retry-After": "5"}) from None
         store.mark_sent([item.id for item in runnable])  # (a store error here is not the broker's)
@@ -290,7 +335,7 @@ def list_simulations(
     created_after: CreatedAfter = None,
     created_before: CreatedBefore = None,
 ) -> dict:
-    before = decode_cursor(cursor) if cursor else None
+    before = decode_cursor(cursor) if cursor is not None else None  # "" is no cursor this API returned
     parent_id = job_id_query("parent", parent)
     labels = label_filters(label)
     after, until = timestamp("created_after", created_after), timestamp("created_before", created_before)

@@ -35,6 +35,19 @@ class TooManyActiveJobs(Exception):
         self.limit = limit
 
 
+class TooManyActiveRuns(TooManyActiveJobs):
+    """The tenant's queued + running runs (simulations that run: plain ones and the child
+    runs of its studies, sweeps, ensembles, ...) plus the new request's would pass its
+    RUNOUT_MAX_ACTIVE_RUNS_PER_TENANT."""
+
+    what = "runs"
+
+    def __init__(self, active: int, limit: int, requested: int = 1):
+        super().__init__(active, limit)
+        self.requested = requested
+        self.args = (f"{active} queued or running runs (+{requested} requested), limit {limit}",)
+
+
 class StorageQuotaExceeded(Exception):
     """The tenant's stored results (estimated, runout.footprint) plus the new job's would
     exceed its quota."""
@@ -187,6 +200,7 @@ class JobStore(abc.ABC):
         max_stored_bytes: int | None = None,
         labels: dict | None = None,
         notify_url: str | None = None,
+        max_active_runs: int | None = None,
     ) -> tuple[Job, bool]:
         """Insert a queued job; (existing job, False) on a repeated idempotency key.
 
@@ -194,7 +208,9 @@ class JobStore(abc.ABC):
         study's levels, an ensemble simulation's runs), inserted in the same transaction. Raises TooManyActiveJobs
         (top-level jobs, checked in the same transaction as the insert),
         StorageQuotaExceeded (the tenant's STORING_STATES simulations' estimated
-        output_bytes plus this job's and its children's, over max_stored_bytes) and
+        output_bytes plus this job's and its children's, over max_stored_bytes),
+        TooManyActiveRuns (the tenant's active runs, count_active_runs, plus this request's:
+        its children, or 1 for a simulation without, over max_active_runs) and
         IdempotencyConflict (same key, different request).
 
         `labels` are stored on the job and its children; `notify_url` (top-level jobs only)
@@ -216,6 +232,10 @@ class JobStore(abc.ABC):
         Filters, all in SQL: `scope` (SCOPES), `parent_id`, `labels` (every key: value must
         match), `created_after` <= created_at < `created_before` (epoch seconds)."""
 
+    def count_active_runs(self, tenant: str) -> int:
+        """Queued + running simulations of the tenant that run (not a parent of runs)."""
+        raise NotImplementedError
+
     @abc.abstractmethod
     def count_active(self, tenant: str) -> int:
         """Queued + running top-level jobs of the tenant (a study counts once)."""
@@ -225,8 +245,12 @@ class JobStore(abc.ABC):
         """Queued -> cancelled at once; running -> cancel_requested; final states unchanged."""
 
     @abc.abstractmethod
-    def fail_queued(self, job_id: str, error: dict, now: float | None = None) -> bool:
-        """Queued -> failed with `error` (the job could not be handed to a worker)."""
+    def fail_queued(self, job_id: str, error: dict, now: float | None = None, *,
+                    forget_idempotency_key: bool = False) -> bool:
+        """Queued -> failed with `error` (the job could not be handed to a worker). With
+        `forget_idempotency_key` the job lets go of its Idempotency-Key in the same statement,
+        so that the client's retry with that key (after the 503) stores a new job instead of
+        replaying this failed one."""
 
     def children(self, parent_id: str) -> list[Job]:
         """Jobs of a study (an ensemble simulation's runs), in creation order."""
@@ -259,6 +283,24 @@ class JobStore(abc.ABC):
         dispatched by its children's end (ready_studies), not by a message of its own."""
 
     @abc.abstractmethod
+    def stale_queued(self, sent_before: float, limit: int = 100) -> list[Job]:
+        """Queued jobs last handed to the workers before `sent_before` and not claimed since (no
+        cancel asked), oldest hand-off first: jobs whose message may be lost (a broker restarted
+        without persistence, a delivery acknowledged on an error). Only jobs that run themselves,
+        as unsent_jobs; a ready parent is found by ready_studies."""
+
+    @abc.abstractmethod
+    def count_sent_queued(self) -> int:
+        """Queued jobs (no cancel asked) that were handed to the workers and that a worker would
+        claim from their message now (no active child): how many messages should be waiting."""
+
+    @abc.abstractmethod
+    def take_for_send(self, job_ids: list[str], sent_before: float, now: float | None = None) -> list[str]:
+        """Of these jobs, those still queued that were never handed to the workers or last before
+        `sent_before`, with sent_at moved to `now` in one guarded UPDATE: the ones this caller is
+        to send (two reconcilers never both take a job within one interval)."""
+
+    @abc.abstractmethod
     def ready_studies(self) -> list[str]:
         """Queued parents (studies, sweeps, ensemble simulations) whose jobs have all ended: ready
         to be assembled."""
@@ -271,8 +313,15 @@ class JobStore(abc.ABC):
 
     @abc.abstractmethod
     def claim_next(self, worker_id: str, lease_s: float, max_attempts: int,
-                   now: float | None = None) -> Job | None:
-        """Claim the oldest queued simulation job, or None when the queue is empty."""
+                   now: float | None = None, *, max_hard_time_limit_s: float | None = None) -> Job | None:
+        """Claim the next runnable simulation job fairly across tenants, or None when none
+        is queued: the tenant with the fewest running jobs, then the one served least
+        recently, and its oldest runnable job. With `max_hard_time_limit_s`, only a job whose
+        cost's hard_time_limit_s is within it (a Celery message's limits must cover the job)."""
+
+    def next_fair(self, max_attempts: int) -> "Job | None":
+        """The job claim_next would take now (no claim)."""
+        raise NotImplementedError
 
     @abc.abstractmethod
     def heartbeat(self, job_id: str, worker_id: str, attempt: int, lease_s: float,
@@ -304,13 +353,22 @@ class JobStore(abc.ABC):
     def webhook_secret(self, tenant: str) -> str | None: ...
 
     @abc.abstractmethod
-    def due_deliveries(self, now: float | None = None, limit: int = 20) -> list[Job]:
-        """Ended jobs whose webhook is pending and due (notify_next_at <= now), oldest due first."""
+    def due_deliveries(self, now: float | None = None, limit: int = 20, per_tenant: int | None = None) -> list[Job]:
+        """Ended jobs whose webhook is pending and due (notify_next_at <= now), oldest due first;
+        with `per_tenant`, at most that many of each tenant (the oldest due of each), so that
+        one tenant's backlog cannot fill the batch."""
 
     @abc.abstractmethod
     def claim_delivery(self, job_id: str, hold_s: float, now: float | None = None) -> Job | None:
         """Take a due delivery for `hold_s` (notify_next_at moved on, so another deliverer
         skips it meanwhile); None if it is not due or not pending any more."""
+
+    @abc.abstractmethod
+    def renew_delivery(self, job_id: str, held_until: float, until: float) -> bool:
+        """Keep a claim alive while its POST is in flight: notify_next_at moved from
+        `held_until` (the value this deliverer's claim or last renewal wrote) to `until`.
+        False (and no change) if the claim is no longer ours (it lapsed and another deliverer
+        took it, or the delivery was settled)."""
 
     @abc.abstractmethod
     def record_delivery(self, job_id: str, notify: dict, state: str, next_at: float | None) -> bool:

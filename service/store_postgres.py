@@ -3,11 +3,21 @@
 Row-level guards in single UPDATE statements make claims and publications atomic;
 `FOR UPDATE SKIP LOCKED` lets many local runners take different jobs at once; a
 transaction-scoped advisory lock per tenant makes the active-jobs limit exact.
+
+A connection the server cut (pg_terminate_backend, a restart, a proxy's idle timeout) is
+noticed at its next statement: the statement is run once more on a new connection, so no
+caller sees the cut (it used to surface once per thread holding such a connection: a 500,
+a Celery task acknowledged with its job left queued). Only a statement outside a
+transaction is repeated, and only when the connection is found closed: either it never
+ran, or it ran and its repetition is answered by the statement's own guard (every state
+change here is a guarded UPDATE, which then matches nothing, the answer of a lost race).
+A transaction is repeated only when its BEGIN found the connection cut (nothing ran).
 """
 
 from __future__ import annotations
 
 import contextlib
+import logging
 
 import psycopg
 from psycopg import sql as pgsql
@@ -16,6 +26,8 @@ from psycopg.types.json import Jsonb
 
 from .store import KINDS, kind_check_sql
 from .store_sql import SqlJobStore
+
+log = logging.getLogger(__name__)
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS jobs (
@@ -57,6 +69,8 @@ CREATE INDEX IF NOT EXISTS jobs_labels ON jobs USING GIN (labels jsonb_path_ops)
 CREATE INDEX IF NOT EXISTS jobs_tenant_created ON jobs (tenant, created_at DESC, id DESC);
 CREATE INDEX IF NOT EXISTS jobs_state_created ON jobs (state, created_at);
 CREATE INDEX IF NOT EXISTS jobs_parent ON jobs (parent_id);
+CREATE INDEX IF NOT EXISTS jobs_tenant_started ON jobs (tenant, started_at);
+CREATE INDEX IF NOT EXISTS jobs_tenant_state ON jobs (tenant, state, created_at);
 CREATE TABLE IF NOT EXISTS api_keys (
     id TEXT PRIMARY KEY,
     tenant TEXT NOT NULL,
@@ -75,7 +89,10 @@ CREATE TABLE IF NOT EXISTS webhook_secrets (
 class PostgresStore(SqlJobStore):
     """A JobStore in PostgreSQL, optionally in its own schema; a connection per thread."""
 
-    next_queued_sql = SqlJobStore.next_queued_sql + " FOR UPDATE SKIP LOCKED"
+    next_lock_sql = " FOR UPDATE OF q SKIP LOCKED"  # concurrent claims take different jobs
+
+    def _cost_number_sql(self, column, key):
+        return f"COALESCE(({column} ->> '{key}')::double precision, 0)"
 
     def __init__(self, url: str, *, schema: str | None = None, connect_timeout_s: int = 5):
         self.url = url
@@ -112,14 +129,40 @@ class PostgresStore(SqlJobStore):
             self._remember(conn)
         return conn
 
-    def _query(self, sql, params=None):
-        cursor = self._conn().execute(sql, params or {})
+    @staticmethod
+    def _run(conn, sql, params):
+        cursor = conn.execute(sql, params or {})
         return cursor.fetchall() if cursor.description else []
+
+    def _query(self, sql, params=None):
+        conn = self._conn()
+        if conn.info.transaction_status != psycopg.pq.TransactionStatus.IDLE:
+            return self._run(conn, sql, params)  # inside _transaction: it fails (and is rolled back) as a whole
+        try:
+            return self._run(conn, sql, params)
+        except psycopg.OperationalError as exc:
+            if not conn.closed:  # the server answered (a timeout, a deadlock): not a cut connection
+                raise
+            self._reconnected(conn, exc)
+            return self._run(self._conn(), sql, params)
+
+    def _reconnected(self, conn, exc) -> None:
+        log.warning("store connection lost (%s: %s); repeating on a new connection",
+                    type(exc).__name__, str(exc).strip())
+        self._forget(conn)
 
     @contextlib.contextmanager
     def _transaction(self, tenant):
-        conn = self._conn()
-        with conn.transaction():
+        with contextlib.ExitStack() as stack:
+            conn = self._conn()
+            try:
+                stack.enter_context(conn.transaction())  # BEGIN: the first round trip
+            except psycopg.OperationalError as exc:
+                if not conn.closed:
+                    raise
+                self._reconnected(conn, exc)
+                conn = self._conn()
+                stack.enter_context(conn.transaction())
             conn.execute("SELECT pg_advisory_xact_lock(hashtext(%(tenant)s))", {"tenant": tenant})
             yield
 

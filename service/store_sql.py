@@ -17,7 +17,7 @@ from typing import Any
 
 from .store import (
     ACTIVE_STATES, FINAL_STATES, JOB_COLUMNS, ApiKey, Heartbeat, IdempotencyConflict, Job,
-    JobStore, ReconcileReport, TooManyActiveJobs, lost_problem, new_job_id, row_to_job,
+    JobStore, ReconcileReport, TooManyActiveJobs, TooManyActiveRuns, lost_problem, new_job_id, row_to_job,
 )
 from .store import STORING_STATES, StorageQuotaExceeded, kind_check_sql, output_bytes
 
@@ -40,13 +40,34 @@ def canonical_json(value: Any) -> str:
 class SqlJobStore(JobStore):
     """Shared SQL; subclasses implement the four hooks below."""
 
-    # claim_next's subquery; PostgreSQL adds FOR UPDATE SKIP LOCKED.
-    next_queued_sql = (
-        "SELECT id FROM jobs WHERE state = 'queued' AND kind = 'simulation' "
-        "AND NOT cancel_requested AND attempt < %(max_attempts)s "
-        "AND NOT EXISTS (SELECT 1 FROM jobs c WHERE c.parent_id = jobs.id) "  # a parent waits for its runs
-        "ORDER BY created_at, id LIMIT 1"
+    # A queued simulation a worker can run: not a parent (a parent waits for its runs).
+    _runnable_sql = (
+        "{q}.state = 'queued' AND {q}.kind = 'simulation' AND NOT {q}.cancel_requested "
+        "AND {q}.attempt < %(max_attempts)s AND NOT EXISTS (SELECT 1 FROM jobs c WHERE c.parent_id = {q}.id)"
     )
+    # claim_next's pick, fair across tenants (docs/service.md, "Fairness"): among the tenants
+    # with a runnable job, the one with the fewest running jobs, then the one served least
+    # recently (its newest started_at; never served first), and that tenant's oldest runnable
+    # job. One statement on both stores; PostgreSQL adds `next_lock_sql`.
+    next_lock_sql = ""
+
+    def _fair_next_sql(self, fits: bool = False, lock: bool = True) -> str:
+        fit = f" AND {self._cost_number_sql('q.cost', 'hard_time_limit_s')} <= %(max_hard_s)s" if fits else ""
+        # GROUP BY keeps the per-tenant figures a derived table of its own (one evaluation
+        # a tenant, not one a queued row); indexes jobs_tenant_state and jobs_tenant_started.
+        return (
+            "SELECT q.id FROM jobs q JOIN (SELECT w.tenant, "
+            "(SELECT COUNT(*) FROM jobs r WHERE r.tenant = w.tenant AND r.state = 'running') AS running, "
+            "COALESCE((SELECT MAX(s.started_at) FROM jobs s WHERE s.tenant = w.tenant), 0) AS served "
+            "FROM jobs w WHERE " + self._runnable_sql.format(q="w") + " GROUP BY w.tenant) k ON k.tenant = q.tenant "
+            "WHERE " + self._runnable_sql.format(q="q") + fit
+            + " ORDER BY k.running, k.served, q.tenant, q.created_at, q.id LIMIT 1"
+            + (self.next_lock_sql if lock else "")
+        )
+
+    def _cost_number_sql(self, column: str, key: str) -> str:
+        """SQL for a number in a JSON column (0 where absent); SQLite's json_extract here."""
+        return f"COALESCE(json_extract({column}, '$.{key}'), 0)"
 
     # -- one connection per thread, remembered so close() can close them all ----------
     def _init_connections(self) -> None:
@@ -64,6 +85,18 @@ class SqlJobStore(JobStore):
         with self._lock:
             self._connections.append(conn)
         return conn
+
+    def _forget(self, conn) -> None:
+        """Drop a connection that broke (the server cut it): this thread opens a new one next."""
+        if getattr(self._local, "conn", None) is conn:
+            self._local.conn = None
+        with self._lock:
+            if conn in self._connections:
+                self._connections.remove(conn)
+        try:
+            conn.close()
+        except Exception:  # already gone
+            pass
 
     def close_thread(self):
         conn = getattr(self._local, "conn", None)
@@ -133,7 +166,7 @@ class SqlJobStore(JobStore):
 
     def create_job(self, tenant, request, *, kind="simulation", cost=None, idempotency_key=None,
                    parent_id=None, max_active=None, children=None, now=None, max_stored_bytes=None,
-                   labels=None, notify_url=None):
+                   labels=None, notify_url=None, max_active_runs=None):
         t = _now(now)
         row = self._new_row(tenant, kind, request, cost, t, idempotency_key, parent_id, labels,
                             None if parent_id is not None else notify_url)
@@ -151,6 +184,11 @@ class SqlJobStore(JobStore):
                 active = self.count_active(tenant)
                 if active >= max_active:
                     raise TooManyActiveJobs(active, max_active)
+            if max_active_runs is not None:
+                requested = len(children) if children else int(kind == "simulation")
+                runs = self.count_active_runs(tenant)
+                if requested and runs + requested > max_active_runs:
+                    raise TooManyActiveRuns(runs, max_active_runs, requested)
             if max_stored_bytes is not None:
                 requested = output_bytes(cost) + sum(output_bytes(c) for _, c in children or ())
                 stored = self.stored_bytes(tenant)
@@ -225,6 +263,12 @@ class SqlJobStore(JobStore):
                            f"AND state IN {_ACTIVE}", {"tenant": tenant})
         return int(rows[0]["n"])
 
+    def count_active_runs(self, tenant):
+        rows = self._query("SELECT COUNT(*) AS n FROM jobs WHERE tenant = %(tenant)s AND kind = 'simulation' "
+                           f"AND state IN {_ACTIVE} AND NOT EXISTS (SELECT 1 FROM jobs c WHERE c.parent_id = jobs.id)",
+                           {"tenant": tenant})
+        return int(rows[0]["n"])
+
     def request_cancel(self, job_id, tenant=None, now=None):
         params = {"id": job_id, "tenant": tenant, "now": _now(now)}
         owner = "" if tenant is None else " AND tenant = %(tenant)s"
@@ -237,9 +281,10 @@ class SqlJobStore(JobStore):
                 f"WHERE id = %(id)s AND state = 'running'{owner} RETURNING *", params)
         return job or self.get_job(job_id, tenant)
 
-    def fail_queued(self, job_id, error, now=None):
+    def fail_queued(self, job_id, error, now=None, *, forget_idempotency_key=False):
+        forget = ", idempotency_key = NULL" if forget_idempotency_key else ""
         rows = self._query(
-            "UPDATE jobs SET state = 'failed', finished_at = %(now)s, updated_at = %(now)s, error = %(error)s "
+            f"UPDATE jobs SET state = 'failed', finished_at = %(now)s, updated_at = %(now)s, error = %(error)s{forget} "
             "WHERE id = %(id)s AND state = 'queued' RETURNING id",
             {"id": job_id, "now": _now(now), "error": self._encode_json(error)})
         return bool(rows)
@@ -262,7 +307,9 @@ class SqlJobStore(JobStore):
         with self._transaction(parent.tenant):
             held = self._query(
                 "UPDATE jobs SET state = 'queued', attempt = attempt - 1, lease_owner = NULL, lease_expires_at = NULL, "
-                "progress = NULL, updated_at = %(now)s, cost = COALESCE(%(cost)s, cost) WHERE id = %(id)s AND "
+                # sent_at cleared: the parent's last message is spent, the next one is due when the round has ended
+                "progress = NULL, updated_at = %(now)s, cost = COALESCE(%(cost)s, cost), sent_at = NULL "
+                "WHERE id = %(id)s AND "
                 "state = 'running' AND lease_owner = %(owner)s AND attempt = %(attempt)s AND NOT cancel_requested "
                 "RETURNING id", {"id": parent_id, "owner": worker_id, "attempt": attempt, "now": t,
                                  "cost": self._encode_json(cost)})
@@ -283,6 +330,31 @@ class SqlJobStore(JobStore):
             "SELECT * FROM jobs j WHERE j.state = 'queued' AND j.sent_at IS NULL AND NOT j.cancel_requested "
             "AND j.created_at < %(before)s AND NOT EXISTS (SELECT 1 FROM jobs c WHERE c.parent_id = j.id) "
             "ORDER BY j.created_at, j.id LIMIT %(limit)s", {"before": stored_before, "limit": int(limit)})
+
+    def stale_queued(self, sent_before, limit=100):
+        return self._jobs(
+            "SELECT * FROM jobs j WHERE j.state = 'queued' AND j.sent_at < %(before)s AND NOT j.cancel_requested "
+            "AND NOT EXISTS (SELECT 1 FROM jobs c WHERE c.parent_id = j.id) "
+            "ORDER BY j.sent_at, j.id LIMIT %(limit)s", {"before": sent_before, "limit": int(limit)})
+
+    def count_sent_queued(self):
+        rows = self._query(
+            "SELECT COUNT(*) AS n FROM jobs j WHERE j.state = 'queued' AND j.sent_at IS NOT NULL "
+            "AND NOT j.cancel_requested AND NOT EXISTS (SELECT 1 FROM jobs c WHERE c.parent_id = j.id "
+            f"AND c.state IN {_ACTIVE})")
+        return int(rows[0]["n"])
+
+    def take_for_send(self, job_ids, sent_before, now=None):
+        if not job_ids:
+            return []
+        params = {f"j{i}": job_id for i, job_id in enumerate(job_ids)}
+        marks = ", ".join(f"%({name})s" for name in params)
+        rows = self._query(
+            f"UPDATE jobs SET sent_at = %(now)s WHERE id IN ({marks}) AND state = 'queued' "
+            "AND (sent_at IS NULL OR sent_at < %(before)s) RETURNING id",
+            {**params, "now": _now(now), "before": sent_before})
+        taken = set(_ids(rows))
+        return [job_id for job_id in job_ids if job_id in taken]  # in the order asked
 
     def ready_studies(self):
         rows = self._query(
@@ -307,12 +379,18 @@ class SqlJobStore(JobStore):
             {"id": job_id, "owner": worker_id, "expires": t + lease_s, "now": t, "max_attempts": max_attempts},
         )
 
-    def claim_next(self, worker_id, lease_s, max_attempts, now=None):
+    def claim_next(self, worker_id, lease_s, max_attempts, now=None, *, max_hard_time_limit_s=None):
         t = _now(now)
+        fits = max_hard_time_limit_s is not None
         return self._one(
-            self._claim_set + f"WHERE id = ({self.next_queued_sql}) AND state = 'queued' RETURNING *",
-            {"owner": worker_id, "expires": t + lease_s, "now": t, "max_attempts": max_attempts},
+            self._claim_set + f"WHERE id = ({self._fair_next_sql(fits)}) AND state = 'queued' RETURNING *",
+            {"owner": worker_id, "expires": t + lease_s, "now": t, "max_attempts": max_attempts,
+             "max_hard_s": max_hard_time_limit_s},
         )
+
+    def next_fair(self, max_attempts):
+        rows = self._query(self._fair_next_sql(lock=False), {"max_attempts": max_attempts})
+        return self.get_job(str(rows[0]["id"])) if rows else None
 
     def heartbeat(self, job_id, worker_id, attempt, lease_s, progress=None, now=None):
         t = _now(now)
@@ -387,14 +465,27 @@ class SqlJobStore(JobStore):
     _delivery_due = (f"notify_state = 'pending' AND notify_next_at <= %(now)s AND state IN "
                      f"({', '.join(repr(s) for s in FINAL_STATES)})")
 
-    def due_deliveries(self, now=None, limit=20):
-        return self._jobs(f"SELECT * FROM jobs WHERE {self._delivery_due} ORDER BY notify_next_at, id "
-                          "LIMIT %(limit)s", {"now": _now(now), "limit": int(limit)})
+    def due_deliveries(self, now=None, limit=20, per_tenant=None):
+        params = {"now": _now(now), "limit": int(limit)}
+        if per_tenant is None:
+            return self._jobs(f"SELECT * FROM jobs WHERE {self._delivery_due} ORDER BY notify_next_at, id "
+                              "LIMIT %(limit)s", params)
+        params["per_tenant"] = int(per_tenant)
+        return self._jobs(
+            "SELECT * FROM (SELECT *, ROW_NUMBER() OVER (PARTITION BY tenant ORDER BY notify_next_at, id) AS nth "
+            f"FROM jobs WHERE {self._delivery_due}) due WHERE nth <= %(per_tenant)s "
+            "ORDER BY notify_next_at, id LIMIT %(limit)s", params)
 
     def claim_delivery(self, job_id, hold_s, now=None):
         t = _now(now)
         return self._one(f"UPDATE jobs SET notify_next_at = %(until)s WHERE id = %(id)s AND {self._delivery_due} "
                          "RETURNING *", {"id": job_id, "now": t, "until": t + hold_s})
+
+    def renew_delivery(self, job_id, held_until, until):
+        rows = self._query("UPDATE jobs SET notify_next_at = %(until)s WHERE id = %(id)s AND notify_state = 'pending' "
+                           "AND notify_next_at = %(held)s RETURNING id",
+                           {"id": job_id, "held": held_until, "until": until})
+        return bool(rows)
 
     def record_delivery(self, job_id, notify, state, next_at):
         rows = self._query(

@@ -30,6 +30,7 @@ from fastapi.routing import APIRoute
 from pydantic import BaseModel, ValidationError
 from starlette.concurrency import run_in_threadpool
 
+from . import disk
 from .deps import authenticate, get_tenant
 from .problems import MAX_REPORTED_ERRORS, ProblemException, field_errors, validation_problem
 
@@ -166,7 +167,10 @@ class StrictRoute(APIRoute):
             refuse_unknown_query(request, known)
             if needs_tenant:  # before the body is looked at: a caller without a key pays nothing for it
                 await run_in_threadpool(authenticate, request)
-            if body_field is not None:
+            if body_field is not None:  # a submission: refused while the results' disk is full
+                settings = request.app.state.settings
+                disk.require_free_disk(settings.resolved_artifacts_dir, settings.min_free_disk_bytes,
+                                       settings.retry_after_s)
                 request = JsonBodyRequest(request.scope, request.receive)
                 raw = await request.body()
                 if raw:  # an empty body is FastAPI's "Field required" (422)

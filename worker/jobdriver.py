@@ -6,6 +6,16 @@ the driver renews its lease, writes progress at a bounded rate, reads the cancel
 checks its time budget. A result is written into `<artifacts>/<id>.tmp-<attempt>`, moved
 into place by one rename and published with `succeeded` only while the lease is held.
 
+Every file an attempt writes is its own (`.tmp-<attempt>`, `.checkpoint-<attempt>` and its
+frames; a resumed attempt goes on in a copy of the last checkpoint's frames), and it
+removes only its own, so an attempt that stalled past its lease and wakes up can neither
+lock the attempt that took over out nor pull its files away; it asks the store before
+each checkpoint and before publishing, and stops quietly (nothing recorded) once it has
+lost the job. Once the job has ended, every attempt's leftovers go (service.artifacts.
+remove_leftovers; the retention pass removes what a stale attempt leaves later). A file
+lock held by another process re-queues the job (its lease ends at once) instead of
+failing it.
+
 A worker that is shutting down (the `shutdown` callable of run_claimed) lets its job run
 on until the next output stop, writes a checkpoint there and hands the job back to the
 queue (the attempt does not count); if no checkpoint comes within its hand-back time it
@@ -31,6 +41,7 @@ from service.calibration_jobs import (NextRound, ParentFailed, build_calibration
                                       failed_run)
 from service.families import RUN_INDEX, is_run, run_label
 from service.store import Job, JobStore
+from worker import process
 from worker.checkpoint import Checkpointer
 
 log = logging.getLogger(__name__)
@@ -50,6 +61,19 @@ def problem(kind: str, title: str, detail: str, **extra: Any) -> dict:
 def internal_problem(title: str, exc: BaseException) -> dict:
     """The problem stored when something unexpected (a bug, a full disk) ended a job."""
     return problem("internal", title, f"{type(exc).__name__}: {exc}", exception=type(exc).__name__)
+
+
+def is_lock_error(exc: BaseException | None) -> bool:
+    """A file lock held by another process (h5py/HDF5: BlockingIOError, "unable to lock
+    file"), in `exc` or what caused it: contention, not a fault of the job, so it is
+    re-queued (the attempt counts, so a lock that never goes bounds the retries)."""
+    seen: set[int] = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, BlockingIOError) or "unable to lock file" in str(exc).lower():
+            return True
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 def progress_dict(progress: Any) -> dict:
@@ -83,7 +107,15 @@ class _ShutdownCheckpointer(Checkpointer):
     def due(self) -> bool:
         return self.requested or super().due()
 
+    held: Callable[[], bool] | None = None  # asks the store whether this attempt still holds the job
+
     def save(self, state) -> None:
+        """Write the checkpoint, unless this attempt has lost its lease meanwhile (it stalled
+        past it, and another attempt has the job now): then nothing is written, and the run
+        stops at its next check (_Lease.should_cancel)."""
+        if self.held is not None and not self.held():
+            log.warning("%s: this attempt lost its lease; checkpoint not written", self.path.name)
+            return
         super().save(state)
         self.requested = False
 
@@ -135,6 +167,25 @@ class _Lease:
             self._last_beat = time.monotonic()
             self.lost = self.lost or not reply.held
             self.cancel_requested = self.cancel_requested or reply.cancel_requested
+
+    def held(self) -> bool:
+        """Whether this attempt still holds the job, asked of the store now (a beat): before
+        anything it writes that another attempt could read (a checkpoint, an outcome, the
+        result). A store that does not answer counts as held (the store's guarded writes
+        still decide)."""
+        try:
+            self.beat()
+        except Exception:
+            log.exception("lease check of job %s failed", self.job.id)
+        return not self.lost
+
+    def expire(self) -> None:
+        """End this attempt's lease now (the renewal thread stopped first): the reconciler
+        re-queues the job at its next pass, counting the attempt."""
+        self._stop.set()
+        self._thread.join(timeout=self.lease_s)
+        with self._lock:
+            self.store.heartbeat(self.job.id, self.worker_id, self.job.attempt, 0.0)
 
     def _due(self) -> bool:
         return time.monotonic() - self._last_beat >= self.interval_s
@@ -272,15 +323,31 @@ def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: s
     from runout import settled_cache
 
     settled_cache.use_default(artifacts_dir / "settled")
-    artifacts.remove_attempts(artifacts_dir, job.id)
+    settled_cache.use_scope(job.tenant)  # a tenant reuses only its own packings (issue 32, item 8)
+    # Every file this attempt writes is its own (fenced by attempt): its directory, its
+    # checkpoint and frames (a copy of what it resumes from); a stalled earlier attempt
+    # that wakes up neither locks nor removes them, and it finds out it lost the lease
+    # before it writes a checkpoint or publishes (_ShutdownCheckpointer.save, lease.beat).
+    artifacts.remove_attempt(artifacts_dir, job.id, job.attempt)  # left by this attempt, handed back before
     out_dir = artifacts.attempt_dir(artifacts_dir, job.id, job.attempt)
     deadline_s = (job.cost or {}).get("soft_time_limit_s")
-    finish = lambda state, **kw: store.finish(job.id, worker_id, job.attempt, state, **kw)  # noqa: E731
+    ended: list[str] = []
 
-    checkpointer = _ShutdownCheckpointer(artifacts.checkpoint_path(artifacts_dir, job.id), checkpoint_interval_s)
-    handed_back = False
+    def finish(state: str, **kw) -> bool:
+        done = store.finish(job.id, worker_id, job.attempt, state, **kw)
+        if done:
+            ended.append(state)
+        return done
+
+    main_run_of_ensemble = is_run(job.request) and int(job.request[RUN_INDEX]) == 0
+    checkpointer = _ShutdownCheckpointer(
+        artifacts.checkpoint_path(artifacts_dir, job.id, job.attempt), checkpoint_interval_s,
+        frames_path=artifacts.frames_path(artifacts_dir, job.parent_id, job.attempt) if main_run_of_ensemble else None,
+        earlier=artifacts.checkpoints(artifacts_dir, job.id, before=job.attempt))
+    handed_back = requeue = False
     with _Lease(store, job, worker_id, lease_s, progress_interval_s, deadline_s, shutdown=shutdown,
                 hand_back_s=hand_back_s, checkpointer=checkpointer) as lease:
+        checkpointer.held = lease.held
         try:
             out_dir.mkdir(parents=True)
             from api_schemas import SimulationRequest
@@ -316,17 +383,36 @@ def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: s
                 return "cancelled"
             handed_back = True  # the checkpoint stays; the job is queued again after the clean-up below
         except SimulationFailed as exc:
+            if not lease.held():
+                log.warning("job %s attempt %d lost its lease; stopped (%s)", job.id, job.attempt, exc.reason)
+                return None
             log.info("job %s failed: %s", job.id, exc.reason)
             finish("failed", error=problem("simulation-failed", "Simulation failed", exc.reason, **exc.as_dict()))
             return "failed"
         except Exception as exc:  # a bug, a disk-full, a soft time limit: fail cleanly, with the reason
-            log.exception("job %s failed unexpectedly", job.id)
-            finish("failed", error=internal_problem("Job failed", exc))
-            return "failed"
+            if not lease.held():  # a stalled attempt woken up: the job is someone else's, nothing to record
+                log.warning("job %s attempt %d lost its lease; stopped (%s: %s)", job.id, job.attempt,
+                            type(exc).__name__, exc)
+                return None
+            if is_lock_error(exc):
+                log.warning("job %s attempt %d: a file it needs is locked by another process (%s); re-queued: "
+                            "its lease ends now, and the next attempt resumes from the last checkpoint",
+                            job.id, job.attempt, exc)
+                requeue = True
+            else:
+                log.exception("job %s failed unexpectedly", job.id)
+                finish("failed", error=internal_problem("Job failed", exc))
+                io_error = process.io_error_of(exc)
+                if io_error is not None:  # HDF5's state in this process is not to be trusted
+                    process.request_recycle(f"job {job.id} failed on {type(io_error).__name__}: {io_error}")
+                return "failed"
         finally:
-            artifacts.remove_attempts(artifacts_dir, job.id)
-            if not lease.lost and not handed_back:  # the job has ended here (a lost lease: the new owner needs it)
-                checkpointer.clear()
+            artifacts.remove_attempt(artifacts_dir, job.id, job.attempt)  # its own only
+            if ended:  # the job has ended here: no attempt needs a checkpoint, a stale one's included
+                artifacts.remove_leftovers(artifacts_dir, job.id)
+        if requeue:
+            lease.expire()
+            return None
     # Only a hand-back gets here, after the clean-up (the next owner's attempt directory is never touched).
     released = store.release(job.id, worker_id, job.attempt)
     log.info("job %s attempt %d handed back to the queue%s (checkpoint %s)", job.id, job.attempt,
@@ -350,15 +436,25 @@ def _run_of_ensemble(store: JobStore, job: Job, artifacts_dir: Path, lease: "_Le
     t0 = time.perf_counter()
     compile_s = _load_kernels(request)
     meter = ProgressMeter(request, [run], lease.on_progress)
-    frames = artifacts.frames_path(artifacts_dir, parent.id) if index == 0 else None
+    frames = checkpointer.frames_path if index == 0 else None  # this attempt's: frames_path(parent, attempt)
     outcome = run_one(request, index, frames_path=frames, should_cancel=lease.should_cancel, checkpoint=checkpointer,
                       on_chunk=lambda report, phase: meter(report.steps, report.wall_time_s, report.time_s, phase))
-    write_pickle(artifacts.outcome_path(artifacts_dir, job.id), outcome)
+    if not lease.held():
+        raise EngineCancelled("lease lost")
+    write_pickle(artifacts.outcome_path(artifacts_dir, job.id, job.attempt), outcome)
     sim = outcome.sim
     return {"run": {"index": index, "kind": kind, "seed": seed},
             "runout": {"final_m": float(outcome.observers.runout[-1])},
             "cost": {"wall_time_s": time.perf_counter() - t0, "compile_time_s": compile_s,
                      "stepping_wall_time_s": sim.stepping_wall_s, "particle_steps": sim.steps * sim.particle_count}}
+
+
+def _read_outcome(artifacts_dir: Path, run: Job):
+    """The outcome the attempt that published `run` left (a stale attempt's is never read)."""
+    path = artifacts.outcome_path(artifacts_dir, run.id, run.attempt)
+    if not path.exists():  # written before outcomes were kept per attempt
+        path = artifacts.outcome_path(artifacts_dir, run.id)
+    return read_pickle(path)
 
 
 def most_at_once(jobs: list[Job]) -> int:
@@ -391,14 +487,14 @@ def gather_claimed_ensemble(store: JobStore, job: Job, artifacts_dir: Path, work
         finish("failed", error=problem("ensemble-run-failed", "Ensemble run failed", detail,
                                        runs=[{"id": r.id, "state": r.state, "run": (r.cost or {}).get("run"),
                                               "error": r.error} for r in broken]))
-        artifacts.frames_path(artifacts_dir, job.id).unlink(missing_ok=True)
+        artifacts.remove_frames(artifacts_dir, job.id)  # of every attempt of its main run
         return "failed"
     out_dir = artifacts.attempt_dir(artifacts_dir, job.id, job.attempt)
     with _Lease(store, job, worker_id, lease_s, lease_s / 3.0, None) as lease:
         outcomes = []
         try:
             request = SimulationRequest.model_validate(job.request)
-            outcomes = [read_pickle(artifacts.outcome_path(artifacts_dir, r.id)) for r in runs]
+            outcomes = [_read_outcome(artifacts_dir, r) for r in runs]
             started = min(r.started_at for r in runs)
             out_dir.mkdir(parents=True, exist_ok=True)
             result = summarise_and_write(
@@ -414,18 +510,33 @@ def gather_claimed_ensemble(store: JobStore, job: Job, artifacts_dir: Path, work
             artifacts.publish(artifacts_dir, job.id, job.attempt)
             done = finish("succeeded", result=summarize(result), warnings=to_jsonable(result.get("warnings")),
                           progress={"fraction": 1.0, "eta_s": 0.0})
-            for r in runs:
-                artifacts.outcome_path(artifacts_dir, r.id).unlink(missing_ok=True)
+            if done:  # ended: the runs' outcomes and the frames of stale attempts of its main run go
+                for r in runs:
+                    artifacts.remove_outcomes(artifacts_dir, r.id)
+                artifacts.remove_frames(artifacts_dir, job.id)
             return "succeeded" if done else None
         except Exception as exc:
+            if not lease.held():  # a stalled gatherer woken up: another attempt gathers it
+                log.warning("ensemble simulation %s attempt %d lost its lease; stopped (%s: %s)", job.id,
+                            job.attempt, type(exc).__name__, exc)
+                return None
+            if is_lock_error(exc):  # its main run's frames held open by a stalled gatherer: later
+                log.warning("ensemble simulation %s attempt %d: a file it needs is locked by another process "
+                            "(%s); re-queued", job.id, job.attempt, exc)
+                for o in outcomes:
+                    if o.observers.stream is not None:
+                        o.observers.stream.close()
+                lease.expire()
+                return None
             log.exception("ensemble simulation %s could not be gathered", job.id)
             finish("failed", error=internal_problem("Ensemble not gathered", exc))
             for o in outcomes:
                 if o.observers.stream is not None:
                     o.observers.stream.discard()
+            artifacts.remove_frames(artifacts_dir, job.id)
             return "failed"
         finally:
-            artifacts.remove_attempts(artifacts_dir, job.id)
+            artifacts.remove_attempt(artifacts_dir, job.id, job.attempt)  # its own only
 
 
 def _assemble_study(job: Job, children: list[Job], results: list[dict], out_dir: Path) -> dict:
@@ -527,7 +638,7 @@ def assemble_claimed_parent(store: JobStore, job: Job, artifacts_dir: Path, work
             finish("failed", error=internal_problem(f"{job.kind.capitalize()} failed", exc))
             return "failed"
         finally:
-            artifacts.remove_attempts(artifacts_dir, job.id)
+            artifacts.remove_attempt(artifacts_dir, job.id, job.attempt)  # its own only (stale ones: retention)
 
 
 assemble_claimed_study = assemble_claimed_parent  # its former name (a study is one kind of parent)

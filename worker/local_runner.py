@@ -2,7 +2,9 @@
 
 The store is the durable queue (queued rows survive any restart). A supervisor spawns N
 worker processes (spawn start method: no state inherited from the API process), each
-claiming the oldest queued job with a lease and running it with the one job driver;
+claiming the next queued job with a lease (the store's fair choice across tenants,
+JobStore.claim_next: the tenant with the fewest running jobs, then the one served least
+recently, and its oldest job) and running it with the one job driver;
 the supervisor replaces a process that dies and runs the reconciler that re-queues jobs
 whose lease expired (a worker killed mid-job), so no job stays `running` forever. A thread
 of the supervisor delivers the webhooks of ended jobs (service.webhooks).
@@ -20,13 +22,16 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
+import os
 import signal
 import threading
 import time
 
+from service import disk
 from service.keys_cli import store_for
 from service.settings import Settings
 
+from . import process
 from .process import warm_up, worker_id
 
 log = logging.getLogger(__name__)
@@ -66,6 +71,9 @@ def worker_loop(settings_values: dict, stop) -> None:
 
     log.info("local worker %s ready", me)
     while not shutting_down():
+        if disk.below_floor(settings.resolved_artifacts_dir, settings.min_free_disk_bytes) is not None:
+            time.sleep(settings.poll_interval_s)  # a full results disk: the queued jobs wait, none fails on it
+            continue
         job = store.claim_next(me, settings.lease_s, settings.max_attempts)
         if job is None:
             time.sleep(settings.poll_interval_s)
@@ -76,8 +84,14 @@ def worker_loop(settings_values: dict, stop) -> None:
                             checkpoint_interval_s=settings.checkpoint_interval_s,
                             shutdown=shutting_down, hand_back_s=hand_back_s(settings.shutdown_grace_s))
         log.info("job %s attempt %d ended %s", job.id, job.attempt, state)
+        if process.recycle_requested():  # the supervisor starts a fresh process in its place
+            break
     store.close()
     log.info("local worker %s stopped", me)
+    if process.recycle_requested():
+        # No interpreter teardown: HDF5's finalisers in a process whose write failed crash (SIGSEGV).
+        logging.shutdown()
+        os._exit(0)
 
 
 def reconcile_once(store, settings: Settings, me: str) -> None:

@@ -9,6 +9,8 @@ place atomically. Until then it carries a temporary name: no reader sees a half 
 
 A stream pickles as its path and frame counts (checkpoints): unpickling reopens the file
 and drops the frames written after the checkpoint, which the resumed run writes again.
+Inside `reopened_at(path)` (a job's next attempt) it goes on in a copy at `path` instead,
+never in the file an earlier attempt wrote and may still hold.
 
 The file is created when first used (the first frame, on the observers' thread), and h5py
 (about 30 ms to import) is imported then: a run's own thread does not wait for either
@@ -17,7 +19,10 @@ before its first step.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import os
+import shutil
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -165,24 +170,69 @@ class FrameStream:
         return {"path": str(self.path), "counts": dict(self.counts)}
 
     def __setstate__(self, state: dict) -> None:
-        self.path = Path(state["path"])
+        recorded = Path(state["path"])
+        target = _REOPEN_AT.get()
+        self.path = recorded if target is None else Path(target)
         self.counts = dict(state["counts"])
         import h5py
 
+        if self.path != recorded:  # another attempt's file: go on in a copy of it (reopened_at)
+            _copy(recorded, self.path)
         self.file = h5py.File(self.path, "r+")  # raises if gone or torn: the checkpoint is void
-        self._truncate()
+        try:
+            self._truncate()
+        except BaseException:
+            self.close()
+            raise
 
     def _truncate(self) -> None:
-        """Drop frames written after the checkpoint this stream was restored from."""
+        """Drop frames written after the checkpoint this stream was restored from; a file
+        with fewer frames than the checkpoint counted is no continuation of it (raises)."""
         from runout.writers.h5md import FIELD_GRIDS, PARTICLE_SERIES
+
+        def cut(dataset, count: int) -> None:
+            if dataset.shape[0] < count:
+                raise ValueError(f"{self.path}: {dataset.name} has {dataset.shape[0]} frames, "
+                                 f"the checkpoint counted {count}")
+            dataset.resize(count, axis=0)
 
         if "fields" in self.file:
             group = self.file["fields"]
             for name in ("time_s", *FIELD_GRIDS):
-                group[name].resize(self.counts["fields"], axis=0)
+                cut(group[name], self.counts["fields"])
         if "particles/all" in self.file:
             particles = self.file["particles/all"]
             for name in PARTICLE_SERIES:
-                particles[name]["value"].resize(self.counts["particles"], axis=0)
+                cut(particles[name]["value"], self.counts["particles"])
             for axis in ("time", "step"):
-                particles["position"][axis].resize(self.counts["particles"], axis=0)
+                cut(particles["position"][axis], self.counts["particles"])
+
+
+# Where streams unpickled inside `reopened_at` go on (None: the path they were pickled with).
+_REOPEN_AT: contextvars.ContextVar[Path | None] = contextvars.ContextVar("frames_reopen_at", default=None)
+
+
+@contextlib.contextmanager
+def reopened_at(path: str | os.PathLike):
+    """Streams unpickled inside this block go on in `path`: a copy of the file they were
+    pickled with (what the previous attempt of a job wrote), made when it is another file,
+    so that the attempt that resumes never opens, locks or changes a file an earlier attempt
+    may still hold (one that stalled past its lease and woke up). A stream is resumed by
+    one attempt at a time, so one path serves every stream a checkpoint holds (one: the
+    main run's)."""
+    token = _REOPEN_AT.set(Path(path))
+    try:
+        yield
+    finally:
+        _REOPEN_AT.reset(token)
+
+
+def _copy(source: Path, target: Path) -> None:
+    """`source`'s bytes at `target`, complete or not at all (plain reads: an HDF5 lock on
+    `source`, advisory, does not stand in the way)."""
+    partial = target.with_name(target.name + ".copying")
+    try:
+        shutil.copyfile(source, partial)
+        os.replace(partial, target)
+    finally:
+        partial.unlink(missing_ok=True)

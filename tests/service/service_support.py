@@ -330,7 +330,7 @@ def kill_mid_run_and_watch(service, seed: int, running_timeout_s: float) -> dict
         with service.client() as client:
             job = client.submit(medium_request(end_time_s=2.0, seed=seed))
 
-            checkpoint = service.data_dir / "artifacts" / f"{job['id']}.checkpoint"
+            checkpoint = service.data_dir / "artifacts" / f"{job['id']}.checkpoint-1"  # attempt 1's
 
             def running():
                 row = store.get_job(job["id"])

@@ -100,3 +100,18 @@ def test_the_image_owns_its_volumes_and_compiles_the_kernels_at_build():
         assert mount in created and mount in owned, mount
     assert "warm_up(all_variants=True)" in text and text.index("USER runout") < text.index("warm_up(")
     assert "RUNOUT_CACHE_DIR=/var/cache/runout" in text and "/var/cache/runout" in owned
+
+
+def test_compose_keeps_credentials_out_and_checks_and_restarts_its_services():
+    text = COMPOSE.read_text()
+    doc = compose()
+    assert "POSTGRES_PASSWORD: runout" not in text and ":runout@" not in text  # no password in the file
+    assert "${RUNOUT_DB_PASSWORD:?" in doc["services"]["postgres"]["environment"]["POSTGRES_PASSWORD"]
+    example = (REPO / ".env.example").read_text()
+    assert "RUNOUT_DB_PASSWORD=" in example and ".env" in (REPO / ".gitignore").read_text().split()
+    for name in ("api", "worker"):
+        service = doc["services"][name]
+        assert service["restart"] == "unless-stopped" and service["healthcheck"]["test"], name
+    assert "/readyz" in " ".join(doc["services"]["api"]["healthcheck"]["test"])
+    assert "inspect ping" in " ".join(doc["services"]["worker"]["healthcheck"]["test"])
+    assert "docker compose exec api runout keys create" in text

@@ -198,7 +198,7 @@ def test_a_sweep_whose_worker_is_killed_mid_run_still_ends_once(embedded):
     store = service.store()
     try:
         first = sweep["jobs"][0]["id"]
-        checkpoint = service.data_dir / "artifacts" / f"{first}.checkpoint"
+        checkpoint = service.data_dir / "artifacts" / f"{first}.checkpoint-1"  # attempt 1's
         row = wait_until(lambda: (r := store.get_job(first)).state == "running" and checkpoint.exists() and r,
                          120, 0.05, what="a point run checkpointed")
         os.kill(lease_pid(row.lease_owner), signal.SIGKILL)

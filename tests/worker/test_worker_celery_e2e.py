@@ -41,7 +41,7 @@ def test_readiness_checks_the_broker(service):
     import httpx
 
     ready = httpx.get(f"{service.url}/readyz").json()
-    assert ready["checks"] == {"store": "ok", "broker": "ok", "queue": "celery"}
+    assert ready["checks"] == {"store": "ok", "broker": "ok", "disk": "ok", "queue": "celery"}
 
 
 def test_submit_watch_and_download_through_celery(service, tmp_path):

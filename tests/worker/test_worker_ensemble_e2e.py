@@ -53,8 +53,8 @@ def test_the_runs_spread_over_the_workers_and_gather_into_the_sequential_result(
     finally:
         store.close()
     root = service.data_dir / "artifacts"
-    assert not any(artifacts.outcome_path(root, c.id).exists() for c in children)
-    assert not artifacts.frames_path(root, job["id"]).exists()
+    assert not any(any(root.glob(f"{c.id}.outcome*")) for c in children)  # of every attempt
+    assert not any(root.glob(f"{job['id']}.frames*"))
     assert (artifacts.job_dir(root, job["id"]) / "result.h5").is_file()
 
 
@@ -90,14 +90,17 @@ def test_a_worker_killed_in_a_run_of_the_family_is_replaced_and_the_family_gathe
 
     from service_support import lease_pid, medium_request
 
-    body = medium_request(end_time_s=1.5)
-    body["run"]["seeds"] = [2]
+    # Seeds no other test of the module settles (a settled column from the cache would leave
+    # only the collapse, over before its first checkpoint on a fast host), and a collapse long
+    # enough to checkpoint at RUNOUT_CHECKPOINT_INTERVAL_S (0.3 s) whatever the host's speed.
+    body = medium_request(end_time_s=3.0, seed=31)
+    body["run"]["seeds"] = [32]
     store = service.store()
     try:
         with service.client() as client:
             job = client.submit(body)
             main_run = job["runs"][0]["id"]
-            checkpoint = service.data_dir / "artifacts" / f"{main_run}.checkpoint"
+            checkpoint = service.data_dir / "artifacts" / f"{main_run}.checkpoint-1"  # attempt 1's
 
             def checkpointed():
                 row = store.get_job(main_run)

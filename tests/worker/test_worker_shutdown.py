@@ -127,7 +127,7 @@ def test_a_stop_signal_hands_the_running_job_back_and_leaves_no_process(tmp_path
             stopped = stop_mid_run(service, client, sig, group=group)
             assert stopped["exit_status"] == status, service.log_tail()
             row = stopped["row"]
-            checkpoint = service.data_dir / "artifacts" / f"{row.id}.checkpoint"
+            checkpoint = service.data_dir / "artifacts" / f"{row.id}.checkpoint-1"  # attempt 1's
             assert (row.state, row.attempt, row.lease_owner) == ("queued", 0, None), row
             assert checkpoint.exists(), service.log_tail()
             assert "handed back to the queue (checkpoint written)" in service.log.read_text()
