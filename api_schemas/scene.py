@@ -14,7 +14,8 @@ from typing import Annotated, Any, ClassVar, Literal, Union
 
 import numpy as np
 
-from pydantic import ConfigDict, Field, ValidationError, ValidatorFunctionWrapHandler, field_validator, model_validator
+from pydantic import (ConfigDict, Field, SerializerFunctionWrapHandler, StringConstraints, ValidationError,
+                      ValidatorFunctionWrapHandler, field_validator, model_serializer, model_validator)
 
 from . import limits as L
 from .base import RequestModel
@@ -49,9 +50,22 @@ class Channel(RequestModel):
 
 
 class Material(RequestModel):
-    """Particle material."""
+    """Particle material. The service also takes `{"ref": "<material card id>", ...}` here
+    (docs/service.md, "Material cards"): it fills the card's values in before validating and
+    records the card in `card`, which the engine ignores."""
 
     density_kg_m3: float = L.bounded(L.DENSITY_KG_M3, "Particle (solid) density, kg/m^3.")
+    card: "MaterialCardRecord | None" = Field(
+        None, description="The material card this material came from, as it was when the request was "
+        "submitted (written by the service for `ref`; informational: the engine reads only the scene's values).")
+
+    @model_serializer(mode="wrap")
+    def _card_only_when_set(self, handler: SerializerFunctionWrapHandler):  # noqa: ANN202 (the schema stays the model's)
+        """No `card` key without a card, so a request without one dumps (and hashes) as before."""
+        data = handler(self)
+        if self.card is None:
+            data.pop("card", None)
+        return data
 
 
 def _kind_required(schema: dict) -> None:
@@ -280,6 +294,14 @@ PSD_KINDS = ("monodisperse", "table", "lognormal", "rosin_rammler")
 Psd = Annotated[Union[MonodispersePsd, TablePsd, LognormalPsd, RosinRammlerPsd], Field(discriminator="kind")]
 
 
+def psd_json_paths(cls, value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
+    """A PSD's errors at the request's own paths (the union's tag left out of `loc`)."""
+    try:
+        return handler(value)
+    except ValidationError as error:
+        raise without_union_tag(error, set(PSD_KINDS)) from None
+
+
 class Particles(RequestModel):
     """The particle size distribution and how many particles: exactly one of `count` and
     `total_mass_kg` (the latter keeps the mass of a monodisperse column when a
@@ -293,13 +315,7 @@ class Particles(RequestModel):
         L.TOTAL_MASS_KG, "Total particle mass, kg; the count follows from the PSD's mean "
         f"particle mass and must lie in {L.PARTICLE_COUNT.text()}.", None)
 
-    @field_validator("psd", mode="wrap")
-    @classmethod
-    def _json_paths(cls, value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
-        try:
-            return handler(value)
-        except ValidationError as error:
-            raise without_union_tag(error, set(PSD_KINDS)) from None
+    _json_paths = field_validator("psd", mode="wrap")(psd_json_paths)
 
     @model_validator(mode="after")
     def _count_or_mass(self) -> Particles:
@@ -435,6 +451,66 @@ class Contact(ContactLaw):
 
     walls: ContactLaw | None = Field(
         None, description="Particle-wall law; null = walls use the particle-particle law.")
+
+
+class MaterialCardContent(RequestModel):
+    """What a material card holds: the values a request's `scene.material` (density),
+    `scene.particles.psd` and `scene.contact` (with `walls`) take, validated by the same models."""
+
+    density_kg_m3: float = L.bounded(L.DENSITY_KG_M3, "Particle (solid) density, kg/m^3.")
+    psd: Psd | None = Field(None, description="The particle size distribution; fills scene.particles.psd "
+                            "where a request gives none.")
+    contact: Contact | None = Field(None, description="The contact law (walls included); fills scene.contact "
+                                    "where a request gives none, block by block (normal, tangential, rolling, "
+                                    "torsion, walls).")
+
+    _json_paths = field_validator("psd", mode="wrap")(psd_json_paths)
+
+
+IntervalPath = Annotated[str, StringConstraints(min_length=1, max_length=100, pattern=r"^[a-z_][a-z0-9_]*(\.[a-z0-9_]+)*$")]
+CardId = Annotated[str, StringConstraints(min_length=36, max_length=36,
+                                          pattern=r"^[0-9a-f]{8}-[0-9a-f]{4}-4[0-9a-f]{3}-[89ab][0-9a-f]{3}-[0-9a-f]{12}$")]
+Interval = Annotated[list[float], Field(min_length=2, max_length=2)]
+
+
+class MaterialProvenance(RequestModel):
+    """Where a material card's values came from."""
+
+    cross_field_rules = ("calibration_id only with source \"calibration\"",
+                         "each interval is [lo, hi] with lo <= hi")
+
+    source: Literal["manual", "calibration"] = Field(
+        description='"manual": entered by hand; "calibration": estimated by a calibration (calibration_id).')
+    calibration_id: CardId | None = Field(None, description="The calibration that estimated the values.")
+    intervals: dict[IntervalPath, Interval] | None = Field(
+        None, max_length=16, description="Credible (or stated) intervals of calibrated values: a dotted path "
+        'of the card\'s content (e.g. "contact.tangential.friction") -> [lo, hi].')
+
+    @model_validator(mode="after")
+    def _consistent(self) -> MaterialProvenance:
+        problems = []
+        if self.calibration_id is not None and self.source != "calibration":
+            problems.append(Problem(("calibration_id",), "unused_parameter",
+                                    'provenance.calibration_id only goes with provenance.source "calibration"',
+                                    self.calibration_id))
+        problems += [Problem(("intervals", path), "interval", f"provenance.intervals[{path!r}] = [{lo:g}, {hi:g}]: "
+                             "lo must be at most hi", [lo, hi])
+                     for path, (lo, hi) in (self.intervals or {}).items() if lo > hi]
+        raise_problems("MaterialProvenance", problems)
+        return self
+
+
+class MaterialCardRecord(RequestModel):
+    """A material card as a request records it (`scene.material.card`): its id and name, its
+    content and provenance as they were when the request was submitted."""
+
+    id: CardId = Field(description="The card's id (GET /v1/materials/{material_id}, while it exists).")
+    name: str = Field(min_length=1, max_length=100, description="The card's name.")
+    content: MaterialCardContent
+    provenance: MaterialProvenance
+
+
+Material.model_rebuild()
 
 
 class Scene(RequestModel):

@@ -1,4 +1,4 @@
-"""The service verbs of `runout`: serve, worker, submit, keys (registered by runout.cli).
+"""The service verbs of `runout`: serve, worker, submit, materials, keys (registered by runout.cli).
 
 `runout serve` is the embedded default: the API plus local worker processes over one
 SQLite job store, no Redis, no Docker; setting RUNOUT_BROKER_URL switches the queue to
@@ -155,6 +155,50 @@ def cmd_submit(args) -> int:
                 progress.close()
 
 
+def cmd_materials(args) -> int:
+    """`runout materials create FILE|-`, `list`, `show ID`, `delete ID` (service.materials)."""
+    import httpx
+
+    from runout.cli_common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, print_json
+    from runout.client import RunoutError
+
+    with _client(args) as client:
+        try:
+            if args.materials_command == "create":
+                try:
+                    text = sys.stdin.read() if args.file == "-" else open(args.file, encoding="utf-8").read()
+                    card = json.loads(text)
+                except (OSError, ValueError) as exc:
+                    print(f"runout: error: cannot read the card {args.file!r}: {exc}", file=sys.stderr)
+                    return EXIT_BAD_INPUT
+                if not isinstance(card, dict):
+                    print("runout: error: a material card is a JSON object", file=sys.stderr)
+                    return EXIT_BAD_INPUT
+                labels = dict(args.label) if args.label else None
+                made = client.create_material(card, idempotency_key=args.idempotency_key, labels=labels)
+                print_json(made) if args.json else print(made["id"])
+            elif args.materials_command == "list":
+                cards = list(client.iter_materials(labels=dict(args.label) if args.label else None))
+                if args.json:
+                    print_json({"items": cards})
+                for card in [] if args.json else cards:
+                    print(f"{card['id']}  {card['created_at']}  {card['content']['density_kg_m3']:g} kg/m3  "
+                          f"{card['provenance']['source']:11s} {card['name']}")
+            elif args.materials_command == "show":
+                print_json(client.get_material(args.id))
+            else:
+                client.delete_material(args.id)
+                print(f"deleted {args.id}")
+            return EXIT_OK
+        except httpx.TransportError as exc:
+            return _unreachable(args.url, exc)
+        except RunoutError as exc:
+            print(f"runout: error: {exc}", file=sys.stderr)
+            for error in exc.errors:
+                print(f"  {error.get('field')}: {error.get('message')}", file=sys.stderr)
+            return EXIT_BAD_INPUT if exc.status in (400, 404, 413, 422) else EXIT_FAILED
+
+
 def cmd_keys(args) -> int:
     from service import keys_cli
 
@@ -230,6 +274,30 @@ def add_service_commands(subparsers, command=None) -> None:
                         help="a webhook: the service POSTs the signed job resource here once the job has ended "
                              "(the request's notify.url)")
     submit.set_defaults(func=cmd_submit)
+
+    materials = command("materials", "material cards of a running service: create, list, show, delete",
+                        "Material cards (POST /v1/materials): a named density, PSD and contact law that a "
+                        "scene names with \"material\": {\"ref\": \"<id>\"} (inline values win).")
+    materials_sub = materials.add_subparsers(dest="materials_command", required=True, metavar="ACTION")
+    m_create = materials_sub.add_parser("create", help="store a card from a JSON file (- for stdin); prints its id")
+    m_create.add_argument("file", metavar="FILE", help="the card: {name, density_kg_m3, psd, contact, provenance}")
+    m_create.add_argument("--idempotency-key", metavar="TEXT", help="repeat safely: the same key, the same card")
+    m_create.add_argument("--label", action="append", type=parse_label, metavar="KEY=VALUE",
+                          help="a label of the card (repeatable)")
+    m_create.add_argument("--json", action="store_true", help="print the card resource instead of its id")
+    m_list = materials_sub.add_parser("list", help="the caller's cards, newest first (id, created, density, source, name)")
+    m_list.add_argument("--label", action="append", type=parse_label, metavar="KEY=VALUE",
+                        help="only cards with this label (repeatable)")
+    m_list.add_argument("--json", action="store_true", help="print {\"items\": [card, ...]}")
+    m_show = materials_sub.add_parser("show", help="one card as JSON")
+    m_show.add_argument("id", metavar="ID", help="the card's id (as `create` and `list` print it)")
+    m_delete = materials_sub.add_parser("delete", help="delete a card (jobs that named it keep its content)")
+    m_delete.add_argument("id", metavar="ID", help="the card's id")
+    for sub in (m_create, m_list, m_show, m_delete):
+        sub.add_argument("--url", default=os.environ.get("RUNOUT_URL", DEFAULT_URL),
+                         help="the service (default $RUNOUT_URL, else %(default)s)")
+        sub.add_argument("--api-key", metavar="KEY", help="default: $RUNOUT_API_KEY, else the local key file")
+    materials.set_defaults(func=cmd_materials)
 
     keys = command("keys", "manage API keys and webhook secrets")
     keys_sub = keys.add_subparsers(dest="keys_command", required=True, metavar="ACTION")

@@ -12,7 +12,8 @@ with RunoutClient("http://127.0.0.1:8000", api_key) as client:
 ```
 Studies and sweeps have the same calls with `study` or `sweep` in their names
 (submit_study, get_study, list_studies, wait_study, study_result, download_study_h5, ...;
-submit_sweep, ..., download_sweep_plot). Every non-2xx answer raises a
+submit_sweep, ..., download_sweep_plot). Material cards: create_material, get_material, list_materials, iter_materials,
+delete_material. Every non-2xx answer raises a
 RunoutError subclass carrying the problem+json body. `verify_webhook_signature` checks
 the `X-Runout-Signature` of a webhook the service sent (`notify.url`).
 """
@@ -284,6 +285,37 @@ class RunoutClient:
         return self._delete(f"/v1/simulations/{job_id}")
 
     delete = cancel
+
+    # -- material cards ----------------------------------------------------------------
+    def create_material(self, card: Any, idempotency_key: str | None = None, *,
+                        labels: Mapping[str, str] | None = None) -> dict:
+        """Store a material card (a MaterialCardRequest or its JSON dict: name, density_kg_m3,
+        psd, contact, provenance, labels); the card resource. A request names it with
+        `scene.material = {"ref": card["id"]}`."""
+        body = dict(card.model_dump(mode="json", exclude_none=True) if hasattr(card, "model_dump") else card)
+        if labels is not None:
+            body["labels"] = dict(labels)
+        headers = {"Idempotency-Key": idempotency_key} if idempotency_key else {}
+        return self._json("POST", "/v1/materials", json=body, headers=headers)
+
+    def get_material(self, material_id: str) -> dict:
+        return self._json("GET", f"/v1/materials/{material_id}")
+
+    def list_materials(self, limit: int = 20, cursor: str | None = None, *,
+                       labels: Mapping[str, str] | None = None,
+                       created_after: float | str | datetime | None = None,
+                       created_before: float | str | datetime | None = None) -> dict:
+        """One page `{items, next_cursor, links}` of the caller's cards, newest first."""
+        return self._json("GET", "/v1/materials",
+                          params=_list_params(None, limit, cursor, labels, created_after, created_before))
+
+    def iter_materials(self, *, page_size: int = 100, **filters) -> Iterator[dict]:
+        """Every card that list_materials' filters select, page after page."""
+        return self._pages(self.list_materials, {"limit": page_size, **filters})
+
+    def delete_material(self, material_id: str) -> None:
+        """DELETE the card (jobs that named it keep its content)."""
+        self._delete(f"/v1/materials/{material_id}")
 
     # -- studies -----------------------------------------------------------------------
     submit_study = _submitter("studies", "Queue a study (a StudyRequest or its JSON dict); the study resource.")

@@ -79,7 +79,9 @@ def key(request, the_plan, seed: int, *, threaded: bool = False) -> str:
     """The content address of a settled column: everything settling depends on, the kernel
     included (the threaded one's packing differs from the serial one's at rounding level),
     and the scope (`use_scope`) when one is set."""
-    inputs = {"scene": request.scene.model_dump(mode="json"), "settling": request.run.settling.model_dump(mode="json"),
+    scene = request.scene.model_dump(mode="json")
+    scene["material"].pop("card", None)  # a material card's record is informational (service.materials)
+    inputs = {"scene": scene, "settling": request.run.settling.model_dump(mode="json"),
               "seed": int(seed), "dt_s": float(the_plan.dt_s).hex(), "count": int(the_plan.particle_count),
               "engine": engine_fingerprint()}
     if threaded:  # the serial kernel's addresses stay as they were

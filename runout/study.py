@@ -416,7 +416,9 @@ def scene_fingerprint(request) -> str:
     """
     import hashlib
 
-    key = {"scene": request.scene.model_dump(mode="json"),
+    scene = request.scene.model_dump(mode="json")
+    scene["material"].pop("card", None)  # a material card's record is informational (service.materials)
+    key = {"scene": scene,
            "end_time_s": request.run.end_time_s,
            "settling": request.run.settling.model_dump(mode="json"),
            "mass_fraction": request.observables.runout.mass_fraction}

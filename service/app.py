@@ -20,6 +20,7 @@ from .calibrations import router as calibrations_router
 from .dispatch import dispatcher_for
 from .keys_cli import store_for
 from .limits import BodySizeLimit
+from .materials import router as materials_router
 from .openapi import install as install_openapi
 from .problems import ProblemException, install_handlers, problem_response
 from .settings import Settings, get_settings
@@ -114,6 +115,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(sweeps_router)
     app.include_router(calibrations_router)
     app.include_router(predictions_router)
+    app.include_router(materials_router)
     app.include_router(presets_router)
     app.include_router(health_router)
     app.include_router(ui_router)

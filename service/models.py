@@ -250,6 +250,26 @@ CalibrationList = _page(CalibrationResource, "CalibrationList")
 PredictionList = _page(PredictionResource, "PredictionList")
 
 
+class MaterialResource(_Closed):
+    """A material card (service.materials): its content is what a request's `scene.material`,
+    `scene.particles.psd` and `scene.contact` take (api_schemas.materials)."""
+
+    id: str = Field(json_schema_extra={"format": "uuid"})
+    name: str
+    content: dict[str, Any] = Field(description="density_kg_m3, and psd and contact when the card has them.")
+    provenance: dict[str, Any] = Field(description='{"source": "manual" | "calibration", "calibration_id"?, '
+                                       '"intervals"?: {path: [lo, hi]}}.')
+    labels: dict[str, str]
+    created_at: str = Field(json_schema_extra={"format": "date-time"})
+    links: SelfLink
+
+
+class MaterialList(_Closed):
+    items: list[MaterialResource]
+    next_cursor: str | None = Field(description="Pass as `cursor` for the next page; null on the last.")
+    links: PageLinks
+
+
 class PresetItem(_Closed):
     name: str
     description: str | None

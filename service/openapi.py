@@ -29,7 +29,7 @@ _COMPONENTS = (models.Problem, models.JobResource, models.JobList, models.StudyR
                models.PresetList, models.Health, models.Readiness, RunResult, StudyResult,
                models.SweepResource, models.SweepList, SweepResult, models.CalibrationResource,
                models.CalibrationList, CalibrationResult, models.PredictionResource, models.PredictionList,
-               PredictionResult)
+               PredictionResult, models.MaterialResource, models.MaterialList)
 
 
 def _ref(model) -> dict:
@@ -114,6 +114,7 @@ def _delete(resource, kind: str) -> dict:
 
 SIM, STUDY, SWEEP = "/v1/simulations", "/v1/studies", "/v1/sweeps"
 CALIBRATION, PREDICTION = "/v1/calibrations", "/v1/predictions"
+MATERIALS = "/v1/materials"
 
 
 def _parent_routes(collection: str, kind: str, plural: str, resource, listing, result, plot: str, *,
@@ -157,6 +158,18 @@ ROUTES: dict[tuple[str, str], dict] = {
         "409": problem(409, "the calibration has not succeeded (yet)")},
     **_parent_routes(PREDICTION, "prediction", "predictions", models.PredictionResource, models.PredictionList,
                      PredictionResult, "the prediction plot", h5=False, post=False),
+    ("post", MATERIALS): {
+        "201": ok("created (or, with a repeated Idempotency-Key, replayed): the card", _ref(models.MaterialResource),
+                  headers={"Location": _header("Path of the card"), "Idempotent-Replayed": REPLAYED}),
+        **{str(s): problem(s, "invalid card, Idempotency-Key reused, or the tenant's card limit reached"
+                           if s == 422 else None) for s in (400, 401, 413, 415, 422)},
+        "507": problem(507, headers={"Retry-After": RETRY_AFTER})},
+    ("get", MATERIALS): _read("the caller's material cards, newest first, one page", _ref(models.MaterialList),
+                              listing=True),
+    ("get", MATERIALS + "/{material_id}"): _read("the material card", _ref(models.MaterialResource)),
+    ("delete", MATERIALS + "/{material_id}"): {
+        "204": {"description": "removed; the jobs that named it keep its content (scene.material.card)"},
+        **{str(s): problem(s) for s in READ}},
     ("get", "/v1/presets"): _read("the built-in scenes", _ref(models.PresetList), listing=True),
     ("get", "/v1/presets/{name}"): _read("the preset as a request body",
                                          {"$ref": REF.format(model="SimulationRequest")}),
@@ -236,7 +249,22 @@ def build_openapi(app: FastAPI) -> dict:
                 elif parameter["in"] == "query" and parameter["name"] in LIST_FILTERS:
                     parameter["schema"] = LIST_FILTERS[parameter["name"]]
     _links(doc)
+    _material_ref(schemas)
     return doc
+
+
+def _material_ref(schemas: dict) -> None:
+    """`scene.material` of a submission may name a material card (service.materials): `ref`
+    in the schema, with density_kg_m3 then optional (the card has it)."""
+    material = schemas.get("Material")
+    if material is None:
+        return
+    material["properties"]["ref"] = {
+        "type": "string", "format": "uuid", "description": "A material card of the caller (POST /v1/materials): "
+        "its density, PSD and contact law fill the scene where it leaves them out (inline values win); the "
+        "stored request has them filled in and the card recorded in `card`. Unknown or someone else's: 422."}
+    material.pop("required", None)
+    material["anyOf"] = [{"required": ["density_kg_m3"]}, {"required": ["ref"]}]
 
 
 def install(app: FastAPI) -> None:

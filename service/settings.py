@@ -66,6 +66,8 @@ class Settings(BaseSettings):
     max_active_runs_per_tenant: int = Field(
         1000, ge=1, description="Queued + running runs per tenant, child runs of studies, sweeps and ensembles "
         "counted one by one (429 beyond).")
+    max_materials_per_tenant: int = Field(
+        1000, ge=1, description="Material cards a tenant may hold (POST /v1/materials: 422 beyond).")
     max_body_bytes: int = Field(1_000_000, ge=1024, description="Request body size limit (413 beyond).")
     max_output_bytes: int = Field(
         8 * 2**30, ge=1, description="Estimated bytes a job stores (result.h5 uncompressed, ParaView, plots).")

@@ -112,6 +112,28 @@ class Job:
 
 
 @dataclass(frozen=True)
+class MaterialCard:
+    """One row of the materials table (a material card, service.materials): `body` is the
+    POST body as validated (name, content, provenance, labels), kept for idempotency."""
+
+    id: str
+    tenant: str
+    name: str
+    body: dict
+    created_at: float
+    labels: dict | None = None
+    idempotency_key: str | None = None
+
+
+class TooManyMaterials(Exception):
+    """The tenant already holds its limit of material cards."""
+
+    def __init__(self, held: int, limit: int):
+        super().__init__(f"{held} material cards, limit {limit}")
+        self.held, self.limit = held, limit
+
+
+@dataclass(frozen=True)
 class Heartbeat:
     """Answer to a lease renewal: still ours, and whether a cancel was asked for."""
 
@@ -373,6 +395,29 @@ class JobStore(abc.ABC):
     @abc.abstractmethod
     def record_delivery(self, job_id: str, notify: dict, state: str, next_at: float | None) -> bool:
         """Store an attempt's outcome: `notify` (the status block), pending/delivered/failed."""
+
+    # -- material cards (service.materials) --------------------------------------------
+    def create_material(self, tenant: str, name: str, body: dict, *, labels: dict | None = None,
+                        idempotency_key: str | None = None, max_cards: int | None = None,
+                        now: float | None = None) -> tuple[MaterialCard, bool]:
+        """Store a card; (existing card, False) on a repeated idempotency key (the tenant's).
+        Raises IdempotencyConflict (same key, another body; its `job` is the first card) and
+        TooManyMaterials (the tenant holds max_cards already)."""
+        raise NotImplementedError
+
+    def get_material(self, card_id: str, tenant: str) -> MaterialCard | None:
+        """The tenant's card, or None (unknown or someone else's)."""
+        raise NotImplementedError
+
+    def list_materials(self, tenant: str, *, limit: int = 20, before: tuple[float, str] | None = None,
+                       labels: dict | None = None, created_after: float | None = None,
+                       created_before: float | None = None) -> list[MaterialCard]:
+        """The tenant's cards, newest first, filtered as list_jobs filters."""
+        raise NotImplementedError
+
+    def delete_material(self, card_id: str, tenant: str) -> bool:
+        """Remove the tenant's card; False when there was none."""
+        raise NotImplementedError
 
     # -- API keys ----------------------------------------------------------------------
     @abc.abstractmethod

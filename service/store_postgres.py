@@ -82,7 +82,18 @@ CREATE TABLE IF NOT EXISTS webhook_secrets (
     tenant TEXT PRIMARY KEY,
     secret TEXT NOT NULL,
     created_at DOUBLE PRECISION NOT NULL
-)
+);
+CREATE TABLE IF NOT EXISTS materials (
+    id TEXT PRIMARY KEY,
+    tenant TEXT NOT NULL,
+    name TEXT NOT NULL,
+    body JSONB NOT NULL,
+    created_at DOUBLE PRECISION NOT NULL,
+    labels JSONB,
+    idempotency_key TEXT,
+    UNIQUE (tenant, idempotency_key)
+);
+CREATE INDEX IF NOT EXISTS materials_tenant_created ON materials (tenant, created_at DESC, id DESC)
 """.replace("KIND_CHECK", kind_check_sql())
 
 

@@ -19,7 +19,7 @@ from .store import (
     ACTIVE_STATES, FINAL_STATES, JOB_COLUMNS, ApiKey, Heartbeat, IdempotencyConflict, Job,
     JobStore, ReconcileReport, TooManyActiveJobs, TooManyActiveRuns, lost_problem, new_job_id, row_to_job,
 )
-from .store import STORING_STATES, StorageQuotaExceeded, kind_check_sql, output_bytes
+from .store import STORING_STATES, MaterialCard, StorageQuotaExceeded, TooManyMaterials, kind_check_sql, output_bytes
 
 _ACTIVE = "(" + ", ".join(f"'{s}'" for s in ACTIVE_STATES) + ")"
 
@@ -235,18 +235,7 @@ class SqlJobStore(JobStore):
         if parent_id is not None:
             where.append("parent_id = %(parent_id)s")
             params["parent_id"] = parent_id
-        for i, (key, value) in enumerate(sorted((labels or {}).items())):
-            where.append(self._label_equals(f"lk{i}", f"lv{i}"))
-            params[f"lk{i}"], params[f"lv{i}"] = self._label_key(key), value
-        if created_after is not None:
-            where.append("created_at >= %(created_after)s")
-            params["created_after"] = float(created_after)
-        if created_before is not None:
-            where.append("created_at < %(created_before)s")
-            params["created_before"] = float(created_before)
-        if before is not None:
-            where.append("(created_at < %(b_time)s OR (created_at = %(b_time)s AND id < %(b_id)s))")
-            params["b_time"], params["b_id"] = before
+        self._page_filters(where, params, labels, created_after, created_before, before)
         sql = (f"SELECT * FROM jobs WHERE {' AND '.join(where)} "
                "ORDER BY created_at DESC, id DESC LIMIT %(limit)s")
         return self._jobs(sql, params)
@@ -450,6 +439,67 @@ class SqlJobStore(JobStore):
         requeued = self._query(
             f"UPDATE jobs SET state = 'queued', {cleared} WHERE {expired} RETURNING id", params)
         return ReconcileReport(requeued=_ids(requeued), failed=_ids(failed), cancelled=_ids(cancelled))
+
+    # -- material cards ----------------------------------------------------------------
+    def _card(self, row: dict) -> MaterialCard:
+        return MaterialCard(id=str(row["id"]), tenant=row["tenant"], name=row["name"],
+                            body=self._decode_json(row["body"]), created_at=row["created_at"],
+                            labels=self._decode_json(row["labels"]), idempotency_key=row["idempotency_key"])
+
+    def create_material(self, tenant, name, body, *, labels=None, idempotency_key=None, max_cards=None, now=None):
+        row = {"id": new_job_id(), "tenant": tenant, "name": name, "body": self._encode_json(body),
+               "created_at": _now(now), "labels": self._encode_json(labels or None), "key": idempotency_key}
+        with self._transaction(tenant):
+            if idempotency_key is not None:
+                first = self._query("SELECT * FROM materials WHERE tenant = %(tenant)s AND idempotency_key = %(key)s",
+                                    {"tenant": tenant, "key": idempotency_key})
+                if first:
+                    card = self._card(first[0])
+                    if canonical_json(card.body) != canonical_json(body):
+                        raise IdempotencyConflict(card)
+                    return card, False
+            if max_cards is not None:
+                held = int(self._query("SELECT COUNT(*) AS n FROM materials WHERE tenant = %(tenant)s",
+                                       {"tenant": tenant})[0]["n"])
+                if held >= max_cards:
+                    raise TooManyMaterials(held, max_cards)
+            rows = self._query(
+                "INSERT INTO materials (id, tenant, name, body, created_at, labels, idempotency_key) VALUES "
+                "(%(id)s, %(tenant)s, %(name)s, %(body)s, %(created_at)s, %(labels)s, %(key)s) RETURNING *", row)
+        return self._card(rows[0]), True
+
+    def get_material(self, card_id, tenant):
+        rows = self._query("SELECT * FROM materials WHERE id = %(id)s AND tenant = %(tenant)s",
+                           {"id": card_id, "tenant": tenant})
+        return self._card(rows[0]) if rows else None
+
+    def _page_filters(self, where: list[str], params: dict[str, Any], labels, created_after, created_before,
+                      before) -> None:
+        """The conditions a listing shares (jobs, cards): labels, a creation range, the cursor."""
+        for i, (key, value) in enumerate(sorted((labels or {}).items())):
+            where.append(self._label_equals(f"lk{i}", f"lv{i}"))
+            params[f"lk{i}"], params[f"lv{i}"] = self._label_key(key), value
+        if created_after is not None:
+            where.append("created_at >= %(created_after)s")
+            params["created_after"] = float(created_after)
+        if created_before is not None:
+            where.append("created_at < %(created_before)s")
+            params["created_before"] = float(created_before)
+        if before is not None:
+            where.append("(created_at < %(b_time)s OR (created_at = %(b_time)s AND id < %(b_id)s))")
+            params["b_time"], params["b_id"] = before
+
+    def list_materials(self, tenant, *, limit=20, before=None, labels=None, created_after=None, created_before=None):
+        where = ["tenant = %(tenant)s"]
+        params: dict[str, Any] = {"tenant": tenant, "limit": int(limit)}
+        self._page_filters(where, params, labels, created_after, created_before, before)
+        rows = self._query(f"SELECT * FROM materials WHERE {' AND '.join(where)} "
+                           "ORDER BY created_at DESC, id DESC LIMIT %(limit)s", params)
+        return [self._card(row) for row in rows]
+
+    def delete_material(self, card_id, tenant):
+        return bool(self._query("DELETE FROM materials WHERE id = %(id)s AND tenant = %(tenant)s RETURNING id",
+                                {"id": card_id, "tenant": tenant}))
 
     # -- webhooks ----------------------------------------------------------------------
     def set_webhook_secret(self, tenant, secret, now=None):

@@ -62,6 +62,17 @@ CREATE TABLE IF NOT EXISTS webhook_secrets (
     secret TEXT NOT NULL,
     created_at REAL NOT NULL
 );
+CREATE TABLE IF NOT EXISTS materials (
+    id TEXT PRIMARY KEY,
+    tenant TEXT NOT NULL,
+    name TEXT NOT NULL,
+    body TEXT NOT NULL,
+    created_at REAL NOT NULL,
+    labels TEXT,
+    idempotency_key TEXT,
+    UNIQUE (tenant, idempotency_key)
+);
+CREATE INDEX IF NOT EXISTS materials_tenant_created ON materials (tenant, created_at DESC, id DESC);
 """.replace("KIND_CHECK", kind_check_sql())
 
 # Indexes on columns an older store gets only from _add_missing_columns.

@@ -22,6 +22,7 @@ microseconds to milliseconds.
 
 from __future__ import annotations
 
+import functools
 import json
 from typing import Any, Callable, Coroutine
 
@@ -32,6 +33,7 @@ from starlette.concurrency import run_in_threadpool
 
 from . import disk
 from .deps import authenticate, get_tenant
+from .material_refs import resolve_material_refs
 from .problems import MAX_REPORTED_ERRORS, ProblemException, field_errors, validation_problem
 
 JSON_MEDIA_TYPE = "application/json"
@@ -139,10 +141,14 @@ def _calls(dependant) -> set:
     return {dependant.call}.union(*map(_calls, dependant.dependencies))
 
 
-def checked_body(raw: bytes, body_field, model: type[BaseModel] | None) -> Any:
-    """The parsed body, once it validates against the route's body field; else the 400 or
-    422 problem, with the first MAX_REPORTED_ERRORS errors. Runs in a worker thread."""
+def checked_body(raw: bytes, body_field, model: type[BaseModel] | None,
+                 rewrite: Callable[[Any], Any] | None = None) -> Any:
+    """The parsed body (after `rewrite`: material cards filled in, service.materials), once
+    it validates against the route's body field; else the 400 or 422 problem, with the
+    first MAX_REPORTED_ERRORS errors. Runs in a worker thread."""
     value = parse_json_body(raw)
+    if rewrite is not None:
+        value = rewrite(value)
     try:
         body_field._type_adapter.validate_python(value, from_attributes=True)
     except ValidationError as exc:
@@ -175,7 +181,11 @@ class StrictRoute(APIRoute):
                 raw = await request.body()
                 if raw:  # an empty body is FastAPI's "Field required" (422)
                     require_json_media_type(request)
-                    request._json = await run_in_threadpool(checked_body, raw, body_field, model)
+                    rewrite = None
+                    if needs_tenant:  # a submission may name material cards: the caller's, filled in
+                        tenant, store = authenticate(request), request.app.state.store
+                        rewrite = functools.partial(resolve_material_refs, store=store, tenant=tenant)
+                    request._json = await run_in_threadpool(checked_body, raw, body_field, model, rewrite)
             return await handler(request)
 
         return strict_handler

@@ -255,8 +255,14 @@ def test_a_job_whose_store_does_not_answer_when_its_message_arrives_is_retried_n
             first = client.submit(tiny_request(seed=41))  # the pool process opens its connection
             assert watch(client, first["id"], timeout_s=240)[-1]["state"] == "succeeded", service.log_tail()
             assert control.cancel_consumer(queue, reply=True, limit=1, timeout=10)  # its message waits for the cut
+
+            def consuming() -> bool:
+                active = control.inspect(timeout=2).active_queues() or {}
+                return any(q.get("name") == queue for queues in active.values() for q in queues)
+
+            wait_until(lambda: not consuming(), 30, 0.2, what="the worker to stop consuming")
             job = client.submit(tiny_request(seed=42))
-            assert queued_messages(broker, queue) == 1
+            wait_until(lambda: queued_messages(broker, queue) == 1, 30, 0.1, what="the job's message in the queue")
             admin.execute(f"ALTER DATABASE {name} ALLOW_CONNECTIONS false")
             admin.execute("SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = %s", (name,))
             assert control.add_consumer(queue, reply=True, limit=1, timeout=10)
