@@ -78,7 +78,7 @@ DEFAULT_PSD_LOWER_FRACTION = 0.01
 DEFAULT_PSD_UPPER_FRACTION = 0.99
 # An analytic PSD is sampled and measured as a piecewise-linear cumulative table of this many
 # segments, evenly spaced in log(d) between the truncation diameters (api_schemas.psd_moments,
-# engine.psd): the table's cumulative fractions differ from the analytic ones by at most 4e-6
+# the engine samples it as a table): the table's cumulative fractions differ from the analytic ones by at most 4e-6
 # in the PSD's own basis, and in the other basis (by mass for a PSD by number, or the reverse)
 # by at most 3e-5 (log-normal, sigma_g = 5) and 1e-4 (Rosin-Rammler, n = 0.5): far below what
 # 2e6 particles can resolve (Kolmogorov-Smirnov at 5 %: 1.36 / sqrt(2e6) = 1e-3).

@@ -13,8 +13,9 @@ with I(a, b, p) = integral of r^p from a to b.
 
 The analytic distributions (log-normal, Rosin-Rammler; issue 26) are turned into such a
 table (`analytic_table`: ANALYTIC_PSD_SEGMENTS segments evenly spaced in log d between the
-truncation diameters), and engine.psd samples the same table: the moments the admission
-uses (column height, count from mass) are exactly those of what the engine draws from.
+truncation diameters), and the engine samples that table (runout.plan.engine_psd): the
+moments the admission uses (column height, count from mass) are exactly those of what the
+engine draws from.
 """
 
 from __future__ import annotations
@@ -74,7 +75,7 @@ def analytic_table(cdf: Callable[[float], float], low_d_m: float, high_d_m: floa
     """(radius_m, cumulative_fraction) of the piecewise-linear table an analytic PSD is sampled
     and measured as: `segments` + 1 diameters evenly spaced in log d from low_d_m to high_d_m
     (the truncation), the cumulative fraction there renormalised to the truncated range,
-    exactly 0 and 1 at the ends. engine.psd builds the same table (the same doubles)."""
+    exactly 0 and 1 at the ends. The engine is given this table (runout.plan.engine_psd)."""
     i = np.arange(segments + 1, dtype=np.float64)
     lo, hi = math.log(low_d_m), math.log(high_d_m)
     d = np.exp(lo + (hi - lo) * (i / segments))

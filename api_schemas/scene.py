@@ -231,7 +231,7 @@ class _AnalyticPsd(RequestModel):
     @property
     def table(self) -> tuple[np.ndarray, np.ndarray]:
         """(radius_m, cumulative_fraction) of the table it is sampled as (psd_moments.analytic_table;
-        engine.psd builds the same doubles), read-only, computed once per distinct PSD."""
+        the engine samples it as an engine.psd.TablePSD), read-only, computed once per distinct PSD."""
         return _analytic_psd_table(self.kind, *self._parameters(), self.lower_fraction, self.upper_fraction)
 
     @property

@@ -1,7 +1,10 @@
 """Particle size distributions: exact inverse-transform sampling, grading statistics, count from mass.
 
 A distribution is either `Monodisperse` or a `TablePSD`: a piecewise-linear cumulative
-distribution of radius, by number or by mass. Everything here is exact (closed-form
+distribution of radius, by number or by mass. An analytic law of the request (log-normal,
+Rosin-Rammler) reaches the engine as the table the contract samples it as
+(api_schemas.psd_moments.analytic_table, via runout.plan.engine_psd), so the admission and
+the engine measure one distribution and its formulas live in one place. Everything here is exact (closed-form
 per segment), so the statistics of a table are analytic and sampling has no grid error.
 
 Per segment k (radii r_k..r_{k+1}, fraction step dF_k) the density of the table's basis is
@@ -9,21 +12,12 @@ constant, q_k = dF_k / (r_{k+1} - r_k). The NUMBER density is therefore proporti
     q_k * r**p,   p = 0 for basis "number",  p = -3 for basis "mass"
 (a mass fraction dF holds dF / (rho 4/3 pi r^3) particles). Every moment and every
 partial integral is then a sum of integrals of r**q over segments, with q integer.
-
-The analytic distributions of issue 26, `LogNormalPSD` (d50, sigma_g) and `RosinRammlerPSD`
-(d63, n), each of diameters by number or by mass and truncated between two quantiles of
-their own basis (1 % and 99 % by default), are sampled and measured as a TablePSD of
-ANALYTIC_SEGMENTS segments evenly spaced in log d (`_AnalyticPSD.table`): the same table
-api_schemas.psd_moments builds for the admission's moments, so the column-height estimate
-and the count from mass use exactly the distribution the engine draws from. The table is
-within 4e-6 of the analytic cumulative fraction in its own basis (tests/engine/test_psd_analytic.py).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from statistics import NormalDist
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -73,144 +67,7 @@ class TablePSD:
         object.__setattr__(self, "cumulative_fraction", f)
 
 
-_NORMAL = NormalDist()
-#: Segments of the table an analytic PSD is sampled from (api_schemas.limits.ANALYTIC_PSD_SEGMENTS).
-ANALYTIC_SEGMENTS = 1024
-
-
-def lognormal_quantile_m(d50_m: float, sigma_g: float, fraction: float) -> float:
-    """d_F = d50 sigma_g^z, z = Phi^-1(F) (ln d normal: mean ln d50, deviation ln sigma_g)."""
-    return math.exp(math.log(d50_m) + math.log(sigma_g) * _NORMAL.inv_cdf(fraction))
-
-
-def lognormal_cdf(d_m: float, d50_m: float, sigma_g: float) -> float:
-    """F(d) = Phi((ln d - ln d50) / ln sigma_g) = erfc(-(ln d - ln d50) / (sqrt 2 ln sigma_g)) / 2."""
-    return 0.5 * math.erfc(-(math.log(d_m) - math.log(d50_m)) / (math.sqrt(2.0) * math.log(sigma_g)))
-
-
-def rosin_rammler_quantile_m(d63_m: float, spread_n: float, fraction: float) -> float:
-    """d_F = d63 (-ln(1 - F))^(1/n): the inverse of F(d) = 1 - exp(-(d/d63)^n)."""
-    return d63_m * (-math.log1p(-fraction)) ** (1.0 / spread_n)
-
-
-def rosin_rammler_cdf(d_m: float, d63_m: float, spread_n: float) -> float:
-    """F(d) = 1 - exp(-(d/d63)^n) (Rosin-Rammler: a Weibull distribution of the diameter)."""
-    return -math.expm1(-((d_m / d63_m) ** spread_n))
-
-
-def _analytic_table(cdf, low_d_m: float, high_d_m: float, segments: int) -> tuple[np.ndarray, np.ndarray]:
-    """(radius_m, cumulative_fraction): `segments` + 1 diameters evenly spaced in log d over the
-    truncation, the analytic cumulative fraction renormalised to it (0 and 1 exactly at the ends).
-    api_schemas.psd_moments.analytic_table builds the same doubles (tests/engine/test_psd_analytic.py)."""
-    i = np.arange(segments + 1, dtype=np.float64)
-    lo, hi = math.log(low_d_m), math.log(high_d_m)
-    d = np.exp(lo + (hi - lo) * (i / segments))
-    d[0], d[-1] = low_d_m, high_d_m
-    f = np.array([cdf(float(x)) for x in d])
-    f = np.maximum.accumulate((f - f[0]) / (f[-1] - f[0]))
-    f[0], f[-1] = 0.0, 1.0
-    return 0.5 * d, f
-
-
-@dataclass(frozen=True, eq=False, kw_only=True)
-class _AnalyticPSD:
-    """A distribution of DIAMETER given by its cumulative fraction F(d) in `basis`, truncated to
-    the diameters between its `lower_fraction` and `upper_fraction` quantiles and renormalised.
-
-    It is sampled and measured as the piecewise-linear table `table` (ANALYTIC_SEGMENTS
-    segments evenly spaced in log d), whose fractions differ from the truncated analytic ones
-    by at most 4e-6 in `basis`, and in the other basis by at most 3e-5 (log-normal, sigma_g = 5)
-    and 1e-4 (Rosin-Rammler, n = 0.5): below what 2e6 particles resolve (Kolmogorov-Smirnov
-    at 5 %: 1.36 / sqrt(N) = 1e-3). Everything else (sampling by inverse
-    transform, one uniform a particle; statistics; count from mass) is TablePSD's, exact.
-    """
-
-    basis: Basis
-    lower_fraction: float = 0.01
-    upper_fraction: float = 0.99
-    table: TablePSD = field(init=False, repr=False)
-
-    def __post_init__(self) -> None:
-        if self.basis not in ("number", "mass"):
-            raise ValueError(f"basis must be 'number' or 'mass', got {self.basis!r}")
-        if not (0.0 < self.lower_fraction < self.upper_fraction < 1.0):
-            raise ValueError(f"need 0 < lower_fraction < upper_fraction < 1, got "
-                             f"{self.lower_fraction}, {self.upper_fraction}")
-        low, high = self.quantile_m(self.lower_fraction), self.quantile_m(self.upper_fraction)
-        radius, fraction = _analytic_table(self.cdf, low, high, ANALYTIC_SEGMENTS)
-        object.__setattr__(self, "table", TablePSD(radius, fraction, self.basis))
-
-    @property
-    def min_diameter_m(self) -> float:
-        return 2.0 * float(self.table.radius_m[0])
-
-    @property
-    def max_diameter_m(self) -> float:
-        return 2.0 * float(self.table.radius_m[-1])
-
-    def truncated_cdf(self, d_m) -> np.ndarray:
-        """The analytic cumulative fraction (in `basis`) of the truncated distribution at d_m."""
-        d = np.clip(np.asarray(d_m, dtype=np.float64), self.min_diameter_m, self.max_diameter_m)
-        f = np.vectorize(self.cdf, otypes=[np.float64])(d)
-        f_lo, f_hi = self.cdf(self.min_diameter_m), self.cdf(self.max_diameter_m)
-        return np.clip((f - f_lo) / (f_hi - f_lo), 0.0, 1.0)
-
-    def cdf(self, d_m: float) -> float:  # pragma: no cover (abstract)
-        raise NotImplementedError
-
-    def quantile_m(self, fraction: float) -> float:  # pragma: no cover (abstract)
-        raise NotImplementedError
-
-
-@dataclass(frozen=True, eq=False, kw_only=True)
-class LogNormalPSD(_AnalyticPSD):
-    """Log-normal diameters: ln d normal with median ln d50_m and deviation ln sigma_g, in
-    `basis` (a log-normal by mass is one by number with d50 sigma_g^(-3 ln sigma_g): Hatch-Choate)."""
-
-    d50_m: float
-    sigma_g: float
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.d50_m) and self.d50_m > 0.0):
-            raise ValueError(f"d50_m must be finite and > 0, got {self.d50_m}")
-        if not (math.isfinite(self.sigma_g) and self.sigma_g > 1.0):
-            raise ValueError(f"sigma_g must be finite and > 1, got {self.sigma_g}")
-        super().__post_init__()
-
-    def cdf(self, d_m: float) -> float:
-        return lognormal_cdf(d_m, self.d50_m, self.sigma_g)
-
-    def quantile_m(self, fraction: float) -> float:
-        return lognormal_quantile_m(self.d50_m, self.sigma_g, fraction)
-
-
-@dataclass(frozen=True, eq=False, kw_only=True)
-class RosinRammlerPSD(_AnalyticPSD):
-    """Rosin-Rammler diameters, F(d) = 1 - exp(-(d/d63_m)^spread_n), in `basis`."""
-
-    d63_m: float
-    spread_n: float
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.d63_m) and self.d63_m > 0.0):
-            raise ValueError(f"d63_m must be finite and > 0, got {self.d63_m}")
-        if not (math.isfinite(self.spread_n) and self.spread_n > 0.0):
-            raise ValueError(f"spread_n must be finite and > 0, got {self.spread_n}")
-        super().__post_init__()
-
-    def cdf(self, d_m: float) -> float:
-        return rosin_rammler_cdf(d_m, self.d63_m, self.spread_n)
-
-    def quantile_m(self, fraction: float) -> float:
-        return rosin_rammler_quantile_m(self.d63_m, self.spread_n, fraction)
-
-
-PSD = Monodisperse | TablePSD | LogNormalPSD | RosinRammlerPSD
-
-
-def _as_table(psd):
-    """An analytic PSD's table; any other PSD as it is."""
-    return psd.table if isinstance(psd, _AnalyticPSD) else psd
+PSD = Monodisperse | TablePSD
 
 
 @dataclass(frozen=True)
@@ -287,7 +144,7 @@ def cumulative_fraction(psd: PSD, radius_m: np.ndarray, basis: Basis = "number")
     r = np.asarray(radius_m, dtype=np.float64)
     if isinstance(psd, Monodisperse):
         return (r >= psd.radius_m).astype(np.float64)
-    lo, hi, q, p = _segments(_as_table(psd))
+    lo, hi, q, p = _segments(psd)
     n = 0 if basis == "number" else 3
     weight = q * _power_integral(lo, hi, p + n)
     cum = np.concatenate(([0.0], np.cumsum(weight)))
@@ -309,7 +166,7 @@ def sample_radii(psd: PSD, count: int, rng: np.random.Generator) -> np.ndarray:
         raise ValueError(f"count must be >= 0, got {count}")
     if isinstance(psd, Monodisperse):
         return np.full(count, psd.radius_m, dtype=np.float64)
-    lo, hi, q, p = _segments(_as_table(psd))
+    lo, hi, q, p = _segments(psd)
     weight = q * _power_integral(lo, hi, p)
     cum = np.concatenate(([0.0], np.cumsum(weight)))
     u = rng.random(count) * cum[-1]
@@ -323,7 +180,6 @@ def psd_statistics(psd: PSD) -> PSDStats:
     if isinstance(psd, Monodisperse):
         d, r = 2.0 * psd.radius_m, psd.radius_m
         return PSDStats(d, d, d, 1.0, d, d, d, r, r, 4.0 / 3.0 * math.pi * r**3, r, r)
-    psd = _as_table(psd)
     d10, d50, d60 = (2.0 * _quantile(psd, f, 3) for f in (0.1, 0.5, 0.6))
     n10, n50, n60 = (2.0 * _quantile(psd, f, 0) for f in (0.1, 0.5, 0.6))
     lo, hi, _, _ = _segments(psd)

@@ -127,12 +127,9 @@ def scene_laws(request: SimulationRequest) -> tuple[ContactLaw, ContactLaw | Non
 def engine_psd(block) -> psd_mod.PSD:
     if block.kind == "monodisperse":
         return psd_mod.Monodisperse(block.radius_m)
-    if block.kind == "lognormal":
-        return psd_mod.LogNormalPSD(d50_m=block.d50_m, sigma_g=block.sigma_g, basis=block.basis,
-                                    lower_fraction=block.lower_fraction, upper_fraction=block.upper_fraction)
-    if block.kind == "rosin_rammler":
-        return psd_mod.RosinRammlerPSD(d63_m=block.d63_m, spread_n=block.spread_n, basis=block.basis,
-                                       lower_fraction=block.lower_fraction, upper_fraction=block.upper_fraction)
+    if block.kind in ("lognormal", "rosin_rammler"):  # the table the contract samples the law as
+        radius_m, fraction = block.table
+        return psd_mod.TablePSD(radius_m, fraction, block.basis)
     return psd_mod.TablePSD(np.array(block.radius_m), np.array(block.cumulative_fraction), block.basis)
 
 

@@ -350,3 +350,27 @@ def kill_mid_run_and_watch(service, seed: int, running_timeout_s: float) -> dict
     assert sorted(p.name for p in root.iterdir() if p.name.startswith(job["id"])) == [job["id"]]
     assert resumed is not None and resumed > 0.0  # it went on from the checkpoint, not from zero
     return final
+
+
+def start_redis(port: int, folder) -> subprocess.Popen:
+    """A private redis-server on `port` without any persistence (no RDB, no append-only file)."""
+    import redis
+
+    process = subprocess.Popen(["redis-server", "--port", str(port), "--bind", "127.0.0.1", "--dir", str(folder),
+                                "--save", "", "--appendonly", "no"],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def pings():
+        try:
+            return redis.Redis(port=port, socket_timeout=0.5).ping()
+        except Exception:
+            return False
+
+    wait_until(pings, 20, 0.1, what="private redis")
+    return process
+
+
+def stop_redis(process: subprocess.Popen) -> None:
+    if process.poll() is None:
+        process.kill()
+    process.wait(10)

@@ -6,10 +6,9 @@ free port plays the broker, first absent, then started."""
 from __future__ import annotations
 
 import shutil
-import subprocess
 
 import pytest
-from service_support import LiveServer, assert_problem, free_port, tiny_request, wait_until
+from service_support import LiveServer, assert_problem, free_port, start_redis, tiny_request
 
 from service.settings import Settings
 
@@ -28,23 +27,6 @@ def test_a_job_failed_at_dispatch_lets_go_of_its_key(store):
     third, _ = store.create_job("t", REQ, idempotency_key="other")
     assert store.fail_queued(third.id, {"title": "x"})  # without it, the key stays (and replays)
     assert store.get_job(third.id).idempotency_key == "other"
-
-
-def start_redis(port: int, folder) -> subprocess.Popen:
-    import redis
-
-    process = subprocess.Popen(["redis-server", "--port", str(port), "--bind", "127.0.0.1", "--dir", str(folder),
-                                "--save", "", "--appendonly", "no"],
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-
-    def pings():
-        try:
-            return redis.Redis(port=port, socket_timeout=0.5).ping()
-        except Exception:
-            return False
-
-    wait_until(pings, 20, 0.1, what="private redis")
-    return process
 
 
 @pytest.mark.skipif(shutil.which("redis-server") is None, reason="no redis-server binary")

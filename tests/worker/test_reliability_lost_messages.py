@@ -17,40 +17,16 @@ from __future__ import annotations
 import contextlib
 import shutil
 import signal
-import subprocess
 import uuid
 
 import pytest
 from service_support import (PG_URL, REDIS_URL, ServiceProcesses, free_port, medium_request, postgres_answers,
-                             postgres_schema, redis_answers, start_cli, tiny_request, wait_until, watch)
+                             postgres_schema, redis_answers, start_cli, start_redis, stop_redis, tiny_request,
+                             wait_until, watch)
 
 pytestmark = pytest.mark.slow
 
 needs_redis_server = pytest.mark.skipif(shutil.which("redis-server") is None, reason="no redis-server binary")
-
-
-def start_redis(port: int, folder) -> subprocess.Popen:
-    """A private redis-server without any persistence (no RDB, no append-only file)."""
-    import redis
-
-    process = subprocess.Popen(["redis-server", "--port", str(port), "--bind", "127.0.0.1", "--dir", str(folder),
-                                "--save", "", "--appendonly", "no"],
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-
-    def pings():
-        try:
-            return redis.Redis(port=port, socket_timeout=0.5).ping()
-        except Exception:
-            return False
-
-    wait_until(pings, 20, 0.1, what="private redis")
-    return process
-
-
-def stop_redis(process: subprocess.Popen) -> None:
-    if process.poll() is None:
-        process.kill()
-    process.wait(10)
 
 
 @contextlib.contextmanager
