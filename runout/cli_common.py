@@ -112,11 +112,14 @@ def fail(message: str, code: int = EXIT_BAD_INPUT) -> None:
 
 
 def describe_validation_error(error: ValidationError) -> str:
-    """One line per refused field: `path: message`."""
+    """One line per refused field: `path: message` (and where an unknown field belongs)."""
+    from api_schemas.misplaced import misplaced_hint
+
     lines = []
     for e in error.errors(include_url=False):
         path = ".".join(str(p) for p in e["loc"]) or "(body)"
-        lines.append(f"{path}: {e['msg']}")
+        hint = misplaced_hint(path) if e["type"] == "extra_forbidden" else None
+        lines.append(f"{path}: {e['msg']}" + (f": {hint}" if hint else ""))
     return "invalid scene:\n  " + "\n  ".join(lines)
 
 

@@ -18,6 +18,8 @@ from fastapi import Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel
+
+from api_schemas.misplaced import misplaced_hint
 from pydantic.fields import FieldInfo
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
@@ -138,6 +140,10 @@ def field_errors(errors: list[dict], body_model: type[BaseModel] | None) -> list
         path, metadata = resolve_field(model, rest)
         message = error.get("msg", "invalid value")
         entry = {"field": path or where, "in": where, "message": message, "type": error.get("type")}
+        hint = misplaced_hint(path) if error.get("type") == "extra_forbidden" and path else None
+        if hint is not None:
+            entry["hint"] = hint
+            entry["message"] = f"{message}: {hint}"
         allowed = allowed_range(metadata)
         if allowed is not None:
             entry["allowed"] = allowed
