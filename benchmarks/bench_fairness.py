@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import socket
 import statistics
 import subprocess
 import sys
@@ -28,29 +27,9 @@ from pathlib import Path
 
 import httpx
 
+from _service import free_port, tiny_request
+
 REPO = Path(__file__).resolve().parents[1]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def tiny_request(seed: int = 1) -> dict:
-    return {
-        "scene": {
-            "channel": {"length_m": 0.3, "width_m": 0.04, "height_m": 0.12, "reservoir_length_m": 0.05},
-            "material": {"density_kg_m3": 2000},
-            "particles": {"psd": {"kind": "monodisperse", "radius_m": 0.005}, "count": 30},
-            "contact": {"normal": {"stiffness_n_m": 2e3, "damping_n_s_m": 0.2},
-                        "tangential": {"stiffness_n_m": 2e2, "damping_n_s_m": 0.02, "friction": 0.5}},
-            "gravity_m_s2": 9.81,
-        },
-        "run": {"end_time_s": 0.1, "output_interval_s": 0.02, "seed": seed,
-                "settling": {"min_time_s": 0.05, "max_time_s": 0.2}},
-        "outputs": ["runout", "profiles", "fields", "peaks"],
-    }
 
 
 def family(kind: str, runs: int, index: int, end_time_s: float) -> tuple[str, dict]:

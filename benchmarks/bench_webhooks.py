@@ -34,19 +34,9 @@ import threading
 import time
 from pathlib import Path
 
-REQUEST = {
-    "scene": {
-        "channel": {"length_m": 0.3, "width_m": 0.04, "height_m": 0.12, "reservoir_length_m": 0.05},
-        "material": {"density_kg_m3": 2000},
-        "particles": {"psd": {"kind": "monodisperse", "radius_m": 0.005}, "count": 30},
-        "contact": {"normal": {"stiffness_n_m": 2e3, "damping_n_s_m": 0.2},
-                    "tangential": {"stiffness_n_m": 2e2, "damping_n_s_m": 0.02, "friction": 0.5}},
-        "gravity_m_s2": 9.81,
-    },
-    "run": {"end_time_s": 0.1, "output_interval_s": 0.02, "seed": 1,
-            "settling": {"min_time_s": 0.05, "max_time_s": 0.2}},
-    "outputs": ["runout"],
-}
+from _service import tiny_request  # noqa: E402 (benchmarks/ is the script's folder)
+
+REQUEST = tiny_request(outputs=("runout",))
 
 
 def settings(data_dir: Path):

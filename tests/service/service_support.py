@@ -374,3 +374,30 @@ def stop_redis(process: subprocess.Popen) -> None:
     if process.poll() is None:
         process.kill()
     process.wait(10)
+
+
+@contextlib.contextmanager
+def backend_store(kind: str, tmp_path: Path):
+    """A JobStore of `kind` ("sqlite": a file in tmp_path; "postgres": a fresh schema, the test
+    skipped when PostgreSQL does not answer), closed afterwards."""
+    import pytest
+
+    if kind == "sqlite":
+        from service.store_sqlite import SqliteStore
+
+        store = SqliteStore(tmp_path / "jobs.sqlite3")
+        try:
+            yield store
+        finally:
+            store.close()
+        return
+    if not postgres_answers():
+        pytest.skip(f"PostgreSQL does not answer at {PG_URL}")
+    from service.store_postgres import PostgresStore
+
+    with postgres_schema() as schema:
+        store = PostgresStore(PG_URL, schema=schema)
+        try:
+            yield store
+        finally:
+            store.close()

@@ -21,8 +21,8 @@ import uuid
 
 import pytest
 from service_support import (PG_URL, REDIS_URL, ServiceProcesses, free_port, medium_request, postgres_answers,
-                             postgres_schema, redis_answers, start_cli, start_redis, stop_redis, tiny_request,
-                             wait_until, watch)
+                             postgres_schema, redis_answers, start_cli, start_redis, stop_redis, backend_store,
+                             tiny_request, wait_until, watch)
 
 pytestmark = pytest.mark.slow
 
@@ -57,21 +57,8 @@ def drop_queue(redis_url: str, queue: str) -> None:
 
 @pytest.fixture(params=["sqlite", "postgres"])
 def store(request, tmp_path):
-    if request.param == "sqlite":
-        from service.store_sqlite import SqliteStore
-
-        s = SqliteStore(tmp_path / "jobs.sqlite3")
+    with backend_store(request.param, tmp_path) as s:
         yield s
-        s.close()
-        return
-    if not postgres_answers():
-        pytest.skip(f"PostgreSQL does not answer at {PG_URL}")
-    from service.store_postgres import PostgresStore
-
-    with postgres_schema() as schema:
-        s = PostgresStore(PG_URL, schema=schema)
-        yield s
-        s.close()
 
 
 @pytest.fixture
