@@ -192,7 +192,9 @@ def test_a_sweep_whose_worker_is_killed_mid_run_still_ends_once(embedded):
     from service_support import lease_pid, medium_request
 
     service, client = embedded
-    body = {"scene": medium_request(end_time_s=2.0), "seeds": [3],
+    # A seed no other test settles (a cached settled column leaves only the collapse) and a
+    # collapse long enough to checkpoint (every 0.3 s of wall time) on a fast host.
+    body = {"scene": medium_request(end_time_s=4.0), "seeds": [53],
             "parameters": [{"path": "scene.contact.tangential.friction", "values": [0.3, 0.6]}]}
     sweep = client.post("/v1/sweeps", json=body).json()
     store = service.store()
