@@ -1,9 +1,9 @@
-"""Kernel candidates A/B: copies of template.py stepped against the engine's own kernel on
+"""Kernel candidates A/B: copies of the template package (engine/kernels/template/) stepped against the engine's own kernel on
 one state, interleaved, the minimum over rounds (robust to a noisy host; docs/benchmarks.md
 section k).
 
-    python benchmarks/bench_kernel_ab.py --scene flow --sizes 1000 10000 --templates /tmp/old.py
-    python benchmarks/bench_kernel_ab.py --scene box --sizes 100000 --steps 20 --rounds 7 --templates A.py B.py
+    python benchmarks/bench_kernel_ab.py --scene flow --sizes 1000 10000 --templates /tmp/old_template
+    python benchmarks/bench_kernel_ab.py --scene box --sizes 100000 --steps 20 --rounds 7 --templates A/ B/
 
 Scenes: `flow`, the dam break of bench_per_core.py (settled box, +x wall removed, flowed
 3e7/N particle-steps); `box`, the settled box of bench_lammps.py. Each candidate steps its

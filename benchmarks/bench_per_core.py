@@ -9,7 +9,7 @@ Scene: the settled box packing of bench_engine (benchmarks/_scenes.py, serial ke
 seed law) with its +x side wall removed, so the column collapses onto the open floor (a
 dam break); it flows for --flow-steps steps at dt = t_c/50 before anything is measured.
 
-Profile: the kernel's own phases (engine/kernels/template.py) called one by one from
+Profile: the kernel's own phases (engine/kernels/template/) called one by one from
 Python on that flowing state, each on a copy of the state: half kicks, drift, list
 rebuild (build + history carry-over), forces with and without the walls. Python's call
 overhead (microseconds) is left in; at N >= 1e4 a step takes milliseconds.
@@ -25,7 +25,7 @@ and the median of each round's rate over the base's in that round):
              that do not touch add nothing and carry no history)
   tight      list buffers sized to the pairs present (+10%) instead of 16 per particle
   tmpl:NAME  (--templates) the same state stepped by a kernel compiled from another copy
-             of engine/kernels/template.py: a kernel change measured against the engine's
+             of engine/kernels/template/: a kernel change measured against the engine's
 No test asserts on any figure.
 """
 
@@ -104,19 +104,11 @@ def tight(sim):
 
 
 def with_template(sim, path: Path):
-    """A copy stepped by the kernel variant compiled from the template file at path."""
+    """A copy stepped by the kernel variant compiled from the template package (a copy of
+    engine/kernels/template/) at path."""
     import engine.kernels as K
     s = copy.deepcopy(sim)
-    saved, K._TEMPLATE = K._TEMPLATE, Path(path)
-    key = (s.features.sliding, s.features.rolling, s.features.torsion, s.features.threaded)
-    kept = K._loaded.pop(key, None)
-    try:
-        s.k = K.load_variant(s.features)
-    finally:
-        K._TEMPLATE = saved
-        K._loaded.pop(key, None)
-        if kept is not None:
-            K._loaded[key] = kept
+    s.k = K.load_variant(s.features, template=Path(path))
     return s
 
 
@@ -255,7 +247,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--skins", nargs="*", type=float, default=[0.3, 0.7])
     ap.add_argument("--templates", nargs="*", type=Path, default=[],
-                    help="copies of engine/kernels/template.py to measure as candidates")
+                    help="copies of engine/kernels/template/ to measure as candidates")
     ap.add_argument("--no-order", action="store_true", help="leave out resorted, shuffled, tight")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", type=Path)

@@ -30,7 +30,6 @@ import numpy as np
 from numba import njit
 
 from .errors import SimulationFailed
-from .kernels import history_columns
 
 WARN_OVERLAP_RATIO = 0.10
 FAIL_OVERLAP_RATIO = 0.50
@@ -160,77 +159,23 @@ def recoverable_elastic_energy_j(sim) -> float:
 
 
 def elastic_energies_j(sim) -> tuple[float, float]:
-    """(stored, recoverable) elastic energy of every contact, in one compiled pass: the
-    stored one is Simulation.elastic_energy_j's sum in another order (the guards' log and
-    dissipation account need no more), the recoverable one recoverable_elastic_energy_j's."""
+    """(stored, recoverable) elastic energy of every contact, in one compiled pass of the
+    kernel variant (diagnostics.elastic_energies, under the scene's law): the stored one is
+    Simulation.elastic_energy_j's sum in another order (the guards' log and dissipation
+    account need no more), the recoverable one recoverable_elastic_energy_j's."""
     if sim.particle_count == 0:
         return 0.0, 0.0
     m = int(sim.nb_start[-1])
-    columns = history_columns(sim.k)
-    stored, recoverable = _elastic_energy(
-        sim.pos, sim.rad, sim.nb_start, sim.nb_j[:m], sim.hist[:m], sim.w_axis, sim.w_pos, sim.w_sign,
-        sim.whist, _spring_table(sim.law, columns), _spring_table(sim.wall_law or sim.law, columns))
+    stored, recoverable = sim.k.elastic_energies(
+        sim.pos, sim.rad, sim.mass, sim.nb_start, sim.nb_j[:m], sim.hist[:m], sim.w_axis, sim.w_pos,
+        sim.w_sign, sim.whist, sim._law, sim._wlaw, _counted(sim.law), _counted(sim.wall_law or sim.law))
     return float(stored), float(recoverable)
 
 
-def _spring_table(law, columns: dict[str, int]) -> np.ndarray:
-    """[k_n, then (k, mu, counted, first history column or -1 where the kernel stores no
-    spring of the mode) for sliding, rolling, torsion]: what _elastic_energy reads."""
-    table = [law.normal_stiffness_n_m]
-    for mode in ("sliding", "rolling", "torsion"):
-        spring = getattr(law, mode)
-        counted = spring.stiffness_n_m > 0.0 and spring.active
-        table += [spring.stiffness_n_m, spring.friction, 1.0 if counted else 0.0, columns.get(mode, -1)]
-    return np.array(table)
-
-
-@njit(inline="always", cache=True)
-def _contact_energy(delta, hist, row, table):
-    """(stored, recoverable) of one contact: 0.5 k_n delta^2 plus each spring's
-    0.5 k |xi|^2; the recoverable one counts each counted spring at most up to its static
-    cap."""
-    kn = table[0]
-    stored = recoverable = 0.5 * kn * delta * delta
-    for mode in range(3):
-        k, mu, counted, first = (table[1 + 4 * mode], table[2 + 4 * mode], table[3 + 4 * mode],
-                                 table[4 + 4 * mode])
-        if first < 0.0:  # no spring of this mode is stored: it has none
-            continue
-        c = int(first)
-        spring = 0.5 * k * (hist[row, c] ** 2 + hist[row, c + 1] ** 2 + hist[row, c + 2] ** 2)
-        stored += spring
-        if counted != 0.0:
-            cap = (mu * kn * delta) ** 2 / (2.0 * k)
-            recoverable += min(spring, cap)
-    return stored, recoverable
-
-
-@njit(cache=True)
-def _elastic_energy(pos, rad, nb_start, nb_j, hist, w_axis, w_pos, w_sign, whist, pair_table, wall_table):
-    stored = 0.0
-    e = 0.0
-    n = rad.shape[0]
-    for i in range(n):
-        for p in range(nb_start[i], nb_start[i + 1]):
-            j = nb_j[p]
-            dx = pos[i, 0] - pos[j, 0]
-            dy = pos[i, 1] - pos[j, 1]
-            dz = pos[i, 2] - pos[j, 2]
-            delta = rad[i] + rad[j] - np.sqrt(dx * dx + dy * dy + dz * dz)
-            if delta > 0.0:
-                s, r = _contact_energy(delta, hist, p, pair_table)
-                stored += s
-                e += r
-    for w in range(w_axis.shape[0]):
-        axis, plane, sign = w_axis[w], w_pos[w], w_sign[w]
-        springs = whist[:, w, :]
-        for i in range(n):
-            delta = rad[i] - sign * (pos[i, axis] - plane)
-            if delta > 0.0:
-                s, r = _contact_energy(delta, springs, i, wall_table)
-                stored += s
-                e += r
-    return stored, e
+def _counted(law) -> np.ndarray:
+    """Per friction mode (sliding, rolling, torsion): 1 where the law exerts it, so that its
+    spring counts towards the recoverable energy up to its cap."""
+    return np.array([1.0 if law.modes()[mode] else 0.0 for mode in ("sliding", "rolling", "torsion")])
 
 
 def add_warning(sim, text: str, key: str | None = None) -> None:

@@ -7,7 +7,7 @@ between chunks and never inside the step loop.
 Threads: `threads=1` steps with the serial kernel; `threads > 1` (or `threaded=True` with
 any count) with the threaded one, whose trajectory is bitwise the same for every thread
 count and differs from the serial kernel's by summation order only
-(engine/kernels/template.py).
+(engine/kernels/template/).
 """
 
 from __future__ import annotations
@@ -63,7 +63,8 @@ class ChunkReport:
 
 
 class Simulation:
-    """Spheres, walls and one contact law (walls may have their own), stepped with Verlet."""
+    """Spheres, walls and one contact law (walls may have their own of the same kind), stepped
+    with Verlet. A law is any of engine.contact's (engine.contact_law.ContactLaw: linear)."""
 
     def __init__(
         self,
@@ -95,8 +96,8 @@ class Simulation:
         self.density_kg_m3 = density_kg_m3
         self.law = law
         self.wall_law = wall_law
-        self._law = law.as_array()
-        self._wlaw = (wall_law or law).as_array()
+        self._law = law.constants()  # what the kernels read, derived once (engine.contact)
+        self._wlaw = (wall_law or law).constants()
         # gravity is -gravity_m_s2 along z unless a full vector is given (tilted tests)
         self.gravity = (np.array([0.0, 0.0, -gravity_m_s2]) if gravity_vector_m_s2 is None
                         else np.asarray(gravity_vector_m_s2, dtype=np.float64).reshape(3))
@@ -328,8 +329,8 @@ class Simulation:
         modes that were off are zero, i.e. those contacts start unstretched.
         """
         self.law, self.wall_law = law, wall_law
-        self._law = law.as_array()
-        self._wlaw = (wall_law or law).as_array()
+        self._law = law.constants()  # what the kernels read, derived once (engine.contact)
+        self._wlaw = (wall_law or law).constants()
         self.features = dataclasses.replace(features_of(law, wall_law), threaded=self.features.threaded)
         before = history_columns(self.k)
         self.k = load_variant(self.features)
@@ -529,7 +530,7 @@ class Simulation:
         return float(-(self.mass @ (self.pos @ self.gravity)))
 
     def elastic_energy_j(self) -> float:
-        return float(self.k.contact_energy(self.pos, self.rad, self.nb_start, self.nb_j, self.hist,
+        return float(self.k.contact_energy(self.pos, self.rad, self.mass, self.nb_start, self.nb_j, self.hist,
                                            self.w_axis, self.w_pos, self.w_sign, self.whist,
                                            self._law, self._wlaw))
 

@@ -1,6 +1,6 @@
 """Contact time and the stable time step of our velocity Verlet for the stiffest contact.
 
-The kernels (engine/kernels/template.py) do half kick, drift, forces, half kick, and the
+The kernels (engine/kernels/template/) do half kick, drift, forces, half kick, and the
 forces of step n+1 see the positions x_{n+1} but the half-step velocity v_{n+1/2}. Merged
 into leapfrog form, one step of a linear contact M x'' = -K x - C x' is
 

@@ -7,7 +7,7 @@ worker's small jobs run one a core, as before). The threaded kernel's trajectory
 bitwise the same for every thread count, so for a large scene the answer does not depend
 on the threads it got; below the threshold, asking for more than one thread (RUNOUT_THREADS,
 `runout run --threads N`) switches to the threaded kernel, whose answer differs from the
-serial kernel's at rounding level (engine/kernels/template.py).
+serial kernel's at rounding level (engine/kernels/template/).
 """
 
 from __future__ import annotations

@@ -1,10 +1,13 @@
 """Scene-specialised numba kernels.
 
-`load_variant(features)` returns a module compiled from `template.py` with the friction
-flags and the threaded flag fixed as constants (a threaded variant is written and
-compiled only when a scene asks for it). Each variant is written once to the kernel cache
-directory (RUNOUT_CACHE_DIR, default ~/.cache/runout) and compiled with numba's on-disk
-cache, so a second process loads machine code instead of compiling.
+`load_variant(features)` returns a package compiled from the `template/` package with the
+contact law, the friction flags and the threaded flag fixed as constants (a threaded
+variant is written and compiled only when a scene asks for it). Each variant is written
+once, the whole package, to the kernel cache directory (RUNOUT_CACHE_DIR, default
+~/.cache/runout) and compiled with numba's on-disk cache, so a second process loads machine
+code instead of compiling. The variant's name hashes every file it is made of, the copied
+template and the contact law modules it calls (engine/contact/), because numba's cache
+notices a change in a function's own file only.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import hashlib
 import importlib.util
 import os
 import re
+import shutil
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,8 +28,10 @@ from types import ModuleType
 # it (the first parallel region), so setting it here, at import, is in time.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-_TEMPLATE = Path(__file__).with_name("template.py")
+_TEMPLATE = Path(__file__).with_name("template")
+_CONTACT = Path(__file__).parent.parent / "contact"
 _FLAG = re.compile(r"^(SLIDING|ROLLING|TORSION|THREADED) = (True|False)  # FLAG$", re.M)
+_LAW = re.compile(r"^from engine\.contact import \w+ as law  # LAW", re.M)
 _loaded: dict[tuple, ModuleType] = {}
 
 
@@ -38,6 +44,7 @@ class Features:
     rolling: bool
     torsion: bool
     threaded: bool = False
+    law: str = "linear"  # the contact law's tag (engine.contact.LAWS)
 
     @property
     def history_width(self) -> int:
@@ -47,24 +54,30 @@ class Features:
 
     @property
     def tag(self) -> str:
-        return "".join(k[0].upper() if v else "-" for k, v in
-                       (("sliding", self.sliding), ("rolling", self.rolling), ("torsion", self.torsion)))
+        modes = "".join(k[0].upper() if v else "-" for k, v in
+                        (("sliding", self.sliding), ("rolling", self.rolling), ("torsion", self.torsion)))
+        return modes if self.law == "linear" else f"{self.law}_{modes}"
 
 
 def features_of(law, wall_law) -> Features:
-    """A friction mode is compiled in when any contact type (pair or wall) uses it
-    (engine.contact_law.ContactLaw; wall_law None: the walls use `law`)."""
+    """A friction mode is compiled in when any contact type (pair or wall) uses it (a law of
+    engine.contact; wall_law None: the walls use `law`). Pairs and walls share one law
+    kind: the variant calls one law module."""
     laws = [law] + ([wall_law] if wall_law is not None else [])
+    if len({lw.tag for lw in laws}) != 1:
+        raise ValueError(f"pairs and walls must use the same contact law, got {law.tag!r} and {wall_law.tag!r}")
+    modes = [lw.modes() for lw in laws]
     return Features(
-        sliding=any(lw.sliding.active for lw in laws),
-        rolling=any(lw.rolling.active for lw in laws),
-        torsion=any(lw.torsion.active for lw in laws),
+        sliding=any(m["sliding"] for m in modes),
+        rolling=any(m["rolling"] for m in modes),
+        torsion=any(m["torsion"] for m in modes),
+        law=law.tag,
     )
 
 
 def history_columns(kernels: ModuleType) -> dict[str, int]:
     """Each friction mode's first column in a contact's history row, for the modes the
-    kernel module compiles in (template.py: T0, R0, O0)."""
+    kernel module compiles in (template/flags.py: T0, R0, O0)."""
     return {mode: start for mode, compiled, start in
             (("sliding", kernels.SLIDING, kernels.T0), ("rolling", kernels.ROLLING, kernels.R0),
              ("torsion", kernels.TORSION, kernels.O0))
@@ -76,30 +89,54 @@ def cache_dir() -> Path:
     return Path(root) / "kernels"
 
 
-def variant_source(features: Features) -> str:
+def variant_sources(features: Features, template: Path | None = None) -> dict[str, str]:
+    """The variant's files, name -> text: the template package with the flags and the law
+    module fixed (`template`: another copy of the package, for kernel A/B benchmarks)."""
+    from engine.contact import law_module
+
     values = {"SLIDING": features.sliding, "ROLLING": features.rolling, "TORSION": features.torsion,
               "THREADED": features.threaded}
-    source = _TEMPLATE.read_text()
-    return _FLAG.sub(lambda m: f"{m.group(1)} = {values[m.group(1)]}  # FLAG", source)
+    module = law_module(features.law).__name__.rsplit(".", 1)[1]
+    sources = {}
+    for path in sorted(Path(template or _TEMPLATE).glob("*.py")):
+        text = _FLAG.sub(lambda m: f"{m.group(1)} = {values[m.group(1)]}  # FLAG", path.read_text())
+        sources[path.name] = _LAW.sub(f"from engine.contact import {module} as law  # LAW", text)
+    return sources
 
 
-def load_variant(features: Features) -> ModuleType:
-    """Import (writing on first use) the kernel module specialised for these features."""
-    key = (features.sliding, features.rolling, features.torsion, features.threaded)
+def variant_digest(sources: dict[str, str]) -> str:
+    """Hash of every file a variant is made of: its copied sources and the contact law
+    modules, which it imports rather than copies."""
+    h = hashlib.sha256()
+    for name, text in sorted(sources.items()):
+        h.update(name.encode() + b"\0" + text.encode() + b"\0")
+    for path in sorted(_CONTACT.glob("*.py")):
+        h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()[:12]
+
+
+def load_variant(features: Features, template: Path | None = None) -> ModuleType:
+    """Import (writing on first use) the kernel package specialised for these features."""
+    key = (features, None if template is None else str(template))
     if key in _loaded:
         return _loaded[key]
-    source = variant_source(features)
-    digest = hashlib.sha256(source.encode()).hexdigest()[:12]
+    sources = variant_sources(features, template)
     kind = "_threaded" if features.threaded else ""
-    name = f"runout_kernel_{features.tag.replace('-', 'x')}{kind}_{digest}"
+    name = f"runout_kernel_{features.tag.replace('-', 'x')}{kind}_{variant_digest(sources)}"
     directory = cache_dir()
     directory.mkdir(parents=True, exist_ok=True)
-    path = directory / f"{name}.py"
-    if not path.exists():  # never rewrite: numba's cache is keyed on the file's mtime
-        tmp = path.with_suffix(f".tmp{os.getpid()}")
-        tmp.write_text(source)
-        os.replace(tmp, path)
-    spec = importlib.util.spec_from_file_location(name, path)
+    path = directory / name
+    if not path.exists():  # never rewrite: numba's cache is keyed on the files' mtimes
+        tmp = directory / f"{name}.tmp{os.getpid()}"
+        tmp.mkdir(exist_ok=True)
+        for file, text in sources.items():
+            (tmp / file).write_text(text)
+        try:
+            os.replace(tmp, path)
+        except OSError:  # another process wrote it first: theirs is the same
+            shutil.rmtree(tmp, ignore_errors=True)
+    spec = importlib.util.spec_from_file_location(name, path / "__init__.py",
+                                                  submodule_search_locations=[str(path)])
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
     spec.loader.exec_module(module)

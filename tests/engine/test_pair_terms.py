@@ -185,8 +185,8 @@ fresh = njit(pipeline_class=k.NoAliasCompiler, **options)(kernel.py_func)  # com
 pos = np.array([[0.0, 0.0, 0.0], [0.019, 0.0, 0.0]])
 terms = np.zeros((k.OUT_ROWS, 1))
 fresh(np.uint64(1), np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64), np.zeros(1, dtype=np.int64),
-      np.zeros((1, 9)), pos, np.zeros((2, 3)), np.zeros((2, 3)), np.full(2, 0.01), np.zeros((9, 1)), terms,
-      seed_table1_law().as_array(), 1e-5)
+      np.zeros((1, 9)), pos, np.zeros((2, 3)), np.zeros((2, 3)), np.full(2, 0.01), np.full(2, 8.4e-3),
+      np.zeros((9, 1)), terms, seed_table1_law().constants(), 1e-5)
 asm = next(iter(fresh.inspect_asm().values()))
 print(json.dumps({"gathers": asm.count("vgather"), "force": terms[0, 0]}))
 """
@@ -227,8 +227,8 @@ def test_a_pairs_terms_do_not_depend_on_where_it_falls_in_the_chunk():
         out = np.zeros((k.OUT_ROWS, n + k.PAD))
         padded = k.pad_pairs(n, ti, tj, touch)
         assert padded % k.PAD == 0 and padded >= n
-        k.pair_terms(np.uint64(padded), ti, tj, touch, hist, sim.pos, sim.vel, sim.omg, sim.rad, springs, out,
-                     sim._law, sim.dt_s)
+        k.pair_terms(np.uint64(padded), ti, tj, touch, hist, sim.pos, sim.vel, sim.omg, sim.rad, sim.mass,
+                     springs, out, sim._law, sim.dt_s)
         return out[:, :n], springs[:, :n]
 
     every = np.arange(touching.size)

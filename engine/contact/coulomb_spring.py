@@ -1,0 +1,35 @@
+"""The spring-dashpot with a Coulomb cap that every law's sliding, rolling and twisting
+modes share (Luding 2008; MercuryDPM's convention, shared/reference/contact-law.md): a law
+gives its constants (k, gamma, mu, 1/k) per contact, this computes."""
+
+import math
+
+from numba import njit
+
+
+@njit(inline="always", cache=True)
+def capped_spring(xx, xy, xz, vx, vy, vz, k, g, mu, inv_k, fn_abs):
+    """Trial f = -k xi - g v; beyond mu |f_n| slide: cap f, reset xi to match (Luding 2008).
+
+    inv_k = 1/k (0 for k = 0, where xi stores nothing). Written as selects, with no
+    division in a branch, so that the pair loop vectorises (the scale's division is
+    selected, not branched on)."""
+    fx = -k * xx - g * vx
+    fy = -k * xy - g * vy
+    fz = -k * xz - g * vz
+    f_sq = fx * fx + fy * fy + fz * fz
+    cap = mu * fn_abs
+    slip = f_sq > cap * cap
+    scale = cap / math.sqrt(f_sq) if slip else 1.0
+    fx *= scale
+    fy *= scale
+    fz *= scale
+    xx = -(fx + g * vx) * inv_k if slip else xx
+    xy = -(fy + g * vy) * inv_k if slip else xy
+    xz = -(fz + g * vz) * inv_k if slip else xz
+    return xx, xy, xz, fx, fy, fz
+
+
+def inverse(k: float) -> float:
+    """1/k, or 0 for k = 0 (a mode with no spring stores nothing)."""
+    return 1.0 / k if k > 0.0 else 0.0

@@ -1,0 +1,47 @@
+"""Force and time-step kernels, specialised per scene by compile-time flags.
+
+This file is a template: `engine.kernels.load_variant` writes a copy with the three
+flags below replaced by constants and imports it, so numba folds every `if SLIDING:`
+away and an absent friction mode costs nothing (shared/reference/numba-performance.md).
+Helpers take and return scalars or tuples only (no arrays), which keeps reference
+counting out of the pair loop.
+
+Pair forces in chunks of CHUNK listed pairs (pair_forces): the touching pairs are found
+in list order, pair_terms computes their force, torques and advanced springs into
+columns, reading the particles and the pairs' history rows only, in a loop LLVM
+vectorises (padded to whole vector iterations, PAD, so that a pair's bits do not depend
+on where in the chunk it falls); add_pair_terms then adds the chunk's terms to the
+particles in list order, the order in which the one-pass kernel before it added them.
+
+THREADED compiles the threaded kernel (numba prange over fixed blocks of BLOCK particles,
+which the Morton order of the fill makes compact in space): a block computes the terms
+of its particles' pairs (i < j) and adds both sides of each, except that the other side
+of a pair whose j lies in a later block goes into the pair's slot; a second parallel pass
+lets each particle gather those slots in the list's order (inc_start, slot_of: the
+block-crossing pairs only, their slots laid out in the order they are gathered; a slot
+holds zero unless its pair touched at the last force evaluation). Every sum therefore
+has one order, set by the list and the blocks, never by the threads, so a trajectory is
+bitwise the same with any thread count.
+It differs from the serial kernel's by the order in which the block-crossing pairs are
+added only. The serial variant (THREADED False) compiles prange as range and none of the
+threaded branches.
+
+Contact conventions: shared/reference/contact-law.md (MercuryDPM). History row layout
+per contact: the springs of the modes compiled in, in the order xi_t (3), xi_r (3), xi_o
+(3), from columns T0, R0 and O0, HISTORY_WIDTH in all (none in a frictionless scene,
+which so stores and copies no spring); pair_terms gathers a pair's row and writes its
+advanced springs into a column, which pair_forces copies back into the row. A one-byte
+flag per contact says whether it touched at the last force evaluation. Walls keep one
+row per particle and wall (whist[i, w]), in the same layout.
+
+The package: flags (what a variant fixes), forces (contacts: pairs and walls through one
+contact_terms), neighbours (Verlet list, wall list, the threaded kernel's slots), integration
+(velocity Verlet, the step loop) and diagnostics (energies, checks). The contact law's
+terms come from its module in engine/contact/ (flags.law).
+"""
+
+from .flags import *  # noqa: F401,F403
+from .forces import *  # noqa: F401,F403
+from .neighbours import *  # noqa: F401,F403
+from .integration import *  # noqa: F401,F403
+from .diagnostics import *  # noqa: F401,F403
