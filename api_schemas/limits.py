@@ -21,18 +21,20 @@ class Range:
     high: float
     unit: str = ""
     low_exclusive: bool = False
+    high_exclusive: bool = False
 
     def bounds(self) -> dict[str, float]:
         """Keyword arguments for pydantic's `Field`."""
-        return {("gt" if self.low_exclusive else "ge"): self.low, "le": self.high}
+        return {("gt" if self.low_exclusive else "ge"): self.low, ("lt" if self.high_exclusive else "le"): self.high}
 
     def contains(self, value: float) -> bool:
         above = value > self.low if self.low_exclusive else value >= self.low
-        return above and value <= self.high
+        return above and (value < self.high if self.high_exclusive else value <= self.high)
 
     def text(self) -> str:
         left = "(" if self.low_exclusive else "["
-        return f"{left}{self.low:g}, {self.high:g}]" + (f" {self.unit}" if self.unit else "")
+        right = ")" if self.high_exclusive else "]"
+        return f"{left}{self.low:g}, {self.high:g}{right}" + (f" {self.unit}" if self.unit else "")
 
 
 def bounded(allowed: Range, description: str, default: Any = ..., **kwargs: Any) -> Any:
@@ -64,6 +66,14 @@ GRAVITY_M_S2 = Range(0.0, 100.0, "m/s^2", low_exclusive=True)
 # STIFFNESS_N_M and DAMPING_N_S_M (checked when the request is planned, naming the field).
 RESTITUTION = Range(0.0, 1.0, low_exclusive=True)
 COLLISION_TIME_S = Range(1e-7, 1.0, "s")
+# Hertz-Mindlin (issue 26 section 2): Young's modulus from a gel's 1 kPa to above diamond's
+# 1.2e12 Pa (engine.contact.hertz_mindlin.MAX_YOUNG_MODULUS_PA); a stiff real modulus is
+# refused by the cost estimate long before, with the advice to reduce it (runout.plan).
+# Poisson's ratio 0 <= nu < 0.5 (0.5: incompressible, G* finite but E* undefined in the limit).
+YOUNG_MODULUS_PA = Range(1e3, 1.2e12, "Pa", low_exclusive=False)
+POISSON_RATIO = Range(0.0, 0.5, high_exclusive=True)
+# the impact speed the Hertz law's time step is analysed at (engine.timestep.law_timing)
+IMPACT_SPEED_M_S = Range(1e-3, 100.0, "m/s")
 # Analytic size distributions (issue 26 section 4): log-normal (d50, sigma_g) and
 # Rosin-Rammler (d63, n), truncated to the diameters between two fractions of their own
 # basis (number or mass), 1 % and 99 % by default. DIAMETER_M is 2 x RADIUS_M; the truncated

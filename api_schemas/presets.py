@@ -9,7 +9,8 @@ Outputs are every 0.02 s so that the peak-velocity times of Table 2 are resolved
 
 `paper-mono-a1.1-restitution` (issue 26) is paper-mono-a1.1 with its normal law given as a
 designer would, restitution and collision time; PRESET_VARIANTS maps it to the seed case it
-restates, whose paper values it shares.
+restates, whose paper values it shares. `paper-mono-a1.1-hertz` is that column under the
+Hertz-Mindlin law (HERTZ_CONTACT): another material, so no paper values.
 """
 
 from __future__ import annotations
@@ -31,19 +32,29 @@ TABLE1_RESTITUTION = 0.9177405264356849
 TABLE1_COLLISION_TIME_S = 0.0014382727102508054
 
 
-def _seed_request(psd: dict[str, Any], count: int, normal: dict[str, float] = _TABLE1_NORMAL) -> SimulationRequest:
-    friction = {"stiffness_n_m": 2.0e3, "damping_n_s_m": 0.1}
+_FRICTION = {"stiffness_n_m": 2.0e3, "damping_n_s_m": 0.1}
+#: paper-mono-a1.1-hertz's law (issue 26): the seed's column under Hertz-Mindlin with a reduced
+#: modulus, particles and walls of one material, the seed's rolling spring-dashpot-slider, no torsion
+HERTZ_CONTACT = {
+    "model": "hertz_mindlin",
+    "hertz_mindlin": {"young_modulus_pa": 1.0e7, "poisson_ratio": 0.3, "restitution": 0.5, "sliding_friction": 0.5},
+    "rolling": {**_FRICTION, "friction": 0.05},
+}
+
+
+def _seed_contact(normal: dict[str, float]) -> dict[str, Any]:
+    return {"normal": dict(normal), "tangential": {**_FRICTION, "friction": 0.5},
+            "rolling": {**_FRICTION, "friction": 0.05}, "torsion": {**_FRICTION, "friction": 0.05}}
+
+
+def _seed_request(psd: dict[str, Any], count: int, normal: dict[str, float] = _TABLE1_NORMAL,
+                  contact: dict[str, Any] | None = None) -> SimulationRequest:
     return SimulationRequest.model_validate({
         "scene": {
             "channel": {"length_m": 2.15, "width_m": 0.15, "height_m": 0.35, "reservoir_length_m": 0.15},
             "material": {"density_kg_m3": 2000.0},
             "particles": {"psd": psd, "count": count},
-            "contact": {
-                "normal": dict(normal),
-                "tangential": {**friction, "friction": 0.5},
-                "rolling": {**friction, "friction": 0.05},
-                "torsion": {**friction, "friction": 0.05},
-            },
+            "contact": contact or _seed_contact(normal),
             "gravity_m_s2": 9.81,
         },
         "run": {"end_time_s": 2.5, "dt_fraction_of_tc": 0.02, "output_interval_s": 0.02, "seed": 1},
@@ -62,12 +73,16 @@ PRESETS: dict[str, SimulationRequest] = {
     # issue 26: the same scene as paper-mono-a1.1, its normal law in a designer's terms
     "paper-mono-a1.1-restitution": _seed_request(
         _MONO, 500, {"restitution": TABLE1_RESTITUTION, "collision_time_s": TABLE1_COLLISION_TIME_S}),
+    # issue 26: the same column under Hertz-Mindlin (E = 1e7 Pa, nu = 0.3, e = 0.5, mu_s = 0.5)
+    "paper-mono-a1.1-hertz": _seed_request(_MONO, 500, contact=HERTZ_CONTACT),
 }
 """Preset name -> validated request (frozen: share them, copy them to change them)."""
 
 PRESET_VARIANTS: dict[str, str] = {"paper-mono-a1.1-restitution": "paper-mono-a1.1"}
 """A preset that restates a seed case in other terms -> that seed case's preset (the paper's
 values, api_schemas.seed_reference, are that case's)."""
+PRESET_OTHER_LAWS: tuple[str, ...] = ("paper-mono-a1.1-hertz",)
+"""Presets of a seed column under another contact law: no paper values (seed_case is None)."""
 SCHEMA_EXAMPLES[:] = [request.as_json() for request in PRESETS.values()]
 
 _CASE_WORDS = {
@@ -84,6 +99,11 @@ PRESET_DESCRIPTIONS["paper-mono-a1.1-restitution"] = (
     f"paper-mono-a1.1 with its normal law as restitution e = {TABLE1_RESTITUTION:.4f} and collision time "
     f"t_c = {1e3 * TABLE1_COLLISION_TIME_S:.4f} ms of two grains (k_n within one double of 2e4 N/m, "
     f"gamma_n = 0.5 N s/m) (paper: {SEED_CASES['paper-mono-a1.1'].values_line()}).")
+PRESET_DESCRIPTIONS["paper-mono-a1.1-hertz"] = (
+    "paper-mono-a1.1's column under Hertz-Mindlin: E = 1e7 Pa (a reduced modulus), nu = 0.3, e = 0.5, "
+    "mu_s = 0.5 for particle-particle and particle-wall, walls of the same material, the seed's rolling "
+    "spring-dashpot-slider (k_r = 2e3 N/m, gamma_r = 0.1 N s/m, mu_r = 0.05), no torsion (not a seed case: "
+    "the paper's values are for the linear law).")
 """Preset name -> one line, with the seed paper's H and L (api_schemas.seed_reference)."""
 
 

@@ -156,10 +156,20 @@ class PairTimings(ResultModel):
 class InteractionConstants(ResultModel):
     """The constants the engine used for one interaction, however the request gave them."""
 
-    given_as: Literal["stiffness_damping", "restitution_collision_time", "restitution_stiffness"] = Field(
+    given_as: Literal["stiffness_damping", "restitution_collision_time", "restitution_stiffness",
+                      "hertz_mindlin"] = Field(
         description='How the request gave the normal law: the raw constants ("stiffness_damping"), e and t_c '
         '("restitution_collision_time") or e and k_n ("restitution_stiffness"); walls without a law of their '
-        "own say how the particle law was given.")
+        'own say how the particle law was given; "hertz_mindlin": the Hertz-Mindlin law of scene.contact.'
+        "hertz_mindlin (stiffness_n_m and damping_n_s_m are then its tangent values at the reference impact).")
+    effective_modulus_pa: float | None = Field(None, description="Hertz-Mindlin: E* of the interaction, Pa.")
+    effective_shear_modulus_pa: float | None = Field(None, description="Hertz-Mindlin: G* of the interaction, Pa.")
+    impact_speed_m_s: float | None = Field(
+        None, description="Hertz-Mindlin: the impact speed the pairs' collision times and the time step are of, m/s.")
+    rayleigh_time_s: float | None = Field(
+        None, description="Hertz-Mindlin, particle_particle: the Rayleigh time pi R sqrt(rho / G) / (0.1631 nu + "
+        "0.8766) of the smallest grain, s (the time-step reference of EDEM and LIGGGHTS, beside the Hertz "
+        "contact duration this engine's dt is a fraction of).")
     stiffness_n_m: float = Field(description="Normal stiffness k_n the engine used, N/m.")
     damping_n_s_m: float = Field(description="Normal damping gamma_n the engine used, N s/m.")
     reference_effective_mass_kg: float | None = Field(

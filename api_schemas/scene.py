@@ -445,12 +445,98 @@ class ContactLaw(RequestModel):
     torsion: FrictionContact | None = Field(None, description="Torsion resistance; null = off.")
 
 
+class HertzMindlinWall(RequestModel):
+    """The walls' material and the particle-wall interaction under Hertz-Mindlin; a field left
+    out (or null) takes the particles' value (walls of the particles' own material)."""
+
+    young_modulus_pa: float | None = L.bounded(L.YOUNG_MODULUS_PA, "Young's modulus E of the walls, Pa.", None)
+    poisson_ratio: float | None = L.bounded(L.POISSON_RATIO, "Poisson's ratio nu of the walls.", None)
+    restitution: float | None = L.bounded(
+        L.RESTITUTION, "Particle-wall coefficient of restitution e (1: elastic, no dashpot).", None)
+    sliding_friction: float | None = L.bounded(L.FRICTION, "Particle-wall sliding friction mu_s.", None)
+
+
+class HertzMindlin(RequestModel):
+    """Hertz-Mindlin (no slip), the industrial default (EDEM, LIGGGHTS, LAMMPS hertz/material):
+    the particles' material (E, nu), the particle-particle restitution and sliding friction,
+    and in `wall` the walls' material and the particle-wall interaction. Normal
+    F = 4/3 E* sqrt(R*) delta^3/2 with EDEM's dashpot (restitution e for every pair size and
+    impact speed), tangential stiffness 8 G* sqrt(R* delta) capped at mu_s F_n; rolling and
+    torsion are scene.contact.rolling / torsion (spring-dashpot-slider). docs/contact-laws.md."""
+
+    young_modulus_pa: float = L.bounded(
+        L.YOUNG_MODULUS_PA, "Young's modulus E of the particles' material, Pa (a DEM run commonly uses a reduced "
+        "one: the time step shrinks as E^-1/2 and the run's cost grows with it).")
+    poisson_ratio: float = L.bounded(L.POISSON_RATIO, "Poisson's ratio nu of the particles' material.")
+    restitution: float = L.bounded(
+        L.RESTITUTION, "Particle-particle coefficient of restitution e, rebound / impact speed (1: no dashpot).")
+    sliding_friction: float = L.bounded(L.FRICTION, "Particle-particle sliding friction mu_s.")
+    wall: HertzMindlinWall | None = Field(None, description="The walls' material and the particle-wall "
+                                          "interaction; null: walls of the particles' material, the same e and mu_s.")
+    impact_speed_m_s: float | None = L.bounded(
+        L.IMPACT_SPEED_M_S, "The impact speed the time step is analysed at (the stiffest contact state), m/s; "
+        "null: sqrt(2 g h) of a fall from the channel's height.", None)
+
+
+CONTACT_MODELS = ("linear", "hertz_mindlin")
+
+
 class Contact(ContactLaw):
     """Particle-particle law; particle-wall contacts use the same law (as the seed does)
-    unless `walls` gives them their own."""
+    unless `walls` gives them their own. `model` "hertz_mindlin" takes the law from
+    `hertz_mindlin` (with rolling and torsion as here) instead of `normal` and `tangential`."""
 
+    cross_field_rules = ('model "linear" (the default) takes normal (and tangential, walls); model '
+                         '"hertz_mindlin" takes hertz_mindlin instead, with no normal, tangential or walls',)
+
+    model: Literal["linear", "hertz_mindlin"] | None = Field(
+        None, description='The contact law: "linear" spring-dashpot (normal, tangential, rolling, torsion; '
+        'the seed\'s; null means it) or "hertz_mindlin" (hertz_mindlin, rolling, torsion).')
+    normal: NormalContact | None = Field(None, description='The linear normal law (model "linear": required).')
+    hertz_mindlin: HertzMindlin | None = Field(
+        None, description='The Hertz-Mindlin law\'s materials and interactions (model "hertz_mindlin": required).')
     walls: ContactLaw | None = Field(
         None, description="Particle-wall law; null = walls use the particle-particle law.")
+
+    @model_serializer(mode="wrap")
+    def _law_only_when_set(self, handler: SerializerFunctionWrapHandler):  # noqa: ANN202 (the schema stays the model's)
+        """No `model` or `hertz_mindlin` key in a linear law, so a request of before dumps (and
+        hashes) as it did."""
+        data = handler(self)
+        if self.model is None:
+            data.pop("model", None)
+        if self.hertz_mindlin is None:
+            data.pop("hertz_mindlin", None)
+        return data
+
+    @property
+    def law_model(self) -> str:
+        """"linear" or "hertz_mindlin" (model null: linear, as every request before it)."""
+        return self.model or "linear"
+
+    @model_validator(mode="after")
+    def _model_fields(self) -> Contact:
+        if self.law_model == "linear":
+            problems = [Problem(("normal",), "missing", 'contact.normal is required with model "linear" (the '
+                                'default); for Hertz-Mindlin give model "hertz_mindlin" and contact.hertz_mindlin')
+                        ] if self.normal is None else []
+            if self.hertz_mindlin is not None:
+                problems.append(Problem(("hertz_mindlin",), "unused_parameter", 'contact.hertz_mindlin only goes '
+                                        'with contact.model "hertz_mindlin"', None))
+        else:
+            problems = [] if self.hertz_mindlin is not None else [
+                Problem(("hertz_mindlin",), "missing", 'contact.hertz_mindlin is required with model '
+                        '"hertz_mindlin": young_modulus_pa, poisson_ratio, restitution, sliding_friction')]
+            problems += [Problem((name,), "unused_parameter", f'contact.{name} does not go with model '
+                                 f'"hertz_mindlin": {why}', None)
+                         for name, why in (("normal", "its normal law is Hertz's, from contact.hertz_mindlin"),
+                                           ("tangential", "its sliding is Mindlin's, with "
+                                            "contact.hertz_mindlin.sliding_friction"),
+                                           ("walls", "the walls' material and interaction are "
+                                            "contact.hertz_mindlin.wall"))
+                         if getattr(self, name) is not None]
+        raise_problems("Contact", problems)
+        return self
 
 
 class MaterialCardContent(RequestModel):

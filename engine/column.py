@@ -174,8 +174,8 @@ def output_steps(period_s: float, dt_s: float, total_steps: int) -> np.ndarray:
     return np.append(steps[steps < total_steps], total_steps)
 
 
-def _normal_only(law: ContactLaw) -> ContactLaw:
-    return ContactLaw(law.normal_stiffness_n_m, law.normal_damping_n_s_m)
+def _normal_only(law):
+    return law.frictionless()
 
 
 @dataclass(frozen=True)

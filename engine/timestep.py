@@ -23,7 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .contact import hertz_mindlin as hm
 from .contact_law import ContactLaw, FrictionSpring, collision_time_s, pair_effective_mass_kg, restitution
+from .verification.analytic import hertz_elastic_impact
 
 
 @dataclass(frozen=True)
@@ -250,6 +252,43 @@ def contact_timing(
         collision_time_s=best[1], restitution=best[2], limiting_contact=best[0],
         reference_time_s=best[3], modes=tuple(modes),
     )
+
+
+def hertz_mindlin_timing(law: hm.HertzMindlinLaw, wall_law: hm.HertzMindlinLaw | None, min_radius_m: float,
+                   density_kg_m3: float, impact_speed_m_s: float, max_radius_m: float | None = None):
+    """engine.timestep.contact_timing of the law linearised at its stiffest expected state:
+    the overlap of an elastic impact at `impact_speed_m_s` of the two smallest grains (and of
+    the smallest on a wall), where the tangent stiffness S_n = 2 E* sqrt(R* delta) peaks.
+    Its collision_time_s is the Hertz contact duration of that impact (the linearised law's
+    t_c is not a Hertz duration), restitution the law's e."""
+    m = 4.0 / 3.0 * math.pi * min_radius_m**3 * density_kg_m3
+    pair = (0.5 * min_radius_m, 0.5 * m)
+    wall = (min_radius_m, m)
+    wl = wall_law or law
+    lin = law.equivalent_linear(*pair, hm.hertz_max_overlap_m(law.effective_modulus_pa, *pair, impact_speed_m_s))
+    wlin = wl.equivalent_linear(*wall, hm.hertz_max_overlap_m(wl.effective_modulus_pa, *wall, impact_speed_m_s))
+    base = contact_timing(lin, wlin, min_radius_m, density_kg_m3, max_radius_m=max_radius_m)
+    durations = {"particle-particle": hertz_elastic_impact(law.effective_modulus_pa, *pair, impact_speed_m_s),
+                 "particle-wall": hertz_elastic_impact(wl.effective_modulus_pa, *wall, impact_speed_m_s)}
+    name = min(durations, key=lambda k: durations[k]["contact_duration_s"])
+    t_h = durations[name]["contact_duration_s"]
+    return ContactTiming(collision_time_s=t_h, restitution=(law if name == "particle-particle" else wl).restitution,
+                         limiting_contact=name, reference_time_s=t_h, modes=base.modes)
+
+
+#: the impact speed a Hertz law's time step is analysed at when the caller knows none, m/s:
+#: a grain falling 0.2 m (sqrt(2 g h)), a column collapse's scale
+DEFAULT_IMPACT_SPEED_M_S = 2.0
+
+
+def law_timing(law, wall_law, min_radius_m: float, density_kg_m3: float, *, max_radius_m: float | None = None,
+               impact_speed_m_s: float = DEFAULT_IMPACT_SPEED_M_S) -> ContactTiming:
+    """The timing of any of engine.contact's laws: contact_timing for the linear law,
+    hertz_mindlin_timing (at the impact speed) for Hertz-Mindlin."""
+    if law.tag == "hertz_mindlin":
+        return hertz_mindlin_timing(law, wall_law, min_radius_m, density_kg_m3, impact_speed_m_s,
+                                    max_radius_m=max_radius_m)
+    return contact_timing(law, wall_law, min_radius_m, density_kg_m3, max_radius_m=max_radius_m)
 
 
 class TimeStepTooLarge(ValueError):

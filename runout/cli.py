@@ -1,4 +1,4 @@
-"""`runout`: the one command-line entry point (run, presets, study, sweep, calibrate, predict, serve, worker, submit, keys).
+"""`runout`: the one command-line entry point (run, presets, study, sweep, calibrate, predict, verify, serve, worker, submit, keys).
 
 Local verbs (run, presets, study, sweep) live here; the service verbs are registered by
 `runout.cli_service`. Bad input is one line (a refused scene: one line per field, naming
@@ -370,6 +370,42 @@ def add_calibration_commands(command) -> None:
         parser.set_defaults(func=func)
 
 
+def cmd_verify(args) -> int:
+    """The particle-level tests of Chung & Ooi (2011) on this engine
+    (engine.verification.chung_ooi): one line a test, or {"tests": [records]} with --json;
+    exit 0 when every test with a tolerance passed, else EXIT_FAILED."""
+    from engine.verification.chung_ooi import all_passed, run_all, table_lines
+
+    records = run_all()
+    status = EXIT_OK if all_passed(records) else EXIT_FAILED
+    if args.json:
+        print_json({"tests": records})
+        return status
+    for line in table_lines(records):
+        print(line)
+    checked = [r for r in records if r["tolerance"] is not None]
+    print(f"{sum(bool(r['passed']) for r in checked)}/{len(checked)} checked tests passed, "
+          f"{len(records) - len(checked)} for information (INFO)")
+    return status
+
+
+def add_verify_command(command) -> None:
+    """`runout verify`: the engine's particle-impact verification (docs/contact-laws.md,
+    "Particle-level verification (Chung & Ooi 2011)")."""
+    verify = command("verify", "check the engine against the particle-impact benchmarks of Chung & Ooi (2011)",
+                     "Run the particle-level benchmark tests of Chung & Ooi (2011, Granular Matter 13:643-656) on "
+                     "this engine: Hertz-Mindlin impacts of spheres on spheres and on a rigid wall (elastic, "
+                     "with restitution, oblique with friction, unequal sizes and materials) and the linear law, "
+                     "against analytic solutions. One line a test: measured and analytic values, relative error, "
+                     "tolerance and PASS, FAIL or INFO (no tolerance: theory is not exact there). Exit status 0 "
+                     "when every test with a tolerance passed, 1 when one failed. About 1 s after the kernels "
+                     "are compiled; no files are written.")
+    verify.add_argument("--json", action="store_true",
+                        help='print {"tests": [records]} on stdout and nothing else (each record: name, inputs, '
+                             "measured, analytic, relative_error, tolerance, passed, note)")
+    verify.set_defaults(func=cmd_verify)
+
+
 def add_out_arguments(parser: argparse.ArgumentParser, document: str) -> None:
     """--out, --quiet, --json and --ignore-limits of a verb that writes `document` and its
     files from several runs (study, sweep)."""
@@ -445,6 +481,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.set_defaults(func=cmd_sweep)
 
     add_calibration_commands(command)
+    add_verify_command(command)
 
     try:
         from runout.cli_service import add_service_commands

@@ -15,7 +15,8 @@ from api_schemas.limits import DAMPING_N_S_M, DEFAULT_SETTLING_DT_FRACTION_OF_TC
 from api_schemas.request import SimulationRequest
 from engine import psd as psd_mod
 from engine.contact_law import ContactLaw, FrictionSpring, normal_law_constants, reference_effective_mass_kg
-from engine.timestep import ContactTiming, TimeStepTooLarge, check_time_step, contact_timing
+from engine.contact.hertz_mindlin import HertzMindlinLaw
+from engine.timestep import ContactTiming, TimeStepTooLarge, check_time_step, law_timing
 
 # Expected settling duration, used for cost estimates and progress before the criterion is met.
 SETTLING_GUESS_S = 0.8
@@ -77,15 +78,17 @@ def engine_law(block, effective_mass_kg: float | None = None, where: str = "scen
     pass unchanged; a normal law given as restitution is derived on `effective_mass_kg`
     (engine.contact_law.normal_law_constants; scene_laws passes the reference mass)."""
 
-    def spring(b) -> FrictionSpring:
-        return FrictionSpring() if b is None else FrictionSpring(b.stiffness_n_m, b.damping_n_s_m, b.friction)
-
     n = block.normal
     if n.restitution is None:
         k_n, gamma_n = n.stiffness_n_m, n.damping_n_s_m
     else:
         k_n, gamma_n = _derived_normal(n, effective_mass_kg, f"{where}.normal")
-    return ContactLaw(k_n, gamma_n, spring(block.tangential), spring(block.rolling), spring(block.torsion))
+    return ContactLaw(k_n, gamma_n, _spring(block.tangential), _spring(block.rolling), _spring(block.torsion))
+
+
+def _spring(b) -> FrictionSpring:
+    """A request's friction block as the engine's spring (null: off)."""
+    return FrictionSpring() if b is None else FrictionSpring(b.stiffness_n_m, b.damping_n_s_m, b.friction)
 
 
 def _derived_normal(n, effective_mass_kg: float | None, where: str) -> tuple[float, float]:
@@ -114,9 +117,41 @@ def reference_masses(request: SimulationRequest) -> tuple[float, float]:
     return reference_effective_mass_kg(r_min, rho), reference_effective_mass_kg(r_min, rho, wall=True)
 
 
-def scene_laws(request: SimulationRequest) -> tuple[ContactLaw, ContactLaw | None]:
-    """The particle law and the wall override (None: walls use the particle law, as the seed)."""
+def hertz_mindlin_laws(block, rolling: FrictionSpring, torsion: FrictionSpring) -> tuple[HertzMindlinLaw, HertzMindlinLaw]:
+    """The particle-particle and particle-wall Hertz-Mindlin laws of scene.contact.hertz_mindlin:
+    E* and G* of the particles' material with itself and with the walls' (a wall field left
+    out: the particles' value), each interaction's e and mu_s; rolling and torsion shared."""
+    wall = block.wall
+
+    def of_wall(name: str):
+        value = None if wall is None else getattr(wall, name)
+        return getattr(block, name) if value is None else value
+
+    pair = HertzMindlinLaw.of_materials(block.young_modulus_pa, block.poisson_ratio, block.young_modulus_pa,
+                                        block.poisson_ratio, restitution=block.restitution,
+                                        sliding_friction=block.sliding_friction, rolling=rolling, torsion=torsion)
+    walls = HertzMindlinLaw.of_materials(block.young_modulus_pa, block.poisson_ratio, of_wall("young_modulus_pa"),
+                                         of_wall("poisson_ratio"), restitution=of_wall("restitution"),
+                                         sliding_friction=of_wall("sliding_friction"), rolling=rolling,
+                                         torsion=torsion)
+    return pair, walls
+
+
+def impact_speed_m_s(request: SimulationRequest) -> float:
+    """The speed a Hertz law's time step is analysed at: as given, or sqrt(2 g h) of a fall
+    from the channel's height (no grain in the column falls further)."""
+    block = request.scene.contact.hertz_mindlin
+    if block is not None and block.impact_speed_m_s is not None:
+        return block.impact_speed_m_s
+    return math.sqrt(2.0 * request.scene.gravity_m_s2 * request.scene.channel.height_m)
+
+
+def scene_laws(request: SimulationRequest):
+    """The particle law and the wall override (None: walls use the particle law, as the seed).
+    A Hertz-Mindlin scene always has a wall law: the walls' material is its own field."""
     contact = request.scene.contact
+    if contact.law_model == "hertz_mindlin":
+        return hertz_mindlin_laws(contact.hertz_mindlin, _spring(contact.rolling), _spring(contact.torsion))
     pair_m = wall_m = None
     if any(b is not None and b.normal.restitution is not None for b in (contact, contact.walls)):
         pair_m, wall_m = reference_masses(request)
@@ -159,8 +194,8 @@ def plan(request: SimulationRequest, dt_scale: float = 1.0) -> Plan:
     scene = request.scene
     stats = psd_mod.psd_statistics(engine_psd(scene.particles.psd))
     law, wall_law = scene_laws(request)
-    timing = contact_timing(law, wall_law, stats.min_radius_m, scene.material.density_kg_m3,
-                            max_radius_m=stats.max_radius_m)
+    timing = law_timing(law, wall_law, stats.min_radius_m, scene.material.density_kg_m3,
+                        max_radius_m=stats.max_radius_m, impact_speed_m_s=impact_speed_m_s(request))
     run = request.run
     if run.dt_s is not None:
         dt = run.dt_s * dt_scale

@@ -50,6 +50,60 @@ def _pair_timing(law, radius_m: float, density_kg_m3: float, wall: bool) -> dict
             "damping_ratio": contact_law.damping_ratio(k_n, gamma_n, m_eff)}
 
 
+HERTZ_DERIVED_DEFINITION = (
+    "Hertz-Mindlin: effective_modulus_pa E* = 1 / ((1 - nu_1^2)/E_1 + (1 - nu_2^2)/E_2) and "
+    "effective_shear_modulus_pa G* = 1 / ((2 - nu_1)/G_1 + (2 - nu_2)/G_2) of the two materials; stiffness_n_m "
+    "and damping_n_s_m are the tangent S_n = 2 E* sqrt(R* delta) and its dashpot at the largest overlap of the "
+    "smallest pair's impact at impact_speed_m_s (what the time step is checked against). pairs: e and the Hertz "
+    "contact duration t_c = 2.868 (m*^2 / (R* E*^2 v))^(1/5) of an impact at impact_speed_m_s of two grains "
+    "of the PSD's smallest, mass-median and largest radius (particle_wall: one grain on a wall); the law's "
+    "dashpot gives every pair the restitution e; damping_ratio = -ln e / sqrt(pi^2 + ln^2 e), the linear "
+    "oscillator's with that e")
+
+
+def _hertz_derived(request, law, wall_law, radii: dict) -> dict:
+    from engine.contact.hertz_mindlin import hertz_max_overlap_m
+    from engine.verification.analytic import hertz_elastic_impact
+
+    from .plan import impact_speed_m_s
+
+    rho = request.scene.material.density_kg_m3
+    v = impact_speed_m_s(request)
+
+    def interaction(hm, wall: bool) -> dict:
+        def pair(r: float) -> dict:
+            m = contact_law.sphere_mass_kg(r, rho)
+            r_star, m_star = (r, m) if wall else (0.5 * r, 0.5 * m)
+            log_e = math.log(hm.restitution)
+            return {"radius_m": r, "effective_mass_kg": float(m_star), "restitution": hm.restitution,
+                    "collision_time_s": hertz_elastic_impact(hm.effective_modulus_pa, r_star, float(m_star),
+                                                             v)["contact_duration_s"],
+                    "damping_ratio": -log_e / math.sqrt(math.pi**2 + log_e**2)}
+
+        r_min = radii["smallest"]
+        m_min = float(contact_law.sphere_mass_kg(r_min, rho))
+        r_star, m_star = (r_min, m_min) if wall else (0.5 * r_min, 0.5 * m_min)
+        lin = hm.equivalent_linear(r_star, m_star, hertz_max_overlap_m(hm.effective_modulus_pa, r_star, m_star, v))
+
+        def mode(spring):
+            return None if not spring.active else {"stiffness_n_m": spring.stiffness_n_m,
+                                                   "damping_n_s_m": spring.damping_n_s_m, "friction": spring.friction}
+        return {"given_as": "hertz_mindlin", "stiffness_n_m": lin.normal_stiffness_n_m,
+                "damping_n_s_m": lin.normal_damping_n_s_m, "reference_effective_mass_kg": None,
+                "effective_modulus_pa": hm.effective_modulus_pa,
+                "effective_shear_modulus_pa": hm.effective_shear_modulus_pa, "impact_speed_m_s": v,
+                "tangential": mode(lin.sliding), "rolling": mode(hm.rolling), "torsion": mode(hm.torsion),
+                "pairs": {name: pair(r) for name, r in radii.items()}}
+
+    from engine.contact.hertz_mindlin import rayleigh_time_s
+
+    block = request.scene.contact.hertz_mindlin
+    pp = interaction(law, False)
+    pp["rayleigh_time_s"] = rayleigh_time_s(radii["smallest"], rho, block.young_modulus_pa, block.poisson_ratio)
+    return {"particle_particle": pp, "particle_wall": interaction(wall_law, True),
+            "definition": HERTZ_DERIVED_DEFINITION}
+
+
 def derived_contact(request) -> dict:
     """result.json's contact.derived: per interaction the constants the engine used (raw
     ones as given, a law given as restitution as derived), how the request gave them, and
@@ -59,6 +113,8 @@ def derived_contact(request) -> dict:
     stats = psd_mod.psd_statistics(engine_psd(sc.particles.psd))
     radii = {"smallest": stats.min_radius_m, "median": 0.5 * stats.d50_m, "largest": stats.max_radius_m}
     contact = sc.contact
+    if contact.law_model == "hertz_mindlin":
+        return _hertz_derived(request, law, wall_law, radii)
     masses = reference_masses(request) if any(
         b is not None and b.normal.restitution is not None for b in (contact, contact.walls)) else (None, None)
 
@@ -97,6 +153,8 @@ def contact_law_warnings(request, derived: dict) -> list[str]:
     constants stay accepted; the result says so."""
     low, high = FRICTION_STIFFNESS_RATIO_BAND
     warnings = []
+    if request.scene.contact.law_model != "linear":  # its ratios come from the moduli: physical by construction
+        return warnings
     own_walls = request.scene.contact.walls is not None
     for key, label in (("particle_particle", "particle-particle"), ("particle_wall", "particle-wall")):
         block = derived[key]

@@ -130,10 +130,33 @@ def exceeded_limits(request, cost: CostEstimate, settings: Settings) -> list[Lim
         (memory_field(request), "worker memory in bytes (RUNOUT_MAX_WORKER_MEMORY_BYTES)",
          cost.worker_memory_bytes, settings.max_worker_memory_bytes),
     ]
-    return [
+    exceeded = [
         LimitExceeded(field, f"{what}: estimated {value:.4g}, allowed at most {limit:.4g}", value, limit)
         for field, what, value, limit in checks if value > limit
     ]
+    return [_modulus_advice(request, e) if e.field in (dt_field(request), "scene.particles") else e for e in exceeded]
+
+
+# A Hertz contact lasts t_c ~ E*^(-2/5): a run's steps grow as E^(2/5) at a fixed fraction of it
+HERTZ_STEPS_EXPONENT = 0.4
+
+
+def _modulus_advice(request, exceeded: LimitExceeded) -> LimitExceeded:
+    """A step count beyond the limits under Hertz-Mindlin: name the modulus and the reduced
+    one that fits, as the field does (a reduced modulus; docs/contact-laws.md says what it changes)."""
+    contact = request.scene.contact
+    if contact.law_model != "hertz_mindlin" or request.run.dt_s is not None:
+        return exceeded
+    e = contact.hertz_mindlin.young_modulus_pa
+    reduced = e * (exceeded.limit / exceeded.value) ** (1.0 / HERTZ_STEPS_EXPONENT)
+    return LimitExceeded(
+        "scene.contact.hertz_mindlin.young_modulus_pa",
+        f"{exceeded.message}; at E = {e:.4g} Pa a contact lasts too few microseconds for this run to be "
+        f"affordable: a reduced modulus of at most {reduced:.3g} Pa fits (the time step grows as E^-2/5). DEM "
+        "practice reduces E for flows whose overlaps stay small (below about 1% of the radius): it leaves the "
+        "bulk flow and run-out nearly unchanged but lengthens the contacts and slows elastic waves, so impact "
+        "forces and stress transmission are not those of the real material (docs/contact-laws.md)",
+        exceeded.value, exceeded.limit)
 
 
 __all__ = ["CostEstimate", "LimitExceeded", "RequestNotRunnable", "TimeStepTooLarge", "dt_field", "estimate",

@@ -6,8 +6,8 @@ functions).
 A law module holds two halves:
 - the set-up, in Python: a frozen dataclass with a `tag`, the `constants()` vector the kernels
   read (everything derived once: restitution to damping, moduli to stiffness, 1/k), the
-  friction modes it needs compiled in (`modes()`) and its time-step analysis
-  (`contact_timing`);
+  friction modes it needs compiled in (`modes()`); its time-step analysis is a function of
+  engine.timestep (law_timing dispatches on the tag);
 - the kernel half, numba functions with inline="always" that the kernel variant calls through
   the module (engine/kernels/template/flags.py: `law`): `normal_force`, `sliding_constants`,
   `rolling_constants`, `torsion_constants`, `elastic_normal_force`, `normal_energy`. Pairs and
@@ -42,4 +42,4 @@ def law_module(tag: str) -> ModuleType:
 
 
 # the laws register on import
-from . import linear  # noqa: E402,F401
+from . import hertz_mindlin, linear  # noqa: E402,F401

@@ -30,6 +30,13 @@ def capped_spring(xx, xy, xz, vx, vy, vz, k, g, mu, inv_k, fn_abs):
     return xx, xy, xz, fx, fy, fz
 
 
+@njit(inline="always", cache=True)
+def spring_constants(c, first):
+    """(k, gamma, mu, 1/k) of a spring-dashpot-slider stored as four constants from c[first]
+    (a law's rolling and torsion modes, given as such)."""
+    return c[first], c[first + 1], c[first + 2], c[first + 3]
+
+
 def inverse(k: float) -> float:
     """1/k, or 0 for k = 0 (a mode with no spring stores nothing)."""
     return 1.0 / k if k > 0.0 else 0.0

@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 
 from . import register
-from .coulomb_spring import inverse
+from .coulomb_spring import inverse, spring_constants
 
 
 @dataclass(frozen=True)
@@ -67,15 +67,13 @@ class ContactLaw:
         raw = self.as_array()
         return np.array([*raw[:5], inverse(raw[2]), *raw[5:8], inverse(raw[5]), *raw[8:11], inverse(raw[8])])
 
+    def frictionless(self) -> "ContactLaw":
+        """The normal law alone (a column settling without friction)."""
+        return ContactLaw(self.normal_stiffness_n_m, self.normal_damping_n_s_m)
+
     def modes(self) -> dict[str, bool]:
         """The friction modes this law exerts (the others are compiled out)."""
         return {"sliding": self.sliding.active, "rolling": self.rolling.active, "torsion": self.torsion.active}
-
-    def contact_timing(self, wall_law, r_min_m: float, density_kg_m3: float, r_max_m: float | None = None):
-        """engine.timestep.contact_timing for this law (the walls' may be another linear law)."""
-        from ..timestep import contact_timing
-
-        return contact_timing(self, wall_law, r_min_m, density_kg_m3, r_max_m=r_max_m)
 
 
 # Indices into ContactLaw.as_array() (the contract's raw constants) ...
@@ -230,10 +228,10 @@ def sliding_constants(c, a, m_eff):
 @njit(inline="always", cache=True)
 def rolling_constants(c, a, m_eff):
     """(k_r, gamma_r, mu_r, 1/k_r) of the rolling spring."""
-    return c[KR], c[GR], c[MUR], c[IKR]
+    return spring_constants(c, KR)
 
 
 @njit(inline="always", cache=True)
 def torsion_constants(c, a, m_eff):
     """(k_o, gamma_o, mu_o, 1/k_o) of the torsion spring."""
-    return c[KO], c[GO], c[MUO], c[IKO]
+    return spring_constants(c, KO)

@@ -13,15 +13,17 @@ from api_schemas import PRESET_DESCRIPTIONS, PRESETS, SimulationRequest, get_pre
 NAMES = ["paper-mono-a1.1", "paper-poly-a1.1", "paper-mono-a2.2", "paper-poly-a2.2"]
 #: Presets that restate a seed case in other terms (issue 26), after the seed's four.
 VARIANTS = ["paper-mono-a1.1-restitution"]
+#: Presets of the seed's column under another law (issue 26): no paper values of their own.
+OTHER_LAWS = ["paper-mono-a1.1-hertz"]
 
 
 def test_names_in_the_seed_order():
-    assert preset_names() == NAMES + VARIANTS
-    assert set(PRESET_DESCRIPTIONS) == set(NAMES + VARIANTS)
+    assert preset_names() == NAMES + VARIANTS + OTHER_LAWS
+    assert set(PRESET_DESCRIPTIONS) == set(NAMES + VARIANTS + OTHER_LAWS)
     assert all(d and "\n" not in d for d in PRESET_DESCRIPTIONS.values())
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", NAMES + OTHER_LAWS)
 def test_round_trip_through_json_unchanged(name):
     preset = get_preset(name)
     text = json.dumps(preset.as_json())
@@ -88,6 +90,7 @@ def test_presets_cannot_be_changed_in_place():
 
 def test_schema_carries_the_four_cases_as_examples():
     examples = SimulationRequest.model_json_schema()["examples"]
-    assert len(examples) == 4 + len(VARIANTS)
-    assert [SimulationRequest.model_validate(e) for e in examples] == [get_preset(n) for n in NAMES + VARIANTS]
+    assert len(examples) == 4 + len(VARIANTS) + len(OTHER_LAWS)
+    assert [SimulationRequest.model_validate(e) for e in examples] == [get_preset(n) for n in
+                                                                        NAMES + VARIANTS + OTHER_LAWS]
     assert SimulationRequest.model_json_schema()["additionalProperties"] is False

@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from api_schemas import PRESET_DESCRIPTIONS, PRESETS, SimulationRequest, get_preset
-from api_schemas.presets import PRESET_VARIANTS, matching_preset, seed_case
+from api_schemas.presets import PRESET_OTHER_LAWS, PRESET_VARIANTS, matching_preset, seed_case
 from api_schemas.seed_reference import SEED_CASES, WHY_DOC, WHY_SECTION
 from runout.cli import run_summary_lines
 from tests.runout.scenes import tiny
@@ -15,7 +15,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_every_preset_has_the_papers_values():
-    assert list(SEED_CASES) == [name for name in PRESETS if name not in PRESET_VARIANTS]
+    assert list(SEED_CASES) == [name for name in PRESETS if name not in PRESET_VARIANTS
+                                and name not in PRESET_OTHER_LAWS]
     assert all(PRESET_VARIANTS[name] in SEED_CASES for name in PRESET_VARIANTS)  # a variant restates a seed case
     for name, case in SEED_CASES.items():
         assert case.particle_count == PRESETS[name].scene.particles.count
@@ -49,7 +50,10 @@ def test_a_preset_is_recognised_by_its_scene(name):
     body["outputs"] = ["runout"]
     assert matching_preset(body) == name
     assert matching_preset(SimulationRequest.model_validate(body)) == name
-    assert seed_case(body) is SEED_CASES[PRESET_VARIANTS.get(name, name)]
+    if name in PRESET_OTHER_LAWS:  # another law: the paper's values are not its
+        assert seed_case(body) is None
+    else:
+        assert seed_case(body) is SEED_CASES[PRESET_VARIANTS.get(name, name)]
 
 
 def test_not_by_name_and_not_a_changed_scene():

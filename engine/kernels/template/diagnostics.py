@@ -47,6 +47,13 @@ def contact_energy(pos, rad, mass, nb_start, nb_j, hist, w_axis, w_pos, w_sign, 
 
 
 @njit(inline="always", cache=True)
+def _capped_spring_energy(k, mu, ik, f_el, h, p, first, counted):
+    """(1/2 k |xi|^2, its recoverable part): at most (mu f_el)^2 / (2 k) where counted."""
+    s = 0.5 * k * (h[p, first] ** 2 + h[p, first + 1] ** 2 + h[p, first + 2] ** 2)
+    return s, (min(s, (mu * f_el) ** 2 * 0.5 * ik) if counted != 0.0 else 0.0)
+
+
+@njit(inline="always", cache=True)
 def _capped_energies(c, delta, r_eff, m_eff, h, p, counted):
     """(stored, recoverable) of one contact: the normal energy plus each spring's
     1/2 k |xi|^2; the recoverable one counts each counted spring (counted[mode] != 0) at most
@@ -56,22 +63,19 @@ def _capped_energies(c, delta, r_eff, m_eff, h, p, counted):
     f_el = law.elastic_normal_force(c, delta, r_eff)
     if SLIDING:
         k, g, mu, ik = law.sliding_constants(c, a, m_eff)
-        s = 0.5 * k * (h[p, T0] ** 2 + h[p, T0 + 1] ** 2 + h[p, T0 + 2] ** 2)
+        s, r = _capped_spring_energy(k, mu, ik, f_el, h, p, T0, counted[0])
         stored += s
-        if counted[0] != 0.0:
-            recoverable += min(s, (mu * f_el) ** 2 * 0.5 * ik)
+        recoverable += r
     if ROLLING:
         k, g, mu, ik = law.rolling_constants(c, a, m_eff)
-        s = 0.5 * k * (h[p, R0] ** 2 + h[p, R0 + 1] ** 2 + h[p, R0 + 2] ** 2)
+        s, r = _capped_spring_energy(k, mu, ik, f_el, h, p, R0, counted[1])
         stored += s
-        if counted[1] != 0.0:
-            recoverable += min(s, (mu * f_el) ** 2 * 0.5 * ik)
+        recoverable += r
     if TORSION:
         k, g, mu, ik = law.torsion_constants(c, a, m_eff)
-        s = 0.5 * k * (h[p, O0] ** 2 + h[p, O0 + 1] ** 2 + h[p, O0 + 2] ** 2)
+        s, r = _capped_spring_energy(k, mu, ik, f_el, h, p, O0, counted[2])
         stored += s
-        if counted[2] != 0.0:
-            recoverable += min(s, (mu * f_el) ** 2 * 0.5 * ik)
+        recoverable += r
     return stored, recoverable
 
 

@@ -1,0 +1,1 @@
+"""Analytic reference solutions for particle-level DEM verification (Chung & Ooi 2011)."""
