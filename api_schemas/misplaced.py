@@ -9,9 +9,8 @@ service's problem details and the CLI's error lines add this hint to such an err
 from __future__ import annotations
 
 _NORMAL = "scene.contact.normal"
-_MODULI = ("a Hertz-Mindlin law taking moduli is not available yet: the contact law is the linear "
-           f"spring-dashpot; write the normal law as {_NORMAL}.restitution with {_NORMAL}.collision_time_s "
-           "(docs/contact-laws.md)")
+_HERTZ = "scene.contact.hertz_mindlin"
+_WITH_HERTZ = f'with scene.contact.model "hertz_mindlin" and {_HERTZ}.poisson_ratio; docs/contact-laws.md'
 
 #: field name -> (the path that takes it, relative to a simulation request, or None; a note)
 HOMES: dict[str, tuple[str | None, str]] = {
@@ -19,11 +18,13 @@ HOMES: dict[str, tuple[str | None, str]] = {
     "coefficient_of_restitution": (f"{_NORMAL}.restitution", f"with {_NORMAL}.collision_time_s"),
     "collision_time_s": (f"{_NORMAL}.collision_time_s", f"with {_NORMAL}.restitution"),
     "contact_time_s": (f"{_NORMAL}.collision_time_s", f"with {_NORMAL}.restitution"),
-    "youngs_modulus_pa": (None, _MODULI),
-    "young_modulus_pa": (None, _MODULI),
-    "shear_modulus_pa": (None, _MODULI),
-    "poisson_ratio": (None, _MODULI),
-    "sliding_friction": ("scene.contact.tangential.friction", "the Coulomb coefficient mu_s"),
+    "youngs_modulus_pa": (f"{_HERTZ}.young_modulus_pa", _WITH_HERTZ),
+    "young_modulus_pa": (f"{_HERTZ}.young_modulus_pa", _WITH_HERTZ),
+    "shear_modulus_pa": (f"{_HERTZ}.young_modulus_pa", f"give E and nu, G = E / (2 (1 + nu)); {_WITH_HERTZ}"),
+    "poisson_ratio": (f"{_HERTZ}.poisson_ratio", f'with scene.contact.model "hertz_mindlin" and '
+                      f"{_HERTZ}.young_modulus_pa"),
+    "sliding_friction": ("scene.contact.tangential.friction", "the Coulomb coefficient mu_s of the linear law; "
+                         f"{_HERTZ}.sliding_friction under Hertz-Mindlin"),
     "mu_s": ("scene.contact.tangential.friction", "the Coulomb coefficient of sliding"),
     "rolling_friction": ("scene.contact.rolling.friction", "the rolling coefficient mu_r"),
     "mu_r": ("scene.contact.rolling.friction", "the rolling coefficient"),

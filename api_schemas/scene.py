@@ -547,8 +547,9 @@ class MaterialCardContent(RequestModel):
     psd: Psd | None = Field(None, description="The particle size distribution; fills scene.particles.psd "
                             "where a request gives none.")
     contact: Contact | None = Field(None, description="The contact law (walls included); fills scene.contact "
-                                    "where a request gives none, block by block (normal, tangential, rolling, "
-                                    "torsion, walls).")
+                                    "where a request gives none, block by block (model, normal, tangential, "
+                                    "hertz_mindlin, rolling, torsion, walls; a request naming another model "
+                                    "takes only rolling and torsion from the card).")
 
     _json_paths = field_validator("psd", mode="wrap")(psd_json_paths)
 

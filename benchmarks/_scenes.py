@@ -35,9 +35,21 @@ RUN_DT_FRACTION = 0.02  # of t_c: the seed's t_c/50
 CACHE_DIR = Path(os.environ.get("RUNOUT_BENCH_DIR", "/tmp/runout-bench"))
 
 
-def law_variant(name: str) -> ContactLaw:
-    """'full' (Table 1), 'sliding' (rolling and torsion off) or 'normal' (frictionless)."""
+#: the Hertz-Mindlin law of preset paper-mono-a1.1-hertz with the seed's torsion spring too, so
+#: that it compiles the modes of 'full' (SRT): its steps compared with the linear law's
+HERTZ_BENCH = dict(young_1_pa=1.0e7, poisson_1=0.3, young_2_pa=1.0e7, poisson_2=0.3)
+
+
+def law_variant(name: str):
+    """'full' (Table 1), 'sliding' (rolling and torsion off), 'normal' (frictionless) or
+    'hertz' (Hertz-Mindlin, E = 1e7 Pa, nu = 0.3, e = 0.5, mu_s = 0.5, Table 1's rolling and
+    torsion springs)."""
     full = seed_table1_law()
+    if name == "hertz":
+        from engine.contact.hertz_mindlin import HertzMindlinLaw
+
+        return HertzMindlinLaw.of_materials(*HERTZ_BENCH.values(), restitution=0.5, sliding_friction=0.5,
+                                            rolling=full.rolling, torsion=full.torsion)
     if name == "full":
         return full
     if name == "sliding":

@@ -159,7 +159,7 @@ def bench_compile() -> dict:
 def bench_features(n: int, steps: int, repeats: int) -> list[dict]:
     packing = S.settled_box(n)
     rows = []
-    for variant in ("full", "sliding", "normal"):
+    for variant in ("full", "sliding", "normal", "hertz"):
         sim = S.box_simulation(packing, S.law_variant(variant))
         contacts = S.contacts_per_particle(sim)
         sim.step(20)  # loads the variant; first steps excluded
@@ -178,6 +178,7 @@ def bench_features(n: int, steps: int, repeats: int) -> list[dict]:
                   r["rebuilds"]] for r in rows]))
     ok = rows[2]["rate_cpu"] > rows[1]["rate_cpu"] > rows[0]["rate_cpu"]
     print(f"  frictionless > sliding only > full: {'yes' if ok else 'NO'}")
+    print(f"  Hertz-Mindlin (the same modes as full) / full: {rows[3]['ratio_to_full']:.2f}")
     return rows
 
 

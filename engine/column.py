@@ -145,8 +145,8 @@ def prepare_column(
     if settling_dt_s is not None:
         sim.set_time_step(settling_dt_s)
     if frictionless_settling:
-        sim.set_law(_normal_only(scene.law),
-                    _normal_only(scene.wall_law) if scene.wall_law is not None else None)
+        sim.set_law(scene.law.frictionless(),
+                    scene.wall_law.frictionless() if scene.wall_law is not None else None)
     sim.reset_energy_account()
     report = settle(sim, criterion, on_chunk=on_chunk, should_cancel=should_cancel,
                     check=make_guards(scene.channel, sim=sim))
@@ -172,10 +172,6 @@ def output_steps(period_s: float, dt_s: float, total_steps: int) -> np.ndarray:
     if total_steps - steps[-1] < 0.5 * period and steps.size > 1:
         steps = steps[:-1]
     return np.append(steps[steps < total_steps], total_steps)
-
-
-def _normal_only(law):
-    return law.frictionless()
 
 
 @dataclass(frozen=True)

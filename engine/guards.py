@@ -301,13 +301,10 @@ class RunGuards:
 
 def _omega_max_of(sim) -> float:
     """Highest contact-mode frequency of the simulation's laws and radii."""
-    from .timestep import contact_timing, law_timing  # local: timestep does not need the guards
+    from .timestep import law_timing  # local: timestep does not need the guards
 
-    if sim.law.tag != "linear":
-        return law_timing(sim.law, sim.wall_law, float(sim.rad.min()), sim.density_kg_m3,
-                          max_radius_m=float(sim.rad.max())).max_omega_rad_s
-    timing = contact_timing(sim.law, sim.wall_law, float(sim.rad.min()), sim.density_kg_m3,
-                            has_walls=len(sim.walls) > 0, max_radius_m=float(sim.rad.max()))
+    timing = law_timing(sim.law, sim.wall_law, float(sim.rad.min()), sim.density_kg_m3,
+                        has_walls=len(sim.walls) > 0, max_radius_m=float(sim.rad.max()))
     return timing.max_omega_rad_s
 
 

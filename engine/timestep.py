@@ -25,7 +25,6 @@ import numpy as np
 
 from .contact import hertz_mindlin as hm
 from .contact_law import ContactLaw, FrictionSpring, collision_time_s, pair_effective_mass_kg, restitution
-from .verification.analytic import hertz_elastic_impact
 
 
 @dataclass(frozen=True)
@@ -255,25 +254,24 @@ def contact_timing(
 
 
 def hertz_mindlin_timing(law: hm.HertzMindlinLaw, wall_law: hm.HertzMindlinLaw | None, min_radius_m: float,
-                   density_kg_m3: float, impact_speed_m_s: float, max_radius_m: float | None = None):
+                         density_kg_m3: float, impact_speed_m_s: float, has_walls: bool = True,
+                         max_radius_m: float | None = None) -> ContactTiming:
     """engine.timestep.contact_timing of the law linearised at its stiffest expected state:
-    the overlap of an elastic impact at `impact_speed_m_s` of the two smallest grains (and of
-    the smallest on a wall), where the tangent stiffness S_n = 2 E* sqrt(R* delta) peaks.
-    Its collision_time_s is the Hertz contact duration of that impact (the linearised law's
-    t_c is not a Hertz duration), restitution the law's e."""
-    m = 4.0 / 3.0 * math.pi * min_radius_m**3 * density_kg_m3
-    pair = (0.5 * min_radius_m, 0.5 * m)
-    wall = (min_radius_m, m)
+    the largest overlap of an elastic impact at `impact_speed_m_s` of the two smallest grains
+    (and of the smallest on a wall), where the tangent stiffness S_n = 2 E* sqrt(R* delta)
+    peaks. Its collision_time_s is the Hertz contact duration of that impact (the linearised
+    law's t_c is not a Hertz duration), restitution the law's e."""
     wl = wall_law or law
-    lin = law.equivalent_linear(*pair, hm.hertz_max_overlap_m(law.effective_modulus_pa, *pair, impact_speed_m_s))
-    wlin = wl.equivalent_linear(*wall, hm.hertz_max_overlap_m(wl.effective_modulus_pa, *wall, impact_speed_m_s))
-    base = contact_timing(lin, wlin, min_radius_m, density_kg_m3, max_radius_m=max_radius_m)
-    durations = {"particle-particle": hertz_elastic_impact(law.effective_modulus_pa, *pair, impact_speed_m_s),
-                 "particle-wall": hertz_elastic_impact(wl.effective_modulus_pa, *wall, impact_speed_m_s)}
-    name = min(durations, key=lambda k: durations[k]["contact_duration_s"])
-    t_h = durations[name]["contact_duration_s"]
-    return ContactTiming(collision_time_s=t_h, restitution=(law if name == "particle-particle" else wl).restitution,
-                         limiting_contact=name, reference_time_s=t_h, modes=base.modes)
+    impacts = {"particle-particle": (law, law.impact(min_radius_m, density_kg_m3, impact_speed_m_s))}
+    if has_walls:
+        impacts["particle-wall"] = (wl, wl.impact(min_radius_m, density_kg_m3, impact_speed_m_s, wall=True))
+    base = contact_timing(impacts["particle-particle"][1].linearised,
+                          impacts["particle-wall"][1].linearised if has_walls else None,
+                          min_radius_m, density_kg_m3, has_walls=has_walls, max_radius_m=max_radius_m)
+    name = min(impacts, key=lambda k: impacts[k][1].duration_s)
+    interaction, impact = impacts[name]
+    return ContactTiming(collision_time_s=impact.duration_s, restitution=interaction.restitution,
+                         limiting_contact=name, reference_time_s=impact.duration_s, modes=base.modes)
 
 
 #: the impact speed a Hertz law's time step is analysed at when the caller knows none, m/s:
@@ -281,14 +279,16 @@ def hertz_mindlin_timing(law: hm.HertzMindlinLaw, wall_law: hm.HertzMindlinLaw |
 DEFAULT_IMPACT_SPEED_M_S = 2.0
 
 
-def law_timing(law, wall_law, min_radius_m: float, density_kg_m3: float, *, max_radius_m: float | None = None,
+def law_timing(law, wall_law, min_radius_m: float, density_kg_m3: float, *, has_walls: bool = True,
+               max_radius_m: float | None = None,
                impact_speed_m_s: float = DEFAULT_IMPACT_SPEED_M_S) -> ContactTiming:
     """The timing of any of engine.contact's laws: contact_timing for the linear law,
     hertz_mindlin_timing (at the impact speed) for Hertz-Mindlin."""
     if law.tag == "hertz_mindlin":
         return hertz_mindlin_timing(law, wall_law, min_radius_m, density_kg_m3, impact_speed_m_s,
-                                    max_radius_m=max_radius_m)
-    return contact_timing(law, wall_law, min_radius_m, density_kg_m3, max_radius_m=max_radius_m)
+                                    has_walls=has_walls, max_radius_m=max_radius_m)
+    return contact_timing(law, wall_law, min_radius_m, density_kg_m3, has_walls=has_walls,
+                          max_radius_m=max_radius_m)
 
 
 class TimeStepTooLarge(ValueError):

@@ -61,9 +61,14 @@ HERTZ_DERIVED_DEFINITION = (
     "oscillator's with that e")
 
 
+def _mode(spring) -> dict | None:
+    """A friction mode as contact.derived lists it (null: off)."""
+    return None if not spring.active else {"stiffness_n_m": spring.stiffness_n_m,
+                                           "damping_n_s_m": spring.damping_n_s_m, "friction": spring.friction}
+
+
 def _hertz_derived(request, law, wall_law, radii: dict) -> dict:
-    from engine.contact.hertz_mindlin import hertz_max_overlap_m
-    from engine.verification.analytic import hertz_elastic_impact
+    from engine.contact.hertz_mindlin import rayleigh_time_s
 
     from .plan import impact_speed_m_s
 
@@ -72,30 +77,19 @@ def _hertz_derived(request, law, wall_law, radii: dict) -> dict:
 
     def interaction(hm, wall: bool) -> dict:
         def pair(r: float) -> dict:
-            m = contact_law.sphere_mass_kg(r, rho)
-            r_star, m_star = (r, m) if wall else (0.5 * r, 0.5 * m)
+            impact = hm.impact(r, rho, v, wall=wall)
             log_e = math.log(hm.restitution)
-            return {"radius_m": r, "effective_mass_kg": float(m_star), "restitution": hm.restitution,
-                    "collision_time_s": hertz_elastic_impact(hm.effective_modulus_pa, r_star, float(m_star),
-                                                             v)["contact_duration_s"],
+            return {"radius_m": r, "effective_mass_kg": impact.effective_mass_kg, "restitution": hm.restitution,
+                    "collision_time_s": impact.duration_s,
                     "damping_ratio": -log_e / math.sqrt(math.pi**2 + log_e**2)}
 
-        r_min = radii["smallest"]
-        m_min = float(contact_law.sphere_mass_kg(r_min, rho))
-        r_star, m_star = (r_min, m_min) if wall else (0.5 * r_min, 0.5 * m_min)
-        lin = hm.equivalent_linear(r_star, m_star, hertz_max_overlap_m(hm.effective_modulus_pa, r_star, m_star, v))
-
-        def mode(spring):
-            return None if not spring.active else {"stiffness_n_m": spring.stiffness_n_m,
-                                                   "damping_n_s_m": spring.damping_n_s_m, "friction": spring.friction}
+        lin = hm.impact(radii["smallest"], rho, v, wall=wall).linearised
         return {"given_as": "hertz_mindlin", "stiffness_n_m": lin.normal_stiffness_n_m,
                 "damping_n_s_m": lin.normal_damping_n_s_m, "reference_effective_mass_kg": None,
                 "effective_modulus_pa": hm.effective_modulus_pa,
                 "effective_shear_modulus_pa": hm.effective_shear_modulus_pa, "impact_speed_m_s": v,
-                "tangential": mode(lin.sliding), "rolling": mode(hm.rolling), "torsion": mode(hm.torsion),
+                "tangential": _mode(lin.sliding), "rolling": _mode(hm.rolling), "torsion": _mode(hm.torsion),
                 "pairs": {name: pair(r) for name, r in radii.items()}}
-
-    from engine.contact.hertz_mindlin import rayleigh_time_s
 
     block = request.scene.contact.hertz_mindlin
     pp = interaction(law, False)
@@ -119,14 +113,11 @@ def derived_contact(request) -> dict:
         b is not None and b.normal.restitution is not None for b in (contact, contact.walls)) else (None, None)
 
     def interaction(engine, block, wall: bool, m_ref) -> dict:
-        def mode(spring):
-            return None if not spring.active else {"stiffness_n_m": spring.stiffness_n_m,
-                                                   "damping_n_s_m": spring.damping_n_s_m,
-                                                   "friction": spring.friction}
         return {"given_as": block.normal.form,
                 "stiffness_n_m": engine.normal_stiffness_n_m, "damping_n_s_m": engine.normal_damping_n_s_m,
                 "reference_effective_mass_kg": m_ref if block.normal.restitution is not None else None,
-                "tangential": mode(engine.sliding), "rolling": mode(engine.rolling), "torsion": mode(engine.torsion),
+                "tangential": _mode(engine.sliding), "rolling": _mode(engine.rolling),
+                "torsion": _mode(engine.torsion),
                 "pairs": {name: _pair_timing(engine, r, sc.material.density_kg_m3, wall) for name, r in radii.items()}}
 
     walls = contact.walls if contact.walls is not None else contact

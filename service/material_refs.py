@@ -15,7 +15,9 @@ MATERIALS = "/v1/materials"
 #: Where a submission's scene is: the body itself (simulation, study) or its `scene` (sweep,
 #: calibration, prediction, whose `scene` is a whole simulation request).
 SCENE_PATHS = (("scene",), ("scene", "scene"))
-CONTACT_BLOCKS = ("normal", "tangential", "rolling", "torsion", "walls")
+#: The blocks of scene.contact that make up its law beside rolling and torsion, per model: a
+#: request whose inline `model` is not the card's takes none of the card's (its own law wins).
+LAW_BLOCKS = ("model", "normal", "tangential", "walls", "hertz_mindlin")
 
 
 def card_resource(card: MaterialCard) -> dict:
@@ -60,7 +62,10 @@ def _resolve_scene(scene: dict, where: str, lookup) -> dict:
     if "contact" in content:
         contact = scene.get("contact", {})
         if isinstance(contact, dict):
-            resolved["contact"] = {**{k: content["contact"][k] for k in CONTACT_BLOCKS if k in content["contact"]},
+            card_contact = content["contact"]
+            card_model = card_contact.get("model") or "linear"
+            same_law = (contact.get("model") or card_model) == card_model
+            resolved["contact"] = {**{k: v for k, v in card_contact.items() if same_law or k not in LAW_BLOCKS},
                                    **contact}
     return resolved
 

@@ -29,6 +29,7 @@ from numba import njit
 from . import register
 from .coulomb_spring import inverse, spring_constants
 from .linear import OFF, ContactLaw, FrictionSpring
+from ..verification.analytic import hertz_elastic_impact
 
 #: the largest Young's modulus accepted, Pa: above diamond (1.2e12); a real one is refused
 #: for cost long before this (api_schemas and runout.plan say how)
@@ -66,9 +67,16 @@ def rayleigh_time_s(radius_m: float, density_kg_m3: float, young_pa: float, pois
     return math.pi * radius_m * math.sqrt(density_kg_m3 / g) / (0.1631 * poisson + 0.8766)
 
 
-def hertz_max_overlap_m(e_star_pa: float, r_star_m: float, m_star_kg: float, speed_m_s: float) -> float:
-    """delta_max = (15 m* v^2 / (16 E* sqrt(R*)))^(2/5) of an elastic impact at speed v."""
-    return (15.0 * m_star_kg * speed_m_s**2 / (16.0 * e_star_pa * math.sqrt(r_star_m))) ** 0.4
+@dataclass(frozen=True)
+class HertzImpact:
+    """An elastic impact under one law at one speed: what the time step and contact.derived
+    are read off (engine.timestep.law_timing, runout.summary)."""
+
+    effective_radius_m: float  # R*
+    effective_mass_kg: float  # m*
+    max_overlap_m: float  # (15 m* v^2 / (16 E* sqrt(R*)))^(2/5)
+    duration_s: float  # 2.868 (m*^2 / (R* E*^2 v))^(1/5)
+    linearised: ContactLaw  # the law's tangent stiffnesses and dashpots at max_overlap_m
 
 
 @register
@@ -96,11 +104,12 @@ class HertzMindlinLaw:
 
     def constants(self) -> np.ndarray:
         """The kernel's vector (indices below): E*, G*, the dashpot factor
-        -2 sqrt(5/6) beta (>= 0), mu_s, then the rolling and torsion springs with 1/k."""
+        -2 sqrt(5/6) beta (>= 0), mu_s, sqrt(2 E*) and sqrt(8 G*) (so that both dashpots take
+        one sqrt(a m*) a contact), then the rolling and torsion springs with 1/k."""
         r, o = self.rolling, self.torsion
-        return np.array([self.effective_modulus_pa, self.effective_shear_modulus_pa,
-                         -DAMPING_FACTOR * damping_beta(self.restitution), self.sliding_friction,
-                         r.stiffness_n_m, r.damping_n_s_m, r.friction, inverse(r.stiffness_n_m),
+        e_star, g_star = self.effective_modulus_pa, self.effective_shear_modulus_pa
+        return np.array([e_star, g_star, -DAMPING_FACTOR * damping_beta(self.restitution), self.sliding_friction,
+                         math.sqrt(2.0 * e_star), math.sqrt(8.0 * g_star), r.stiffness_n_m, r.damping_n_s_m, r.friction, inverse(r.stiffness_n_m),
                          o.stiffness_n_m, o.damping_n_s_m, o.friction, inverse(o.stiffness_n_m)])
 
     def modes(self) -> dict[str, bool]:
@@ -110,6 +119,15 @@ class HertzMindlinLaw:
     def frictionless(self) -> "HertzMindlinLaw":
         """The normal law alone (a column settling without friction)."""
         return HertzMindlinLaw(self.effective_modulus_pa, self.effective_shear_modulus_pa, self.restitution)
+
+    def impact(self, radius_m: float, density_kg_m3: float, speed_m_s: float, wall: bool = False) -> HertzImpact:
+        """The elastic impact at speed_m_s of two grains of radius_m (wall: one on a wall,
+        R* = R, m* = m), Johnson's closed forms (engine.verification.analytic)."""
+        m = 4.0 / 3.0 * math.pi * radius_m**3 * density_kg_m3
+        r_star, m_star = (radius_m, m) if wall else (0.5 * radius_m, 0.5 * m)
+        elastic = hertz_elastic_impact(self.effective_modulus_pa, r_star, m_star, speed_m_s)
+        return HertzImpact(r_star, m_star, elastic["max_overlap_m"], elastic["contact_duration_s"],
+                           self.equivalent_linear(r_star, m_star, elastic["max_overlap_m"]))
 
     def equivalent_linear(self, r_star_m: float, m_star_kg: float, overlap_m: float) -> ContactLaw:
         """The linear law with this law's tangent stiffnesses and dashpots at one overlap: what
@@ -122,7 +140,7 @@ class HertzMindlinLaw:
                           self.rolling, self.torsion)
 
 
-ES, GS, DAMP, MUT, KR, GR, MUR, IKR, KO, GO, MUO, IKO = range(12)
+ES, GS, DAMP, MUT, SQ2E, SQ8G, KR, GR, MUR, IKR, KO, GO, MUO, IKO = range(14)
 
 
 # --- the kernel half (engine/contact/__init__.py): the same functions as every law ---------
@@ -138,8 +156,7 @@ def contact_scale(c, delta, r_eff):
 def normal_force(c, delta, vn, r_eff, m_eff):
     """(F_n, a): 4/3 E* a delta - g_n v_n, g_n = -2 sqrt(5/6) beta sqrt(2 E* a m*)."""
     a = math.sqrt(r_eff * delta)
-    e_a = c[ES] * a
-    return 4.0 / 3.0 * e_a * delta - c[DAMP] * math.sqrt(2.0 * e_a * m_eff) * vn, a
+    return 4.0 / 3.0 * c[ES] * a * delta - c[DAMP] * c[SQ2E] * math.sqrt(a * m_eff) * vn, a
 
 
 @njit(inline="always", cache=True)
@@ -158,7 +175,7 @@ def normal_energy(c, delta, r_eff):
 def sliding_constants(c, a, m_eff):
     """(S_t, g_t, mu_s, 1/S_t): S_t = 8 G* a, g_t = -2 sqrt(5/6) beta sqrt(S_t m*)."""
     k = 8.0 * c[GS] * a
-    return k, c[DAMP] * math.sqrt(k * m_eff), c[MUT], 1.0 / k
+    return k, c[DAMP] * c[SQ8G] * math.sqrt(a * m_eff), c[MUT], 1.0 / k  # sqrt(a m*): normal_force's
 
 
 @njit(inline="always", cache=True)

@@ -82,10 +82,19 @@ def test_rayleigh_time_against_its_formula():
     assert by_hand == pytest.approx(1.2928e-5, rel=1e-4)  # 3.1416e-2 * 3.7417e-4 / 0.9092
 
 
-def test_max_overlap_matches_the_analytic_reference():
-    for e_star, r, m, v in ((E_STAR_HAND, R_STAR, M_STAR, 1.0), (1e8, 0.002, 3e-5, 0.1)):
-        assert hm.hertz_max_overlap_m(e_star, r, m, v) == pytest.approx(
-            hertz_elastic_impact(e_star, r, m, v)["max_overlap_m"], rel=1e-14)
+def test_max_overlap_matches_the_analytic_reference(law):
+    for radius, rho, v, wall in ((0.01, 2800.0, 1.0, False), (0.002, 2500.0, 0.1, True)):
+        impact = law.impact(radius, rho, v, wall=wall)
+        m = 4.0 / 3.0 * math.pi * radius**3 * rho
+        assert (impact.effective_radius_m, impact.effective_mass_kg) == pytest.approx(
+            (radius, m) if wall else (0.5 * radius, 0.5 * m), rel=1e-14)
+        e_star, r, m_star = law.effective_modulus_pa, impact.effective_radius_m, impact.effective_mass_kg
+        assert impact.max_overlap_m == pytest.approx(
+            (15.0 * m_star * v**2 / (16.0 * e_star * math.sqrt(r))) ** 0.4, rel=1e-14)
+        assert impact.duration_s == hertz_elastic_impact(e_star, r, m_star, v)["contact_duration_s"]
+        # linearised at that overlap: the tangent stiffness S_n = 2 E* sqrt(R* delta_max)
+        assert impact.linearised.normal_stiffness_n_m == pytest.approx(
+            2.0 * e_star * math.sqrt(r * impact.max_overlap_m), rel=1e-14)
 
 
 # -- the kernel's scalar functions ---------------------------------------------------------

@@ -401,3 +401,35 @@ def backend_store(kind: str, tmp_path: Path):
             yield store
         finally:
             store.close()
+
+
+@contextlib.contextmanager
+def live_server_on(kind: str, tmp_path: Path, **settings):
+    """A LiveServer on the `kind` job store ("sqlite" in tmp_path, or "postgres" on a fresh
+    schema, the test skipped when PostgreSQL does not answer) with these Settings fields."""
+    import pytest
+
+    from service.settings import Settings
+
+    if kind == "sqlite":
+        with LiveServer(Settings(data_dir=tmp_path / ".runout", **settings)) as live:
+            yield live
+        return
+    if not postgres_answers():
+        pytest.skip(f"PostgreSQL does not answer at {PG_URL}")
+    with postgres_schema() as schema:
+        with LiveServer(Settings(data_dir=tmp_path / ".runout", store_url=PG_URL, store_schema=schema,
+                                 **settings)) as live:
+            yield live
+            live.app.state.store.close()
+
+
+def fake_dns(table: dict[str, list[str]]):
+    """A resolver (host, port) -> addresses answering from `table`, the webhook tests' DNS."""
+    import ipaddress
+
+    def resolver(host, port):
+        if host not in table:
+            raise OSError("Name or service not known")
+        return [ipaddress.ip_address(a) for a in table[host]]
+    return resolver

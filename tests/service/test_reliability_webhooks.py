@@ -20,7 +20,7 @@ import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import pytest
-from service_support import tiny_request
+from service_support import fake_dns, tiny_request
 
 from runout.client import verify_webhook_signature
 from service import webhooks
@@ -322,14 +322,6 @@ def test_renewal_is_refused_once_the_claim_is_someone_elses(store):
 
 
 # --- item 9: IPv6 spellings of internal IPv4 addresses --------------------------------
-
-def fake_dns(table):
-    def resolver(host, port):
-        if host not in table:
-            raise OSError("Name or service not known")
-        return [ipaddress.ip_address(a) for a in table[host]]
-    return resolver
-
 
 TEREDO_TO_LOOPBACK = "2001:0:4136:e378:8000:63bf:80ff:fffe"  # client 127.0.0.1 (stored inverted)
 

@@ -13,7 +13,7 @@ from service_support import LiveServer, assert_problem, tiny_request
 
 from runout.record import RunRecord
 from runout.writers import write_all
-from service import artifacts, auth
+from service import artifacts
 from service.settings import Settings
 
 
@@ -21,12 +21,6 @@ from service.settings import Settings
 def server(tmp_path):
     with LiveServer(Settings(data_dir=tmp_path / ".runout")) as live:
         yield live
-
-
-@pytest.fixture
-def a(server):
-    with server.client(auth.issue_key(server.app.state.store, "team-a")) as client:
-        yield client
 
 
 def _record(peaks: bool) -> RunRecord:

@@ -4,11 +4,9 @@ cursor: in the store (SQLite and PostgreSQL) and over HTTP (both backends)."""
 from __future__ import annotations
 
 import pytest
-from service_support import PG_URL, LiveServer, assert_problem, postgres_answers, postgres_schema, tiny_request
+from service_support import assert_problem, live_server_on, tiny_request
 
 from api_schemas import SimulationRequest, StudyRequest
-from service import auth
-from service.settings import Settings
 
 
 def body(labels=None, seed=1, **extra):
@@ -76,24 +74,8 @@ def test_store_filters_by_labels_scope_parent_and_created_range(store):
 
 @pytest.fixture(params=["sqlite", "postgres"])
 def server(request, tmp_path):
-    if request.param == "sqlite":
-        with LiveServer(Settings(data_dir=tmp_path / ".runout", max_active_jobs_per_tenant=50)) as live:
-            yield live
-        return
-    if not postgres_answers():
-        pytest.skip(f"PostgreSQL does not answer at {PG_URL}")
-    with postgres_schema() as schema:
-        settings = Settings(data_dir=tmp_path / ".runout", max_active_jobs_per_tenant=50, store_url=PG_URL,
-                            store_schema=schema)
-        with LiveServer(settings) as live:
-            yield live
-            live.app.state.store.close()
-
-
-@pytest.fixture
-def a(server):
-    with server.client(auth.issue_key(server.app.state.store, "team-a")) as client:
-        yield client
+    with live_server_on(request.param, tmp_path, max_active_jobs_per_tenant=50) as live:
+        yield live
 
 
 def post(client, path, payload):

@@ -49,18 +49,6 @@ def server(serve):
         yield live
 
 
-@pytest.fixture
-def a(server):
-    with server.client(auth.issue_key(server.app.state.store, "team-a")) as client:
-        yield client
-
-
-@pytest.fixture
-def b(server):
-    with server.client(auth.issue_key(server.app.state.store, "team-b")) as client:
-        yield client
-
-
 def submit(client, body=None, path="/v1/simulations"):
     response = client.post(path, json=body or tiny_request())
     assert response.status_code == 202, response.text

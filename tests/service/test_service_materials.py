@@ -9,11 +9,10 @@ import copy
 import json
 
 import pytest
-from service_support import PG_URL, LiveServer, assert_problem, play_worker, postgres_answers, postgres_schema, tiny_request
+from service_support import assert_problem, live_server_on, play_worker, tiny_request
 
 from api_schemas import SimulationRequest
 from service import auth
-from service.settings import Settings
 
 SAND = {"name": "Ottawa sand", "density_kg_m3": 2650,
         "psd": {"kind": "monodisperse", "radius_m": 0.004},
@@ -27,30 +26,8 @@ UNKNOWN = "7d3c1a52-9f0e-4b8a-a1c2-3e4f5a6b7c8d"
 
 @pytest.fixture(params=["sqlite", "postgres"])
 def server(request, tmp_path):
-    if request.param == "sqlite":
-        with LiveServer(Settings(data_dir=tmp_path / ".runout", max_active_jobs_per_tenant=50)) as live:
-            yield live
-        return
-    if not postgres_answers():
-        pytest.skip(f"PostgreSQL does not answer at {PG_URL}")
-    with postgres_schema() as schema:
-        settings = Settings(data_dir=tmp_path / ".runout", max_active_jobs_per_tenant=50, store_url=PG_URL,
-                            store_schema=schema)
-        with LiveServer(settings) as live:
-            yield live
-            live.app.state.store.close()
-
-
-@pytest.fixture
-def a(server):
-    with server.client(auth.issue_key(server.app.state.store, "team-a")) as client:
-        yield client
-
-
-@pytest.fixture
-def b(server):
-    with server.client(auth.issue_key(server.app.state.store, "team-b")) as client:
-        yield client
+    with live_server_on(request.param, tmp_path, max_active_jobs_per_tenant=50) as live:
+        yield live
 
 
 def create(client, card=SAND, **headers) -> dict:
@@ -267,3 +244,35 @@ def test_the_cli_verbs_against_a_live_server(server, tmp_path, capsys):
     path.write_text(json.dumps({**SAND, "density_kg_m3": -1}))
     assert main(["materials", "create", str(path), *common]) == 2
     assert "density_kg_m3" in capsys.readouterr().err
+
+
+HERTZ_CARD = {"name": "glass beads, reduced E", "density_kg_m3": 2500,
+              "contact": {"model": "hertz_mindlin",
+                          "hertz_mindlin": {"young_modulus_pa": 1e6, "poisson_ratio": 0.25, "restitution": 0.7,
+                                            "sliding_friction": 0.3},
+                          "rolling": {"stiffness_n_m": 1e2, "damping_n_s_m": 0.01, "friction": 0.1}},
+              "provenance": {"source": "manual"}}
+
+
+def test_a_hertz_mindlin_card_fills_in_its_law_and_another_model_inline_takes_only_its_friction_modes(server, a):
+    card = create(a, HERTZ_CARD)
+    assert card["content"]["contact"]["model"] == "hertz_mindlin"
+    store = server.app.state.store
+    psd = tiny_request()["scene"]["particles"]["psd"]  # the card has none
+    body = by_ref(card["id"])  # no contact inline: the card's law, whole
+    body["scene"]["particles"]["psd"] = psd
+    job = a.post("/v1/simulations", json=body)
+    assert job.status_code == 202, job.text
+    contact = store.get_job(job.json()["id"]).request["scene"]["contact"]
+    assert contact == HERTZ_CARD["contact"] | {"hertz_mindlin": {
+        k: float(v) for k, v in HERTZ_CARD["contact"]["hertz_mindlin"].items()}, "rolling": {
+        k: float(v) for k, v in HERTZ_CARD["contact"]["rolling"].items()}}
+    # the linear law inline: the card's Hertz blocks stay out, its rolling spring comes in
+    body = by_ref(card["id"])
+    body["scene"]["particles"]["psd"] = psd
+    body["scene"]["contact"] = {"model": "linear", **tiny_request()["scene"]["contact"]}
+    job = a.post("/v1/simulations", json=body)
+    assert job.status_code == 202, job.text
+    contact = store.get_job(job.json()["id"]).request["scene"]["contact"]
+    assert contact["model"] == "linear" and "hertz_mindlin" not in contact
+    assert contact["normal"]["stiffness_n_m"] == 2e3 and contact["rolling"]["friction"] == 0.1

@@ -18,7 +18,7 @@ from api_schemas.misplaced import HOMES, misplaced_hint
     ("scene.scene.material.restitution", "restitution belongs in scene.scene.contact.normal.restitution"),
     ("scene.contact.tangential.mu_s", "mu_s belongs in scene.contact.tangential.friction"),
     ("scene.particles.radius_m", "radius_m belongs in scene.particles.psd.radius_m"),
-    ("scene.material.youngs_modulus_pa", "youngs_modulus_pa: a Hertz-Mindlin law taking moduli is not available"),
+    ("scene.material.youngs_modulus_pa", "youngs_modulus_pa belongs in scene.contact.hertz_mindlin.young_modulus_pa"),
 ])
 def test_the_hint_names_the_path_that_takes_the_field(path, expected):
     assert misplaced_hint(path).startswith(expected)

@@ -6,7 +6,6 @@ from __future__ import annotations
 import pytest
 from service_support import LiveServer, play_worker, tiny_request
 
-from service import auth
 from service.settings import Settings
 from tests.contract_support import validate
 
@@ -21,12 +20,6 @@ def server(tmp_path_factory):
 def doc(server):
     with server.client() as anonymous:
         return anonymous.get("/openapi.json").json()
-
-
-@pytest.fixture
-def a(server):
-    with server.client(auth.issue_key(server.app.state.store, "team-a")) as client:
-        yield client
 
 
 def test_every_operation_has_typed_responses_and_problem_bodies(doc):

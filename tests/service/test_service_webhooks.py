@@ -4,14 +4,13 @@
 from __future__ import annotations
 
 import contextlib
-import ipaddress
 import json
 import threading
 import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import pytest
-from service_support import (LiveServer, ServiceProcesses, assert_problem, play_sweep_runs, play_worker, tiny_request,
+from service_support import (fake_dns, LiveServer, ServiceProcesses, assert_problem, play_sweep_runs, play_worker, tiny_request,
                              wait_until)
 
 from test_service_calibrations import assemble, calibration_body, play_round
@@ -63,14 +62,6 @@ def with_notify(url, **extra):
 
 
 # --- where the service may connect ----------------------------------------------------
-
-def fake_dns(table):
-    def resolver(host, port):
-        if host not in table:
-            raise OSError("Name or service not known")
-        return [ipaddress.ip_address(a) for a in table[host]]
-    return resolver
-
 
 def test_destinations_public_only_by_default_else_only_what_the_list_names():
     dns = fake_dns({"hooks.example.com": ["93.184.216.34"], "internal.example.com": ["10.1.2.3"],

@@ -42,10 +42,11 @@ def contact_terms(c, delta, r_eff, m_eff, d_eff, nx, ny, nz, vrx, vry, vrz, dwx,
     fx = fn * nx
     fy = fn * ny
     fz = fn * nz
-    # the torques of the modes compiled out stay zero
+    # the forces of the modes compiled out stay zero (their torques d_eff x 0 are still
+    # formed: the one-pass kernel's sums had those terms, and their bits follow from them)
     ctx, cty, ctz = 0.0, 0.0, 0.0
-    rtx, rty, rtz = 0.0, 0.0, 0.0
-    otx, oty, otz = 0.0, 0.0, 0.0
+    crx, cry, crz = 0.0, 0.0, 0.0
+    fox, foy, foz = 0.0, 0.0, 0.0
     if HISTORY:
         fn_abs = abs(fn)
     if SLIDING:
@@ -68,9 +69,6 @@ def contact_terms(c, delta, r_eff, m_eff, d_eff, nx, ny, nz, vrx, vry, vrz, dwx,
         srx, sry, srz, frx, fry, frz = capped_spring(
             srx + vrlx * dt, sry + vrly * dt, srz + vrlz * dt, vrlx, vrly, vrlz, k, g, mu, ik, fn_abs)
         crx, cry, crz = cross(nx, ny, nz, frx, fry, frz)
-        rtx = d_eff * crx
-        rty = d_eff * cry
-        rtz = d_eff * crz
     if TORSION:
         wn = d_eff * (dwx * nx + dwy * ny + dwz * nz)
         von_x = wn * nx
@@ -80,9 +78,12 @@ def contact_terms(c, delta, r_eff, m_eff, d_eff, nx, ny, nz, vrx, vry, vrz, dwx,
         k, g, mu, ik = law.torsion_constants(c, a, m_eff)
         sox, soy, soz, fox, foy, foz = capped_spring(
             s * nx, s * ny, s * nz, von_x, von_y, von_z, k, g, mu, ik, fn_abs)
-        otx = d_eff * fox
-        oty = d_eff * foy
-        otz = d_eff * foz
+    rtx = d_eff * crx
+    rty = d_eff * cry
+    rtz = d_eff * crz
+    otx = d_eff * fox
+    oty = d_eff * foy
+    otz = d_eff * foz
     return (fx, fy, fz, ctx, cty, ctz, rtx, rty, rtz, otx, oty, otz,
             stx, sty, stz, srx, sry, srz, sox, soy, soz)
 
@@ -440,8 +441,6 @@ def wall_forces(i0, i1, pos, vel, omg, rad, mass, frc, trq, w_axis, w_pos, w_sig
             stx, sty, stz = 0.0, 0.0, 0.0
             srx, sry, srz = 0.0, 0.0, 0.0
             sox, soy, soz = 0.0, 0.0, 0.0
-            if HISTORY:
-                wflag[i, w] = 1
             if SLIDING:
                 stx, sty, stz = whist[i, w, T0], whist[i, w, T0 + 1], whist[i, w, T0 + 2]
             if ROLLING:
@@ -452,6 +451,11 @@ def wall_forces(i0, i1, pos, vel, omg, rad, mass, frc, trq, w_axis, w_pos, w_sig
              stx, sty, stz, srx, sry, srz, sox, soy, soz) = contact_terms(
                 law_c, delta, ri, mass[i], 2.0 * ri, nx, ny, nz, vrx, vry, vrz,
                 omg[i, 0], omg[i, 1], omg[i, 2], stx, sty, stz, srx, sry, srz, sox, soy, soz, dt)
+            # flagged after the terms: set before them (the flag is a byte store LLVM cannot
+            # tell from the particles' arrays) the spin is read anew and the rolling spring
+            # comes out one ulp from the kernel's before the contact-law seam
+            if HISTORY:
+                wflag[i, w] = 1
             if SLIDING:
                 whist[i, w, T0] = stx
                 whist[i, w, T0 + 1] = sty
