@@ -7,7 +7,9 @@ once, the whole package, to the kernel cache directory (RUNOUT_CACHE_DIR, defaul
 ~/.cache/runout) and compiled with numba's on-disk cache, so a second process loads machine
 code instead of compiling. The variant's name hashes every file it is made of, the copied
 template and the contact law modules it calls (engine/contact/), because numba's cache
-notices a change in a function's own file only.
+notices a change in a function's own file only. On import, every function's cached machine
+code is loaded callees first (cache_order.py), so that a process that loads the kernels
+from the cache steps bitwise as one that compiles them.
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
+
+from .cache_order import load_ahead
 
 # The threaded kernel's OpenMP threads sleep at a barrier instead of spinning: on a shared
 # machine (other jobs on the cores) spinning made 2 threads 9x slower than 1 at N = 1e4,
@@ -140,5 +144,6 @@ def load_variant(features: Features, template: Path | None = None) -> ModuleType
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
     spec.loader.exec_module(module)
+    load_ahead(module)  # a cached process calls the machine code a compiling one does
     _loaded[key] = module
     return module
