@@ -132,6 +132,14 @@ class FrictionConstants(ResultModel):
     friction: float = Field(description="Coulomb coefficient, dimensionless.")
 
 
+class RollingTorqueConstants(ResultModel):
+    """Rolling resistance as a constant directional torque (EDEM's type A):
+    tau = -mu_r R* |F_n| along the relative rolling spin."""
+
+    model: Literal["constant_torque"] = Field(description="The rolling model.")
+    friction: float = Field(description="Rolling friction mu_r, dimensionless.")
+
+
 class PairTiming(ResultModel):
     """The normal law's collision of one representative contact (two grains of radius_m, or
     one against a wall), as an isolated linear spring-dashpot."""
@@ -176,7 +184,9 @@ class InteractionConstants(ResultModel):
         None, description="The m_eff k_n and gamma_n were derived on from e (two grains of the smallest radius, "
         "or the smallest grain on a wall), kg; null for raw constants.")
     tangential: FrictionConstants | None = Field(None, description="Sliding friction; null = off.")
-    rolling: FrictionConstants | None = Field(None, description="Rolling resistance; null = off.")
+    rolling: FrictionConstants | RollingTorqueConstants | None = Field(
+        None, description="Rolling resistance: the spring-dashpot-slider, or the constant torque (Hertz-Mindlin's "
+        "rolling_friction); null = off.")
     torsion: FrictionConstants | None = Field(None, description="Torsion resistance; null = off.")
     pairs: PairTimings
 

@@ -454,6 +454,9 @@ class HertzMindlinWall(RequestModel):
     restitution: float | None = L.bounded(
         L.RESTITUTION, "Particle-wall coefficient of restitution e (1: elastic, no dashpot).", None)
     sliding_friction: float | None = L.bounded(L.FRICTION, "Particle-wall sliding friction mu_s.", None)
+    rolling_friction: float | None = L.bounded(
+        L.FRICTION, "Particle-wall rolling friction mu_r of the constant directional torque (EDEM's type A); "
+        "only with hertz_mindlin.rolling_friction.", None)
 
 
 class HertzMindlin(RequestModel):
@@ -461,8 +464,10 @@ class HertzMindlin(RequestModel):
     the particles' material (E, nu), the particle-particle restitution and sliding friction,
     and in `wall` the walls' material and the particle-wall interaction. Normal
     F = 4/3 E* sqrt(R*) delta^3/2 with EDEM's dashpot (restitution e for every pair size and
-    impact speed), tangential stiffness 8 G* sqrt(R* delta) capped at mu_s F_n; rolling and
-    torsion are scene.contact.rolling / torsion (spring-dashpot-slider). docs/contact-laws.md."""
+    impact speed), tangential stiffness 8 G* sqrt(R* delta) capped at mu_s F_n; rolling either
+    as `rolling_friction`, the constant directional torque -mu_r R* F_n (EDEM's type A, what
+    published material tables give mu_r for), or as scene.contact.rolling (spring-dashpot-
+    slider); torsion is scene.contact.torsion. docs/contact-laws.md."""
 
     young_modulus_pa: float = L.bounded(
         L.YOUNG_MODULUS_PA, "Young's modulus E of the particles' material, Pa (a DEM run commonly uses a reduced "
@@ -471,11 +476,16 @@ class HertzMindlin(RequestModel):
     restitution: float = L.bounded(
         L.RESTITUTION, "Particle-particle coefficient of restitution e, rebound / impact speed (1: no dashpot).")
     sliding_friction: float = L.bounded(L.FRICTION, "Particle-particle sliding friction mu_s.")
+    rolling_friction: float | None = L.bounded(
+        L.FRICTION, "Particle-particle rolling friction mu_r of the constant directional torque "
+        "tau = -mu_r R* |F_n| along the relative rolling spin (EDEM's type A, LIGGGHTS' cdt); null: "
+        "none, or scene.contact.rolling's spring-dashpot-slider.", None)
     wall: HertzMindlinWall | None = Field(None, description="The walls' material and the particle-wall "
                                           "interaction; null: walls of the particles' material, the same e and mu_s.")
     impact_speed_m_s: float | None = L.bounded(
         L.IMPACT_SPEED_M_S, "The impact speed the time step is analysed at (the stiffest contact state), m/s; "
-        "null: sqrt(2 g h) of a fall from the channel's height.", None)
+        "null: sqrt(2 g h) of a fall from the channel's height, which is also the least accepted (a grain of the "
+        "scene reaches it).", None)
 
 
 CONTACT_MODELS = ("linear", "hertz_mindlin")
@@ -535,6 +545,18 @@ class Contact(ContactLaw):
                                            ("walls", "the walls' material and interaction are "
                                             "contact.hertz_mindlin.wall"))
                          if getattr(self, name) is not None]
+            block = self.hertz_mindlin
+            if block is not None:
+                torque = block.rolling_friction is not None
+                if torque and self.rolling is not None:
+                    problems.append(Problem(("rolling",), "mutually_exclusive", "give rolling resistance once: as the constant "
+                                            "torque contact.hertz_mindlin.rolling_friction or as the spring-dashpot-"
+                                            "slider contact.rolling, not both", None))
+                if not torque and block.wall is not None and block.wall.rolling_friction is not None:
+                    problems.append(Problem(("hertz_mindlin", "wall", "rolling_friction"), "missing",
+                                            "contact.hertz_mindlin.wall.rolling_friction needs "
+                                            "contact.hertz_mindlin.rolling_friction (pairs and walls share one "
+                                            "rolling model)", None))
         raise_problems("Contact", problems)
         return self
 
@@ -600,6 +622,12 @@ class MaterialCardRecord(RequestModel):
 Material.model_rebuild()
 
 
+def fall_speed_m_s(gravity_m_s2: float, height_m: float) -> float:
+    """sqrt(2 g H) of a fall from the channel's height: no grain of the scene falls further
+    (the least and the default speed a Hertz law's time step is analysed at)."""
+    return math.sqrt(2.0 * gravity_m_s2 * height_m)
+
+
 class Scene(RequestModel):
     """Everything that defines the physical system."""
 
@@ -611,6 +639,8 @@ class Scene(RequestModel):
         "the estimated settled column height, solid volume / "
         f"({L.PACKING_FRACTION_ESTIMATE} x channel.reservoir_length_m x channel.width_m), is at most "
         "channel.height_m",
+        "contact.hertz_mindlin.impact_speed_m_s, where given, is at least sqrt(2 gravity_m_s2 "
+        "channel.height_m), the speed of a fall from the channel's height",
     )
 
     channel: Channel
@@ -631,8 +661,24 @@ class Scene(RequestModel):
         problems = self._grain_problems()
         if not problems:
             problems = self._column_problems()
-        raise_problems("Scene", problems)
+        raise_problems("Scene", problems + self._impact_speed_problems())
         return self
+
+    def _impact_speed_problems(self) -> list[Problem]:
+        """A declared impact speed below the fall speed would give a Hertz time step that the
+        scene's own impacts make unstable (the contact is stiffer the faster it is hit)."""
+        block = self.contact.hertz_mindlin if self.contact.law_model == "hertz_mindlin" else None
+        if block is None or block.impact_speed_m_s is None:
+            return []
+        least = fall_speed_m_s(self.gravity_m_s2, self.channel.height_m)
+        if block.impact_speed_m_s >= least:
+            return []
+        return [Problem(("contact", "hertz_mindlin", "impact_speed_m_s"), "below_fall_speed",
+                        f"contact.hertz_mindlin.impact_speed_m_s = {block.impact_speed_m_s:g} m/s is below "
+                        f"{least:.4g} m/s, the speed of a fall from the channel's height sqrt(2 g H): a grain of "
+                        "this scene reaches it, and the time step analysed at a lower speed is unstable for "
+                        "its impacts; give at least that, or leave it out (the default is that speed)",
+                        {"minimum_m_s": least})]
 
     def _grain_problems(self) -> list[Problem]:
         diameter_m = 2.0 * self.particles.psd.max_radius_m

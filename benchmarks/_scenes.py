@@ -43,13 +43,15 @@ HERTZ_BENCH = dict(young_1_pa=1.0e7, poisson_1=0.3, young_2_pa=1.0e7, poisson_2=
 def law_variant(name: str):
     """'full' (Table 1), 'sliding' (rolling and torsion off), 'normal' (frictionless) or
     'hertz' (Hertz-Mindlin, E = 1e7 Pa, nu = 0.3, e = 0.5, mu_s = 0.5, Table 1's rolling and
-    torsion springs)."""
+    torsion springs) or 'hertz_type_a' (the same with EDEM's constant rolling torque,
+    mu_r = Table 1's 0.05, instead of the rolling spring)."""
     full = seed_table1_law()
-    if name == "hertz":
+    if name in ("hertz", "hertz_type_a"):
         from engine.contact.hertz_mindlin import HertzMindlinLaw
 
+        rolling = dict(rolling=full.rolling) if name == "hertz" else dict(rolling_torque_friction=full.rolling.friction)
         return HertzMindlinLaw.of_materials(*HERTZ_BENCH.values(), restitution=0.5, sliding_friction=0.5,
-                                            rolling=full.rolling, torsion=full.torsion)
+                                            torsion=full.torsion, **rolling)
     if name == "full":
         return full
     if name == "sliding":

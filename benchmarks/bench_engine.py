@@ -159,7 +159,7 @@ def bench_compile() -> dict:
 def bench_features(n: int, steps: int, repeats: int) -> list[dict]:
     packing = S.settled_box(n)
     rows = []
-    for variant in ("full", "sliding", "normal", "hertz"):
+    for variant in ("full", "sliding", "normal", "hertz", "hertz_type_a"):
         sim = S.box_simulation(packing, S.law_variant(variant))
         contacts = S.contacts_per_particle(sim)
         sim.step(20)  # loads the variant; first steps excluded
@@ -179,6 +179,8 @@ def bench_features(n: int, steps: int, repeats: int) -> list[dict]:
     ok = rows[2]["rate_cpu"] > rows[1]["rate_cpu"] > rows[0]["rate_cpu"]
     print(f"  frictionless > sliding only > full: {'yes' if ok else 'NO'}")
     print(f"  Hertz-Mindlin (the same modes as full) / full: {rows[3]['ratio_to_full']:.2f}")
+    print(f"  Hertz-Mindlin with the type-A rolling torque / with the rolling spring: "
+          f"{rows[4]['rate_cpu'] / rows[3]['rate_cpu']:.2f}")
     return rows
 
 

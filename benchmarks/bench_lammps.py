@@ -3,6 +3,8 @@
     python benchmarks/bench_lammps.py                      # N = 1e3, 1e4
     python benchmarks/bench_lammps.py --sizes 1000 10000 100000 --laws full sliding
     python benchmarks/bench_lammps.py --quick
+    python benchmarks/bench_lammps.py --laws full hertz            # Hertz-Mindlin beside the linear law
+    python benchmarks/bench_lammps.py --check                      # the Hertz-Mindlin mapping on single impacts
 
 LAMMPS is not a dependency of runout: it lives in its own venv (docs/benchmarks.md),
 
@@ -20,12 +22,42 @@ Contact-law mapping (shared/reference/contact-law.md): `hooke k_n gamma_n` with
 x = gamma_t/gamma_n; `rolling sds 4k_r 4gamma_r 2mu_r` (LAMMPS uses R_eff where
 MercuryDPM uses d_eff = 2 R_eff); `twisting sds k_o d^2 gamma_o d^2 mu_o d` in torque
 units with d = d_eff (r for a pair of equal spheres, 2r against a wall).
+
+Hertz-Mindlin (engine/contact/hertz_mindlin.py, `--laws hertz`: _scenes.law_variant's E = 1e7
+Pa, nu = 0.3, e = 0.5, mu_s = 0.5 with Table 1's rolling and torsion springs; the box's walls
+take the same law) maps to `hertz/material E e nu tangential mindlin NULL x_t mu_s damping
+coeff_restitution` (+ the rolling and twisting sds above), one material for pairs and walls:
+- E, nu: LAMMPS forms E* = E / (2 (1 - nu^2)) and G* = E / (4 (2 - nu)(1 + nu)) from one
+  material, for a pair (mix_stiffnessE/G of E with itself) and for a wall alike
+  (mix_stiffnessE_wall/G_wall: the wall is the particle's material). Our law carries E* and
+  G*; G*/E* = (1 - nu)/(2 (2 - nu)) gives nu = (1 - 4 r)/(1 - 2 r), r = G*/E*, and
+  E = 2 (1 - nu^2) E* (`lammps_material`), which for walls of the particles' material is the
+  input E and nu back, and for another wall material the one material with the same E*, G*;
+- normal: LAMMPS' 4/3 E* a delta, a = sqrt(R* delta), is ours; `damping coeff_restitution`
+  (Hertzian branch) is damp = -sqrt(3/2) 2 sqrt(5/6) ln e / sqrt(pi^2 + ln^2 e) times
+  sqrt(m* F_elastic / delta) = sqrt(m* 4/3 E* a), i.e. 2 sqrt(5/6) |beta| sqrt(2 E* a m*):
+  ours (EDEM's) exactly, 0 at zero overlap; no `limit_damping`, as ours;
+- tangential: `mindlin NULL` takes S_t = 8 G* a on the accumulated displacement with the
+  Coulomb cap mu_s |F_n| (F_n with its dashpot, as ours); its dashpot is x_t times the
+  normal one, ours 2 sqrt(5/6) |beta| sqrt(8 G* a m*), so x_t = sqrt(4 G*/E*) (0.907 at nu = 0.3),
+  not 1;
+- lever arms (all laws): LAMMPS takes the tangential velocity with the full radii (R omega,
+  pairs and walls) and a wall contact's torque with the full radius (a pair's with
+  r - delta/2); ours uses r - delta/2 for both, pairs and walls (the contact point,
+  shared/reference/contact-law.md). The difference is of order delta/R and shows in oblique
+  impacts at large overlaps (`--check`).
+
+`--check` steps single impacts (IMPACTS: two grains head-on, a grain on the floor, oblique
+grains on the floor) in both codes with dt = t_H/2000 and no gravity, and prints contact
+duration, max overlap, normal restitution and, oblique, the tangential velocity and spin
+after the impact.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import time
@@ -38,15 +70,20 @@ LAMMPS_VENV = Path(os.environ.get("LAMMPS_VENV", "/tmp/lammps-venv"))
 
 
 def lammps_coeffs(law: dict, d_eff_m: float) -> str:
-    """pair_coeff / wall/gran model arguments for our law (a dict of ContactLaw fields)."""
-    kn, gn = law["kn"], law["gn"]
-    args = f"hooke {kn!r} {gn!r}"
-    if law.get("sliding"):
-        kt, gt, mut = law["sliding"]
-        args += f" tangential linear_history {kt!r} {gt / gn!r} {mut!r}"
+    """pair_coeff / wall/gran model arguments for our law (law_dict: a linear ContactLaw's
+    fields, or a HertzMindlinLaw's as LAMMPS' E, nu, e, x_t, mu_s)."""
+    if law.get("model") == "hertz":
+        args = (f"hertz/material {law['young_pa']!r} {law['restitution']!r} {law['poisson']!r}"
+                f" tangential mindlin NULL {law['xt']!r} {law['mu_s']!r} damping coeff_restitution")
     else:
-        args += " tangential linear_nohistory 0.0 0.0"
-    args += " damping velocity"
+        kn, gn = law["kn"], law["gn"]
+        args = f"hooke {kn!r} {gn!r}"
+        if law.get("sliding"):
+            kt, gt, mut = law["sliding"]
+            args += f" tangential linear_history {kt!r} {gt / gn!r} {mut!r}"
+        else:
+            args += " tangential linear_nohistory 0.0 0.0"
+        args += " damping velocity"
     if law.get("rolling"):
         kr, gr, mur = law["rolling"]
         args += f" rolling sds {4 * kr!r} {4 * gr!r} {2 * mur!r}"
@@ -107,13 +144,76 @@ run {spec['warmup_steps']}
     return result
 
 
+def lammps_impact(spec: dict) -> dict:
+    """One impact (two grains head-on, or one on the floor z = 0), no gravity, stepped one
+    step at a time: the per-step gap and velocities of `impact_trace`'s form."""
+    import numpy as np
+    from lammps import lammps
+
+    lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    r, rho, dt = spec["radius_m"], spec["density_kg_m3"], spec["dt_s"]
+    model = lammps_coeffs(spec["law"], r if spec["kind"] == "pair" else 2.0 * r)
+    lmp.commands_string(f"""units si
+atom_style sphere
+dimension 3
+boundary f f f
+newton off
+comm_modify vel yes
+region box block -0.1 0.1 -0.1 0.1 -0.1 0.1
+create_box 1 box
+pair_style granular
+pair_coeff * * {model}
+neighbor {0.5 * r!r} bin
+neigh_modify delay 0 every 1 check yes
+atom_modify sort 0 0.0
+fix integrate all nve/sphere
+timestep {dt!r}
+""")
+    for i, (x, v) in enumerate(zip(spec["position_m"], spec["velocity_m_s"]), start=1):
+        lmp.command(f"create_atoms 1 single {x[0]!r} {x[1]!r} {x[2]!r} units box")
+        lmp.command(f"set atom {i} diameter {2.0 * r!r} density {rho!r}")
+        lmp.command(f"group g{i} id {i}")
+        lmp.command(f"velocity g{i} set {v[0]!r} {v[1]!r} {v[2]!r} units box")
+    if spec["kind"] == "wall":
+        lmp.command(f"fix floor all wall/gran granular {model} zplane 0.0 NULL")
+    lmp.command("run 0")
+    rows = []
+    for _ in range(spec["steps"]):
+        lmp.command("run 1 pre no post no")
+        x = np.array(lmp.numpy.extract_atom("x")[:2 if spec["kind"] == "pair" else 1], dtype=float)
+        v = np.array(lmp.numpy.extract_atom("v")[:len(x)], dtype=float)
+        w = np.array(lmp.numpy.extract_atom("omega")[:len(x)], dtype=float)
+        rows.append(np.concatenate([x.ravel(), v.ravel(), w.ravel()]).tolist())
+    lmp.close()
+    return {"rows": rows}
+
+
 # --- our side ------------------------------------------------------------------------
+
+
+def lammps_material(e_star_pa: float, g_star_pa: float) -> tuple[float, float]:
+    """(E, nu) of the one material whose LAMMPS mixing gives our E* and G*: LAMMPS'
+    hertz/material forms E* = E / (2 (1 - nu^2)) and G* = E / (4 (2 - nu)(1 + nu)) (pair of
+    one material, or a wall, which wall/gran takes as the particle's material), so
+    G*/E* = (1 - nu) / (2 (2 - nu)) gives nu = (1 - 4 r) / (1 - 2 r) with r = G*/E*."""
+    r = g_star_pa / e_star_pa
+    nu = (1.0 - 4.0 * r) / (1.0 - 2.0 * r)
+    return 2.0 * (1.0 - nu * nu) * e_star_pa, nu
 
 
 def law_dict(law) -> dict:
     def mode(s):
         return [s.stiffness_n_m, s.damping_n_s_m, s.friction] if s.active else None
 
+    if getattr(law, "tag", None) == "hertz_mindlin":
+        e_star, g_star = law.effective_modulus_pa, law.effective_shear_modulus_pa
+        young, poisson = lammps_material(e_star, g_star)
+        # LAMMPS' tangential dashpot is x_t times the normal one, 2 sqrt(5/6) |beta| sqrt(S_n m*);
+        # ours is 2 sqrt(5/6) |beta| sqrt(S_t m*) with S_t/S_n = 8 G* a / (2 E* a)
+        return {"model": "hertz", "young_pa": young, "poisson": poisson, "restitution": law.restitution,
+                "xt": math.sqrt(4.0 * g_star / e_star), "mu_s": law.sliding_friction,
+                "e_star_pa": e_star, "g_star_pa": g_star,
+                "rolling": mode(law.rolling), "torsion": mode(law.torsion)}
     return {"kn": law.normal_stiffness_n_m, "gn": law.normal_damping_n_s_m,
             "sliding": mode(law.sliding), "rolling": mode(law.rolling), "torsion": mode(law.torsion)}
 
@@ -173,12 +273,112 @@ def compare(n: int, variant: str, particle_steps: float, repeats: int, lammps_sk
     return row
 
 
+IMPACTS = [  # (kind, speed m/s, angle from the normal in degrees)
+    ("pair", 2.62, 0.0), ("pair", 0.1, 0.0), ("wall", 2.62, 0.0), ("wall", 0.1, 0.0),
+    ("wall", 1.0, 10.0), ("wall", 1.0, 60.0), ("wall", 0.01, 10.0)]
+
+
+def impact_spec(law, kind: str, speed: float, angle_deg: float, steps_per_contact: int) -> dict:
+    """Two grains of the benchmark (R = 0.01 m, 2000 kg/m^3) head-on along x at relative speed
+    `speed`, or one grain on the floor z = 0 at `speed`, `angle_deg` from the normal; a gap
+    of 5 steps; dt = t_H / steps_per_contact; stepped to 1.3 t_H after touching."""
+    import _scenes as S
+
+    r, rho = S.RADIUS_M, S.DENSITY_KG_M3
+    t_h = law.impact(r, rho, speed, wall=kind == "wall").duration_s
+    dt = t_h / steps_per_contact
+    gap = 5.0 * speed * dt
+    if kind == "pair":
+        pos = [[-r - 0.5 * gap, 0.0, 0.0], [r + 0.5 * gap, 0.0, 0.0]]
+        vel = [[0.5 * speed, 0.0, 0.0], [-0.5 * speed, 0.0, 0.0]]
+    else:
+        a = math.radians(angle_deg)
+        pos = [[0.0, 0.0, r + gap * math.cos(a)]]
+        vel = [[speed * math.sin(a), 0.0, -speed * math.cos(a)]]
+    return {"kind": kind, "radius_m": r, "density_kg_m3": rho, "dt_s": dt, "position_m": pos,
+            "velocity_m_s": vel, "steps": int(math.ceil(1.3 * steps_per_contact)) + 10,
+            "law": law_dict(law), "speed_m_s": speed, "angle_deg": angle_deg}
+
+
+def ours_impact(law, spec: dict) -> dict:
+    import numpy as np
+
+    from engine.simulation import Simulation
+    from engine.walls import Wall
+
+    n = len(spec["position_m"])
+    walls = [Wall("floor", 2, 0.0, +1.0)] if spec["kind"] == "wall" else []
+    sim = Simulation(np.array(spec["position_m"]), np.full(n, spec["radius_m"]), spec["density_kg_m3"], law,
+                     walls, spec["dt_s"], gravity_m_s2=0.0, velocity_m_s=np.array(spec["velocity_m_s"]))
+    rows = []
+    for _ in range(spec["steps"]):
+        sim.step(1)
+        rows.append(np.concatenate([sim.pos.ravel(), sim.vel.ravel(), sim.omg.ravel()]).tolist())
+    return {"rows": rows}
+
+
+def impact_measures(spec: dict, rows) -> dict:
+    """Contact duration (zero-gap crossings interpolated), max overlap / R, normal
+    restitution, and for the wall: tangential velocity and spin R omega_y after, over v_t in."""
+    import numpy as np
+
+    a = np.array(rows)
+    r, dt = spec["radius_m"], spec["dt_s"]
+    if spec["kind"] == "pair":  # x1(3) x2(3) v1(3) v2(3) w1(3) w2(3)
+        gap = (a[:, 3] - a[:, 0]) - 2.0 * r
+        vn = a[:, 9] - a[:, 6]
+        vn0 = -spec["speed_m_s"]
+    else:  # x(3) v(3) w(3)
+        gap = a[:, 2] - r
+        vn = a[:, 5]
+        vn0 = spec["velocity_m_s"][0][2]
+    inside = np.flatnonzero(gap < 0.0)
+    if len(inside) == 0 or inside[-1] == len(gap) - 1:
+        raise RuntimeError(f"impact {spec['kind']} {spec['speed_m_s']}: no complete contact")
+    i, j = inside[0], inside[-1]
+    t_in = (i - 1 + gap[i - 1] / (gap[i - 1] - gap[i])) * dt
+    t_out = (j + gap[j] / (gap[j] - gap[j + 1])) * dt
+    out = {"duration_s": t_out - t_in, "max_overlap_over_r": float(-gap.min() / r),
+           "restitution": float(-vn[-1] / vn0)}
+    vt0 = spec["velocity_m_s"][0][0]
+    if spec["kind"] == "wall" and vt0 != 0.0:
+        out["vt_out_over_vt_in"] = float(a[-1, 3] / vt0)
+        out["r_omega_over_vt_in"] = float(r * a[-1, 7] / vt0)
+    return out
+
+
+def check(steps_per_contact: int) -> list[dict]:
+    """Our Hertz-Mindlin law against its LAMMPS mapping on single impacts (IMPACTS)."""
+    import dataclasses
+
+    import _scenes as S
+    from engine.contact.linear import OFF
+
+    law = dataclasses.replace(S.law_variant("hertz"), torsion=OFF)  # the preset's law
+    print(f"LAMMPS mapping: {lammps_coeffs(law_dict(law), S.RADIUS_M)}")
+    rows = []
+    for kind, speed, angle in IMPACTS:
+        spec = impact_spec(law, kind, speed, angle, steps_per_contact)
+        ours = impact_measures(spec, ours_impact(law, spec)["rows"])
+        theirs = impact_measures(spec, run_lammps({**spec, "worker": "impact"})["rows"])
+        row = {"kind": kind, "speed_m_s": speed, "angle_deg": angle, "dt_s": spec["dt_s"], "ours": ours,
+               "lammps": theirs, "rel_diff": {k: (ours[k] - theirs[k]) / abs(theirs[k]) if theirs[k] else math.nan
+                                              for k in ours}}
+        rows.append(row)
+        print(f"  {kind} {speed} m/s {angle:g} deg: " + ", ".join(
+            f"{k} {ours[k]:.6g} / {theirs[k]:.6g} ({row['rel_diff'][k]:+.1e})" for k in ours), flush=True)
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("--quick", action="store_true", help="N = 1000 only, few steps")
     ap.add_argument("--sizes", type=int, nargs="*", default=[1000, 10000])
-    ap.add_argument("--laws", nargs="*", default=["full"], choices=["full", "sliding", "normal"])
+    ap.add_argument("--laws", nargs="*", default=["full"], choices=["full", "sliding", "normal", "hertz"])
+    ap.add_argument("--check", action="store_true",
+                    help="the Hertz-Mindlin mapping on single impacts in both codes, no timing")
+    ap.add_argument("--steps-per-contact", type=int, default=2000, help="--check: dt = t_H / this")
     ap.add_argument("--particle-steps", type=float, default=3e6, help="per timed repeat")
     ap.add_argument("--repeats", type=int, default=3, help="best of this many")
     ap.add_argument("--lammps-skins", type=float, nargs="*", default=[],
@@ -186,7 +386,13 @@ def main() -> None:
     ap.add_argument("--json", type=Path, help="write the rows here")
     args = ap.parse_args()
     if args.worker:
-        print(json.dumps(lammps_worker(json.loads(args.worker))))
+        spec = json.loads(args.worker)
+        print(json.dumps(lammps_impact(spec) if spec.get("worker") == "impact" else lammps_worker(spec)))
+        return
+    if args.check:
+        rows = check(args.steps_per_contact)
+        if args.json:
+            args.json.write_text(json.dumps(rows, indent=1))
         return
     import _scenes as S
     from bench_engine import table

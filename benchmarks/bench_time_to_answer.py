@@ -219,8 +219,9 @@ def breakdown(tree: Path, preset: str, tmp: Path, settled: str | None, clock: st
 # --- LAMMPS ---------------------------------------------------------------------------
 
 
-def lammps_scene(preset: str, tmp: Path) -> dict:
-    """Our fill of the preset (positions, radii) as a LAMMPS data file, and the input."""
+def lammps_scene(preset: str, tmp: Path, seed: int | None = None) -> dict:
+    """Our fill of the preset (positions, radii) as a LAMMPS data file, and the input;
+    `seed`: the fill's seed (default the preset's first)."""
     import numpy as np
 
     sys.path.insert(0, str(REPO))
@@ -233,7 +234,8 @@ def lammps_scene(preset: str, tmp: Path) -> dict:
 
     request = get_preset(preset)
     the_plan = plan(request)
-    sc, seed = request.scene, request.run.all_seeds[0]
+    sc = request.scene
+    seed = request.run.all_seeds[0] if seed is None else seed
     radii = psd_mod.sample_radii(engine_psd(sc.particles.psd), the_plan.particle_count, np.random.default_rng(seed))
     law, wall_law = scene_laws(request)
     channel = request_channel(request)
@@ -244,7 +246,7 @@ def lammps_scene(preset: str, tmp: Path) -> dict:
     n = len(rad)
     top = float(np.max(pos[:, 2] + rad))
     zhi = 1.5 * max(top, channel.height_m)
-    data = tmp / f"{preset}.data"
+    data = tmp / f"{preset}-s{seed}.data"
     rows = np.column_stack([np.arange(1, n + 1), np.ones(n), 2.0 * rad, np.full(n, sc.material.density_kg_m3),
                             pos])
     with open(data, "w") as f:
@@ -259,7 +261,7 @@ def lammps_scene(preset: str, tmp: Path) -> dict:
     settle_steps = int(math.ceil(SETTLE_S / dt))
     collapse_steps = int(math.ceil(COLLAPSE_S / dt))
     dump_every = max(1, int(round(DUMP_INTERVAL_S / dt)))
-    dump = tmp / f"{preset}.dump"
+    dump = tmp / f"{preset}-s{seed}.dump"
     script = (f"# {preset}: our fill, {SETTLE_S:g} s settling with the gate, {COLLAPSE_S:g} s after release\n"
               + preamble(data, sim.skin_m, pair, abs(sc.gravity_m_s2)) + f"""fix integrate all nve/sphere
 fix floor all wall/gran granular {wall} zplane 0.0 NULL
@@ -276,7 +278,7 @@ reset_timestep 0
 dump frames all custom {dump_every} {dump} id radius mass x y z vx vy vz
 run {collapse_steps}
 """)
-    infile = tmp / f"{preset}.in"
+    infile = tmp / f"{preset}-s{seed}.in"
     infile.write_text(script)
     return {"input": infile, "dump": dump, "n": n, "dt_s": dt, "settle_steps": settle_steps,
             "collapse_steps": collapse_steps, "dump_every": dump_every,

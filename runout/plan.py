@@ -13,6 +13,7 @@ import numpy as np
 
 from api_schemas.limits import DAMPING_N_S_M, DEFAULT_SETTLING_DT_FRACTION_OF_TC, STIFFNESS_N_M
 from api_schemas.request import SimulationRequest
+from api_schemas.scene import fall_speed_m_s
 from engine import psd as psd_mod
 from engine.contact_law import ContactLaw, FrictionSpring, normal_law_constants, reference_effective_mass_kg
 from engine.contact.hertz_mindlin import HertzMindlinLaw
@@ -120,7 +121,8 @@ def reference_masses(request: SimulationRequest) -> tuple[float, float]:
 def hertz_mindlin_laws(block, rolling: FrictionSpring, torsion: FrictionSpring) -> tuple[HertzMindlinLaw, HertzMindlinLaw]:
     """The particle-particle and particle-wall Hertz-Mindlin laws of scene.contact.hertz_mindlin:
     E* and G* of the particles' material with itself and with the walls' (a wall field left
-    out: the particles' value), each interaction's e and mu_s; rolling and torsion shared."""
+    out: the particles' value), each interaction's e, mu_s and type-A mu_r; the rolling and
+    torsion springs shared."""
     wall = block.wall
 
     def of_wall(name: str):
@@ -129,11 +131,12 @@ def hertz_mindlin_laws(block, rolling: FrictionSpring, torsion: FrictionSpring) 
 
     pair = HertzMindlinLaw.of_materials(block.young_modulus_pa, block.poisson_ratio, block.young_modulus_pa,
                                         block.poisson_ratio, restitution=block.restitution,
-                                        sliding_friction=block.sliding_friction, rolling=rolling, torsion=torsion)
+                                        sliding_friction=block.sliding_friction, rolling=rolling, torsion=torsion,
+                                        rolling_torque_friction=block.rolling_friction or 0.0)
     walls = HertzMindlinLaw.of_materials(block.young_modulus_pa, block.poisson_ratio, of_wall("young_modulus_pa"),
                                          of_wall("poisson_ratio"), restitution=of_wall("restitution"),
                                          sliding_friction=of_wall("sliding_friction"), rolling=rolling,
-                                         torsion=torsion)
+                                         torsion=torsion, rolling_torque_friction=of_wall("rolling_friction") or 0.0)
     return pair, walls
 
 
@@ -143,7 +146,7 @@ def impact_speed_m_s(request: SimulationRequest) -> float:
     block = request.scene.contact.hertz_mindlin
     if block is not None and block.impact_speed_m_s is not None:
         return block.impact_speed_m_s
-    return math.sqrt(2.0 * request.scene.gravity_m_s2 * request.scene.channel.height_m)
+    return fall_speed_m_s(request.scene.gravity_m_s2, request.scene.channel.height_m)
 
 
 def scene_laws(request: SimulationRequest):

@@ -67,6 +67,14 @@ def _mode(spring) -> dict | None:
                                            "damping_n_s_m": spring.damping_n_s_m, "friction": spring.friction}
 
 
+def _rolling(hm) -> dict | None:
+    """A Hertz law's rolling as contact.derived lists it: the spring, or the constant
+    directional torque (EDEM's type A) with its mu_r."""
+    if hm.rolling_torque_friction > 0.0:
+        return {"model": "constant_torque", "friction": hm.rolling_torque_friction}
+    return _mode(hm.rolling)
+
+
 def _hertz_derived(request, law, wall_law, radii: dict) -> dict:
     from engine.contact.hertz_mindlin import rayleigh_time_s
 
@@ -88,7 +96,7 @@ def _hertz_derived(request, law, wall_law, radii: dict) -> dict:
                 "damping_n_s_m": lin.normal_damping_n_s_m, "reference_effective_mass_kg": None,
                 "effective_modulus_pa": hm.effective_modulus_pa,
                 "effective_shear_modulus_pa": hm.effective_shear_modulus_pa, "impact_speed_m_s": v,
-                "tangential": _mode(lin.sliding), "rolling": _mode(hm.rolling), "torsion": _mode(hm.torsion),
+                "tangential": _mode(lin.sliding), "rolling": _rolling(hm), "torsion": _mode(hm.torsion),
                 "pairs": {name: pair(r) for name, r in radii.items()}}
 
     block = request.scene.contact.hertz_mindlin

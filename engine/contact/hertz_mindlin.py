@@ -11,8 +11,12 @@ Per contact, with a = sqrt(R* delta) (the contact radius):
 - tangential (Mindlin no slip): S_t = 8 G* a on the accumulated tangential displacement,
   damping -2 sqrt(5/6) beta sqrt(S_t m*), capped at mu_s |F_n| (the shared Coulomb spring,
   engine/contact/coulomb_spring.py: the history is the displacement, LAMMPS' `mindlin`);
-- rolling and twisting: the linear spring-dashpot-slider (Luding 2008) with constants as
-  given, capped at mu_r |F_n| and mu_o |F_n|.
+- rolling: the linear spring-dashpot-slider (Luding 2008) with constants as given, capped at
+  mu_r |F_n|, or the constant directional torque (EDEM's type A, LIGGGHTS' cdt:
+  tau = -mu_r R* |F_n| w_t/|w_t|, w_t the relative spin in the tangent plane, no history;
+  engine/kernels/template/forces.py directional_rolling_torque), which most published
+  material tables give mu_r for;
+- twisting: the spring-dashpot-slider, capped at mu_o |F_n|.
 E* = 1 / ((1 - nu_1^2)/E_1 + (1 - nu_2^2)/E_2), G* = 1 / ((2 - nu_1)/G_1 + (2 - nu_2)/G_2),
 G = E / (2 (1 + nu)); R* and m* per contact (a wall: R* = R, m* = m). A wall is a material
 of its own: its E and nu enter E* and G* of the particle-wall law.
@@ -92,29 +96,36 @@ class HertzMindlinLaw:
     sliding_friction: float = 0.0  # mu_s
     rolling: FrictionSpring = field(default=OFF)
     torsion: FrictionSpring = field(default=OFF)
+    rolling_torque_friction: float = 0.0  # mu_r of the constant directional torque (type A)
+
+    def __post_init__(self):
+        if self.rolling_torque_friction > 0.0 and self.rolling.active:
+            raise ValueError("rolling is either the spring-dashpot-slider or the constant torque, not both")
 
     @classmethod
     def of_materials(cls, young_1_pa: float, poisson_1: float, young_2_pa: float, poisson_2: float, *,
                      restitution: float, sliding_friction: float, rolling: FrictionSpring = OFF,
-                     torsion: FrictionSpring = OFF) -> "HertzMindlinLaw":
+                     torsion: FrictionSpring = OFF, rolling_torque_friction: float = 0.0) -> "HertzMindlinLaw":
         """The law between two materials (E, nu each), with the interaction's e and mu."""
         return cls(effective_modulus_pa(young_1_pa, poisson_1, young_2_pa, poisson_2),
                    effective_shear_modulus_pa(young_1_pa, poisson_1, young_2_pa, poisson_2),
-                   restitution, sliding_friction, rolling, torsion)
+                   restitution, sliding_friction, rolling, torsion, rolling_torque_friction)
 
     def constants(self) -> np.ndarray:
         """The kernel's vector (indices below): E*, G*, the dashpot factor
         -2 sqrt(5/6) beta (>= 0), mu_s, sqrt(2 E*) and sqrt(8 G*) (so that both dashpots take
-        one sqrt(a m*) a contact), then the rolling and torsion springs with 1/k."""
+        one sqrt(a m*) a contact), then the rolling and torsion springs with 1/k, then the
+        constant torque's mu_r."""
         r, o = self.rolling, self.torsion
         e_star, g_star = self.effective_modulus_pa, self.effective_shear_modulus_pa
         return np.array([e_star, g_star, -DAMPING_FACTOR * damping_beta(self.restitution), self.sliding_friction,
                          math.sqrt(2.0 * e_star), math.sqrt(8.0 * g_star), r.stiffness_n_m, r.damping_n_s_m, r.friction, inverse(r.stiffness_n_m),
-                         o.stiffness_n_m, o.damping_n_s_m, o.friction, inverse(o.stiffness_n_m)])
+                         o.stiffness_n_m, o.damping_n_s_m, o.friction, inverse(o.stiffness_n_m),
+                         self.rolling_torque_friction])
 
     def modes(self) -> dict[str, bool]:
         return {"sliding": self.sliding_friction > 0.0, "rolling": self.rolling.active,
-                "torsion": self.torsion.active}
+                "torsion": self.torsion.active, "rolling_torque": self.rolling_torque_friction > 0.0}
 
     def frictionless(self) -> "HertzMindlinLaw":
         """The normal law alone (a column settling without friction)."""
@@ -140,7 +151,7 @@ class HertzMindlinLaw:
                           self.rolling, self.torsion)
 
 
-ES, GS, DAMP, MUT, SQ2E, SQ8G, KR, GR, MUR, IKR, KO, GO, MUO, IKO = range(14)
+ES, GS, DAMP, MUT, SQ2E, SQ8G, KR, GR, MUR, IKR, KO, GO, MUO, IKO, MURT = range(15)
 
 
 # --- the kernel half (engine/contact/__init__.py): the same functions as every law ---------
@@ -188,3 +199,9 @@ def rolling_constants(c, a, m_eff):
 def torsion_constants(c, a, m_eff):
     """(k_o, gamma_o, mu_o, 1/k_o) as given."""
     return spring_constants(c, KO)
+
+
+@njit(inline="always", cache=True)
+def rolling_torque_friction(c):
+    """mu_r of the constant directional rolling torque (a law that offers that model)."""
+    return c[MURT]

@@ -34,7 +34,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 _TEMPLATE = Path(__file__).with_name("template")
 _CONTACT = Path(__file__).parent.parent / "contact"
-_FLAG = re.compile(r"^(SLIDING|ROLLING|TORSION|THREADED) = (True|False)  # FLAG$", re.M)
+_FLAG = re.compile(r"^(SLIDING|ROLLING|TORSION|ROLLING_TORQUE|THREADED) = (True|False)  # FLAG$", re.M)
 _LAW = re.compile(r"^from engine\.contact import \w+ as law  # LAW", re.M)
 _loaded: dict[tuple, ModuleType] = {}
 
@@ -49,6 +49,12 @@ class Features:
     torsion: bool
     threaded: bool = False
     law: str = "linear"  # the contact law's tag (engine.contact.LAWS)
+    # rolling as a constant directional torque (EDEM's type A) instead of the spring: no history
+    rolling_torque: bool = False
+
+    def __post_init__(self):
+        if self.rolling and self.rolling_torque:
+            raise ValueError("a variant has one rolling model: the spring (rolling) or the constant torque")
 
     @property
     def history_width(self) -> int:
@@ -58,8 +64,8 @@ class Features:
 
     @property
     def tag(self) -> str:
-        modes = "".join(k[0].upper() if v else "-" for k, v in
-                        (("sliding", self.sliding), ("rolling", self.rolling), ("torsion", self.torsion)))
+        rolling = "R" if self.rolling else "A" if self.rolling_torque else "-"  # A: type A
+        modes = ("S" if self.sliding else "-") + rolling + ("T" if self.torsion else "-")
         return modes if self.law == "linear" else f"{self.law}_{modes}"
 
 
@@ -76,6 +82,7 @@ def features_of(law, wall_law) -> Features:
         rolling=any(m["rolling"] for m in modes),
         torsion=any(m["torsion"] for m in modes),
         law=law.tag,
+        rolling_torque=any(m.get("rolling_torque", False) for m in modes),
     )
 
 
@@ -99,7 +106,7 @@ def variant_sources(features: Features, template: Path | None = None) -> dict[st
     from engine.contact import law_module
 
     values = {"SLIDING": features.sliding, "ROLLING": features.rolling, "TORSION": features.torsion,
-              "THREADED": features.threaded}
+              "ROLLING_TORQUE": features.rolling_torque, "THREADED": features.threaded}
     module = law_module(features.law).__name__.rsplit(".", 1)[1]
     sources = {}
     for path in sorted(Path(template or _TEMPLATE).glob("*.py")):

@@ -34,6 +34,27 @@ def test_cell_list_matches_brute_force_for_polydisperse_sets(seed, ratio):
         assert np.all(np.diff(nb[start[i]:start[i + 1]]) > 0)
 
 
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_positions_stay_inside_the_cell_arrays_and_the_rest_pair_as_before(bad):
+    """A run gone unstable (the guards fail it after the chunk) must not make the cell list
+    write outside its arrays: int() of nan or inf is the most negative integer, and the
+    cell index was clamped from above only (SIGSEGV, tests/stability). The finite particles'
+    pairs are the brute-force ones; the non-finite ones pair with nothing."""
+    rng = np.random.default_rng(4)
+    n = 300
+    rad = np.full(n, 0.002)
+    pos = rng.random((n, 3)) * 0.05
+    broken = [0, 17, 150]  # the first sets the grid's origin, where a bad one hurts most
+    pos[broken, 1] = bad
+    start = np.zeros(n + 1, dtype=np.int64)
+    nb = np.zeros(100 * n, dtype=np.int64)
+    count = K.build_pairs(pos, rad, 0.001, start, nb)
+    got = {(i, int(nb[p])) for i in range(n) for p in range(start[i], start[i + 1])}
+    finite = np.setdiff1d(np.arange(n), broken)
+    want = {(int(finite[a]), int(finite[b])) for a, b in brute_pairs(pos[finite], rad[finite], 0.001)}
+    assert count == len(got) and got == want
+
+
 def test_too_small_buffer_reports_the_needed_size():
     rng = np.random.default_rng(0)
     pos = rng.random((200, 3)) * 0.05

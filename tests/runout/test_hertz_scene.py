@@ -78,3 +78,30 @@ def test_the_hertz_preset_is_the_seed_column_under_the_named_law():
     assert hm.wall is None and preset.scene.contact.torsion is None
     assert preset.scene.contact.rolling.model_dump() == seed.scene.contact.rolling.model_dump()
     assert preset.scene.channel == seed.scene.channel and preset.scene.particles == seed.scene.particles
+
+
+def test_type_a_rolling_friction_compiles_the_constant_torque_for_pairs_and_walls(tmp_path):
+    """hertz_mindlin.rolling_friction: EDEM's type A for both interactions (the wall's own
+    mu_r where given), no rolling spring in the variant, and it holds the heap back."""
+    law, wall_law = scene_laws(hertz_tiny(rolling_friction=0.2, wall={"rolling_friction": 0.05}))
+    assert (law.rolling_torque_friction, wall_law.rolling_torque_friction) == (0.2, 0.05)
+    assert law.modes()["rolling_torque"] and not law.modes()["rolling"]
+    assert scene_laws(hertz_tiny(rolling_friction=0.2))[1].rolling_torque_friction == 0.2  # left out: the particles'
+    result = pipeline.run_request(hertz_tiny(rolling_friction=0.3), tmp_path / "a")
+    assert result["numerics"]["kernel_variant"] == "hertz_mindlin_SA-"
+    derived = result["contact"]["derived"]
+    assert derived["particle_particle"]["rolling"] == {"model": "constant_torque", "friction": 0.3}
+    assert derived["particle_wall"]["rolling"] == {"model": "constant_torque", "friction": 0.3}
+    free = pipeline.run_request(hertz_tiny(), tmp_path / "b")
+    assert result["runout"]["final_m"] <= free["runout"]["final_m"]
+
+
+def test_rolling_is_given_once():
+    from pydantic import ValidationError
+
+    body = hertz_tiny(rolling_friction=0.2).model_dump(mode="json")
+    body["scene"]["contact"]["rolling"] = {"stiffness_n_m": 2e3, "damping_n_s_m": 0.1, "friction": 0.05}
+    with pytest.raises(ValidationError, match="rolling resistance once"):
+        SimulationRequest.model_validate(body)
+    with pytest.raises(ValidationError, match="shares one rolling model|share one rolling model"):
+        hertz_tiny(wall={"rolling_friction": 0.1})

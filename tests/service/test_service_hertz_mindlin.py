@@ -83,3 +83,14 @@ def test_a_real_modulus_too_stiff_to_afford_is_refused_with_the_reduced_one_that
 def test_a_hertz_request_is_accepted_and_its_cost_estimated(live):
     response = live.post("/v1/simulations", json=hertz_request())
     assert response.status_code in (201, 202), response.text
+
+
+def test_type_a_rolling_friction_is_checked_and_named(live):
+    problem = assert_problem(live.post("/v1/simulations", json=hertz_request(rolling_friction=-0.1)), 422)
+    assert [e["field"] for e in problem["errors"]] == ["scene.contact.hertz_mindlin.rolling_friction"]
+    body = hertz_request(rolling_friction=0.1)
+    body["scene"]["contact"]["rolling"] = {"stiffness_n_m": 2e3, "damping_n_s_m": 0.1, "friction": 0.05}
+    problem = assert_problem(live.post("/v1/simulations", json=body), 422)
+    assert [e["field"] for e in problem["errors"]] == ["scene.contact.rolling"]
+    assert "not both" in problem["errors"][0]["message"]
+    assert live.post("/v1/simulations", json=hertz_request(rolling_friction=0.1)).status_code == 202

@@ -12,7 +12,14 @@ from engine.contact import linear as law  # LAW (the law module the variant call
 SLIDING = True  # FLAG
 ROLLING = True  # FLAG
 TORSION = True  # FLAG
+# rolling resistance as a constant directional torque (EDEM's type A, LIGGGHTS' cdt): no
+# spring, no history; never compiled together with the rolling spring (ROLLING)
+ROLLING_TORQUE = False  # FLAG
 THREADED = False  # FLAG
+# the constant rolling torque's viscous limit near rest, as a fraction of the torque that
+# stops a contact's relative spin in one step (forces.directional_rolling_torque): small
+# enough that a grain's many contacts together cannot overshoot
+STOP_FRACTION = 0.1
 
 # a history row's columns: each mode's three spring components from its first column, the
 # modes compiled out left out (engine.simulation lays the arrays out from these)
@@ -59,9 +66,10 @@ OUT_F, OUT_TI, OUT_TJ, OUT_RATIO, OUT_ROWS = 0, 3, 6, 9, 10
 # listed pairs per chunk: a chunk's touching pairs, their springs and terms (about 0.2 MB)
 # stay in cache from the pass that computes them to the pass that adds them
 CHUNK = 2048
-HISTORY = SLIDING or ROLLING or TORSION
+HISTORY = SLIDING or ROLLING or TORSION  # a contact keeps springs
+TORQUES = HISTORY or ROLLING_TORQUE  # a contact exerts torques
 # a threaded kernel's slot: the other side's force, and its torque where a mode has one
-SLOT_WIDTH = 6 if HISTORY else 3
+SLOT_WIDTH = 6 if TORQUES else 3
 
 
 class NoAliasCompiler(Compiler):

@@ -24,6 +24,36 @@ def turn_with_contact(xx, xy, xz, nx, ny, nz, dvx, dvy, dvz, dt_over_d):
 
 
 @njit(inline="always", cache=True)
+def directional_rolling_torque(c, r_eff, m_eff, nx, ny, nz, dwx, dwy, dwz, fn_abs, dt):
+    """Rolling resistance as a constant directional torque (EDEM's type A; LIGGGHTS' cdt), per
+    unit lever: each side of the contact multiplies it by its own lever, its centre's distance
+    to the contact point R_i (EDEM's), so tau_i = -mu_r R_i |F_n| w_t/|w_t|, w_t the relative
+    spin in the tangent plane (EDEM takes the grain's own spin; relative, as LIGGGHTS, it
+    does not depend on the frame, and on a wall it is the same). For unequal grains the two
+    torques differ, as EDEM's do, so they are not an exact couple.
+
+    Near rest the bare model flips its full torque from step to step (chatter). Here it is
+    limited to STOP_FRACTION of what would stop w_t in one step, I* |w_t| / (dt R*) a unit
+    lever with I* = 2/5 m* R*^2: below that it is a viscous torque, small enough that a
+    grain's contacts together cannot overshoot (a wall takes at most a tenth of the spin a
+    step, an equal pair a twentieth) and that it cannot reverse the rolling it resists.
+    """
+    wn = dwx * nx + dwy * ny + dwz * nz
+    wtx = dwx - wn * nx
+    wty = dwy - wn * ny
+    wtz = dwz - wn * nz
+    # 1e-300 under the root: under the approximate functions (afn) LLVM forms sqrt(x) as
+    # x * rsqrt(x) (AVX-512), which is nan at x = 0, a grain at rest, and it folds a select
+    # of 0 there away; for any spin that matters (w > 1e-140 rad/s) the sum is w^2 exactly
+    w = math.sqrt(wtx * wtx + wty * wty + wtz * wtz + 1e-300)
+    cap = law.rolling_torque_friction(c) * fn_abs
+    stop = STOP_FRACTION * 0.4 * m_eff * r_eff * w / dt
+    t = cap if cap < stop else stop
+    scale = t / w  # at rest w_t = 0 and the torque is 0 x scale = 0
+    return -scale * wtx, -scale * wty, -scale * wtz
+
+
+@njit(inline="always", cache=True)
 def contact_terms(c, delta, r_eff, m_eff, d_eff, nx, ny, nz, vrx, vry, vrz, dwx, dwy, dwz,
                   stx, sty, stz, srx, sry, srz, sox, soy, soz, dt):
     """One contact's terms under the variant's law, for a pair and a wall alike: they differ
@@ -34,7 +64,8 @@ def contact_terms(c, delta, r_eff, m_eff, d_eff, nx, ny, nz, vrx, vry, vrz, dwx,
 
     Returns the force on the particle (normal plus sliding), the cross product n x f_t of the
     sliding force (its torque is -a n x f_t with each side's lever a), the rolling and the
-    torsion torque on the particle (the partner gets their negatives), and the advanced
+    torsion torque on the particle (the partner gets their negatives; the type-A rolling
+    torque per unit lever, which each side multiplies by its own), and the advanced
     springs (sliding, rolling, torsion; those of modes compiled out stay as passed).
     Conventions: shared/reference/contact-law.md."""
     vn = vrx * nx + vry * ny + vrz * nz
@@ -47,7 +78,7 @@ def contact_terms(c, delta, r_eff, m_eff, d_eff, nx, ny, nz, vrx, vry, vrz, dwx,
     ctx, cty, ctz = 0.0, 0.0, 0.0
     crx, cry, crz = 0.0, 0.0, 0.0
     fox, foy, foz = 0.0, 0.0, 0.0
-    if HISTORY:
+    if TORQUES:
         fn_abs = abs(fn)
     if SLIDING:
         vtx = vrx - vn * nx
@@ -78,9 +109,12 @@ def contact_terms(c, delta, r_eff, m_eff, d_eff, nx, ny, nz, vrx, vry, vrz, dwx,
         k, g, mu, ik = law.torsion_constants(c, a, m_eff)
         sox, soy, soz, fox, foy, foz = capped_spring(
             s * nx, s * ny, s * nz, von_x, von_y, von_z, k, g, mu, ik, fn_abs)
-    rtx = d_eff * crx
-    rty = d_eff * cry
-    rtz = d_eff * crz
+    if ROLLING_TORQUE:
+        rtx, rty, rtz = directional_rolling_torque(c, r_eff, m_eff, nx, ny, nz, dwx, dwy, dwz, fn_abs, dt)
+    else:
+        rtx = d_eff * crx
+        rty = d_eff * cry
+        rtz = d_eff * crz
     otx = d_eff * fox
     oty = d_eff * foy
     otz = d_eff * foz
@@ -284,7 +318,7 @@ def pair_terms(m, ti, tj, touch, hist, pos, vel, omg, rad, mass, springs, out, l
         m_eff = mass[i] * mass[j] / (mass[i] + mass[j])
         d_eff = 0.0
         dwx, dwy, dwz = 0.0, 0.0, 0.0
-        if ROLLING or TORSION:
+        if ROLLING or TORSION or ROLLING_TORQUE:
             d_eff = 2.0 * ri * rj / rsum
             dwx = omg[i, 0] - omg[j, 0]
             dwy = omg[i, 1] - omg[j, 1]
@@ -323,7 +357,14 @@ def pair_terms(m, ti, tj, touch, hist, pos, vel, omg, rad, mass, springs, out, l
         out[OUT_F, q] = fx
         out[OUT_F + 1, q] = fy
         out[OUT_F + 2, q] = fz
-        if HISTORY:  # sliding, rolling, torsion (the one-pass kernel's order)
+        if ROLLING_TORQUE:  # each side's lever on the type-A torque (contact_terms)
+            out[OUT_TI, q] = (-ai * ctx + ai * rtx) + otx
+            out[OUT_TI + 1, q] = (-ai * cty + ai * rty) + oty
+            out[OUT_TI + 2, q] = (-ai * ctz + ai * rtz) + otz
+            out[OUT_TJ, q] = (-aj * ctx - aj * rtx) - otx
+            out[OUT_TJ + 1, q] = (-aj * cty - aj * rty) - oty
+            out[OUT_TJ + 2, q] = (-aj * ctz - aj * rtz) - otz
+        elif TORQUES:  # sliding, rolling, torsion (the one-pass kernel's order)
             out[OUT_TI, q] = (-ai * ctx + rtx) + otx
             out[OUT_TI + 1, q] = (-ai * cty + rty) + oty
             out[OUT_TI + 2, q] = (-ai * ctz + rtz) + otz
@@ -350,7 +391,7 @@ def add_pair_terms(m, touch, ti, tj, i_end, out, slot_of, slot, frc, trq, max_ra
         frc[i, 0] += fx
         frc[i, 1] += fy
         frc[i, 2] += fz
-        if HISTORY:
+        if TORQUES:
             trq[i, 0] += out[OUT_TI, q]
             trq[i, 1] += out[OUT_TI + 1, q]
             trq[i, 2] += out[OUT_TI + 2, q]
@@ -359,7 +400,7 @@ def add_pair_terms(m, touch, ti, tj, i_end, out, slot_of, slot, frc, trq, max_ra
             slot[s, 0] = fx
             slot[s, 1] = fy
             slot[s, 2] = fz
-            if HISTORY:
+            if TORQUES:
                 slot[s, 3] = -out[OUT_TJ, q]
                 slot[s, 4] = -out[OUT_TJ + 1, q]
                 slot[s, 5] = -out[OUT_TJ + 2, q]
@@ -367,7 +408,7 @@ def add_pair_terms(m, touch, ti, tj, i_end, out, slot_of, slot, frc, trq, max_ra
             frc[ju, 0] -= fx
             frc[ju, 1] -= fy
             frc[ju, 2] -= fz
-            if HISTORY:
+            if TORQUES:
                 trq[ju, 0] += out[OUT_TJ, q]
                 trq[ju, 1] += out[OUT_TJ + 1, q]
                 trq[ju, 2] += out[OUT_TJ + 2, q]
@@ -395,7 +436,7 @@ def gather_slots(i0, i1, frc, trq, inc_start, slot):
             fx -= slot[q, 0]
             fy -= slot[q, 1]
             fz -= slot[q, 2]
-            if HISTORY:
+            if TORQUES:
                 tx -= slot[q, 3]
                 ty -= slot[q, 4]
                 tz -= slot[q, 5]
@@ -470,6 +511,10 @@ def wall_forces(i0, i1, pos, vel, omg, rad, mass, frc, trq, w_axis, w_pos, w_sig
                 trq[i, 0] += rtx
                 trq[i, 1] += rty
                 trq[i, 2] += rtz
+            if ROLLING_TORQUE:  # the grain's lever on the type-A torque
+                trq[i, 0] += a * rtx
+                trq[i, 1] += a * rty
+                trq[i, 2] += a * rtz
             if TORSION:
                 whist[i, w, O0] = sox
                 whist[i, w, O0 + 1] = soy

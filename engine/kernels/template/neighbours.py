@@ -51,10 +51,13 @@ def build_pairs(pos, rad, skin, out_start, out_j):
     # counting sort into cells, ascending index within a cell
     cid = np.empty(n, dtype=np.int64)
     cstart = np.zeros(total + 1, dtype=np.int64)
+    # clamped on both sides: a non-finite position (a run gone unstable, which the guards
+    # report after the chunk) converts to the most negative integer, and its cell must still
+    # lie in the arrays rather than write outside them
     for i in range(n):
-        cx = min(d0 - 1, int((pos[i, 0] - lo[0]) / h))
-        cy = min(d1 - 1, int((pos[i, 1] - lo[1]) / h))
-        cz = min(d2 - 1, int((pos[i, 2] - lo[2]) / h))
+        cx = max(0, min(d0 - 1, int((pos[i, 0] - lo[0]) / h)))
+        cy = max(0, min(d1 - 1, int((pos[i, 1] - lo[1]) / h)))
+        cz = max(0, min(d2 - 1, int((pos[i, 2] - lo[2]) / h)))
         k = (cx * d1 + cy) * d2 + cz
         cid[i] = k
         cstart[k + 1] += 1
