@@ -5,7 +5,8 @@ The result and study models are imported on first use (`from api_schemas import
 RunResult` works as before): a local run validates its request before it steps, but
 needs the result's models only when it writes the result, and building them (pydantic
 compiles each model's validator when its class is made) took 30 ms of the command
-line's start (docs/benchmarks.md section q)."""
+line's start
+(docs/benchmarks.md, "Why the product path is as it is: imports beside the step loop")."""
 
 import lazy_loader
 

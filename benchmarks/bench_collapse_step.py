@@ -1,6 +1,7 @@
 """One source tree's step in the seed's collapse (paper-mono-a1.1, N = 500): the state at
 0.3 s (flowing) and 1.2 s (mostly a deposit) after the release, min of 5 rounds of 1500
-steps, CPU time, us a step and particle-steps/CPU-s (docs/benchmarks.md section q). The
+steps, CPU time, us a step and particle-steps/CPU-s
+(docs/benchmarks.md, "Why the kernel is as it is: the cell list and the fused kick-kick-drift"). The
 settled column comes from the settled-column cache (RUNOUT_SETTLED_CACHE_DIR, default
 /tmp/runout-bench/settled: filled on the first run). Run it once per tree, alternating:
 

@@ -1,6 +1,6 @@
 """Kernel candidates A/B: copies of the template package (engine/kernels/template/) stepped against the engine's own kernel on
-one state, interleaved, the minimum over rounds (robust to a noisy host; docs/benchmarks.md
-section k).
+one state, interleaved, the minimum over rounds (robust to a noisy host; docs/benchmarks.md,
+"Why the kernel is as it is: springs gathered in pair_terms").
 
     python benchmarks/bench_kernel_ab.py --scene flow --sizes 1000 10000 --templates /tmp/old_template
     python benchmarks/bench_kernel_ab.py --scene box --sizes 100000 --steps 20 --rounds 7 --templates A/ B/

@@ -151,7 +151,7 @@ run {steps}
 def lammps_run(infile: Path, ranks: int, n: int, steps: int) -> dict:
     lmp = LAMMPS_VENV / "bin" / "lmp"
     if not lmp.exists():
-        raise RuntimeError(f"no LAMMPS at {lmp}: see docs/benchmarks.md")
+        raise RuntimeError(f"no LAMMPS at {lmp}: see docs/benchmarks.md, 'LAMMPS on the same scene'")
     env = dict(os.environ, OMP_NUM_THREADS="1",
                LD_LIBRARY_PATH=f"{LAMMPS_VENV / 'lib'}:{os.environ.get('LD_LIBRARY_PATH', '')}",
                PATH=f"{LAMMPS_VENV / 'bin'}:{os.environ.get('PATH', '')}")

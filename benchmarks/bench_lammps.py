@@ -6,7 +6,8 @@
     python benchmarks/bench_lammps.py --laws full hertz            # Hertz-Mindlin beside the linear law
     python benchmarks/bench_lammps.py --check                      # the Hertz-Mindlin mapping on single impacts
 
-LAMMPS is not a dependency of runout: it lives in its own venv (docs/benchmarks.md),
+LAMMPS is not a dependency of runout: it lives in its own venv
+(docs/benchmarks.md, "LAMMPS on the same scene"),
 
     python -m venv /tmp/lammps-venv
     /tmp/lammps-venv/bin/pip install "lammps[mpi]==2025.7.22.4.0" numpy
@@ -221,7 +222,7 @@ def law_dict(law) -> dict:
 def run_lammps(spec: dict) -> dict:
     python = LAMMPS_VENV / "bin" / "python"
     if not python.exists():
-        raise RuntimeError(f"no LAMMPS venv at {LAMMPS_VENV}: see docs/benchmarks.md")
+        raise RuntimeError(f"no LAMMPS venv at {LAMMPS_VENV}: see docs/benchmarks.md, 'LAMMPS on the same scene'")
     env = dict(os.environ, OMP_NUM_THREADS="1",
                LD_LIBRARY_PATH=f"{LAMMPS_VENV / 'lib'}:{os.environ.get('LD_LIBRARY_PATH', '')}")
     res = subprocess.run([str(python), __file__, "--worker", json.dumps(spec)], env=env,

@@ -1,5 +1,6 @@
 """The observers' helper thread against measuring each frame on the run's own thread
-(docs/benchmarks.md section m): paper-mono-a1.1's collapse through runout.pipeline.simulate,
+(docs/benchmarks.md, "Why the product path is as it is: observers on a helper thread"):
+paper-mono-a1.1's collapse through runout.pipeline.simulate,
 the frames streamed to HDF5 as `runout run` does, both ways interleaved in one process;
 wall and CPU seconds of each round, then the minimum, median and ratio.
 

@@ -1,6 +1,6 @@
 """Load time and peak RSS of a pickled settled column (or checkpoint) in a fresh process: as
 `pickle.loads(read_bytes())` did ("loads") or streamed ("stream", runout.pickle_files); with
-a third argument, re-pickled there by the current code (docs/benchmarks.md section l).
+a third argument, re-pickled there by the current code (docs/benchmarks.md, "Memory").
 
     python benchmarks/bench_pickle_load.py loads ENTRY.pickle
     python benchmarks/bench_pickle_load.py stream ENTRY.pickle /tmp/slim.pickle

@@ -12,7 +12,9 @@ efficiency = rate(2 threads) / (2 x rate(serial kernel)). The threaded kernel's
 trajectory is checked bitwise the same at 1 and 2 threads after the timed steps.
 
 The comparison of parallel schemes (serial, blocks, gather-all, per-chunk buffers, full
-list; docs/benchmarks.md section g) was made with the one-pass pair kernel and its
+list;
+docs/benchmarks.md, "Why the kernel is as it is: threads: the blocks scheme")
+was made with the one-pass pair kernel and its
 `--schemes` option, in this file at commit d5d9687; the two-pass kernel that replaced it
 keeps the winning blocks scheme.
 """

@@ -14,7 +14,8 @@ checkout and the candidate are timed in the same run, interleaved repeat by repe
 
 LAMMPS: the same scene with its own protocol as a whole `lmp -in` process, one MPI rank
 and one OpenMP thread (no mpirun, no suffix styles), from its own venv (`LAMMPS_VENV`,
-default /tmp/lammps-venv; docs/benchmarks.md): the channel walls as `fix wall/gran
+default /tmp/lammps-venv;
+docs/benchmarks.md, "LAMMPS on the same scene"): the channel walls as `fix wall/gran
 granular` planes (floor zplane, sides xplane, back and end yplane) and the gate as a
 yplane `unfix`ed at the release; the initial positions and radii of our own fill
 (engine.column.build_column with the preset's seed, written to a data file); the contact
@@ -40,7 +41,7 @@ Python's bytecode cache: where PYTHONDONTWRITEBYTECODE is set (this sandbox sets
 process compiles runout's own modules from source, 0.07-0.1 s of a run that a machine
 without it reads from the .pyc files its first run wrote. `env -u PYTHONDONTWRITEBYTECODE
 python benchmarks/bench_time_to_answer.py ...` times ours that way (the warm-up run writes
-them); the header says which (docs/benchmarks.md section r).
+them); the header says which (docs/benchmarks.md, "Methods").
 """
 
 from __future__ import annotations
@@ -288,7 +289,7 @@ run {collapse_steps}
 def lammps_once(spec: dict, tmp: Path) -> dict:
     lmp = LAMMPS_VENV / "bin" / "lmp"
     if not lmp.exists():
-        raise RuntimeError(f"no LAMMPS at {lmp}: see docs/benchmarks.md")
+        raise RuntimeError(f"no LAMMPS at {lmp}: see docs/benchmarks.md, 'LAMMPS on the same scene'")
     env = dict(os.environ, OMP_NUM_THREADS="1",
                LD_LIBRARY_PATH=f"{LAMMPS_VENV / 'lib'}:{os.environ.get('LD_LIBRARY_PATH', '')}")
     log = tmp / (spec["input"].stem + ".log")

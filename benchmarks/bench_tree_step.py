@@ -1,6 +1,6 @@
 """One source tree's step rate on the settled box of bench_lammps.py (min ms per step over
 rounds, CPU time), for A/B runs of trees whose kernels differ in signature or array layout
-(docs/benchmarks.md sections l and t). Run it once per tree, alternating:
+(docs/benchmarks.md, "Methods"). Run it once per tree, alternating:
 
     PYTHONPATH=/tmp/base python benchmarks/bench_tree_step.py 100000 30 4 [full|sliding|normal]
     PYTHONPATH=/tmp/new  python benchmarks/bench_tree_step.py 100000 30 4 [full|sliding|normal]

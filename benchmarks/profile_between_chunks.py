@@ -1,7 +1,9 @@
 """What runs between the step loop's chunks, timed one by one on the seed's settled column
 (N = 500, paper-mono-a1.1): a guard call (engine.guards.RunGuards), check_finite, the
 kinetic and stored elastic energy; and, inside the loop, a list rebuild and the fused
-kick-kick-drift (docs/benchmarks.md section m). Minimum of 5 rounds, microseconds a call.
+kick-kick-drift
+(docs/benchmarks.md, "Why the product path is as it is: guards in compiled passes").
+Minimum of 5 rounds, microseconds a call.
 
     python benchmarks/profile_between_chunks.py
 """

@@ -2,7 +2,8 @@
 threads (the observers, the preload) compete for the GIL: a `runout run --preset
 paper-mono-a1.1` in this process (settled cache off), with wrappers counting and timing
 the guards (RunGuards.__call__), Simulation.check_finite, kinetic_energy_j and step
-(docs/benchmarks.md section q). Run it once per source tree, alternating:
+(docs/benchmarks.md, "Why the product path is as it is: guards in compiled passes").
+Run it once per source tree, alternating:
 
     PYTHONPATH=/tmp/base python benchmarks/profile_chunk_work_in_run.py
     PYTHONPATH=/tmp/new  python benchmarks/profile_chunk_work_in_run.py

@@ -1,6 +1,6 @@
 """The kernel functions of one step timed one by one in the seed's flowing channel (N = 500,
 paper-mono-a1.1 released and stepped 0.25 s): the whole step, wall_forces, pair_forces,
-init_forces, minimum of 5 rounds (docs/benchmarks.md section l).
+init_forces, minimum of 5 rounds (docs/benchmarks.md, "Why the kernel is as it is: the wall list").
 
     python benchmarks/profile_step_passes.py
 """

@@ -123,7 +123,8 @@ def morton_order_key(position_m: np.ndarray, origin_m: np.ndarray, cell_m: float
 
     Bits of the three cell indices are interleaved (21 bits each), so sorting by the code
     keeps most contact partners within a few cache lines of each other; measured 4-6%
-    faster than a plain (z, y, x) cell order at N = 1e4-1e5 (docs/benchmarks.md).
+    faster than a plain (z, y, x) cell order at N = 1e4-1e5
+    (docs/benchmarks.md, "Why the kernel is as it is: Morton order, contact flags, fastmath force loops").
     """
     cell = np.clip(np.floor((position_m - origin_m) / cell_m), 0, 2**21 - 1).astype(np.int64)
     code = np.zeros(len(cell), dtype=np.int64)

@@ -99,7 +99,7 @@ def _state_pass(pos, vel, omg, mass, inertia, rad, gravity, box, tolerance):
     more than tolerance x its radius, or -1). One call between chunks where the numpy
     forms took eight, each a point at which the run's thread could lose the GIL to a
     helper thread: the guards took 0.47 ms a check in a seed run, 0.19 ms alone
-    (docs/benchmarks.md section q)."""
+    (docs/benchmarks.md, "Why the product path is as it is: guards in compiled passes")."""
     finite = True
     kinetic = 0.0
     potential = 0.0

@@ -2,11 +2,13 @@
 engine import, for kernels that need neither answer:
 
 - numba.np.arraymath asks whether a BLAS is there by importing scipy.linalg: 0.29 s of a
-  5.6 s `runout run` (docs/benchmarks.md section k). It is answered by finding
+  5.6 s `runout run`
+  (docs/benchmarks.md, "Why the product path is as it is: numba's BLAS and CFFI questions").
+  It is answered by finding
   scipy.linalg instead of importing it; numba's own check is put back at once, so a kernel
   that does use numba's linear algebra still imports scipy.linalg when it is compiled.
 - numba.core.typing.cffi_utils asks whether CFFI is there by importing cffi and making an
-  FFI (which imports pycparser): 16-29 ms (section q), where cffi is installed (a
+  FFI (which imports pycparser): 16-29 ms (the same section), where cffi is installed (a
   dependency of cryptography). It is answered "no" by hiding cffi while numba imports that
   module: the engine's kernels call no CFFI function, and cffi itself imports as before.
 

@@ -3,7 +3,8 @@
 numba compiles for the host's CPU model, and with LLVM's model of AMD Zen 3 (znver3)
 the kernels stepped 14-18% slower on a znver3 host than the same code compiled for
 Haswell's model with the host's own instruction set, to the same bits
-(docs/benchmarks.md section n: settled box, N = 1e3 to 1e5). So on such hosts the
+(docs/benchmarks.md, "Why the kernel is as it is: Haswell's CPU model on Zen 3":
+settled box, N = 1e3 to 1e5). So on such hosts the
 engine asks numba for Haswell's model, unless NUMBA_CPU_NAME says otherwise; every other
 host (Zen 1, 2 and 4 among them: not measured) keeps its own. numba keys its on-disk
 cache on the model, and the environment variable carries the choice to child processes

@@ -5,9 +5,8 @@ chunks of bounded wall time, so that progress, cancellation, guards and snapshot
 between chunks and never inside the step loop.
 
 Threads: `threads=1` steps with the serial kernel; `threads > 1` (or `threaded=True` with
-any count) with the threaded one, whose trajectory is bitwise the same for every thread
-count and differs from the serial kernel's by summation order only
-(engine/kernels/template/).
+any count) with the threaded one, whose trajectory is bitwise the serial kernel's on any
+number of threads (engine/kernels/template/): one answer for any thread count.
 """
 
 from __future__ import annotations
@@ -31,7 +30,8 @@ from .walls import Wall, wall_arrays
 #: columns, [xi_t, xi_r, xi_o], whatever the law (checkpoints of then load into today's).
 LEGACY_HISTORY_COLUMNS = {"sliding": 0, "rolling": 3, "torsion": 6}
 #: dtype of a listed pair's partner index (nb_j) and of the rebuild's copy: 4 bytes, not 8,
-#: of what the force loop streams for every listed pair (docs/benchmarks.md section m)
+#: of what the force loop streams for every listed pair
+#: (docs/benchmarks.md, "Why the kernel is as it is: a 4-byte partner index")
 PAIR_INDEX = np.int32
 SKIN_RATIO = 0.5  # default Verlet skin / smallest radius
 #: One particle's record in Simulation.particles: position, velocity, angular velocity
@@ -104,7 +104,8 @@ class Simulation:
         self.gravity_m_s2 = float(-self.gravity[2])
         self.dt_s = float(dt_s)
         # Verlet skin 0.5 R_min: 0.2-0.7 R_min are within 3% of each other with the
-        # compacting pair kernel (docs/benchmarks.md section j); the trajectory does not
+        # compacting pair kernel
+        # (docs/benchmarks.md, "Why the kernel is as it is: skin 0.5 R"); the trajectory does not
         # depend on the skin, bitwise (tests/engine/test_neighbours.py)
         self.skin_m = float(skin_m if skin_m is not None else SKIN_RATIO * self.rad.min()) if n else 0.0
         self.steps = 0
@@ -136,7 +137,7 @@ class Simulation:
     # which only that evaluation reads (zero slots are as good). So a checkpoint or a
     # settled column carries the listed rows only, and the buffers are laid out again, at
     # the same capacity, when it loads: at N = 1e6 a settled column's pickle went from
-    # 4.2 GB to 1.0 GB (docs/benchmarks.md section l), bitwise the same run on
+    # 4.2 GB to 1.0 GB (docs/benchmarks.md, "Memory"), bitwise the same run on
     # (tests/engine/test_threads.py, tests/runout/test_settled_cache.py).
     _LISTED = ("nb_j", "hist", "pflag", "pair_i")
     _inertia: np.ndarray | None = None  # kinetic_energy_j's 2/5 m r^2, made on first use
@@ -148,7 +149,8 @@ class Simulation:
         """pos, vel, omg and rad as views of one record a particle (PARTICLE_RECORD): a
         contact reads all four of both particles, and in one record they share one or two
         cache lines instead of four. The same bits, and 1-3% faster a step than four
-        contiguous arrays (N = 500 to 1e5, docs/benchmarks.md section o)."""
+        contiguous arrays (N = 500 to 1e5,
+        docs/benchmarks.md, "Why the kernel is as it is: one record a particle")."""
         n = len(radius_m)
         record = np.empty((n, PARTICLE_RECORD))
         record[:, POS] = position_m
@@ -162,7 +164,9 @@ class Simulation:
     def time_s(self) -> float:
         """Simulated time: the last time set (or dt changed) plus the steps since, times
         dt. One product and one sum, so it does not depend on how the steps were split into
-        calls, as adding n dt a call did (docs/benchmarks.md section q)."""
+        calls, as adding n dt a call did
+        (docs/benchmarks.md, "Why the product path is as it is: fewer returns from the step loop").
+        """
         return self._time_origin_s + (self.steps - self._origin_steps) * self.dt_s
 
     @time_s.setter
@@ -459,7 +463,8 @@ class Simulation:
         already about chunk_wall_s long: a run stopped every few milliseconds of its
         simulated time for its outputs and checks (a seed run: 552 returns from the step
         loop when each call began at 50 steps, 203 now) pays at each return the guards and
-        a wait for the GIL while a helper thread holds it (docs/benchmarks.md section q).
+        a wait for the GIL while a helper thread holds it
+        (docs/benchmarks.md, "Why the product path is as it is: fewer returns from the step loop").
         A simulation's first chunk is 50 steps."""
         rate = self._step_rate
         chunk = 50 if rate is None else int(max(50, rate * chunk_wall_s))

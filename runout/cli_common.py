@@ -48,8 +48,9 @@ def preload_once_stepping(progress, load_observables: bool = False):
     so: runout.pipeline.run_request's observables_loaded_beside; the collapse's first output
     is their first call), imports PRELOADED_MODULES and warms matplotlib up: the engine's step
     loop releases the GIL, so on a machine with a free core this costs no wall time
-    (docs/benchmarks.md sections h and q). Started any earlier it would share the GIL with
-    the imports and the kernel load before the stepping, which hold it (section l). Also
+    (docs/benchmarks.md, "Why the product path is as it is: imports beside the step loop").
+    Started any earlier it would share the GIL with
+    the imports and the kernel load before the stepping, which hold it (the same section). Also
     given with --quiet (progress None), where it only starts the thread. A run that fails
     first leaves it unused. The run's own thread may import one of the modules meanwhile:
     Python's import lock makes it wait for the module, never see half of it."""

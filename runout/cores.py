@@ -3,11 +3,11 @@ how many threads one engine run steps with.
 
 One run steps with the serial kernel unless its scene is large: from
 THREADED_MIN_PARTICLES particles on it takes the threaded kernel and all the cores (a
-worker's small jobs run one a core, as before). The threaded kernel's trajectory is
-bitwise the same for every thread count, so for a large scene the answer does not depend
-on the threads it got; below the threshold, asking for more than one thread (RUNOUT_THREADS,
-`runout run --threads N`) switches to the threaded kernel, whose answer differs from the
-serial kernel's at rounding level (engine/kernels/template/).
+worker's small jobs run one a core, as before); below the threshold, asking for more than
+one thread (RUNOUT_THREADS, `runout run --threads N`) switches to the threaded kernel. The
+threaded kernel's trajectory is the serial kernel's bit for bit on any number of threads
+(engine/kernels/template/), so the answer never depends on the threads a run got: the
+choice is one of speed only.
 """
 
 from __future__ import annotations
@@ -15,13 +15,15 @@ from __future__ import annotations
 import os
 
 #: From this many particles a run takes the threaded kernel and all the free cores.
-#: Measured on the 2-core machine with no other process busy (docs/benchmarks.md,
+#: Measured on the 2-core machine with no other process busy
+#: (docs/benchmarks.md, "Why the kernel is as it is: threads: OMP_WAIT_POLICY=PASSIVE",
 #: benchmarks/bench_threads.py): 2 threads against the serial kernel gave 1.5-1.6x at
 #: N = 1e5 but only 1.05-1.15x at 1e4, where a step (about 2 ms) is too short for the
 #: five parallel regions' wake-ups (OMP_WAIT_POLICY=PASSIVE) to pay.
 THREADED_MIN_PARTICLES = 50_000
 #: Measured speed of the threaded kernel, relative to the serial one on one core, at
-#: 1 thread and at 2 threads (N = 1e5, quiet machine; docs/benchmarks.md). Used by the
+#: 1 thread and at 2 threads (N = 1e5, quiet machine;
+#: docs/benchmarks.md, "Threads inside one run"). Used by the
 #: cost estimate's expected time.
 THREADED_SPEED = {1: 0.9, 2: 1.5}
 #: Parallel efficiency assumed beyond the measured thread counts.
@@ -68,10 +70,10 @@ def engine_threads(particle_count: int, free_cores: int | None = None) -> int:
 
 
 def threaded_kernel(particle_count: int, threads: int) -> bool:
-    """Whether a run steps with the threaded kernel: a large scene always (whatever its
-    threads, so that its answer does not depend on them), a small one when given more
-    than one thread."""
-    return threads > 1 or particle_count >= THREADED_MIN_PARTICLES
+    """Whether a run steps with the threaded kernel: when it has more than one thread. Its
+    bits are the serial kernel's, so this is a choice of speed: on one thread the serial
+    kernel is the faster (a large scene included)."""
+    return threads > 1
 
 
 def threaded_speed(threads: int) -> float:

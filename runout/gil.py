@@ -4,7 +4,8 @@ The engine's step loop (`advance`) releases the GIL, so a helper thread (the plo
 import, the observers' measurements) runs on a free core meanwhile. Each time the loop
 returns to Python it must get the GIL back from the helper, and CPython hands it over only
 after the switch interval, 5 ms by default: with one return every few milliseconds the
-run would wait for the helper about as long as it steps (docs/benchmarks.md section l).
+run would wait for the helper about as long as it steps
+(docs/benchmarks.md, "Why the product path is as it is: the GIL's switch interval").
 Several helpers may overlap, so the interval is shortened while any holds it and restored
 when the last lets go.
 """

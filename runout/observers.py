@@ -6,7 +6,8 @@ HOOMD-style: the step loop knows nothing of these; `engine.column.run_collapse` 
 The measurements of a frame (run-out, front, profiles, coarse-grained fields, peaks, the
 streamed HDF5 frames) need only its snapshot, so they are made on one helper thread, in
 frame order, while the step loop (which releases the GIL) goes on with the next steps: on
-a machine with a free core they cost the run no wall time (docs/benchmarks.md section m).
+a machine with a free core they cost the run no wall time
+(docs/benchmarks.md, "Why the product path is as it is: observers on a helper thread").
 What reads the simulation itself (the elastic energy in its springs) is taken at the
 trigger. `drain()` waits for them; whoever reads the series or pickles the observers
 drains first, and a helper's error is raised there or at the next trigger.

@@ -2,7 +2,7 @@
 
 Streamed through the file rather than built as one bytes object first: `pickle.dumps` and
 `pickle.loads(path.read_bytes())` hold a second copy of the whole state, gigabytes for a
-1e6-particle scene (docs/benchmarks.md section l). With protocol 5 numpy arrays are read
+1e6-particle scene (docs/benchmarks.md, "Memory"). With protocol 5 numpy arrays are read
 straight into the buffers they then use.
 """
 

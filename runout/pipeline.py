@@ -133,12 +133,12 @@ def prepared_column(request: SimulationRequest, the_plan: Plan, seed: int, *,
     """Fill, settle and release the request's column (engine.column.PreparedColumn, t = 0),
     or take the same packing from the settled-column cache (runout.settled_cache)."""
     threads, threaded = run_threads(the_plan.particle_count)
-    address = settled_cache.key(request, the_plan, seed, threaded=threaded)
+    address = settled_cache.key(request, the_plan, seed)
     cached = settled_cache.load(address)
     if cached is not None:
         cached.reused = True
         cached.sim.stepping_wall_s = 0.0  # this process stepped none of the settling
-        cached.sim.set_threads(threads, threaded)  # the kernel it settled with, this process's threads
+        cached.sim.set_threads(threads, threaded)  # this process's threads and kernel: the same bits
         return cached
     column = _settle(request, the_plan, seed, on_chunk=on_chunk, should_cancel=should_cancel)
     settled_cache.store(address, column)

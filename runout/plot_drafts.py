@@ -14,7 +14,8 @@ most MAX_DRAFTS times a component.
 
 A process, not a thread: matplotlib holds the GIL through its drawing, C parts included,
 and a drawing thread slowed the step loop by more than the drafts saved at the end
-(docs/benchmarks.md section o). The observers' thread forks once the plotting module is
+(docs/benchmarks.md, "Why the product path is as it is: plots: two processes, maps drawn ahead").
+The observers' thread forks once the plotting module is
 imported (never mid-import), and the child only draws from the arrays it was given into
 anonymous memory shared with the run's process (no file: a job killed outright leaves
 nothing behind, where a temporary file was left), then leaves with os._exit: it touches

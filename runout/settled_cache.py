@@ -43,7 +43,8 @@ _ENGINE_DIR = Path(__file__).resolve().parent.parent / "engine"
 def codegen_identity() -> str:
     """numba's description of the code it makes here (target triple, CPU model, instruction
     set): kernels compiled for another model, with vector gathers for one, round in other
-    places, and the same packing settles to other bits (docs/benchmarks.md section n)."""
+    places, and the same packing settles to other bits
+    (docs/benchmarks.md, "Why the kernel is as it is: Haswell's CPU model on Zen 3")."""
     import engine  # noqa: F401  (its choice of CPU model comes first)
     from numba.core.registry import cpu_target
 
@@ -75,17 +76,15 @@ def use_scope(name: str | None) -> None:
     _scope = name
 
 
-def key(request, the_plan, seed: int, *, threaded: bool = False) -> str:
-    """The content address of a settled column: everything settling depends on, the kernel
-    included (the threaded one's packing differs from the serial one's at rounding level),
+def key(request, the_plan, seed: int) -> str:
+    """The content address of a settled column: everything settling depends on (the
+    engine's code included; not the kernel or the threads, whose packings are the same bits),
     and the scope (`use_scope`) when one is set."""
     scene = request.scene.model_dump(mode="json")
     scene["material"].pop("card", None)  # a material card's record is informational (service.materials)
     inputs = {"scene": scene, "settling": request.run.settling.model_dump(mode="json"),
               "seed": int(seed), "dt_s": float(the_plan.dt_s).hex(), "count": int(the_plan.particle_count),
               "engine": engine_fingerprint()}
-    if threaded:  # the serial kernel's addresses stay as they were
-        inputs["kernel"] = "threaded"
     if _scope is not None:
         inputs["scope"] = _scope
     return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()

@@ -32,8 +32,10 @@ def missing_keys(openapi: dict, name: str, instance) -> list[str]:
         schema = resolve(schema)
         for option in schema.get("anyOf", []):
             option = resolve(option)
-            if (option.get("type") == "object" and isinstance(value, dict)) or \
-                    (option.get("type") == "array" and isinstance(value, list)):
+            if option.get("type") == "object" and isinstance(value, dict):
+                if set(option.get("required", ())) <= set(value):  # the union's option the value is
+                    walk(option, value, path)
+            elif option.get("type") == "array" and isinstance(value, list):
                 walk(option, value, path)
         if isinstance(value, dict) and "properties" in schema:
             for key, sub in schema["properties"].items():

@@ -28,7 +28,9 @@ from .cache_order import load_ahead
 
 # The threaded kernel's OpenMP threads sleep at a barrier instead of spinning: on a shared
 # machine (other jobs on the cores) spinning made 2 threads 9x slower than 1 at N = 1e4,
-# sleeping keeps them at par (docs/benchmarks.md). Read by libgomp when numba first loads
+# sleeping keeps them at par
+# (docs/benchmarks.md, "Why the kernel is as it is: threads: OMP_WAIT_POLICY=PASSIVE").
+# Read by libgomp when numba first loads
 # it (the first parallel region), so setting it here, at import, is in time.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 

@@ -84,7 +84,7 @@ def _connected_surface(position_m, radius_m, contact_tolerance_m) -> np.ndarray:
 #: start offset a cell: a neighbour's cells are found in O(1)); a sparser domain (a long
 #: channel with a small deposit) binary-searches the sorted cell keys instead. The dense
 #: table made the at-rest check, which runs on the step loop's thread, 0.47 -> 0.05 ms at
-#: N = 500 (docs/benchmarks.md section p).
+#: N = 500 (docs/benchmarks.md, "Why the product path is as it is: the at-rest check's cell table").
 DENSE_CELLS_PER_PARTICLE = 8
 
 

@@ -6,7 +6,8 @@ last, so its presence means every other artifact of the run is complete.
 The writers are imported on first use (`from runout.writers import write_vtk` works as
 before): a module that needs one helper of this package (the atomic writes, the frames
 file) does not import the ParaView, CSV and JSON writers with it, and a command-line run
-imports them beside its step loop instead of before it (docs/benchmarks.md section q).
+imports them beside its step loop instead of before it
+(docs/benchmarks.md, "Why the product path is as it is: imports beside the step loop").
 """
 
 from __future__ import annotations

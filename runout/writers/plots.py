@@ -132,7 +132,8 @@ def _mass_fraction(record: RunRecord) -> float | None:
 #: The run-out plot's axes in figure coordinates (left, bottom, width, height): where
 #: matplotlib's constrained layout put them for the seed's case. Fixed, because that
 #: layout took a fifth of the figure's drawing (40 ms) at the end of every run
-#: (docs/benchmarks.md section r); the crop to the contents (SAVE_OPTIONS) keeps any
+#: (docs/benchmarks.md, "Why the product path is as it is: plots: two processes, maps drawn ahead");
+#: the crop to the contents (SAVE_OPTIONS) keeps any
 #: longer label in the picture all the same.
 RUNOUT_AXES = (0.069, 0.165, 0.926, 0.778)
 
@@ -302,7 +303,9 @@ READ_BLOCK_BYTES = 32 << 20
 def max_over_frames(series) -> float:
     """nanmax of a (T, ...) series read a block of frames at a time, READ_BLOCK_BYTES at
     most (it may be a streamed dataset, too large for memory; one read a frame cost 40 ms
-    of the seed run's end, docs/benchmarks.md section r). Frames without a finite value
+    of the seed run's end,
+    docs/benchmarks.md, "Why the product path is as it is: plots: two processes, maps drawn ahead").
+    Frames without a finite value
     are left out; NaN if every frame is."""
     frame_bytes = max(1, int(np.prod(series.shape[1:], dtype=np.int64)) * series.dtype.itemsize)
     step = max(1, READ_BLOCK_BYTES // frame_bytes)
@@ -531,7 +534,9 @@ def write_plots(record: RunRecord, out_dir: str | os.PathLike, processes: int = 
     half of the plots still to draw (the velocity maps, or the profiles when the maps were
     drawn ahead) while this process draws the first half from memory, writes the maps drawn
     ahead and then runs `meanwhile` (write_all: the ParaView files), about halving the wall
-    time of both (docs/benchmarks.md sections k, l, o and r). Where every map was drawn
+    time of both
+    (docs/benchmarks.md, "Why the product path is as it is: plots: two processes, maps drawn ahead").
+    Where every map was drawn
     ahead (record.drafts), the profiles' child is forked before the maps' inputs are read to
     be compared with the drafts (a pass over the stored densities), and maps found stale
     after all are split the same way, with a second child. Both processes may read the

@@ -3,7 +3,9 @@
 The observers' helper thread makes each field frame (and particle frame) beside the step
 loop, on the free core; writing its .vti (.vtp) there too takes that work off the end of
 the run, where it stood between the last step and the answer: 62 field frames of the seed's
-case, 0.13 s of a 4 s run (docs/benchmarks.md section p), and for a large scene with many
+case, 0.13 s of a 4 s run
+(docs/benchmarks.md, "Why the product path is as it is: ParaView frames written as they come"),
+and for a large scene with many
 particle frames far more. HOOMD's writers work the same way, fired by the output trigger.
 
 The frames go to a staging folder beside the results (`STAGE_DIR`), each written

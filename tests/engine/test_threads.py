@@ -1,7 +1,7 @@
-"""The threaded kernel: the same trajectory, bit for bit, with 1 and 2 threads; the serial
-kernel's to rounding (the two differ in summation order only: the threaded one adds a
-particle's own pairs, then its walls, then its incoming pairs' slots; the serial one adds
-each pair's other side as it comes)."""
+"""The threaded kernel: the same trajectory, bit for bit, with 1 and 2 threads, and the same
+as the serial kernel's (issue 29: one answer for any thread count). Both add a particle's
+pairs in list order, its pairs with earlier blocks' particles first (the threaded kernel
+from their slots), then its walls, and both sum the energy audit's power per block."""
 
 import pickle
 
@@ -72,6 +72,32 @@ def test_the_threaded_kernel_is_bitwise_the_same_with_one_and_two_threads():
         assert np.array_equal(a[name], b[name]), name
 
 
+def _laws():
+    from engine.contact.hertz_mindlin import HertzMindlinLaw
+    from engine.contact_law import ContactLaw
+
+    seed = seed_table1_law()
+    return {"linear SRT": None, "frictionless": ContactLaw(seed.normal_stiffness_n_m, seed.normal_damping_n_s_m),
+            "hertz type A": HertzMindlinLaw.of_materials(1e7, 0.3, 1e7, 0.3, restitution=0.5, sliding_friction=0.5,
+                                                         torsion=seed.torsion, rolling_torque_friction=0.05)}
+
+
+@two_threads
+@pytest.mark.parametrize("name", list(_laws()))
+def test_one_answer_for_any_thread_count(name):
+    """Issue 29: the threaded kernel on two threads steps bitwise as the serial kernel on one,
+    under each law: the same forces summed in the same order, and the same energy audit."""
+    law = _laws()[name]
+    one = run(packed_heap(threads=1, law=law))
+    two = run(packed_heap(threads=2, law=law))
+    assert not one.features.threaded and two.features.threaded and two.threads_used == 2
+    assert one.particle_count > 2 * one.k.BLOCK  # pairs cross blocks
+    a, b = state(one), state(two)
+    for key in ("pos", "vel", "omg", "frc", "trq", "nb_start", "nb_j", "hist", "pflag", "whist", "wflag"):
+        assert np.array_equal(a[key], b[key]), key
+    assert one.dissipated_energy_j() == two.dissipated_energy_j()
+
+
 def test_a_slot_holds_zero_unless_its_pair_touched_at_the_last_evaluation():
     """gather_slots subtracts every slot of a particle's incoming pairs, so the slot of a pair
     that does not touch must hold zero: through rebuilds, contacts that end and the gate's
@@ -86,23 +112,17 @@ def test_a_slot_holds_zero_unless_its_pair_touched_at_the_last_evaluation():
     assert np.all(np.abs(sim.slot[touched]).max(axis=1) > 0.0)
 
 
-def test_the_threaded_kernel_follows_the_serial_one_to_rounding():
+def test_the_threaded_kernel_on_one_thread_is_the_serial_one_bit_for_bit():
     serial = packed_heap()
     threaded = packed_heap(threads=1, threaded=True)
-    assert not serial.features.threaded
-    scale_f = np.abs(serial.frc).max()
-    assert np.abs(serial.frc - threaded.frc).max() < 1e-12 * scale_f  # the first evaluation
-    for sim in (serial, threaded):
-        sim.step(60)  # before round-off has grown through the collisions
-    assert serial.rebuilds >= 1 and serial.rebuilds == threaded.rebuilds
-    assert np.array_equal(serial.nb_j[:serial.nb_start[-1]], threaded.nb_j[:threaded.nb_start[-1]])
-    m = serial.nb_start[-1]
-    assert np.abs(serial.pos - threaded.pos).max() < 1e-12 * R
-    assert np.abs(serial.vel - threaded.vel).max() < 1e-9 * np.abs(serial.vel).max()
-    assert np.abs(serial.omg - threaded.omg).max() < 1e-9 * np.abs(serial.omg).max()
-    assert np.abs(serial.hist[:m] - threaded.hist[:m]).max() < 1e-9 * np.abs(serial.hist[:m]).max()
-    assert np.array_equal(serial.pflag[:m], threaded.pflag[:m])
-    assert np.array_equal(serial.wflag, threaded.wflag)
+    assert not serial.features.threaded and threaded.features.threaded
+    assert np.array_equal(serial.frc, threaded.frc) and np.array_equal(serial.trq, threaded.trq)  # the first evaluation
+    run(serial)
+    run(threaded)
+    assert serial.rebuilds >= 3 and serial.rebuilds == threaded.rebuilds
+    a, b = state(serial), state(threaded)
+    for name in ("pos", "vel", "omg", "frc", "trq", "nb_start", "nb_j", "hist", "pflag", "whist", "wflag", "stats"):
+        assert np.array_equal(a[name], b[name]), name
 
 
 def test_switching_kernels_and_a_checkpoint_keep_every_spring():

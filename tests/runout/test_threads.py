@@ -29,10 +29,10 @@ def test_a_small_scene_takes_one_thread_and_a_large_one_every_free_core(two_core
     assert cores.engine_threads(LARGE) == 2
     assert cores.engine_threads(10 * LARGE, free_cores=1) == 1
     assert cores.engine_threads(10 * LARGE, free_cores=8) == 2
-    # the kernel follows the size, so a large scene's answer does not depend on its threads
+    # the kernel follows the size and the threads, for speed only: both give the same bits
     assert not cores.threaded_kernel(500, 1)
     assert cores.threaded_kernel(500, 2)
-    assert cores.threaded_kernel(LARGE, 1) and cores.threaded_kernel(LARGE, 2)
+    assert not cores.threaded_kernel(LARGE, 1) and cores.threaded_kernel(LARGE, 2)
 
 
 def test_runout_threads_overrides_the_choice_up_to_the_cores(two_cores, monkeypatch):
@@ -53,13 +53,17 @@ def test_the_cost_estimate_knows_the_threads(two_cores, monkeypatch):
     expected, worst = thread_speed(LARGE)
     assert expected == cores.THREADED_SPEED[2] > 1.0 and worst == min(1.0, cores.THREADED_SPEED[1])
     monkeypatch.setenv(cores.THREADS_ENV, "1")
-    assert thread_speed(LARGE) == (cores.THREADED_SPEED[1], min(1.0, cores.THREADED_SPEED[1]))
+    assert thread_speed(LARGE) == (1.0, 1.0)  # one thread: the serial kernel, the same bits
 
 
-def test_the_settled_cache_tells_the_kernels_apart():
+def test_the_settled_cache_has_one_address_for_every_kernel_and_thread_count(two_cores, monkeypatch):
+    """The serial and the threaded kernel settle a column to the same bits, so a packing
+    settled on one thread serves a run on two."""
     request = SimulationRequest.model_validate(tiny())
     p = plan(request)
-    assert settled_cache.key(request, p, 1) != settled_cache.key(request, p, 1, threaded=True)
+    one = settled_cache.key(request, p, 1)
+    monkeypatch.setenv(cores.THREADS_ENV, "2")
+    assert settled_cache.key(request, p, 1) == one != settled_cache.key(request, p, 2)
 
 
 def test_result_json_says_the_threads_that_ran(tmp_path, monkeypatch):
@@ -72,11 +76,9 @@ def test_result_json_says_the_threads_that_ran(tmp_path, monkeypatch):
     threaded = run_request(request, tmp_path / "threaded", write_files=False)
     assert threaded["cost"]["threads"] == min(2, cores.available_cores(), numba.config.NUMBA_NUM_THREADS)
     assert threaded["numerics"]["kernel_variant"] == "SRT+threaded"
-    # the threaded kernel differs from the serial one by summation order only; in a scene of
-    # this size that rounding moves a chaotic flow's run-out by several percent (8-10% seen
-    # when the kernels were compiled after others in one process), so this checks the same
-    # flow, not the same bits (tests/engine/test_threads.py checks the bits)
-    assert threaded["runout"]["final_m"] == pytest.approx(serial["runout"]["final_m"], rel=0.2)
+    # one answer for any thread count (issue 29): the threaded kernel's bits are the serial one's
+    for key in ("runout", "column", "contact"):
+        assert threaded[key] == serial[key], key
 
 
 def test_runout_run_threads_flag(tmp_path, monkeypatch):
@@ -113,3 +115,30 @@ def test_a_pool_process_shares_the_cores(two_cores, monkeypatch):
     assert cores.engine_threads(500) == 1
     monkeypatch.setenv(cores.THREADS_ENV, "2")
     assert cores.engine_threads(10 * LARGE) == 2
+
+
+@pytest.mark.slow
+def test_a_column_of_three_blocks_gives_the_same_result_on_one_and_two_threads(tmp_path, monkeypatch):
+    """Issue 29: fill, settle, release and collapse of a column larger than two kernel blocks
+    (pairs cross blocks), on the serial kernel and on the threaded one with two threads: the
+    same result.json, timings and thread counts aside."""
+    from .scenes import without_timings
+
+    body = tiny(outputs=["runout", "profiles", "peaks"])
+    body["scene"]["channel"] = {"length_m": 0.5, "width_m": 0.06, "height_m": 0.3, "reservoir_length_m": 0.08}
+    body["scene"]["particles"]["count"] = 2100
+    body["run"] = {**body["run"], "end_time_s": 0.1, "settling": {"min_time_s": 0.05, "max_time_s": 0.3}}
+    request = SimulationRequest.model_validate(body)
+    monkeypatch.setenv("RUNOUT_SETTLED_CACHE_DIR", "off")  # each run settles its own column
+    monkeypatch.setenv(cores.THREADS_ENV, "1")
+    one = run_request(request, tmp_path / "one", write_files=False)
+    monkeypatch.setenv(cores.THREADS_ENV, "2")
+    two = run_request(request, tmp_path / "two", write_files=False)
+    assert one["column"]["particle_count"] == 2100 and one["numerics"]["kernel_variant"] == "SRT"
+    if two["cost"]["threads"] < 2:
+        pytest.skip("one core or one numba thread here")
+    assert two["numerics"]["kernel_variant"] == "SRT+threaded"
+    drop = ("threads",)
+    a, b = without_timings(one, drop), without_timings(two, drop)
+    a["numerics"].pop("kernel_variant"), b["numerics"].pop("kernel_variant")
+    assert a == b

@@ -14,16 +14,20 @@ on where in the chunk it falls); add_pair_terms then adds the chunk's terms to t
 particles in list order, the order in which the one-pass kernel before it added them.
 
 THREADED compiles the threaded kernel (numba prange over fixed blocks of BLOCK particles,
-which the Morton order of the fill makes compact in space): a block computes the terms
-of its particles' pairs (i < j) and adds both sides of each, except that the other side
-of a pair whose j lies in a later block goes into the pair's slot; a second parallel pass
-lets each particle gather those slots in the list's order (inc_start, slot_of: the
-block-crossing pairs only, their slots laid out in the order they are gathered; a slot
-holds zero unless its pair touched at the last force evaluation). Every sum therefore
-has one order, set by the list and the blocks, never by the threads, so a trajectory is
-bitwise the same with any thread count.
-It differs from the serial kernel's by the order in which the block-crossing pairs are
-added only. The serial variant (THREADED False) compiles prange as range and none of the
+which the Morton order of the fill makes compact in space), which adds every particle's
+terms in the serial kernel's order, so that its trajectory is the serial one's bit for bit
+on any number of threads (issue 29). The serial kernel adds a particle's pairs in list
+order: its pairs with lower-indexed particles as their rows come (so those in earlier
+blocks first), then its own row, then its walls. So a first parallel pass
+(crossing_terms) puts the other side of each pair that crosses into a later block into
+the pair's slot (zero if it does not touch); the second lets each block add its
+particles' slots in the list's order (gather_slots; inc_start, slot_of: the
+block-crossing pairs only, laid out in the order they are gathered), then its rows (both
+sides of a pair within the block, the own side of a crossing one), then its walls. The
+crossing pairs' terms are computed in both passes, from the same state to the same bits
+(a pair's bits do not depend on its place in a chunk); their springs advance in the
+second. The energy audit's power is summed per block, then the blocks in order, in both
+kernels. The serial variant (THREADED False) compiles prange as range and none of the
 threaded branches.
 
 Contact conventions: shared/reference/contact-law.md (MercuryDPM). History row layout

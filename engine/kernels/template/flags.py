@@ -75,7 +75,8 @@ SLOT_WIDTH = 6 if TORQUES else 3
 class NoAliasCompiler(Compiler):
     """numba's pipeline with every array argument marked noalias: the kernel's arrays never
     overlap, and without the mark LLVM must assume the stores to the springs and terms may
-    change pos or vel, which keeps it from vectorising the pair loop (docs/benchmarks.md)."""
+    change pos or vel, which keeps it from vectorising the pair loop
+    (docs/benchmarks.md, "Why the kernel is as it is: noalias arrays")."""
 
     def define_pipelines(self):
         self.state.flags.noalias = True

@@ -144,21 +144,30 @@ def add_forces(reset, pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i
     nw = w_axis.shape[0]
     max_ratio = stats[ST_MAX_OVERLAP_RATIO]
     if THREADED:
+        # the serial kernel's order, block by block: a particle gets its pairs with particles
+        # of earlier blocks first (their rows come first in the list), then those of its own
+        # block's rows, then its walls. So the blocks first put the other side of their
+        # pairs that cross into a later block into its slot (crossing_terms), and then each
+        # block adds its particles' slots, its rows and its walls.
         n_blocks = (n + BLOCK - 1) // BLOCK
         worst = np.zeros(n_blocks)
         for b in prange(n_blocks):
             i0 = b * BLOCK
             i1 = min(n, i0 + BLOCK)
+            crossing_terms(i0, i1, nb_start, pos, vel, omg, rad, mass, nb_j, pflag, hist, slot_of, slot,
+                           law_c, dt)
+        for b in prange(n_blocks):
+            i0 = b * BLOCK
+            i1 = min(n, i0 + BLOCK)
             if reset:
                 init_forces(i0, i1, mass, gravity, frc, trq)
+            gather_slots(i0, i1, frc, trq, inc_start, slot)
             r = pair_forces(nb_start[i0], nb_start[i1], i1, pos, vel, omg, rad, mass, nb_j, pair_i, hist,
                             pflag, slot_of, slot, frc, trq, law_c, dt, 0.0)
             if nw > 0:
                 r = wall_forces(i0, i1, pos, vel, omg, rad, mass, frc, trq, w_axis, w_pos, w_sign,
                                 whist, wflag, wl_start, wl_w, wlaw_c, dt, r)
             worst[b] = r
-        for b in prange(n_blocks):
-            gather_slots(b * BLOCK, min(n, (b + 1) * BLOCK), frc, trq, inc_start, slot)
         for b in range(n_blocks):
             if worst[b] > max_ratio:
                 max_ratio = worst[b]
@@ -192,13 +201,15 @@ def pair_forces(p0, p1, i_end, pos, vel, omg, rad, mass, nb_j, pair_i, hist, pfl
     particles in list order (add_pair_terms). Returns the largest overlap ratio.
 
     pair_terms gathers the springs from the history rows itself: copying them into columns
-    first, in a loop of its own, cost about a fifth of a step at N = 1e5 (docs/benchmarks.md
-    section k).
+    first, in a loop of its own, cost about a fifth of a step at N = 1e5 (docs/benchmarks.md,
+    "Why the kernel is as it is: springs gathered in pair_terms").
 
     Measured against computing every listed pair with the grazing ones masked to zero
     (springs kept in columns, no copies): that was 1.02x faster in a settled box (64% of
     the listed pairs touching) and 1.27x slower in the seed's flowing collapse (41%); this
-    one beats the one-pass kernel before it in both (docs/benchmarks.md section j)."""
+    one beats the one-pass kernel before it in both
+    (docs/benchmarks.md, "Why the kernel is as it is: the vectorised pair kernel (chunked pair terms)").
+    """
     now = np.empty(CHUNK, dtype=np.uint8)
     touch = np.empty(CHUNK + PAD, dtype=np.int64)
     ti = np.empty(CHUNK + PAD, dtype=np.int64)
@@ -220,6 +231,66 @@ def pair_forces(p0, p1, i_end, pos, vel, omg, rad, mass, nb_j, pair_i, hist, pfl
                                    max_ratio)
     return max_ratio
 
+@njit(cache=True, fastmath=EXACT)
+def crossing_terms(i0, i1, nb_start, pos, vel, omg, rad, mass, nb_j, pflag, hist, slot_of, slot, law_c, dt):
+    """Threaded kernel, first pass: for the rows of the particles [i0, i1) (a block), the
+    other side of each listed pair whose j lies at or beyond i1 (a pair that crosses into a
+    later block) into the pair's slot: the force and the torque its j gets; zeroed when it
+    stops touching (pflag: touching at the last evaluation, which the second pass updates),
+    so a slot holds zero unless its pair touches. A row's pairs are sorted by j, so its
+    crossing ones end it: only they are read.
+    Nothing else is written: the second pass computes these pairs again from the same state,
+    to the same bits (a pair's terms do not depend on its place in a chunk: pair_terms, PAD;
+    the contact test is touch_flags' IEEE arithmetic in program order), and advances their
+    springs."""
+    touch = np.empty(CHUNK + PAD, dtype=np.int64)
+    ti = np.empty(CHUNK + PAD, dtype=np.int64)
+    tj = np.empty(CHUNK + PAD, dtype=np.int64)
+    springs = np.empty((HISTORY_WIDTH, CHUNK + PAD))
+    terms = np.empty((OUT_ROWS, CHUNK + PAD))
+    m = 0
+    for i in range(i0, i1):
+        row_end = nb_start[i + 1]
+        p = row_end
+        while p > nb_start[i] and nb_j[p - 1] >= i1:
+            p -= 1
+        for q in range(p, row_end):
+            j = nb_j[q]
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            dz = pos[i, 2] - pos[j, 2]
+            rsum = rad[i] + rad[j]
+            if dx * dx + dy * dy + dz * dz < rsum * rsum:
+                ti[m] = i
+                tj[m] = j
+                touch[m] = q
+                m += 1
+                if m == CHUNK:
+                    crossing_slots(m, ti, tj, touch, hist, pos, vel, omg, rad, mass, springs, terms, slot_of,
+                                   slot, law_c, dt)
+                    m = 0
+            elif pflag[q]:
+                for c in range(SLOT_WIDTH):
+                    slot[np.uint64(slot_of[q]), c] = 0.0
+    crossing_slots(m, ti, tj, touch, hist, pos, vel, omg, rad, mass, springs, terms, slot_of, slot, law_c, dt)
+
+@njit(cache=True)
+def crossing_slots(m, ti, tj, touch, hist, pos, vel, omg, rad, mass, springs, terms, slot_of, slot, law_c, dt):
+    """The terms of m touching crossing pairs (crossing_terms), their other sides into their
+    slots, the torque negated (gather_slots subtracts every slot, and x - (-t) is x + t to
+    the bit)."""
+    pair_terms(np.uint64(pad_pairs(m, ti, tj, touch)), ti, tj, touch, hist, pos, vel, omg, rad,
+               mass, springs, terms, law_c, dt)
+    for q in range(m):
+        s = np.uint64(slot_of[touch[q]])
+        slot[s, 0] = terms[OUT_F, q]
+        slot[s, 1] = terms[OUT_F + 1, q]
+        slot[s, 2] = terms[OUT_F + 2, q]
+        if TORQUES:
+            slot[s, 3] = -terms[OUT_TJ, q]
+            slot[s, 4] = -terms[OUT_TJ + 1, q]
+            slot[s, 5] = -terms[OUT_TJ + 2, q]
+
 @njit(cache=True)
 def touching_pairs(p0, p1, pos, rad, nb_j, pair_i, hist, pflag, slot_of, slot, now, touch, ti, tj):
     """The touching pairs of [p0, p1) into touch, ti, tj in list order (their count is
@@ -234,14 +305,11 @@ def touching_pairs(p0, p1, pos, rad, nb_j, pair_i, hist, pflag, slot_of, slot, n
         t = now[p - p0]
         # the contact just ended: one comparison of the two flags (0 or 1), rarely true, so
         # well predicted; `pflag[p] and not t` branched on pflag first, which is as random
-        # as touching, and its mispredictions were 60% of this loop (docs/benchmarks.md n)
-        if (HISTORY or THREADED) and pflag[p] > t:
-            if HISTORY:
-                for c in range(HISTORY_WIDTH):
-                    hist[p, c] = 0.0
-            if THREADED and slot_of[p] >= 0:
-                for c in range(SLOT_WIDTH):
-                    slot[slot_of[p], c] = 0.0
+        # as touching, and its mispredictions were 60% of this loop
+        # (docs/benchmarks.md, "Why the kernel is as it is: a predictable branch for a finished contact")
+        if HISTORY and pflag[p] > t:
+            for c in range(HISTORY_WIDTH):
+                hist[p, c] = 0.0
         pflag[p] = t
         ti[m] = pair_i[p]
         tj[m] = nb_j[p]
@@ -377,10 +445,9 @@ def pair_terms(m, ti, tj, touch, hist, pos, vel, omg, rad, mass, springs, out, l
 @njit(cache=True, fastmath=FAST)
 def add_pair_terms(m, touch, ti, tj, i_end, out, slot_of, slot, frc, trq, max_ratio):
     """Add the terms of the touching pairs q < m to their particles in list order: both
-    sides, except that the other side of a pair whose j is at or beyond i_end (the threaded
-    kernel's block end) goes into its slot for gather_slots, the torque negated (gather_slots
-    subtracts every slot, and x - (-t) is x + t to the last bit). Returns the largest
-    overlap ratio."""
+    sides, except the other side of a pair whose j is at or beyond i_end (the threaded
+    kernel's block end), which crossing_terms put into its slot. Returns the largest overlap
+    ratio."""
     for q in range(m):
         i = np.uint64(ti[q])  # unsigned indices: no wraparound tests (pair_terms)
         j = tj[q]
@@ -396,14 +463,7 @@ def add_pair_terms(m, touch, ti, tj, i_end, out, slot_of, slot, frc, trq, max_ra
             trq[i, 1] += out[OUT_TI + 1, q]
             trq[i, 2] += out[OUT_TI + 2, q]
         if THREADED and j >= i_end:
-            s = np.uint64(slot_of[touch[q]])
-            slot[s, 0] = fx
-            slot[s, 1] = fy
-            slot[s, 2] = fz
-            if TORQUES:
-                slot[s, 3] = -out[OUT_TJ, q]
-                slot[s, 4] = -out[OUT_TJ + 1, q]
-                slot[s, 5] = -out[OUT_TJ + 2, q]
+            pass  # the other side: its j's block adds it from the slot, before its own rows
         else:
             frc[ju, 0] -= fx
             frc[ju, 1] -= fy
@@ -419,12 +479,14 @@ def add_pair_terms(m, touch, ti, tj, i_end, out, slot_of, slot, frc, trq, max_ra
 @njit(cache=True)
 def gather_slots(i0, i1, frc, trq, inc_start, slot):
     """Threaded kernel: add to each particle k in [i0, i1) the other side of its pairs
-    (i, k) from earlier blocks, by ascending i: slot rows [inc_start[k], inc_start[k + 1]).
+    (i, k) from earlier blocks, by ascending i: slot rows [inc_start[k], inc_start[k + 1]),
+    before the block's own rows, as the serial kernel adds them (their rows come first).
 
     Every slot is subtracted, in order and without fastmath's reassociation: one that did
-    not touch holds zero, and x - 0 is x, so the sum is that of the touching ones. Reading
-    the rows in order, with no flag to test, replaced a gather through the pair index and
-    a branch as random as touching (docs/benchmarks.md section n)."""
+    not touch holds zero (crossing_terms), and x - 0 is x, so the sum is that of the
+    touching ones. Reading the rows in order, with no flag to test, replaced a gather
+    through the pair index and a branch as random as touching
+    (docs/benchmarks.md, "Why the kernel is as it is: threads: slots in gather order")."""
     for k in range(i0, i1):
         fx = frc[k, 0]
         fy = frc[k, 1]

@@ -16,21 +16,19 @@ def half_kick(vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass, gravity,
     Summing dt/2 (P_n + P_n+1) with the half-step velocities is the trapezoid rule that
     velocity Verlet itself follows, so contact work and kinetic energy agree to a bounded,
     non-accumulating O(dt^2) (engine.simulation.Simulation.dissipated_energy_j).
-    The threaded kernel sums the power per block, then the blocks in order.
+    Both kernels sum the power per block of BLOCK particles, then the blocks in order, so
+    that the threaded kernel's sum is the serial one's to the bit.
     """
     n = vel.shape[0]
-    if THREADED:
-        n_blocks = (n + BLOCK - 1) // BLOCK
-        part = np.zeros(n_blocks)
-        for b in prange(n_blocks):
-            part[b] = kick_range(b * BLOCK, min(n, (b + 1) * BLOCK), vel, omg, frc, trq,
-                                 inv_mass, inv_inertia, half_dt, mass, gravity, measure_after)
-        power = 0.0
-        for b in range(n_blocks):
-            power += part[b]
-        return power
-    return kick_range(0, n, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass, gravity,
-                      measure_after)
+    n_blocks = (n + BLOCK - 1) // BLOCK
+    part = np.zeros(n_blocks)
+    for b in prange(n_blocks):
+        part[b] = kick_range(b * BLOCK, min(n, (b + 1) * BLOCK), vel, omg, frc, trq,
+                             inv_mass, inv_inertia, half_dt, mass, gravity, measure_after)
+    power = 0.0
+    for b in range(n_blocks):
+        power += part[b]
+    return power
 
 @njit(cache=True)
 def kick_range(i0, i1, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass, gravity,
@@ -60,27 +58,25 @@ def kick_kick_drift(pos, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mas
     (advance's add_forces then starts from them). Each particle's arithmetic and each sum's
     order are those of the separate calls, so the trajectory is bitwise theirs; the arrays
     are read once instead of four times. Returns (power at the end of the
-    step, power at the start of the next, largest squared displacement)."""
+    step, power at the start of the next, largest squared displacement); the powers summed
+    per block, then the blocks in order (half_kick)."""
     n = vel.shape[0]
-    if THREADED:
-        n_blocks = (n + BLOCK - 1) // BLOCK
-        p_end = np.zeros(n_blocks)
-        p_start = np.zeros(n_blocks)
-        part = np.zeros(n_blocks)
-        for b in prange(n_blocks):
-            p_end[b], p_start[b], part[b] = kick_kick_drift_range(
-                b * BLOCK, min(n, (b + 1) * BLOCK), pos, vel, omg, frc, trq, inv_mass,
-                inv_inertia, half_dt, mass, gravity, pos_ref, dt)
-        power_end = 0.0
-        power_start = 0.0
-        worst = 0.0
-        for b in range(n_blocks):
-            power_end += p_end[b]
-            power_start += p_start[b]
-            worst = max(worst, part[b])
-        return power_end, power_start, worst
-    return kick_kick_drift_range(0, n, pos, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt,
-                                 mass, gravity, pos_ref, dt)
+    n_blocks = (n + BLOCK - 1) // BLOCK
+    p_end = np.zeros(n_blocks)
+    p_start = np.zeros(n_blocks)
+    part = np.zeros(n_blocks)
+    for b in prange(n_blocks):
+        p_end[b], p_start[b], part[b] = kick_kick_drift_range(
+            b * BLOCK, min(n, (b + 1) * BLOCK), pos, vel, omg, frc, trq, inv_mass,
+            inv_inertia, half_dt, mass, gravity, pos_ref, dt)
+    power_end = 0.0
+    power_start = 0.0
+    worst = 0.0
+    for b in range(n_blocks):
+        power_end += p_end[b]
+        power_start += p_start[b]
+        worst = max(worst, part[b])
+    return power_end, power_start, worst
 
 @njit(cache=True, pipeline_class=NoAliasCompiler)
 def kick_kick_drift_range(i0, i1, pos, vel, omg, frc, trq, inv_mass, inv_inertia, half_dt, mass,
@@ -107,7 +103,8 @@ def kick_kick_drift_range(i0, i1, pos, vel, omg, frc, trq, inv_mass, inv_inertia
             frc[i, c] = mass[i] * gravity[c]
             trq[i, c] = 0.0
         s = 0.0  # drift_range's arithmetic, written out: a call a particle with array
-        for c in range(3):  # arguments counts their references (docs/benchmarks.md q)
+        for c in range(3):  # arguments counts their references (docs/benchmarks.md,
+            # "Why the kernel is as it is: the cell list and the fused kick-kick-drift")
             pos[i, c] += dt * vel[i, c]
             e = pos[i, c] - pos_ref[i, c]
             s += e * e

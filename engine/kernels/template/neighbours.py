@@ -242,7 +242,8 @@ def build_wall_list(pos, rad, margin, w_axis, w_pos, w_sign, wl_start, wl_w):
     [wl_start[i], wl_start[i + 1]) of wl_w (capacity particles x walls: never short). Built
     with the pair list, margin = skin: until the next rebuild a particle moves less than
     half the skin (advance's criterion), so no other wall can touch it. A particle's wall
-    test then costs its listed walls, not all of them (docs/benchmarks.md section l)."""
+    test then costs its listed walls, not all of them
+    (docs/benchmarks.md, "Why the kernel is as it is: the wall list")."""
     n = pos.shape[0]
     nw = w_axis.shape[0]
     m = 0
