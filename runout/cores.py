@@ -22,10 +22,11 @@ import os
 #: five parallel regions' wake-ups (OMP_WAIT_POLICY=PASSIVE) to pay.
 THREADED_MIN_PARTICLES = 50_000
 #: Measured speed of the threaded kernel, relative to the serial one on one core, at
-#: 1 thread and at 2 threads (N = 1e5, quiet machine;
-#: docs/benchmarks.md, "Threads inside one run"). Used by the
-#: cost estimate's expected time.
-THREADED_SPEED = {1: 0.9, 2: 1.5}
+#: 1 thread (what a run that other jobs leave one core gets) and at 2 threads (N = 1e5;
+#: 0.81 and 1.74 on AMD EPYC Zen 5, 2026-12-24, docs/benchmarks.md "Threads inside one
+#: run"; 2 threads kept at 1.5, its older figure on other hosts). Used by the cost
+#: estimate's expected and worst times.
+THREADED_SPEED = {1: 0.8, 2: 1.5}
 #: Parallel efficiency assumed beyond the measured thread counts.
 PARALLEL_EFFICIENCY = 0.8
 THREADS_ENV = "RUNOUT_THREADS"

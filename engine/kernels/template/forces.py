@@ -154,8 +154,8 @@ def add_forces(reset, pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i
         for b in prange(n_blocks):
             i0 = b * BLOCK
             i1 = min(n, i0 + BLOCK)
-            crossing_terms(i0, i1, nb_start, pos, vel, omg, rad, mass, nb_j, pflag, hist, slot_of, slot,
-                           law_c, dt)
+            crossing_terms(i0, i1, nb_start, pos, vel, omg, rad, mass, nb_j, pair_i, pflag, hist, slot_of,
+                           slot, law_c, dt)
         for b in prange(n_blocks):
             i0 = b * BLOCK
             i1 = min(n, i0 + BLOCK)
@@ -231,8 +231,9 @@ def pair_forces(p0, p1, i_end, pos, vel, omg, rad, mass, nb_j, pair_i, hist, pfl
                                    max_ratio)
     return max_ratio
 
-@njit(cache=True, fastmath=EXACT)
-def crossing_terms(i0, i1, nb_start, pos, vel, omg, rad, mass, nb_j, pflag, hist, slot_of, slot, law_c, dt):
+@njit(cache=True)
+def crossing_terms(i0, i1, nb_start, pos, vel, omg, rad, mass, nb_j, pair_i, pflag, hist, slot_of, slot, law_c,
+                   dt):
     """Threaded kernel, first pass: for the rows of the particles [i0, i1) (a block), the
     other side of each listed pair whose j lies at or beyond i1 (a pair that crosses into a
     later block) into the pair's slot: the force and the torque its j gets; zeroed when it
@@ -243,36 +244,61 @@ def crossing_terms(i0, i1, nb_start, pos, vel, omg, rad, mass, nb_j, pflag, hist
     to the same bits (a pair's terms do not depend on its place in a chunk: pair_terms, PAD;
     the contact test is touch_flags' IEEE arithmetic in program order), and advances their
     springs."""
+    cand = np.empty(CHUNK, dtype=np.int64)
+    now = np.empty(CHUNK, dtype=np.uint8)
     touch = np.empty(CHUNK + PAD, dtype=np.int64)
     ti = np.empty(CHUNK + PAD, dtype=np.int64)
     tj = np.empty(CHUNK + PAD, dtype=np.int64)
     springs = np.empty((HISTORY_WIDTH, CHUNK + PAD))
     terms = np.empty((OUT_ROWS, CHUNK + PAD))
-    m = 0
+    k = 0
     for i in range(i0, i1):
         row_end = nb_start[i + 1]
         p = row_end
         while p > nb_start[i] and nb_j[p - 1] >= i1:
             p -= 1
         for q in range(p, row_end):
-            j = nb_j[q]
-            dx = pos[i, 0] - pos[j, 0]
-            dy = pos[i, 1] - pos[j, 1]
-            dz = pos[i, 2] - pos[j, 2]
-            rsum = rad[i] + rad[j]
-            if dx * dx + dy * dy + dz * dz < rsum * rsum:
-                ti[m] = i
-                tj[m] = j
-                touch[m] = q
-                m += 1
-                if m == CHUNK:
-                    crossing_slots(m, ti, tj, touch, hist, pos, vel, omg, rad, mass, springs, terms, slot_of,
-                                   slot, law_c, dt)
-                    m = 0
-            elif pflag[q]:
-                for c in range(SLOT_WIDTH):
-                    slot[np.uint64(slot_of[q]), c] = 0.0
+            cand[k] = q
+            k += 1
+            if k == CHUNK:
+                crossing_chunk(k, cand, now, pos, vel, omg, rad, mass, nb_j, pair_i, pflag, hist, slot_of, slot,
+                               touch, ti, tj, springs, terms, law_c, dt)
+                k = 0
+    crossing_chunk(k, cand, now, pos, vel, omg, rad, mass, nb_j, pair_i, pflag, hist, slot_of, slot, touch,
+                   ti, tj, springs, terms, law_c, dt)
+
+@njit(cache=True)
+def crossing_chunk(k, cand, now, pos, vel, omg, rad, mass, nb_j, pair_i, pflag, hist, slot_of, slot, touch, ti,
+                   tj, springs, terms, law_c, dt):
+    """k crossing pairs (crossing_terms' cand): the contact test vectorised, the touching
+    ones' terms into their slots, the slots of those that stopped touching zeroed."""
+    touch_flags_of(np.uint64(k), cand, pos, rad, nb_j, pair_i, now)
+    m = 0
+    for c in range(k):
+        q = cand[c]
+        t = now[c]
+        if pflag[q] > t:
+            for w in range(SLOT_WIDTH):
+                slot[np.uint64(slot_of[q]), w] = 0.0
+        ti[m] = pair_i[q]
+        tj[m] = nb_j[q]
+        touch[m] = q
+        m += t
     crossing_slots(m, ti, tj, touch, hist, pos, vel, omg, rad, mass, springs, terms, slot_of, slot, law_c, dt)
+
+@njit(cache=True, fastmath=EXACT, error_model="numpy", pipeline_class=NoAliasCompiler)
+def touch_flags_of(k, cand, pos, rad, nb_j, pair_i, flags):
+    """flags[c] = 1 if the listed pair cand[c], c < k, touches, else 0: touch_flags' test
+    (IEEE arithmetic in program order, the same answer) on pairs picked from the list."""
+    for c in range(k):
+        p = np.uint64(cand[c])
+        i = np.uint64(pair_i[p])
+        j = np.uint64(nb_j[p])
+        dx = pos[i, 0] - pos[j, 0]
+        dy = pos[i, 1] - pos[j, 1]
+        dz = pos[i, 2] - pos[j, 2]
+        rsum = rad[i] + rad[j]
+        flags[c] = 1 if dx * dx + dy * dy + dz * dz < rsum * rsum else 0
 
 @njit(cache=True)
 def crossing_slots(m, ti, tj, touch, hist, pos, vel, omg, rad, mass, springs, terms, slot_of, slot, law_c, dt):
