@@ -37,11 +37,24 @@ def power_integral(a: np.ndarray, b: np.ndarray, p: int) -> np.ndarray:
     return (b ** (p + 1) - a ** (p + 1)) / (p + 1)
 
 
+def retained_fraction(cumulative_fraction) -> np.ndarray:
+    """A table's fractions as the engine samples them (engine.psd.TablePSD): a sieve table
+    starting above 0 (the finest sieve passes F[0]) has that finer part left out and the rest
+    rescaled to 0..1, (F - F[0]) / (1 - F[0]); one starting at exactly 0 is returned as given."""
+    f = np.asarray(cumulative_fraction, dtype=np.float64)
+    if f[0] == 0.0:
+        return f
+    g = (f - f[0]) / (1.0 - f[0])
+    g[0], g[-1] = 0.0, 1.0
+    return g
+
+
 def table_number_moment(radius_m: np.ndarray, cumulative_fraction: np.ndarray,
                         basis: Basis, k: int) -> float:
-    """E[r^k] over the NUMBER distribution of a valid table (m^k)."""
+    """E[r^k] over the NUMBER distribution of a valid table (m^k), of what the engine
+    samples (the part below the finest sieve left out: retained_fraction)."""
     r = np.asarray(radius_m, dtype=np.float64)
-    f = np.asarray(cumulative_fraction, dtype=np.float64)
+    f = retained_fraction(cumulative_fraction)
     a, b = r[:-1], r[1:]
     density = np.diff(f) / (b - a)
     if basis == "number":

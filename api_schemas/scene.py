@@ -16,6 +16,7 @@ import numpy as np
 
 from pydantic import (ConfigDict, Field, SerializerFunctionWrapHandler, StringConstraints, ValidationError,
                       ValidatorFunctionWrapHandler, field_validator, model_serializer, model_validator)
+from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from . import limits as L
 from .base import RequestModel
@@ -96,6 +97,16 @@ RadiusM = Annotated[float, Field(**L.RADIUS_M.bounds())]
 Fraction = Annotated[float, Field(**L.CUMULATIVE_FRACTION.bounds())]
 
 
+def _looks_percent(f: Any) -> bool:
+    """A cumulative table in percent: numbers, non-decreasing, in 0..100, ending in 50..100
+    (so a lone typo such as [0, 1.2], or a constant 2, keeps its per-entry error)."""
+    if not isinstance(f, (list, tuple)) or len(f) < 2:
+        return False
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in f):
+        return False
+    return (all(b >= a for a, b in zip(f, f[1:])) and f[0] >= 0.0 and 50.0 <= f[-1] <= 100.0)
+
+
 class TablePsd(RequestModel):
     """Piecewise-linear cumulative distribution: `cumulative_fraction[i]` of the particles
     (by number or by mass, see `basis`) have a radius <= `radius_m[i]`; radii are sampled by
@@ -103,7 +114,8 @@ class TablePsd(RequestModel):
 
     cross_field_rules = ("radius_m and cumulative_fraction have the same length",
                          "radius_m is strictly increasing",
-                         "cumulative_fraction is non-decreasing, starts at exactly 0 and ends at exactly 1")
+                         "cumulative_fraction is non-decreasing, starts below 1 (0, or what the finest sieve "
+                         "passes) and ends at exactly 1")
 
     model_config = ConfigDict(**RequestModel.model_config, json_schema_extra=_kind_required)
 
@@ -113,10 +125,37 @@ class TablePsd(RequestModel):
         f"{L.PSD_TABLE_POINTS.text()}.",
         min_length=int(L.PSD_TABLE_POINTS.low), max_length=int(L.PSD_TABLE_POINTS.high))
     cumulative_fraction: list[Fraction] = Field(
-        description="Cumulative fraction at each radius, non-decreasing from exactly 0 to "
-        "exactly 1, same length as radius_m (dimensionless).",
+        description="Cumulative fraction at each radius, as fractions 0..1 (not percent: divide percent "
+        "by 100), non-decreasing to exactly 1, same length as radius_m (dimensionless). The first entry "
+        "is 0, or, for a sieve table, the fraction passing the finest sieve (below 1): that finer part is "
+        "left out of the scene (no grains below radius_m[0]) and the rest is rescaled to 0..1, "
+        "(F - F[0]) / (1 - F[0]), i.e. the grading of what the finest sieve retains; the result warns.",
         min_length=int(L.PSD_TABLE_POINTS.low), max_length=int(L.PSD_TABLE_POINTS.high))
     basis: Basis = Field(description='"number": fractions of the particle count; "mass": of the mass.')
+
+    @model_validator(mode="wrap")
+    @classmethod
+    def _percent(cls, data: Any, handler: ValidatorFunctionWrapHandler) -> Any:
+        """A table in percent (non-decreasing, every entry in 0..100, the last in 50..100) gets
+        one error on the field that names the fix instead of one per entry above 1; the
+        other fields' errors stay as they are."""
+        try:
+            return handler(data)
+        except ValidationError as error:
+            f = data.get("cumulative_fraction") if isinstance(data, dict) else None
+            if not _looks_percent(f):
+                raise
+            above = [e for e in error.errors(include_url=False) if e["type"] == "less_than_equal"
+                     and len(e["loc"]) == 2 and e["loc"][0] == "cumulative_fraction"]
+            if not above:
+                raise
+            details = [InitErrorDetails(type=PydanticCustomError(
+                "psd_table_percent", f"scene.particles.psd.cumulative_fraction is in fractions 0..1, but {len(above)} of "
+                f"its {len(f)} entries are above 1 (up to {max(f):g}): these look like percent; divide every entry "
+                "by 100", {"largest": max(f), "entries_above_1": len(above)}), loc=("cumulative_fraction",), input=f)]
+            details += [InitErrorDetails(type=PydanticCustomError(e["type"], e["msg"], e.get("ctx")), loc=e["loc"],
+                                         input=e["input"]) for e in error.errors(include_url=False) if e not in above]
+            raise ValidationError.from_exception_data(error.title, details) from None
 
     @model_validator(mode="after")
     def _monotone(self) -> TablePsd:
@@ -139,10 +178,11 @@ class TablePsd(RequestModel):
                     f"{where}.cumulative_fraction must be non-decreasing: entry {i} ({f[i]:g}) is "
                     f"below entry {i - 1} ({f[i - 1]:g})", f[i])
             for i in range(1, len(f)) if f[i] < f[i - 1]]
-        if f[0] != 0.0:
+        if f[0] >= 1.0:
             problems.append(Problem(("cumulative_fraction", 0), "psd_table",
-                                    f"{where}.cumulative_fraction must start at exactly 0, got {f[0]:g}",
-                                    f[0]))
+                                    f"{where}.cumulative_fraction must start below 1 (0, or the fraction "
+                                    f"passing the finest sieve radius_m[0]), got {f[0]:g}: the whole material "
+                                    "would lie below the table", f[0]))
         if f[-1] != 1.0:
             problems.append(Problem(("cumulative_fraction", len(f) - 1), "psd_table",
                                     f"{where}.cumulative_fraction must end at exactly 1, got {f[-1]:g}",
@@ -154,8 +194,14 @@ class TablePsd(RequestModel):
     def max_radius_m(self) -> float:
         return self.radius_m[-1]
 
+    @property
+    def below_finest_fraction(self) -> float:
+        """The fraction passing the finest sieve (cumulative_fraction[0]): left out of the scene."""
+        return self.cumulative_fraction[0]
+
     def number_moment(self, k: int) -> float:
-        """E[r^k] over the number distribution, m^k."""
+        """E[r^k] over the number distribution (of what the engine samples: the part below
+        the finest sieve left out), m^k."""
         return table_number_moment(self.radius_m, self.cumulative_fraction, self.basis, k)
 
 

@@ -17,7 +17,7 @@ partial integral is then a sum of integrals of r**q over segments, with q intege
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -41,12 +41,17 @@ class TablePSD:
     """Piecewise-linear cumulative distribution of radius, by number or by mass.
 
     `cumulative_fraction[i]` is the fraction (of the count, or of the mass) of particles
-    with radius <= `radius_m[i]`; it rises from exactly 0 to exactly 1.
+    with radius <= `radius_m[i]`; it rises to exactly 1. A sieve table may start above 0
+    (the finest sieve passes some of the material, `below_finest_fraction` = F[0] < 1): those
+    finer grains are left out and the rest is rescaled to 0..1, F' = (F - F[0]) / (1 - F[0]),
+    i.e. the grading of what the finest sieve retains. A table starting at exactly 0 is kept
+    as given (the same bits as before).
     """
 
     radius_m: np.ndarray
     cumulative_fraction: np.ndarray
     basis: Basis = "number"
+    below_finest_fraction: float = field(default=0.0, init=False)  # the given F[0], left out
 
     def __post_init__(self) -> None:
         r = np.array(self.radius_m, dtype=np.float64)
@@ -57,8 +62,13 @@ class TablePSD:
             raise ValueError("radius_m and cumulative_fraction must be finite")
         if r[0] <= 0.0 or np.any(np.diff(r) <= 0.0):
             raise ValueError("radius_m must be > 0 and strictly increasing")
-        if f[0] != 0.0 or f[-1] != 1.0 or np.any(np.diff(f) < 0.0):
-            raise ValueError("cumulative_fraction must be non-decreasing from 0 to 1")
+        if not 0.0 <= f[0] < 1.0 or f[-1] != 1.0 or np.any(np.diff(f) < 0.0):
+            raise ValueError("cumulative_fraction must be non-decreasing from [0, 1) to 1")
+        below = float(f[0])
+        if below > 0.0:  # the part below the finest sieve is left out (see the class docstring)
+            f = (f - below) / (1.0 - below)
+            f[0], f[-1] = 0.0, 1.0
+        object.__setattr__(self, "below_finest_fraction", below)
         if self.basis not in ("number", "mass"):
             raise ValueError(f"basis must be 'number' or 'mass', got {self.basis!r}")
         r.setflags(write=False)

@@ -143,6 +143,18 @@ def _and(items: list[str]) -> str:
 _MODE_WORDS = {"tangential": "sliding friction", "rolling": "rolling resistance", "torsion": "torsion resistance"}
 
 
+def psd_warnings(request) -> list[str]:
+    """A sieve table whose finest sieve passes some material (cumulative_fraction[0] > 0): that
+    finer part is not in the scene (engine.psd.TablePSD leaves it out and rescales the rest)."""
+    psd = request.scene.particles.psd
+    if getattr(psd, "kind", None) != "table" or psd.cumulative_fraction[0] <= 0.0:
+        return []
+    below = psd.cumulative_fraction[0]
+    return [f"scene.particles.psd: {100 * below:.3g}% (by {psd.basis}) passes the finest sieve "
+            f"(radius_m[0] = {psd.radius_m[0]:g} m); those finer grains are left out of the scene and "
+            "the rest of the table is rescaled to 0..1 (the grading of what the finest sieve retains)"]
+
+
 def contact_law_warnings(request, derived: dict) -> list[str]:
     """Warnings for a law whose ratios leave the physical range: a friction spring far softer
     or stiffer than the normal one (FRICTION_STIFFNESS_RATIO_BAND), an over-damped contact
@@ -407,6 +419,7 @@ def build_summary(request, the_plan: Plan, main: Outcome, outcomes, compile_s: f
             f"the settled column (H = {main.height_m:.3f} m) stands above the channel's side walls "
             f"(scene.channel.height_m = {sc.channel.height_m:g} m); the channel has no lid, so this "
             "only matters if the real equipment has one")
+    warnings += psd_warnings(request)
     warnings += _moving_warnings(request, main, outcomes)
     derived = derived_contact(request)
     warnings += contact_law_warnings(request, derived)

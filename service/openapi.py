@@ -23,6 +23,7 @@ from api_schemas.sweep import SweepResult
 
 from . import models
 from .problems import MEDIA_TYPE
+from .simulations import CURSOR_PATTERN
 
 REF = "#/components/schemas/{model}"
 _COMPONENTS = (models.Problem, models.JobResource, models.JobList, models.StudyResource, models.StudyList,
@@ -179,7 +180,8 @@ ROUTES: dict[tuple[str, str], dict] = {
 }
 
 CURSOR_DESCRIPTION = ("`next_cursor` of the previous page, as returned (URL-safe base64 without padding); "
-                      "any other value is refused (422)")
+                      "leave it out for the first page. Any other value, the empty string included, is refused "
+                      "(422 naming `cursor`)")
 BEARER = "bearerAuth"
 _CREATED = {"anyOf": [{"type": "string", "format": "date-time"},
                       {"type": "string", "pattern": r"^-?[0-9]{1,12}(\.[0-9]{1,9})?$"}, {"type": "null"}]}
@@ -244,7 +246,7 @@ def build_openapi(app: FastAPI) -> dict:
             for parameter in operation.get("parameters", []):
                 if parameter["name"] == "cursor" and parameter["in"] == "query":
                     parameter["description"] = CURSOR_DESCRIPTION
-                    parameter["schema"] = {"anyOf": [{"type": "string", "pattern": "^[A-Za-z0-9_-]+$",
+                    parameter["schema"] = {"anyOf": [{"type": "string", "pattern": CURSOR_PATTERN,
                                                       "maxLength": 200}, {"type": "null"}]}
                 elif parameter["in"] == "query" and parameter["name"] in LIST_FILTERS:
                     parameter["schema"] = LIST_FILTERS[parameter["name"]]

@@ -10,6 +10,7 @@ from __future__ import annotations
 import base64
 import binascii
 import json
+import math
 import re
 from datetime import datetime
 from pathlib import Path
@@ -241,15 +242,24 @@ def encode_cursor(job: Job) -> str:
     return base64.urlsafe_b64encode(json.dumps([job.created_at, job.id]).encode()).decode().rstrip("=")
 
 
+CURSOR_PATTERN = r"^[A-Za-z0-9_-]+$"  # what encode_cursor writes; published as the parameter's pattern (openapi)
+
+
 def decode_cursor(cursor: str) -> tuple[float, str]:
+    """A `next_cursor` this API returned as (created_at, job id); anything else (empty, outside
+    CURSOR_PATTERN, e.g. padded or with characters base64 would skip, or not decoding to a
+    finite time and a job id) is a 422 naming `cursor`, on every list endpoint alike."""
     try:
+        if not re.fullmatch(CURSOR_PATTERN, cursor):
+            raise ValueError(cursor)
         created_at, job_id = json.loads(base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)))
-        if parse_job_id(job_id) is None:
+        if parse_job_id(job_id) is None or isinstance(created_at, bool) or not math.isfinite(float(created_at)):
             raise ValueError(job_id)
         return float(created_at), job_id
-    except (ValueError, TypeError, binascii.Error, json.JSONDecodeError):
+    except (ValueError, TypeError, OverflowError, binascii.Error, json.JSONDecodeError):
         raise validation_problem([{"field": "cursor", "in": "query", "type": "cursor",
-                                   "message": "not a cursor this API returned"}]) from None
+                                   "message": "not a cursor this API returned (give `next_cursor` of the previous "
+                                   "page as it is, or leave `cursor` out for the first page)"}]) from None
 
 
 LABEL_FILTER = re.compile(r"^([a-z0-9][a-z0-9_.-]{0,62}):([^\x00-\x1f\x7f]{0,256})$")

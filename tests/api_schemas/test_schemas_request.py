@@ -128,7 +128,7 @@ def test_bad_psd_kind_is_refused_at_psd(body, error_locs):
     ([0.005, 0.01, 0.015], [0.0, 0.6, 0.5, 1.0], ("cumulative_fraction",)),  # lengths differ
     ([0.005, 0.01, 0.015], [0.0, 0.6, 0.5], ("cumulative_fraction", 2)),  # last is not 1
     ([0.005, 0.01, 0.015, 0.02], [0.0, 0.6, 0.5, 1.0], ("cumulative_fraction", 2)),  # decreasing
-    ([0.005, 0.01, 0.015], [0.1, 0.5, 1.0], ("cumulative_fraction", 0)),  # first is not 0
+    ([0.005, 0.01, 0.015], [1.0, 1.0, 1.0], ("cumulative_fraction", 0)),  # all below the finest sieve
     ([0.005, 0.005, 0.015], [0.0, 0.5, 1.0], ("radius_m", 1)),  # not strictly increasing
     ([0.01, 0.005, 0.015], [0.0, 0.5, 1.0], ("radius_m", 1)),
     ([0.005, 0.01], [0.0, 1.2], ("cumulative_fraction", 1)),  # outside [0, 1]

@@ -158,7 +158,7 @@ def test_count_for_total_mass_keeps_the_seed_mass():
         ([1e-3], [0.0]),
         ([2e-3, 1e-3], [0.0, 1.0]),
         ([0.0, 1e-3], [0.0, 1.0]),
-        ([1e-3, 2e-3], [0.1, 1.0]),
+        ([1e-3, 2e-3], [1.0, 1.0]),  # everything passes the finest sieve: nothing left
         ([1e-3, 2e-3], [0.0, 0.9]),
         ([1e-3, 2e-3, 3e-3], [0.0, 0.6, 0.5]),
     ],
@@ -166,6 +166,14 @@ def test_count_for_total_mass_keeps_the_seed_mass():
 def test_table_validation_rejects_bad_tables(radius, fraction):
     with pytest.raises(ValueError):
         TablePSD(np.array(radius), np.array(fraction), "number")
+
+
+def test_a_sieve_table_starting_above_zero_leaves_out_what_passes_the_finest_sieve():
+    """F[0] = 0.1: the finer tenth is left out and the rest rescaled, F' = (F - 0.1) / 0.9."""
+    psd = TablePSD(np.array([1e-3, 2e-3, 3e-3]), np.array([0.1, 0.55, 1.0]), "mass")
+    assert psd.below_finest_fraction == 0.1
+    np.testing.assert_allclose(psd.cumulative_fraction, [0.0, 0.5, 1.0], rtol=0, atol=1e-15)
+    assert TablePSD(np.array([1e-3, 2e-3]), np.array([0.0, 1.0]), "mass").below_finest_fraction == 0.0
 
 
 def test_monodisperse_rejects_non_positive_radius():

@@ -113,3 +113,30 @@ def test_cancel_a_running_celery_job(service):
 
 def test_a_pool_process_killed_mid_run_is_redelivered_and_finishes_once(service):
     kill_mid_run_and_watch(service, seed=5, running_timeout_s=180)
+
+
+def test_a_material_card_by_reference_runs_through_celery_and_outlives_its_card(service):
+    """Issue 26: a Hertz-Mindlin card (E, nu, e, mu_s, type-A rolling) named by a simulation's
+    scene.material.ref; the Celery worker runs the resolved request, and result.json keeps
+    the card's content after the card is deleted."""
+    card = {"name": "glass beads, reduced modulus", "density_kg_m3": 2500,
+            "contact": {"model": "hertz_mindlin",
+                        "hertz_mindlin": {"young_modulus_pa": 1e6, "poisson_ratio": 0.25, "restitution": 0.7,
+                                          "sliding_friction": 0.4, "rolling_friction": 0.1}},
+            "provenance": {"source": "manual"}}
+    body = tiny_request(end_time_s=0.08)
+    del body["scene"]["contact"]
+    with service.client() as client:
+        stored = client.create_material(card)
+        body["scene"]["material"] = {"ref": stored["id"]}
+        job = client.submit(body)
+        seen = watch(client, job["id"], timeout_s=180)
+        assert seen[-1]["state"] == "succeeded", service.log_tail()
+        client.delete_material(stored["id"])
+        result = client.result(job["id"])
+    material = result["request"]["scene"]["material"]
+    assert material["density_kg_m3"] == 2500 and material["card"]["id"] == stored["id"]
+    assert material["card"]["content"] == stored["content"]
+    assert result["numerics"]["kernel_variant"] == "hertz_mindlin_SA-"
+    assert result["contact"]["derived"]["particle_particle"]["rolling"] == {"model": "constant_torque",
+                                                                           "friction": 0.1}
