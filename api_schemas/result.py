@@ -404,7 +404,10 @@ class CostSummary(ResultModel):
         ge=0, description="Particles x time steps, summed over every run of the job: the unit of work.")
     particle_steps_per_s: float | None = Field(
         ge=0.0, description="Speed: particle_steps / stepping_wall_time_s; null when nothing was stepped.")
-    compile_time_s: float = Field(ge=0.0, description="One-off loading/compilation of the engine's kernels, s.")
+    compile_time_s: float = Field(ge=0.0, description="One-off loading of the engine's kernels and their "
+                                  "compilation wherever it happened in this job (on a cold kernel cache: at the first "
+                                  "step, guard and observable), s; part of wall_time_s, and the first step's part of "
+                                  "stepping_wall_time_s.")
     stepping_wall_time_s: float | None = Field(None, ge=0.0, description="Wall time spent stepping, s.")
     runs: int | None = Field(None, ge=1, description="Engine runs in this job (main + companion + seeds).")
     parallel_runs: int | None = Field(

@@ -30,6 +30,7 @@ from .observers import Observers, Outcome
 from .plan import Plan, engine_law, engine_psd, particle_count, plan, scene_laws
 from .record import ProfileSeries, RunRecord
 from . import cores, settled_cache
+from .compile_clock import counting_compilation
 from .writers.h5frames import FrameStream
 from .summary import build_summary
 
@@ -253,10 +254,19 @@ def run_request(
     observables_loaded_beside: the caller loads the observables' machine code in a thread
     beside the settling (runout.cli_common.preload_once_stepping), so not before it.
     """
+    with counting_compilation() as compiled:
+        return _run_request(request, out_dir, compiled, progress=progress, should_cancel=should_cancel,
+                            checkpoint=checkpoint, write_files=write_files, prior_study=prior_study,
+                            plot_processes=plot_processes, observables_loaded_beside=observables_loaded_beside)
+
+
+def _run_request(request, out_dir, compiled, *, progress, should_cancel, checkpoint, write_files, prior_study,
+                 plot_processes, observables_loaded_beside):
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
     jobs = planned_runs(request)
-    compile_s = _load_kernels(request, observables=not observables_loaded_beside)
+    load_s = _load_kernels(request, observables=not observables_loaded_beside)
+    compiled_in_load = compiled.seconds  # counted once, in load_s
     meter = ProgressMeter(request, jobs, progress)
     done_before = [0]
     stepping_wall = [0.0]
@@ -292,6 +302,9 @@ def run_request(
             outcomes[kind].append(outcome)
             done_before[0] += outcome.sim.steps
             stepping_wall[0] += outcome.sim.stepping_wall_s
+        # the kernels' loading, and their compilation wherever it happened (the first step's,
+        # guard's or observable's call on a cold cache)
+        compile_s = load_s + compiled.seconds - compiled_in_load
         summary = summarise_and_write(request, outcomes, out_dir, compile_s=compile_s, prior_study=prior_study,
                                       resumed_at_s=_resumed_at(restored), t_start=t_start,
                                       stepping_wall_s=stepping_wall[0], write_files=write_files,
