@@ -267,7 +267,7 @@ def _run_request(request, out_dir, compiled, *, progress, should_cancel, checkpo
     jobs = planned_runs(request)
     load_s = _load_kernels(request, observables=not observables_loaded_beside)
     compiled_in_load = compiled.seconds  # counted once, in load_s
-    meter = ProgressMeter(request, jobs, progress)
+    meter = ProgressMeter(request, jobs, progress, compiled)
     done_before = [0]
     stepping_wall = [0.0]
 
@@ -343,12 +343,19 @@ class ProgressMeter:
     """One progress line for all the runs of a request, at most every PROGRESS_INTERVAL_S.
 
     Fed the steps and stepping wall time done so far over all runs (in any order: runs
-    may go on side by side); the total is the expected steps of every run."""
+    may go on side by side); the total is the expected steps of every run. The ETA comes
+    from the stepping rate since numba last compiled (`compiled`: runout.compile_clock): a
+    kernel compiled at the first step on a cold cache made the first ETA 36,373 s (issue
+    31); a report that sees a compilation gives no ETA and measures the rate from there."""
 
-    def __init__(self, request: SimulationRequest, runs, progress: Callable[[Progress], None] | None):
+    def __init__(self, request: SimulationRequest, runs, progress: Callable[[Progress], None] | None,
+                 compiled=None):
         self.end_time_s = request.run.end_time_s
         self.total_steps = sum(p.expected_steps for _, _, p in runs)
         self.progress = progress
+        self.compiled = compiled
+        self._compiled_seen = 0.0
+        self._base = (0, 0.0)  # steps and stepping wall time the rate is measured from
         self._last = -math.inf
 
     def __call__(self, steps: int, wall_s: float, sim_t: float, phase: str) -> None:
@@ -357,7 +364,12 @@ class ProgressMeter:
             return
         self._last = now
         est_total = max(self.total_steps, steps + 1)
-        rate = steps / wall_s if wall_s > 0 else 0.0  # cumulative average: no jitter
+        if self.compiled is not None and self.compiled.seconds != self._compiled_seen:
+            self._compiled_seen = self.compiled.seconds  # these steps' time holds a compilation
+            self._base = (steps, wall_s)
+        base_steps, base_wall = self._base
+        # the average since the base: no jitter, and no compilation in it
+        rate = (steps - base_steps) / (wall_s - base_wall) if wall_s > base_wall else 0.0
         eta = (est_total - steps) / rate if rate > 0 else None
         # sim_t: settling counts from the fill, collapse from the release
         self.progress(Progress(min(steps / est_total, 0.999), sim_t, self.end_time_s, steps, wall_s, eta, phase))

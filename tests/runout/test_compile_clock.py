@@ -54,3 +54,25 @@ def test_a_run_on_a_cold_kernel_cache_reports_its_compiling(tmp_path):
     assert extra > 0.0 and cold["compile_time_s"] <= cold["wall_time_s"]
     assert cold["compile_time_s"] >= 0.5 * extra  # it counts most of it (the load alone: a tenth or less)
     assert warm["compile_time_s"] < 0.25 * cold["compile_time_s"]
+
+
+def test_the_eta_leaves_out_the_time_a_compilation_took():
+    """A first chunk of 100 steps that took 30 s because the kernel compiled in it, then
+    1000 steps a second: the ETA is none at the report that sees the compilation, then the
+    clean rate's, not the cumulative average's (which said hours)."""
+    from types import SimpleNamespace
+
+    from api_schemas import SimulationRequest
+    from runout.pipeline import ProgressMeter
+
+    request = SimulationRequest.model_validate(tiny())
+    runs = [("main", 1, SimpleNamespace(expected_steps=10_100))]
+    seen, clock = [], SimpleNamespace(seconds=0.0)
+    meter = ProgressMeter(request, runs, seen.append, clock)
+    clock.seconds = 29.9  # the first step compiled
+    for steps, wall in ((100, 30.0), (1100, 31.0), (2100, 32.0)):
+        meter._last = -1e9  # every call reports
+        meter(steps, wall, 0.1, "settling")
+    assert seen[0].eta_s is None
+    assert seen[1].eta_s == pytest.approx(9000 / 1000.0)
+    assert seen[2].eta_s == pytest.approx(8000 / 1000.0)
