@@ -300,8 +300,14 @@ class TimeStepTooLarge(ValueError):
         self.field: str | None = None  # the request field that set this dt, where the caller knows it
         self.max_dt_s = safety * mode.dt_limit_s
         self.limiting_mode = mode.name
+        # an over-damped dashpot (zeta > 1) sets the limit: the fix is the damping, not the dt
+        self.overdamped = mode.zeta > 1.0
+        damped = (f"the {mode.name} contact is over-damped: its damping is {mode.zeta:.3g} x the "
+                  "critical damping, so it does not rebound and its dashpot, not its spring, limits "
+                  "the time step; give a damping below the critical one for a contact that rebounds. "
+                  if self.overdamped else "")
         super().__init__(
-            f"dt_s={dt_s:.4g} s exceeds the stable limit of the {mode.name} contact "
+            damped + f"dt_s={dt_s:.4g} s exceeds the stable limit of the {mode.name} contact "
             f"(omega={mode.omega_rad_s:.4g} rad/s, zeta={mode.zeta:.3g}): the largest allowed "
             f"dt is {self.max_dt_s:.4g} s ({safety:g} x the single-contact limit "
             f"{mode.dt_limit_s:.4g} s, = {self.max_dt_s / timing.reference_time_s:.3g} x the "

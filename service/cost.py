@@ -59,10 +59,32 @@ class LimitExceeded:
 
 
 def dt_field(request, exc: TimeStepTooLarge | None = None) -> str:
-    """The field whose time step is refused (the settling's own, where exc names it)."""
+    """The field whose time step is refused (the settling's own, where exc names it); for an
+    over-damped contact, its damping (issue 31: over-damping is a damping problem)."""
+    if exc is not None and getattr(exc, "overdamped", False):
+        field = damping_field(request, exc.limiting_mode)
+        if field is not None:
+            return field
     if exc is not None and getattr(exc, "field", None):
         return exc.field
     return "run.dt_s" if request.run.dt_s is not None else "run.dt_fraction_of_tc"
+
+
+def damping_field(request, mode_name: str) -> str | None:
+    """The request field of a contact mode's damping (engine.timestep's mode names:
+    "particle-wall normal", "particle-particle sliding+rolling", ...), where the request
+    gives it as a raw damping; None otherwise."""
+    contact = request.scene.contact
+    if contact.law_model != "linear":
+        return None
+    wall = mode_name.startswith("particle-wall") and contact.walls is not None
+    block, path = (contact.walls, "scene.contact.walls") if wall else (contact, "scene.contact")
+    kind = mode_name.rsplit(" ", 1)[-1].split("+")[0]  # normal, sliding, rolling or torsion
+    name = {"normal": "normal", "sliding": "tangential", "rolling": "rolling", "torsion": "torsion"}.get(kind)
+    sub = getattr(block, name, None) if name else None
+    if sub is None or getattr(sub, "damping_n_s_m", None) is None:
+        return None
+    return f"{path}.{name}.damping_n_s_m"
 
 
 def thread_speed(particle_count: int) -> tuple[float, float]:

@@ -121,7 +121,8 @@ def cost_or_422(request: SimulationRequest, settings) -> cost.CostEstimate:
         estimate = cost.estimate(request, settings)
     except cost.TimeStepTooLarge as exc:
         raise ProblemException(
-            422, "Time step too large", str(exc), kind="unstable-time-step",
+            422, "Contact over-damped" if getattr(exc, "overdamped", False) else "Time step too large", str(exc),
+            kind="unstable-time-step",
             errors=[{"field": cost.dt_field(request, exc), "in": "body", "message": str(exc),
                      "type": "unstable_time_step", "max_dt_s": exc.max_dt_s,
                      "limiting_contact": exc.limiting_mode}]) from None

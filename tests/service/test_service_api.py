@@ -148,6 +148,22 @@ def test_unstable_time_step_is_refused_with_the_largest_allowed_dt(a):
     assert error["field"] == "run.dt_s" and 0 < error["max_dt_s"] < 0.01
 
 
+def test_an_over_damped_contact_is_refused_as_a_damping_problem_naming_the_damping(a):
+    """Issue 31: a dashpot 10.8x critical limits the time step, but the fix is the damping:
+    the 422 names scene.contact.normal.damping_n_s_m and says over-damped, not only dt."""
+    body = tiny_request()
+    body["scene"]["contact"]["normal"] = {"stiffness_n_m": 2e3, "damping_n_s_m": 20.0}
+    problem = assert_problem(a.post("/v1/simulations", json=body), 422)
+    (error,) = problem["errors"]
+    assert problem["title"] == "Contact over-damped"
+    assert error["field"] == "scene.contact.normal.damping_n_s_m"
+    assert "over-damped" in error["message"] and "critical damping" in error["message"]
+    body["scene"]["contact"]["tangential"]["damping_n_s_m"] = 20.0  # the normal one is still the worst
+    body["scene"]["contact"]["normal"]["damping_n_s_m"] = 0.2
+    problem = assert_problem(a.post("/v1/simulations", json=body), 422)
+    assert problem["errors"][0]["field"] == "scene.contact.tangential.damping_n_s_m", problem
+
+
 def test_a_job_over_the_limits_is_refused_with_its_estimate(tmp_path):
     settings = Settings(data_dir=tmp_path / "d", allow_anonymous=True, max_particles=10, max_end_time_s=1.0)
     with LiveServer(settings) as live, live.client() as anon:
