@@ -16,17 +16,24 @@ _WITH_HERTZ = f'with scene.contact.model "hertz_mindlin" and {_HERTZ}.poisson_ra
 HOMES: dict[str, tuple[str | None, str]] = {
     "restitution": (f"{_NORMAL}.restitution", f"with {_NORMAL}.collision_time_s or {_NORMAL}.stiffness_n_m"),
     "coefficient_of_restitution": (f"{_NORMAL}.restitution", f"with {_NORMAL}.collision_time_s"),
+    "restitution_coefficient": (f"{_NORMAL}.restitution", f"with {_NORMAL}.collision_time_s"),
     "collision_time_s": (f"{_NORMAL}.collision_time_s", f"with {_NORMAL}.restitution"),
     "contact_time_s": (f"{_NORMAL}.collision_time_s", f"with {_NORMAL}.restitution"),
     "youngs_modulus_pa": (f"{_HERTZ}.young_modulus_pa", _WITH_HERTZ),
     "young_modulus_pa": (f"{_HERTZ}.young_modulus_pa", _WITH_HERTZ),
+    "youngs_modulus": (f"{_HERTZ}.young_modulus_pa", f"in Pa; {_WITH_HERTZ}"),
+    "young_modulus": (f"{_HERTZ}.young_modulus_pa", f"in Pa; {_WITH_HERTZ}"),
     "shear_modulus_pa": (f"{_HERTZ}.young_modulus_pa", f"give E and nu, G = E / (2 (1 + nu)); {_WITH_HERTZ}"),
     "poisson_ratio": (f"{_HERTZ}.poisson_ratio", f'with scene.contact.model "hertz_mindlin" and '
                       f"{_HERTZ}.young_modulus_pa"),
+    "poissons_ratio": (f"{_HERTZ}.poisson_ratio", f'with scene.contact.model "hertz_mindlin" and '
+                       f"{_HERTZ}.young_modulus_pa"),
     "sliding_friction": ("scene.contact.tangential.friction", "the Coulomb coefficient mu_s of the linear law; "
                          f"{_HERTZ}.sliding_friction under Hertz-Mindlin"),
     "mu_s": ("scene.contact.tangential.friction", "the Coulomb coefficient of sliding"),
-    "rolling_friction": ("scene.contact.rolling.friction", "the rolling coefficient mu_r"),
+    "rolling_friction": ("scene.contact.rolling.friction", "the rolling coefficient mu_r of the rolling spring; "
+                         f"{_HERTZ}.rolling_friction is EDEM's constant torque (type A) under Hertz-Mindlin"),
+    "friction_coefficient": ("scene.contact.tangential.friction", "the Coulomb coefficient mu_s of sliding"),
     "mu_r": ("scene.contact.rolling.friction", "the rolling coefficient"),
     "density_kg_m3": ("scene.material.density_kg_m3", "the particle (solid) density"),
     "density": ("scene.material.density_kg_m3", "the particle (solid) density, kg/m^3"),
