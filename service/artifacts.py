@@ -18,6 +18,7 @@ RESULT_H5 = "result.h5"
 PEAKS_CSV = "peaks.csv"  # runout.writers.csv_tables
 RUNOUT_CSV = "runout.csv"
 PLOTS_DIR = "plots"
+PARAVIEW_DIR = "paraview"  # runout.writers.vtk: .vtp/.vti frames and their .pvd indexes
 PLOT_NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
 
 
@@ -43,6 +44,15 @@ def plot_path(artifacts_dir: Path, job_id: str, name: str) -> Path | None:
     if not PLOT_NAME.fullmatch(name):
         return None
     return job_dir(artifacts_dir, job_id) / PLOTS_DIR / f"{name}.png"
+
+
+def paraview_files(artifacts_dir: Path, job_id: str) -> list[Path]:
+    """The published ParaView files of a job (frames, the channel, .pvd indexes), sorted;
+    none when the job wrote none."""
+    folder = job_dir(artifacts_dir, job_id) / PARAVIEW_DIR
+    if not folder.is_dir():
+        return []
+    return sorted(p for p in folder.rglob("*") if p.is_file() and p.suffix in (".vtp", ".vti", ".pvd", ".vtu"))
 
 
 def plot_names(artifacts_dir: Path, job_id: str) -> list[str]:

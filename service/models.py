@@ -72,6 +72,10 @@ class JobLinks(_Open):
     result: str | None = Field(None, description="Once succeeded.")
     result_h5: str | None = Field(None, description="Once succeeded.")
     plots: dict[str, str] | None = Field(None, description="Once succeeded: plot name -> path.")
+    csv: dict[str, str] | None = Field(None, description="Once succeeded: the CSV tables written (runout.csv, "
+                                       "peaks.csv when peaks were asked for), file name -> path.")
+    paraview_zip: str | None = Field(None, description="Once succeeded, where the run wrote ParaView files "
+                                     "(particles, fields, the channel, .pvd indexes): one zip of them.")
     cancel: str | None = Field(None, description="While queued or running (DELETE).")
 
 

@@ -64,6 +64,11 @@ def links(job: Job, artifacts_dir: Path) -> dict:
         out["result"] = f"{base}/result"
         out["result_h5"] = f"{base}/result.h5"
         out["plots"] = {name: f"{base}/plots/{name}.png" for name in artifacts.plot_names(artifacts_dir, job.id)}
+        folder = artifacts.job_dir(artifacts_dir, job.id)
+        out["csv"] = {name: f"{base}/{name}" for name in (artifacts.RUNOUT_CSV, artifacts.PEAKS_CSV)
+                      if (folder / name).is_file()}
+        if artifacts.paraview_files(artifacts_dir, job.id):
+            out["paraview_zip"] = f"{base}/paraview.zip"
     elif job.state in ("queued", "running"):
         out["cancel"] = base
     return out

@@ -11,7 +11,10 @@ import base64
 import binascii
 import json
 import math
+import os
 import re
+import tempfile
+import zipfile
 from datetime import datetime
 from pathlib import Path
 from urllib.parse import urlencode
@@ -19,6 +22,7 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Header, Query, Response
 from fastapi.responses import FileResponse, JSONResponse
+from starlette.background import BackgroundTask
 
 from api_schemas import SimulationRequest
 
@@ -403,6 +407,27 @@ def get_peaks_csv(job_id: str, settings: SettingsDep, store: StoreDep, tenant: T
               summary="L(t), front(t), furthest(t) as CSV (time_s,runout_m,front_m,furthest_m)")
 def get_runout_csv(job_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
     return csv_table(job_id, artifacts.RUNOUT_CSV, settings, store, tenant)
+
+
+@get_and_head(router, "/{job_id}/paraview.zip", responses={**ERRORS, 200: {"content": {"application/zip": {}}}},
+              summary="The run's ParaView files in one zip (paraview/: particles, fields, the channel, .pvd "
+                      "indexes); 404 when it wrote none", response_class=FileResponse)
+def get_paraview_zip(job_id: str, settings: SettingsDep, store: StoreDep, tenant: TenantDep):
+    job, folder = succeeded_dir(store, settings, job_id, tenant)
+    files = artifacts.paraview_files(settings.resolved_artifacts_dir, job.id)
+    if not files:
+        raise ProblemException(404, "Not Found", "this simulation wrote no ParaView files (outputs \"particles\" or "
+                               "\"fields\" write them)", kind="not-found")
+    handle, name = tempfile.mkstemp(suffix=".zip")
+    try:
+        with os.fdopen(handle, "wb") as raw, zipfile.ZipFile(raw, "w", zipfile.ZIP_DEFLATED) as archive:
+            for path in files:
+                archive.write(path, path.relative_to(folder).as_posix())
+    except FileNotFoundError:  # a DELETE removed the results meanwhile
+        os.unlink(name)
+        raise not_found(job.kind, job.id) from None
+    return FileResponse(name, media_type="application/zip", filename=f"runout-{job.id}-paraview.zip",
+                        background=BackgroundTask(os.unlink, name))
 
 
 @get_and_head(router, "/{job_id}/plots/{name}.png", responses=ERRORS, summary="A plot of the result",

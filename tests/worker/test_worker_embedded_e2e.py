@@ -166,3 +166,30 @@ def test_answers_validate_against_the_published_openapi_document(service):
     assert "Retry-After" in ops["/v1/simulations"]["post"]["responses"]["429"]["headers"]
     assert doc["components"]["securitySchemes"]["bearerAuth"] == {
         **doc["components"]["securitySchemes"]["bearerAuth"], "type": "http", "scheme": "bearer"}
+
+
+def test_every_download_a_run_wrote_is_linked_and_follows(service, tmp_path):
+    """Issue 31: the links of a succeeded run name every download that exists (the CSV
+    tables, one zip of the ParaView files), and each one answers 200 with its content."""
+    import io
+    import zipfile
+
+    import httpx
+
+    body = tiny_request(end_time_s=0.1)  # outputs runout, profiles, fields, peaks: fields write ParaView files
+    with service.client() as client:
+        job = client.submit(body)
+        links = watch(client, job["id"])[-1]["links"]
+    assert set(links["csv"]) == {"runout.csv", "peaks.csv"}
+    assert links["paraview_zip"] == f"/v1/simulations/{job['id']}/paraview.zip"
+    with httpx.Client(base_url=service.url, headers={"Authorization": f"Bearer {service.key}"}, timeout=60) as http:
+        for name, path in links["csv"].items():
+            response = http.get(path)
+            assert response.status_code == 200 and response.headers["content-type"].startswith("text/csv")
+            assert response.text.splitlines()[0].startswith("time_s" if name == "runout.csv" else "component")
+        archive = http.get(links["paraview_zip"])
+        assert archive.status_code == 200 and archive.headers["content-type"] == "application/zip"
+        names = zipfile.ZipFile(io.BytesIO(archive.content)).namelist()
+        assert any(n.endswith("fields.pvd") for n in names) and all(n.startswith("paraview/") for n in names)
+        for other in [p for p in (links.get("plots") or {}).values()] + [links["result"], links["result_h5"]]:
+            assert http.get(other).status_code == 200, other
