@@ -29,6 +29,6 @@ whist = sim.whist.copy(); wflag = sim.wflag.copy(); hist = sim.hist.copy(); pfla
 frc = sim.frc.copy(); trq = sim.trq.copy()
 step = t("whole step", lambda: sim.step(1), 2000)
 w = t("wall_forces", lambda: k.wall_forces(0, n, sim.pos, sim.vel, sim.omg, sim.rad, sim.mass, frc, trq, sim.w_axis, sim.w_pos, sim.w_sign, whist, wflag, sim.wl_start, sim.wl_w, sim._wlaw, sim.dt_s, 0.0))
-pf = t("pair_forces", lambda: k.pair_forces(0, sim.nb_start[n], n, sim.pos, sim.vel, sim.omg, sim.rad, sim.mass, sim.nb_j, sim.pair_i, hist, pflag, sim.slot_of, sim.slot, frc, trq, sim._law, sim.dt_s, 0.0))
+pf = t("pair_forces", lambda: k.pair_forces(0, sim.nb_start[n], n, sim.pos, sim.vel, sim.omg, sim.rad, sim.mass, sim.nb_j, sim.pair_i, hist, pflag, frc, trq, sim._law, sim.dt_s, 0.0))
 i = t("init_forces", lambda: k.init_forces(0, n, sim.mass, sim.gravity, frc, trq))
 print("listed pairs/particle", sim.nb_start[n] / n, "touching", pflag[:sim.nb_start[n]].mean() * sim.nb_start[n] / n, "wall contacts/particle", wflag.sum() / n)

@@ -163,7 +163,7 @@ def add_forces(reset, pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i
                 init_forces(i0, i1, mass, gravity, frc, trq)
             gather_slots(i0, i1, frc, trq, inc_start, slot)
             r = pair_forces(nb_start[i0], nb_start[i1], i1, pos, vel, omg, rad, mass, nb_j, pair_i, hist,
-                            pflag, slot_of, slot, frc, trq, law_c, dt, 0.0)
+                            pflag, frc, trq, law_c, dt, 0.0)
             if nw > 0:
                 r = wall_forces(i0, i1, pos, vel, omg, rad, mass, frc, trq, w_axis, w_pos, w_sign,
                                 whist, wflag, wl_start, wl_w, wlaw_c, dt, r)
@@ -175,7 +175,7 @@ def add_forces(reset, pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i
         if reset:
             init_forces(0, n, mass, gravity, frc, trq)
         max_ratio = pair_forces(0, nb_start[n], n, pos, vel, omg, rad, mass, nb_j, pair_i, hist, pflag,
-                                slot_of, slot, frc, trq, law_c, dt, max_ratio)
+                                frc, trq, law_c, dt, max_ratio)
         if nw > 0:
             max_ratio = wall_forces(0, n, pos, vel, omg, rad, mass, frc, trq, w_axis, w_pos, w_sign,
                                     whist, wflag, wl_start, wl_w, wlaw_c, dt, max_ratio)
@@ -192,9 +192,17 @@ def init_forces(i0, i1, mass, gravity, frc, trq):
         trq[i, 1] = 0.0
         trq[i, 2] = 0.0
 
+@njit(inline="always", cache=True)
+def chunk_scratch():
+    """A chunk's touching pairs (list rows, i, j), their springs and their terms, padded to
+    whole vector iterations (PAD): what pair_forces and crossing_terms fill a chunk at a time."""
+    return (np.empty(CHUNK + PAD, dtype=np.int64), np.empty(CHUNK + PAD, dtype=np.int64),
+            np.empty(CHUNK + PAD, dtype=np.int64), np.empty((HISTORY_WIDTH, CHUNK + PAD)),
+            np.empty((OUT_ROWS, CHUNK + PAD)))
+
 @njit(cache=True)
-def pair_forces(p0, p1, i_end, pos, vel, omg, rad, mass, nb_j, pair_i, hist, pflag, slot_of, slot,
-                frc, trq, law_c, dt, max_ratio):
+def pair_forces(p0, p1, i_end, pos, vel, omg, rad, mass, nb_j, pair_i, hist, pflag, frc, trq, law_c, dt,
+                max_ratio):
     """The listed pairs [p0, p1), a chunk at a time: the touching ones in list order
     (touching_pairs), their terms and advanced springs computed in one vectorised loop
     (pair_terms), the springs copied back into the history rows, the terms added to the
@@ -211,15 +219,10 @@ def pair_forces(p0, p1, i_end, pos, vel, omg, rad, mass, nb_j, pair_i, hist, pfl
     (docs/benchmarks.md, "Why the kernel is as it is: the vectorised pair kernel (chunked pair terms)").
     """
     now = np.empty(CHUNK, dtype=np.uint8)
-    touch = np.empty(CHUNK + PAD, dtype=np.int64)
-    ti = np.empty(CHUNK + PAD, dtype=np.int64)
-    tj = np.empty(CHUNK + PAD, dtype=np.int64)
-    springs = np.empty((HISTORY_WIDTH, CHUNK + PAD))
-    terms = np.empty((OUT_ROWS, CHUNK + PAD))
+    touch, ti, tj, springs, terms = chunk_scratch()
     for c0 in range(p0, p1, CHUNK):
         c1 = min(p1, c0 + CHUNK)
-        m = touching_pairs(c0, c1, pos, rad, nb_j, pair_i, hist, pflag, slot_of, slot, now, touch,
-                           ti, tj)
+        m = touching_pairs(c0, c1, pos, rad, nb_j, pair_i, hist, pflag, now, touch, ti, tj)
         pair_terms(np.uint64(pad_pairs(m, ti, tj, touch)), ti, tj, touch, hist, pos, vel, omg, rad,
                    mass, springs, terms, law_c, dt)
         if HISTORY:
@@ -227,8 +230,7 @@ def pair_forces(p0, p1, i_end, pos, vel, omg, rad, mass, nb_j, pair_i, hist, pfl
                 p = touch[q]
                 for c in range(HISTORY_WIDTH):
                     hist[p, c] = springs[c, q]
-        max_ratio = add_pair_terms(m, touch, ti, tj, i_end, terms, slot_of, slot, frc, trq,
-                                   max_ratio)
+        max_ratio = add_pair_terms(m, ti, tj, i_end, terms, frc, trq, max_ratio)
     return max_ratio
 
 @njit(cache=True)
@@ -246,11 +248,7 @@ def crossing_terms(i0, i1, nb_start, pos, vel, omg, rad, mass, nb_j, pair_i, pfl
     springs."""
     cand = np.empty(CHUNK, dtype=np.int64)
     now = np.empty(CHUNK, dtype=np.uint8)
-    touch = np.empty(CHUNK + PAD, dtype=np.int64)
-    ti = np.empty(CHUNK + PAD, dtype=np.int64)
-    tj = np.empty(CHUNK + PAD, dtype=np.int64)
-    springs = np.empty((HISTORY_WIDTH, CHUNK + PAD))
-    terms = np.empty((OUT_ROWS, CHUNK + PAD))
+    touch, ti, tj, springs, terms = chunk_scratch()
     k = 0
     for i in range(i0, i1):
         row_end = nb_start[i + 1]
@@ -318,10 +316,10 @@ def crossing_slots(m, ti, tj, touch, hist, pos, vel, omg, rad, mass, springs, te
             slot[s, 5] = -terms[OUT_TJ + 2, q]
 
 @njit(cache=True)
-def touching_pairs(p0, p1, pos, rad, nb_j, pair_i, hist, pflag, slot_of, slot, now, touch, ti, tj):
+def touching_pairs(p0, p1, pos, rad, nb_j, pair_i, hist, pflag, now, touch, ti, tj):
     """The touching pairs of [p0, p1) into touch, ti, tj in list order (their count is
-    returned); pflag[p] = touching; a pair that stopped touching loses its springs (and, in
-    the threaded kernel, the other side in its slot, if it crosses blocks). The
+    returned); pflag[p] = touching; a pair that stopped touching loses its springs (a crossing
+    pair's slot: crossing_terms). The
     test runs vectorised (touch_flags); the compaction stores unconditionally and advances
     by the flag, so that touching and grazing pairs in no pattern cost no mispredicted
     branch."""
@@ -469,7 +467,7 @@ def pair_terms(m, ti, tj, touch, hist, pos, vel, omg, rad, mass, springs, out, l
         out[OUT_RATIO, q] = delta / r_min
 
 @njit(cache=True, fastmath=FAST)
-def add_pair_terms(m, touch, ti, tj, i_end, out, slot_of, slot, frc, trq, max_ratio):
+def add_pair_terms(m, ti, tj, i_end, out, frc, trq, max_ratio):
     """Add the terms of the touching pairs q < m to their particles in list order: both
     sides, except the other side of a pair whose j is at or beyond i_end (the threaded
     kernel's block end), which crossing_terms put into its slot. Returns the largest overlap
@@ -488,9 +486,7 @@ def add_pair_terms(m, touch, ti, tj, i_end, out, slot_of, slot, frc, trq, max_ra
             trq[i, 0] += out[OUT_TI, q]
             trq[i, 1] += out[OUT_TI + 1, q]
             trq[i, 2] += out[OUT_TI + 2, q]
-        if THREADED and j >= i_end:
-            pass  # the other side: its j's block adds it from the slot, before its own rows
-        else:
+        if not (THREADED and j >= i_end):  # a crossing pair's other side: from its slot (crossing_terms)
             frc[ju, 0] -= fx
             frc[ju, 1] -= fy
             frc[ju, 2] -= fz
