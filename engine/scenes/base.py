@@ -161,8 +161,11 @@ def settle_fill(sim: Simulation, grains: Grains, protocol: Protocol, *, on_chunk
 
 def run_scene(kind: SceneKind, grains: Grains, protocol: Protocol, seed: int, *,
               on_chunk: Callable[[ChunkReport, str], None] | None = None,
-              should_cancel: Callable[[], bool] | None = None) -> SceneOutcome:
-    """Build, settle, trigger and run one scene to its stop; its block of observables."""
+              should_cancel: Callable[[], bool] | None = None,
+              on_sample: Callable[[Simulation], None] | None = None) -> SceneOutcome:
+    """Build, settle, trigger and run one scene to its stop; its block of observables.
+    `on_sample` sees the simulation at every sample instant after the trigger (t = 0
+    included): where the writers take their frames."""
     def chunk(phase):
         return (lambda report: on_chunk(report, phase)) if on_chunk else None
 
@@ -189,6 +192,8 @@ def run_scene(kind: SceneKind, grains: Grains, protocol: Protocol, seed: int, *,
     quiet_since: float | None = None
     stop = "end_time"
     kind.sample(sim, samples)
+    if on_sample is not None:
+        on_sample(sim)
     done_steps = 0
     while done_steps < total:
         n = min(per_sample, total - done_steps)
@@ -210,6 +215,8 @@ def run_scene(kind: SceneKind, grains: Grains, protocol: Protocol, seed: int, *,
                 f"(more than {100 * protocol.lost_fraction_limit:g}%): {kind.lost_means}", quantity="particles_lost", time_s=sim.time_s,
                 diagnostics={"particles_lost": lost, "dt_s": sim.dt_s})
         kind.sample(sim, samples)
+        if on_sample is not None:
+            on_sample(sim)
         if kind.done(sim, samples):
             stop = "done"
             break
