@@ -17,6 +17,7 @@ from .errors import Problem, raise_problems
 from .limits import Range
 
 Units = Literal["m", "mm", "cm", "in"]
+UNIT_FACTORS_M = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "in": 0.0254}  # engine.stl.UNITS_M, checked by a test
 
 GEOMETRY_TRIANGLES = Range(1, 200_000, "triangles")
 INLINE_TRIANGLES = Range(1, 5000, "triangles")
@@ -110,3 +111,42 @@ class GeometryList(ResultModel):
     items: list[GeometryResource]
     next_cursor: str | None = Field(description="Pass as `cursor` for the next page; null on the last.")
     links: GeometryPageLinks
+
+
+def unit_factor(units: str) -> float:
+    return UNIT_FACTORS_M[units]
+
+
+def inline_mesh_problems(vertices: list, triangles: list, units: str, at: tuple = ()) -> list[Problem]:
+    """An inline mesh's indices in range, no triangle with a repeated vertex or no area (the
+    run checks the mesh again as engine.stl.mesh_problems does)."""
+    count = len(vertices)
+    problems = [Problem((*at, "triangles", i, k), "vertex_index", f"vertex index {index} is out of range: "
+                        f"{count} vertices (0 to {count - 1})", index)
+                for i, triangle in enumerate(triangles) for k, index in enumerate(triangle)
+                if not 0 <= index < count]
+    if problems:
+        return problems[:20]
+    s = unit_factor(units)
+    for i, (a, b, c) in enumerate(triangles):
+        u = [(vertices[b][k] - vertices[a][k]) * s for k in range(3)]
+        v = [(vertices[c][k] - vertices[a][k]) * s for k in range(3)]
+        n = (u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0])
+        if len({a, b, c}) < 3 or (n[0] ** 2 + n[1] ** 2 + n[2] ** 2) == 0.0:
+            problems.append(Problem((*at, "triangles", i), "degenerate", f"triangle {i} has no area (a repeated "
+                                    "vertex, or three points on a line)", [a, b, c]))
+    return problems[:20]
+
+
+#: The meshes shipped with runout (runout/geometries/<name>.stl, binary, metres): name ->
+#: bounding box and triangle count, checked against the files by a test; made by
+#: benchmarks/make_builtin_geometries.py.
+BUILTIN_GEOMETRIES: dict[str, dict] = {
+    "silo-chute/silo": {"min": [-0.200241, -0.200241, 0.0], "max": [0.200241, 0.200241, 0.65], "triangles": 256,
+                        "description": "a cylindrical silo (R = 0.2 m) on a 30-degree conical hopper to a D = 0.12 m "
+                                       "outlet at z = 0"},
+    "silo-chute/chute": {"min": [-0.12, -0.15, -0.586308], "max": [0.12, 0.85, 0.03], "triangles": 8,
+                         "description": "an open trough 0.24 m wide falling at 25 degrees along +y below the outlet"},
+    "paper-channel/channel": {"min": [0.0, 0.0, 0.0], "max": [0.15, 2.15, 0.35], "triangles": 10,
+                              "description": "the seed paper's channel, 2.15 x 0.15 x 0.35 m, without its gate"},
+}

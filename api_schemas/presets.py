@@ -21,6 +21,7 @@ from pydantic import TypeAdapter
 
 from .request import SCHEMA_EXAMPLES, SimulationRequest
 from .scene import Scene
+from .equipment import EquipmentScene
 from .scene_kinds import AnyScene, CylinderLiftScene, HopperDischargeScene, RotatingDrumScene
 from .seed_reference import SEED_CASES, SeedCase
 
@@ -75,6 +76,41 @@ def _bench_request(kind_block: dict[str, Any], count: int, end_time_s: float) ->
     })
 
 
+#: silo-chute (issue 27): the shipped silo (R = 0.2 m, a 30-degree cone to a D = 0.12 m outlet at z = 0) and
+#: chute below it (runout/geometries), plugged while 3000 of the seed's grains settle, unplugged at t = 0
+SILO_CHUTE = {
+    "kind": "equipment",
+    "walls": [{"name": "silo", "geometry": {"type": "builtin", "name": "silo-chute/silo"}},
+              {"name": "chute", "geometry": {"type": "builtin", "name": "silo-chute/chute"}},
+              {"name": "plug", "geometry": {"type": "disc", "radius_m": 0.06, "z_m": 0.0}, "remove_at_s": 0.0}],
+    "fill": {"floor_m": 0.2425, "centre_xy_m": [0.0, 0.0], "radius_m": 0.2},
+    "measuring_planes": [{"name": "outlet", "point_m": [0.0, 0.0, -0.03], "normal": [0.0, 0.0, -1.0],
+                          "radius_m": 0.1},
+                         {"name": "chute_exit", "point_m": [0.0, 0.8, -0.5], "normal": [0.0, 1.0, 0.0]}],
+    "regions": [{"name": "chute", "low_m": [-0.12, -0.15, -0.6], "high_m": [0.12, 0.85, 0.0], "cells": [1, 10, 1]}],
+    "deposit_grid": {"x_m": [-0.2, 0.2], "y_m": [-0.2, 0.2], "cells": [8, 8]},
+    "sink_z_m": -0.8,
+}
+#: paper-mono-a1.1-mesh (issue 27): the seed's channel from the shipped STL, its gate a rectangle removed at t = 0
+PAPER_CHANNEL_MESH = {
+    "kind": "equipment",
+    "walls": [{"name": "channel", "geometry": {"type": "builtin", "name": "paper-channel/channel"}},
+              {"name": "gate", "geometry": {"type": "rectangle", "corner_m": [0.0, 0.15, 0.0],
+                                            "edge_a_m": [0.15, 0.0, 0.0], "edge_b_m": [0.0, 0.0, 0.35]},
+               "remove_at_s": 0.0}],
+    "fill": {"floor_m": 0.0, "x_m": [0.0, 0.15], "y_m": [0.0, 0.15]},
+    "runout": {"axis": "y", "origin_m": 0.0, "mass_fraction": 0.95},
+    "deposit_grid": {"x_m": [0.0, 0.15], "y_m": [0.0, 2.15], "cells": [1, 86]},
+}
+
+
+def _mesh_seed_request() -> SimulationRequest:
+    """paper-mono-a1.1 with its channel of mesh walls: the seed's grains, law and run."""
+    body = _seed_request(_MONO, 500).as_json()
+    scene = {k: v for k, v in body["scene"].items() if k != "channel"}
+    return SimulationRequest.model_validate({**body, "scene": {**scene, **PAPER_CHANNEL_MESH}, "outputs": []})
+
+
 _MONO = {"kind": "monodisperse", "radius_m": 0.01}
 _POLY = {"kind": "table", "radius_m": [5.0e-3, 1.5e-2], "cumulative_fraction": [0.0, 1.0], "basis": "number"}
 
@@ -94,6 +130,8 @@ PRESETS: dict[str, SimulationRequest] = {
         "shape": "flat", "diameter_m": 0.4, "height_m": 0.4, "outlet_diameter_m": 0.12}}, 3000, 10.0),
     "drum-rolling": _bench_request({"kind": "rotating_drum", "drum": {
         "diameter_m": 0.3, "depth_m": 0.1, "froude_number": 0.003}}, 300, 15.0),
+    "silo-chute": _bench_request(SILO_CHUTE, 3000, 8.0),
+    "paper-mono-a1.1-mesh": _mesh_seed_request(),
 }
 """Preset name -> validated request (frozen: share them, copy them to change them)."""
 
@@ -102,8 +140,10 @@ PRESET_VARIANTS: dict[str, str] = {"paper-mono-a1.1-restitution": "paper-mono-a1
 values, api_schemas.seed_reference, are that case's)."""
 PRESET_OTHER_LAWS: tuple[str, ...] = ("paper-mono-a1.1-hertz",)
 """Presets of a seed column under another contact law: no paper values (seed_case is None)."""
-PRESET_BENCH_TESTS: tuple[str, ...] = ("heap-lift-a1", "hopper-flat", "drum-rolling")
-"""Presets of the bench-test scene kinds (issue 27): no paper values."""
+PRESET_BENCH_TESTS: tuple[str, ...] = ("heap-lift-a1", "hopper-flat", "drum-rolling", "silo-chute",
+                                       "paper-mono-a1.1-mesh")
+"""Presets of the bench-test and equipment scene kinds (issue 27): no paper values (the mesh channel's
+figures are compared with paper-mono-a1.1's in docs/scenes.md)."""
 SCHEMA_EXAMPLES[:] = [request.as_json() for request in PRESETS.values()]
 
 _CASE_WORDS = {
@@ -134,6 +174,14 @@ PRESET_DESCRIPTIONS["hopper-flat"] = (
 PRESET_DESCRIPTIONS["drum-rolling"] = (
     "rotating_drum: 300 of the seed's grains in a drum of D = 0.3 m, 0.1 m deep, at Fr = 0.003 (4.2 rpm, "
     "Mellmann's rolling regime) for 15 s, about one turn; the dynamic angle of repose and the drive torque.")
+PRESET_DESCRIPTIONS["silo-chute"] = (
+    "equipment: 3000 of the seed's grains in the shipped silo (D = 0.4 m, a 30-degree cone to a D = 0.12 m "
+    "outlet), plugged while they settle, unplugged at t = 0 onto the shipped chute (25 degrees); the mass flow "
+    "through the outlet and the chute's exit, the walls' loads, the chute's velocity field.")
+PRESET_DESCRIPTIONS["paper-mono-a1.1-mesh"] = (
+    "paper-mono-a1.1's column in the seed's channel built from the shipped STL mesh (and a rectangle gate "
+    "removed at t = 0) instead of plane walls: the run-out along y (95% of the mass), the deposit's height "
+    "along the channel.")
 """Preset name -> one line, with the seed paper's H and L (api_schemas.seed_reference)."""
 
 
@@ -150,7 +198,7 @@ def get_preset(name: str) -> SimulationRequest:
         raise KeyError(f"unknown preset {name!r}; known presets: {', '.join(PRESETS)}") from None
 
 
-KIND_SCENES = (CylinderLiftScene, HopperDischargeScene, RotatingDrumScene)
+KIND_SCENES = (CylinderLiftScene, HopperDischargeScene, RotatingDrumScene, EquipmentScene)
 _SCENES = TypeAdapter(AnyScene)
 
 

@@ -1,7 +1,7 @@
 """result.json of a bench-test scene kind (issue 27): the common core every kind shares
 (the fill, the contact law as used, the numerics, cost, accuracy, warnings, lost grains) and
 one block per kind: `heap` (cylinder_lift), `discharge` (hopper_discharge), `drum`
-(rotating_drum). The column collapse keeps its own layout (api_schemas.result.RunResult).
+(rotating_drum), `equipment`. The column collapse keeps its own layout (api_schemas.result.RunResult).
 """
 
 from __future__ import annotations
@@ -116,23 +116,91 @@ class DrumBlock(ResultModel):
     angle_series_deg: list[float | None] = Field(default_factory=list)
 
 
+class PlaneFlow(ResultModel):
+    """equipment: the mass through one measuring plane (+ along its normal)."""
+
+    name: str
+    mass_flow_kg_s: float | None = Field(description="Steady net mass flow, kg/s: the slope over 20%-80% of the net "
+                                         "mass through the plane; null when it could not be fitted.")
+    mass_flow_sigma_kg_s: float | None = Field(description="Its standard error, kg/s.")
+    mass_flow_method: str
+    steady_window_s: list[float] | None = None
+    net_mass_kg: float = Field(description="Net mass through the plane over the run, kg (forward - back).")
+    forward_mass_kg: float = Field(ge=0.0)
+    back_mass_kg: float = Field(ge=0.0)
+    mean_mass_flow_kg_s: float | None = Field(description="net_mass_kg over the run's time after the release, kg/s.")
+    net_mass_series_kg: list[float] = Field(default_factory=list, description="The net mass at each sample (time_s).")
+
+
+class WallLoad(ResultModel):
+    """equipment: what the grains did to one wall after the release."""
+
+    name: str
+    mean_force_n: float = Field(ge=0.0, description="Magnitude of the time-mean force of the grains on the wall, N "
+                                "(its impulse over the time from the release to the end, or to its removal).")
+    mean_force_vector_n: list[float] = Field(min_length=3, max_length=3)
+    mean_torque_n_m: list[float] = Field(min_length=3, max_length=3, description="Time-mean torque about "
+                                         "torque_about_m (the motion's centre, as it moves; the origin for a wall "
+                                         "that stands), N m.")
+    torque_about_m: list[float] = Field(min_length=3, max_length=3)
+    peak_force_n: float = Field(ge=0.0, description="The largest mean force over one sample interval, N.")
+    removed_at_s: float | None = None
+    moves: bool
+    triangles: int = Field(ge=1)
+
+
+class RegionAverages(ResultModel):
+    """equipment: one region's cell averages over its window (the fields are in result.h5)."""
+
+    name: str
+    cells: list[int]
+    window_s: list[float] | None
+    samples: int = Field(ge=0)
+    mean_solid_fraction: float | None
+    max_solid_fraction: float | None
+    mean_velocity_m_s: list[float] | None
+    max_cell_speed_m_s: float | None
+
+
+class EquipmentBlock(ResultModel):
+    """equipment: planes, walls, regions, the deposit."""
+
+    planes: list[PlaneFlow]
+    walls: list[WallLoad]
+    regions: list[RegionAverages] = Field(default_factory=list)
+    deposit: dict[str, Any] | None = Field(None, description="The deposit's height over the grid at the end: "
+                                           "max_height_m, mean_height_m (over the cells a grain covers), "
+                                           "covered_fraction; the grid itself in result.h5.")
+    runout: dict[str, Any] | None = Field(None, description="The spread along scene.runout's axis: final_m (the "
+                                          "distance holding mass_fraction of the mass at the end), series_m.")
+    fill_height_m: float | None = None
+    fill_mass_kg: float | None = None
+    discharged_mass_kg: float = Field(ge=0.0, description="Mass that went below sink_z_m, kg.")
+    residual_mass_kg: float = Field(ge=0.0, description="Mass still in the run at the end, kg.")
+    domain_m: dict[str, list[float]]
+    sink_z_m: float | None = None
+    time_s: list[float] = Field(default_factory=list)
+    in_equipment_series_kg: list[float] = Field(default_factory=list)
+
+
 class KindResult(ResultModel):
     """result.json of a bench-test scene."""
 
     schema_version: Literal[1] = 1
     software: SoftwareInfo | None = None
     request: dict[str, Any] | None = None
-    scene_kind: Literal["cylinder_lift", "hopper_discharge", "rotating_drum"]
+    scene_kind: Literal["cylinder_lift", "hopper_discharge", "rotating_drum", "equipment"]
     fill: FillSummary
     contact: ContactSummary
     numerics: KindNumerics
     heap: HeapBlock | None = None
     discharge: DischargeBlock | None = None
     drum: DrumBlock | None = None
+    equipment: EquipmentBlock | None = None
     particles_lost: int = Field(ge=0, description="Grains that escaped the equipment (counted, parked; the run "
                                 "fails above 1% of the fill, 5% off a heap's floor).")
-    particles_discharged: int | None = Field(None, ge=0, description="Grains that left through the outlet and "
-                                             "were taken out of the run below it.")
+    particles_discharged: int | None = Field(None, ge=0, description="Grains that left through the outlet (below "
+                                             "the sink, for equipment) and were taken out of the run.")
     cost: CostSummary
     accuracy: AccuracySummary
     warnings: list[str] = Field(default_factory=list)

@@ -8,6 +8,9 @@ geometry block beside the material, particles and contact law that every kind sh
   opened; the discharged mass over time, the steady mass flow rate, bulk density.
 - `rotating_drum`: a horizontal drum part filled, turning at a speed (rpm or Froude
   number); the dynamic angle of repose, the regime and the drive torque.
+- `equipment` (api_schemas.equipment): the designer's own, named mesh walls (stored STL,
+  shipped, inline or primitives) that move or go at a time, a fill, measuring planes,
+  regions and a deposit grid.
 
 The union's discriminator reads `kind` and takes a body without one for the column collapse,
 so every earlier request means what it meant.
@@ -23,57 +26,18 @@ from pydantic import Discriminator, Field, Tag, ValidationError, ValidatorFuncti
 from . import limits as L
 from .base import RequestModel
 from .errors import Problem, raise_problems, without_union_tag
-from .scene import Contact, Material, Particles, Scene, fall_speed_m_s
+from .equipment import EquipmentScene
+from .kind_scene import PACKING, VESSEL_SIZE_M
+from .kind_scene import KindSceneBase as _KindScene
+from .scene import Scene
 
-SceneKindName = Literal["column_collapse", "cylinder_lift", "hopper_discharge", "rotating_drum"]
-SCENE_KINDS: tuple[str, ...] = ("column_collapse", "cylinder_lift", "hopper_discharge", "rotating_drum")
-VESSEL_SIZE_M = L.Range(0.005, 10.0, "m")
+SceneKindName = Literal["column_collapse", "cylinder_lift", "hopper_discharge", "rotating_drum", "equipment"]
+SCENE_KINDS: tuple[str, ...] = ("column_collapse", "cylinder_lift", "hopper_discharge", "rotating_drum", "equipment")
 LIFT_SPEED_M_S = L.Range(0.0, 100.0, "m/s", low_exclusive=True)
 CONE_HALF_ANGLE_DEG = L.Range(5.0, 85.0, "deg")
 FILL_FRACTION = L.Range(0.05, 0.7)
 DRUM_RPM = L.Range(0.0, 1000.0, "rpm", low_exclusive=True)
 FROUDE = L.Range(0.0, 1.0, low_exclusive=True, high_exclusive=True)
-#: solid fraction a settled random fill is estimated at, for the fill heights a request implies
-PACKING = 0.6
-
-
-class _KindScene(RequestModel):
-    """What every bench-test kind shares with the column: the grains and their contacts."""
-
-    material: Material
-    particles: Particles
-    contact: Contact
-    gravity_m_s2: float = L.bounded(L.GRAVITY_M_S2, "Magnitude of gravity, along -z, m/s^2.")
-
-    def solid_volume_m3(self) -> float:
-        return self.particles.solid_volume_m3(self.material.density_kg_m3)
-
-    def fall_height_m(self) -> float:  # the most a grain of the scene falls (the Hertz impact speed)
-        raise NotImplementedError
-
-    def estimated_column_height_m(self) -> float:  # the settled fill's height (the expected rest time)
-        raise NotImplementedError
-
-    def wall_motion(self) -> tuple[float, str] | None:
-        """(fastest wall speed, m/s, the field that sets it); None where no wall moves."""
-        return None
-
-    def _size_problems(self, where: tuple[str, ...], size_m: float, what: str) -> list[Problem]:
-        diameter_m = 2.0 * self.particles.psd.max_radius_m
-        if diameter_m * 4.0 <= size_m:
-            return []
-        return [Problem(where, "geometry", f"scene.{'.'.join(where)} = {size_m:g} m must be at least 4 largest "
-                        f"particle diameters ({4 * diameter_m:g} m) {what}", size_m)]
-
-    def _impact_problems(self) -> list[Problem]:
-        block = self.contact.hertz_mindlin if self.contact.law_model == "hertz_mindlin" else None
-        least = fall_speed_m_s(self.gravity_m_s2, self.fall_height_m())
-        if block is None or block.impact_speed_m_s is None or block.impact_speed_m_s >= least:
-            return []
-        return [Problem(("contact", "hertz_mindlin", "impact_speed_m_s"), "below_fall_speed",
-                        f"contact.hertz_mindlin.impact_speed_m_s = {block.impact_speed_m_s:g} m/s is below "
-                        f"{least:.4g} m/s, the speed of the scene's highest fall: give at least that, or leave it "
-                        "out", {"minimum_m_s": least})]
 
 
 class LiftCylinder(RequestModel):
@@ -264,7 +228,8 @@ def scene_kind_of(value: Any) -> str:
 
 AnyScene = Annotated[
     Union[Annotated[Scene, Tag("column_collapse")], Annotated[CylinderLiftScene, Tag("cylinder_lift")],
-          Annotated[HopperDischargeScene, Tag("hopper_discharge")], Annotated[RotatingDrumScene, Tag("rotating_drum")]],
+          Annotated[HopperDischargeScene, Tag("hopper_discharge")], Annotated[RotatingDrumScene, Tag("rotating_drum")],
+          Annotated[EquipmentScene, Tag("equipment")]],
     Discriminator(scene_kind_of, custom_error_type="scene_kind",
                   custom_error_message=f"scene.kind must be one of {', '.join(SCENE_KINDS)}")]
 

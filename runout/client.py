@@ -317,6 +317,30 @@ class RunoutClient:
         """DELETE the card (jobs that named it keep its content)."""
         self._delete(f"/v1/materials/{material_id}")
 
+    # -- geometries --------------------------------------------------------------------
+    def create_geometry(self, name: str, units: str, *, stl: bytes | None = None, vertices=None, triangles=None,
+                        idempotency_key: str | None = None) -> dict:
+        """Store a triangle mesh: an STL file's bytes (binary or ASCII), or vertices and
+        triangles inline; the geometry resource. An equipment wall names it with
+        `"geometry": {"type": "stored", "ref": geometry["id"]}`."""
+        headers = {"Idempotency-Key": idempotency_key} if idempotency_key else {}
+        if stl is not None:
+            return self._json("POST", "/v1/geometries", data={"name": name, "units": units},
+                              files={"file": ("mesh.stl", stl, "model/stl")}, headers=headers)
+        body = {"name": name, "units": units, "vertices": vertices, "triangles": triangles}
+        return self._json("POST", "/v1/geometries", json=body, headers=headers)
+
+    def get_geometry(self, geometry_id: str) -> dict:
+        return self._json("GET", f"/v1/geometries/{geometry_id}")
+
+    def list_geometries(self, limit: int = 20, cursor: str | None = None) -> dict:
+        """One page `{items, next_cursor, links}` of the caller's geometries, newest first."""
+        return self._json("GET", "/v1/geometries", params={"limit": limit, **({"cursor": cursor} if cursor else {})})
+
+    def delete_geometry(self, geometry_id: str) -> None:
+        """DELETE the geometry (a job queued with it fails when it starts; one done keeps its record)."""
+        self._delete(f"/v1/geometries/{geometry_id}")
+
     # -- studies -----------------------------------------------------------------------
     submit_study = _submitter("studies", "Queue a study (a StudyRequest or its JSON dict); the study resource.")
 

@@ -28,8 +28,11 @@ from .plan import engine_psd, plan, scene_laws
 from .summary import (SOFT_CONTACT_WARNING_RATIO, contact_block, contact_law_warnings, derived_contact, psd_block,
                       psd_warnings, settling_block, software_version)
 
-BLOCK_NAMES = {"cylinder_lift": "heap", "hopper_discharge": "discharge", "rotating_drum": "drum"}
-FILL_PLACES = {"cylinder_lift": "the tube", "hopper_discharge": "the plugged silo", "rotating_drum": "the drum"}
+BLOCK_NAMES = {"cylinder_lift": "heap", "hopper_discharge": "discharge", "rotating_drum": "drum",
+               "equipment": "equipment"}
+FILL_PLACES = {"cylinder_lift": "the tube", "hopper_discharge": "the plugged silo", "rotating_drum": "the drum",
+               "equipment": "the equipment"}
+SINKS = ("hopper_discharge", "equipment")  # kinds whose grains leave through a sink
 LOST_LIMITS = {"cylinder_lift": 0.05}  # a heap's grain rolling off the floor is no leak
 
 
@@ -50,7 +53,39 @@ def scene_for(scene, end_time_s: float) -> SceneKind:
 
         d = scene.drum
         return RotatingDrum(d.diameter_m, d.depth_m, scene.angular_speed_rad_s(), scene.gravity_m_s2, end_time_s)
+    if scene.kind == "equipment":
+        return equipment_scene(scene)
     raise ValueError(f"scene.kind {scene.kind!r} has no engine scene yet")
+
+
+def equipment_scene(scene) -> SceneKind:
+    """engine.scenes.equipment's scene for an api_schemas.equipment.EquipmentScene."""
+    from engine.mesh import RigidMotion
+    from engine.scenes import equipment as eq
+
+    from .geometry_sources import wall_mesh
+
+    walls = []
+    for i, wall in enumerate(scene.walls):
+        m = wall.motion
+        motion = None if m is None else RigidMotion(
+            tuple(m.velocity_m_s), tuple(m.angular_velocity_rad_s),
+            tuple(c + o for c, o in zip(m.centre_m, wall.offset_m)), m.start_s,
+            math.inf if m.stop_s is None else m.stop_s)
+        walls.append(eq.WallSpec(wall_mesh(wall, f"scene.walls[{i}]"), motion, wall.remove_at_s))
+    f = scene.fill
+    (x0, x1), (y0, y1) = f.xy_bounds()
+    circle = None if f.radius_m is None else (f.centre_xy_m[0], f.centre_xy_m[1], f.radius_m)
+    planes = [eq.Plane(p.name, tuple(p.point_m), tuple(p.normal), p.radius_m) for p in scene.measuring_planes]
+    regions = [eq.Region(r.name, tuple(r.low_m), tuple(r.high_m), tuple(r.cells),
+                         tuple(r.window_s) if r.window_s else None) for r in scene.regions]
+    g = scene.deposit_grid
+    grid = None if g is None else eq.Grid(tuple(g.x_m), tuple(g.y_m), tuple(g.cells))
+    domain = None if scene.domain is None else (tuple(scene.domain.low_m), tuple(scene.domain.high_m))
+    r = scene.runout
+    spread = None if r is None else eq.Spread("xy".index(r.axis), r.origin_m, r.mass_fraction)
+    return eq.Equipment(walls, eq.Footprint(f.floor_m, (x0, x1), (y0, y1), circle), planes=planes, regions=regions,
+                        grid=grid, spread=spread, sink_z_m=scene.sink_z_m, domain=domain)
 
 
 def grains_of(request: SimulationRequest, the_plan, seed: int) -> Grains:
@@ -120,7 +155,8 @@ def kind_summary(request: SimulationRequest, the_plan, outcome: SceneOutcome, *,
                         "taken out of the run")
     if outcome.stop_reason == "end_time" and kind != "rotating_drum":  # a drum's end is its end time
         warnings.append(f"the run reached run.end_time_s = {request.run.end_time_s:g} s before its own end "
-                        "(at rest, or the silo empty): the observables are of that instant")
+                        f"(at rest, or {'the equipment' if kind == 'equipment' else 'the silo'} empty): the "
+                        "observables are of that instant")
     max_overlap = max(outcome.settled_max_overlap_ratio, sim.max_overlap_ratio)
     if max_overlap > SOFT_CONTACT_WARNING_RATIO and not any("soft contact" in w for w in warnings):
         warnings.append(f"soft contact: the largest overlap reached {100 * max_overlap:.1f}% of the smaller radius")
@@ -148,7 +184,7 @@ def kind_summary(request: SimulationRequest, the_plan, outcome: SceneOutcome, *,
                      "integrator": "velocity Verlet (kick-drift-kick), dashpots at the half-step velocity"},
         BLOCK_NAMES[kind]: outcome.block,
         "particles_lost": outcome.particles_lost,
-        "particles_discharged": outcome.particles_sunk if kind == "hopper_discharge" else None,
+        "particles_discharged": outcome.particles_sunk if kind in SINKS else None,
         "cost": {"wall_time_s": wall_s, "particle_steps": int(steps),
                  "particle_steps_per_s": steps / stepping if stepping > 0 else None, "compile_time_s": compile_s,
                  "stepping_wall_time_s": stepping, "runs": 1, "parallel_runs": 1, "threads": sim.threads_used},

@@ -98,6 +98,12 @@ def thread_speed(particle_count: int) -> tuple[float, float]:
     return cores.threaded_speed(threads), min(1.0, cores.threaded_speed(1))
 
 
+#: a particle-step against mesh walls costs up to this much one against planes
+#: (docs/benchmarks.md "Mesh walls": 1.15x at 160 triangles to 1.34x at 20,250); every
+#: scene kind but the column collapse has mesh walls
+MESH_WALL_COST = 1.35
+
+
 def estimate(request, settings: Settings) -> CostEstimate:
     """Particles, steps, bytes and time limits of a validated SimulationRequest.
 
@@ -106,6 +112,8 @@ def estimate(request, settings: Settings) -> CostEstimate:
     p = plan(request)
     steps = p.collapse_steps + p.settling_steps_max
     speed, worst_speed = thread_speed(p.particle_count)
+    if not getattr(request, "is_column", True):
+        speed, worst_speed = speed / MESH_WALL_COST, worst_speed / MESH_WALL_COST
     bound_s = settings.fixed_cost_s + p.particle_steps_max / (settings.assumed_particle_steps_per_s * worst_speed)
     expected_s = settings.fixed_cost_s + p.particle_steps_estimate / (settings.calibrated_particle_steps_per_s * speed)
     soft_s = min(settings.max_time_limit_s, max(settings.min_time_limit_s, settings.time_limit_factor * bound_s))

@@ -4,7 +4,7 @@ service.materials for the rules."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable
 
 from .problems import ProblemException, validation_problem
 from .resources import iso
@@ -73,16 +73,23 @@ def _resolve_scene(scene: dict, where: str, lookup) -> dict:
 def resolve_material_refs(body: Any, store: JobStore, tenant: str) -> Any:
     """The parsed body of a submission with every `material.ref` of its scenes replaced by
     the card's values (see above); the very same object without one. 422 naming the ref."""
+    lookup = lambda card_id: store.get_material(card_id, tenant)  # noqa: E731
+    return rewrite_scenes(body, lambda scene, where: _resolve_scene(scene, where, lookup))
+
+
+def rewrite_scenes(body: Any, resolve: Callable[[dict, str], dict]) -> Any:
+    """`body` with each of its scenes (SCENE_PATHS) replaced by resolve(scene, its dotted
+    path); the very same object where resolve changes none."""
     if not isinstance(body, dict):
         return body
     for path in SCENE_PATHS:
-        body = _walk(body, path, ".".join(path), lambda card_id: store.get_material(card_id, tenant))
+        body = _walk(body, path, ".".join(path), resolve)
     return body
 
 
-def _walk(node: dict, path: tuple[str, ...], where: str, lookup) -> dict:
+def _walk(node: dict, path: tuple[str, ...], where: str, resolve) -> dict:
     child = node.get(path[0])
     if not isinstance(child, dict):
         return node
-    resolved = _walk(child, path[1:], where, lookup) if path[1:] else _resolve_scene(child, where, lookup)
+    resolved = _walk(child, path[1:], where, resolve) if path[1:] else resolve(child, where)
     return node if resolved is child else {**node, path[0]: resolved}

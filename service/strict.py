@@ -33,6 +33,7 @@ from starlette.concurrency import run_in_threadpool
 
 from . import disk
 from .deps import authenticate, get_tenant
+from .geometry_refs import resolve_geometry_refs
 from .material_refs import resolve_material_refs
 from .problems import MAX_REPORTED_ERRORS, ProblemException, field_errors, validation_problem
 
@@ -44,6 +45,11 @@ MAX_OBJECT_MEMBERS = 256
 validation: 7e4 unknown keys cost 0.1 s of pydantic errors, holding the GIL."""
 MAX_INTEGER_DIGITS = 300
 """Longer integer literals are refused while parsing; every accepted one is a finite float."""
+
+
+def resolve_refs(body, store, tenant):
+    """A submission's material cards filled in and its stored geometries recorded."""
+    return resolve_geometry_refs(resolve_material_refs(body, store, tenant), store, tenant)
 
 
 def malformed_body(reason: str, message: str) -> ProblemException:
@@ -184,7 +190,7 @@ class StrictRoute(APIRoute):
                     rewrite = None
                     if needs_tenant:  # a submission may name material cards: the caller's, filled in
                         tenant, store = authenticate(request), request.app.state.store
-                        rewrite = functools.partial(resolve_material_refs, store=store, tenant=tenant)
+                        rewrite = functools.partial(resolve_refs, store=store, tenant=tenant)
                     request._json = await run_in_threadpool(checked_body, raw, body_field, model, rewrite)
             return await handler(request)
 

@@ -324,6 +324,9 @@ def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: s
 
     settled_cache.use_default(artifacts_dir / "settled")
     settled_cache.use_scope(job.tenant)  # a tenant reuses only its own packings (issue 32, item 8)
+    from runout import geometry_sources
+
+    geometry_sources.use_stored_lookup(lambda geometry_id: store.geometry_stl(geometry_id, job.tenant))
     # Every file this attempt writes is its own (fenced by attempt): its directory, its
     # checkpoint and frames (a copy of what it resumes from); a stalled earlier attempt
     # that wakes up neither locks nor removes them, and it finds out it lost the lease

@@ -80,6 +80,7 @@ class SceneOutcome:
     energy_checked: bool = True
     settled_max_overlap_ratio: float = 0.0
     walls: list = field(default_factory=list)  # the walls it was built with, planes and meshes
+    arrays: dict = field(default_factory=dict)  # the kind's arrays for result.h5 (SceneKind.arrays)
 
 
 class SceneKind:
@@ -117,11 +118,23 @@ class SceneKind:
     def sample(self, sim: Simulation, samples: dict) -> None:
         """Record this instant's series (samples[name] lists)."""
 
+    def next_event_s(self, time_s: float) -> float | None:
+        """The next instant after the trigger something happens to the walls (a removal):
+        the run steps up to it and calls on_event there; None: none is due."""
+        return None
+
+    def on_event(self, sim: Simulation) -> None:
+        """What happens at next_event_s (it must consume the event)."""
+
     def done(self, sim: Simulation, samples: dict) -> bool:
         return False
 
     def observe(self, sim: Simulation, samples: dict, fill: dict) -> dict:
         raise NotImplementedError
+
+    def arrays(self) -> dict:
+        """Arrays too large for the block, kept in result.h5 ({group path: {name: array}})."""
+        return {}
 
 
 class Parking:
@@ -197,8 +210,17 @@ def run_scene(kind: SceneKind, grains: Grains, protocol: Protocol, seed: int, *,
     done_steps = 0
     while done_steps < total:
         n = min(per_sample, total - done_steps)
+        event_s = kind.next_event_s(sim.time_s)
+        if event_s is not None:
+            to_event = int(math.ceil((event_s - sim.time_s) / sim.dt_s - 1e-9))
+            if to_event <= 0:
+                kind.on_event(sim)
+                continue
+            n = min(n, to_event)
         sim.run(n, on_chunk=chunk("collapse"), should_cancel=should_cancel, check=guard)
         done_steps += n
+        if event_s is not None and sim.time_s >= event_s - 0.5 * sim.dt_s:
+            kind.on_event(sim)
         active = ~sim.parked
         gone_lost = kind.lost(sim) & active
         gone_sunk = kind.sink(sim) & active & ~gone_lost
@@ -230,4 +252,5 @@ def run_scene(kind: SceneKind, grains: Grains, protocol: Protocol, seed: int, *,
                 break
     block = kind.observe(sim, samples, fill)
     return SceneOutcome(sim, settling, settling_steps, stop, done_steps, lost, sunk, block, samples, fill,
-                        energy_checked=not kind.moving_walls, settled_max_overlap_ratio=settled_overlap, walls=walls)
+                        energy_checked=not kind.moving_walls, settled_max_overlap_ratio=settled_overlap, walls=walls,
+                        arrays=kind.arrays())

@@ -7,6 +7,9 @@ result.h5, after the H5MD conventions of runout.writers.h5md:
     /particles/all/{position, velocity}/value (1, N, 3) at the end; radius, mass (N,);
                              parked (N,) uint8: taken out of the run (discharged or lost)
     /walls/<name>/{vertices (V, 3), triangles (T, 3)}   the mesh walls at the end, in metres
+    /fields/regions/<name>/{solid_fraction (nx, ny, nz), velocity_m_s (nx, ny, nz, 3), low_m, high_m}
+                             equipment: each region's cell averages over its window
+    /fields/deposit/{height_m (nx, ny), x_m, y_m}   equipment: the deposit's height over the grid
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ def write_kind_files(out_dir: Path, summary: dict, outcome) -> dict[str, str]:
 
 def _write_h5(path: Path, summary: dict, outcome) -> None:
     sim = outcome.sim
-    block = next(summary[name] for name in ("heap", "discharge", "drum") if summary.get(name))
+    block = next(summary[name] for name in ("heap", "discharge", "drum", "equipment") if summary.get(name))
     with h5py.File(path, "w") as root:
         _write_h5md_header(root)
         root.attrs["request"] = json.dumps(summary["request"])
@@ -65,6 +68,19 @@ def _write_h5(path: Path, summary: dict, outcome) -> None:
             vertices, triangles = tri
             set_units(group.create_dataset("vertices", data=vertices), "m")
             group.create_dataset("triangles", data=triangles)
+        _write_arrays(root, outcome.arrays)
+
+
+def _write_arrays(root, arrays: dict) -> None:
+    """A kind's arrays (engine.scenes.base.SceneKind.arrays) under /fields."""
+    for path, named in arrays.items():
+        group = root.require_group(f"fields/{path}")
+        for name, data in named.items():
+            dataset = group.create_dataset(name, data=np.asarray(data, dtype=np.float64))
+            if name.endswith("_m"):
+                set_units(dataset, "m")
+            elif name.endswith("_m_s"):
+                set_units(dataset, "m s-1")
 
 
 def _placed(sim):

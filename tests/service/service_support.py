@@ -55,6 +55,27 @@ def tiny_kind_request(kind: str, end_time_s: float = 1.0, count: int = 200) -> d
     return body
 
 
+def tiny_equipment_request(end_time_s: float = 1.0, count: int = 200) -> dict:
+    """The designer's own equipment (issue 27), as small: a bin of primitives whose plug is
+    pulled at 0.05 s, a tray below it; the outlet counted, the bin's cells averaged, the
+    deposit's height over the bin."""
+    body = tiny_kind_request("hopper_discharge", end_time_s, count)
+    scene = body["scene"]
+    scene.pop("hopper")
+    scene.update(kind="equipment", walls=[
+        {"name": "bin", "geometry": {"type": "cylinder", "radius_m": 0.03, "z0_m": 0.0, "z1_m": 0.15}},
+        {"name": "bottom", "geometry": {"type": "disc", "radius_m": 0.03, "z_m": 0.0, "hole_m": 0.015}},
+        {"name": "plug", "geometry": {"type": "disc", "radius_m": 0.015, "z_m": 0.0}, "remove_at_s": 0.05},
+        {"name": "tray", "geometry": {"type": "rectangle", "corner_m": [-0.05, -0.05, -0.06],
+                                      "edge_a_m": [0.1, 0.0, 0.0], "edge_b_m": [0.0, 0.2, -0.05]}}],
+        fill={"floor_m": 0.0, "centre_xy_m": [0.0, 0.0], "radius_m": 0.03},
+        measuring_planes=[{"name": "outlet", "point_m": [0.0, 0.0, -0.01], "normal": [0.0, 0.0, -1.0],
+                           "radius_m": 0.03}],
+        regions=[{"name": "bin", "low_m": [-0.03, -0.03, 0.0], "high_m": [0.03, 0.03, 0.1], "cells": [2, 2, 4]}],
+        deposit_grid={"x_m": [-0.03, 0.03], "y_m": [-0.03, 0.03], "cells": [6, 6]}, sink_z_m=-0.15)
+    return body
+
+
 def assert_problem(response, status: int) -> dict:
     """An RFC 9457 problem+json answer with this status; its body."""
     assert response.status_code == status, response.text

@@ -12,7 +12,7 @@ import uuid
 import h5py
 import pytest
 from service_support import (kill_mid_run_and_watch, PG_URL, REDIS_URL, ServiceProcesses, assert_watched_a_rising_run,
-                             medium_request, postgres_answers, postgres_schema, redis_answers, tiny_kind_request,
+                             medium_request, postgres_answers, postgres_schema, redis_answers, tiny_equipment_request, tiny_kind_request,
                              tiny_request, wait_until, watch)
 
 pytestmark = pytest.mark.slow
@@ -79,6 +79,30 @@ def test_a_bench_test_scene_runs_through_celery(service, tmp_path, kind, block):
         with h5py.File(client.download_h5(job["id"], tmp_path / "run.h5")) as f:
             assert f["particles/all/position/value"].shape == (1, 200, 3)
             assert "walls" in f and set(f["walls"]) <= {"silo", "bottom", "tube", "shell", "front", "back"}
+
+
+def test_the_designers_equipment_with_a_stored_geometry_runs_through_celery(service, tmp_path):
+    """issue 27: an equipment scene whose tray is a stored STL: the worker reads it from the
+    store, counts the outlet's flow and the walls' loads, and keeps the region fields."""
+    from runout.geometries import stl_bytes
+
+    with service.client() as client:
+        geometry = client.create_geometry("chute", "m", stl=stl_bytes("silo-chute/chute"))
+        body = tiny_equipment_request(end_time_s=0.4)
+        body["scene"]["walls"][3] = {"name": "chute", "geometry": {"type": "stored", "ref": geometry["id"]},
+                                     "offset_m": [0.0, 0.0, 0.08]}  # its floor 0.11 m below the outlet
+        job = client.submit(body)
+        seen = watch(client, job["id"], timeout_s=300)
+        assert seen[-1]["state"] == "succeeded", service.log_tail()
+        result = client.result(job["id"])
+        with h5py.File(client.download_h5(job["id"], tmp_path / "run.h5")) as f:
+            assert f["fields/regions/bin/solid_fraction"].shape == (2, 2, 4) and "chute" in f["walls"]
+    block = result["equipment"]
+    assert result["scene_kind"] == "equipment" and result["particles_lost"] == 0
+    assert block["planes"][0]["net_mass_kg"] > 0.0
+    chute = next(w for w in block["walls"] if w["name"] == "chute")
+    assert chute["triangles"] == 8 and chute["mean_force_n"] > 0.0
+    assert result["request"]["scene"]["walls"][3]["geometry"]["record"]["sha256"] == geometry["sha256"]
 
 
 def test_a_calibration_runs_its_rounds_through_celery(service):

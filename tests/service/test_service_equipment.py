@@ -1,0 +1,90 @@
+"""The designer's own equipment over HTTP (issue 27): a wall from a stored geometry is
+checked and recorded at submission and run by the job driver from the store; an unknown or
+someone else's geometry is a 422 naming the field; a geometry deleted before the run fails
+the job with that reason; a wall too fast for the time step is refused before queueing."""
+
+from __future__ import annotations
+
+import pytest
+from service_support import LiveServer, assert_problem, tiny_equipment_request
+
+from service import auth
+from service.settings import Settings
+from worker import jobdriver
+
+TRAY_MM = {"name": "tray", "units": "mm", "vertices": [[-50, -50, -60], [50, -50, -60], [50, 150, -110],
+                                                       [-50, 150, -110]],
+           "triangles": [[0, 1, 2], [0, 2, 3]]}
+
+
+@pytest.fixture
+def server(tmp_path):
+    with LiveServer(Settings(data_dir=tmp_path / ".runout")) as live:
+        yield live
+
+
+@pytest.fixture
+def a(server):
+    with server.client(auth.issue_key(server.app.state.store, "team-a")) as client:
+        yield client
+
+
+def with_stored_tray(geometry_id: str, end_time_s: float = 0.3) -> dict:
+    body = tiny_equipment_request(end_time_s=end_time_s)
+    body["scene"]["walls"][3]["geometry"] = {"type": "stored", "ref": geometry_id}
+    return body
+
+
+def run_job(server, job_id: str):
+    settings = server.app.state.settings
+    jobdriver.execute_job(server.app.state.store, job_id, settings.resolved_artifacts_dir, "test-worker", lease_s=60)
+    return server.app.state.store.get_job(job_id)
+
+
+def test_a_stored_geometry_is_recorded_at_submission_and_run_from_the_store(server, a):
+    geometry = a.post("/v1/geometries", json=TRAY_MM).json()
+    response = a.post("/v1/simulations", json=with_stored_tray(geometry["id"]))
+    assert response.status_code == 202, response.text
+    job = response.json()
+    recorded = server.app.state.store.get_job(job["id"]).request["scene"]["walls"][3]["geometry"]
+    assert recorded["ref"] == geometry["id"]
+    assert recorded["record"] == {"id": geometry["id"], "name": "tray", "triangle_count": 2,
+                                  "bounding_box_m": geometry["bounding_box_m"], "sha256": geometry["sha256"]}
+    done = run_job(server, job["id"])
+    assert done.state == "succeeded", done.error
+    result = a.get(f"/v1/simulations/{job['id']}/result").json()
+    tray = next(w for w in result["equipment"]["walls"] if w["name"] == "tray")
+    assert tray["triangles"] == 2 and result["scene_kind"] == "equipment"
+
+
+def test_an_unknown_or_someone_elses_geometry_is_a_422_naming_the_ref(server, a):
+    with server.client(auth.issue_key(server.app.state.store, "team-b")) as b:
+        theirs = b.post("/v1/geometries", json=TRAY_MM).json()["id"]
+    for ref in (theirs, "0b9f3c7e-3c86-4a7b-9d8e-5a1c2e4f6a70", "not-an-id"):
+        problem = assert_problem(a.post("/v1/simulations", json=with_stored_tray(ref)), 422)
+        assert problem["errors"][0]["field"] == "scene.walls[3].geometry.ref", problem
+    assert a.get("/v1/simulations").json()["items"] == []
+
+
+def test_a_geometry_deleted_before_the_run_fails_the_job_with_that_reason(server, a):
+    geometry = a.post("/v1/geometries", json=TRAY_MM).json()
+    job = a.post("/v1/simulations", json=with_stored_tray(geometry["id"])).json()
+    assert a.delete(f"/v1/geometries/{geometry['id']}").status_code == 204
+    done = run_job(server, job["id"])
+    assert done.state == "failed"
+    assert "no longer stored" in str(done.error), done.error
+
+
+def test_a_wall_too_fast_for_the_time_step_is_refused_before_queueing(a):
+    body = tiny_equipment_request()
+    body["scene"]["walls"][3]["motion"] = {"velocity_m_s": [0.0, 90.0, 0.0]}
+    problem = assert_problem(a.post("/v1/simulations", json=body), 422)
+    error = problem["errors"][0]
+    assert error["field"] == "scene.walls[3].motion" and "of the smallest radius a time step" in error["message"]
+    assert a.get("/v1/simulations").json()["items"] == []
+
+
+def test_the_equipment_presets_are_listed(a):
+    for name in ("silo-chute", "paper-mono-a1.1-mesh"):
+        preset = a.get(f"/v1/presets/{name}").json()
+        assert preset["scene"]["kind"] == "equipment", preset
