@@ -27,6 +27,8 @@ from .scene_kinds import AnyScene, scene_json_paths
 
 Output = Literal["runout", "profiles", "fields", "peaks", "particles"]
 DEFAULT_OUTPUTS: tuple[Output, ...] = ("runout", "profiles", "fields", "peaks")
+#: What a bench-test scene kind may list (its default is none)
+KIND_OUTPUTS: tuple[Output, ...] = ("particles",)
 
 
 #: Example bodies of the JSON schema, registered by api_schemas.presets (the seed's four
@@ -95,9 +97,10 @@ class SimulationRequest(RequestModel):
         if self.is_column:
             return []
         problems = [Problem(("outputs", i), "not_for_kind",
-                            f'outputs[{i}] = "{name}": a {self.scene_kind} scene reports its own block and its final '
-                            "state (result.h5); the column's outputs and trajectories are not written for it yet", name)
-                    for i, name in enumerate(self.outputs)]
+                            f'outputs[{i}] = "{name}": a {self.scene_kind} scene reports its own block, its plot and '
+                            "its final state (result.h5); of the column's outputs only \"particles\" (its frames and "
+                            f'ParaView files) is written for it, "{name}" not yet', name)
+                    for i, name in enumerate(self.outputs) if name not in KIND_OUTPUTS]
         if self.run.companion_run:
             problems.append(Problem(("run", "companion_run"), "not_for_kind",
                                     f"a {self.scene_kind} scene runs once so far: remove run.companion_run", True))

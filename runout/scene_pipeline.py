@@ -1,5 +1,7 @@
 """The job driver of a bench-test scene kind (issue 27): request -> engine.scenes run ->
-result.json (api_schemas.result_kinds.KindResult) and result.h5.
+result.json (api_schemas.result_kinds.KindResult), result.h5, the kind's plot and, with
+"particles" in outputs, its frames (in result.h5) and ParaView files
+(runout.writers.kind_files).
 
 runout.pipeline.run_request hands every request whose scene.kind is not the column collapse
 here; the column keeps its own path, bit for bit. A kind's run has one engine run (no
@@ -113,30 +115,50 @@ def protocol_of(request: SimulationRequest) -> Protocol:
 
 def run_kind_request(request: SimulationRequest, out_dir: Path, *, progress: Callable | None = None,
                      should_cancel: Callable[[], bool] | None = None, write_files: bool = True) -> dict:
-    """Run a bench-test scene; write result.json (and result.h5); return the summary."""
+    """Run a bench-test scene; write its files (runout.writers.kind_files.write_kind_files:
+    result.h5, plots, ParaView with "particles", result.json last); return the summary."""
     t_start = time.perf_counter()
     the_plan = plan(request)
     seed = request.run.all_seeds[0]
-    with counting_compilation() as compiled:
-        meter = ProgressMeter(request, [("main", seed, the_plan)], progress, compiled)
+    frames = kind_frames(request, Path(out_dir)) if write_files else None
+    try:
+        with counting_compilation() as compiled:
+            meter = ProgressMeter(request, [("main", seed, the_plan)], progress, compiled)
 
-        def on_chunk(report, phase):
-            meter(report.steps, report.wall_time_s, report.time_s, phase)
+            def on_chunk(report, phase):
+                meter(report.steps, report.wall_time_s, report.time_s, phase)
 
-        outcome = run_scene(scene_for(request.scene, request.run.end_time_s), grains_of(request, the_plan, seed), protocol_of(request), seed,
-                            on_chunk=on_chunk, should_cancel=should_cancel)
-        compile_s = compiled.seconds
-    summary = kind_summary(request, the_plan, outcome, compile_s=compile_s, wall_s=time.perf_counter() - t_start)
-    from api_schemas.result_kinds import KindResult
+            outcome = run_scene(scene_for(request.scene, request.run.end_time_s), grains_of(request, the_plan, seed),
+                                protocol_of(request), seed, on_chunk=on_chunk, should_cancel=should_cancel,
+                                on_sample=frames)
+            compile_s = compiled.seconds
+        summary = kind_summary(request, the_plan, outcome, compile_s=compile_s, wall_s=time.perf_counter() - t_start)
+        from api_schemas.result_kinds import KindResult
 
-    summary = KindResult.model_validate(summary).model_dump(mode="python")
+        summary = KindResult.model_validate(summary).model_dump(mode="python")
+    except BaseException:
+        if frames is not None:
+            frames.discard()  # a failed run leaves no half frames file
+        raise
     if write_files:
         from .writers.kind_files import write_kind_files
 
-        write_kind_files(Path(out_dir), summary, outcome)
+        write_kind_files(Path(out_dir), summary, outcome, frames)
     meter.done(outcome.sim.steps, outcome.sim.stepping_wall_s,
                {"runout": {"stopped_at_s": outcome.sim.time_s}})
     return summary
+
+
+def kind_frames(request: SimulationRequest, out_dir: Path):
+    """The frames' recorder (runout.writers.kind_files.KindFrames) where "particles" is asked
+    for: run.trajectory_interval_s apart (default run.output_interval_s), streamed into the
+    file-to-be result.h5 beside the results; None otherwise (nothing is copied)."""
+    interval = request.trajectory_interval_s()
+    if interval is None:
+        return None
+    from .writers.kind_files import FRAMES_FILE, KindFrames
+
+    return KindFrames(out_dir / FRAMES_FILE, interval, request.run.output_interval_s)
 
 
 def kind_summary(request: SimulationRequest, the_plan, outcome: SceneOutcome, *, compile_s: float, wall_s: float) -> dict:

@@ -82,8 +82,8 @@ def encode_binary(array: np.ndarray) -> str:
 
 def encode_compressed(array: np.ndarray) -> str:
     """VTK's zlib-compressed inline form: base64(UInt64 block header) + base64(blocks)."""
-    data = memoryview(np.ascontiguousarray(array, dtype=array.dtype.newbyteorder("<"))).cast("B")
-    # the blocks are views of the array: no copy before zlib's
+    # flat (an empty (0, 3) array casts too); the blocks are views of the array: no copy before zlib's
+    data = memoryview(np.ascontiguousarray(array, dtype=array.dtype.newbyteorder("<")).reshape(-1)).cast("B")
     blocks = [data[i:i + BLOCK_BYTES] for i in range(0, len(data), BLOCK_BYTES)]
     compressed = [zlib.compress(block, ZLIB_LEVEL) for block in blocks]
     last = len(blocks[-1]) if blocks else 0
@@ -136,8 +136,10 @@ def frame_vtp(
     velocity_m_s: np.ndarray,
     angular_velocity_rad_s: np.ndarray,
     radius_m: np.ndarray,
+    extra: dict[str, np.ndarray] | None = None,
 ) -> bytes:
-    """The PolyData XML of one frame: points, vertex cells and per-particle data."""
+    """The PolyData XML of one frame: points, vertex cells and per-particle data; `extra`:
+    more point arrays, one value a particle (a scene kind's `parked`)."""
     n = len(radius_m)
     ids = np.arange(n, dtype="<i8")
     return _vtk_file("PolyData", "", [
@@ -148,6 +150,7 @@ def frame_vtp(
         _data_array("radius", _f8(radius_m)),
         _data_array("velocity", _f8(velocity_m_s), 3),
         _data_array("angular_velocity", _f8(angular_velocity_rad_s), 3),
+        *(_data_array(name, np.asarray(values)) for name, values in (extra or {}).items()),
         "</PointData>",
         "<Points>",
         _data_array("position", _f8(position_m), 3),
@@ -160,11 +163,19 @@ def frame_vtp(
     ])
 
 
-def collection_pvd(times_s: np.ndarray, file_names: list[str]) -> bytes:
-    """The .pvd collection listing each frame file with its time (s since release)."""
+def collection_pvd(times_s: np.ndarray, file_names: list[str],
+                   blocks: list[tuple[int, str]] | None = None) -> bytes:
+    """The .pvd collection listing each frame file with its time (s since release).
+
+    `blocks`: for each entry its (part, name), where one collection holds several series
+    (a scene kind's particles and walls): ParaView reads the entries of one timestep as one
+    multiblock dataset, a block a part, named by `name`; every timestep must then list
+    every part (a missing one would change the output's type between steps)."""
+    parts = blocks if blocks is not None else [None] * len(file_names)
     entries = [
-        f'<DataSet timestep="{float(t)!r}" group="" part="0" file={quoteattr(name)}/>'
-        for t, name in zip(times_s, file_names, strict=True)
+        f'<DataSet timestep="{float(t)!r}" group="" part="{block[0] if block else 0}"'
+        + (f" name={quoteattr(block[1])}" if block else "") + f" file={quoteattr(name)}/>"
+        for t, name, block in zip(times_s, file_names, parts, strict=True)
     ]
     lines = [
         '<?xml version="1.0"?>',
@@ -287,6 +298,28 @@ def channel_quads(length_m: float, width_m: float, height_m: float,
     return walls, np.array(points, dtype="<f8")
 
 
+def polygons_vtp(points: np.ndarray, corners: int, cell_data: list[str]) -> bytes:
+    """The PolyData XML of polygons of `corners` points each, their points in order
+    (polygon k is points corners k .. corners (k + 1) - 1), with the cell data arrays given
+    (`_data_array` / `_string_array` XML, one value a polygon; `wall_id` the scalars)."""
+    n = len(points) // corners
+    return _vtk_file("PolyData", "", [
+        f'<Piece NumberOfPoints="{corners * n}" NumberOfVerts="0" NumberOfLines="0"'
+        f' NumberOfStrips="0" NumberOfPolys="{n}">',
+        '<CellData Scalars="wall_id">',
+        *cell_data,
+        "</CellData>",
+        "<Points>",
+        _data_array("position", _f8(points).reshape(-1, 3), 3),
+        "</Points>",
+        "<Polys>",
+        _data_array("connectivity", np.arange(corners * n, dtype="<i8")),
+        _data_array("offsets", corners * np.arange(1, n + 1, dtype="<i8")),
+        "</Polys>",
+        "</Piece>",
+    ])
+
+
 def channel_vtp(length_m: float, width_m: float, height_m: float,
                 reservoir_length_m: float | None) -> bytes:
     """The PolyData XML of the channel: a quad a wall (`channel_quads`) with cell data."""
@@ -294,24 +327,25 @@ def channel_vtp(length_m: float, width_m: float, height_m: float,
     n = len(walls)
     is_gate = np.array([w.name == "gate" for w in walls], dtype="u1")
     removed = np.where(is_gate == 1, 0.0, np.nan).astype("<f8")
-    return _vtk_file("PolyData", "", [
-        f'<Piece NumberOfPoints="{4 * n}" NumberOfVerts="0" NumberOfLines="0"'
-        f' NumberOfStrips="0" NumberOfPolys="{n}">',
-        '<CellData Scalars="wall_id">',
+    return polygons_vtp(points, 4, [
         _string_array("wall", [w.name for w in walls]),
         _data_array("wall_id", np.arange(n, dtype="<i8")),
         _data_array("gate", is_gate),
         _data_array("removed_at_s", removed),
-        "</CellData>",
-        "<Points>",
-        _data_array("position", points, 3),
-        "</Points>",
-        "<Polys>",
-        _data_array("connectivity", np.arange(4 * n, dtype="<i8")),
-        _data_array("offsets", 4 * np.arange(1, n + 1, dtype="<i8")),
-        "</Polys>",
-        "</Piece>",
     ])
+
+
+def mesh_walls_vtp(walls: list[tuple[int, str, np.ndarray]]) -> bytes:
+    """The PolyData XML of mesh walls where they stand at one instant (a scene kind's
+    frame): `walls` is (wall_id, name, corners (3T, 3)) a wall, each triangle a cell with
+    its wall's name (`wall`) and id (`wall_id`, the same in every frame, to colour by). No
+    wall (all removed) is an empty PolyData: every frame of the series has its file."""
+    corners = [np.asarray(c, dtype="<f8").reshape(-1, 3) for _, _, c in walls]
+    counts = [len(c) // 3 for c in corners]
+    names = [name for (_, name, _), count in zip(walls, counts) for _ in range(count)]
+    ids = np.repeat(np.array([k for k, _, _ in walls], dtype="<i8"), counts)
+    points = np.concatenate(corners) if corners else np.zeros((0, 3), dtype="<f8")
+    return polygons_vtp(points, 3, [_string_array("wall", names), _data_array("wall_id", ids)])
 
 
 def write_channel(channel: dict, out_dir: str | os.PathLike) -> str:

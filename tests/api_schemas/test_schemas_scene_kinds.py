@@ -70,14 +70,24 @@ def test_a_tube_narrower_than_its_grains_and_a_floor_inside_it_are_refused(error
     assert "above the tube's radius" in errors[("cylinder", "floor_radius_m")]["msg"]
 
 
-def test_column_outputs_are_refused_for_a_kind(error_locs):
+@pytest.mark.parametrize("output", ["runout", "profiles", "fields", "peaks"])
+def test_column_outputs_are_refused_for_a_kind_but_particles(error_locs, output):
     body = tiny_kind_request("cylinder_lift")
-    body["outputs"] = ["particles", "fields"]
+    body["outputs"] = ["particles", output]
     errors = error_locs(SimulationRequest, body)
-    assert ("outputs", 0) in errors and ("outputs", 1) in errors
-    assert "not written for it yet" in errors[("outputs", 1)]["msg"]
+    assert ("outputs", 0) not in errors and ("outputs", 1) in errors
+    assert f'only "particles" (its frames and ParaView files) is written for it, "{output}" not yet' \
+        in errors[("outputs", 1)]["msg"]
     body["outputs"] = []
     assert SimulationRequest.model_validate(body).outputs == []
+
+
+def test_a_kind_stores_its_frames_with_particles_at_the_trajectory_interval():
+    body = tiny_kind_request("rotating_drum")
+    body["outputs"] = ["particles"]
+    assert SimulationRequest.model_validate(body).trajectory_interval_s() == body["run"]["output_interval_s"]
+    body["run"]["trajectory_interval_s"] = 0.05
+    assert SimulationRequest.model_validate(body).trajectory_interval_s() == 0.05
 
 
 def test_a_kind_runs_once(error_locs):
