@@ -69,6 +69,8 @@ class StoredGeometry(RequestModel):
 class BuiltinGeometry(RequestModel):
     """A mesh shipped with runout (in metres), e.g. the silo-chute preset's."""
 
+    cross_field_rules = ("name is one of the shipped meshes",)
+
     type: Literal["builtin"]
     name: str = Field(description="One of the shipped meshes (api_schemas.geometry.BUILTIN_GEOMETRIES).")
 
@@ -85,6 +87,8 @@ class BuiltinGeometry(RequestModel):
 
 class InlineGeometry(RequestModel):
     """A small mesh in the request itself (a larger one: `POST /v1/geometries`)."""
+
+    cross_field_rules = ("every index of triangles names one of vertices", "no triangle repeats a vertex or has no area")
 
     type: Literal["inline"]
     units: Units = Field(description=UNITS_DESCRIPTION)
@@ -106,6 +110,8 @@ class InlineGeometry(RequestModel):
 class RectangleGeometry(RequestModel):
     """A finite flat rectangle: corner, corner + a, corner + a + b, corner + b (two triangles)."""
 
+    cross_field_rules = ("edge_b_m is not parallel to edge_a_m, and neither is zero",)
+
     type: Literal["rectangle"]
     corner_m: Point = _vector("One corner, m.")
     edge_a_m: Point = _vector("The first edge from the corner, m.")
@@ -124,6 +130,8 @@ class RectangleGeometry(RequestModel):
 class BoxGeometry(RequestModel):
     """An axis-aligned box's faces, its top left open by default (a bin, a trough)."""
 
+    cross_field_rules = ("high_m exceeds low_m on every axis",)
+
     type: Literal["box"]
     low_m: Point = _vector("The lowest corner, m.")
     high_m: Point = _vector("The highest corner, m (above low_m on every axis).")
@@ -139,6 +147,8 @@ class BoxGeometry(RequestModel):
 
 class CylinderGeometry(RequestModel):
     """A vertical cylinder's side (open at both ends), meshed with flat faces at its radius."""
+
+    cross_field_rules = ("z1_m is above z0_m",)
 
     type: Literal["cylinder"]
     radius_m: float = L.bounded(VESSEL_SIZE_M, "Radius the faces stand at, m.")
@@ -157,6 +167,8 @@ class CylinderGeometry(RequestModel):
 class ConeGeometry(RequestModel):
     """A vertical cone frustum's side between radius0 at z0 and radius1 at z1 (a hopper)."""
 
+    cross_field_rules = ("z1_m is above z0_m",)
+
     type: Literal["cone"]
     radius0_m: float = L.bounded(VESSEL_SIZE_M, "Radius at z0_m, m.")
     z0_m: float = L.bounded(COORDINATE_M, "Lower end, m.")
@@ -174,6 +186,8 @@ class ConeGeometry(RequestModel):
 
 class DiscGeometry(RequestModel):
     """A horizontal disc, or an annulus with a central hole (a flat silo bottom, a plug)."""
+
+    cross_field_rules = ("hole_m is below radius_m",)
 
     type: Literal["disc"]
     radius_m: float = L.bounded(VESSEL_SIZE_M, "Outer radius, m.")
@@ -200,6 +214,8 @@ GEOMETRY_TYPES = ("stored", "builtin", "inline", "rectangle", "box", "cylinder",
 class WallMotion(RequestModel):
     """Rigid motion after the release: x(t) = c + v s + R(w s)(x0 - c), s the time it has
     been on (from start_s to stop_s)."""
+
+    cross_field_rules = ("each component of velocity_m_s and angular_velocity_rad_s within its range", "stop_s after start_s")
 
     velocity_m_s: Vec3 = Field([0.0, 0.0, 0.0], min_length=3, max_length=3,
                                 description=f"Translation velocity v, m/s; each in {WALL_SPEED_M_S.text()}.")
@@ -264,6 +280,8 @@ class FillRegion(RequestModel):
     a circle) above a floor height; they are stacked loosely upward from it and fall into the
     equipment. The footprint must lie inside the walls that hold the fill."""
 
+    cross_field_rules = ("a box footprint (x_m and y_m) or a circle (centre_xy_m and radius_m), one of them", "each range's high above its low")
+
     floor_m: float = L.bounded(COORDINATE_M, "Height the loose fill starts at, m.")
     x_m: Pair | None = Field(None, description="x range [low, high] of a box footprint, m.")
     y_m: Pair | None = Field(None, description="y range [low, high] of a box footprint, m.")
@@ -301,6 +319,8 @@ class FillRegion(RequestModel):
 class MeasuringPlane(RequestModel):
     """A plane the mass flow is counted through: + along `normal`, - against it (net)."""
 
+    cross_field_rules = ("normal is not zero",)
+
     name: Name
     point_m: Point = _vector("A point of the plane, m (the centre of its disc when radius_m is given).")
     normal: Vec3 = Field(min_length=3, max_length=3, description="The direction counted positive (any length but "
@@ -318,6 +338,8 @@ class MeasuringPlane(RequestModel):
 class MeasuringRegion(RequestModel):
     """A box the velocity and solid fraction are averaged in, cell by cell, over the
     samples from window_s[0] to window_s[1] after the release."""
+
+    cross_field_rules = ("high_m exceeds low_m on every axis", "at most 20000 cells", "window_s is [from, to] with 0 <= from < to")
 
     name: Name
     low_m: Point = _vector("Lowest corner, m.")
@@ -344,6 +366,8 @@ class MeasuringRegion(RequestModel):
 
 class DepositGrid(RequestModel):
     """The deposit's height at the end: the top of the highest grain over each cell."""
+
+    cross_field_rules = ("each range's high above its low",)
 
     x_m: Pair = Field(description="x range [low, high], m.")
     y_m: Pair = Field(description="y range [low, high], m.")

@@ -4,6 +4,8 @@ specs that vary them (sweeps; calibrations can share it).
 A path is resolved against the validated model, not only against its JSON: the field must
 be declared there, be a number (int or float, not bool), and every block on the way must be
 present (`scene.contact.rolling` null means rolling is off: there is no friction to vary).
+The scene is the kind's own model (api_schemas.scene_kinds), so a path names that kind's
+fields: `scene.cylinder.radius_m` of a cylinder_lift, `scene.channel.width_m` of a column.
 `field_range` reads the field's own bounds from its declaration (api_schemas.limits), and
 `with_values` writes values into the request's JSON, which is then validated whole, so the
 cross-field checks (a column that no longer fits, an output interval above the end time)
@@ -61,9 +63,9 @@ def _plain(annotation: Any) -> list[Any]:
 
 
 def field_range(info: FieldInfo) -> Range | None:
-    """The closed or left-open interval of a field's bounds (ge/gt, le), or None if unbounded."""
+    """The interval of a field's bounds (ge/gt, le/lt), or None if unbounded."""
     low = high = None
-    exclusive = False
+    exclusive = high_exclusive = False
     for item in info.metadata:
         if isinstance(item, annotated_types.Ge):
             low = float(item.ge)
@@ -71,10 +73,12 @@ def field_range(info: FieldInfo) -> Range | None:
             low, exclusive = float(item.gt), True
         elif isinstance(item, annotated_types.Le):
             high = float(item.le)
+        elif isinstance(item, annotated_types.Lt):  # e.g. a drum's Froude number, below 1
+            high, high_exclusive = float(item.lt), True
     if low is None and high is None:
         return None
     return Range(-float("inf") if low is None else low, float("inf") if high is None else high,
-                 low_exclusive=exclusive)
+                 low_exclusive=exclusive, high_exclusive=high_exclusive)
 
 
 def resolve_numeric(model: BaseModel, path: str) -> NumericField:

@@ -1,29 +1,41 @@
-"""Sweeps (issue 12, section 1): design charts of one scene over one or two parameters.
+"""Sweeps (issue 12, section 1; every scene kind, issue 27): design charts of one scene over
+one or two parameters.
 
 `SweepRequest` is the body of `POST /v1/sweeps` and of `runout sweep SPEC.json`: a
-simulation request (`scene`), one or two `parameters` (a dotted path of any numeric field
-of that request, e.g. `"scene.contact.rolling.friction"`, or the derived `"aspect_ratio"`,
-with the values to run) and the `seeds` run at every point. Every point (the product of the
-parameters' values) runs once per seed, as an ordinary single-seed simulation.
+simulation request (`scene`, of any scene.kind), one or two `parameters` (a dotted path of
+any numeric field of that request, e.g. `"scene.contact.rolling.friction"` or
+`"scene.hopper.outlet_diameter_m"`, or the derived `"aspect_ratio"`, with the values to run)
+and the `seeds` run at every point. Every point (the product of the parameters' values) runs
+once per seed, as an ordinary single-seed simulation.
 
-`"aspect_ratio"` sets the particle count so that the settled column reaches a = H / L0
-(H the column height at release, L0 the reservoir length): N = (a L0 - 2 r_max) phi W L0 /
-V_mean, with W the channel width, V_mean the PSD's number-mean particle volume, 2 r_max
-the top layer above the bulk, and phi the bulk solid fraction (`packing_fraction`, default
-calibrated per settling.friction in api_schemas.limits.SWEEP_PACKING_FRACTION). Each point
-reports the a its runs reached.
+`"aspect_ratio"` sets the particle count so that the settled column reaches its target a
+(each point reports the a its runs reached); phi is the bulk solid fraction
+(`packing_fraction`, default calibrated per settling.friction in
+api_schemas.limits.SWEEP_PACKING_FRACTION), V_mean the PSD's number-mean particle volume
+and 2 r_max the top layer above the bulk:
 
-`SweepResult` is sweep.json; for an aspect-ratio sweep it has the fit of the normalised
-run-out (L - L0)/L0 = lambda a^alpha with the standard errors of lambda and alpha.
+- the column collapse, a = H / L0 (H the column height at release, L0 the reservoir
+  length): N = (a L0 - 2 r_max) phi W L0 / V_mean, W the channel width;
+- the cylinder lift, a = H0 / R0 (H0 the fill's height in the tube, R0 its radius):
+  N = (a R0 - 2 r_max) phi pi R0^2 / V_mean.
+
+The other kinds have no aspect ratio (a silo's or a drum's fill is no column): a 422.
+
+`SweepResult` is sweep.json. A column's points carry its run-out, peaks and front; for an
+aspect-ratio sweep it has the fit of the normalised run-out (L - L0)/L0 = lambda a^alpha
+with the standard errors of lambda and alpha. A bench-test kind's points (`SweepKindPoint`)
+carry the seed mean and spread of every numeric field of the kind's block (heap, discharge,
+drum) and the block of the point's first seed; a cylinder-lift aspect-ratio sweep fits
+(R_inf - R0)/R0 = lambda a^alpha beside Lube et al. (2004).
 """
 
 from __future__ import annotations
 
 import itertools
 import math
-from typing import Literal
+from typing import Annotated, Any, Literal, Union
 
-from pydantic import Field, ValidationError, model_validator
+from pydantic import ConfigDict, Discriminator, Field, Tag, ValidationError, model_validator
 
 from . import limits as L
 from .base import RequestModel, ResultModel
@@ -31,7 +43,6 @@ from .errors import Problem, raise_problems
 from .metadata import Labels, Notify, top_level_only
 from .paths import PathError, resolve_numeric, with_values
 from .request import SimulationRequest
-from .scene_kinds import column_only
 from .run import SeedValue
 from .scene import Scene
 
@@ -41,6 +52,11 @@ RESERVED_PATHS = {"run.seed": "the seeds are the sweep's own `seeds`",
                   "run.seeds": "the seeds are the sweep's own `seeds`"}
 #: Paths that set the particle count, which "aspect_ratio" sets itself.
 COUNT_PATHS = ("scene.particles.count", "scene.particles.total_mass_kg")
+#: Fields that are one or the other: a swept one replaces the other in the scene.
+ONE_OF = {"run.dt_s": "run.dt_fraction_of_tc", "run.dt_fraction_of_tc": "run.dt_s",
+          "scene.drum.speed_rpm": "scene.drum.froude_number", "scene.drum.froude_number": "scene.drum.speed_rpm"}
+#: The scene kinds "aspect_ratio" has a meaning for (a = H / L0 of the column, H0 / R0 of the lift).
+ASPECT_RATIO_KINDS = ("column_collapse", "cylinder_lift")
 
 
 def count_for_aspect_ratio(scene: Scene, aspect_ratio: float, packing_fraction: float) -> int:
@@ -52,14 +68,31 @@ def count_for_aspect_ratio(scene: Scene, aspect_ratio: float, packing_fraction: 
     return max(1, int(round(volume_m3 / scene.particles.mean_particle_volume_m3())))
 
 
+def count_for_lift_aspect_ratio(scene, aspect_ratio: float, packing_fraction: float) -> int:
+    """Particles that fill a cylinder_lift's tube of radius R0 to H0 = aspect_ratio x R0:
+    (a R0 - 2 r_max) phi pi R0^2 / V_mean, at least 1 (see the module docstring)."""
+    r0 = scene.cylinder.radius_m
+    bulk_height_m = aspect_ratio * r0 - 2.0 * scene.particles.psd.max_radius_m
+    volume_m3 = bulk_height_m * packing_fraction * math.pi * r0 * r0
+    return max(1, int(round(volume_m3 / scene.particles.mean_particle_volume_m3())))
+
+
+def count_for(scene, aspect_ratio: float, packing_fraction: float) -> int:
+    """The particle count "aspect_ratio" sets for this scene's kind (ASPECT_RATIO_KINDS)."""
+    if getattr(scene, "kind", None) == "cylinder_lift":
+        return count_for_lift_aspect_ratio(scene, aspect_ratio, packing_fraction)
+    return count_for_aspect_ratio(scene, aspect_ratio, packing_fraction)
+
+
 class SweepParameter(RequestModel):
     """One axis of the sweep: a numeric field of `scene` (or "aspect_ratio") and its values."""
 
     path: str = Field(min_length=1, max_length=200, description=(
         'Dotted path of a numeric field of `scene` (a simulation request), e.g. '
-        '"scene.contact.rolling.friction" or "run.end_time_s"; every block on the way must be '
-        'present in the scene. Or "aspect_ratio": the particle count is set so that the settled '
-        "column reaches a = H / reservoir length."))
+        '"scene.contact.rolling.friction", "run.end_time_s" or "scene.hopper.outlet_diameter_m" (the '
+        "fields of the scene's own kind); every block on the way must be present in the scene. Or "
+        '"aspect_ratio": the particle count is set so that the settled column reaches a = H / reservoir '
+        "length (column_collapse) or a = H0 / tube radius (cylinder_lift); the other kinds have none."))
     values: list[float] = Field(
         min_length=int(L.SWEEP_VALUES.low), max_length=int(L.SWEEP_VALUES.high),
         description="The values run, distinct, each in the field's own allowed range (an integer "
@@ -70,8 +103,9 @@ class SweepRequest(RequestModel):
     """Body of `POST /v1/sweeps` and of `runout sweep SPEC.json`."""
 
     cross_field_rules = (
-        "parameters have distinct paths; each path names a numeric field of scene (present in it) "
-        'or is "aspect_ratio"; run.seed and run.seeds cannot be swept',
+        "parameters have distinct paths; each path names a numeric field of scene (present in it, of its "
+        'own scene.kind) or is "aspect_ratio" (column_collapse and cylinder_lift only); run.seed and '
+        "run.seeds cannot be swept",
         "each parameter's values are distinct and within that field's own allowed range",
         '"aspect_ratio" is not swept together with scene.particles.count or total_mass_kg; '
         'packing_fraction only with "aspect_ratio"',
@@ -100,9 +134,6 @@ class SweepRequest(RequestModel):
 
     @model_validator(mode="after")
     def _sweep_consistent(self) -> SweepRequest:
-        problems = column_only(self.scene, ("scene",), "sweep")
-        if problems:
-            raise_problems("SweepRequest", problems)
         problems = self._seed_problems()
         paths = [p.path for p in self.parameters]
         for i, parameter in enumerate(self.parameters):
@@ -148,6 +179,13 @@ class SweepRequest(RequestModel):
                             f"parameters[{i}].values[{j}] = {v:g} is listed twice", v)
                     for j, v in enumerate(parameter.values) if v in parameter.values[:j]]
         if path == ASPECT_RATIO:
+            kind = self.scene.scene_kind
+            if kind not in ASPECT_RATIO_KINDS:
+                return problems + [Problem(at + ("path",), "not_for_kind",
+                                           f'parameters[{i}].path "aspect_ratio" means nothing for scene.kind = '
+                                           f"{kind!r}: it is H / L0 of a column_collapse or H0 / R0 of a "
+                                           "cylinder_lift; sweep scene.particles.count (or a field of the "
+                                           "kind's own geometry) instead", path)]
             clash = [p for p in paths if p in COUNT_PATHS]
             if clash:
                 problems.append(Problem(at + ("path",), "mutually_exclusive",
@@ -223,12 +261,16 @@ class SweepRequest(RequestModel):
         fields = {path: value for path, value in values.items() if path != ASPECT_RATIO}
         integers = frozenset(p for p in fields if _integer(self.scene, p))
         body = with_values(self.scene.as_json(), fields, integers)
-        for path, other in (("run.dt_s", "dt_fraction_of_tc"), ("run.dt_fraction_of_tc", "dt_s")):
-            if path in fields:  # the time step is one or the other: the swept one replaces the scene's
-                body["run"].pop(other, None)
+        for path in fields:  # one or the other (the time step, a drum's speed): the swept one replaces the scene's
+            if path in ONE_OF:
+                *parents, last = ONE_OF[path].split(".")
+                node = body
+                for part in parents:
+                    node = node.get(part) or {}
+                node.pop(last, None)
         if ASPECT_RATIO in values:
             scene = SimulationRequest.model_validate(body).scene
-            count = count_for_aspect_ratio(scene, values[ASPECT_RATIO], self.resolved_packing_fraction())
+            count = count_for(scene, values[ASPECT_RATIO], self.resolved_packing_fraction())
             particles = body["scene"]["particles"]
             particles.pop("total_mass_kg", None)
             particles["count"] = count
@@ -293,8 +335,64 @@ class SweepPoint(ResultModel):
     cost: SweepCost
 
 
+def _point_kind(value: Any) -> str:
+    """The points' tag: a bench-test kind's point has `observables`, the column's has not."""
+    has = "observables" in value if isinstance(value, dict) else isinstance(value, SweepKindPoint)
+    return "kind" if has else "column"
+
+
+class SweepObservable(ResultModel):
+    """One numeric field of the kind's block at a point, over the point's seeds."""
+
+    mean: float | None = Field(description="Mean over the seeds; null when a seed's run has no value (a "
+                               "heap with too few sectors for an angle, a silo whose flow could not be fitted).")
+    seed_spread: float | None = _spread_field("in the field's unit")
+    by_seed: list[float | None] = Field(description="Each seed's value, in the order of `seeds`.")
+
+
+class SweepKindPoint(ResultModel):
+    """One point of a bench-test kind's sweep (cylinder_lift, hopper_discharge, rotating_drum):
+    its values, the seed mean and spread of every numeric field of the kind's block, and the
+    block of its first seed's run, under the block's own name (`heap`, `discharge`, `drum`:
+    as in that run's result.json)."""
+
+    model_config = ConfigDict(extra="allow")  # the block of a kind added later, under its own name
+
+    index: int = Field(ge=0, description="Position in the product of the parameters' values "
+                       "(the first parameter varies slowest).")
+    values: dict[str, float] = Field(description="Path -> value of this point (aspect_ratio: the target).")
+    seeds: list[int]
+    particle_count: int = Field(ge=1, description="Particles of the point's runs (fill.particle_count; set by "
+                                "aspect_ratio when swept).")
+    observables: dict[str, SweepObservable] = Field(description=(
+        "Every numeric field of the kind's block (e.g. angle_of_repose_deg, mass_flow_kg_s, "
+        "dynamic_angle_deg, torque_n_m), by name; a cylinder_lift's also has normalised_runout, "
+        "(R_inf - R0) / R0 with R_inf its runout_radius_m and R0 the tube's radius."))
+    stopped_at_s: float | None = Field(None, ge=0.0, description="When the runs ended, mean over the seeds, s.")
+    particles_lost: int = Field(0, ge=0, description="Grains lost over the point's runs, all seeds together.")
+    lube_normalised_runout: float | None = Field(
+        None, description="cylinder_lift only: Lube et al. (2004)'s axisymmetric law at the measured a "
+        "(1.24 a below 1.7, 1.6 a^(1/2) above), for comparison.")
+    heap: dict[str, Any] | None = Field(None, description="cylinder_lift: the first seed's heap block.")
+    discharge: dict[str, Any] | None = Field(None, description="hopper_discharge: the first seed's discharge block.")
+    drum: dict[str, Any] | None = Field(None, description="rotating_drum: the first seed's drum block.")
+    cost: SweepCost
+
+    @model_validator(mode="after")
+    def _extras_are_blocks(self) -> SweepKindPoint:
+        for key, value in (self.model_extra or {}).items():
+            if not isinstance(value, dict):
+                raise ValueError(f"{key!r} is no field of a sweep point (only a kind's block may be added)")
+        return self
+
+
+AnySweepPoint = Annotated[Union[Annotated[SweepPoint, Tag("column")], Annotated[SweepKindPoint, Tag("kind")]],
+                          Discriminator(_point_kind)]
+
+
 class SweepFit(ResultModel):
-    """(L - L0)/L0 = lambda a^alpha fitted to the points' seed means against their measured a."""
+    """(L - L0)/L0 = lambda a^alpha (the column) or (R_inf - R0)/R0 = lambda a^alpha (the
+    cylinder lift) fitted to the points' seed means against their measured a."""
 
     model: str = Field(description="The fitted law.")
     at: dict[str, float] = Field(default_factory=dict, description="The other parameter's value in a "
@@ -315,17 +413,27 @@ class SweepFit(ResultModel):
 
 
 class SweepResult(ResultModel):
-    """sweep.json: the points, the fit (aspect-ratio sweeps), the charts and warnings."""
+    """sweep.json: the points, the fit (aspect-ratio sweeps), the charts and warnings. A
+    column sweep's has no scene_kind, block or headline (as before bench-test kinds could be
+    swept); a kind's has all three, and its points are SweepKindPoint."""
 
     schema_version: Literal[1] = 1
+    scene_kind: str | None = Field(None, description="The scene's kind (cylinder_lift, hopper_discharge, "
+                                   "rotating_drum, ...); absent for the column collapse.")
+    block: str | None = Field(None, description="The kind's block its points carry (heap, discharge, drum); "
+                              "absent for the column collapse.")
+    headline: str | None = Field(None, description="The kind's observable charted against the parameter "
+                                 "(plots/<headline>.png): angle_of_repose_deg, mass_flow_kg_s, dynamic_angle_deg; "
+                                 "absent for the column collapse.")
     parameters: list[SweepAxis]
     seeds: list[int]
     packing_fraction: float | None = Field(None, description="The phi an aspect-ratio sweep set its counts with.")
-    points: list[SweepPoint] = Field(min_length=1)
+    points: list[AnySweepPoint] = Field(min_length=1)
     fit: SweepFit | None = Field(None, description="An aspect-ratio sweep of one parameter: the fit; "
                                  "null otherwise or with fewer than two points.")
     fits: list[SweepFit] = Field(default_factory=list, description="Every fit (one per value of the other "
                                  "parameter in a two-parameter aspect-ratio sweep).")
-    reference: str | None = Field(None, description="The experimental law the fit is drawn against.")
+    reference: str | None = Field(None, description="The experimental law the fit is drawn against "
+                                  "(Lajeunesse et al. 2005 for the column, Lube et al. 2004 for the lift).")
     plots: list[str] = Field(default_factory=list, description='File names, e.g. "runout_m.png".')
     warnings: list[str] = Field(default_factory=list)

@@ -268,11 +268,17 @@ def cmd_sweep(args) -> int:
         return EXIT_OK
     for p in result["points"]:
         values = "  ".join(f"{k}={v:g}" for k, v in p["values"].items())
+        if "observables" in p:  # a bench-test kind (issue 27): its headline observable
+            shown = (p["observables"].get(result.get("headline")) or {}) if result.get("headline") else {}
+            print(f"{values}  N={p['particle_count']}" + ("" if shown.get("mean") is None else
+                  f"  {result['headline']}={shown['mean']:.4g}"
+                  + ("" if shown["seed_spread"] is None else f" ± {shown['seed_spread']:.2g}")))
+            continue
         spread = p["runout_seed_spread_m"]
         print(f"{values}  N={p['particle_count']}  a={p['aspect_ratio']:.3f}  L={p['runout_m']:.4f} m"
               + ("" if spread is None else f" ± {spread:.4f}"))
     for fit in result["fits"]:
-        print(f"fit (L - L0)/L0 = {fit['lambda']:.3g} a^{fit['alpha']:.3g}"
+        print(f"fit {fit['model'].split(' = ')[0]} = {fit['lambda']:.3g} a^{fit['alpha']:.3g}"
               + ("" if fit["lambda_standard_error"] is None else
                  f"  (se {fit['lambda_standard_error']:.2g}, {fit['alpha_standard_error']:.2g})"))
     print(f"wrote {out / 'sweep.json'}, sweep.h5 and plots/")

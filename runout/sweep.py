@@ -2,7 +2,8 @@
 
 `point_requests` turns a SweepRequest into one ordinary single-seed SimulationRequest per
 (point, seed), measuring run-out and peaks only (`runout.study.measurement_body`, as a
-study's levels do); `assemble_sweep` turns their result summaries into sweep.json: per
+study's levels do; a bench-test kind's runs keep outputs [], its block is all they
+report); `assemble_sweep` turns their result summaries into sweep.json: per
 point the seed means of the measured column height and aspect ratio, run-out L, the
 normalised run-out (L - L0)/L0, the front and the peaks, each with its seed spread (sample
 standard deviation), and the cost. For an aspect-ratio sweep it fits
@@ -12,6 +13,14 @@ standard deviation), and the cost. For an aspect-ratio sweep it fits
 to the points' seed means against their measured a (`fit_power_law`, scipy's curve_fit,
 weighted by the seed standard errors) and sets it beside the channel experiments of
 Lajeunesse et al. (2005): 1.2 a for a < 2.3, 1.9 a^(2/3) above (`lajeunesse_2005`).
+
+A bench-test kind (issue 27: cylinder_lift, hopper_discharge, rotating_drum) has its own
+observables: per point the seed mean, seed spread and per-seed values of every numeric
+field of the kind's block (the heap's angle_of_repose_deg, the discharge's mass_flow_kg_s,
+the drum's dynamic_angle_deg, ...), the first seed's whole block, the particle count and the
+cost (`_kind_point_row`); `headline` names the observable its chart shows (HEADLINES). A
+cylinder-lift aspect-ratio sweep fits (R_inf - R0)/R0 = lambda a^alpha the same way, beside
+Lube et al. (2004)'s axisymmetric law (engine.verification.correlations.lube_runout_ratio).
 
 Both are pure (no engine, no files): the service fans the point requests out as child
 jobs and assembles the same sweep.json from their summaries (worker.jobdriver);
@@ -32,8 +41,8 @@ from runout.study import _finite as finite
 from runout.study import _spread as seed_spread
 from runout.study import measurement_body
 
-__all__ = ["SWEEP_JSON", "SWEEP_H5", "OBSERVABLES", "point_requests", "assemble_sweep", "fit_power_law",
-           "lajeunesse_2005", "LAJEUNESSE_2005"]
+__all__ = ["SWEEP_JSON", "SWEEP_H5", "OBSERVABLES", "HEADLINES", "point_requests", "assemble_sweep",
+           "fit_power_law", "lajeunesse_2005", "LAJEUNESSE_2005", "LUBE_2004", "UNIT_SUFFIXES", "unit_of"]
 
 SWEEP_JSON = "sweep.json"
 SWEEP_H5 = "sweep.h5"
@@ -42,6 +51,18 @@ ASPECT_RATIO_TOLERANCE = 0.05
 LAJEUNESSE_2005 = ("Lajeunesse, Monnier & Homsy (2005), Phys. Fluids 17, 103302, channel experiments: "
                    "(L - L0)/L0 = 1.2 a for a < 2.3, 1.9 a^(2/3) above")
 FIT_MODEL = "(L - L0)/L0 = lambda a^alpha"
+LUBE_2004 = ("Lube, Huppert, Sparks & Hallworth (2004), J. Fluid Mech. 508, 175, axisymmetric collapses: "
+             "(R_inf - R0)/R0 = 1.24 a for a < 1.7, 1.6 a^(1/2) above")
+LIFT_FIT_MODEL = "(R_inf - R0)/R0 = lambda a^alpha"
+#: The observable a kind's sweep charts (plots/<name>.png); a kind not here charts its block's
+#: first numeric field.
+HEADLINES = {"cylinder_lift": "angle_of_repose_deg", "hopper_discharge": "mass_flow_kg_s",
+             "rotating_drum": "dynamic_angle_deg"}
+#: A cylinder lift's derived observable: (R_inf - R0) / R0 of each run.
+NORMALISED_RUNOUT = "normalised_runout"
+# a block field's unit by the end of its name (the first that matches); none: dimensionless
+UNIT_SUFFIXES = (("_kg_m3", "kg/m^3"), ("_kg_s", "kg/s"), ("_n_m", "N m"), ("_m_s2", "m/s^2"), ("_m_s", "m/s"),
+                  ("_deg", "deg"), ("_rpm", "rpm"), ("_kg", "kg"), ("_m", "m"), ("_s", "s"))
 
 # point column -> (spread column, unit, how to read it from one run's result.json)
 OBSERVABLES = {
@@ -56,11 +77,25 @@ OBSERVABLES = {
 }
 
 
+def unit_of(name: str) -> str:
+    """The unit of a block field by its name's suffix (`mass_flow_kg_s`: kg/s); "" if none."""
+    return next((unit for suffix, unit in UNIT_SUFFIXES if name.endswith(suffix)), "")
+
+
+def kind_body(body: dict) -> dict:
+    """A bench-test kind's request JSON as one point run: outputs [] (its block is all it
+    reports), one seed, no companion run (as `measurement_body` does for the column)."""
+    body = {**body, "outputs": []}
+    body["run"] = {k: v for k, v in body["run"].items() if k not in ("companion_run", "trajectory_interval_s", "seeds")}
+    return body
+
+
 def point_requests(sweep: SweepRequest) -> list[tuple[int, int, SimulationRequest]]:
     """(point index, seed, request) for every point and seed, points in order, seeds within."""
     out = []
+    as_run = measurement_body if sweep.scene.is_column else kind_body
     for index, values in enumerate(sweep.points()):
-        body = measurement_body(sweep.point_request(values).as_json())
+        body = as_run(sweep.point_request(values).as_json())
         for seed in sweep.sweep_seeds():
             out.append((index, seed, SimulationRequest.model_validate({**body, "run": {**body["run"], "seed": seed}})))
     return out
@@ -155,15 +190,25 @@ def _point_row(index: int, values: dict, seeds: list[int], by_seed: dict[int, di
     stops = [finite((s.get("runout") or {}).get("stopped_at_s")) for s in summaries]
     row["stopped_at_s"] = None if None in stops else float(np.mean(stops))
     row["lajeunesse_normalised_runout"] = lajeunesse_2005(row["aspect_ratio"])
-    row["cost"] = {"runs": len(summaries),
-                   "wall_time_s": max(0.0, sum(s["cost"]["wall_time_s"] - (s["cost"].get("compile_time_s") or 0.0)
-                                               for s in summaries)),
-                   "particle_steps": int(sum(s["cost"]["particle_steps"] for s in summaries))}
+    row["cost"] = _cost(summaries)
     return row
 
 
-def _fits(sweep: SweepRequest, rows: list[dict]) -> tuple[list[dict], list[str]]:
-    """One fit per line of constant other parameter (one line in a 1-D sweep)."""
+def _column_measured(row: dict) -> tuple[float | None, float | None, float | None]:
+    """(measured a, normalised run-out, its seed spread) of a column's point."""
+    return row["aspect_ratio"], row["normalised_runout"], row["normalised_runout_seed_spread"]
+
+
+def _lift_measured(row: dict) -> tuple[float | None, float | None, float | None]:
+    """(measured a = H0 / R0, (R_inf - R0) / R0, its seed spread) of a cylinder lift's point."""
+    a, y = row["observables"].get("aspect_ratio") or {}, row["observables"].get(NORMALISED_RUNOUT) or {}
+    return a.get("mean"), y.get("mean"), y.get("seed_spread")
+
+
+def _fits(sweep: SweepRequest, rows: list[dict], measured=_column_measured,
+          model: str = FIT_MODEL) -> tuple[list[dict], list[str]]:
+    """One fit per line of constant other parameter (one line in a 1-D sweep); `measured`
+    reads a point's (a, y, seed spread of y)."""
     if not sweep.aspect_ratio_swept:
         return [], []
     others = [p.path for p in sweep.parameters if p.path != ASPECT_RATIO]
@@ -174,34 +219,122 @@ def _fits(sweep: SweepRequest, rows: list[dict]) -> tuple[list[dict], list[str]]
     for key, line in lines.items():
         at = dict(zip(others, key))
         label = f" at {', '.join(f'{k} = {v:g}' for k, v in at.items())}" if at else ""
+        unmeasured = [r["index"] for r in line if None in measured(r)[:2]]
+        if unmeasured:
+            warnings.append(f"points {unmeasured}{label}: no measured a or run-out; left out of the fit")
+            line = [r for r in line if r["index"] not in unmeasured]
         if len(line) < 2:
             warnings.append(f"no fit{label}: one point (a fit of lambda and alpha needs two, three for errors)")
             continue
-        spreads = [r["normalised_runout_seed_spread"] for r in line]
+        spreads = [measured(r)[2] for r in line]
         sigma = None
         if all(s is not None and s > 0 for s in spreads):
             sigma = [s / math.sqrt(len(r["seeds"])) for s, r in zip(spreads, line)]
         try:
-            fit = fit_power_law([r["aspect_ratio"] for r in line], [r["normalised_runout"] for r in line], sigma)
+            fit = fit_power_law([measured(r)[0] for r in line], [measured(r)[1] for r in line], sigma)
         except (RuntimeError, ValueError) as exc:  # curve_fit found no minimum
             warnings.append(f"no fit{label}: {exc}")
             continue
-        fits.append({**fit, "at": at})
+        fits.append({**fit, "model": model, "at": at})
         if fit["lambda_standard_error"] is None:
             warnings.append(f"fit{label}: two points give lambda and alpha exactly, without standard errors; "
                             "add a third aspect ratio")
     return fits, warnings
 
 
-def _aspect_warnings(rows: list[dict]) -> list[str]:
+def _aspect_warnings(rows: list[dict], measured=_column_measured) -> list[str]:
     out = []
     for row in rows:
         target = row["values"].get(ASPECT_RATIO)
-        if target is not None and abs(row["aspect_ratio"] - target) > ASPECT_RATIO_TOLERANCE * target:
-            out.append(f"point {row['index']}: the settled column reached a = {row['aspect_ratio']:.3g} for a "
+        a = measured(row)[0]
+        if target is not None and a is not None and abs(a - target) > ASPECT_RATIO_TOLERANCE * target:
+            out.append(f"point {row['index']}: the settled column reached a = {a:.3g} for a "
                        f"target of {target:g} ({row['particle_count']} particles); the fit uses the measured a. "
                        "Set packing_fraction to the column's measured solid fraction to come closer")
     return out
+
+
+# --- a bench-test kind's table (issue 27) -------------------------------------------
+
+
+def _block_name(kind: str) -> str:
+    from runout.scene_pipeline import BLOCK_NAMES  # the key of the kind's block in its result.json
+
+    return BLOCK_NAMES.get(kind, kind)
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _block_fields(block: str, headline: str | None, grouped: list[dict[int, dict]]) -> list[str]:
+    """The numeric scalar fields of the block in any run of the sweep, in the block's order;
+    the headline always (when the block has it), null as it may be."""
+    names: list[str] = []
+    for by_seed in grouped:
+        for summary in by_seed.values():
+            for key, value in (summary.get(block) or {}).items():
+                if key not in names and (_is_number(value) or key == headline):
+                    names.append(key)
+    return names
+
+
+def _observable(per_seed: list[float | None]) -> dict:
+    """Mean and seed spread (null when a seed has no value) and the per-seed values."""
+    missing = None in per_seed
+    return {"mean": None if missing else float(np.mean(per_seed)),
+            "seed_spread": None if missing else seed_spread(per_seed), "by_seed": list(per_seed)}
+
+
+def _cost(summaries: list[dict]) -> dict:
+    return {"runs": len(summaries),
+            "wall_time_s": max(0.0, sum(s["cost"]["wall_time_s"] - (s["cost"].get("compile_time_s") or 0.0)
+                                        for s in summaries)),
+            "particle_steps": int(sum(s["cost"]["particle_steps"] for s in summaries))}
+
+
+def _kind_point_row(index: int, values: dict, seeds: list[int], by_seed: dict[int, dict], block: str,
+                    fields: list[str], lift: bool) -> dict:
+    summaries = [by_seed[s] for s in seeds]
+    blocks = [s.get(block) or {} for s in summaries]
+    observables = {name: _observable([finite(b.get(name)) if _is_number(b.get(name)) else None for b in blocks])
+                   for name in fields}
+    row: dict = {"index": index, "values": dict(values), "seeds": list(seeds),
+                 "particle_count": int(summaries[0]["fill"]["particle_count"]), "observables": observables}
+    if lift:  # (R_inf - R0) / R0 of each run, and Lube et al. (2004) at the measured a
+        from engine.verification.correlations import lube_runout_ratio
+
+        observables[NORMALISED_RUNOUT] = _observable([
+            (b["runout_radius_m"] - b["cylinder_radius_m"]) / b["cylinder_radius_m"] for b in blocks])
+        a = observables.get("aspect_ratio", {}).get("mean")
+        row["lube_normalised_runout"] = float(lube_runout_ratio(a)) if a is not None and a > 0 else None
+    stops = [finite((s.get("numerics") or {}).get("stopped_at_s")) for s in summaries]
+    row["stopped_at_s"] = None if None in stops else float(np.mean(stops))
+    row["particles_lost"] = int(sum(s.get("particles_lost") or 0 for s in summaries))
+    row[block] = blocks[0]
+    row["cost"] = _cost(summaries)
+    return row
+
+
+def _assemble_kind(sweep: SweepRequest, grouped: list[dict[int, dict]]) -> dict:
+    """sweep.json of a bench-test kind: its block's observables per point (see the module docstring)."""
+    kind = sweep.scene.scene_kind
+    block = _block_name(kind)
+    seeds = sweep.sweep_seeds()
+    lift = kind == "cylinder_lift"
+    fields = _block_fields(block, HEADLINES.get(kind), grouped)
+    rows = [_kind_point_row(i, values, seeds, grouped[i], block, fields, lift)
+            for i, values in enumerate(sweep.points())]
+    headline = HEADLINES.get(kind) if HEADLINES.get(kind) in fields else (fields[0] if fields else None)
+    fits, fit_warnings = _fits(sweep, rows, _lift_measured, LIFT_FIT_MODEL) if lift else ([], [])
+    warnings = (_aspect_warnings(rows, _lift_measured) if lift else []) + fit_warnings
+    warnings += [f"point {i}, seed {seed}: {w}" for i, by_seed in enumerate(grouped)
+                 for seed, summary in by_seed.items() for w in summary.get("warnings", [])]
+    return {"schema_version": 1, "scene_kind": kind, "block": block, "headline": headline,
+            "parameters": [{"path": p.path, "values": list(p.values)} for p in sweep.parameters],
+            "seeds": seeds, "packing_fraction": sweep.resolved_packing_fraction(), "points": rows,
+            "fit": fits[0] if len(fits) == 1 and len(sweep.parameters) == 1 else None, "fits": fits,
+            "reference": LUBE_2004 if sweep.aspect_ratio_swept else None, "plots": [], "warnings": warnings}
 
 
 def assemble_sweep(sweep: SweepRequest, runs: Sequence[tuple[int, int, dict]]) -> dict:
@@ -209,9 +342,15 @@ def assemble_sweep(sweep: SweepRequest, runs: Sequence[tuple[int, int, dict]]) -
 
     `runs` holds (point index, seed, result.json tree) for every entry of
     `point_requests(sweep)`, in any order. Returns the SweepResult tree (validated) with
-    `plots` empty: the writer that draws them names them.
+    `plots` empty: the writer that draws them names them. A bench-test kind's runs are its
+    result.json (api_schemas.result_kinds.KindResult): its points carry its block. The
+    keys the column's sweep.json has never had (scene_kind, block, headline) stay out of
+    it (exclude_unset), so it reads as it always has.
     """
     grouped = _group(sweep, runs)
+    if not sweep.scene.is_column:
+        result = _assemble_kind(sweep, grouped)
+        return SweepResult.model_validate(result).model_dump(mode="json", by_alias=True, exclude_unset=True)
     seeds = sweep.sweep_seeds()
     reservoir_m = sweep.scene.scene.channel.reservoir_length_m
     rows = [_point_row(i, values, seeds, grouped[i], reservoir_m) for i, values in enumerate(sweep.points())]
@@ -225,4 +364,4 @@ def assemble_sweep(sweep: SweepRequest, runs: Sequence[tuple[int, int, dict]]) -
               "fit": fits[0] if len(fits) == 1 and len(sweep.parameters) == 1 else None, "fits": fits,
               "reference": LAJEUNESSE_2005 if sweep.aspect_ratio_swept else None, "plots": [],
               "warnings": warnings}
-    return SweepResult.model_validate(result).model_dump(mode="json", by_alias=True)
+    return SweepResult.model_validate(result).model_dump(mode="json", by_alias=True, exclude_unset=True)

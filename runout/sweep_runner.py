@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from api_schemas.sweep import SweepRequest
-from runout.sweep import OBSERVABLES, SWEEP_H5, SWEEP_JSON, assemble_sweep, point_requests
+from runout.sweep import OBSERVABLES, SWEEP_H5, SWEEP_JSON, assemble_sweep, point_requests, unit_of
 from runout.writers.atomic import atomic_path
 from runout.writers.jsonable import dumps_json
 
@@ -24,11 +24,16 @@ def write_sweep_h5(path: str | Path, result: dict) -> Path:
     """sweep.h5: `/points/<column>` one dataset per point column (NaN for null) with a
     `units` attribute, `/points/values/<i>` the i-th parameter's value at each point (its
     path in the attribute `path`), `/points/runout_by_seed_m (points, seeds)`, and the
-    whole sweep as JSON in the root attribute `sweep`."""
+    whole sweep as JSON in the root attribute `sweep`. A bench-test kind's (its
+    `scene_kind` set): `/points/<name>`, `/points/<name>_seed_spread` and
+    `/points/<name>_by_seed (points, seeds)` for each of its observables instead of the
+    column's, beside particle_count, stopped_at_s, particles_lost, values and seeds."""
     import h5py
 
     from runout.writers.h5md import DIMENSIONLESS
 
+    if result.get("scene_kind") is not None:
+        return _write_kind_h5(path, result)
     rows = result["points"]
     units = {"particle_count": DIMENSIONLESS, "normalised_runout": DIMENSIONLESS,
              "normalised_runout_seed_spread": DIMENSIONLESS, "stopped_at_s": "s",
@@ -49,6 +54,43 @@ def write_sweep_h5(path: str | Path, result: dict) -> Path:
         group.create_dataset("seeds", data=np.array(result["seeds"], dtype=np.int64)).attrs["units"] = DIMENSIONLESS
         by_seed = group.create_dataset("runout_by_seed_m", data=np.array([row["runout_by_seed_m"] for row in rows]))
         by_seed.attrs["units"] = "m"
+    return Path(path)
+
+
+def _write_kind_h5(path: str | Path, result: dict) -> Path:
+    import h5py
+
+    from runout.writers.h5md import DIMENSIONLESS
+
+    rows = result["points"]
+
+    def column(values, dtype=np.float64):
+        return np.array([np.nan if v is None else v for v in values], dtype=dtype)
+
+    with atomic_path(path) as temp, h5py.File(temp, "w") as root:
+        root.attrs["sweep"] = dumps_json(result)
+        group = root.create_group("points")
+        for name, data, unit in (
+                ("particle_count", column([r["particle_count"] for r in rows], np.int64), DIMENSIONLESS),
+                ("stopped_at_s", column([r.get("stopped_at_s") for r in rows]), "s"),
+                ("particles_lost", column([r.get("particles_lost", 0) for r in rows], np.int64), DIMENSIONLESS)):
+            group.create_dataset(name, data=data).attrs["units"] = unit
+        if any("lube_normalised_runout" in r for r in rows):
+            group.create_dataset("lube_normalised_runout", data=column(
+                [r.get("lube_normalised_runout") for r in rows])).attrs["units"] = DIMENSIONLESS
+        for name in rows[0]["observables"]:
+            unit = unit_of(name) or DIMENSIONLESS
+            values = [r["observables"][name] for r in rows]
+            group.create_dataset(name, data=column([v["mean"] for v in values])).attrs["units"] = unit
+            group.create_dataset(f"{name}_seed_spread",
+                                 data=column([v["seed_spread"] for v in values])).attrs["units"] = unit
+            by_seed = np.array([[np.nan if x is None else x for x in v["by_seed"]] for v in values], dtype=np.float64)
+            group.create_dataset(f"{name}_by_seed", data=by_seed).attrs["units"] = unit
+        axes = group.create_group("values")
+        for i, axis in enumerate(result["parameters"]):
+            ds = axes.create_dataset(str(i), data=np.array([row["values"][axis["path"]] for row in rows]))
+            ds.attrs["path"] = axis["path"]
+        group.create_dataset("seeds", data=np.array(result["seeds"], dtype=np.int64)).attrs["units"] = DIMENSIONLESS
     return Path(path)
 
 

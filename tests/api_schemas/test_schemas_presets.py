@@ -16,7 +16,7 @@ VARIANTS = ["paper-mono-a1.1-restitution"]
 #: Presets of the seed's column under another law (issue 26): no paper values of their own.
 OTHER_LAWS = ["paper-mono-a1.1-hertz"]
 #: The bench-test scene kinds' presets (issue 27), after the columns.
-BENCH = ["heap-lift-a1", "hopper-flat", "drum-rolling"]
+BENCH = ["heap-lift-a1", "hopper-flat", "drum-rolling", "silo-chute", "paper-mono-a1.1-mesh"]
 
 
 def test_names_in_the_seed_order():

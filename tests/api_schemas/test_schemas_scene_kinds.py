@@ -97,17 +97,15 @@ def test_a_kind_runs_once(error_locs):
     assert ("run", "seeds") in errors and ("run", "companion_run") in errors
 
 
-@pytest.mark.parametrize("wrap, where", [(lambda b: b, ("scene", "kind")),
-                                         (lambda b: {"scene": b, "parameters": [
-                                             {"path": "scene.contact.tangential.friction", "values": [0.3, 0.5]}]},
-                                          ("scene", "scene", "kind"))])
-def test_studies_and_sweeps_run_the_column_only_so_far(wrap, where, error_locs):
+def test_studies_run_the_column_only_so_far_and_sweeps_every_kind(error_locs):
     from api_schemas.study import StudyRequest
     from api_schemas.sweep import SweepRequest
 
-    model = StudyRequest if where == ("scene", "kind") else SweepRequest
-    errors = error_locs(model, wrap(tiny_kind_request("hopper_discharge")))
-    assert where in errors and "runs the column collapse so far" in errors[where]["msg"]
+    errors = error_locs(StudyRequest, tiny_kind_request("hopper_discharge"))
+    assert ("scene", "kind") in errors and "runs the column collapse so far" in errors[("scene", "kind")]["msg"]
+    sweep = SweepRequest.model_validate({"scene": tiny_kind_request("hopper_discharge"), "parameters": [
+        {"path": "scene.contact.tangential.friction", "values": [0.3, 0.5]}]})  # tests/sweep/test_sweep_kinds.py
+    assert sweep.scene.scene_kind == "hopper_discharge"
 
 
 def test_the_conical_silo_holds_its_cone_first():
