@@ -267,13 +267,29 @@ def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
+def flat_block(block: dict | None) -> dict:
+    """A block's scalars by dotted name: nested blocks by their key (`runout.final_m`), and
+    the named entries of a list by their name (equipment's `planes.outlet.mass_flow_kg_s`,
+    `walls.silo.mean_force_n`); other lists (series) left out."""
+    flat: dict = {}
+    for key, value in (block or {}).items():
+        if isinstance(value, dict):
+            flat.update({f"{key}.{k}": v for k, v in flat_block(value).items()})
+        elif isinstance(value, list) and value and all(isinstance(v, dict) and "name" in v for v in value):
+            for entry in value:
+                flat.update({f"{key}.{entry['name']}.{k}": v for k, v in flat_block(entry).items() if k != "name"})
+        elif not isinstance(value, list):
+            flat[key] = value
+    return flat
+
+
 def _block_fields(block: str, headline: str | None, grouped: list[dict[int, dict]]) -> list[str]:
-    """The numeric scalar fields of the block in any run of the sweep, in the block's order;
-    the headline always (when the block has it), null as it may be."""
+    """The numeric scalar fields of the block (flat_block's names) in any run of the sweep, in
+    the block's order; the headline always (when the block has it), null as it may be."""
     names: list[str] = []
     for by_seed in grouped:
         for summary in by_seed.values():
-            for key, value in (summary.get(block) or {}).items():
+            for key, value in flat_block(summary.get(block)).items():
                 if key not in names and (_is_number(value) or key == headline):
                     names.append(key)
     return names
@@ -297,7 +313,8 @@ def _kind_point_row(index: int, values: dict, seeds: list[int], by_seed: dict[in
                     fields: list[str], lift: bool) -> dict:
     summaries = [by_seed[s] for s in seeds]
     blocks = [s.get(block) or {} for s in summaries]
-    observables = {name: _observable([finite(b.get(name)) if _is_number(b.get(name)) else None for b in blocks])
+    flat = [flat_block(b) for b in blocks]
+    observables = {name: _observable([finite(b.get(name)) if _is_number(b.get(name)) else None for b in flat])
                    for name in fields}
     row: dict = {"index": index, "values": dict(values), "seeds": list(seeds),
                  "particle_count": int(summaries[0]["fill"]["particle_count"]), "observables": observables}

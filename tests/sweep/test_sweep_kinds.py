@@ -187,3 +187,13 @@ def test_a_real_heap_sweep_over_friction_through_the_local_runner(tmp_path):
         assert f["points/runout_radius_m"].attrs["units"] == "m"
         assert f["points/runout_radius_m_by_seed"].shape == (2, 1)
         assert f["points/values/0"].attrs["path"] == FRICTION
+
+
+def test_an_equipment_blocks_named_entries_are_swept_observables_by_name():
+    from runout.sweep import flat_block
+
+    block = {"planes": [{"name": "outlet", "mass_flow_kg_s": 1.5, "net_mass_series_kg": [0.0, 1.0]}],
+             "walls": [{"name": "silo", "mean_force_n": 20.0, "mean_force_vector_n": [0.0, 0.0, -20.0]}],
+             "runout": {"final_m": 0.4, "series_m": [0.1]}, "residual_mass_kg": 0.25, "time_s": [0.0, 1.0]}
+    assert flat_block(block) == {"planes.outlet.mass_flow_kg_s": 1.5, "walls.silo.mean_force_n": 20.0,
+                                 "runout.final_m": 0.4, "residual_mass_kg": 0.25}
