@@ -101,13 +101,6 @@ class SimulationRequest(RequestModel):
                             "its final state (result.h5); of the column's outputs only \"particles\" (its frames and "
                             f'ParaView files) is written for it, "{name}" not yet', name)
                     for i, name in enumerate(self.outputs) if name not in KIND_OUTPUTS]
-        if self.run.companion_run:
-            problems.append(Problem(("run", "companion_run"), "not_for_kind",
-                                    f"a {self.scene_kind} scene runs once so far: remove run.companion_run", True))
-        if self.run.seeds:
-            problems.append(Problem(("run", "seeds"), "not_for_kind",
-                                    f"a {self.scene_kind} scene runs one seed so far (run.seed): remove run.seeds",
-                                    self.run.seeds))
         return problems
 
     def _output_problems(self) -> list[Problem]:

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
-from .result import AccuracySummary, ContactSummary, CostSummary, PsdSummary, ResultModel, SettlingSummary, SoftwareInfo
+from .result import ContactSummary, CostSummary, PsdSummary, ResultModel, SettlingSummary, SoftwareInfo
 
 
 class FillSummary(ResultModel):
@@ -183,6 +183,42 @@ class EquipmentBlock(ResultModel):
     in_equipment_series_kg: list[float] = Field(default_factory=list)
 
 
+class KindEstimate(ResultModel):
+    """One source's error estimate of every numeric observable of the kind's block, by its
+    flat name (flat_block: `angle_of_repose_deg`, `planes.outlet.mass_flow_kg_s`), in the
+    observable's own unit."""
+
+    method: str
+    seeds: int | None = Field(None, ge=2, description="Runs behind a seed spread.")
+    observables: dict[str, float] = Field(description="The estimated error of each observable.")
+    means: dict[str, float] | None = Field(None, description="The mean over the seeds (the answer is the main "
+                                           "run's).")
+
+
+class KindEstimates(ResultModel):
+    """Error estimates by source, as the column's (AccuracySummary): only those that ran."""
+
+    seed_spread: KindEstimate | None = Field(None, description="Sample standard deviation over the main run and "
+                                             "run.seeds' runs (other random packings).")
+    time_step: KindEstimate | None = Field(None, description="|main run - a companion run at twice the time "
+                                           "step| (run.companion_run).")
+
+
+class KindAccuracy(ResultModel):
+    """How far a kind's answers can be trusted: never invented; without a source, a note."""
+
+    dt_s: float = Field(gt=0.0)
+    dt_fraction_of_tc: float | None = None
+    estimates: KindEstimates | None
+    note: str | None = None
+
+    @model_validator(mode="after")
+    def _honest(self) -> "KindAccuracy":
+        if self.estimates is None and not self.note:
+            raise ValueError("accuracy without estimates needs a note saying that none is available")
+        return self
+
+
 class KindResult(ResultModel):
     """result.json of a bench-test scene."""
 
@@ -202,5 +238,21 @@ class KindResult(ResultModel):
     particles_discharged: int | None = Field(None, ge=0, description="Grains that left through the outlet (below "
                                              "the sink, for equipment) and were taken out of the run.")
     cost: CostSummary
-    accuracy: AccuracySummary
+    accuracy: KindAccuracy
     warnings: list[str] = Field(default_factory=list)
+
+
+def flat_block(block: dict | None) -> dict:
+    """A block's scalars by dotted name: nested blocks by their key (`runout.final_m`), and
+    the named entries of a list by their name (equipment's `planes.outlet.mass_flow_kg_s`,
+    `walls.silo.mean_force_n`); other lists (series) left out."""
+    flat: dict = {}
+    for key, value in (block or {}).items():
+        if isinstance(value, dict):
+            flat.update({f"{key}.{k}": v for k, v in flat_block(value).items()})
+        elif isinstance(value, list) and value and all(isinstance(v, dict) and "name" in v for v in value):
+            for entry in value:
+                flat.update({f"{key}.{entry['name']}.{k}": v for k, v in flat_block(entry).items() if k != "name"})
+        elif not isinstance(value, list):
+            flat[key] = value
+    return flat

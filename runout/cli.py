@@ -116,7 +116,7 @@ def _run(args, request) -> int:
     try:
         with working(args, request) as shown:
             plots = min(2, jobs)  # the plots drawn in two processes where a second core is free
-            if jobs > 1 and len(planned_runs(request)) > 1:
+            if request.is_column and jobs > 1 and len(planned_runs(request)) > 1:  # a kind runs its own
                 summary = run_parallel(request, out, jobs, progress=preload_once_stepping(shown),
                                        plot_processes=plots)
             else:

@@ -26,7 +26,7 @@ from engine.simulation import ChunkReport, features_of
 
 from .resume import Checkpoint, InProgress, JobState
 from .observers import Observers, Outcome
-from .plan import Plan, engine_law, engine_psd, particle_count, plan, scene_laws
+from .plan import Plan, engine_law, engine_psd, particle_count, plan, planned_runs, scene_laws  # noqa: F401 (planned_runs re-exported)
 from .record import ProfileSeries, RunRecord
 from . import settled_cache
 from .cores import run_threads
@@ -311,17 +311,6 @@ def _run_request(request, out_dir, compiled, *, progress, should_cancel, checkpo
             outcome.observers.close_drafts()
     meter.done(done_before[0], stepping_wall[0], summary)
     return summary
-
-
-def planned_runs(request: SimulationRequest) -> list[tuple[str, int, Plan]]:
-    """Every engine run of the request, in result order: (kind, seed, plan). The main run
-    first, then the companion at twice the time step, then the ensemble's extra seeds."""
-    the_plan = plan(request)
-    seeds = request.run.all_seeds
-    runs = [("main", seeds[0], the_plan)]
-    if request.run.companion_run:
-        runs.append(("companion", seeds[0], plan(request, dt_scale=2.0)))
-    return runs + [("ensemble", s, the_plan) for s in seeds[1:]]
 
 
 def stepped_particle_steps(outcome) -> int:

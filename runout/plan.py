@@ -249,3 +249,14 @@ def plan(request: SimulationRequest, dt_scale: float = 1.0) -> Plan:
         expected = min(collapse_steps, step_count(rest_s, dt, dt_field))
     return Plan(particle_count(request), timing, dt, dt / timing.reference_time_s,
                 collapse_steps, settling_steps, runs, expected, settle_dt if settle_dt != dt else 0.0)
+
+
+def planned_runs(request: SimulationRequest) -> list[tuple[str, int, Plan]]:
+    """Every engine run of the request, in result order: (kind, seed, plan). The main run
+    first, then the companion at twice the time step, then the ensemble's extra seeds."""
+    the_plan = plan(request)
+    seeds = request.run.all_seeds
+    runs = [("main", seeds[0], the_plan)]
+    if request.run.companion_run:
+        runs.append(("companion", seeds[0], plan(request, dt_scale=2.0)))
+    return runs + [("ensemble", s, the_plan) for s in seeds[1:]]

@@ -26,7 +26,7 @@ from engine.scenes.base import Grains, Protocol, RestRule, SceneKind, SceneOutco
 from .compile_clock import counting_compilation
 from .cores import run_threads
 from .progress import ProgressMeter
-from .plan import engine_psd, plan, scene_laws
+from .plan import engine_psd, planned_runs, scene_laws
 from .summary import (SOFT_CONTACT_WARNING_RATIO, contact_block, contact_law_warnings, derived_contact, psd_block,
                       psd_warnings, settling_block, software_version)
 
@@ -116,23 +116,36 @@ def protocol_of(request: SimulationRequest) -> Protocol:
 def run_kind_request(request: SimulationRequest, out_dir: Path, *, progress: Callable | None = None,
                      should_cancel: Callable[[], bool] | None = None, write_files: bool = True) -> dict:
     """Run a bench-test scene; write its files (runout.writers.kind_files.write_kind_files:
-    result.h5, plots, ParaView with "particles", result.json last); return the summary."""
+    result.h5, plots, ParaView with "particles", result.json last); return the summary.
+
+    With run.seeds and run.companion_run, the other runs follow the main one in this
+    process (runout.plan.planned_runs' order), without files: the answer is the main
+    run's, accuracy.estimates the other runs' differences from it (kind_estimates)."""
     t_start = time.perf_counter()
-    the_plan = plan(request)
-    seed = request.run.all_seeds[0]
+    runs = planned_runs(request)
+    the_plan = runs[0][2]
     frames = kind_frames(request, Path(out_dir)) if write_files else None
+    outcomes = []
     try:
         with counting_compilation() as compiled:
-            meter = ProgressMeter(request, [("main", seed, the_plan)], progress, compiled)
+            meter = ProgressMeter(request, runs, progress, compiled)
+            done = [0, 0.0]  # steps and stepping seconds of the runs before this one
 
             def on_chunk(report, phase):
-                meter(report.steps, report.wall_time_s, report.time_s, phase)
+                meter(done[0] + report.steps, done[1] + report.wall_time_s, report.time_s, phase)
 
-            outcome = run_scene(scene_for(request.scene, request.run.end_time_s), grains_of(request, the_plan, seed),
-                                protocol_of(request), seed, on_chunk=on_chunk, should_cancel=should_cancel,
-                                on_sample=frames)
+            for role, seed, run_plan in runs:
+                outcome = run_scene(scene_for(request.scene, request.run.end_time_s),
+                                    grains_of(request, run_plan, seed), protocol_of(request), seed,
+                                    on_chunk=on_chunk, should_cancel=should_cancel,
+                                    on_sample=frames if role == "main" else None)
+                outcomes.append((role, seed, outcome))
+                done[0] += outcome.sim.steps
+                done[1] += outcome.sim.stepping_wall_s
             compile_s = compiled.seconds
-        summary = kind_summary(request, the_plan, outcome, compile_s=compile_s, wall_s=time.perf_counter() - t_start)
+        outcome = outcomes[0][2]
+        summary = kind_summary(request, the_plan, outcome, compile_s=compile_s, wall_s=time.perf_counter() - t_start,
+                               others=outcomes[1:])
         from api_schemas.result_kinds import KindResult
 
         summary = KindResult.model_validate(summary).model_dump(mode="python")
@@ -144,9 +157,41 @@ def run_kind_request(request: SimulationRequest, out_dir: Path, *, progress: Cal
         from .writers.kind_files import write_kind_files
 
         write_kind_files(Path(out_dir), summary, outcome, frames)
-    meter.done(outcome.sim.steps, outcome.sim.stepping_wall_s,
-               {"runout": {"stopped_at_s": outcome.sim.time_s}})
+    meter.done(done[0], done[1], {"runout": {"stopped_at_s": outcome.sim.time_s}})
     return summary
+
+
+def kind_estimates(block_name: str, main: SceneOutcome, others: list) -> dict | None:
+    """accuracy.estimates of a kind: per numeric observable of its block (runout.sweep.
+    flat_block's names), `seed_spread` the sample standard deviation over the main run and
+    the other seeds' runs, `time_step` |main - the companion run at twice dt|; None with
+    neither."""
+    from api_schemas.result_kinds import flat_block
+
+    def numbers(outcome) -> dict:
+        return {k: float(v) for k, v in flat_block(outcome.block).items()
+                if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)}
+
+    main_values = numbers(main)
+    estimates = {}
+    seeds = [numbers(o) for role, _, o in others if role == "ensemble"]
+    if seeds:
+        runs = [main_values] + seeds
+        shared = [k for k in main_values if all(k in r for r in runs)]
+        estimates["seed_spread"] = {
+            "method": f"sample standard deviation over {len(runs)} runs of other random packings (run.seeds); "
+                      "the answer is the main run's (the first seed)",
+            "seeds": len(runs),
+            "observables": {k: float(np.std([r[k] for r in runs], ddof=1)) for k in shared},
+            "means": {k: float(np.mean([r[k] for r in runs])) for k in shared}}
+    companion = [numbers(o) for role, _, o in others if role == "companion"]
+    if companion:
+        shared = [k for k in main_values if k in companion[0]]
+        estimates["time_step"] = {
+            "method": "|main run - companion run at twice the time step| (same seed): a bound on the first-order "
+                      "time-step error",
+            "observables": {k: abs(main_values[k] - companion[0][k]) for k in shared}}
+    return estimates or None
 
 
 def kind_frames(request: SimulationRequest, out_dir: Path):
@@ -161,7 +206,8 @@ def kind_frames(request: SimulationRequest, out_dir: Path):
     return KindFrames(out_dir / FRAMES_FILE, interval, request.run.output_interval_s)
 
 
-def kind_summary(request: SimulationRequest, the_plan, outcome: SceneOutcome, *, compile_s: float, wall_s: float) -> dict:
+def kind_summary(request: SimulationRequest, the_plan, outcome: SceneOutcome, *, compile_s: float, wall_s: float,
+                 others: list = ()) -> dict:
     sim = outcome.sim
     kind = request.scene_kind
     derived = derived_contact(request)
@@ -183,8 +229,13 @@ def kind_summary(request: SimulationRequest, the_plan, outcome: SceneOutcome, *,
     if max_overlap > SOFT_CONTACT_WARNING_RATIO and not any("soft contact" in w for w in warnings):
         warnings.append(f"soft contact: the largest overlap reached {100 * max_overlap:.1f}% of the smaller radius")
     stats = psd_mod.sample_statistics(sim.rad)
-    steps = sim.steps * sim.particle_count
-    stepping = sim.stepping_wall_s
+    runs = [outcome] + [o for _, _, o in others]
+    steps = sum(o.sim.steps * o.sim.particle_count for o in runs)
+    stepping = sum(o.sim.stepping_wall_s for o in runs)
+    lost_elsewhere = sum(o.particles_lost for o in runs[1:])
+    if lost_elsewhere:
+        warnings.append(f"the other runs (seeds, companion) lost {lost_elsewhere} grains between them")
+    estimates = kind_estimates(BLOCK_NAMES[kind], outcome, list(others))
     summary = {
         "schema_version": 1,
         "software": {"name": "runout", "version": software_version()},
@@ -209,11 +260,11 @@ def kind_summary(request: SimulationRequest, the_plan, outcome: SceneOutcome, *,
         "particles_discharged": outcome.particles_sunk if kind in SINKS else None,
         "cost": {"wall_time_s": wall_s, "particle_steps": int(steps),
                  "particle_steps_per_s": steps / stepping if stepping > 0 else None, "compile_time_s": compile_s,
-                 "stepping_wall_time_s": stepping, "runs": 1, "parallel_runs": 1, "threads": sim.threads_used},
-        "accuracy": {"dt_s": the_plan.dt_s, "dt_fraction_of_tc": the_plan.dt_fraction_of_tc, "estimates": None,
-                     "note": "no error estimate yet for a bench-test scene: one run, one seed (companion runs, "
-                             "seed spreads and studies are the column collapse's so far); run it again with "
-                             "another run.seed or a smaller run.dt_fraction_of_tc to see the spread"},
+                 "stepping_wall_time_s": stepping, "runs": len(runs), "parallel_runs": 1, "threads": sim.threads_used},
+        "accuracy": {"dt_s": the_plan.dt_s, "dt_fraction_of_tc": the_plan.dt_fraction_of_tc, "estimates": estimates,
+                     "note": None if estimates else
+                     "no error estimate: one run, one seed; add run.seeds (the seed spread of every observable) "
+                     "or run.companion_run (the time-step error) to the request"},
         "warnings": warnings,
     }
     return summary

@@ -36,6 +36,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from api_schemas.request import SimulationRequest
+from api_schemas.result_kinds import flat_block
 from api_schemas.sweep import ASPECT_RATIO, SweepRequest, SweepResult
 from runout.study import _finite as finite
 from runout.study import _spread as seed_spread
@@ -265,22 +266,6 @@ def _block_name(kind: str) -> str:
 
 def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
-def flat_block(block: dict | None) -> dict:
-    """A block's scalars by dotted name: nested blocks by their key (`runout.final_m`), and
-    the named entries of a list by their name (equipment's `planes.outlet.mass_flow_kg_s`,
-    `walls.silo.mean_force_n`); other lists (series) left out."""
-    flat: dict = {}
-    for key, value in (block or {}).items():
-        if isinstance(value, dict):
-            flat.update({f"{key}.{k}": v for k, v in flat_block(value).items()})
-        elif isinstance(value, list) and value and all(isinstance(v, dict) and "name" in v for v in value):
-            for entry in value:
-                flat.update({f"{key}.{entry['name']}.{k}": v for k, v in flat_block(entry).items() if k != "name"})
-        elif not isinstance(value, list):
-            flat[key] = value
-    return flat
 
 
 def _block_fields(block: str, headline: str | None, grouped: list[dict[int, dict]]) -> list[str]:

@@ -24,7 +24,7 @@ def run_children(request: SimulationRequest, estimate: dict) -> list[tuple[dict,
     A child's cost carries the parent's time limits and no stored bytes (the parent's
     estimate counts them once)."""
     runs = planned_runs(request)
-    if len(runs) < 2:
+    if len(runs) < 2 or not request.is_column:  # a scene kind runs its seeds in its own job
         return None
     share = 1.0 / len(runs)
     children = []

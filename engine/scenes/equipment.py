@@ -124,6 +124,8 @@ class Equipment(SceneKind):
         self.fill: dict = {}
         self.release_s: float | None = None
         self.last_sample_s: float | None = None
+        self.load_times: list[float] = []  # the middle of each sample interval
+        self.loads: dict[str, list[np.ndarray]] = {}  # each wall's mean force and torque over each interval
         self.deposit: np.ndarray | None = None
 
     # --- build and release ---------------------------------------------------------------
@@ -245,9 +247,11 @@ class Equipment(SceneKind):
         impulse = self._impulse(sim)
         last_t = self.last_sample_s
         if last_t is not None and t > last_t:
+            self.load_times.append(0.5 * (t + last_t))
             for name, total in impulse.items():
-                force = np.linalg.norm(total[:3] - self.last_total.get(name, np.zeros(6))[:3]) / (t - last_t)
-                self.peak_force[name] = max(self.peak_force[name], float(force))
+                load = (total - self.last_total.get(name, np.zeros(6))) / (t - last_t)
+                self.loads.setdefault(name, []).append(load)
+                self.peak_force[name] = max(self.peak_force[name], float(np.linalg.norm(load[:3])))
         self.last_total = impulse
         self.last_sample_s = t
         if self.spread is not None:
@@ -328,12 +332,18 @@ class Equipment(SceneKind):
         return block
 
     def arrays(self) -> dict:
-        """What result.h5 keeps beside the block (after observe): each region's cell averages,
-        the deposit's height grid."""
-        out = {f"regions/{r.name}": {"solid_fraction": c.solid_fraction(), "velocity_m_s": c.velocity_m_s(),
-                                     "low_m": np.asarray(r.low_m), "high_m": np.asarray(r.high_m)}
+        """What result.h5 keeps beside the block (after observe), by group: each region's cell
+        averages, the deposit's height grid, each wall's mean force and torque over each
+        sample interval (at the interval's middle; zero once it is removed)."""
+        out = {f"fields/regions/{r.name}": {"solid_fraction": c.solid_fraction(), "velocity_m_s": c.velocity_m_s(),
+                                            "low_m": np.asarray(r.low_m), "high_m": np.asarray(r.high_m)}
                for r, c in zip(self.regions, self.cells)}
         if self.deposit is not None:
-            out["deposit"] = {"height_m": self.deposit, "x_m": np.asarray(self.grid.x_m),
-                              "y_m": np.asarray(self.grid.y_m)}
+            out["fields/deposit"] = {"height_m": self.deposit, "x_m": np.asarray(self.grid.x_m),
+                                     "y_m": np.asarray(self.grid.y_m)}
+        times = np.asarray(self.load_times)
+        for name, loads in self.loads.items():
+            series = np.asarray(loads).reshape(-1, 6)
+            out[f"observables/wall_loads/{name}"] = {"time_s": times[:len(series)], "force_n": series[:, :3],
+                                                     "torque_n_m": series[:, 3:]}
         return out

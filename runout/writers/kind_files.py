@@ -22,6 +22,8 @@ result.h5, after the H5MD conventions of runout.writers.h5md:
     /fields/regions/<name>/{solid_fraction (nx, ny, nz), velocity_m_s (nx, ny, nz, 3), low_m, high_m}
                              equipment: each region's cell averages over its window
     /fields/deposit/{height_m (nx, ny), x_m, y_m}   equipment: the deposit's height over the grid
+    /observables/wall_loads/<name>/{time_s (S-1,), force_n (S-1, 3), torque_n_m (S-1, 3)}
+                             equipment: each wall's mean load over each sample interval
 
 Frames ("particles" in outputs): the state at t = 0 and then at the sample instant nearest
 each multiple of run.trajectory_interval_s (default run.output_interval_s) after it, as the
@@ -200,16 +202,19 @@ def _write_contents(root: h5py.File, summary: dict, outcome, *, streamed: bool) 
     _write_arrays(root, outcome.arrays)
 
 
+ARRAY_UNITS = (("_m_s", "m s-1"), ("_n_m", "N m"), ("_m", "m"), ("_s", "s"), ("_n", "N"))
+
+
 def _write_arrays(root, arrays: dict) -> None:
-    """A kind's arrays (engine.scenes.base.SceneKind.arrays) under /fields."""
+    """A kind's arrays (engine.scenes.base.SceneKind.arrays) at their groups, each with its
+    unit by the end of its name."""
     for path, named in arrays.items():
-        group = root.require_group(f"fields/{path}")
+        group = root.require_group(path)
         for name, data in named.items():
             dataset = group.create_dataset(name, data=np.asarray(data, dtype=np.float64))
-            if name.endswith("_m"):
-                set_units(dataset, "m")
-            elif name.endswith("_m_s"):
-                set_units(dataset, "m s-1")
+            unit = next((u for suffix, u in ARRAY_UNITS if name.endswith(suffix)), None)
+            if unit is not None:
+                set_units(dataset, unit)
 
 
 def _placed(sim):

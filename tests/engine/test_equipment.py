@@ -52,6 +52,11 @@ def test_the_walls_of_a_bin_at_rest_carry_its_weight():
     assert force[2] == pytest.approx(-weight, rel=0.02)  # the grains press the bin down with their weight
     assert abs(force[0]) < 0.02 * weight and abs(force[1]) < 0.02 * weight
     assert out.particles_lost == 0 and out.stop_reason == "end_time"
+    # the load over time, interval by interval, averages to the mean
+    loads = out.arrays["observables/wall_loads/bin"]
+    dt = np.diff(out.block["time_s"])
+    assert loads["force_n"].shape == (len(dt), 3)
+    assert np.allclose((loads["force_n"] * dt[:, None]).sum(axis=0) / dt.sum(), force, rtol=1e-9, atol=1e-12)
 
 
 def test_a_plane_counts_exactly_the_mass_that_went_through_it_and_the_plug_goes_at_its_time():
@@ -103,8 +108,7 @@ def test_region_cells_and_the_deposit_grid_are_filled():
     out = run_scene(kind, grains(), protocol(0.05), 1)
     region = out.block["regions"][0]
     assert region["samples"] == len(out.block["time_s"]) and 0.2 < region["max_solid_fraction"] < 0.75
-    arrays = kind.arrays()
-    assert arrays["regions/bin"]["solid_fraction"].shape == (2, 2, 3)
+    assert out.arrays["fields/regions/bin"]["solid_fraction"].shape == (2, 2, 3)
     assert out.block["deposit"]["covered_fraction"] == 1.0
     assert out.block["deposit"]["max_height_m"] == pytest.approx(float(np.max(out.sim.pos[:, 2] + out.sim.rad)))
 

@@ -52,6 +52,7 @@ def test_an_equipment_request_writes_its_block_fields_and_walls(tmp_path):
         assert f["fields/regions/bin/solid_fraction"].shape == (2, 2, 4)
         assert f["fields/regions/bin/velocity_m_s"].shape == (2, 2, 4, 3)
         assert f["fields/deposit/height_m"].shape == (6, 6)
+        assert f["observables/wall_loads/bottom/force_n"].shape == (len(block.time_s) - 1, 3)
         assert set(f["walls"]) == {"bin", "bottom", "tray"}  # the plug was pulled
         unit = f["fields/deposit/height_m"].attrs["unit"]
         assert (unit.decode() if isinstance(unit, bytes) else unit) == "m"

@@ -190,7 +190,7 @@ def test_a_real_heap_sweep_over_friction_through_the_local_runner(tmp_path):
 
 
 def test_an_equipment_blocks_named_entries_are_swept_observables_by_name():
-    from runout.sweep import flat_block
+    from api_schemas.result_kinds import flat_block
 
     block = {"planes": [{"name": "outlet", "mass_flow_kg_s": 1.5, "net_mass_series_kg": [0.0, 1.0]}],
              "walls": [{"name": "silo", "mean_force_n": 20.0, "mean_force_vector_n": [0.0, 0.0, -20.0]}],
