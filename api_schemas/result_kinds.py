@@ -256,3 +256,19 @@ def flat_block(block: dict | None) -> dict:
         elif not isinstance(value, list):
             flat[key] = value
     return flat
+
+
+#: The observable a kind's charts and studies lead with (sweeps, studies), by its block's flat name.
+KIND_HEADLINES = {"cylinder_lift": "angle_of_repose_deg", "hopper_discharge": "mass_flow_kg_s",
+                  "rotating_drum": "dynamic_angle_deg", "equipment": None}
+#: The result block of each scene kind.
+KIND_BLOCKS = {"cylinder_lift": "heap", "hopper_discharge": "discharge", "rotating_drum": "drum",
+               "equipment": "equipment"}
+
+
+def kind_numbers(block: dict | None) -> dict[str, float]:
+    """The finite numeric scalars of a block by flat name (flat_block), booleans left out."""
+    import math
+
+    return {k: float(v) for k, v in flat_block(block).items()
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)}

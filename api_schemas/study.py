@@ -20,7 +20,6 @@ from . import limits as L
 from .base import ResultModel
 from .errors import Problem, raise_problems
 from .request import SimulationRequest
-from .scene_kinds import column_only
 from .run import SeedValue
 
 LevelFraction = Annotated[float, Field(**L.DT_FRACTION_OF_TC.bounds())]
@@ -53,7 +52,7 @@ class StudyRequest(SimulationRequest):
 
     @model_validator(mode="after")
     def _study_consistent(self) -> StudyRequest:
-        problems: list[Problem] = column_only(self, (), "study")
+        problems: list[Problem] = []
         levels = self.levels_dt_fraction_of_tc
         problems += [Problem(("levels_dt_fraction_of_tc", i), "duplicate",
                              f"levels_dt_fraction_of_tc lists {levels[i]:g} twice", levels[i])
@@ -177,3 +176,42 @@ class StudyResult(ResultModel):
         if fractions != sorted(fractions, reverse=True) or len(set(fractions)) != len(fractions):
             raise ValueError("levels must be distinct and ordered coarse to fine")
         return self
+
+
+class KindStudyValue(ResultModel):
+    """One observable of a scene kind's block at one level: the seed mean, its error against
+    the finest level (null there), the seed spread (null with one seed), each seed's value."""
+
+    value: float
+    error: float | None = Field(ge=0.0)
+    seed_spread: float | None = Field(ge=0.0)
+    by_seed: list[float]
+
+
+class KindStudyLevel(ResultModel):
+    """One level of a scene kind's study: the costs per run, as the column's, and every
+    numeric observable of the kind's block (by its flat name) that every seed reported."""
+
+    dt_fraction_of_tc: float = Field(gt=0.0)
+    dt_s: float = Field(gt=0.0)
+    steps: int = Field(ge=0)
+    particle_steps: int = Field(ge=0)
+    wall_time_s: float = Field(ge=0.0)
+    seeds: list[int]
+    stopped_at_s: float | None = Field(None, ge=0.0)
+    observables: dict[str, KindStudyValue]
+
+
+class KindStudyResult(ResultModel):
+    """study.json of a bench-test or equipment scene: the ladder over its block's observables,
+    a Richardson estimate for each, and which error dominates for the headline."""
+
+    schema_version: Literal[1] = 1
+    scene_kind: str
+    block: str = Field(description="The result block the observables come from (heap, discharge, ...).")
+    headline: str | None = Field(description="The observable `dominant_error` and the plot are about.")
+    levels: list[KindStudyLevel] = Field(min_length=1, description="Coarse to fine.")
+    richardson: dict[str, RichardsonEstimate]
+    dominant_error: Literal["time_step", "seed"] | None
+    work_precision_plot: str | None = None
+    warnings: list[str] = Field(default_factory=list)

@@ -19,6 +19,7 @@ from typing import Callable
 import numpy as np
 
 from api_schemas.request import SimulationRequest
+from api_schemas.result_kinds import KIND_BLOCKS
 from engine import psd as psd_mod
 from engine.column import SettlingCriterion
 from engine.scenes.base import Grains, Protocol, RestRule, SceneKind, SceneOutcome, run_scene
@@ -30,8 +31,7 @@ from .plan import engine_psd, planned_runs, scene_laws
 from .summary import (SOFT_CONTACT_WARNING_RATIO, contact_block, contact_law_warnings, derived_contact, psd_block,
                       psd_warnings, settling_block, software_version)
 
-BLOCK_NAMES = {"cylinder_lift": "heap", "hopper_discharge": "discharge", "rotating_drum": "drum",
-               "equipment": "equipment"}
+BLOCK_NAMES = KIND_BLOCKS
 FILL_PLACES = {"cylinder_lift": "the tube", "hopper_discharge": "the plugged silo", "rotating_drum": "the drum",
                "equipment": "the equipment"}
 SINKS = ("hopper_discharge", "equipment")  # kinds whose grains leave through a sink
@@ -166,11 +166,10 @@ def kind_estimates(block_name: str, main: SceneOutcome, others: list) -> dict | 
     flat_block's names), `seed_spread` the sample standard deviation over the main run and
     the other seeds' runs, `time_step` |main - the companion run at twice dt|; None with
     neither."""
-    from api_schemas.result_kinds import flat_block
+    from api_schemas.result_kinds import kind_numbers
 
     def numbers(outcome) -> dict:
-        return {k: float(v) for k, v in flat_block(outcome.block).items()
-                if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)}
+        return kind_numbers(outcome.block)
 
     main_values = numbers(main)
     estimates = {}

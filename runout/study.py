@@ -80,7 +80,7 @@ def level_requests(study: StudyRequest) -> list[tuple[float, int, SimulationRequ
     body = study.as_json()
     body.pop("levels_dt_fraction_of_tc", None)
     body.pop("seeds", None)
-    body = measurement_body(body, drop_run=("dt_s",))
+    body = measurement_body(body, drop_run=("dt_s",)) if study.is_column else kind_measurement_body(body, ("dt_s",))
     run = body["run"]
     requests = []
     for fraction in study.levels_dt_fraction_of_tc:
@@ -106,6 +106,15 @@ def measurement_body(body: dict, drop_run: tuple[str, ...] = ()) -> dict:
     return body
 
 
+def kind_measurement_body(body: dict, drop_run: tuple[str, ...] = ()) -> dict:
+    """measurement_body for a scene kind: its own block is all it computes (outputs [], no
+    frames), one seed, no companion run."""
+    body = {**body, "outputs": []}
+    body["run"] = {k: v for k, v in body["run"].items()
+                   if k not in ("companion_run", "trajectory_interval_s", "seeds", *drop_run)}
+    return body
+
+
 def needs_stop_reference(study: StudyRequest) -> bool:
     """Whether the level runs may stop at rest, so that the study measures what that changes.
 
@@ -113,7 +122,7 @@ def needs_stop_reference(study: StudyRequest) -> bool:
     first seed) again, with run.stop_at_rest false. A run no longer than run.rest.window_s
     can never be at rest, so it needs none.
     """
-    return study.run.stop_at_rest and study.run.end_time_s > study.run.rest.window_s
+    return study.is_column and study.run.stop_at_rest and study.run.end_time_s > study.run.rest.window_s
 
 
 def is_stop_reference(summary: dict) -> bool:
@@ -227,6 +236,18 @@ def _group(study: StudyRequest, runs) -> dict[float, dict[int, dict]]:
 
 def _level_row(fraction: float, seeds: list[int], by_seed: dict[int, dict]) -> dict:
     """Costs per run (mean over seeds) and the per-seed values of one level."""
+    row = _level_costs(fraction, seeds, by_seed)
+    summaries = [by_seed[s] for s in seeds]
+    stops = [_finite((s.get("runout") or {}).get("stopped_at_s")) for s in summaries]
+    row["stopped_at_s"] = None if None in stops else float(np.mean(stops))
+    for key, (*_, read) in _QUANTITIES.items():
+        per_seed = [_finite(read(s)) for s in summaries]
+        row[key] = None if None in per_seed else per_seed
+    return row
+
+
+def _level_costs(fraction: float, seeds: list[int], by_seed: dict[int, dict]) -> dict:
+    """A level's costs per run, mean over its seeds."""
     summaries = [by_seed[s] for s in seeds]
     # One-off kernel loading (cost.compile_time_s) is not a cost of the time step.
     wall = [s["cost"]["wall_time_s"] - (s["cost"].get("compile_time_s") or 0.0) for s in summaries]
@@ -238,11 +259,6 @@ def _level_row(fraction: float, seeds: list[int], by_seed: dict[int, dict]) -> d
         "wall_time_s": max(float(np.mean(wall)), 0.0),
         "seeds": list(seeds),
     }
-    stops = [_finite((s.get("runout") or {}).get("stopped_at_s")) for s in summaries]
-    row["stopped_at_s"] = None if None in stops else float(np.mean(stops))
-    for key, (*_, read) in _QUANTITIES.items():
-        per_seed = [_finite(read(s)) for s in summaries]
-        row[key] = None if None in per_seed else per_seed
     return row
 
 
@@ -279,10 +295,13 @@ def _dominant(rows: list[dict], richardson: dict, noise_m: float | None,
     A difference within NOISE_SIGMAS of it is not a measured time-step error: the verdict
     is then "seed", said as "not resolved", never "time_step".
     """
-    finest = rows[-1]
-    spread = finest["runout_seed_spread_m"]
-    difference = rows[-2]["runout_error_m"]
-    remaining = richardson["runout_m"]["remaining_error"]
+    return _verdict(rows[-1]["runout_seed_spread_m"], rows[-2]["runout_error_m"],
+                    richardson["runout_m"]["remaining_error"], noise_m, n_seeds, "run-out", "Run-out", "m")
+
+
+def _verdict(spread: float | None, difference: float, remaining: float | None, noise: float | None,
+             n_seeds: int, name: str, title: str, unit: str) -> tuple[str | None, str]:
+    """_dominant's verdict for one observable `name` (`title` starting a sentence) in `unit`."""
     if remaining is not None:
         dt_error, how = remaining, "Richardson estimate of the finest level's error"
     else:
@@ -290,18 +309,18 @@ def _dominant(rows: list[dict], richardson: dict, noise_m: float | None,
         how = ("difference between the two finest levels, an upper bound of the finest level's "
                "error while it converges at order >= 1 with a level ratio >= 2")
     if spread is None:
-        return None, (f"dominant error unknown (one seed): run-out time-step error at the finest "
-                      f"level {dt_error:.3g} m ({how}); add seeds to compare with the packing spread")
-    if remaining is None and noise_m is not None and difference <= NOISE_SIGMAS * noise_m:
+        return None, (f"dominant error unknown (one seed): {name} time-step error at the finest "
+                      f"level {dt_error:.3g} {unit} ({how}); add seeds to compare with the packing spread")
+    if remaining is None and noise is not None and difference <= NOISE_SIGMAS * noise:
         return "seed", (
-            f"dominant error: seed. The time-step error of run-out is not resolved at these levels: "
-            f"the two finest levels differ by {difference:.3g} m, within {NOISE_SIGMAS:g} standard "
-            f"errors ({NOISE_SIGMAS * noise_m:.3g} m) of the seed noise, while one run scatters by "
-            f"{spread:.3g} m (sample std over {n_seeds} seeds); more seeds, not a finer dt, sharpen "
+            f"dominant error: seed. The time-step error of {name} is not resolved at these levels: "
+            f"the two finest levels differ by {difference:.3g} {unit}, within {NOISE_SIGMAS:g} standard "
+            f"errors ({NOISE_SIGMAS * noise:.3g} {unit}) of the seed noise, while one run scatters by "
+            f"{spread:.3g} {unit} (sample std over {n_seeds} seeds); more seeds, not a finer dt, sharpen "
             "the answer (and would resolve the time-step error)")
     verdict = "time_step" if dt_error > spread else "seed"
-    text = (f"dominant error: {verdict}. Run-out time-step error at the finest level "
-            f"{dt_error:.3g} m ({how}) against a seed spread of {spread:.3g} m (sample std over "
+    text = (f"dominant error: {verdict}. {title} time-step error at the finest level "
+            f"{dt_error:.3g} {unit} ({how}) against a seed spread of {spread:.3g} {unit} (sample std over "
             f"{n_seeds} seeds)")
     if verdict == "seed":
         text += ("; the time-step error is below the packing scatter: a finer dt does not make a "
@@ -318,6 +337,8 @@ def assemble_study(study: StudyRequest, runs: Sequence[tuple[float, int, dict]])
     `level_requests(study)`, in any order. Returns the StudyResult tree (validated), with
     `work_precision_plot` null: the writer that draws it sets the file name.
     """
+    if not study.is_column:
+        return _assemble_kind_study(study, runs)
     seeds = study.study_seeds()
     references = [run for run in runs if is_stop_reference(run[2])] if needs_stop_reference(study) else []
     grouped = _group(study, [run for run in runs if not any(run is r for r in references)])
@@ -344,6 +365,69 @@ def assemble_study(study: StudyRequest, runs: Sequence[tuple[float, int, dict]])
               "dominant_error": dominant, "work_precision_plot": None, "estimates": estimates,
               "warnings": warnings}
     return StudyResult.model_validate(result).model_dump(mode="json")
+
+
+def _assemble_kind_study(study: StudyRequest, runs: Sequence[tuple[float, int, dict]]) -> dict:
+    """study.json of a scene kind (KindStudyResult): per level the costs and every numeric
+    observable of its block that all seeds of all levels reported, each with its error
+    against the finest level and its seed spread; a Richardson estimate per observable; the
+    dominant error of the headline (api_schemas.result_kinds.KIND_HEADLINES, else the
+    block's first observable)."""
+    from api_schemas.result_kinds import KIND_BLOCKS, KIND_HEADLINES, kind_numbers
+    from api_schemas.study import KindStudyResult
+
+    kind = study.scene_kind
+    block = KIND_BLOCKS[kind]
+    seeds = study.study_seeds()
+    grouped = _group(study, runs)
+    fractions = list(study.levels_dt_fraction_of_tc)  # coarse to fine
+    numbers = {f: {seed: kind_numbers(grouped[f][seed].get(block)) for seed in seeds} for f in fractions}
+    first = numbers[fractions[0]][seeds[0]]
+    names = [k for k in first if all(k in numbers[f][seed] for f in fractions for seed in seeds)]
+    rows = []
+    for f in fractions:
+        row = _level_costs(f, seeds, grouped[f])
+        stops = [_finite((grouped[f][seed].get("numerics") or {}).get("stopped_at_s")) for seed in seeds]
+        row["stopped_at_s"] = None if None in stops else float(np.mean(stops))
+        row["observables"] = {k: {"by_seed": [numbers[f][seed][k] for seed in seeds]} for k in names}
+        rows.append(row)
+    h = [row["dt_s"] for row in rows][::-1]  # fine to coarse
+    richardson, noise_of = {}, {}
+    for k in names:
+        means = [float(np.mean(row["observables"][k]["by_seed"])) for row in rows]
+        spreads = [_spread(row["observables"][k]["by_seed"]) for row in rows]
+        for i, row in enumerate(rows):
+            row["observables"][k].update(value=means[i], seed_spread=spreads[i],
+                                         error=abs(means[i] - means[-1]) if i < len(rows) - 1 else None)
+        fine_spreads = spreads[::-1]
+        noise = [difference_standard_error(fine_spreads[i], fine_spreads[i + 1], len(seeds))
+                 for i in range(min(2, len(rows) - 1))]
+        noise_of[k] = noise[0] if noise else None
+        richardson[k] = richardson_estimate(h[:3], means[::-1][:3], noise)
+    headline = KIND_HEADLINES.get(kind) if KIND_HEADLINES.get(kind) in names else (names[0] if names else None)
+    dominant, warnings = None, []
+    if headline is not None and len(rows) >= 2:
+        finest = rows[-1]["observables"][headline]
+        unit = unit_of(headline)
+        dominant, text = _verdict(finest["seed_spread"], rows[-2]["observables"][headline]["error"],
+                                  richardson[headline]["remaining_error"], noise_of[headline], len(seeds),
+                                  headline, headline, unit)
+        warnings.append(text)
+    warnings += _run_warnings(grouped)
+    result = {"schema_version": 1, "scene_kind": kind, "block": block, "headline": headline, "levels": rows,
+              "richardson": richardson, "dominant_error": dominant, "work_precision_plot": None,
+              "warnings": warnings}
+    return KindStudyResult.model_validate(result).model_dump(mode="json")
+
+
+#: a block observable's unit by the end of its name (the first that matches); none: dimensionless
+UNIT_SUFFIXES = (("_kg_m3", "kg/m^3"), ("_kg_s", "kg/s"), ("_n_m", "N m"), ("_m_s2", "m/s^2"), ("_m_s", "m/s"),
+                 ("_deg", "deg"), ("_rpm", "rpm"), ("_kg", "kg"), ("_n", "N"), ("_m", "m"), ("_s", "s"))
+
+
+def unit_of(name: str) -> str:
+    """The unit of a block field by its name's suffix (`mass_flow_kg_s`: kg/s); "" if none."""
+    return next((unit for suffix, unit in UNIT_SUFFIXES if name.endswith(suffix)), "")
 
 
 #: The stop at rest should move L by less than this fraction of the seed spread (docs/accuracy.md).

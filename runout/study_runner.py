@@ -13,7 +13,7 @@ import numpy as np
 
 from api_schemas.study import StudyRequest
 from runout.study import (QUANTITY_UNITS, STUDY_H5, STUDY_JSON, WORK_PRECISION_PNG, assemble_study,
-                          level_requests)
+                          level_requests, unit_of)
 from runout.writers.atomic import atomic_path
 from runout.writers.jsonable import dumps_json
 
@@ -23,7 +23,8 @@ __all__ = ["write_study_h5", "write_study_files", "run_study_locally"]
 def write_study_h5(path: str | Path, result: dict) -> Path:
     """study.h5: `/levels/<column>` one dataset per table column (NaN for null) with a
     `units` attribute, `/levels/runout_by_seed_m (levels, seeds)`, and the whole study as
-    JSON in the root attribute `study`."""
+    JSON in the root attribute `study`; a scene kind's: its observables as
+    `/observables/<name>/{value, error, seed_spread, by_seed (levels, seeds)}`."""
     import h5py
 
     from runout.writers.h5md import DIMENSIONLESS
@@ -31,7 +32,9 @@ def write_study_h5(path: str | Path, result: dict) -> Path:
     rows = result["levels"]
     units = {"dt_fraction_of_tc": DIMENSIONLESS, "dt_s": "s", "steps": DIMENSIONLESS,
              "particle_steps": DIMENSIONLESS, "wall_time_s": "s", "stopped_at_s": "s"}
-    units.update(QUANTITY_UNITS)
+    kind = "observables" in rows[0]  # a scene kind's study: its block's observables
+    if not kind:
+        units.update(QUANTITY_UNITS)
     with atomic_path(path) as temp, h5py.File(temp, "w") as root:
         root.attrs["study"] = dumps_json(result)
         group = root.create_group("levels")
@@ -41,9 +44,19 @@ def write_study_h5(path: str | Path, result: dict) -> Path:
             group.create_dataset(column, data=data).attrs["units"] = unit
         seeds = group.create_dataset("seeds", data=np.array(rows[0]["seeds"], dtype=np.int64))
         seeds.attrs["units"] = DIMENSIONLESS
-        by_seed = group.create_dataset("runout_by_seed_m",
-                                       data=np.array([row["runout_by_seed_m"] for row in rows]))
-        by_seed.attrs["units"] = "m"
+        if not kind:
+            by_seed = group.create_dataset("runout_by_seed_m",
+                                           data=np.array([row["runout_by_seed_m"] for row in rows]))
+            by_seed.attrs["units"] = "m"
+            return Path(path)
+        for name in rows[0]["observables"]:
+            where = root.create_group(f"observables/{name}")
+            for column in ("value", "error", "seed_spread"):
+                data = [np.nan if row["observables"][name][column] is None else row["observables"][name][column]
+                        for row in rows]
+                where.create_dataset(column, data=np.array(data, dtype=np.float64)).attrs["units"] = \
+                    unit_of(name) or DIMENSIONLESS
+            where.create_dataset("by_seed", data=np.array([row["observables"][name]["by_seed"] for row in rows]))
     return Path(path)
 
 

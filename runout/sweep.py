@@ -36,11 +36,11 @@ from collections.abc import Sequence
 import numpy as np
 
 from api_schemas.request import SimulationRequest
-from api_schemas.result_kinds import flat_block
+from api_schemas.result_kinds import KIND_BLOCKS, KIND_HEADLINES, flat_block
 from api_schemas.sweep import ASPECT_RATIO, SweepRequest, SweepResult
 from runout.study import _finite as finite
 from runout.study import _spread as seed_spread
-from runout.study import measurement_body
+from runout.study import UNIT_SUFFIXES, kind_measurement_body, measurement_body, unit_of
 
 __all__ = ["SWEEP_JSON", "SWEEP_H5", "OBSERVABLES", "HEADLINES", "point_requests", "assemble_sweep",
            "fit_power_law", "lajeunesse_2005", "LAJEUNESSE_2005", "LUBE_2004", "UNIT_SUFFIXES", "unit_of"]
@@ -57,14 +57,9 @@ LUBE_2004 = ("Lube, Huppert, Sparks & Hallworth (2004), J. Fluid Mech. 508, 175,
 LIFT_FIT_MODEL = "(R_inf - R0)/R0 = lambda a^alpha"
 #: The observable a kind's sweep charts (plots/<name>.png); a kind not here charts its block's
 #: first numeric field.
-HEADLINES = {"cylinder_lift": "angle_of_repose_deg", "hopper_discharge": "mass_flow_kg_s",
-             "rotating_drum": "dynamic_angle_deg"}
+HEADLINES = {kind: name for kind, name in KIND_HEADLINES.items() if name is not None}
 #: A cylinder lift's derived observable: (R_inf - R0) / R0 of each run.
 NORMALISED_RUNOUT = "normalised_runout"
-# a block field's unit by the end of its name (the first that matches); none: dimensionless
-UNIT_SUFFIXES = (("_kg_m3", "kg/m^3"), ("_kg_s", "kg/s"), ("_n_m", "N m"), ("_m_s2", "m/s^2"), ("_m_s", "m/s"),
-                  ("_deg", "deg"), ("_rpm", "rpm"), ("_kg", "kg"), ("_m", "m"), ("_s", "s"))
-
 # point column -> (spread column, unit, how to read it from one run's result.json)
 OBSERVABLES = {
     "height_m": ("height_seed_spread_m", "m", lambda s: s["column"]["height_m"]),
@@ -78,23 +73,10 @@ OBSERVABLES = {
 }
 
 
-def unit_of(name: str) -> str:
-    """The unit of a block field by its name's suffix (`mass_flow_kg_s`: kg/s); "" if none."""
-    return next((unit for suffix, unit in UNIT_SUFFIXES if name.endswith(suffix)), "")
-
-
-def kind_body(body: dict) -> dict:
-    """A bench-test kind's request JSON as one point run: outputs [] (its block is all it
-    reports), one seed, no companion run (as `measurement_body` does for the column)."""
-    body = {**body, "outputs": []}
-    body["run"] = {k: v for k, v in body["run"].items() if k not in ("companion_run", "trajectory_interval_s", "seeds")}
-    return body
-
-
 def point_requests(sweep: SweepRequest) -> list[tuple[int, int, SimulationRequest]]:
     """(point index, seed, request) for every point and seed, points in order, seeds within."""
     out = []
-    as_run = measurement_body if sweep.scene.is_column else kind_body
+    as_run = measurement_body if sweep.scene.is_column else kind_measurement_body
     for index, values in enumerate(sweep.points()):
         body = as_run(sweep.point_request(values).as_json())
         for seed in sweep.sweep_seeds():
@@ -259,9 +241,7 @@ def _aspect_warnings(rows: list[dict], measured=_column_measured) -> list[str]:
 
 
 def _block_name(kind: str) -> str:
-    from runout.scene_pipeline import BLOCK_NAMES  # the key of the kind's block in its result.json
-
-    return BLOCK_NAMES.get(kind, kind)
+    return KIND_BLOCKS.get(kind, kind)  # the key of the kind's block in its result.json
 
 
 def _is_number(value) -> bool:

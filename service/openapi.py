@@ -20,6 +20,7 @@ from pydantic.json_schema import models_json_schema
 from api_schemas import RunResult, StudyResult
 from api_schemas.calibration import CalibrationResult, PredictionResult
 from api_schemas.result_kinds import KindResult
+from api_schemas.study import KindStudyResult
 from api_schemas.sweep import SweepResult
 
 from . import models
@@ -31,7 +32,7 @@ _COMPONENTS = (models.Problem, models.JobResource, models.JobList, models.StudyR
                models.PresetList, models.Health, models.Readiness, RunResult, StudyResult,
                models.SweepResource, models.SweepList, SweepResult, models.CalibrationResource,
                models.CalibrationList, CalibrationResult, models.PredictionResource, models.PredictionList,
-               PredictionResult, models.MaterialResource, models.MaterialList, KindResult)
+               PredictionResult, models.MaterialResource, models.MaterialList, KindResult, KindStudyResult)
 
 
 def _ref(model) -> dict:
@@ -128,7 +129,8 @@ def _parent_routes(collection: str, kind: str, plural: str, resource, listing, r
         ("get", collection): _read(f"the caller's {plural}, newest first, one page", _ref(listing), listing=True),
         ("get", item): _read(f"the {kind} resource", _ref(resource)),
         ("delete", item): _delete(resource, kind),
-        ("get", item + "/result"): _read(f"{kind}.json", _ref(result), ready=True),
+        ("get", item + "/result"): _read(f"{kind}.json", {"anyOf": [_ref(m) for m in result]}
+                                         if isinstance(result, tuple) else _ref(result), ready=True),
         ("get", item + "/plots/{name}.png"): _read(plot, BINARY, ready=True, media_type="image/png"),
     }
     if post:
@@ -150,8 +152,8 @@ ROUTES: dict[tuple[str, str], dict] = {
                                                 media_type="application/x-hdf5",
                                                 headers={"Content-Disposition": DISPOSITION}),
     ("get", SIM + "/{job_id}/plots/{name}.png"): _read("the plot", BINARY, ready=True, media_type="image/png"),
-    **_parent_routes(STUDY, "study", "studies", models.StudyResource, models.StudyList, StudyResult,
-                     "the work-precision plot"),
+    **_parent_routes(STUDY, "study", "studies", models.StudyResource, models.StudyList,
+                     (StudyResult, KindStudyResult), "the work-precision plot"),
     **_parent_routes(SWEEP, "sweep", "sweeps", models.SweepResource, models.SweepList, SweepResult,
                      "a chart of the sweep (names in links.plots)"),
     **_parent_routes(CALIBRATION, "calibration", "calibrations", models.CalibrationResource, models.CalibrationList,

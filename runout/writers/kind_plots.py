@@ -37,19 +37,20 @@ from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 
+from api_schemas.result_kinds import KIND_BLOCKS
+
 from .plots import PLOTS_DIR, _colorbar, _save
 
 PLOT_NAMES = {"cylinder_lift": "heap_profile", "hopper_discharge": "discharge_curve",
               "rotating_drum": "drum_snapshot", "equipment": "plane_flows"}
-BLOCKS = {"cylinder_lift": "heap", "hopper_discharge": "discharge", "rotating_drum": "drum",
-          "equipment": "equipment"}
+
 
 
 def write_kind_plots(out_dir: str | os.PathLike, summary: dict, sim) -> list[str]:
     """The kind's plot from its result block and the grains' final state (`sim`, the
     engine's simulation at the end); paths relative to out_dir."""
     kind = summary["scene_kind"]
-    block = summary[BLOCKS[kind]]
+    block = summary[KIND_BLOCKS[kind]]
     active = ~np.asarray(sim.parked, dtype=bool)
     grains = (np.asarray(sim.pos)[active], np.asarray(sim.vel)[active], np.asarray(sim.rad)[active])
     figure = {"cylinder_lift": heap_figure, "hopper_discharge": lambda b, _: discharge_figure(b),

@@ -21,7 +21,7 @@ from pathlib import Path
 from matplotlib.figure import Figure
 from matplotlib.ticker import NullFormatter
 
-from runout.study import difference_standard_error
+from runout.study import difference_standard_error, unit_of
 from runout.writers.atomic import atomic_write
 from runout.writers.plots import DPI
 
@@ -99,8 +99,30 @@ def _panel(ax, result: dict, series, unit: str) -> bool:
     return drawn
 
 
+def _kind_view(result: dict) -> tuple[dict, list, str]:
+    """A scene kind's study as the column's table for _panel: its headline's value, error and
+    spread as columns of each level."""
+    name = result["headline"]
+    levels = [{**{k: v for k, v in lv.items() if k != "observables"}, name: lv["observables"][name]["value"],
+               f"{name}_error": lv["observables"][name]["error"],
+               f"{name}_seed_spread": lv["observables"][name]["seed_spread"]} for lv in result["levels"]]
+    series = [(name, f"{name}_error", f"{name}_seed_spread", name.replace("_", " "), "o", "C0")]
+    return {**result, "levels": levels}, series, unit_of(name) or "1"
+
+
 def write_work_precision_plot(path: str | os.PathLike, result: dict) -> Path:
-    """Render the study.json tree `result` as work_precision.png at `path` (atomically)."""
+    """Render the study.json tree `result` as work_precision.png at `path` (atomically); a
+    scene kind's for its headline observable."""
+    if "scene_kind" in result:
+        fig = Figure(figsize=(6.0, 4.6))
+        ax = fig.subplots()
+        if result.get("headline") is None:
+            ax.text(0.5, 0.5, "no observable every run reported", transform=ax.transAxes, ha="center")
+        else:
+            view, series, unit = _kind_view(result)
+            _panel(ax, view, series, unit)
+            ax.set_title(f"{result['scene_kind']}: {result['headline']}")
+        return atomic_write(path, lambda p: fig.savefig(p, dpi=DPI, format="png"))
     has_peaks = result["levels"][-1].get("peak_vy_m_s") is not None
     fig = Figure(figsize=(11.0 if has_peaks else 6.0, 4.6))
     axes = fig.subplots(1, 2 if has_peaks else 1, squeeze=False)[0]
