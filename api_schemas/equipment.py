@@ -316,6 +316,21 @@ class FillRegion(RequestModel):
         return self
 
 
+POUR_RATE_KG_S = L.Range(0.0, 1e4, "kg/s", low_exclusive=True)
+POUR_SPEED_M_S = L.Range(0.0, 50.0, "m/s")
+
+
+class Pour(RequestModel):
+    """The grains fed in from the release on through a horizontal inlet disc at a mass rate
+    (instead of a fill): a batch each time a grain falls one diameter, placed at random in
+    the disc, clear of the grains there; a batch with no room waits (the inlet is blocked)."""
+
+    centre_m: Point = _vector("Centre of the inlet disc, m (the grains start just below it).")
+    radius_m: float = L.bounded(VESSEL_SIZE_M, "Radius of the inlet disc, m.")
+    mass_rate_kg_s: float = L.bounded(POUR_RATE_KG_S, "Mass fed in per second, kg/s.")
+    speed_m_s: float = L.bounded(POUR_SPEED_M_S, "Downward speed the grains leave the inlet at, m/s.", 0.0)
+
+
 class MeasuringPlane(RequestModel):
     """A plane the mass flow is counted through: + along `normal`, - against it (net)."""
 
@@ -405,13 +420,16 @@ class EquipmentScene(KindSceneBase):
     """The designer's own equipment: named mesh walls, a fill, a release, measurements."""
 
     cross_field_rules = (
-        "wall, plane and region names are unique", "the fill's footprint is at least 4 largest particle diameters "
-        "across", "sink_z_m lies below the fill's floor", "domain.high_m exceeds domain.low_m and the domain holds "
+        "wall, plane and region names are unique", "fill or pour, one of them",
+        "the fill's footprint (the pour's inlet) is at least 4 largest particle diameters across",
+        "sink_z_m lies below the fill's floor (the inlet)", "domain.high_m exceeds domain.low_m and the domain holds "
         "the fill's floor")
     kind: Literal["equipment"]
     walls: list[EquipmentWall] = Field(min_length=int(WALLS.low), max_length=int(WALLS.high),
                                        description=f"The equipment's walls, {WALLS.text()}.")
-    fill: FillRegion
+    fill: FillRegion | None = Field(None, description="A region filled at once and settled before the release "
+                                    "(or pour).")
+    pour: Pour | None = Field(None, description="Grains poured in from the release on (or fill).")
     measuring_planes: list[MeasuringPlane] = Field([], max_length=int(PLANES.high),
                                                    description=f"Planes counted through, {PLANES.text()}.")
     regions: list[MeasuringRegion] = Field([], max_length=int(REGIONS.high),
@@ -424,7 +442,21 @@ class EquipmentScene(KindSceneBase):
                                   "fill's bounding box, 10 largest diameters wider each way, down to sink_z_m).")
 
     def estimated_column_height_m(self) -> float:
+        """The settled fill's height; for a pour, the inlet's height above the equipment's bottom."""
+        if self.fill is None:
+            low, _ = self.bounds_m()
+            return max(self.pour.centre_m[2] - low[2], 2.0 * self.particles.psd.max_radius_m)
         return self.solid_volume_m3() / (PACKING * self.fill.area_m2())
+
+    def start_floor_m(self) -> float:
+        """Where the grains start: the fill's floor, or the pour's inlet."""
+        return self.fill.floor_m if self.fill is not None else self.pour.centre_m[2]
+
+    def start_xy_bounds(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        if self.fill is not None:
+            return self.fill.xy_bounds()
+        (cx, cy, _), r = self.pour.centre_m, self.pour.radius_m
+        return (cx - r, cx + r), (cy - r, cy + r)
 
     def wall_reach_m(self, wall: EquipmentWall) -> float:
         """The farthest any point of the wall's geometry lies from its motion's centre (0 where
@@ -453,9 +485,11 @@ class EquipmentScene(KindSceneBase):
             if low is not None:
                 lows.append([lo + o for lo, o in zip(low, wall.offset_m)])
                 highs.append([hi + o for hi, o in zip(high, wall.offset_m)])
-        (x0, x1), (y0, y1) = self.fill.xy_bounds()
-        top = self.fill.floor_m + self.estimated_column_height_m()
-        lows.append([x0, y0, self.fill.floor_m])
+        (x0, x1), (y0, y1) = self.start_xy_bounds()
+        floor = self.start_floor_m()
+        top = floor + (self.solid_volume_m3() / (PACKING * self.fill.area_m2()) if self.fill is not None
+                       else 2.0 * self.particles.psd.max_radius_m)
+        lows.append([x0, y0, floor])
         highs.append([x1, y1, top])
         return [min(v[k] for v in lows) for k in range(3)], [max(v[k] for v in highs) for k in range(3)]
 
@@ -475,19 +509,25 @@ class EquipmentScene(KindSceneBase):
                     problems.append(Problem((field, i, "name"), "duplicate", f"scene.{field}[{i}].name = "
                                             f"{item.name!r} is used twice", item.name))
                 seen.add(item.name)
-        (x0, x1), (y0, y1) = self.fill.xy_bounds()
-        problems += self._size_problems(("fill",), min(x1 - x0, y1 - y0), "across the fill's footprint")
-        if self.sink_z_m is not None and self.sink_z_m >= self.fill.floor_m:
+        if (self.fill is None) == (self.pour is None):
+            problems.append(Problem(("fill",), "one_of", "give scene.fill (a region filled at once) or scene.pour "
+                                    "(grains fed in at a rate), one of them", None))
+            raise_problems("EquipmentScene", problems)
+        (x0, x1), (y0, y1) = self.start_xy_bounds()
+        where = ("fill",) if self.fill is not None else ("pour", "radius_m")
+        problems += self._size_problems(where, min(x1 - x0, y1 - y0), "across the fill's footprint (the inlet)")
+        floor = self.start_floor_m()
+        if self.sink_z_m is not None and self.sink_z_m >= floor:
             problems.append(Problem(("sink_z_m",), "geometry", f"scene.sink_z_m = {self.sink_z_m:g} m must lie below "
-                                    f"the fill's floor at {self.fill.floor_m:g} m", self.sink_z_m))
+                                    f"where the grains start, {floor:g} m", self.sink_z_m))
         if self.domain is not None:
             lo, hi = self.domain.low_m, self.domain.high_m
             if any(h <= v for v, h in zip(lo, hi)):
                 problems.append(Problem(("domain", "high_m"), "geometry", "scene.domain.high_m must exceed low_m on "
                                         "every axis", hi))
-            elif not (lo[0] <= x0 and x1 <= hi[0] and lo[1] <= y0 and y1 <= hi[1] and lo[2] <= self.fill.floor_m <= hi[2]):
+            elif not (lo[0] <= x0 and x1 <= hi[0] and lo[1] <= y0 and y1 <= hi[1] and lo[2] <= floor <= hi[2]):
                 problems.append(Problem(("domain",), "geometry", "scene.domain must hold the fill's footprint and "
-                                        "floor", lo))
+                                        "floor (the pour's inlet)", lo))
         if not problems:
             problems += self._impact_problems()
         raise_problems("EquipmentScene", problems)

@@ -18,7 +18,8 @@ class FillSummary(ResultModel):
 
     particle_count: int = Field(ge=1)
     total_mass_kg: float = Field(gt=0.0)
-    height_m: float = Field(gt=0.0, description="Top of the highest grain at the trigger, m.")
+    height_m: float | None = Field(gt=0.0, description="Top of the highest grain at the trigger, m (null for a "
+                                   "pour: nothing stands in the equipment then).")
     bulk_density_kg_m3: float | None = Field(
         None, gt=0.0, description="Mass of the grains in the fill's core (away from the walls) over its volume, "
         "kg/m^3; null when the fill is too small for the margins.")
@@ -171,6 +172,9 @@ class EquipmentBlock(ResultModel):
     deposit: dict[str, Any] | None = Field(None, description="The deposit's height over the grid at the end: "
                                            "max_height_m, mean_height_m (over the cells a grain covers), "
                                            "covered_fraction; the grid itself in result.h5.")
+    pour: dict[str, Any] | None = Field(None, description="With scene.pour: the rate asked, the mass and count "
+                                        "poured, those still waiting at the end, the batches, when the pour "
+                                        "started and ended, the rate achieved, the grains a batch had no room for.")
     runout: dict[str, Any] | None = Field(None, description="The spread along scene.runout's axis: final_m (the "
                                           "distance holding mass_fraction of the mass at the end), series_m.")
     fill_height_m: float | None = None

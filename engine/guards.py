@@ -58,6 +58,8 @@ def energy_scale_j(sim) -> float:
     """M |g| H + initial kinetic and elastic energy: what the balance is measured against."""
     g = float(np.linalg.norm(sim.gravity))
     top = float(np.max(sim.pos[:, 2] + sim.rad)) if sim.particle_count else 0.0
+    if top <= 0.0 and sim.particle_count:  # a scene below z = 0 (equipment): its own height, not the datum's
+        top = top - float(np.min(sim.pos[:, 2] - sim.rad))
     return float(sim.mass.sum()) * g * max(top, 0.0) + sim.kinetic_energy_j() + recoverable_elastic_energy_j(sim)
 
 

@@ -357,6 +357,26 @@ class Simulation:
         self._rebuild()  # their contacts end; the others' lists from here
         self._refresh_forces()
 
+    def unpark(self, indices: np.ndarray, position_m: np.ndarray, velocity_m_s: np.ndarray) -> None:
+        """Bring parked particles into the run (a pour's next grains): at the given places,
+        moving at the given velocities, not spinning, their mass and inertia back."""
+        indices = np.asarray(indices, dtype=np.int64)
+        if indices.size == 0:
+            return
+        if not np.all(self.inv_mass[indices] == 0.0):
+            raise ValueError("unpark takes parked particles only")
+        self.pos[indices] = position_m
+        self.vel[indices] = velocity_m_s
+        self.omg[indices] = 0.0
+        self.inv_mass[indices] = 1.0 / self.mass[indices]
+        self.inv_inertia[indices] = 1.0 / (0.4 * self.mass[indices] * self.rad[indices] ** 2)
+        if self.steps and getattr(self, "_half_step_velocity", None) is not None:
+            vel, omg = self._half_step_velocity
+            vel[indices] = velocity_m_s
+            omg[indices] = 0.0
+        self._rebuild()
+        self._refresh_forces()
+
     @property
     def parked(self) -> np.ndarray:
         """Which particles are parked (Simulation.park)."""

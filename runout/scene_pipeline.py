@@ -76,8 +76,14 @@ def equipment_scene(scene) -> SceneKind:
             math.inf if m.stop_s is None else m.stop_s)
         walls.append(eq.WallSpec(wall_mesh(wall, f"scene.walls[{i}]"), motion, wall.remove_at_s))
     f = scene.fill
-    (x0, x1), (y0, y1) = f.xy_bounds()
-    circle = None if f.radius_m is None else (f.centre_xy_m[0], f.centre_xy_m[1], f.radius_m)
+    footprint = pour = None
+    if f is not None:
+        (x0, x1), (y0, y1) = f.xy_bounds()
+        circle = None if f.radius_m is None else (f.centre_xy_m[0], f.centre_xy_m[1], f.radius_m)
+        footprint = eq.Footprint(f.floor_m, (x0, x1), (y0, y1), circle)
+    else:
+        p = scene.pour
+        pour = eq.Pour(tuple(p.centre_m), p.radius_m, p.mass_rate_kg_s, p.speed_m_s)
     planes = [eq.Plane(p.name, tuple(p.point_m), tuple(p.normal), p.radius_m) for p in scene.measuring_planes]
     regions = [eq.Region(r.name, tuple(r.low_m), tuple(r.high_m), tuple(r.cells),
                          tuple(r.window_s) if r.window_s else None) for r in scene.regions]
@@ -86,7 +92,7 @@ def equipment_scene(scene) -> SceneKind:
     domain = None if scene.domain is None else (tuple(scene.domain.low_m), tuple(scene.domain.high_m))
     r = scene.runout
     spread = None if r is None else eq.Spread("xy".index(r.axis), r.origin_m, r.mass_fraction)
-    return eq.Equipment(walls, eq.Footprint(f.floor_m, (x0, x1), (y0, y1), circle), planes=planes, regions=regions,
+    return eq.Equipment(walls, footprint, pour=pour, planes=planes, regions=regions,
                         grid=grid, spread=spread, sink_z_m=scene.sink_z_m, domain=domain)
 
 

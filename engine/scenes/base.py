@@ -88,6 +88,7 @@ class SceneKind:
 
     name = "scene"
     moving_walls = False  # a wall moves after the trigger: no energy-rise check
+    needs_settling = True  # False: nothing stands in the equipment before the trigger (a pour)
     lost_means = "the walls have a gap, or the time step is too large for the impacts"
 
     def build(self, grains: Grains, rng: np.random.Generator) -> Simulation:
@@ -127,6 +128,10 @@ class SceneKind:
         """What happens at next_event_s (it must consume the event)."""
 
     def done(self, sim: Simulation, samples: dict) -> bool:
+        return False
+
+    def busy(self, sim: Simulation) -> bool:
+        """Still feeding grains in (a pour): the run is not at rest while it is."""
         return False
 
     def observe(self, sim: Simulation, samples: dict, fill: dict) -> dict:
@@ -185,7 +190,10 @@ def run_scene(kind: SceneKind, grains: Grains, protocol: Protocol, seed: int, *,
     rng = np.random.default_rng(seed)
     sim = kind.build(grains, rng)
     walls = [w.name for w in sim.walls] + list(sim.mesh.names)
-    settling = settle_fill(sim, grains, protocol, on_chunk=chunk("settling"), should_cancel=should_cancel)
+    if kind.needs_settling:
+        settling = settle_fill(sim, grains, protocol, on_chunk=chunk("settling"), should_cancel=should_cancel)
+    else:  # nothing to settle: the grains come in after the trigger
+        settling = SettlingReport(True, 0.0, 0, 0.0, 0.0, protocol.settling)
     settling_steps = sim.steps
     settled_overlap = sim.current_max_overlap_ratio()
     fill = kind.after_settling(sim)
@@ -215,12 +223,14 @@ def run_scene(kind: SceneKind, grains: Grains, protocol: Protocol, seed: int, *,
             to_event = int(math.ceil((event_s - sim.time_s) / sim.dt_s - 1e-9))
             if to_event <= 0:
                 kind.on_event(sim)
+                guard.start(sim)  # grains poured in bring their energy; a removed wall its springs
                 continue
             n = min(n, to_event)
         sim.run(n, on_chunk=chunk("collapse"), should_cancel=should_cancel, check=guard)
         done_steps += n
         if event_s is not None and sim.time_s >= event_s - 0.5 * sim.dt_s:
             kind.on_event(sim)
+            guard.start(sim)
         active = ~sim.parked
         gone_lost = kind.lost(sim) & active
         gone_sunk = kind.sink(sim) & active & ~gone_lost
@@ -242,7 +252,9 @@ def run_scene(kind: SceneKind, grains: Grains, protocol: Protocol, seed: int, *,
         if kind.done(sim, samples):
             stop = "done"
             break
-        if protocol.rest is not None:
+        if protocol.rest is not None and kind.busy(sim):
+            quiet_since = None
+        elif protocol.rest is not None:
             mass = float(sim.mass[~sim.parked].sum())
             ke = sim.kinetic_energy_j()
             quiet = mass == 0.0 or ke < protocol.rest.kinetic_energy_ratio * mass * abs(grains.gravity_m_s2) * d_mean

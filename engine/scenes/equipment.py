@@ -53,6 +53,17 @@ class Footprint:
 
 
 @dataclass(frozen=True)
+class Pour:
+    """Grains fed in through a horizontal inlet disc at a mass rate from the trigger on,
+    moving down at speed_m_s, in batches a grain's diameter of fall apart."""
+
+    centre_m: tuple[float, float, float]
+    radius_m: float
+    mass_rate_kg_s: float
+    speed_m_s: float = 0.0
+
+
+@dataclass(frozen=True)
 class Plane:
     name: str
     point_m: tuple[float, float, float]
@@ -98,12 +109,20 @@ class Equipment(SceneKind):
     name = "equipment"
     lost_means = "the equipment's walls have a gap (grains left the domain), or the time step is too large for the impacts"
 
-    def __init__(self, walls: list[WallSpec], fill: Footprint, *, planes: list[Plane] = (), regions: list[Region] = (),
+    def __init__(self, walls: list[WallSpec], fill: Footprint | None = None, *, pour: Pour | None = None, planes: list[Plane] = (), regions: list[Region] = (),
                  grid: Grid | None = None, spread: Spread | None = None, sink_z_m: float | None = None,
                  domain: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None):
         names = [w.mesh.name for w in walls]
         if len(set(names)) != len(names):
             raise ValueError(f"wall names must be unique: {names}")
+        if (fill is None) == (pour is None):
+            raise ValueError("give a fill or a pour, one of them")
+        self.pour = pour
+        self.needs_settling = pour is None
+        self.queue: np.ndarray = np.zeros(0, dtype=np.int64)  # the grains still to pour, in order
+        self.poured_kg = 0.0
+        self.pour_times: list[float] = []  # when each batch went in
+        self.deferred = 0  # grains a batch could not place (the inlet blocked)
         self.walls = list(walls)
         self.fill_region = fill
         self.planes = list(planes)
@@ -131,19 +150,44 @@ class Equipment(SceneKind):
     # --- build and release ---------------------------------------------------------------
 
     def build(self, grains: Grains, rng: np.random.Generator) -> Simulation:
-        f = self.fill_region
-        disc = None if f.circle is None else (1, f.circle[0], f.circle[1], f.circle[2])
-        pos, rad = fill_box(grains.radius_m, f.x_m, f.y_m, rng, disc=disc, floor_m=f.floor_m)
+        self.rng = rng
+        if self.pour is None:
+            f = self.fill_region
+            disc = None if f.circle is None else (1, f.circle[0], f.circle[1], f.circle[2])
+            pos, rad = fill_box(grains.radius_m, f.x_m, f.y_m, rng, disc=disc, floor_m=f.floor_m)
+        else:  # every grain waits in a store beside the equipment, parked, until it is poured
+            rad = np.asarray(grains.radius_m, dtype=np.float64)
+            pos = np.zeros((len(rad), 3))
         self.domain = self._domain(pos, rad)
-        return Simulation(pos, rad, grains.density_kg_m3, grains.law, [], grains.dt_s, wall_law=grains.wall_law,
-                          gravity_m_s2=grains.gravity_m_s2, threads=grains.threads, threaded=grains.threaded,
-                          meshes=[w.mesh for w in self.walls])
+        sim = Simulation(pos if self.pour is None else self._store(rad), rad, grains.density_kg_m3, grains.law, [],
+                         grains.dt_s, wall_law=grains.wall_law, gravity_m_s2=grains.gravity_m_s2,
+                         threads=grains.threads, threaded=grains.threaded, meshes=[w.mesh for w in self.walls])
+        if self.pour is not None:
+            sim.park(np.arange(sim.particle_count), sim.pos.copy())
+            self.queue = np.arange(sim.particle_count)
+        return sim
+
+    def _store(self, rad: np.ndarray) -> np.ndarray:
+        """Rest places for the grains to pour: a lattice beside the domain (beyond its high x)."""
+        spacing = 2.2 * float(rad.max()) + 0.1 * float(rad.min())
+        row = int(math.ceil(math.sqrt(len(rad))))
+        k = np.arange(len(rad))
+        layer, rest = np.divmod(k, row * row)
+        iy, ix = np.divmod(rest, row)
+        low, high = self.domain
+        origin = np.array([high[0] + 10.0 * spacing, low[1], low[2]])
+        return origin + np.column_stack([ix * spacing, iy * spacing, layer * spacing])
 
     def _domain(self, pos: np.ndarray, rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.domain_given is not None:
             return np.asarray(self.domain_given[0], float), np.asarray(self.domain_given[1], float)
         pad = DOMAIN_PAD_DIAMETERS * 2.0 * float(rad.max())
-        points = [pos + rad[:, None], pos - rad[:, None]] + [np.asarray(w.mesh.vertices_m) for w in self.walls]
+        if self.pour is None:
+            points = [pos + rad[:, None], pos - rad[:, None]]
+        else:
+            c, r = np.asarray(self.pour.centre_m), self.pour.radius_m
+            points = [np.array([c - [r, r, 0.0], c + [r, r, 2.0 * float(rad.max())]])]
+        points += [np.asarray(w.mesh.vertices_m) for w in self.walls]
         low = np.min([p.min(axis=0) for p in points], axis=0) - pad
         high = np.max([p.max(axis=0) for p in points], axis=0) + pad
         if self.sink_z_m is not None:
@@ -151,12 +195,18 @@ class Equipment(SceneKind):
         return low, high
 
     def after_settling(self, sim: Simulation) -> dict:
+        if self.pour is not None:
+            self.fill = {"height_m": None, "top_m": None, "mass_kg": float(sim.mass.sum())}
+            return self.fill
         top = float(np.max(sim.pos[:, 2] + sim.rad))
         self.fill = {"height_m": top - self.fill_region.floor_m, "top_m": top, "mass_kg": float(sim.mass.sum())}
         return self.fill
 
     def release(self, sim: Simulation) -> None:
         self.release_s = sim.time_s
+        if self.pour is not None:
+            self.interval_s = self._pour_interval_s(sim)
+            self.next_pour_s = sim.time_s
         sim.mesh.reset_load()  # the loads count from the release: the settling's are not the run's
         for wall in self.walls:
             if wall.motion is not None and wall.motion.moves:
@@ -164,12 +214,83 @@ class Equipment(SceneKind):
         self._remove_due(sim)
         self.side = np.stack([obs.signed_distance_m(sim.pos, p.point_m, p.unit_normal) for p in self.planes]) \
             if self.planes else np.zeros((0, sim.particle_count))
+        self.side[:, sim.parked] = np.nan  # a grain waiting to be poured is in no plane's count yet
 
     def next_event_s(self, time_s: float) -> float | None:
-        return self.pending[0][0] if self.pending else None
+        times = [self.pending[0][0]] if self.pending else []
+        if self.pour is not None and self.queue.size:
+            times.append(self.next_pour_s)
+        return min(times) if times else None
 
     def on_event(self, sim: Simulation) -> None:
         self._remove_due(sim)
+        if self.pour is not None and self.queue.size and sim.time_s >= self.next_pour_s - 0.5 * sim.dt_s:
+            self._pour(sim)
+
+    # --- the pour ------------------------------------------------------------------------
+
+    def _pour_interval_s(self, sim: Simulation) -> float:
+        """A batch a diameter of fall apart: the time a grain leaving the inlet takes to fall
+        one diameter (from speed_m_s under gravity), at least a step."""
+        d = 2.0 * float(sim.rad.max())
+        g = abs(sim.gravity_m_s2)
+        v = self.pour.speed_m_s
+        return max((math.sqrt(v * v + 2.0 * g * d) - v) / g, sim.dt_s)
+
+    def _pour(self, sim: Simulation) -> None:
+        """The grains due by the next batch (the rate times the time since the trigger, one
+        interval ahead: the first batch goes in at the trigger), placed at random
+        in the inlet's disc one layer deep, away from every grain already in the run; those
+        with no room wait for the next batch."""
+        due_kg = self.pour.mass_rate_kg_s * (sim.time_s - self.release_s + self.interval_s)  # to the next batch
+        masses = sim.mass[self.queue]
+        count = int(np.searchsorted(np.cumsum(masses), due_kg - self.poured_kg + 1e-12 * due_kg, side="right"))
+        self.next_pour_s = sim.time_s + self.interval_s
+        if count == 0:
+            return
+        batch = self.queue[:count]
+        r_max = float(sim.rad[batch].max())
+        pos, order = self._places(sim, batch, r_max)
+        keep = np.flatnonzero(order >= 0)
+        placed = batch[order[keep]]
+        if placed.size:
+            velocity = np.tile([0.0, 0.0, -self.pour.speed_m_s], (placed.size, 1))
+            sim.unpark(placed, pos[keep], velocity)
+            for k, plane in enumerate(self.planes):  # they appear where they are: no crossing
+                self.side[k, placed] = obs.signed_distance_m(sim.pos[placed], plane.point_m, plane.unit_normal)
+            self.poured_kg += float(sim.mass[placed].sum())
+            self.pour_times.append(sim.time_s)
+        self.deferred += count - placed.size
+        self.queue = np.concatenate([np.setdiff1d(batch, placed, assume_unique=True), self.queue[count:]]) \
+            if placed.size < count else self.queue[count:]
+
+    def _places(self, sim: Simulation, batch: np.ndarray, r_max: float) -> tuple[np.ndarray, np.ndarray]:
+        """Random sequential places for `batch` in the inlet's disc, centres one r_max below
+        the inlet plane, clear of the grains in the run and of each other: (positions,
+        index into batch of each placed grain, -1 for a place not found)."""
+        cx, cy, cz = self.pour.centre_m
+        room = max(self.pour.radius_m - r_max, 0.0)
+        active = np.flatnonzero(~sim.parked)
+        near = active[np.abs(sim.pos[active, 2] - (cz - r_max)) < 4.0 * r_max]
+        taken_p = [sim.pos[near]]
+        taken_r = [sim.rad[near]]
+        out = np.zeros((batch.size, 3))
+        order = np.full(batch.size, -1)
+        n = 0
+        for i, k in enumerate(batch):
+            r = sim.rad[k]
+            for _ in range(30):
+                rho = room * math.sqrt(self.rng.uniform())
+                phi = self.rng.uniform(0.0, 2.0 * math.pi)
+                p = np.array([cx + rho * math.cos(phi), cy + rho * math.sin(phi), cz - r_max])
+                others_p = np.concatenate(taken_p + [out[:n]]) if n else np.concatenate(taken_p)
+                others_r = np.concatenate(taken_r + [sim.rad[batch[order[:n]]]]) if n else np.concatenate(taken_r)
+                if others_p.size == 0 or np.all(np.sum((others_p - p) ** 2, axis=1) > (others_r + r) ** 2 * 1.0001):
+                    out[n] = p
+                    order[n] = i
+                    n += 1
+                    break
+        return out, order
 
     def _remove_due(self, sim: Simulation) -> None:
         due = [name for at, name in self.pending if at <= sim.time_s + 0.5 * sim.dt_s]
@@ -269,7 +390,10 @@ class Equipment(SceneKind):
         return float(mass_quantile(front, sim.mass[active], self.spread.mass_fraction))
 
     def done(self, sim: Simulation, samples: dict) -> bool:
-        return not bool((~sim.parked).any())
+        return not self.busy(sim) and not bool((~sim.parked).any())
+
+    def busy(self, sim: Simulation) -> bool:
+        return self.pour is not None and self.queue.size > 0
 
     # --- the block -----------------------------------------------------------------------
 
@@ -316,6 +440,15 @@ class Equipment(SceneKind):
                  "residual_mass_kg": float(sim.mass[active].sum()),
                  "domain_m": {"min": self.domain[0].tolist(), "max": self.domain[1].tolist()},
                  "sink_z_m": self.sink_z_m}
+        if self.pour is not None:
+            times = self.pour_times
+            span = times[-1] - times[0] if len(times) > 1 else 0.0
+            block["pour"] = {"mass_rate_kg_s": self.pour.mass_rate_kg_s, "poured_mass_kg": self.poured_kg,
+                             "poured_count": int(sim.particle_count - self.queue.size),
+                             "waiting_count": int(self.queue.size), "batches": len(times),
+                             "started_s": times[0] if times else None, "ended_s": times[-1] if times else None,
+                             "achieved_rate_kg_s": self.poured_kg / span if span > 0.0 else None,
+                             "deferred_grains": self.deferred, "interval_s": self.interval_s}
         if self.spread is not None:
             block["runout"] = {"axis": "xy"[self.spread.axis], "origin_m": self.spread.origin_m,
                                "mass_fraction": self.spread.mass_fraction, "final_m": self._runout(sim, active),

@@ -145,3 +145,25 @@ def test_cell_averages_of_a_cubic_lattice_give_its_solid_fraction_pi_over_six():
     cells.add(pos, vel, np.full(len(pos), 0.5 * a), np.ones(len(pos)))
     assert np.allclose(cells.solid_fraction(), math.pi / 6.0)
     assert np.allclose(cells.velocity_m_s(), [1.0, 0.0, -2.0])
+
+
+def test_a_pour_feeds_the_grains_at_its_rate_and_the_run_waits_for_it():
+    from engine.scenes.equipment import Pour
+
+    walls = [WallSpec(box("bin", (-0.025, -0.025, 0.0), (0.025, 0.025, 0.2)))]
+    pour = Pour((0.0, 0.0, 0.15), 0.02, 0.05)
+    kind = Equipment(walls, pour=pour, planes=[Plane("rim", (0.0, 0.0, 0.1), (0.0, 0.0, -1.0))])
+    out = run_scene(kind, grains(), protocol(1.5, rest=True), 1)
+    block, sim = out.block, out.sim
+    fed = block["pour"]
+    total = float(sim.mass.sum())
+    assert fed["poured_count"] == sim.particle_count and fed["waiting_count"] == 0
+    assert fed["poured_mass_kg"] == pytest.approx(total)
+    # the rate asked, to a batch (the last batch's mass over the pour's span)
+    assert fed["achieved_rate_kg_s"] == pytest.approx(0.05, rel=0.1)
+    assert out.settling_steps == 0 and out.particles_lost == 0
+    assert out.stop_reason == "at_rest" and sim.time_s > fed["ended_s"]  # not at rest while it pours
+    # every grain came in above the rim and fell through it
+    assert block["planes"][0]["net_mass_kg"] == pytest.approx(total, rel=1e-12)
+    weight = np.asarray(block["walls"][0]["mean_force_vector_n"])
+    assert weight[2] < 0.0 and not sim.parked.any()

@@ -87,3 +87,16 @@ def test_a_stored_geometry_is_read_through_the_lookup_and_only_as_it_was_recorde
         assert not (tmp_path / "result.json").exists()
     finally:
         geometry_sources.use_stored_lookup(None)
+
+
+def test_a_pour_request_runs_and_reports_its_pour(tmp_path):
+    body = tiny_equipment_request(end_time_s=0.6, count=60)
+    scene = body["scene"]
+    del scene["fill"]
+    scene["pour"] = {"centre_m": [0.0, 0.0, 0.12], "radius_m": 0.025, "mass_rate_kg_s": 0.05, "speed_m_s": 0.2}
+    scene["walls"][2]["remove_at_s"] = 0.3  # the plug holds the first grains, then lets them through
+    result = KindResult.model_validate(run_request(SimulationRequest.model_validate(body), tmp_path))
+    pour = result.equipment.pour
+    assert result.fill.height_m is None and result.fill.settling.settled
+    assert pour["poured_count"] + pour["waiting_count"] == 60 and pour["poured_mass_kg"] > 0.0
+    assert result.numerics.settling_steps == 0
