@@ -1,4 +1,4 @@
-"""`runout`: the one command-line entry point (run, presets, study, sweep, calibrate, predict, verify, serve, worker, submit, materials, keys).
+"""`runout`: the one command-line entry point (run, presets, study, sweep, calibrate, predict, verify, serve, worker, submit, materials, geometries, keys).
 
 Local verbs (run, presets, study, sweep) live here; the service verbs are registered by
 `runout.cli_service`. Bad input is one line (a refused scene: one line per field, naming

@@ -1,4 +1,4 @@
-"""The service verbs of `runout`: serve, worker, submit, materials, keys (registered by runout.cli).
+"""The service verbs of `runout`: serve, worker, submit, materials, geometries, keys (registered by runout.cli).
 
 `runout serve` is the embedded default: the API plus local worker processes over one
 SQLite job store, no Redis, no Docker; setting RUNOUT_BROKER_URL switches the queue to
@@ -155,41 +155,17 @@ def cmd_submit(args) -> int:
                 progress.close()
 
 
-def cmd_materials(args) -> int:
-    """`runout materials create FILE|-`, `list`, `show ID`, `delete ID` (service.materials)."""
+def _resource_call(args, act) -> int:
+    """Run act(client) against the service; the exit status and the errors as the verbs
+    that manage stored resources (materials, geometries) print them."""
     import httpx
 
-    from runout.cli_common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, print_json
+    from runout.cli_common import EXIT_BAD_INPUT, EXIT_FAILED
     from runout.client import RunoutError
 
     with _client(args) as client:
         try:
-            if args.materials_command == "create":
-                try:
-                    text = sys.stdin.read() if args.file == "-" else open(args.file, encoding="utf-8").read()
-                    card = json.loads(text)
-                except (OSError, ValueError) as exc:
-                    print(f"runout: error: cannot read the card {args.file!r}: {exc}", file=sys.stderr)
-                    return EXIT_BAD_INPUT
-                if not isinstance(card, dict):
-                    print("runout: error: a material card is a JSON object", file=sys.stderr)
-                    return EXIT_BAD_INPUT
-                labels = dict(args.label) if args.label else None
-                made = client.create_material(card, idempotency_key=args.idempotency_key, labels=labels)
-                print_json(made) if args.json else print(made["id"])
-            elif args.materials_command == "list":
-                cards = list(client.iter_materials(labels=dict(args.label) if args.label else None))
-                if args.json:
-                    print_json({"items": cards})
-                for card in [] if args.json else cards:
-                    print(f"{card['id']}  {card['created_at']}  {card['content']['density_kg_m3']:g} kg/m3  "
-                          f"{card['provenance']['source']:11s} {card['name']}")
-            elif args.materials_command == "show":
-                print_json(client.get_material(args.id))
-            else:
-                client.delete_material(args.id)
-                print(f"deleted {args.id}")
-            return EXIT_OK
+            return act(client)
         except httpx.TransportError as exc:
             return _unreachable(args.url, exc)
         except RunoutError as exc:
@@ -197,6 +173,74 @@ def cmd_materials(args) -> int:
             for error in exc.errors:
                 print(f"  {error.get('field')}: {error.get('message')}", file=sys.stderr)
             return EXIT_BAD_INPUT if exc.status in (400, 404, 413, 422) else EXIT_FAILED
+
+
+def cmd_materials(args) -> int:
+    """`runout materials create FILE|-`, `list`, `show ID`, `delete ID` (service.materials)."""
+    from runout.cli_common import EXIT_BAD_INPUT, EXIT_OK, print_json
+
+    def act(client) -> int:
+        if args.materials_command == "create":
+            try:
+                text = sys.stdin.read() if args.file == "-" else open(args.file, encoding="utf-8").read()
+                card = json.loads(text)
+            except (OSError, ValueError) as exc:
+                print(f"runout: error: cannot read the card {args.file!r}: {exc}", file=sys.stderr)
+                return EXIT_BAD_INPUT
+            if not isinstance(card, dict):
+                print("runout: error: a material card is a JSON object", file=sys.stderr)
+                return EXIT_BAD_INPUT
+            labels = dict(args.label) if args.label else None
+            made = client.create_material(card, idempotency_key=args.idempotency_key, labels=labels)
+            print_json(made) if args.json else print(made["id"])
+        elif args.materials_command == "list":
+            cards = list(client.iter_materials(labels=dict(args.label) if args.label else None))
+            if args.json:
+                print_json({"items": cards})
+            for card in [] if args.json else cards:
+                print(f"{card['id']}  {card['created_at']}  {card['content']['density_kg_m3']:g} kg/m3  "
+                      f"{card['provenance']['source']:11s} {card['name']}")
+        elif args.materials_command == "show":
+            print_json(client.get_material(args.id))
+        else:
+            client.delete_material(args.id)
+            print(f"deleted {args.id}")
+        return EXIT_OK
+
+    return _resource_call(args, act)
+
+
+def cmd_geometries(args) -> int:
+    """`runout geometries create FILE.stl --units U`, `list`, `show ID`, `delete ID` (service.geometries)."""
+    from runout.cli_common import EXIT_BAD_INPUT, EXIT_OK, print_json
+
+    def act(client) -> int:
+        if args.geometries_command == "create":
+            try:
+                data = sys.stdin.buffer.read() if args.file == "-" else open(args.file, "rb").read()
+            except OSError as exc:
+                print(f"runout: error: cannot read the STL {args.file!r}: {exc}", file=sys.stderr)
+                return EXIT_BAD_INPUT
+            name = args.name or (os.path.splitext(os.path.basename(args.file))[0] if args.file != "-" else "stdin")
+            made = client.create_geometry(name, args.units, stl=data, idempotency_key=args.idempotency_key)
+            print_json(made) if args.json else print(made["id"])
+        elif args.geometries_command == "list":
+            page = client.list_geometries(limit=100)
+            if args.json:
+                print_json(page)
+            for item in [] if args.json else page["items"]:
+                box = item["bounding_box_m"]
+                size = " x ".join(f"{hi - lo:.3g}" for lo, hi in zip(box["min"], box["max"]))
+                print(f"{item['id']}  {item['created_at']}  {item['triangle_count']:>7d} triangles  {size} m  "
+                      f"{item['name']}")
+        elif args.geometries_command == "show":
+            print_json(client.get_geometry(args.id))
+        else:
+            client.delete_geometry(args.id)
+            print(f"deleted {args.id}")
+        return EXIT_OK
+
+    return _resource_call(args, act)
 
 
 def cmd_keys(args) -> int:
@@ -298,6 +342,30 @@ def add_service_commands(subparsers, command=None) -> None:
                          help="the service (default $RUNOUT_URL, else %(default)s)")
         sub.add_argument("--api-key", metavar="KEY", help="default: $RUNOUT_API_KEY, else the local key file")
     materials.set_defaults(func=cmd_materials)
+
+    geometries = command("geometries", "equipment geometries (STL) of a running service: create, list, show, delete",
+                         "Geometries (POST /v1/geometries): a tenant's triangle meshes, kept in metres, that an "
+                         "equipment wall names with \"geometry\": {\"type\": \"stored\", \"ref\": \"<id>\"}.")
+    geometries_sub = geometries.add_subparsers(dest="geometries_command", required=True, metavar="ACTION")
+    g_create = geometries_sub.add_parser("create", help="store an STL file (binary or ASCII; - for stdin); prints its id")
+    g_create.add_argument("file", metavar="FILE", help="the STL file")
+    g_create.add_argument("--units", required=True, choices=["m", "mm", "cm", "in"],
+                          help="the unit of the file's coordinates (STL carries none)")
+    g_create.add_argument("--name", help="the geometry's name (default: the file's name without .stl)")
+    g_create.add_argument("--idempotency-key", metavar="TEXT", help="repeat safely: the same key, the same geometry")
+    g_create.add_argument("--json", action="store_true", help="print the geometry resource instead of its id")
+    g_list = geometries_sub.add_parser("list", help="the caller's geometries, newest first (id, created, "
+                                       "triangles, size, name)")
+    g_list.add_argument("--json", action="store_true", help="print the page {\"items\": [...], ...}")
+    g_show = geometries_sub.add_parser("show", help="one geometry's record as JSON")
+    g_show.add_argument("id", metavar="ID", help="the geometry's id")
+    g_delete = geometries_sub.add_parser("delete", help="delete a geometry (a job queued with it then fails)")
+    g_delete.add_argument("id", metavar="ID", help="the geometry's id")
+    for sub in (g_create, g_list, g_show, g_delete):
+        sub.add_argument("--url", default=os.environ.get("RUNOUT_URL", DEFAULT_URL),
+                         help="the service (default $RUNOUT_URL, else %(default)s)")
+        sub.add_argument("--api-key", metavar="KEY", help="default: $RUNOUT_API_KEY, else the local key file")
+    geometries.set_defaults(func=cmd_geometries)
 
     keys = command("keys", "manage API keys and webhook secrets")
     keys_sub = keys.add_subparsers(dest="keys_command", required=True, metavar="ACTION")

@@ -88,3 +88,28 @@ def test_the_equipment_presets_are_listed(a):
     for name in ("silo-chute", "paper-mono-a1.1-mesh"):
         preset = a.get(f"/v1/presets/{name}").json()
         assert preset["scene"]["kind"] == "equipment", preset
+
+
+def test_the_geometries_cli_verbs_against_a_live_server(server, tmp_path, capsys):
+    import json
+
+    from runout.cli_service import main
+    from runout.geometries import stl_bytes
+
+    key = auth.issue_key(server.app.state.store, "team-cli")
+    common = ["--url", server.url, "--api-key", key]
+    path = tmp_path / "chute.stl"
+    path.write_bytes(stl_bytes("silo-chute/chute"))
+    assert main(["geometries", "create", str(path), "--units", "m", *common]) == 0
+    geometry_id = capsys.readouterr().out.strip().splitlines()[-1]
+    assert main(["geometries", "list", *common]) == 0
+    listing = capsys.readouterr().out
+    assert geometry_id in listing and "8 triangles" in listing and "chute" in listing
+    assert main(["geometries", "show", geometry_id, *common]) == 0
+    assert json.loads(capsys.readouterr().out)["triangle_count"] == 8
+    assert main(["geometries", "delete", geometry_id, *common]) == 0
+    assert capsys.readouterr().out.strip() == f"deleted {geometry_id}"
+    assert main(["geometries", "show", geometry_id, *common]) == 2
+    path.write_bytes(b"not an stl at all")
+    assert main(["geometries", "create", str(path), "--units", "mm", *common]) == 2
+    assert "not an STL" in capsys.readouterr().err
