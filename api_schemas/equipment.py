@@ -145,10 +145,20 @@ class BoxGeometry(RequestModel):
         return self
 
 
-class CylinderGeometry(RequestModel):
-    """A vertical cylinder's side (open at both ends), meshed with flat faces at its radius."""
+class _AboutAnAxis(RequestModel):
+    """A surface of revolution about a vertical axis, between two heights."""
 
     cross_field_rules = ("z1_m is above z0_m",)
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.z1_m <= self.z0_m:
+            raise_problems(type(self).__name__, [Problem(("z1_m",), "geometry", "z1_m must be above z0_m", self.z1_m)])
+        return self
+
+
+class CylinderGeometry(_AboutAnAxis):
+    """A vertical cylinder's side (open at both ends), meshed with flat faces at its radius."""
 
     type: Literal["cylinder"]
     radius_m: float = L.bounded(VESSEL_SIZE_M, "Radius the faces stand at, m.")
@@ -157,17 +167,9 @@ class CylinderGeometry(RequestModel):
     centre_xy_m: Pair = Field([0.0, 0.0], description="Axis position x, y, m.")
     segments: int = L.bounded(SEGMENTS, "Faces around.", 64)
 
-    @model_validator(mode="after")
-    def _ordered(self) -> CylinderGeometry:
-        if self.z1_m <= self.z0_m:
-            raise_problems("CylinderGeometry", [Problem(("z1_m",), "geometry", "z1_m must be above z0_m", self.z1_m)])
-        return self
 
-
-class ConeGeometry(RequestModel):
+class ConeGeometry(_AboutAnAxis):
     """A vertical cone frustum's side between radius0 at z0 and radius1 at z1 (a hopper)."""
-
-    cross_field_rules = ("z1_m is above z0_m",)
 
     type: Literal["cone"]
     radius0_m: float = L.bounded(VESSEL_SIZE_M, "Radius at z0_m, m.")
@@ -176,12 +178,6 @@ class ConeGeometry(RequestModel):
     z1_m: float = L.bounded(COORDINATE_M, "Upper end, m (above z0_m).")
     centre_xy_m: Pair = Field([0.0, 0.0], description="Axis position x, y, m.")
     segments: int = L.bounded(SEGMENTS, "Faces around.", 64)
-
-    @model_validator(mode="after")
-    def _ordered(self) -> ConeGeometry:
-        if self.z1_m <= self.z0_m:
-            raise_problems("ConeGeometry", [Problem(("z1_m",), "geometry", "z1_m must be above z0_m", self.z1_m)])
-        return self
 
 
 class DiscGeometry(RequestModel):

@@ -79,11 +79,8 @@ class StudyRequest(SimulationRequest):
         return list(self.seeds) if self.seeds is not None else self.run.all_seeds
 
 
-class StudyLevel(ResultModel):
-    """One level of the ladder. Costs are per run (one seed); values are means over the
-    seeds; errors are |value - value at the finest level| (null on the finest level, whose
-    remaining error is in `richardson`); spreads are the sample standard deviation over
-    seeds (null with one seed). Peak columns are null when peaks were not requested."""
+class LevelCosts(ResultModel):
+    """A level's time step and its costs per run (one seed), mean over its seeds."""
 
     dt_fraction_of_tc: float = Field(gt=0.0)
     dt_s: float = Field(gt=0.0)
@@ -91,6 +88,14 @@ class StudyLevel(ResultModel):
     particle_steps: int = Field(ge=0)
     wall_time_s: float = Field(ge=0.0)
     seeds: list[int]
+
+
+class StudyLevel(LevelCosts):
+    """One level of the ladder. Costs are per run (one seed); values are means over the
+    seeds; errors are |value - value at the finest level| (null on the finest level, whose
+    remaining error is in `richardson`); spreads are the sample standard deviation over
+    seeds (null with one seed). Peak columns are null when peaks were not requested."""
+
     runout_m: float
     runout_by_seed_m: list[float]
     stopped_at_s: float | None = Field(
@@ -188,16 +193,10 @@ class KindStudyValue(ResultModel):
     by_seed: list[float]
 
 
-class KindStudyLevel(ResultModel):
+class KindStudyLevel(LevelCosts):
     """One level of a scene kind's study: the costs per run, as the column's, and every
     numeric observable of the kind's block (by its flat name) that every seed reported."""
 
-    dt_fraction_of_tc: float = Field(gt=0.0)
-    dt_s: float = Field(gt=0.0)
-    steps: int = Field(ge=0)
-    particle_steps: int = Field(ge=0)
-    wall_time_s: float = Field(ge=0.0)
-    seeds: list[int]
     stopped_at_s: float | None = Field(None, ge=0.0)
     observables: dict[str, KindStudyValue]
 

@@ -155,6 +155,25 @@ def cmd_submit(args) -> int:
                 progress.close()
 
 
+def _service_options(*parsers) -> None:
+    """--url and --api-key on each verb that talks to a running service's stored resources."""
+    for sub in parsers:
+        sub.add_argument("--url", default=os.environ.get("RUNOUT_URL", DEFAULT_URL),
+                         help="the service (default $RUNOUT_URL, else %(default)s)")
+        sub.add_argument("--api-key", metavar="KEY", help="default: $RUNOUT_API_KEY, else the local key file")
+
+
+def _show_or_delete(command: str, resource_id: str, get, delete) -> None:
+    """`show ID` prints the resource as JSON, `delete ID` deletes it and says so."""
+    from runout.cli_common import print_json
+
+    if command == "show":
+        print_json(get(resource_id))
+    else:
+        delete(resource_id)
+        print(f"deleted {resource_id}")
+
+
 def _resource_call(args, act) -> int:
     """Run act(client) against the service; the exit status and the errors as the verbs
     that manage stored resources (materials, geometries) print them."""
@@ -200,11 +219,8 @@ def cmd_materials(args) -> int:
             for card in [] if args.json else cards:
                 print(f"{card['id']}  {card['created_at']}  {card['content']['density_kg_m3']:g} kg/m3  "
                       f"{card['provenance']['source']:11s} {card['name']}")
-        elif args.materials_command == "show":
-            print_json(client.get_material(args.id))
         else:
-            client.delete_material(args.id)
-            print(f"deleted {args.id}")
+            _show_or_delete(args.materials_command, args.id, client.get_material, client.delete_material)
         return EXIT_OK
 
     return _resource_call(args, act)
@@ -233,11 +249,8 @@ def cmd_geometries(args) -> int:
                 size = " x ".join(f"{hi - lo:.3g}" for lo, hi in zip(box["min"], box["max"]))
                 print(f"{item['id']}  {item['created_at']}  {item['triangle_count']:>7d} triangles  {size} m  "
                       f"{item['name']}")
-        elif args.geometries_command == "show":
-            print_json(client.get_geometry(args.id))
         else:
-            client.delete_geometry(args.id)
-            print(f"deleted {args.id}")
+            _show_or_delete(args.geometries_command, args.id, client.get_geometry, client.delete_geometry)
         return EXIT_OK
 
     return _resource_call(args, act)
@@ -337,10 +350,7 @@ def add_service_commands(subparsers, command=None) -> None:
     m_show.add_argument("id", metavar="ID", help="the card's id (as `create` and `list` print it)")
     m_delete = materials_sub.add_parser("delete", help="delete a card (jobs that named it keep its content)")
     m_delete.add_argument("id", metavar="ID", help="the card's id")
-    for sub in (m_create, m_list, m_show, m_delete):
-        sub.add_argument("--url", default=os.environ.get("RUNOUT_URL", DEFAULT_URL),
-                         help="the service (default $RUNOUT_URL, else %(default)s)")
-        sub.add_argument("--api-key", metavar="KEY", help="default: $RUNOUT_API_KEY, else the local key file")
+    _service_options(m_create, m_list, m_show, m_delete)
     materials.set_defaults(func=cmd_materials)
 
     geometries = command("geometries", "equipment geometries (STL) of a running service: create, list, show, delete",
@@ -361,10 +371,7 @@ def add_service_commands(subparsers, command=None) -> None:
     g_show.add_argument("id", metavar="ID", help="the geometry's id")
     g_delete = geometries_sub.add_parser("delete", help="delete a geometry (a job queued with it then fails)")
     g_delete.add_argument("id", metavar="ID", help="the geometry's id")
-    for sub in (g_create, g_list, g_show, g_delete):
-        sub.add_argument("--url", default=os.environ.get("RUNOUT_URL", DEFAULT_URL),
-                         help="the service (default $RUNOUT_URL, else %(default)s)")
-        sub.add_argument("--api-key", metavar="KEY", help="default: $RUNOUT_API_KEY, else the local key file")
+    _service_options(g_create, g_list, g_show, g_delete)
     geometries.set_defaults(func=cmd_geometries)
 
     keys = command("keys", "manage API keys and webhook secrets")
