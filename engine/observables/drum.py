@@ -199,6 +199,10 @@ def time_average(values, *, block_size: int | None = None, min_blocks: int = 16)
     while x.size // b >= max(min_blocks, 2):
         levels.append((b, *level(b)))
         b *= 2
+    if not levels:  # fewer samples than min_blocks: no blocking, the raw series' error (a lower bound)
+        return BlockAverage(mean, naive, 1, int(x.size), naive, False,
+                            f"std / sqrt(n) of {x.size} samples, too few ({min_blocks} needed) to block: "
+                            "a lower bound (the snapshots are correlated)")
     chosen, plateau = levels[-1], False
     for (b0, s0, n0), (_, s1, _) in pairwise(levels):
         if s1 <= s0 * (1.0 + 1.0 / math.sqrt(2.0 * (n0 - 1))):

@@ -372,3 +372,13 @@ def test_regime_from_kinematics_heuristic():
     assert guess.regime == "cataracting" and "heuristic" in guess.method
     # a smooth oscillation of the same amplitude is not a saw-tooth
     assert regime_from_kinematics(30.0 + 3.0 * np.sin(t / 10.0)).regime == "rolling"
+
+
+def test_a_series_too_short_to_block_gets_the_raw_standard_error_said_as_a_lower_bound():
+    from engine.observables.drum import time_average
+
+    values = [30.0, 31.0, 29.5, 30.5, 30.2, 29.8, 30.9, 29.1]
+    avg = time_average(values)  # 8 samples, fewer than the 16 blocks blocking needs
+    assert avg.mean == pytest.approx(np.mean(values))
+    assert avg.sigma == pytest.approx(np.std(values, ddof=1) / np.sqrt(8)) and not avg.plateau
+    assert "lower bound" in avg.method
