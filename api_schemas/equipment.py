@@ -9,8 +9,8 @@ starts; t = 0 is the release. Measuring planes count the mass through them, name
 average the velocity and solid fraction, a grid records the deposit's height; grains
 below `sink_z_m` have left (discharged), grains outside `domain` escaped (lost).
 
-The walls share the scene's particle-wall law (`scene.contact.walls`); a wall of its own
-material is not offered yet (docs/scenes.md).
+A wall takes the scene's particle-wall law (`scene.contact.walls`, else the particle law)
+unless it has its own `contact` (a wall of another material; the linear law only).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from .base import RequestModel
 from .errors import Problem, raise_problems, without_union_tag
 from .geometry import INLINE_TRIANGLES, INLINE_VERTICES, UNITS_DESCRIPTION, Units
 from .kind_scene import PACKING, VESSEL_SIZE_M, KindSceneBase
+from .scene import ContactLaw
 
 COORDINATE_M = L.Range(-50.0, 50.0, "m")
 WALL_SPEED_M_S = L.Range(-100.0, 100.0, "m/s")
@@ -257,6 +258,9 @@ class EquipmentWall(RequestModel):
     motion: WallMotion | None = Field(None, description="Rigid motion after the release; null: the wall stands.")
     remove_at_s: float | None = L.bounded(EVENT_TIME_S, "Remove the wall at this time after the release, s (a "
                                           "gate, a plug: 0 removes it at the release); null: it stays.", None)
+    contact: ContactLaw | None = Field(None, description="The particle-wall law of this wall's own material "
+                                       "(as scene.contact.walls; the linear law only); null: scene.contact.walls, "
+                                       "else the particle law.")
 
     @field_validator("geometry", mode="wrap")
     @classmethod
@@ -524,6 +528,10 @@ class EquipmentScene(KindSceneBase):
             elif not (lo[0] <= x0 and x1 <= hi[0] and lo[1] <= y0 and y1 <= hi[1] and lo[2] <= floor <= hi[2]):
                 problems.append(Problem(("domain",), "geometry", "scene.domain must hold the fill's footprint and "
                                         "floor (the pour's inlet)", lo))
+        if self.contact.law_model != "linear":
+            problems += [Problem(("walls", i, "contact"), "not_for_law", f"scene.walls[{i}].contact: a wall of its own "
+                                 f"material takes the linear law only so far (scene.contact is {self.contact.law_model})",
+                                 None) for i, w in enumerate(self.walls) if w.contact is not None]
         if not problems:
             problems += self._impact_problems()
         raise_problems("EquipmentScene", problems)

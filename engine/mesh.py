@@ -47,6 +47,7 @@ class MeshWall:
     vertices_m: np.ndarray  # (V, 3)
     triangles: np.ndarray  # (T, 3) int
     motion: RigidMotion = field(default=STATIC)
+    law: object | None = None  # its own contact law (engine.contact); None: the scene's wall law
 
     def corners(self) -> np.ndarray:
         """(T, 9): each triangle's vertices a, b, c."""
@@ -62,7 +63,10 @@ class MeshWall:
                      + np.linalg.norm(self.motion.angular_velocity_rad_s) * reach)
 
     def with_motion(self, motion: RigidMotion) -> MeshWall:
-        return MeshWall(self.name, self.vertices_m, self.triangles, motion)
+        return MeshWall(self.name, self.vertices_m, self.triangles, motion, self.law)
+
+    def with_law(self, law) -> MeshWall:
+        return MeshWall(self.name, self.vertices_m, self.triangles, self.motion, law)
 
 
 class MeshState:
@@ -71,7 +75,7 @@ class MeshState:
     has the same signature."""
 
     def __init__(self, meshes: list[MeshWall], n_particles: int, slots: int, row: int, block: int,
-                 compiled: bool | None = None):
+                 compiled: bool | None = None, law_rows: np.ndarray | None = None):
         self.meshes = list(meshes)
         self.names = [m.name for m in self.meshes]
         corners = [m.corners() for m in self.meshes]
@@ -90,14 +94,18 @@ class MeshState:
         self.mhist = np.zeros((n_particles if compiled else 0, slots, row))
         blocks = max(1, (n_particles + block - 1) // block)
         self.load = np.zeros((blocks, len(self.meshes), 6))
+        self.mlaw = np.zeros((len(self.meshes), 0)) if law_rows is None else np.asarray(law_rows, dtype=np.float64)
 
     @property
     def moving(self) -> bool:
         return bool(self.clock[2])
 
     def arrays(self) -> tuple:
+        mlaw = self.__dict__.get("mlaw")  # a state pickled before meshes had laws: none of its meshes
+        if mlaw is None:
+            mlaw = self.mlaw = np.zeros((len(self.meshes), 0))
         return (self.tri_ref, self.tri, self.tri_mesh, self.motion, self.clock, self.ml_start,
-                self.ml_t, self.mhist, self.load)
+                self.ml_t, self.mhist, self.load, mlaw)
 
     def grow_list(self) -> None:
         self.ml_t = np.zeros(2 * len(self.ml_t), dtype=np.int64)

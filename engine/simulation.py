@@ -115,8 +115,8 @@ class Simulation:
         self.stepping_wall_s = 0.0
         self.threads = max(1, int(threads))
         self.features = dataclasses.replace(
-            features_of(law, wall_law), threaded=self.threads > 1 if threaded is None else bool(threaded),
-            mesh=bool(meshes))
+            features_of(law, wall_law, _own_laws(meshes or [])),
+            threaded=self.threads > 1 if threaded is None else bool(threaded), mesh=bool(meshes))
         self.k = load_variant(self.features)
         self.mesh = self._mesh_state(meshes or [])
         self.walls: list[Wall] = []
@@ -310,7 +310,14 @@ class Simulation:
 
     def _mesh_state(self, meshes: list[MeshWall]) -> MeshState:
         return MeshState(meshes, len(self.rad), self.k.MESH_SLOTS if self.k.HISTORY else 0,
-                         self.k.MESH_ROW, self.k.BLOCK, compiled=self.features.mesh)
+                         self.k.MESH_ROW, self.k.BLOCK, compiled=self.features.mesh,
+                         law_rows=self._mesh_law_rows(meshes))
+
+    def _mesh_law_rows(self, meshes: list[MeshWall]) -> np.ndarray:
+        """(M, K): each mesh's law constants, its own or the scene's wall law."""
+        if not meshes:
+            return np.zeros((0, len(self._wlaw)))
+        return np.stack([m.law.constants() if m.law is not None else self._wlaw for m in meshes])
 
     def set_meshes(self, meshes: list[MeshWall]) -> None:
         """Replace the mesh walls (the kernel stays the MESH variant, with no triangle left
@@ -318,6 +325,11 @@ class Simulation:
         if not self.features.mesh:
             raise ValueError("this simulation was built without mesh walls (Simulation(meshes=...))")
         old = self.mesh
+        wanted = features_of(self.law, self.wall_law, _own_laws(meshes))
+        if (wanted.sliding, wanted.rolling, wanted.torsion) != (self.features.sliding, self.features.rolling,
+                                                                self.features.torsion):
+            raise ValueError("a mesh's own law needs friction modes this simulation's kernel has not: give the "
+                             "mesh at construction")
         new = self._mesh_state(meshes)
         index = {name: k for k, name in enumerate(new.names)}
         rows = old.mhist.copy()
@@ -446,8 +458,10 @@ class Simulation:
         self.w_axis, self.w_pos, self.w_sign = wall_arrays(self.walls)
         self._build_wall_list()
 
-    def set_law(self, law: ContactLaw, wall_law: ContactLaw | None = None) -> None:
-        """Switch the contact law (and its kernel variant), keeping every contact's history.
+    def set_law(self, law: ContactLaw, wall_law: ContactLaw | None = None,
+                mesh_laws: dict | None = None) -> None:
+        """Switch the contact law (and its kernel variant), keeping every contact's history;
+        `mesh_laws` {name: law} replaces those meshes' own laws (the others keep theirs).
 
         Used to settle a column without friction and release it with friction: springs of
         modes that were off are zero, i.e. those contacts start unstretched.
@@ -455,7 +469,13 @@ class Simulation:
         self.law, self.wall_law = law, wall_law
         self._law = law.constants()  # what the kernels read, derived once (engine.contact)
         self._wlaw = (wall_law or law).constants()
-        self.features = dataclasses.replace(features_of(law, wall_law), threaded=self.features.threaded,
+        mesh = self.__dict__.get("mesh")
+        if mesh is not None:
+            if mesh_laws:
+                mesh.meshes = [m.with_law(mesh_laws[m.name]) if m.name in mesh_laws else m for m in mesh.meshes]
+            mesh.mlaw = self._mesh_law_rows(mesh.meshes)
+        own = _own_laws(mesh.meshes) if mesh is not None else []
+        self.features = dataclasses.replace(features_of(law, wall_law, own), threaded=self.features.threaded,
                                             mesh=self.features.mesh)
         before = history_columns(self.k)
         self.k = load_variant(self.features)
@@ -681,7 +701,7 @@ class Simulation:
                                         self.w_axis, self.w_pos, self.w_sign, self.whist,
                                         self._law, self._wlaw))
         if self.mesh.meshes:
-            e += float(self.k.mesh_contact_energy(self.pos, self.rad, self.mass, self.mesh.arrays(), self._wlaw))
+            e += float(self.k.mesh_contact_energy(self.pos, self.rad, self.mass, self.mesh.arrays()))
         return e
 
     # -- energy balance: kinetic + gravitational + elastic + dissipated = initial -------
@@ -725,3 +745,8 @@ class Simulation:
     @property
     def particle_count(self) -> int:
         return len(self.rad)
+
+
+def _own_laws(meshes) -> list:
+    """The contact laws of the meshes that have their own (MeshWall.law)."""
+    return [m.law for m in meshes if getattr(m, "law", None) is not None]

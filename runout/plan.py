@@ -164,6 +164,17 @@ def scene_laws(request: SimulationRequest):
             engine_law(contact.walls, wall_m, "scene.contact.walls") if contact.walls is not None else None)
 
 
+def own_wall_laws(request: SimulationRequest) -> list:
+    """Each equipment wall's own contact law (its `contact`, derived as scene.contact.walls'
+    is), None where it takes the scene's wall law; [] for a scene without such walls."""
+    walls = getattr(request.scene, "walls", None) if request.scene_kind == "equipment" else None
+    if not walls or all(w.contact is None for w in walls):
+        return []
+    _, wall_m = reference_masses(request)
+    return [None if w.contact is None else engine_law(w.contact, wall_m, f"scene.walls[{i}].contact")
+            for i, w in enumerate(walls)]
+
+
 def engine_psd(block) -> psd_mod.PSD:
     if block.kind == "monodisperse":
         return psd_mod.Monodisperse(block.radius_m)
@@ -229,6 +240,14 @@ def plan(request: SimulationRequest, dt_scale: float = 1.0) -> Plan:
     dt_field = "run.dt_s" if run.dt_s is not None else "run.dt_fraction_of_tc"
     collapse_steps = step_count(run.end_time_s, dt, dt_field)
     check_time_step(dt, timing)
+    for i, own in enumerate(own_wall_laws(request)):  # a wall of its own material may be the stiffest
+        if own is not None:
+            try:
+                check_time_step(dt, law_timing(law, own, stats.min_radius_m, scene.material.density_kg_m3,
+                                               max_radius_m=stats.max_radius_m))
+            except TimeStepTooLarge as exc:
+                exc.field = f"scene.walls[{i}].contact"
+                raise
     settle_dt, settle_field = dt, dt_field
     if run.settling.dt_fraction_of_tc is not None:  # the coarser of the two
         coarse = max(dt, run.settling.dt_fraction_of_tc * timing.reference_time_s * dt_scale)

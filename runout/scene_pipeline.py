@@ -27,7 +27,7 @@ from engine.scenes.base import Grains, Protocol, RestRule, SceneKind, SceneOutco
 from .compile_clock import counting_compilation
 from .cores import run_threads
 from .progress import ProgressMeter
-from .plan import engine_psd, planned_runs, scene_laws
+from .plan import engine_psd, own_wall_laws, planned_runs, scene_laws
 from .summary import (SOFT_CONTACT_WARNING_RATIO, contact_block, contact_law_warnings, derived_contact, psd_block,
                       psd_warnings, settling_block, software_version)
 
@@ -38,8 +38,8 @@ SINKS = ("hopper_discharge", "equipment")  # kinds whose grains leave through a 
 LOST_LIMITS = {"cylinder_lift": 0.05}  # a heap's grain rolling off the floor is no leak
 
 
-def scene_for(scene, end_time_s: float) -> SceneKind:
-    """The engine's scene kind for a request's scene block."""
+def scene_for(scene, end_time_s: float, own_laws: list = ()) -> SceneKind:
+    """The engine's scene kind for a request's scene block (own_laws: an equipment's walls')."""
     from engine.scenes.cylinder_lift import CylinderLift
     from engine.scenes.hopper_discharge import HopperDischarge
 
@@ -56,25 +56,28 @@ def scene_for(scene, end_time_s: float) -> SceneKind:
         d = scene.drum
         return RotatingDrum(d.diameter_m, d.depth_m, scene.angular_speed_rad_s(), scene.gravity_m_s2, end_time_s)
     if scene.kind == "equipment":
-        return equipment_scene(scene)
+        return equipment_scene(scene, own_laws)
     raise ValueError(f"scene.kind {scene.kind!r} has no engine scene yet")
 
 
-def equipment_scene(scene) -> SceneKind:
-    """engine.scenes.equipment's scene for an api_schemas.equipment.EquipmentScene."""
+def equipment_scene(scene, own_laws: list = ()) -> SceneKind:
+    """engine.scenes.equipment's scene for an api_schemas.equipment.EquipmentScene; own_laws:
+    runout.plan.own_wall_laws' (a wall's own contact law, or None)."""
     from engine.mesh import RigidMotion
     from engine.scenes import equipment as eq
 
     from .geometry_sources import wall_mesh
 
     walls = []
+    own_laws = list(own_laws) or [None] * len(scene.walls)
     for i, wall in enumerate(scene.walls):
         m = wall.motion
         motion = None if m is None else RigidMotion(
             tuple(m.velocity_m_s), tuple(m.angular_velocity_rad_s),
             tuple(c + o for c, o in zip(m.centre_m, wall.offset_m)), m.start_s,
             math.inf if m.stop_s is None else m.stop_s)
-        walls.append(eq.WallSpec(wall_mesh(wall, f"scene.walls[{i}]"), motion, wall.remove_at_s))
+        mesh = wall_mesh(wall, f"scene.walls[{i}]")
+        walls.append(eq.WallSpec(mesh if own_laws[i] is None else mesh.with_law(own_laws[i]), motion, wall.remove_at_s))
     f = scene.fill
     footprint = pour = None
     if f is not None:
@@ -141,7 +144,7 @@ def run_kind_request(request: SimulationRequest, out_dir: Path, *, progress: Cal
                 meter(done[0] + report.steps, done[1] + report.wall_time_s, report.time_s, phase)
 
             for role, seed, run_plan in runs:
-                outcome = run_scene(scene_for(request.scene, request.run.end_time_s),
+                outcome = run_scene(scene_for(request.scene, request.run.end_time_s, own_wall_laws(request)),
                                     grains_of(request, run_plan, seed), protocol_of(request), seed,
                                     on_chunk=on_chunk, should_cancel=should_cancel,
                                     on_sample=frames if role == "main" else None)

@@ -73,13 +73,13 @@ class Features:
         return modes if self.law == "linear" else f"{self.law}_{modes}"
 
 
-def features_of(law, wall_law) -> Features:
-    """A friction mode is compiled in when any contact type (pair or wall) uses it (a law of
-    engine.contact; wall_law None: the walls use `law`). Pairs and walls share one law
-    kind: the variant calls one law module."""
-    laws = [law] + ([wall_law] if wall_law is not None else [])
+def features_of(law, wall_law, mesh_laws=()) -> Features:
+    """A friction mode is compiled in when any contact type (pair, wall, a mesh wall with a
+    law of its own) uses it (a law of engine.contact; wall_law None: the walls use `law`).
+    Pairs and walls share one law kind: the variant calls one law module."""
+    laws = [law] + ([wall_law] if wall_law is not None else []) + list(mesh_laws)
     if len({lw.tag for lw in laws}) != 1:
-        raise ValueError(f"pairs and walls must use the same contact law, got {law.tag!r} and {wall_law.tag!r}")
+        raise ValueError(f"pairs and walls must use the same contact law, got {sorted({lw.tag for lw in laws})}")
     modes = [lw.modes() for lw in laws]
     return Features(
         sliding=any(m["sliding"] for m in modes),

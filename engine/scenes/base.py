@@ -165,13 +165,15 @@ def settle_fill(sim: Simulation, grains: Grains, protocol: Protocol, *, on_chunk
     the scene's law and time step back."""
     if grains.settling_dt_s is not None:
         sim.set_time_step(grains.settling_dt_s)
+    own = {m.name: m.law for m in sim.mesh.meshes if m.law is not None}  # walls of their own material
     if protocol.frictionless_settling:
-        sim.set_law(grains.law.frictionless(), grains.wall_law.frictionless() if grains.wall_law is not None else None)
+        sim.set_law(grains.law.frictionless(), grains.wall_law.frictionless() if grains.wall_law is not None else None,
+                    mesh_laws={name: law.frictionless() for name, law in own.items()})
     sim.reset_energy_account()
     report = settle(sim, protocol.settling, on_chunk=on_chunk, should_cancel=should_cancel,
                     check=make_guards(None, sim=sim))
     if protocol.frictionless_settling:
-        sim.set_law(grains.law, grains.wall_law)
+        sim.set_law(grains.law, grains.wall_law, mesh_laws=own)
     if sim.dt_s != grains.dt_s:
         sim.set_time_step(grains.dt_s)
     return report

@@ -429,6 +429,7 @@ class Equipment(SceneKind):
                           "torque_about_m": list(wall.motion.centre_m) if wall.motion is not None else [0.0, 0.0, 0.0],
                           "peak_force_n": self.peak_force[name], "removed_at_s": self.removed.get(name),
                           "moves": wall.motion is not None and wall.motion.moves,
+                          "own_law": wall.mesh.law is not None,
                           "triangles": int(len(wall.mesh.triangles))})
         regions = [{"name": r.name, "cells": list(r.cells), "window_s": list(r.window_s) if r.window_s else None,
                     **cells.summary()} for r, cells in zip(self.regions, self.cells)]

@@ -79,6 +79,16 @@ def test_a_bad_equipment_scene_names_its_field(change, loc, words, error_locs):
     assert words in errors[loc]["msg"], errors[loc]["msg"]
 
 
+def test_a_wall_of_its_own_material_takes_the_linear_law_only(error_locs):
+    from api_schemas.presets import HERTZ_CONTACT
+
+    body = tiny_equipment_request()
+    body["scene"]["contact"] = HERTZ_CONTACT
+    body["scene"]["walls"][0]["contact"] = {"normal": {"stiffness_n_m": 2e3, "damping_n_s_m": 0.2}}
+    errors = error_locs(SimulationRequest, body)
+    assert "linear law only" in errors[("scene", "walls", 0, "contact")]["msg"]
+
+
 def test_the_fastest_wall_point_bounds_the_wall_speed():
     body = _with(_set_wall(3, motion={"angular_velocity_rad_s": [0.0, 0.0, 2.0], "centre_m": [0.0, 0.0, 0.0],
                                       "velocity_m_s": [0.1, 0.0, 0.0]}))

@@ -252,3 +252,25 @@ def test_the_threaded_kernel_steps_mesh_walls_as_the_serial_one_bit_for_bit():
         runs.append((sim.pos.copy(), sim.vel.copy(), sim.mesh.impulse().copy()))
     for serial, threaded in zip(*runs):
         assert np.array_equal(serial, threaded)
+
+
+def test_a_mesh_of_its_own_material_slides_a_grain_by_its_own_friction():
+    """Two floors side by side, one with the scene's law (mu = 0.3) and one of its own (mu =
+    0.1): a grain slid without spin on each decelerates at its floor's mu g while it slides,
+    and a floor given the scene's law as its own changes no bit."""
+    law, own = damped_law(mu=0.3), damped_law(mu=0.1)
+    start = (0.05, 0.1, R - static_overlap(law))
+    decelerations = []
+    for floor_law in (None, own, law):
+        floor = floor_grid()
+        sim = one_sphere([floor if floor_law is None else floor.with_law(floor_law)], law, start,
+                         velocity=(1.0, 0.0, 0.0))
+        sim.step(200)  # past the first contact's transient
+        v0, t0 = sim.vel[0, 0], sim.time_s
+        sim.step(300)
+        decelerations.append(((v0 - sim.vel[0, 0]) / (sim.time_s - t0), sim.pos.copy(), sim.vel.copy()))
+    # sliding: f = mu m g on the grain, and the friction torque spins it up (a = mu g all the same)
+    assert decelerations[0][0] == pytest.approx(0.3 * G, rel=0.02)
+    assert decelerations[1][0] == pytest.approx(0.1 * G, rel=0.02)
+    assert np.array_equal(decelerations[0][1], decelerations[2][1]) and np.array_equal(decelerations[0][2],
+                                                                                     decelerations[2][2])

@@ -113,3 +113,19 @@ def test_the_geometries_cli_verbs_against_a_live_server(server, tmp_path, capsys
     path.write_bytes(b"not an stl at all")
     assert main(["geometries", "create", str(path), "--units", "mm", *common]) == 2
     assert "not an STL" in capsys.readouterr().err
+
+
+def test_a_wall_of_its_own_material_runs_and_a_too_stiff_one_is_refused_naming_it(server, a):
+    body = tiny_equipment_request(end_time_s=0.2)
+    law = body["scene"]["contact"]
+    body["scene"]["walls"][3]["contact"] = {"normal": law["normal"],
+                                            "tangential": {**law["tangential"], "friction": 0.1}}
+    job = a.post("/v1/simulations", json=body)
+    assert job.status_code == 202, job.text
+    done = run_job(server, job.json()["id"])
+    assert done.state == "succeeded", done.error
+    walls = a.get(f"/v1/simulations/{done.id}/result").json()["equipment"]["walls"]
+    assert [w["own_law"] for w in walls] == [False, False, False, True]
+    body["scene"]["walls"][3]["contact"]["normal"] = {"stiffness_n_m": 1e9, "damping_n_s_m": 0.2}
+    problem = assert_problem(a.post("/v1/simulations", json=body), 422)
+    assert problem["errors"][0]["field"] == "scene.walls[3].contact", problem

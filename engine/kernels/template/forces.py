@@ -59,7 +59,7 @@ def add_forces(reset, pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i
                 r = wall_forces(i0, i1, pos, vel, omg, rad, mass, frc, trq, w_axis, w_pos, w_sign,
                                 whist, wflag, wl_start, wl_w, wlaw_c, dt, r)
             if MESH:
-                r = mesh_forces(i0, i1, pos, vel, omg, rad, mass, frc, trq, mesh, wlaw_c, dt, r)
+                r = mesh_forces(i0, i1, pos, vel, omg, rad, mass, frc, trq, mesh, dt, r)
             worst[b] = r
         for b in range(n_blocks):
             if worst[b] > max_ratio:
@@ -73,7 +73,7 @@ def add_forces(reset, pos, vel, omg, rad, mass, frc, trq, nb_start, nb_j, pair_i
             max_ratio = wall_forces(0, n, pos, vel, omg, rad, mass, frc, trq, w_axis, w_pos, w_sign,
                                     whist, wflag, wl_start, wl_w, wlaw_c, dt, max_ratio)
         if MESH:
-            max_ratio = mesh_forces(0, n, pos, vel, omg, rad, mass, frc, trq, mesh, wlaw_c, dt, max_ratio)
+            max_ratio = mesh_forces(0, n, pos, vel, omg, rad, mass, frc, trq, mesh, dt, max_ratio)
     stats[ST_MAX_OVERLAP_RATIO] = max_ratio
 
 @njit(cache=True)

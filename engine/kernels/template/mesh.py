@@ -10,7 +10,8 @@ The mesh arrays travel as one tuple (engine.mesh.MeshState.arrays):
   t_on and t_off; clock [now, time of the last list build, any mesh moves, largest wall
   speed bound]; ml_start (N + 1,), ml_t the candidate triangles of each particle;
   mhist (N, MESH_SLOTS, MESH_ROW) each particle's mesh contacts: the overlap (> 0: on),
-  the normal, the mesh and the springs; load (blocks, M, 6) the impulse of force and torque (about c) on each mesh.
+  the normal, the mesh and the springs; load (blocks, M, 6) the impulse of force and torque (about c) on each mesh;
+  mlaw (M, K) each mesh's law constants (engine.contact's, the scene's wall law unless the mesh has its own).
 
 One contact per touching feature, not per touching triangle: the triangles touching a
 sphere are taken nearest first, and one is dropped when its closest point lies on a
@@ -263,12 +264,12 @@ def touching_features(i, pos, rad, tri, ml_start, ml_t, cand_t, cand_d, cand_p):
 
 
 @njit(cache=True)
-def mesh_forces(i0, i1, pos, vel, omg, rad, mass, frc, trq, mesh, law_c, dt, max_ratio):
+def mesh_forces(i0, i1, pos, vel, omg, rad, mass, frc, trq, mesh, dt, max_ratio):
     """Each particle in [i0, i1) against its listed triangles: its touching features, one
     contact each (the module's rule), their terms from contact_terms as a plane wall's
     (R_eff = r, m_eff = m, d_eff = 2r), the wall's velocity at the contact point, and the
     springs carried in the slot whose normal is nearest."""
-    tri_ref, tri, tri_mesh, motion, clock, ml_start, ml_t, mhist, load = mesh
+    tri_ref, tri, tri_mesh, motion, clock, ml_start, ml_t, mhist, load, mlaw = mesh
     time = clock[0]
     cand_t = np.empty(MESH_CANDIDATES, dtype=np.int64)
     cand_d = np.empty(MESH_CANDIDATES)
@@ -345,7 +346,7 @@ def mesh_forces(i0, i1, pos, vel, omg, rad, mass, frc, trq, mesh, law_c, dt, max
                         sox, soy, soz = s_o * nx, s_o * ny, s_o * nz
             (fx, fy, fz, ctx, cty, ctz, rtx, rty, rtz, otx, oty, otz,
              stx, sty, stz, srx, sry, srz, sox, soy, soz) = contact_terms(
-                law_c, delta, ri, mass[i], 2.0 * ri, nx, ny, nz, vrx, vry, vrz,
+                mlaw[m], delta, ri, mass[i], 2.0 * ri, nx, ny, nz, vrx, vry, vrz,
                 omg[i, 0] - wwx, omg[i, 1] - wwy, omg[i, 2] - wwz,
                 stx, sty, stz, srx, sry, srz, sox, soy, soz, dt)
             tx, ty, tz = 0.0, 0.0, 0.0
@@ -458,11 +459,11 @@ def mesh_max_overlap_ratio(pos, rad, tri, ml_start, ml_t, worst):
 
 
 @njit(cache=True)
-def mesh_contact_energy(pos, rad, mass, mesh, law_c):
+def mesh_contact_energy(pos, rad, mass, mesh):
     """Elastic energy of the mesh contacts, J: each touching feature's normal spring, and
     the springs of each slot that is on (at the overlap it holds, the last evaluation's)."""
-    tri = mesh[1]
-    ml_start, ml_t, mhist = mesh[5], mesh[6], mesh[7]
+    tri, tri_mesh = mesh[1], mesh[2]
+    ml_start, ml_t, mhist, mlaw = mesh[5], mesh[6], mesh[7], mesh[9]
     cand_t = np.empty(MESH_CANDIDATES, dtype=np.int64)
     cand_d = np.empty(MESH_CANDIDATES)
     cand_p = np.empty((MESH_CANDIDATES, 4))
@@ -471,10 +472,12 @@ def mesh_contact_energy(pos, rad, mass, mesh, law_c):
         nc = touching_features(i, pos, rad, tri, ml_start, ml_t, cand_t, cand_d, cand_p)
         for a in range(nc):
             if cand_t[a] >= 0:
-                e += law.normal_energy(law_c, rad[i] - math.sqrt(cand_d[a]), rad[i])
+                c = mlaw[tri_mesh[cand_t[a]]]
+                e += law.normal_energy(c, rad[i] - math.sqrt(cand_d[a]), rad[i])
         if HISTORY:
             springs = mhist[i, :, MESH_SPRINGS:]
             for s in range(MESH_SLOTS):
                 if mhist[i, s, 0] > 0.0:
-                    e += spring_energy(law_c, law.contact_scale(law_c, mhist[i, s, 0], rad[i]), mass[i], springs, s)
+                    c = mlaw[int(mhist[i, s, 4])]
+                    e += spring_energy(c, law.contact_scale(c, mhist[i, s, 0], rad[i]), mass[i], springs, s)
     return e
