@@ -1,13 +1,15 @@
-"""Calibrations and predictions (issue 12): a lab measurement in, parameters with credible
-intervals out, and a design prediction that carries their uncertainty.
+"""Calibrations and predictions (issue 12; joint calibrations, issue 28): lab measurements in,
+parameters with credible intervals out, and a design prediction that carries their uncertainty.
 
 `CalibrationRequest` is the body of `runout calibrate SPEC.json` (and of the service's
-`POST /v1/calibrations`): the lab test as a `SimulationRequest` (`scene`), 1 to 3 unknown
-`parameters` (dotted paths of numeric fields of that request, e.g.
-`"scene.contact.rolling.friction"`, each with a prior range), the `measurements` and the
-`budget` in forward runs. Every forward run is the scene with the parameters filled in and
-one seed; `seeds_per_point` replicate seeds at every design point measure the seed-to-seed
-scatter the likelihood needs.
+`POST /v1/calibrations`): the bench tests as `experiments[]`, each a `SimulationRequest` of
+any scene kind (`scene`) with the `measurements` made on it, 1 to 4 unknown `parameters`
+(dotted paths of numeric fields that every experiment's request has, e.g.
+`"scene.contact.rolling.friction"`, each with a prior range) and the shared `budget` in
+forward runs (and optionally CPU-seconds). Today's single-scene spec (`scene` +
+`measurements`) is one experiment. Every forward run is one experiment's scene with the
+parameters filled in and one seed; `seeds_per_point` replicate seeds at every design point
+measure the seed-to-seed scatter the likelihood needs.
 
 `CalibrationResult` is calibration.json; `PredictionRequest` / `PredictionResult` are a
 prediction of a target scene at posterior samples (`runout predict`). The method is in
@@ -19,10 +21,13 @@ from __future__ import annotations
 import math
 from typing import Any, Literal
 
-from pydantic import Field, model_validator
+from dataclasses import dataclass
+
+from pydantic import Field, model_serializer, model_validator
 
 from . import limits as L
-from .limits import (CALIBRATION_CONFIRMATION_RUNS, CALIBRATION_MAX_RUNS, CALIBRATION_MIN_RELATIVE_SHRINK,
+from .limits import (CALIBRATION_CONFIRMATION_RUNS, CALIBRATION_EXPERIMENTS, CALIBRATION_MAX_CPU_S,
+                     CALIBRATION_MAX_RUNS, CALIBRATION_MIN_RELATIVE_SHRINK,
                      CALIBRATION_PARAMETERS, CALIBRATION_POINTS_PER_ROUND, CALIBRATION_PROFILE_POINTS,
                      CALIBRATION_SEEDS_PER_POINT, DEFAULT_CALIBRATION_CONFIRMATION_RUNS,
                      DEFAULT_CALIBRATION_FIRST_SEED, DEFAULT_CALIBRATION_MIN_RELATIVE_SHRINK,
@@ -34,16 +39,72 @@ from .errors import Problem, raise_problems
 from .metadata import Labels, Notify, top_level_only
 from .paths import PathError, resolve_numeric, with_values
 from .request import SimulationRequest
-from .scene_kinds import column_only
+from .result_kinds import KIND_BLOCKS  # noqa: F401 (re-exported: a kind's block in its result.json)
 from .run import SeedValue
 
-Observable = Literal["runout_m", "front_m", "deposit_height_at_back_wall_m", "collapse_time_s",
-                     "final_profile"]
+#: The column collapse's observables (read from its runout and profiles blocks).
+COLUMN_OBSERVABLES: tuple[str, ...] = ("runout_m", "front_m", "deposit_height_at_back_wall_m", "collapse_time_s",
+                                       "final_profile")
+#: An observable's name: one of the column's, or one a bench-test kind reports (kind_observables).
+Observable = str
 SCALAR_OBSERVABLES: tuple[str, ...] = ("runout_m", "front_m", "deposit_height_at_back_wall_m",
                                        "collapse_time_s")
 #: Observables read from the final free-surface profile: the runs then compute profiles.
 PROFILE_OBSERVABLES: frozenset[str] = frozenset({"deposit_height_at_back_wall_m", "final_profile"})
 Interval = list[float]
+
+#: The kinds whose fill measures its bulk density (fill.bulk_density_kg_m3; null for a drum's and
+#: an equipment's fill).
+BULK_DENSITY_KINDS = ("cylinder_lift", "hopper_discharge")
+#: Numeric fields of a block that restate the request (geometry, speeds) or are a fit's own
+#: standard error: not observables a calibration measures.
+NOT_OBSERVED = frozenset({"angle_of_repose_sigma_deg", "mass_flow_sigma_kg_s", "dynamic_angle_sigma_deg",
+                          "cylinder_radius_m", "lift_speed_m_s", "mass_fraction", "outlet_diameter_m", "diameter_m",
+                          "depth_m", "speed_rpm", "froude_number", "sink_z_m", "removed_at_s", "triangles", "samples",
+                          "origin_m"})
+
+
+def _numeric_fields(model) -> list[str]:
+    """The scalar numeric fields of a result block model (int / float, optionally null), in order."""
+    import types
+    import typing
+
+    out = []
+    for name, info in model.model_fields.items():
+        args = typing.get_args(info.annotation) if typing.get_origin(info.annotation) in (
+            typing.Union, types.UnionType) else (info.annotation,)
+        kinds = [a for a in args if a is not type(None)]
+        if kinds and all(a in (int, float) for a in kinds) and name not in NOT_OBSERVED:
+            out.append(name)
+    return out
+
+
+def kind_observables(request: SimulationRequest) -> list[str]:
+    """What a calibration can measure on a scene of this request's kind: the column's
+    observables, or `bulk_density_kg_m3` (where the kind's fill measures it) and the numeric
+    scalars of the kind's block by their flat names (api_schemas.result_kinds.flat_block:
+    `angle_of_repose_deg`, `planes.outlet.mass_flow_kg_s`, `walls.bin.mean_force_n`)."""
+    from .result_kinds import DischargeBlock, DrumBlock, EquipmentBlock, HeapBlock, PlaneFlow, RegionAverages, WallLoad
+
+    kind = request.scene_kind
+    if kind == "column_collapse":
+        return list(COLUMN_OBSERVABLES)
+    out = ["bulk_density_kg_m3"] if kind in BULK_DENSITY_KINDS else []
+    if kind != "equipment":
+        block = {"cylinder_lift": HeapBlock, "hopper_discharge": DischargeBlock, "rotating_drum": DrumBlock}[kind]
+        return out + [f for f in _numeric_fields(block) if f not in out]
+    scene = request.scene
+    for plane in scene.measuring_planes:
+        out += [f"planes.{plane.name}.{f}" for f in _numeric_fields(PlaneFlow)]
+    for wall in scene.walls:
+        out += [f"walls.{wall.name}.{f}" for f in _numeric_fields(WallLoad)]
+    for region in scene.regions:
+        out += [f"regions.{region.name}.{f}" for f in _numeric_fields(RegionAverages)]
+    if scene.deposit_grid is not None:
+        out += ["deposit.max_height_m", "deposit.mean_height_m", "deposit.covered_fraction"]
+    if scene.runout is not None:
+        out.append("runout.final_m")
+    return out + _numeric_fields(EquipmentBlock)
 
 
 def initial_points(n_parameters: int) -> int:
@@ -73,7 +134,9 @@ class CalibrationParameter(RequestModel):
 class Measurement(RequestModel):
     """One measured quantity of the lab test, with its standard uncertainty `sigma`.
 
-    Scalars (`value`): `runout_m` (L at 95 % of the mass, runout.final_m), `front_m` (the
+    A bench-test kind's observables (`kind_observables`) are scalars: `bulk_density_kg_m3`
+    and its block's by flat name (`angle_of_repose_deg`, `mass_flow_kg_s`,
+    `dynamic_angle_deg`, `planes.outlet.mass_flow_kg_s`, ...). The column's: scalars (`value`): `runout_m` (L at 95 % of the mass, runout.final_m), `front_m` (the
     connected front, runout.front_final_m), `deposit_height_at_back_wall_m`, and
     `collapse_time_s` (when L first reaches 95 % of its final value, from the run-out
     series). `final_profile` is a table h(y) of the deposit (`y_m`, `height_m`), `sigma`
@@ -85,7 +148,9 @@ class Measurement(RequestModel):
         "any other observable: value (not y_m, height_m)",
     )
 
-    observable: Observable = Field(description="What was measured (see the model's description).")
+    observable: Observable = Field(min_length=1, max_length=160,
+                                   description="What was measured: one its experiment's kind reports (see the "
+                                   "model's description); another is refused listing those it offers.")
     value: float | None = Field(None, description="The measured value (scalars), in the observable's unit.")
     sigma: float = Field(gt=0.0, description="Standard uncertainty of the measurement (of each height "
                          "for final_profile), same unit; > 0.")
@@ -133,17 +198,23 @@ class Measurement(RequestModel):
 
 
 class CalibrationBudget(RequestModel):
-    """How many forward runs the calibration may spend (every seed counts as a run)."""
+    """How many forward runs (and, optionally, CPU-seconds) the calibration may spend, shared
+    by its experiments (every seed counts as a run)."""
 
     max_runs: int = bounded(CALIBRATION_MAX_RUNS, "Total forward runs, seeds and the confirmation "
-                              "ensemble included; at least the first round (3 x parameters + 1 points, "
-                              "each at seeds_per_point seeds) plus confirmation_runs.")
+                              "ensembles included; at least the first round (3 x parameters + 1 points at "
+                              "every experiment, each at its seeds_per_point seeds) plus confirmation_runs at "
+                              "every experiment.")
+    max_cpu_s: float | None = bounded(
+        CALIBRATION_MAX_CPU_S, "Total run time of the forward runs, s (the sum of their measured wall times, "
+        "not the elapsed time): no sequential point is added once it would go beyond it (less the "
+        "confirmation ensembles' expected time). The first round always runs; null: no limit.", None)
     points_per_round: int | None = Field(
         None, ge=int(CALIBRATION_POINTS_PER_ROUND.low), le=int(CALIBRATION_POINTS_PER_ROUND.high),
-        description="Design points added per sequential round (each at seeds_per_point seeds); "
-        "default parameters + 1. A round's runs can run side by side.")
+        description="Design points added per sequential round (each at its experiment's seeds_per_point "
+        "seeds); default parameters + 1. A round's runs can run side by side.")
     confirmation_runs: int = bounded(CALIBRATION_CONFIRMATION_RUNS, "Seeds of the confirmation "
-                                       "ensemble at the estimate, counted in max_runs.",
+                                       "ensemble at the estimate, at every experiment, counted in max_runs.",
                                        DEFAULT_CALIBRATION_CONFIRMATION_RUNS)
     min_relative_shrink: float = bounded(
         CALIBRATION_MIN_RELATIVE_SHRINK, "Stop adding points once a round changes no 95 % interval's "
@@ -152,34 +223,74 @@ class CalibrationBudget(RequestModel):
 
 
 METADATA_RULE = "labels and notify are the parent's own, at its top level: scene.labels and scene.notify are refused"
+EXPERIMENT_NAME = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+
+
+class Experiment(RequestModel):
+    """One bench test: a scene of any kind and what was measured on it."""
+
+    name: str = Field(min_length=1, max_length=64, pattern=EXPERIMENT_NAME,
+                      description="The experiment's name (unique in the spec): letters, digits, '_', '.', '-'.")
+    scene: SimulationRequest = Field(description="The bench test as a simulation request of any scene kind: "
+                                     "geometry, PSD, density and the known coefficients. Its run.seed and "
+                                     "run.seeds are not used (the calibration picks the seeds).")
+    measurements: list[Measurement] = Field(min_length=1, max_length=int(L.CALIBRATION_MEASUREMENTS.high),
+                                            description="What was measured on it; each observable at most "
+                                            "once, each one its kind reports.")
+    seeds_per_point: int | None = bounded(CALIBRATION_SEEDS_PER_POINT, "Replicate seeds at each of its design "
+                                          "points (null: the spec's seeds_per_point).", None)
+
+
+@dataclass(frozen=True)
+class ExperimentView:
+    """An experiment as the calibration runs it (the single-scene spec's is named "scene")."""
+
+    index: int
+    name: str
+    scene: SimulationRequest
+    measurements: list[Measurement]
+    seeds_per_point: int
+    where: tuple  # its place in the spec's JSON: ("experiments", i) or () for the single scene
+
+    @property
+    def kind(self) -> str:
+        return self.scene.scene_kind
 
 
 class CalibrationRequest(RequestModel):
     """Body of `runout calibrate SPEC.json` (and `POST /v1/calibrations`)."""
 
     cross_field_rules = (
-        "parameters have distinct paths, each a numeric field of scene (present in it); min < max, "
-        "min > 0 on a log scale, and both ends within the field's own allowed range",
-        "each observable is measured at most once; a final_profile's y_m lies inside the channel",
-        "scene has no run.seeds and no run.companion_run (the calibration picks its seeds)",
-        "budget.max_runs covers at least the first round (initial points x seeds_per_point) plus the "
-        "confirmation runs",
+        "either experiments or scene and measurements (the single-scene spec: one experiment), not both",
+        "experiment names are unique",
+        "parameters have distinct paths, each a numeric field of every experiment's scene (present in it); "
+        "min < max, min > 0 on a log scale, and both ends within the field's own allowed range in every scene",
+        "each observable is measured at most once per experiment and is one its experiment's kind reports; "
+        "a final_profile's y_m lies inside the channel",
+        "no scene has run.seeds or run.companion_run (the calibration picks its seeds)",
+        "budget.max_runs covers at least the first round (initial points x seeds_per_point at every experiment) "
+        "plus the confirmation runs at every experiment",
         METADATA_RULE,
     )
 
-    scene: SimulationRequest = Field(description="The lab test as a simulation request: geometry, PSD, "
-                                     "density and the known coefficients. Its run.seed and run.seeds "
-                                     "are not used (the calibration picks the seeds).")
+    experiments: list[Experiment] | None = Field(
+        None, min_length=int(CALIBRATION_EXPERIMENTS.low), max_length=int(CALIBRATION_EXPERIMENTS.high),
+        description=f"The bench tests, {CALIBRATION_EXPERIMENTS.text()}: each a scene of any kind with its "
+        "measurements. The likelihood is their product.")
+    scene: SimulationRequest | None = Field(None, description="The single-scene spec: the lab test as a simulation "
+                                            "request (one experiment, named \"scene\"); give experiments instead "
+                                            "for several.")
     parameters: list[CalibrationParameter] = Field(
         min_length=int(CALIBRATION_PARAMETERS.low), max_length=int(CALIBRATION_PARAMETERS.high),
-        description="The unknowns, 1 to 3, distinct paths.")
-    measurements: list[Measurement] = Field(min_length=1, max_length=int(L.CALIBRATION_MEASUREMENTS.high),
-                                            description="What the lab measured; "
-                                            "each observable at most once.")
+        description=f"The unknowns, {CALIBRATION_PARAMETERS.text()}, distinct paths, each a field of every "
+        "experiment's request (the material every experiment shares).")
+    measurements: list[Measurement] | None = Field(None, min_length=1, max_length=int(L.CALIBRATION_MEASUREMENTS.high),
+                                                   description="The single-scene spec: what the lab measured on "
+                                                   "scene; each observable at most once.")
     budget: CalibrationBudget
     seeds_per_point: int = bounded(CALIBRATION_SEEDS_PER_POINT, "Replicate seeds at every design "
-                                     "point: they measure the seed-to-seed scatter.",
-                                     DEFAULT_CALIBRATION_SEEDS_PER_POINT)
+                                     "point (an experiment may give its own): they measure the seed-to-seed "
+                                     "scatter.", DEFAULT_CALIBRATION_SEEDS_PER_POINT)
     first_seed: SeedValue = Field(DEFAULT_CALIBRATION_FIRST_SEED,
                                   description="The runs use seeds first_seed, first_seed + 1, ... in "
                                   "the order they are proposed; a synthetic measurement should use others.")
@@ -190,48 +301,120 @@ class CalibrationRequest(RequestModel):
     notify: Notify | None = Field(None, description="A webhook called once the calibration has ended (its runs "
                                   "call none; service only, `runout calibrate` ignores it).")
 
+    @model_serializer(mode="wrap")
+    def _single_scene_as_it_was(self, handler):
+        """The unset form's keys left out (a single-scene spec dumps as it always has)."""
+        data = handler(self)
+        for name in ("experiments", "scene", "measurements"):
+            if data.get(name) is None:
+                data.pop(name, None)
+        return data
+
+    @property
+    def single_scene(self) -> bool:
+        """True for the single-scene spec (`scene` + `measurements`)."""
+        return self.experiments is None
+
+    def experiment_list(self) -> list[ExperimentView]:
+        if self.experiments is None:
+            return [ExperimentView(0, "scene", self.scene, list(self.measurements), self.seeds_per_point, ())]
+        return [ExperimentView(i, e.name, e.scene, list(e.measurements), e.seeds_per_point or self.seeds_per_point,
+                               ("experiments", i)) for i, e in enumerate(self.experiments)]
+
     @model_validator(mode="after")
     def _consistent(self) -> CalibrationRequest:
-        problems: list[Problem] = column_only(self.scene, ("scene",), "calibration")
+        problems = self._form_problems()
         if problems:
             raise_problems("CalibrationRequest", problems)
-        body = self.scene.as_json()
+        experiments = self.experiment_list()
         paths = [p.path for p in self.parameters]
         for i, parameter in enumerate(self.parameters):
-            problems += _parameter_problems(i, parameter, self.scene, body, paths)
-        seen: list[str] = []
-        for i, m in enumerate(self.measurements):
-            if m.observable in seen:
-                problems.append(Problem(("measurements", i, "observable"), "duplicate",
-                                        f"measurements[{i}]: {m.observable} is measured twice; "
-                                        "give one value with its sigma", m.observable))
-            seen.append(m.observable)
-            if m.y_m is not None and m.y_m and m.y_m[-1] > self.scene.scene.channel.length_m:
-                problems.append(Problem(("measurements", i, "y_m"), "outside_channel",
-                                        f"y_m reaches {m.y_m[-1]:g} m, beyond the channel's length "
-                                        f"{self.scene.scene.channel.length_m:g} m", m.y_m[-1]))
-        if self.scene.run.seeds:
-            problems.append(Problem(("scene", "run", "seeds"), "unused_parameter",
-                                    "a calibration picks its own seeds (seeds_per_point, first_seed); "
-                                    "remove scene.run.seeds", self.scene.run.seeds))
-        if self.scene.run.companion_run:
-            problems.append(Problem(("scene", "run", "companion_run"), "unused_parameter",
-                                    "a calibration's runs have no companion run; remove "
-                                    "scene.run.companion_run", True))
-        need = minimum_runs(len(self.parameters), self.seeds_per_point, self.budget.confirmation_runs)
+            for e in experiments:
+                found = _parameter_problems(i, parameter, e.scene, e.scene.as_json(), paths)
+                if found and not self.single_scene:
+                    found = [Problem(p.loc, p.kind, f"in experiments[{e.index}] ({e.name!r}): {p.message}", p.input)
+                             for p in found]
+                problems += found
+                if found:
+                    break  # one experiment's refusal of a parameter is enough to name it
+        names: list[str] = []
+        for e in experiments:
+            if e.name in names:
+                problems.append(Problem(e.where + ("name",), "duplicate", f"experiments[{e.index}].name {e.name!r} "
+                                        "is given twice; name each experiment once", e.name))
+            names.append(e.name)
+            problems += _experiment_problems(e)
+        need = minimum_spec_runs(self)
         if self.budget.max_runs < need:
+            first = sum(initial_points(len(self.parameters)) * e.seeds_per_point for e in experiments)
+            confirm = self.budget.confirmation_runs * len(experiments)
             problems.append(Problem(("budget", "max_runs"), "budget_too_small",
                                     f"budget.max_runs = {self.budget.max_runs} is below the first round "
-                                    f"({initial_points(len(self.parameters))} points x {self.seeds_per_point} "
-                                    f"seeds) plus {self.budget.confirmation_runs} confirmation runs = {need}",
+                                    f"({initial_points(len(self.parameters))} points x seeds_per_point"
+                                    + (f" at {len(experiments)} experiments = {first} runs" if len(experiments) > 1
+                                       else f" = {first} runs") + f") plus {confirm} confirmation runs = {need}",
                                     self.budget.max_runs))
-        problems += top_level_only(self.scene, "calibration", "runs")
         raise_problems("CalibrationRequest", problems)
         return self
+
+    def _form_problems(self) -> list[Problem]:
+        if self.experiments is not None:
+            return [Problem((name,), "mutually_exclusive", f"give experiments or {name} (the single-scene spec), "
+                            f"not both; put {name} into an experiment", None)
+                    for name in ("scene", "measurements") if getattr(self, name) is not None]
+        missing = [name for name in ("scene", "measurements") if getattr(self, name) is None]
+        if len(missing) == 2:
+            return [Problem(("experiments",), "missing", "give experiments (each a scene with its measurements) "
+                            "or scene and measurements (one experiment)", None)]
+        return [Problem((name,), "missing", f"the single-scene spec needs {name} (or give experiments)", None)
+                for name in missing]
 
     @property
     def points_per_round(self) -> int:
         return self.budget.points_per_round or len(self.parameters) + 1
+
+
+def minimum_spec_runs(spec: CalibrationRequest) -> int:
+    """The smallest budget of a spec: the first round at every experiment, then its confirmation runs."""
+    experiments = spec.experiment_list()
+    return (sum(initial_points(len(spec.parameters)) * e.seeds_per_point for e in experiments)
+            + spec.budget.confirmation_runs * len(experiments))
+
+
+def _experiment_problems(e: ExperimentView) -> list[Problem]:
+    """An experiment's measurements against its kind, its scene's seeds and metadata."""
+    problems: list[Problem] = []
+    offered = kind_observables(e.scene)
+    seen: list[str] = []
+    for i, m in enumerate(e.measurements):
+        at = e.where + ("measurements", i)
+        name = f"experiments[{e.index}].measurements[{i}]" if e.where else f"measurements[{i}]"
+        if m.observable not in offered:
+            problems.append(Problem(at + ("observable",), "not_for_kind",
+                                    f"{name}.observable = {m.observable!r}: a {e.kind} scene does not report it; "
+                                    f"it offers {', '.join(offered) or 'none'}", m.observable))
+            continue
+        if m.observable in seen:
+            problems.append(Problem(at + ("observable",), "duplicate",
+                                    f"{name}: {m.observable} is measured twice; give one value with its sigma",
+                                    m.observable))
+        seen.append(m.observable)
+        if m.y_m is not None and m.y_m and m.y_m[-1] > e.scene.scene.channel.length_m:
+            problems.append(Problem(at + ("y_m",), "outside_channel",
+                                    f"y_m reaches {m.y_m[-1]:g} m, beyond the channel's length "
+                                    f"{e.scene.scene.channel.length_m:g} m", m.y_m[-1]))
+    scene_at = e.where + ("scene",)
+    if e.scene.run.seeds:
+        problems.append(Problem(scene_at + ("run", "seeds"), "unused_parameter",
+                                "a calibration picks its own seeds (seeds_per_point, first_seed); "
+                                f"remove {'.'.join(map(str, scene_at))}.run.seeds", e.scene.run.seeds))
+    if e.scene.run.companion_run:
+        problems.append(Problem(scene_at + ("run", "companion_run"), "unused_parameter",
+                                "a calibration's runs have no companion run; remove "
+                                f"{'.'.join(map(str, scene_at))}.run.companion_run", True))
+    problems += [Problem(e.where + p.loc, p.kind, p.message, p.input)
+                 for p in top_level_only(e.scene, "calibration", "runs")]
+    return problems
 
 
 def _parameter_problems(i: int, parameter: CalibrationParameter, scene: SimulationRequest, body: dict,
@@ -276,11 +459,24 @@ def _integers(numeric) -> frozenset[str]:
 
 
 def integer_paths(spec: CalibrationRequest) -> frozenset[str]:
-    """The parameters that hold integers (set to the nearest one)."""
-    return frozenset(p.path for p in spec.parameters if resolve_numeric(spec.scene, p.path).integer)
+    """The parameters that hold integers (set to the nearest one), in the first experiment's scene."""
+    scene = spec.experiment_list()[0].scene
+    return frozenset(p.path for p in spec.parameters if resolve_numeric(scene, p.path).integer)
 
 
 # --- calibration.json ------------------------------------------------------------------
+
+
+class _Tagged(ResultModel):
+    """A row that names its experiment (`experiment`) in a spec of experiments; a single-scene
+    spec's rows leave the key out, as they always have."""
+
+    @model_serializer(mode="wrap")
+    def _untagged_as_it_was(self, handler):
+        data = handler(self)
+        if data.get("experiment") is None:
+            data.pop("experiment", None)
+        return data
 
 
 class ParameterEstimate(ResultModel):
@@ -305,12 +501,14 @@ class ParameterCorrelation(ResultModel):
     ridge: bool
 
 
-class MeasurementFit(ResultModel):
+class MeasurementFit(_Tagged):
     """A measurement against the calibrated model. `predicted`: posterior mean of the
     simulated seed mean; `predicted_sigma`: standard deviation of one new run of the lab test
     (parameter uncertainty, surrogate uncertainty and seed scatter); `z`: (value -
-    predicted) / sqrt(predicted_sigma^2 + sigma^2). Lists for final_profile (one per y_m)."""
+    predicted) / sqrt(predicted_sigma^2 + sigma^2). Lists for final_profile (one per y_m).
+    `experiment`: the experiment's name (a spec of experiments only)."""
 
+    experiment: str | None = None
     observable: Observable
     value: float | list[float]
     sigma: float
@@ -321,9 +519,11 @@ class MeasurementFit(ResultModel):
     z: float | list[float]
 
 
-class CalibrationRun(ResultModel):
-    """One forward run: where, which seed, what it gave (null observables when it failed)."""
+class CalibrationRun(_Tagged):
+    """One forward run: where, which seed, what it gave (null observables when it failed);
+    `experiment`: the index of its experiment in `experiments` (a spec of experiments only)."""
 
+    experiment: int | None = Field(None, ge=0)
     index: int = Field(ge=0)
     round: int = Field(ge=0)
     role: Literal["design", "confirmation"]
@@ -335,12 +535,13 @@ class CalibrationRun(ResultModel):
     wall_time_s: float | None = None
 
 
-class SurrogateQuality(ResultModel):
+class SurrogateQuality(_Tagged):
     """The surrogate (a Gaussian process per observable over the parameters, fitted to the
     design points' seed means) checked by leaving each point out: the RMS of the left-out
     errors, and of the errors over their predicted standard deviation (about 1 when the
     surrogate's uncertainty is honest)."""
 
+    experiment: str | None = None
     observable: str
     points: int
     loo_rmse: float | None
@@ -348,7 +549,8 @@ class SurrogateQuality(ResultModel):
     seed_scatter: float | None
 
 
-class ConfirmationObservable(ResultModel):
+class ConfirmationObservable(_Tagged):
+    experiment: str | None = None
     observable: str
     mean: float
     seed_spread: float | None
@@ -368,8 +570,98 @@ class Confirmation(ResultModel):
 class CalibrationCost(ResultModel):
     runs: int
     failed_runs: int
+    max_cpu_s: float | None = Field(None, description="budget.max_cpu_s, when given (left out otherwise).")
     wall_time_s: float | None = Field(None, description="Sum of the runs' wall times, s (not the elapsed time).")
     elapsed_s: float | None = Field(None, description="Start to end of the calibration, s, when known.")
+
+    @model_serializer(mode="wrap")
+    def _no_cpu_budget_as_it_was(self, handler):
+        data = handler(self)
+        if data.get("max_cpu_s") is None:
+            data.pop("max_cpu_s", None)
+        return data
+
+
+class ExperimentMeasurementFit(MeasurementFit):
+    """A measurement beside the calibrated model's prediction of one new run of its test:
+    `predicted_interval_95` = predicted +- 1.96 predicted_sigma (a list of pairs for a profile)."""
+
+    predicted_interval_95: Interval | list[Interval]
+
+
+class ExperimentReport(ResultModel):
+    """One experiment: what it cost, what it measured against the calibrated model, and what
+    it tells about each parameter.
+
+    `sensitivity[path]`: how far the experiment's observables move across the parameter's
+    prior range (the surrogates' mean gradient at the estimate, in the prior's unit cube),
+    in standard deviations of the likelihood's noise (measurement sigma, seed scatter,
+    surrogate), the root sum of squares over its observables: above about 1 the experiment
+    sees the parameter. `shrink_alone[path]`: 1 - (the posterior sd that experiment alone
+    would give, linearised: Fisher information at the posterior draws) / (the prior's sd);
+    0: it says nothing about the parameter, near 1: it pins it down alone."""
+
+    name: str
+    kind: str
+    seeds_per_point: int
+    runs: int
+    failed_runs: int
+    wall_time_s: float | None = Field(description="Sum of its runs' wall times, s.")
+    mean_wall_time_s: float | None = Field(description="Mean wall time of its runs, s: its cost per run in the "
+                                           "sequential design.")
+    measurements: list[ExperimentMeasurementFit]
+    sensitivity: dict[str, float]
+    shrink_alone: dict[str, float]
+    calibrated_scene: dict = Field(description="Its request with the estimates filled in.")
+
+
+class NextMeasurementOption(ResultModel):
+    experiment: str
+    kind: str
+    shrink: float = Field(description="Linearised relative shrink of the widest normalised 95 % interval from one "
+                          "more measurement of this experiment (a lab repeat: same observables, same sigmas).")
+    cpu_s_per_run: float | None
+    shrink_per_cpu_s: float | None
+
+
+class NextMeasurement(ResultModel):
+    """What to measure next: among the experiments' kinds, the bench test whose repeat would
+    shrink the widest normalised interval most per CPU-second of one of its runs."""
+
+    widest_parameter: str
+    experiment: str
+    kind: str
+    options: list[NextMeasurementOption]
+    method: str
+
+
+class CardParameter(ResultModel):
+    card_path: str = Field(description="The parameter's dotted path in the card's content (contact.rolling.friction).")
+    path: str
+    estimate: float
+    interval_68: Interval
+    interval_95: Interval
+
+
+class CalibratedCard(ResultModel):
+    """The material card the calibration estimated: `content` as a card holds it
+    (api_schemas.materials.MaterialCardContent: density, PSD, contact from the first
+    experiment's calibrated scene), `provenance` as a card's (source "calibration", its id
+    when the service ran it, the 95 % intervals by card path), and what a card cannot hold:
+    the experiments and measurements it came from, and where the posterior draws are.
+    `id`: the stored card's id (POST /v1/materials), null until someone stores it."""
+
+    id: str | None = None
+    name: str
+    content: dict[str, Any]
+    provenance: dict[str, Any]
+    calibration: dict[str, Any] = Field(description="id (null outside the service), experiments [{name, kind, "
+                                        "measurements [{observable, value, sigma}]}].")
+    parameters: list[CardParameter]
+    posterior_samples: dict[str, Any] = Field(description="Where the draws are: calibration.json's "
+                                              "posterior_samples (pointer), their columns as card paths, count.")
+    not_in_card: list[str] = Field(default_factory=list, description="Calibrated paths that are not card fields "
+                                   "(geometry, run control): in calibrated_scene only.")
 
 
 class CalibrationResult(ResultModel):
@@ -389,6 +681,9 @@ class CalibrationResult(ResultModel):
                                                  "parameter, in `parameters` order): what predictions sample.")
     cost: CalibrationCost
     method: str
+    experiments: list[ExperimentReport] = Field(default_factory=list)
+    next_measurement: NextMeasurement | None = None
+    material_card: CalibratedCard | None = None
     plots: list[str] = Field(default_factory=list)
     warnings: list[str] = Field(default_factory=list)
 
@@ -399,7 +694,8 @@ class CalibrationResult(ResultModel):
 class PredictionRequest(RequestModel):
     """Body of `runout predict CALIBRATION_DIR SCENE.json` (the SCENE file may be a plain
     simulation request: then the defaults below apply). The calibration's parameters are
-    set in `scene` at posterior samples; every sample runs at `seeds_per_sample` seeds."""
+    set in `scene` (of any kind: the designer's equipment included) at posterior samples;
+    every sample runs at `seeds_per_sample` seeds."""
 
     scene: SimulationRequest
     posterior_samples: int = bounded(PREDICTION_SAMPLES, "Posterior draws run.",
@@ -417,8 +713,7 @@ class PredictionRequest(RequestModel):
 
     @model_validator(mode="after")
     def _consistent(self) -> PredictionRequest:
-        raise_problems("PredictionRequest", column_only(self.scene, ("scene",), "prediction")
-                       + top_level_only(self.scene, "prediction", "runs"))
+        raise_problems("PredictionRequest", top_level_only(self.scene, "prediction", "runs"))
         return self
 
 

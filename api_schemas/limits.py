@@ -162,7 +162,9 @@ PACKING_FRACTION = Range(0.1, 0.74)
 SWEEP_PACKING_FRACTION = {"scene": 0.545, "off": 0.617}
 
 # --- calibration and prediction (issue 12 sections 2-3) ------------------------------
-CALIBRATION_PARAMETERS = Range(1, 3, "parameters")
+CALIBRATION_PARAMETERS = Range(1, 4, "parameters")
+CALIBRATION_EXPERIMENTS = Range(1, 8, "experiments")
+CALIBRATION_MAX_CPU_S = Range(1.0, 1e7, "s")
 CALIBRATION_MAX_RUNS = Range(4, 400, "forward runs")
 CALIBRATION_SEEDS_PER_POINT = Range(2, 16, "seeds")
 CALIBRATION_POINTS_PER_ROUND = Range(1, 32, "points")

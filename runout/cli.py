@@ -304,6 +304,14 @@ def cmd_calibrate(args) -> int:
               f"  95%: [{p['interval_95'][0]:.4g}, {p['interval_95'][1]:.4g}]")
     for c in result["correlation"]:
         print(f"correlation {c['parameters'][0]} ~ {c['parameters'][1]}: {c['coefficient']:+.2f}")
+    if len(result.get("experiments") or []) > 1:
+        for e in result["experiments"]:
+            seen = ", ".join(f"{path} {value:.2g}" for path, value in e["sensitivity"].items())
+            print(f"experiment {e['name']} ({e['kind']}): {e['runs']} runs, sensitivity (noise sd across the "
+                  f"prior range): {seen}")
+    if result.get("next_measurement"):
+        n = result["next_measurement"]
+        print(f"measure next: {n['experiment']} ({n['kind']}), for the widest interval, {n['widest_parameter']}")
     print(f"runs: {result['cost']['runs']} ({result['rounds']} rounds, stopped: {result['stop_reason']})")
     for w in result["warnings"]:
         print(f"warning: {w}")
@@ -379,8 +387,9 @@ def _log_line(text: str) -> None:
 def add_calibration_commands(command) -> None:
     """`runout calibrate` and `runout predict` (issue 12; the logic is in runout.calibration)."""
     calibrate = command("calibrate", "calibrate unknown coefficients against lab measurements",
-                        "Bayesian calibration of 1-3 coefficients of a scene against measured run-out, front, "
-                        "deposit height, collapse time or final profile: calibration.json, posterior.png and "
+                        "Bayesian calibration of 1-4 coefficients against bench tests of any scene kind (a "
+                        "spec's experiments[]: run-out, profile, heap angle, discharge rate, drum angle, bulk "
+                        "density, ...): calibration.json (with the material card), posterior.png and "
                         "observables.png in --out (runs.json as it goes; the same --out resumes).")
     calibrate.add_argument("spec", metavar="SPEC.json", help="calibration spec (api_schemas.calibration."
                            "CalibrationRequest, JSON; - reads standard input)")

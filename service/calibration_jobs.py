@@ -1,6 +1,7 @@
 """Calibrations and predictions as parents of ordinary simulation jobs (issue 12 §2-3).
 
-A calibration is a `calibration` job whose rounds are child simulations. The API inserts
+A calibration is a `calibration` job whose rounds are child simulations (of every
+experiment's scene, any kind: each child's item names its `experiment`). The API inserts
 the first round that `runout.calibration.propose` asks for with the parent, in one
 transaction; each child's cost carries its item of the state machine (`CALIBRATION_RUN`).
 When every child has ended the parent is claimed like a study or a sweep and assembled
@@ -54,10 +55,12 @@ class ParentFailed(Exception):
 
 
 def calibration_requests(spec: CalibrationRequest, items: list[dict]) -> list[tuple[SimulationRequest, dict]]:
-    """The forward run of each item (runout.calibration.space.run_request), its item beside it."""
+    """The forward run of each item (runout.calibration.space.run_request: its experiment's
+    scene, of any kind), its item beside it (which carries its `experiment`)."""
     from runout.calibration.space import run_request
 
-    return [(run_request(spec, item["values"], item["seed"]), {CALIBRATION_RUN: item}) for item in items]
+    return [(run_request(spec, item["values"], item["seed"], item.get("experiment") or 0), {CALIBRATION_RUN: item})
+            for item in items]
 
 
 def prediction_requests(request: PredictionRequest, items: list[dict]) -> list[tuple[SimulationRequest, dict]]:
@@ -67,16 +70,19 @@ def prediction_requests(request: PredictionRequest, items: list[dict]) -> list[t
 
 
 def prior_corners(spec: CalibrationRequest) -> list[tuple[SimulationRequest, dict]]:
-    """The scene at every corner of the prior range, at the first seed, with its item (values,
-    seed) beside it as calibration_requests gives them: the dearest runs a later round may
+    """Every experiment's scene at every corner of the prior range, at the first seed, with its
+    item (values, seed, experiment) beside it as calibration_requests gives them: the dearest runs a later round may
     ask for are bounded by them where the cost is monotonic in each parameter. The service
     and `runout calibrate` are admitted by them."""
     from itertools import product
 
     from runout.calibration.space import from_unit
 
-    return calibration_requests(spec, [{"values": from_unit(spec, u), "seed": spec.first_seed}
-                                       for u in product((0.0, 1.0), repeat=len(spec.parameters))])
+    corners = [from_unit(spec, u) for u in product((0.0, 1.0), repeat=len(spec.parameters))]
+    if spec.single_scene:
+        return calibration_requests(spec, [{"values": values, "seed": spec.first_seed} for values in corners])
+    return calibration_requests(spec, [{"values": values, "seed": spec.first_seed, "experiment": e.index}
+                                       for e in spec.experiment_list() for values in corners])
 
 
 def admitted_at_run_time(requests: list[tuple[SimulationRequest, dict]], settings) -> list[tuple[dict, dict]]:
@@ -99,7 +105,9 @@ def child_label(child) -> str:
     item = (child.cost or {}).get(CALIBRATION_RUN) or (child.cost or {}).get(PREDICTION_RUN) or {}
     where = ", ".join(f"{k} = {v:.4g}" for k, v in (item.get("values") or {}).items())
     if "round" in item:
-        return f"run {item.get('index')} (round {item['round']}, {where}, seed {item.get('seed')}) job {child.id}"
+        experiment = f"experiment {item['experiment']}, " if item.get("experiment") is not None else ""
+        return (f"run {item.get('index')} (round {item['round']}, {experiment}{where}, seed {item.get('seed')}) "
+                f"job {child.id}")
     return f"run {item.get('index')} (draw {item.get('sample')}, {where}, seed {item.get('seed')}) job {child.id}"
 
 
@@ -146,7 +154,9 @@ def build_calibration(job, children, results, out_dir: Path) -> dict | NextRound
             raise RuntimeError(f"round {step.round} proposed again after round {done}")
         children = admitted_at_run_time(calibration_requests(spec, step.items), get_settings())
         return NextRound(children, {**(job.cost or {}), "round": step.round})
-    result = step.result
+    from runout.calibration.card import with_calibration_id
+
+    result = with_calibration_id(step.result, job.id)
     result["cost"]["elapsed_s"] = time.time() - job.created_at
     write_calibration_files(out_dir, spec, result, step.stage)
     _into_plots(out_dir, result["plots"])

@@ -3,9 +3,11 @@
 A calibration is stored as a `calibration` job with the first round of forward runs that
 the state machine proposes (runout.calibration.propose) as its children, inserted in one
 transaction; each later round is added by the job driver when the round before has ended
-(service.calibration_jobs). Every child is checked against the limits like a simulation,
-and so are the scene at every corner of the prior range; the whole budget (max_runs
-runs at the dearest of those) against the particle-step limit. A calibration counts once
+(service.calibration_jobs). A spec of experiments (issue 28) runs each experiment's scene,
+of any kind, as its children (each child's item names its experiment). Every child is
+checked against the limits like a simulation, and so is every experiment's scene at every
+corner of the prior range; the whole budget (max_runs runs at the dearest of those)
+against the particle-step limit. A calibration counts once
 towards the tenant's active-jobs limit.
 
 `POST /v1/calibrations/{id}/predictions` runs a target scene at posterior draws x seeds of a

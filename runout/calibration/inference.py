@@ -1,18 +1,21 @@
 """Surrogate, likelihood and posterior of a calibration (pure: numbers in, numbers out).
 
-- **Data.** The design runs grouped by point; per point and component the seed mean and
-  the count of seeds that gave a value.
+- **Data.** The design runs grouped by point (a point belongs to one experiment); per point
+  and component the seed mean and the count of seeds that gave a value.
 - **Seed scatter.** The runs of one point differ only by seed, so their residuals about
-  the point's mean are the seed-to-seed scatter. Pooled over points (with the n/(n-1)
-  correction for the mean they were taken about) and shrunk with scikit-learn's
-  Ledoit-Wolf estimator on the standardised components, they give the covariance S of one
-  run's components (profile heights at neighbouring y move together).
-- **Surrogate.** One scikit-learn `GaussianProcessRegressor` per component over the unit
-  cube (constant x anisotropic Matern 5/2 + a white nugget), fitted to the points' seed
-  means with the known noise of each mean, S_cc / n_i, on the diagonal (`alpha`).
+  the point's mean are the seed-to-seed scatter. Pooled over each experiment's points
+  (with the n/(n-1) correction for the mean they were taken about) and shrunk with
+  scikit-learn's Ledoit-Wolf estimator on the standardised components, they give the
+  covariance S_e of one run's components of experiment e (profile heights at neighbouring
+  y move together); S is block-diagonal over the experiments (their runs are independent).
+- **Surrogate.** One scikit-learn `GaussianProcessRegressor` per (experiment, component)
+  over the unit cube (constant x anisotropic Matern 5/2 + a white nugget), fitted to that
+  experiment's points' seed means with the known noise of each mean, S_cc / n_i, on the
+  diagonal (`alpha`).
 - **Likelihood.** A lab measurement is one realisation of the flow, so measured = f(theta)
   + seed noise + measurement error. With the surrogate's mean m(theta) and variance
-  v(theta): r = measured - m(theta) ~ N(0, diag(sigma^2) + S + diag(v(theta))).
+  v(theta): r_e = measured_e - m_e(theta) ~ N(0, diag(sigma^2) + S_e + diag(v_e(theta)))
+  for each experiment e, and the likelihood is the product over the experiments.
 - **Posterior.** Uniform prior on the cube; on a grid in 1 and 2 dimensions (400 and
   90 x 90 cells), with emcee's affine-invariant ensemble sampler in 3.
 """
@@ -26,10 +29,10 @@ import numpy as np
 
 from api_schemas.calibration import CalibrationRequest
 
-from .space import Component, components, observed, to_unit
+from .space import Component, components, experiment_of, observed, to_unit
 
 GRID_1D = 400
-GRID_2D = 90
+GRID_2D = 90  # also GRID_2D cells per axis of a posterior with one experiment left out
 POSTERIOR_SAMPLES = 2000
 MCMC_WALKERS = 24
 MCMC_BURN = 400
@@ -94,6 +97,7 @@ class Stage:
     run_values: np.ndarray  # (runs, components)
     seed_cov: np.ndarray  # (components, components), of one run
     surrogates: list[ComponentSurrogate]
+    blocks: list[np.ndarray] = field(default=None)  # component indices of each experiment
     samples_u: np.ndarray = field(default=None)  # posterior draws in the cube
     grid_u: list[np.ndarray] | None = None  # grid axes (1-2 D)
     grid_p: np.ndarray | None = None  # posterior mass on the grid
@@ -108,17 +112,25 @@ class Stage:
         mv = [s.predict(u) for s in self.surrogates]
         return np.stack([m for m, _ in mv], axis=1), np.stack([v for _, v in mv], axis=1)
 
-    def log_likelihood(self, u) -> np.ndarray:
+    def log_likelihood(self, u, experiments=None) -> np.ndarray:
+        """The log-likelihood at `u`: the sum over the experiments (all, or those listed)."""
         u = np.atleast_2d(np.asarray(u, dtype=float))
         mean, var = self.predict(u)
         value = np.array([c.value for c in self.comps])
         sigma2 = np.array([c.sigma ** 2 for c in self.comps])
-        r = value[None, :] - mean
-        cov = self.seed_cov[None, :, :] + np.einsum("pj,jk->pjk", var + sigma2[None, :], np.eye(len(value)))
-        chol = np.linalg.cholesky(cov)
-        z = np.linalg.solve(chol, r[:, :, None])[:, :, 0]
-        logdet = 2.0 * np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
-        return -0.5 * (np.sum(z * z, axis=1) + logdet)
+        total = None
+        for e, idx in enumerate(self.blocks):
+            if experiments is not None and e not in experiments or idx.size == 0:
+                continue
+            r = value[idx][None, :] - mean[:, idx]
+            cov = self.seed_cov[np.ix_(idx, idx)][None, :, :] + np.einsum(
+                "pj,jk->pjk", var[:, idx] + sigma2[idx][None, :], np.eye(len(idx)))
+            chol = np.linalg.cholesky(cov)
+            z = np.linalg.solve(chol, r[:, :, None])[:, :, 0]
+            logdet = 2.0 * np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
+            part = -0.5 * (np.sum(z * z, axis=1) + logdet)
+            total = part if total is None else total + part
+        return total if total is not None else np.zeros(len(u))
 
     # --- posterior summaries (unit cube) ---
 
@@ -185,7 +197,10 @@ def _fit_stage(spec: CalibrationRequest, runs: list[dict]) -> Stage:
     run_u = np.array([to_unit(spec, r["values"]) for r in good])
     run_values = np.array([observed(r, comps) for r in good])
     run_point = np.array([points.index(int(r["point"])) for r in good])
+    run_experiment = np.array([experiment_of(r) for r in good])
     n_p, m = len(points), len(comps)
+    blocks = [np.array([j for j, c in enumerate(comps) if c.experiment == e.index], dtype=int)
+              for e in spec.experiment_list()]
     u = np.array([run_u[run_point == i][0] for i in range(n_p)])
     means = np.full((n_p, m), np.nan)
     counts = np.zeros((n_p, m), dtype=int)
@@ -196,7 +211,18 @@ def _fit_stage(spec: CalibrationRequest, runs: list[dict]) -> Stage:
         with np.errstate(invalid="ignore"):
             means[i] = np.where(counts[i] > 0, np.nansum(block, axis=0) / np.maximum(counts[i], 1), np.nan)
     notes: list[str] = []
-    seed_cov = _seed_covariance(run_values, run_point, means, counts, notes)
+    seed_cov = np.zeros((m, m))
+    for e, idx in zip(spec.experiment_list(), blocks):
+        rows = run_experiment == e.index
+        if idx.size == 0:
+            continue
+        if not rows.any():
+            notes.append(f"{e.name}: no design run succeeded; its measurements are not used")
+            continue
+        found: list[str] = []
+        seed_cov[np.ix_(idx, idx)] = _seed_covariance(run_values[rows][:, idx], run_point[rows], means[:, idx],
+                                                      counts[:, idx], found)
+        notes += found if spec.single_scene else [f"{e.name}: {n}" for n in found]
     surrogates = []
     for j in range(m):
         ok = counts[:, j] > 0
@@ -212,16 +238,24 @@ def _fit_stage(spec: CalibrationRequest, runs: list[dict]) -> Stage:
         ys = (y - shift) / scale
         gp = _fit_gp(u[ok], ys, noise, spec.design_seed)
         surrogates.append(ComponentSurrogate(gp, shift, scale, u[ok], ys, noise))
-    stage = Stage(spec, comps, points, u, means, counts, run_u, run_values, seed_cov, surrogates, notes=notes)
+    stage = Stage(spec, comps, points, u, means, counts, run_u, run_values, seed_cov, surrogates, blocks=blocks,
+                  notes=notes)
     sample_posterior(stage)
     return stage
 
 
 def _seed_covariance(values, point, means, counts, notes) -> np.ndarray:
-    """Pooled within-point covariance of one run's components (Ledoit-Wolf shrinkage)."""
+    """Pooled within-point covariance of one run's components (Ledoit-Wolf shrinkage); a
+    component no point has two seeds of (an observable null in the runs) gets none, the
+    others are pooled without it."""
     from sklearn.covariance import LedoitWolf
 
     m = values.shape[1]
+    seen = np.array([np.any(counts[np.unique(point), j] >= 2) for j in range(m)]) if len(point) else np.zeros(m, bool)
+    if 0 < seen.sum() < m:  # an observable no run gave (a null in every run): pooled over the others
+        out = np.zeros((m, m))
+        out[np.ix_(seen, seen)] = _seed_covariance(values[:, seen], point, means[:, seen], counts[:, seen], notes)
+        return out
     rows = []
     for r, i in enumerate(point):
         n = counts[i]
@@ -284,9 +318,9 @@ def sample_posterior(stage: Stage) -> None:
 def leave_one_out(stage: Stage) -> list[dict]:
     """Per measured observable: the surrogate's error at each design point left out (the
     kernel's hyperparameters kept), RMS and RMS over the predicted standard deviation."""
-    by_obs: dict[int, list[tuple[float, float]]] = {}
+    by_obs: dict[tuple[int, int], list[tuple[float, float]]] = {}
     for j, (c, s) in enumerate(zip(stage.comps, stage.surrogates)):
-        pairs = by_obs.setdefault(c.measurement, [])
+        pairs = by_obs.setdefault((c.experiment, c.measurement), [])
         if s.gp is None or len(s.y) < 3:
             continue
         for i in range(len(s.y)):
@@ -296,11 +330,17 @@ def leave_one_out(stage: Stage) -> list[dict]:
             err = (s.y[i] - mean[0]) * s.scale
             pairs.append((err, err / (s.scale * np.sqrt(sd[0] ** 2 + s.noise[i]))))
     out = []
-    for k, measurement in enumerate(stage.spec.measurements):
-        pairs = by_obs.get(k, [])
-        scatter = [np.sqrt(stage.seed_cov[j, j]) for j, c in enumerate(stage.comps) if c.measurement == k]
-        out.append({"observable": measurement.observable, "points": len(stage.points),
-                    "loo_rmse": float(np.sqrt(np.mean([e ** 2 for e, _ in pairs]))) if pairs else None,
-                    "loo_standardised_rms": float(np.sqrt(np.mean([z ** 2 for _, z in pairs]))) if pairs else None,
-                    "seed_scatter": float(np.sqrt(np.mean(np.square(scatter)))) if scatter else None})
+    for e in stage.spec.experiment_list():
+        idx = stage.blocks[e.index]
+        points = len(stage.points) if stage.spec.single_scene else (
+            int(np.sum(np.any(stage.counts[:, idx] > 0, axis=1))) if idx.size else 0)
+        for k, measurement in enumerate(e.measurements):
+            pairs = by_obs.get((e.index, k), [])
+            scatter = [np.sqrt(stage.seed_cov[j, j]) for j, c in enumerate(stage.comps)
+                       if c.experiment == e.index and c.measurement == k]
+            out.append({"experiment": None if stage.spec.single_scene else e.name,
+                        "observable": measurement.observable, "points": points,
+                        "loo_rmse": float(np.sqrt(np.mean([x ** 2 for x, _ in pairs]))) if pairs else None,
+                        "loo_standardised_rms": float(np.sqrt(np.mean([z ** 2 for _, z in pairs]))) if pairs else None,
+                        "seed_scatter": float(np.sqrt(np.mean(np.square(scatter)))) if scatter else None})
     return out

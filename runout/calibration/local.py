@@ -1,6 +1,7 @@
 """The CLI's drivers: `runout calibrate` and `runout predict` with DEM runs in a process pool.
 
-Each forward run is an ordinary single-seed `SimulationRequest` (`space.run_request`) run
+Each forward run is an ordinary single-seed `SimulationRequest` of its experiment's scene,
+of any kind (`space.run_request`), run
 by `runout.pipeline.run_request` without files, in the one process pool of independent
 runs (`runout.ensemble.run_requests`, which loads the kernels before it forks and gives
 each process its share of the cores); its result.json tree is reduced to the
@@ -45,7 +46,8 @@ def evaluate_items(spec: CalibrationRequest, items: list[dict], jobs: int) -> li
     """A batch's items with their observables (or error) and wall time."""
     from .space import run_request
 
-    outcomes = run_requests([run_request(spec, it["values"], it["seed"]) for it in items], jobs)
+    outcomes = run_requests([run_request(spec, it["values"], it["seed"], it.get("experiment") or 0)
+                             for it in items], jobs)
     return [evaluated(item, outcome.get("summary"), error=outcome.get("error"), wall_time_s=outcome["wall_time_s"])
             for item, outcome in zip(items, outcomes)]
 

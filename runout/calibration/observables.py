@@ -10,6 +10,12 @@
 - `final_profile`: the final free surface, {"y_m": [...], "height_m": [...]} (profiles.y_m,
   profiles.final_height_m), read at a measurement's y_m by `profile_at`.
 
+A bench-test kind's result.json (it has `scene_kind`) gives `bulk_density_kg_m3`
+(fill.bulk_density_kg_m3) and every numeric scalar of its block by its flat name
+(api_schemas.result_kinds.flat_block: `angle_of_repose_deg`, `mass_flow_kg_s`,
+`planes.outlet.mass_flow_kg_s`); api_schemas.calibration.kind_observables lists what a
+spec may measure.
+
 Also the prediction's quantities (`PREDICTED`): run-out, front, deposit height, the peaks and
 the settled column's aspect ratio.
 """
@@ -48,8 +54,28 @@ def collapse_time_s(time_s, length_m, fraction: float = COLLAPSE_FRACTION) -> fl
     return float(t0 + (t1 - t0) * (target - l0) / (l1 - l0)) if l1 > l0 else float(t1)
 
 
+#: Nested blocks of a kind's block that are references or geometry, not observables
+#: (a heap's profile bins, Lube et al.'s laws beside it, Beverloo's, an equipment's domain).
+REFERENCE_BLOCKS = ("profile.", "lube_2004.", "beverloo.", "domain_m.")
+
+
+def kind_block_observables(summary: dict) -> dict:
+    """A bench-test kind's observables: the fill's bulk density and its block's numeric scalars."""
+    from api_schemas.calibration import KIND_BLOCKS, NOT_OBSERVED
+    from api_schemas.result_kinds import flat_block
+
+    block = flat_block(summary.get(KIND_BLOCKS[summary["scene_kind"]]))
+    out = {name: _finite(value) for name, value in block.items()
+           if (isinstance(value, (int, float)) and not isinstance(value, bool) or value is None)
+           and not name.startswith(REFERENCE_BLOCKS) and name.rsplit(".", 1)[-1] not in NOT_OBSERVED}
+    out["bulk_density_kg_m3"] = _finite((summary.get("fill") or {}).get("bulk_density_kg_m3"))
+    return out
+
+
 def extract(summary: dict) -> dict:
     """The calibration observables of one run's result.json tree (None where absent)."""
+    if summary.get("scene_kind") not in (None, "column_collapse"):
+        return kind_block_observables(summary)
     ro = summary.get("runout") or {}
     prof = summary.get("profiles") or {}
     out = {"runout_m": _finite(ro.get("final_m")), "front_m": _finite(ro.get("front_final_m")),
@@ -84,5 +110,22 @@ PREDICTED = {
 }
 
 
+#: A kind's observable's unit, from its name's ending (the project's naming: `_kg_s`, `_deg`, ...).
+UNIT_SUFFIXES = (("_kg_m3", "kg/m^3"), ("_kg_s", "kg/s"), ("_n_m", "N m"), ("_m_s", "m/s"), ("_deg", "deg"),
+                 ("_kg", "kg"), ("_n", "N"), ("_m", "m"), ("_s", "s"))
+
+
+def unit_of(name: str) -> str:
+    """The unit of a quantity by name (PREDICTED's, or its name's ending; "" when none)."""
+    if name in PREDICTED:
+        return PREDICTED[name][0]
+    return next((unit for suffix, unit in UNIT_SUFFIXES if name.endswith(suffix)), "")
+
+
 def predicted_quantities(summary: dict) -> dict[str, float | None]:
+    """What a prediction reports of one run: the column's PREDICTED, or a bench-test kind's
+    observables (kind_block_observables: its block's numeric scalars by flat name and the
+    fill's bulk density)."""
+    if summary.get("scene_kind") not in (None, "column_collapse"):
+        return kind_block_observables(summary)
     return {name: read(summary) for name, (_, read) in PREDICTED.items()}

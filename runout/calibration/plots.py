@@ -6,8 +6,6 @@ from pathlib import Path
 
 import numpy as np
 
-from api_schemas.calibration import SCALAR_OBSERVABLES
-
 from .space import observed, to_unit
 
 
@@ -120,24 +118,29 @@ def _hpd_levels(p: np.ndarray, masses) -> list[float]:
 
 
 def observables_plot(path: Path, spec, stage, result: dict) -> None:
-    """One row per measurement, one column per parameter: the runs (seed values), the
-    surrogate along the parameter with the others at the estimate (+- 2 sd), and the
-    measurement's band (+- sigma, +- 2 sigma); a measured profile against the runs' profiles."""
+    """One row per measurement (of every experiment), one column per parameter: the runs of
+    its experiment (seed values), the surrogate along the parameter with the others at the
+    estimate (+- 2 sd), and the measurement's band (+- sigma, +- 2 sigma); a measured profile
+    against the runs' profiles."""
+    from .space import experiment_of
+
     plt = _plt()
     d = stage.d
-    rows = len(spec.measurements)
-    fig, axes = plt.subplots(rows, d, figsize=(4.2 * d, 3.2 * rows), squeeze=False)
+    rows = [(e, i, m) for e in spec.experiment_list() for i, m in enumerate(e.measurements)]
+    fig, axes = plt.subplots(len(rows), d, figsize=(4.2 * d, 3.2 * len(rows)), squeeze=False)
     est_u = to_unit(spec, {p["path"]: p["estimate"] for p in result["parameters"]})
-    design = [r for r in result["runs"] if r["role"] == "design" and not r.get("error")]
-    values = np.array([observed(r, stage.comps) for r in design])
-    run_u = np.array([to_unit(spec, r["values"]) for r in design])
-    for i, m in enumerate(spec.measurements):
-        js = [j for j, c in enumerate(stage.comps) if c.measurement == i]
-        if m.observable not in SCALAR_OBSERVABLES:
-            ax = axes[i, 0]
+    design_all = [r for r in result["runs"] if r["role"] == "design" and not r.get("error")]
+    for row, (e, i, m) in enumerate(rows):
+        design = [r for r in design_all if experiment_of(r) == e.index]
+        values = np.array([observed(r, stage.comps) for r in design]).reshape(len(design), len(stage.comps))
+        run_u = np.array([to_unit(spec, r["values"]) for r in design]).reshape(len(design), d)
+        label = m.observable if spec.single_scene else f"{e.name}: {m.observable}"
+        js = [j for j, c in enumerate(stage.comps) if c.experiment == e.index and c.measurement == i]
+        if m.observable == "final_profile":
+            ax = axes[row, 0]
             ys = np.array(m.y_m)
-            for row in values[:, js]:
-                ax.plot(ys, row, color="0.75", lw=0.6)
+            for line in values[:, js]:
+                ax.plot(ys, line, color="0.75", lw=0.6)
             mean, var = stage.predict(est_u[None, :])
             ax.fill_between(ys, np.array(m.height_m) - 2 * m.sigma, np.array(m.height_m) + 2 * m.sigma,
                             color="C1", alpha=0.25, label="measured +- 2 sigma")
@@ -147,11 +150,18 @@ def observables_plot(path: Path, spec, stage, result: dict) -> None:
             ax.set_ylabel("final height [m]")
             ax.legend(fontsize=7)
             for b in range(1, d):
-                axes[i, b].axis("off")
+                axes[row, b].axis("off")
             continue
         j = js[0]
+        if stage.surrogates[j].gp is None:  # no run (or one point) gave it: nothing to draw
+            axes[row, 0].text(0.5, 0.5, f"{label}:\nfewer than two design points gave a value", ha="center",
+                              va="center", transform=axes[row, 0].transAxes, fontsize=8)
+            for b in range(d):
+                axes[row, b].set_xticks([])
+                axes[row, b].set_yticks([])
+            continue
         for b in range(d):
-            ax = axes[i, b]
+            ax = axes[row, b]
             line = np.linspace(0.0, 1.0, 121)
             u = np.repeat(est_u[None, :], len(line), axis=0)
             u[:, b] = line
@@ -171,8 +181,8 @@ def observables_plot(path: Path, spec, stage, result: dict) -> None:
                 ax.set_xscale("log")
             ax.set_xlabel(_short(spec.parameters[b].path) + (" (others at the estimate)" if d > 1 else ""))
             if b == 0:
-                ax.set_ylabel(m.observable)
-            if i == 0 and b == 0:
+                ax.set_ylabel(label, fontsize=8 if len(label) > 24 else None)
+            if row == 0 and b == 0:
                 ax.legend(fontsize=7)
     fig.tight_layout()
     _save(fig, path)

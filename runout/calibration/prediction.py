@@ -1,6 +1,7 @@
 """A prediction with the calibration's uncertainty (pure: plan the runs, assemble the answer).
 
-The target scene runs at `posterior_samples` draws of the calibration's posterior
+The target scene, of any kind (the designer's `equipment` included), runs at
+`posterior_samples` draws of the calibration's posterior
 (picked from calibration.json's `posterior_samples` with `design_seed`), each at
 `seeds_per_sample` seeds. For every quantity y_sk (draw s, seed k) the variance of one run
 at a random posterior draw splits into
@@ -12,6 +13,9 @@ at a random posterior draw splits into
 The parameter part is attributed to the parameters by a linear least-squares fit of the
 draws' means on the parameters (in the prior's scale): parameter j's share is
 beta_j^2 var(x_j) over the sum of those terms (first-order, ignoring their covariance).
+The quantities: the column's PREDICTED, or every numeric scalar of a kind's block by its
+flat name (`planes.outlet.mass_flow_kg_s`, `angle_of_repose_deg`) and the fill's bulk
+density, each with the unit its name ends in.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from api_schemas.calibration import PredictionRequest, PredictionResult
 from api_schemas.paths import PathError, resolve_numeric, with_values
 from api_schemas.request import SimulationRequest
 
-from .observables import PREDICTED
+from .observables import PREDICTED, unit_of
 
 Z95 = 1.959963984540054
 
@@ -48,11 +52,17 @@ def prediction_items(calibration: dict, request: PredictionRequest) -> list[dict
 
 
 def prediction_request(request: PredictionRequest, item: dict) -> SimulationRequest:
-    """The target at one draw and seed; run-out, profiles and peaks computed, nothing stored."""
+    """The target at one draw and seed; nothing stored. A column computes run-out, profiles
+    and peaks; a bench-test kind (the designer's equipment included) its own block."""
     integers = frozenset(p for p in item["values"] if resolve_numeric(request.scene, p).integer)
     body = with_values(request.scene.as_json(), item["values"], integers)
-    body["outputs"] = ["runout", "profiles", "peaks"]
     observables = body.get("observables") or {}
+    if request.scene.is_column:
+        body["outputs"] = ["runout", "profiles", "peaks"]
+    else:
+        body["outputs"] = []
+        observables.pop("fields", None)
+        observables.pop("profiles", None)
     body["observables"] = observables
     run = body["run"]
     run.pop("trajectory_interval_s", None)
@@ -86,7 +96,10 @@ def assemble_prediction(calibration: dict, request: PredictionRequest, runs: lis
     good = [r for r in runs if not r.get("error")]
     samples = sorted({r["sample"] for r in good})
     quantities = []
-    for name, (unit, _) in PREDICTED.items():
+    names = list(PREDICTED) if request.scene.is_column else list(dict.fromkeys(
+        name for r in good for name, value in (r.get("quantities") or {}).items() if value is not None))
+    for name in names:
+        unit = unit_of(name)
         by_sample = {s: [r["quantities"][name] for r in good if r["sample"] == s
                          and r["quantities"].get(name) is not None] for s in samples}
         by_sample = {s: v for s, v in by_sample.items() if v}

@@ -2,8 +2,9 @@
 
 Every parameter maps to [0, 1] (linearly, or linearly in its logarithm for `scale: log`);
 the prior is uniform on that cube. A measurement is one component (a scalar) or, for
-`final_profile`, one component per measured y. `observed(run, components)` reads a run's
-values of the components (NaN where the run lacks one).
+`final_profile`, one component per measured y; every component belongs to one experiment.
+`observed(run, components)` reads a run's values of its experiment's components (NaN where
+the run lacks one, and for every other experiment's).
 """
 
 from __future__ import annotations
@@ -47,13 +48,20 @@ def from_unit(spec: CalibrationRequest, u) -> dict[str, float]:
     return out
 
 
-def run_request(spec: CalibrationRequest, values: dict[str, float], seed: int) -> SimulationRequest:
-    """The forward run: the scene with the parameter values and one seed; profiles computed
-    when a measurement needs them; no fields, trajectories or peaks (they only cost time)."""
-    body = with_values(spec.scene.as_json(), values, integer_paths(spec))
-    outputs = ["runout"]
-    if any(m.observable in ("deposit_height_at_back_wall_m", "final_profile") for m in spec.measurements):
-        outputs.append("profiles")
+def run_request(spec: CalibrationRequest, values: dict[str, float], seed: int,
+                experiment: int = 0) -> SimulationRequest:
+    """The forward run of one experiment: its scene with the parameter values and one seed.
+    A column computes its profiles when a measurement needs them, and no fields,
+    trajectories or peaks (they only cost time); a bench-test kind computes its own block
+    (outputs empty: no particle frames)."""
+    e = spec.experiment_list()[experiment]
+    body = with_values(e.scene.as_json(), values, integer_paths(spec))
+    if e.scene.is_column:
+        outputs = ["runout"]
+        if any(m.observable in ("deposit_height_at_back_wall_m", "final_profile") for m in e.measurements):
+            outputs.append("profiles")
+    else:
+        outputs = []
     body["outputs"] = outputs
     observables = body.get("observables") or {}
     observables.pop("fields", None)
@@ -69,7 +77,8 @@ def run_request(spec: CalibrationRequest, values: dict[str, float], seed: int) -
 
 @dataclass(frozen=True)
 class Component:
-    """One measured number: a scalar measurement, or one point of a measured profile."""
+    """One measured number: a scalar measurement, or one point of a measured profile, of
+    experiment `experiment` (its `measurement`-th measurement)."""
 
     name: str
     measurement: int
@@ -77,30 +86,45 @@ class Component:
     value: float
     sigma: float
     y_m: float | None = None
+    experiment: int = 0
 
 
 def components(spec: CalibrationRequest) -> list[Component]:
+    """Every experiment's components, experiment by experiment (named `experiment:observable`
+    in a spec of experiments)."""
     out = []
-    for i, m in enumerate(spec.measurements):
-        if m.observable == "final_profile":
-            out += [Component(f"final_profile@{y:g}", i, m.observable, float(h), float(m.sigma), float(y))
-                    for y, h in zip(m.y_m, m.height_m)]
-        else:
-            out.append(Component(m.observable, i, m.observable, float(m.value), float(m.sigma)))
+    for e in spec.experiment_list():
+        prefix = "" if spec.single_scene else f"{e.name}:"
+        for i, m in enumerate(e.measurements):
+            if m.observable == "final_profile":
+                out += [Component(f"{prefix}final_profile@{y:g}", i, m.observable, float(h), float(m.sigma), float(y),
+                                  e.index) for y, h in zip(m.y_m, m.height_m)]
+            else:
+                out.append(Component(f"{prefix}{m.observable}", i, m.observable, float(m.value), float(m.sigma),
+                                     None, e.index))
     return out
 
 
+def experiment_of(run: dict) -> int:
+    """The experiment a run (an item) belongs to: 0 in a single-scene spec's items."""
+    return int(run.get("experiment") or 0)
+
+
 def observed(run: dict, comps: list[Component]) -> np.ndarray:
-    """The run's value of every component; NaN for a failed run or a missing observable."""
+    """The run's value of every component of its experiment; NaN for a failed run, a missing
+    observable and the other experiments' components."""
     obs = run.get("observables") or {}
     out = np.full(len(comps), np.nan)
     profile = None
+    here = experiment_of(run)
     for j, c in enumerate(comps):
+        if c.experiment != here:
+            continue
         if c.observable == "final_profile":
             if profile is None:
-                profile = profile_at(obs.get("final_profile"), [k.y_m for k in comps
-                                                                if k.observable == "final_profile"]) or []
-            k = sum(1 for k in comps[:j] if k.observable == "final_profile")
+                profile = profile_at(obs.get("final_profile"), [k.y_m for k in comps if k.experiment == here
+                                                                and k.observable == "final_profile"]) or []
+            k = sum(1 for k in comps[:j] if k.experiment == here and k.observable == "final_profile")
             if k < len(profile):
                 out[j] = profile[k]
         elif obs.get(c.observable) is not None:

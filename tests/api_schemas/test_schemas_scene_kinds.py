@@ -90,19 +90,19 @@ def test_a_kind_stores_its_frames_with_particles_at_the_trajectory_interval():
     assert SimulationRequest.model_validate(body).trajectory_interval_s() == 0.05
 
 
-def test_a_kind_runs_once(error_locs):
+def test_a_kind_takes_seeds_and_a_companion_run():
     body = tiny_kind_request("cylinder_lift")
     body["run"].update(seeds=[2, 3], companion_run=True)
-    errors = error_locs(SimulationRequest, body)
-    assert ("run", "seeds") in errors and ("run", "companion_run") in errors
+    request = SimulationRequest.model_validate(body)  # tests/runout/test_kind_accuracy.py runs them
+    assert request.run.all_seeds == [1, 2, 3] and request.run.companion_run
 
 
-def test_studies_run_the_column_only_so_far_and_sweeps_every_kind(error_locs):
+def test_studies_and_sweeps_take_every_kind():
     from api_schemas.study import StudyRequest
     from api_schemas.sweep import SweepRequest
 
-    errors = error_locs(StudyRequest, tiny_kind_request("hopper_discharge"))
-    assert ("scene", "kind") in errors and "runs the column collapse so far" in errors[("scene", "kind")]["msg"]
+    study = StudyRequest.model_validate(tiny_kind_request("hopper_discharge"))  # tests/study/test_study_kinds.py
+    assert study.scene_kind == "hopper_discharge"
     sweep = SweepRequest.model_validate({"scene": tiny_kind_request("hopper_discharge"), "parameters": [
         {"path": "scene.contact.tangential.friction", "values": [0.3, 0.5]}]})  # tests/sweep/test_sweep_kinds.py
     assert sweep.scene.scene_kind == "hopper_discharge"

@@ -28,3 +28,23 @@ def test_extract_reads_the_result_tree():
     run = evaluated({"index": 0, "seed": 1}, summary, wall_time_s=1.5)
     assert run["observables"]["runout_m"] == 0.2 and run["wall_time_s"] == 1.5
     assert evaluated({"index": 0}, error="guard")["error"] == "guard"
+
+
+def test_extract_reads_a_kind_s_block_by_flat_name_and_the_fill_s_bulk_density():
+    heap = {"scene_kind": "cylinder_lift", "fill": {"bulk_density_kg_m3": 1180.0},
+            "heap": {"angle_of_repose_deg": 27.5, "angle_method": "fit", "runout_radius_m": 0.05,
+                     "profile": {"r_m": [0.0], "h_m": [0.01]}, "time_s": [0.0, 1.0]}}
+    obs = extract(heap)
+    assert obs["angle_of_repose_deg"] == 27.5 and obs["bulk_density_kg_m3"] == 1180.0
+    assert "angle_method" not in obs and "time_s" not in obs and not any(k.startswith("profile") for k in obs)
+    equipment = {"scene_kind": "equipment", "fill": {"bulk_density_kg_m3": None},
+                 "equipment": {"planes": [{"name": "outlet", "mass_flow_kg_s": 0.31, "mass_flow_method": "fit"}],
+                               "walls": [{"name": "bin", "mean_force_n": 2.5, "triangles": 12}],
+                               "runout": {"final_m": 0.2, "origin_m": 0.0},
+                               "discharged_mass_kg": 0.4}}
+    obs = extract(equipment)
+    assert obs["planes.outlet.mass_flow_kg_s"] == 0.31 and obs["walls.bin.mean_force_n"] == 2.5
+    assert obs["runout.final_m"] == 0.2 and obs["bulk_density_kg_m3"] is None
+    assert "walls.bin.triangles" not in obs and "runout.origin_m" not in obs
+    drum = {"scene_kind": "rotating_drum", "fill": {}, "drum": {"dynamic_angle_deg": None, "torque_n_m": 0.01}}
+    assert extract(drum)["dynamic_angle_deg"] is None and extract(drum)["torque_n_m"] == 0.01

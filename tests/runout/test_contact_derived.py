@@ -5,7 +5,6 @@ leave the physical range gets a warning."""
 
 from __future__ import annotations
 
-import copy
 import math
 
 import numpy as np
@@ -14,7 +13,7 @@ import pytest
 from api_schemas import PRESETS, RunResult, SimulationRequest, get_preset
 from api_schemas.presets import PRESET_VARIANTS, TABLE1_COLLISION_TIME_S, TABLE1_RESTITUTION
 from engine import psd as psd_mod
-from engine.contact_law import ContactLaw, FrictionSpring, collision_time_s, restitution
+from engine.contact_law import ContactLaw, FrictionSpring
 from runout.pipeline import run_request
 from runout.plan import RequestNotRunnable, engine_psd, plan, scene_laws
 from runout.summary import FRICTION_STIFFNESS_RATIO_BAND, contact_law_warnings, derived_contact

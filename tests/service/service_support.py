@@ -14,6 +14,7 @@ import uuid
 from pathlib import Path
 
 import httpx
+import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 PG_URL = os.environ.get("RUNOUT_TEST_PG_URL", "postgresql://127.0.0.1:5432/test")
@@ -472,3 +473,36 @@ def fake_dns(table: dict[str, list[str]]):
             raise OSError("Name or service not known")
         return [ipaddress.ip_address(a) for a in table[host]]
     return resolver
+
+
+@pytest.fixture(name="server")
+def one_active_job_server(tmp_path):
+    """A live server that lets each tenant hold one active job (the family tests')."""
+    from service.settings import Settings
+
+    with LiveServer(Settings(data_dir=tmp_path / ".runout", max_active_jobs_per_tenant=1)) as live:
+        yield live
+
+
+@pytest.fixture(name="clients")
+def two_tenants(server):
+    """Clients of two tenants, team-a and team-b, on `server`."""
+    from service import auth
+
+    store = server.app.state.store
+    a = server.client(auth.issue_key(store, "team-a"))
+    b = server.client(auth.issue_key(store, "team-b"))
+    yield a, b
+    a.close()
+    b.close()
+
+
+@contextlib.contextmanager
+def embedded_workers(data_dir: Path, workers: int = 2):
+    """`runout serve` with `workers` embedded workers on data_dir, stopped after."""
+    service = ServiceProcesses(data_dir, {"RUNOUT_WORKER_CONCURRENCY": str(workers)})
+    service.start()
+    try:
+        yield service
+    finally:
+        service.stop()

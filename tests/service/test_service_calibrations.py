@@ -8,8 +8,8 @@ from __future__ import annotations
 import json
 
 import pytest
-from service_support import LiveServer, ServiceProcesses, assert_problem, play_worker, tiny_request
-from test_service_studies import clients, server  # noqa: F401 (two tenants, one active job each)
+from service_support import one_active_job_server, two_tenants  # noqa: F401 (the server and clients fixtures)
+from service_support import LiveServer, assert_problem, embedded_workers, play_worker, tiny_request
 
 from service import auth, models
 from service.settings import Settings
@@ -301,13 +301,8 @@ def test_add_children_is_atomic_and_only_for_the_lease_holder(store):
 @pytest.fixture(scope="module")
 def embedded(tmp_path_factory):
     """`runout serve` with two embedded workers."""
-    service = ServiceProcesses(tmp_path_factory.mktemp("calibrations") / ".runout",
-                               {"RUNOUT_WORKER_CONCURRENCY": "2"})
-    service.start()
-    try:
+    with embedded_workers(tmp_path_factory.mktemp("calibrations") / ".runout") as service:
         yield service
-    finally:
-        service.stop()
 
 
 @pytest.mark.slow

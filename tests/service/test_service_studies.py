@@ -2,31 +2,13 @@
 
 from __future__ import annotations
 
-import pytest
-from service_support import LiveServer, assert_problem, cancelled_with_its_jobs, tiny_request
+from service_support import one_active_job_server, two_tenants  # noqa: F401 (the server and clients fixtures)
+from service_support import assert_problem, cancelled_with_its_jobs, tiny_request
 
-from service import auth
-from service.settings import Settings
 
 
 def study_body(**extra):
     return {**tiny_request(), "levels_dt_fraction_of_tc": [0.05, 0.02], **extra}
-
-
-@pytest.fixture
-def server(tmp_path):
-    with LiveServer(Settings(data_dir=tmp_path / ".runout", max_active_jobs_per_tenant=1)) as live:
-        yield live
-
-
-@pytest.fixture
-def clients(server):
-    store = server.app.state.store
-    a = server.client(auth.issue_key(store, "team-a"))
-    b = server.client(auth.issue_key(store, "team-b"))
-    yield a, b
-    a.close()
-    b.close()
 
 
 def test_a_study_becomes_one_job_per_level_and_seed(server, clients):

@@ -10,7 +10,7 @@ import httpx
 import pytest
 from service_support import (LiveServer, ServiceProcesses, assert_problem, cancelled_with_its_jobs, play_sweep_runs,
                              tiny_request, wait_until)
-from test_service_studies import clients, server  # noqa: F401 (the same fixtures: two tenants, one active job)
+from service_support import one_active_job_server, two_tenants  # noqa: F401 (the server and clients fixtures)
 
 from service import auth, models
 from service.settings import Settings
