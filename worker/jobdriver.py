@@ -313,20 +313,28 @@ def prior_study(store: JobStore, tenant: str, request, artifacts_dir: Path) -> t
     return None
 
 
-def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, *,
-                    lease_s: float, progress_interval_s: float,
-                    checkpoint_interval_s: float = DEFAULT_CHECKPOINT_INTERVAL_S,
-                    shutdown: Callable[[], bool] | None = None, hand_back_s: float = 0.0) -> str | None:
+def _run_simulation(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, **kwargs) -> str | None:
+    """_run_in_tenant_scope with the job's tenant's packings and geometries, and nobody's
+    after it (a process runs jobs of many tenants one after the other)."""
+    from runout import geometry_sources, settled_cache
+
+    settled_cache.use_default(Path(artifacts_dir) / "settled")
+    settled_cache.use_scope(job.tenant)  # a tenant reuses only its own packings (issue 32, item 8)
+    geometry_sources.use_stored_lookup(lambda geometry_id: store.geometry_stl(geometry_id, job.tenant))
+    try:
+        return _run_in_tenant_scope(store, job, artifacts_dir, worker_id, **kwargs)
+    finally:
+        settled_cache.use_scope(None)
+        geometry_sources.use_stored_lookup(None)
+
+
+def _run_in_tenant_scope(store: JobStore, job: Job, artifacts_dir: Path, worker_id: str, *,
+                         lease_s: float, progress_interval_s: float,
+                         checkpoint_interval_s: float = DEFAULT_CHECKPOINT_INTERVAL_S,
+                         shutdown: Callable[[], bool] | None = None, hand_back_s: float = 0.0) -> str | None:
     pipeline = _pipeline()
     cancelled_types = tuple({getattr(pipeline, "Cancelled", EngineCancelled), EngineCancelled})
     artifacts_dir = Path(artifacts_dir)
-    from runout import settled_cache
-
-    settled_cache.use_default(artifacts_dir / "settled")
-    settled_cache.use_scope(job.tenant)  # a tenant reuses only its own packings (issue 32, item 8)
-    from runout import geometry_sources
-
-    geometry_sources.use_stored_lookup(lambda geometry_id: store.geometry_stl(geometry_id, job.tenant))
     # Every file this attempt writes is its own (fenced by attempt): its directory, its
     # checkpoint and frames (a copy of what it resumes from); a stalled earlier attempt
     # that wakes up neither locks nor removes them, and it finds out it lost the lease

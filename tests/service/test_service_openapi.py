@@ -52,10 +52,11 @@ def test_statuses_headers_and_media_types_are_those_of_each_route(doc):
                         ("/v1/studies/{study_id}/plots/{name}.png", "image/png")):
         assert list(ops[path]["get"]["responses"]["200"]["content"]) == [media], path
     refs = {path: ops[path]["get"]["responses"]["200"]["content"]["application/json"]["schema"]["$ref"]
-            for path in ("/v1/studies/{study_id}/result",
-                         "/v1/simulations", "/v1/studies", "/v1/simulations/{job_id}", "/v1/studies/{study_id}")}
-    assert [r.rsplit("/", 1)[1] for r in refs.values()] == [
-        "StudyResult", "JobList", "StudyList", "JobResource", "StudyResource"]
+            for path in ("/v1/simulations", "/v1/studies", "/v1/simulations/{job_id}", "/v1/studies/{study_id}")}
+    assert [r.rsplit("/", 1)[1] for r in refs.values()] == ["JobList", "StudyList", "JobResource", "StudyResource"]
+    # a study's study.json is a column's or a scene kind's (issue 27)
+    study = ops["/v1/studies/{study_id}/result"]["get"]["responses"]["200"]["content"]["application/json"]["schema"]
+    assert [r["$ref"].rsplit("/", 1)[1] for r in study["anyOf"]] == ["StudyResult", "KindStudyResult"]
     # a simulation's result.json is a column's or a bench-test kind's (issue 27)
     result = ops["/v1/simulations/{job_id}/result"]["get"]["responses"]["200"]["content"]["application/json"]
     assert [r["$ref"].rsplit("/", 1)[1] for r in result["schema"]["anyOf"]] == ["RunResult", "KindResult"]
