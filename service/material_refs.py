@@ -78,12 +78,19 @@ def resolve_material_refs(body: Any, store: JobStore, tenant: str) -> Any:
 
 
 def rewrite_scenes(body: Any, resolve: Callable[[dict, str], dict]) -> Any:
-    """`body` with each of its scenes (SCENE_PATHS) replaced by resolve(scene, its dotted
-    path); the very same object where resolve changes none."""
+    """`body` with each of its scenes (SCENE_PATHS, and a joint calibration's
+    `experiments[i].scene.scene`) replaced by resolve(scene, its dotted path); the very same
+    object where resolve changes none."""
     if not isinstance(body, dict):
         return body
     for path in SCENE_PATHS:
         body = _walk(body, path, ".".join(path), resolve)
+    experiments = body.get("experiments")
+    if isinstance(experiments, list):
+        resolved = [_walk(e, ("scene", "scene"), f"experiments[{i}].scene.scene", resolve) if isinstance(e, dict)
+                    else e for i, e in enumerate(experiments)]
+        if any(r is not e for r, e in zip(resolved, experiments)):
+            body = {**body, "experiments": resolved}
     return body
 
 

@@ -156,3 +156,20 @@ def test_a_real_joint_calibration_of_a_column_and_a_heap_through_the_embedded_wo
         assert 0.2 <= estimate["interval_95"][0] <= estimate["estimate"] <= estimate["interval_95"][1] <= 0.8
         assert result["material_card"]["calibration"]["id"] == calibration["id"]
         assert client.delete_calibration(calibration["id"]) is None
+
+
+def test_an_experiments_material_card_is_filled_in_and_someone_elses_is_a_422(server, clients):
+    a, b = clients
+    card = {"name": "glass beads", "density_kg_m3": 2500, "provenance": {"source": "manual"}}
+    mine = a.post("/v1/materials", json=card).json()["id"]
+    theirs = b.post("/v1/materials", json=card).json()["id"]
+    spec = body()
+    spec["experiments"][1]["scene"]["scene"]["material"] = {"ref": mine}
+    response = a.post("/v1/calibrations", json=spec)
+    assert response.status_code == 202, response.text
+    stored = server.app.state.store.get_job(response.json()["id"]).request
+    material = stored["experiments"][1]["scene"]["scene"]["material"]
+    assert material["density_kg_m3"] == 2500 and material["card"]["id"] == mine
+    spec["experiments"][1]["scene"]["scene"]["material"] = {"ref": theirs}
+    problem = assert_problem(a.post("/v1/calibrations", json=spec), 422)
+    assert problem["errors"][0]["field"] == "experiments[1].scene.scene.material.ref", problem
