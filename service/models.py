@@ -220,6 +220,8 @@ class CalibrationJob(_ParameterRun):
     round: int | None = Field(description="The round that proposed it (0: the space-filling design).")
     role: Literal["design", "confirmation"] | None
     point: int | None = Field(description="Design point (runs of one point differ only by seed).")
+    experiment: int | None = Field(None, description="Its experiment's index in the spec's experiments[] (null: "
+                                   "a single-scene calibration's run).")
 
 
 class CalibrationResource(_JobFields):

@@ -162,7 +162,7 @@ def _child_fields(kind: str, child: Job) -> dict:
         return {"point": point.get("index"), "values": point.get("values"), "seed": seed}
     if kind in ("calibration", "prediction"):  # the state machine's item (service.calibration_jobs)
         item = (child.cost or {}).get(f"{kind}_run") or {}
-        keys = ("round", "role", "point") if kind == "calibration" else ("sample",)
+        keys = ("round", "role", "point", "experiment") if kind == "calibration" else ("sample",)
         return {**{k: item.get(k) for k in keys}, "values": item.get("values"), "seed": seed}
     return {"dt_fraction_of_tc": child.request["run"].get("dt_fraction_of_tc"), "seed": seed}
 

@@ -72,6 +72,7 @@ def test_a_joint_calibration_runs_every_experiment_as_child_jobs_and_answers_a_m
     calibration = response.json()
     models.CalibrationResource.model_validate(calibration)
     assert len(calibration["jobs"]) == 28  # 7 points x 2 seeds at each of the two experiments
+    assert [j["experiment"] for j in calibration["jobs"]] == [0] * 14 + [1] * 14  # the listing names it
     first = [a.get(j["links"]["self"]).json() for j in (calibration["jobs"][0], calibration["jobs"][-1])]
     assert [c["cost"]["calibration_run"]["experiment"] for c in first] == [0, 1]
     requests = [store.get_job(j["id"]).request for j in (calibration["jobs"][0], calibration["jobs"][-1])]
