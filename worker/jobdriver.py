@@ -94,6 +94,8 @@ def summarize(result: dict) -> dict:
         if isinstance(value, dict):
             return {k: prune(v) for k, v in value.items()
                     if not (isinstance(v, list) and len(v) > SUMMARY_MAX_LIST)}
+        if isinstance(value, list):  # named entries (an equipment's planes and walls) lose their series too
+            return [prune(v) for v in value]
         return value
 
     return prune(to_jsonable(result))

@@ -152,13 +152,14 @@ function renderJobs(items) {
     const progress = el("td", { class: "progress" });
     if (ACTIVE.has(job.state)) progress.append(el("progress", { max: "1", value: String(job.progress?.fraction || 0) }), " ");
     progress.append(progressText(job));
+    const headline = kindHeadline(job.summary);
     const final = job.summary?.runout?.final_m;
     const row = el("tr", { dataset: { id: job.id, state: job.state }, class: job.id === openId ? "open" : "" },
       el("td", {}, created(job.created_at)),
       el("td", {}, el("code", { title: job.id }, job.id.slice(0, 8)), job.runs ? ` · ${job.runs.length} runs` : ""),
       el("td", { class: "job-state" }, stateBadge(job.state)),
       progress,
-      el("td", {}, final === undefined || final === null ? "" : `${num(final, 4)} m`));
+      el("td", {}, headline !== null ? headline : final === undefined || final === null ? "" : `${num(final, 4)} m`));
     row.addEventListener("click", () => showJob(job.id));
     return row;
   });
@@ -234,10 +235,88 @@ function errorNotes(estimates, key, unit) {
     .join(", ");
 }
 
+// a scene kind's figures (issue 27): [block field, label, unit, its own standard error's field]
+const KIND_FIGURES = {
+  cylinder_lift: ["heap", [["angle_of_repose_deg", "angle of repose", "°", "angle_of_repose_sigma_deg"],
+    ["runout_radius_m", "run-out radius", "m"], ["final_height_m", "final height", "m"]]],
+  hopper_discharge: ["discharge", [["mass_flow_kg_s", "mass flow", "kg/s", "mass_flow_sigma_kg_s"],
+    ["bulk_density_kg_m3", "bulk density", "kg/m³"], ["time_to_empty_s", "time to empty", "s"]]],
+  rotating_drum: ["drum", [["dynamic_angle_deg", "dynamic angle of repose", "°", "dynamic_angle_sigma_deg"],
+    ["regime", "regime", ""], ["torque_n_m", "drive torque", "N m"]]],
+};
+
+function kindHeadline(result) {
+  // [label, value text] of a scene kind's first figure, for the jobs table
+  const kind = result?.scene_kind;
+  if (!kind || kind === "column_collapse") return null;
+  if (kind === "equipment") {
+    const plane = result.equipment?.planes?.[0];
+    return plane ? `${num(plane.mass_flow_kg_s)} kg/s (${plane.name})` : "";
+  }
+  const [block, figures] = KIND_FIGURES[kind] || [];
+  const [field, , unit] = figures ? figures[0] : [];
+  const value = result[block]?.[field];
+  return value === undefined || value === null ? "" : `${num(value)} ${unit}`;
+}
+
+function kindNotes(result, name, unit, sigma) {
+  // the block's own standard error, then each error estimate of accuracy.estimates by the flat name
+  const notes = [];
+  if (sigma !== undefined && sigma !== null) notes.push(`± ${num(sigma, 2)} ${unit} (fit)`);
+  const names = { time_step: "time step", seed_spread: "seed spread" };
+  for (const [source, e] of Object.entries(result.accuracy?.estimates || {})) {
+    const value = e?.observables?.[name];
+    if (value !== undefined && value !== null) {
+      notes.push(`± ${num(value, 2)} ${unit} (${names[source] || source}${e.seeds ? `, ${e.seeds} seeds` : ""})`);
+    }
+  }
+  return notes.join(", ");
+}
+
+function renderKindFigures(dl, result) {
+  const kind = result.scene_kind;
+  if (kind === "equipment") {
+    const block = result.equipment || {};
+    for (const plane of block.planes || []) {
+      figure(dl, `plane-${plane.name}`, `mass flow through ${plane.name}`, `${num(plane.mass_flow_kg_s)} kg/s`,
+        kindNotes(result, `planes.${plane.name}.mass_flow_kg_s`, "kg/s", plane.mass_flow_sigma_kg_s));
+    }
+    for (const wall of block.walls || []) {
+      figure(dl, `wall-${wall.name}`, `mean force on ${wall.name}`, `${num(wall.mean_force_n)} N`,
+        `peak ${num(wall.peak_force_n)} N${wall.own_law ? ", its own material" : ""}`);
+    }
+    if (block.runout) figure(dl, "runout", "run-out", `${num(block.runout.final_m, 4)} m`,
+      kindNotes(result, "runout.final_m", "m"));
+  } else {
+    const [name, figures] = KIND_FIGURES[kind] || [kind, []];
+    const block = result[name] || {};
+    for (const [field, label, unit, sigma] of figures) {
+      const value = block[field];
+      const text = typeof value === "number" ? `${num(value)} ${unit}` : (value ?? "–");
+      figure(dl, field, label, text, kindNotes(result, field, unit, sigma ? block[sigma] : undefined));
+    }
+  }
+  if (!result.accuracy?.estimates && result.accuracy?.note) {
+    figure(dl, "accuracy", "accuracy", "", `(${result.accuracy.note})`);
+  }
+}
+
+function renderWarnings(result) {
+  const warnings = result?.warnings || [];
+  $("job-warnings").replaceChildren(...warnings.map((w) => el("li", {}, w)));
+  $("job-warnings").hidden = warnings.length === 0;
+}
+
 function renderFigures(result) {
   const dl = $("job-figures");
   dl.replaceChildren();
+  renderWarnings(result);
   if (!result) return;
+  if (result.scene_kind && result.scene_kind !== "column_collapse") {
+    renderKindFigures(dl, result);
+    renderCost(dl, result);
+    return;
+  }
   const est = result.accuracy?.estimates || null;
   const runout = result.runout || {};
   figure(dl, "runout", "run-out", `${num(runout.final_m, 4)} m`,
@@ -251,6 +330,10 @@ function renderFigures(result) {
     figure(dl, `peak-${component}`, `peak v_${component.slice(1)}`, `${num(peak.value_m_s)} m/s`,
       [where, errorNotes(est, key, "m/s")].filter(Boolean).join("; "));
   }
+  renderCost(dl, result);
+}
+
+function renderCost(dl, result) {
   const cost = result.cost || {};
   const steps = cost.particle_steps === undefined ? "–" : cost.particle_steps.toLocaleString("en-US");
   figure(dl, "cost", "cost", `${seconds(cost.wall_time_s)} wall, ${steps} particle-steps`,
@@ -325,9 +408,10 @@ async function showJob(id) {
     renderFigures(result);
     const base = `/v1/simulations/${id}`;
     const links = [download("result.json", job.links.result, `runout-${id}.json`),
-      download("result.h5", job.links.result_h5, `runout-${id}.h5`),
-      download("runout.csv", `${base}/runout.csv`, `runout-${id}-runout.csv`)];
+      download("result.h5", job.links.result_h5, `runout-${id}.h5`)];
+    if (result.runout) links.push(download("runout.csv", `${base}/runout.csv`, `runout-${id}-runout.csv`));
     if (result.peaks) links.push(download("peaks.csv", `${base}/peaks.csv`, `runout-${id}-peaks.csv`));
+    if (job.links.paraview_zip) links.push(download("paraview.zip", job.links.paraview_zip, `runout-${id}-paraview.zip`));
     $("downloads").replaceChildren(...links);
     await showPlots(job.links.plots);
   } catch (error) {

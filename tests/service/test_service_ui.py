@@ -20,7 +20,8 @@ import tomllib
 from importlib import resources
 
 import pytest
-from service_support import REPO, LiveServer, ServiceProcesses, medium_request, tiny_request, wait_until
+from service_support import (REPO, LiveServer, ServiceProcesses, medium_request, tiny_equipment_request, tiny_request,
+                             wait_until)
 
 from service.settings import Settings
 from service.ui import CONTENT_SECURITY_POLICY
@@ -219,7 +220,9 @@ def test_a_person_pastes_a_key_submits_a_preset_watches_it_finish_and_opens_it(s
 
     assert wait_until(plots_loaded, 30, what="the plots as blob: images")
     downloads = [a.text for a in driver.find_elements(By.CSS_SELECTOR, "#downloads a")]
-    assert downloads == ["result.json", "result.h5", "runout.csv", "peaks.csv"]
+    with service.client() as client:
+        paraview = ["paraview.zip"] if client.get(job_id)["links"].get("paraview_zip") else []
+    assert downloads == ["result.json", "result.h5", "runout.csv", "peaks.csv", *paraview]
     # a download fetches with the key: the same bytes as the API gives
     fetched = driver.execute_async_script(
         "const done = arguments[arguments.length - 1];"
@@ -296,6 +299,39 @@ def test_the_page_lists_a_sweep_below_the_jobs_until_it_ends_and_fetches_its_res
                    30, what="the opened job's plots")
         root, ext = os.path.splitext(os.environ["RUNOUT_UI_SCREENSHOT"])
         driver.save_screenshot(f"{root}-parents{ext}")
+
+
+@pytest.mark.slow
+def test_an_equipment_job_shows_its_own_figures_their_errors_and_every_warning(service, browser):
+    """issue 27 and 31: a scene kind's answer in the page: the mass flow through each plane
+    with its error (the fit's and the seeds'), the walls' loads, the cost, every warning of
+    the result, and only the downloads that exist."""
+    from selenium.webdriver.common.by import By
+
+    body = tiny_equipment_request(end_time_s=0.4)
+    body["run"]["seeds"] = [2]
+    with service.client() as client:
+        job = client.submit(body)
+        client.wait(job["id"], timeout_s=240)
+        result = client.result(job["id"])
+    assert result["warnings"], "the tiny bin's soft grains warn; the test needs one to show"
+    driver = browser
+    driver.get(f"{service.url}/ui")
+    driver.find_element(By.ID, "key").send_keys(service.key)
+    driver.find_element(By.ID, "key-use").click()
+    row = f"#jobs tr[data-id='{job['id']}']"
+    wait_until(lambda: text_of(driver, f"{row} td:last-child"), 30, what="the job's answer in its row")
+    assert "kg/s (outlet)" in text_of(driver, f"{row} td:last-child")
+    driver.find_element(By.CSS_SELECTOR, row).click()
+    wait_until(lambda: text_of(driver, "[data-figure=cost]"), 30, what="the job's figures")
+    outlet = text_of(driver, "[data-figure=plane-outlet]")
+    flow = result["equipment"]["planes"][0]["mass_flow_kg_s"]
+    assert f"{float(f'{flow:.3g}'):g} kg/s" in outlet and "(fit)" in outlet and "seed spread, 2 seeds" in outlet, outlet
+    assert "N" in text_of(driver, "[data-figure=wall-bottom]")
+    shown = [li.text for li in driver.find_elements(By.CSS_SELECTOR, "#job-warnings li")]
+    assert shown == result["warnings"]
+    assert [a.text for a in driver.find_elements(By.CSS_SELECTOR, "#downloads a")] == ["result.json", "result.h5"]
+    assert not severe_console_errors(driver)
 
 
 @pytest.mark.slow
