@@ -32,7 +32,7 @@ def scene(preset: str, seeds: list[int]) -> dict:
 def cli_wall(body: dict, jobs: int | None, tmp: Path) -> float:
     path = tmp / "scene.json"
     path.write_text(json.dumps(body))
-    command = [sys.executable, "-m", "runout.cli", "run", str(path), "--out", str(tmp / "out"), "--quiet"]
+    command = [sys.executable, "-m", "runout.interfaces.cli", "run", str(path), "--out", str(tmp / "out"), "--quiet"]
     if jobs is not None:
         command += ["--jobs", str(jobs)]
     t0 = time.perf_counter()
@@ -52,7 +52,7 @@ def service_walls(bodies: dict[str, dict], tmp: Path) -> dict[str, float]:
     port = free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("RUNOUT_")}
     env.update(RUNOUT_DATA_DIR=str(tmp / ".runout"))
-    server = subprocess.Popen([sys.executable, "-m", "runout.cli", "serve", "--port", str(port)], env=env,
+    server = subprocess.Popen([sys.executable, "-m", "runout.interfaces.cli", "serve", "--port", str(port)], env=env,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         url = f"http://127.0.0.1:{port}"

@@ -79,17 +79,17 @@ def main() -> None:
     url = f"http://127.0.0.1:{port}"
     log = open(data_dir.parent / "serve.log", "wb")
     data_dir.mkdir(parents=True, exist_ok=True)
-    serve = subprocess.Popen([sys.executable, "-m", "runout.cli", "serve", "--port", str(port),
+    serve = subprocess.Popen([sys.executable, "-m", "runout.interfaces.cli", "serve", "--port", str(port),
                               *(["--no-worker"] if args.broker else [])], cwd=REPO, env=env,
                              stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     worker = None
     if args.broker:
-        worker = subprocess.Popen([sys.executable, "-m", "runout.cli", "worker", "--concurrency", str(args.workers)],
+        worker = subprocess.Popen([sys.executable, "-m", "runout.interfaces.cli", "worker", "--concurrency", str(args.workers)],
                                   cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         wait_until(lambda: httpx.get(f"{url}/healthz").status_code == 200, 120, "the API")
         key_a = (data_dir / "local-api-key").read_text().strip()
-        made = subprocess.run([sys.executable, "-m", "runout.cli", "keys", "create", "team-b"], cwd=REPO, env=env,
+        made = subprocess.run([sys.executable, "-m", "runout.interfaces.cli", "keys", "create", "team-b"], cwd=REPO, env=env,
                               capture_output=True, text=True, check=True)
         key_b = made.stdout.strip().splitlines()[-1]
         a = httpx.Client(base_url=url, headers={"Authorization": f"Bearer {key_a}"}, timeout=60)

@@ -76,7 +76,7 @@ def scene(n: int, end_time_s: float, settling_max_time_s: float | None = None,
 
 def run(scene_path: Path, out: Path, threads: int, cache: Path) -> dict:
     env = {**os.environ, "RUNOUT_SETTLED_CACHE_DIR": str(cache), "RUNOUT_SETTLED_CACHE_BYTES": str(2**36)}
-    command = [sys.executable, "-m", "runout.cli", "run", str(scene_path), "--out", str(out), "--quiet",
+    command = [sys.executable, "-m", "runout.interfaces.cli", "run", str(scene_path), "--out", str(out), "--quiet",
                "--json", "--ignore-limits", "--threads", str(threads)]
     t0 = time.perf_counter()
     proc = subprocess.Popen(command, env=env, stdout=subprocess.PIPE)

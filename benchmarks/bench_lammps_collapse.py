@@ -4,7 +4,7 @@
     python benchmarks/bench_lammps_collapse.py --preset paper-mono-a1.1 --seeds 1 2 3
     python benchmarks/bench_lammps_collapse.py --from-ours --lammps-settle-s 0.05    # LAMMPS from our settled column
 
-Ours: one whole `python -m runout.cli run --preset NAME --set run.seed=S --jobs 1 --quiet`
+Ours: one whole `python -m runout.interfaces.cli run --preset NAME --set run.seed=S --jobs 1 --quiet`
 process a seed, settled-column cache off (every seed fills and settles by our protocol,
 engine.column), its result.json `runout.final_m`.
 
@@ -50,7 +50,7 @@ import bench_time_to_answer as T  # noqa: E402
 def ours(preset: str, seed: int, tmp: Path) -> dict:
     out = Path(tempfile.mkdtemp(dir=tmp, prefix=f"ours-s{seed}-"))
     env = dict(os.environ, PYTHONPATH=str(REPO), RUNOUT_SETTLED_CACHE_DIR="off")
-    command = [sys.executable, "-m", "runout.cli", "run", "--preset", preset, "--set", f"run.seed={seed}",
+    command = [sys.executable, "-m", "runout.interfaces.cli", "run", "--preset", preset, "--set", f"run.seed={seed}",
                "--out", str(out / "r"), "--quiet", "--jobs", "1"]
     res, wall, cpu = T.timed_process(command, cwd=REPO, env=env, stdout=subprocess.DEVNULL,
                                      stderr=subprocess.PIPE, text=True)

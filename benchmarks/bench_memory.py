@@ -66,7 +66,7 @@ def main() -> None:
             path = Path(tmp) / "scene.json"
             path.write_text(json.dumps(body))
             out = Path(tmp) / "out"
-            rss, wall = peak_rss_of([sys.executable, "-m", "runout.cli", "run", str(path), "--out", str(out),
+            rss, wall = peak_rss_of([sys.executable, "-m", "runout.interfaces.cli", "run", str(path), "--out", str(out),
                                      "--quiet", "--ignore-limits"], dict(os.environ))
             written, h5 = du(out), (out / "result.h5").stat().st_size
         row = {"frames": frames, "peak_rss_bytes": rss, "estimated_memory_bytes": estimate.worker_memory_bytes,

@@ -35,7 +35,7 @@ def main() -> None:
         study = tmp / "study.json"
         study.write_text(json.dumps({**get_preset("paper-mono-a1.1").as_json(),
                                      "levels_dt_fraction_of_tc": [0.05, 0.02], "seeds": [1, 2]}))
-        cli = [sys.executable, "-m", "runout.cli"]
+        cli = [sys.executable, "-m", "runout.interfaces.cli"]
         print("| what | first [s] | again [s] | particle-steps first | again | settling reused |")
         print("|---|---|---|---|---|---|")
         walls, results = [], []

@@ -4,7 +4,7 @@
     python benchmarks/bench_time_to_answer.py --presets paper-mono-a1.1 --repeats 5
     python benchmarks/bench_time_to_answer.py --tree base=/tmp/tta-base --tree new=.   # before/after
 
-Ours: the wall time of a whole `python -m runout.cli run --preset NAME --out TMP --quiet`
+Ours: the wall time of a whole `python -m runout.interfaces.cli run --preset NAME --out TMP --quiet`
 process (warm kernel cache: one warm-up run per tree and preset first), median of k
 repeats, with the settled-column cache off (`RUNOUT_SETTLED_CACHE_DIR=off`: every request
 fills and settles) and, with `--settled-cache both` (default), also as a repeated request
@@ -30,8 +30,8 @@ ratio of the medians the report gives the paired ratio, the median of each such 
 LAMMPS / ours, which a host whose speed drifts between repeats moves less.
 
 Breakdown (`--breakdown`, on by default): one more whole process per tree and preset, run
-through a driver that times the same `runout.cli.main` call with wrappers around the
-pipeline's phases: interpreter start and exit, imports (runout.cli and what `run`
+through a driver that times the same `runout.interfaces.cli.main` call with wrappers around the
+pipeline's phases: interpreter start and exit, imports (runout.interfaces.cli and what `run`
 imports), kernel load, fill + settling, collapse stepping, guards, observables
 (triggers, at-rest checks, peak table), summary and validation, and each writer
 (plots, with matplotlib's import when the tree imports it lazily, result.h5, VTK, CSV,
@@ -93,7 +93,7 @@ def timed_process(command: list[str], **options) -> tuple[subprocess.CompletedPr
 def ours_once(tree: Path, preset: str, tmp: Path, settled: str | None) -> dict:
     """Wall and CPU seconds of one whole `runout run` process, and its result.json."""
     out = Path(tempfile.mkdtemp(dir=tmp, prefix="out-"))
-    command = [sys.executable, "-m", "runout.cli", "run", "--preset", preset, "--out", str(out / "r"),
+    command = [sys.executable, "-m", "runout.interfaces.cli", "run", "--preset", preset, "--out", str(out / "r"),
                "--quiet"]
     res, wall, cpu = timed_process(command, cwd=tree, env=tree_env(tree, settled), stdout=subprocess.DEVNULL,
                                    stderr=subprocess.PIPE, text=True)
@@ -108,7 +108,7 @@ def ours_once(tree: Path, preset: str, tmp: Path, settled: str | None) -> dict:
 
 
 def breakdown_worker(argv: list[str]) -> None:
-    """`runout.cli.main(argv)` with timers around its phases; prints one JSON line."""
+    """`runout.interfaces.cli.main(argv)` with timers around its phases; prints one JSON line."""
     clock = time.process_time if os.environ.get("TTA_CLOCK") == "cpu" else time.perf_counter
     t_enter = clock()
     timers: dict[str, float] = {}
@@ -117,7 +117,7 @@ def breakdown_worker(argv: list[str]) -> None:
     def add(name: str, dt: float) -> None:
         timers[name] = timers.get(name, 0.0) + dt
 
-    import runout.cli  # noqa: F401  (what `python -m runout.cli` imports)
+    import runout.interfaces.cli  # noqa: F401  (what `python -m runout.interfaces.cli` imports)
     import runout.ensemble  # noqa: F401  (what cmd_run imports)
     import runout.pipeline as pipeline
     import runout.plan  # noqa: F401
@@ -171,12 +171,12 @@ def breakdown_worker(argv: list[str]) -> None:
 
     writers.write_plots = plots
     t_main = clock()
-    rc = runout.cli.main(argv)
+    rc = runout.interfaces.cli.main(argv)
     timers["main"] = clock() - t_main
     timers["in-process total"] = clock() - t_enter
     print(json.dumps({"rc": rc, "timers": timers}), file=sys.__stdout__, flush=True)
     try:  # end as the program does (a tree whose CLI skips the interpreter's teardown)
-        from runout.cli_common import exit_quickly
+        from runout.interfaces.cli_common import exit_quickly
     except ImportError:
         return
     exit_quickly(rc)
@@ -197,7 +197,7 @@ def breakdown(tree: Path, preset: str, tmp: Path, settled: str | None, clock: st
     whole = cpu if clock == "cpu" else wall
     rows = {"whole process (wall)": wall, "whole process (CPU)": cpu,
             "interpreter start + exit": whole - t["in-process total"],
-            "imports (runout.cli, pipeline)": t["imports"],
+            "imports (runout.interfaces.cli, pipeline)": t["imports"],
             "kernel load": t.get("kernel load", 0.0),
             "fill + settling stepping": t.get("fill + settling (guards incl.)", 0.0) - t.get("guards (settling)", 0.0),
             "guards, settling": t.get("guards (settling)", 0.0)}

@@ -41,7 +41,7 @@ timed(simulation.Simulation, "check_finite", "check_finite")
 timed(simulation.Simulation, "kinetic_energy_j", "kinetic_energy_j")
 timed(simulation.Simulation, "step", "step")
 
-from runout.cli import main
+from runout.interfaces.cli import main
 
 with tempfile.TemporaryDirectory() as out:
     t0 = time.perf_counter()

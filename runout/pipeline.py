@@ -232,7 +232,7 @@ def run_request(
     every checkpoint.interval_s (the caller removes it once the job has ended).
     plot_processes: processes that draw the plots (runout.writers.plots.write_plots).
     observables_loaded_beside: the caller loads the observables' machine code in a thread
-    beside the settling (runout.cli_common.preload_once_stepping), so not before it.
+    beside the settling (runout.interfaces.cli_common.preload_once_stepping), so not before it.
     """
     if not request.is_column:  # a bench-test scene kind (issue 27): its own driver
         from .scene_pipeline import run_kind_request
@@ -359,7 +359,7 @@ def _resumed_at(restored: JobState | None) -> float | None:
 
 def _load_kernels(request: SimulationRequest, observables: bool = True) -> float:
     """Time to load (or compile) this scene's kernels and, unless the caller loads them
-    beside the stepping (`observables` False: runout.cli_common.preload_once_stepping), the
+    beside the stepping (`observables` False: runout.interfaces.cli_common.preload_once_stepping), the
     observables': cost.compile_time_s."""
     from engine.kernels import load_variant
 

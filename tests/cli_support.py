@@ -8,7 +8,7 @@ from pathlib import Path
 
 def run_on_spec(root: Path, verb: str, spec: dict, *flags: str) -> Path:
     """`runout VERB ROOT/spec.json --out ROOT/out FLAGS...`, which must exit 0; the out folder."""
-    from runout.cli import main
+    from runout.interfaces.cli import main
 
     path, out = root / "spec.json", root / "out"
     path.write_text(json.dumps(spec))

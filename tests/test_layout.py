@@ -1,7 +1,8 @@
 """The import layout (docs/architecture.md): imports run one way, with no cycles.
 
 engine/ and api_schemas/ at the bottom, the runout core above them, service/ and worker/
-above that, the command line and the HTTP client on top. Every import counts, also those
+above that, the command line (runout.interfaces) on top; the HTTP client (runout.client)
+needs only the contract and is core. Every import counts, also those
 inside functions: a late import hides a cycle, it does not remove it.
 """
 
@@ -12,8 +13,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ("engine", "api_schemas", "runout", "service", "worker")
-#: The top layer, although it lives in the runout package (the `runout` entry point).
-INTERFACES = {"runout.cli", "runout.cli_common", "runout.cli_service", "runout.cli_progress", "runout.client"}
+#: The top layer: the command line (the `runout` entry point), a package of its own.
+INTERFACES = "runout.interfaces"
 
 
 def _modules() -> dict[str, Path]:
@@ -59,7 +60,7 @@ def import_graph() -> dict[str, set[str]]:
 def layer(module: str) -> int:
     if module.split(".")[0] in ("engine", "api_schemas"):
         return 0
-    if module in INTERFACES:
+    if module == INTERFACES or module.startswith(INTERFACES + "."):
         return 3
     return 1 if module.startswith("runout") else 2
 

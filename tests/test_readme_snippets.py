@@ -5,7 +5,7 @@ The blocks meant to run carry the comment `<!-- test: NAME ... -->` on the line 
 fence: `console`, `curl` and `python`. What the tests substitute, and nothing else:
 
 - console: `/tmp/` becomes this test's folder; each `$ ` line runs with bash in a folder of
-  its own, `runout` being this checkout's `python -m runout.cli`. The fast test writes a tiny
+  its own, `runout` being this checkout's `python -m runout.interfaces.cli`. The fast test writes a tiny
   scene over the preset's scene.json before `runout run scene.json ...` (the preset takes
   about 20 s on 2 cores: the slow test runs `runout run --preset ...` as written).
 - curl: the line `URL=http://127.0.0.1:8000; ...` gets the live server's URL.
@@ -117,7 +117,7 @@ def shell(tmp_path):
     bin_dir.mkdir()
     work.mkdir()
     wrapper = bin_dir / "runout"
-    wrapper.write_text(f'#!/bin/sh\nexec {shlex.quote(sys.executable)} -m runout.cli "$@"\n')
+    wrapper.write_text(f'#!/bin/sh\nexec {shlex.quote(sys.executable)} -m runout.interfaces.cli "$@"\n')
     wrapper.chmod(0o755)
     env = {**os.environ, "PATH": f"{bin_dir}{os.pathsep}{os.environ['PATH']}", "PYTHONPATH": python_path()}
 
@@ -225,7 +225,7 @@ def served(tmp_path_factory):
     port = free_port()
     url = f"http://127.0.0.1:{port}"
     with open(folder / "serve.log", "ab") as log:
-        process = subprocess.Popen([sys.executable, "-m", "runout.cli", "serve", "--port", str(port)], cwd=folder,
+        process = subprocess.Popen([sys.executable, "-m", "runout.interfaces.cli", "serve", "--port", str(port)], cwd=folder,
                                    env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         wait_until(lambda: http_ready(url) or process.poll() is not None, 90, 0.2, "runout serve")

@@ -73,7 +73,7 @@ def warm_up() -> None:
     """Draw a small throwaway figure in memory. matplotlib's first drawing in a process
     builds its mathtext parser (the profiles' title) and finds and loads its fonts, 0.03-0.05 s
     of the plots a run draws at its end; `runout run` does it beside its step loop, and
-    the plot children forked later inherit the result (runout.cli_common)."""
+    the plot children forked later inherit the result (runout.interfaces.cli_common)."""
     fig = Figure(figsize=(2.0, 1.5), layout="constrained")
     ax = fig.add_subplot()
     ax.plot([0.0, 1.0], [0.0, 1.0], label="L")

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from api_schemas.calibration import CalibrationResult, PredictionResult
-from runout.cli import main
+from runout.interfaces.cli import main
 from tests.runout.scenes import tiny
 
 from .models import MU_R

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from runout.cli import EXIT_BAD_INPUT, EXIT_OK, main
+from runout.interfaces.cli import EXIT_BAD_INPUT, EXIT_OK, main
 
 from .scenes import tiny
 
@@ -92,7 +92,7 @@ def steps_of(request) -> int:
 def test_a_calibration_is_admitted_by_its_first_round_its_prior_corners_and_its_budget(tmp_path, monkeypatch,
                                                                                       capsys):
     from api_schemas.calibration import CalibrationRequest
-    from runout.cli import calibration_runs
+    from runout.interfaces.cli import calibration_runs
 
     calls = []
     monkeypatch.setattr("runout.calibration.local.calibrate_locally",

@@ -5,7 +5,7 @@ import json
 import subprocess
 import sys
 
-from runout.cli import main
+from runout.interfaces.cli import main
 
 
 def program(*code_lines: str) -> subprocess.CompletedProcess:
@@ -14,9 +14,9 @@ def program(*code_lines: str) -> subprocess.CompletedProcess:
 
 
 def test_output_is_flushed_and_exit_handlers_run():
-    res = program("import atexit, sys", "import runout.cli",
+    res = program("import atexit, sys", "import runout.interfaces.cli",
                   "atexit.register(lambda: print('handler ran', file=sys.stderr))",
-                  "sys.argv = ['runout', 'presets', '--json']", "runout.cli.main()",
+                  "sys.argv = ['runout', 'presets', '--json']", "runout.interfaces.cli.main()",
                   "print('not reached')")
     assert res.returncode == 0, res.stderr
     assert "paper-mono-a1.1" in json.dumps(json.loads(res.stdout))
@@ -24,7 +24,7 @@ def test_output_is_flushed_and_exit_handlers_run():
 
 
 def test_status_of_a_refused_request_is_kept():
-    res = subprocess.run([sys.executable, "-m", "runout.cli", "run", "--preset", "no-such", "--out", "/nonexistent/x"],
+    res = subprocess.run([sys.executable, "-m", "runout.interfaces.cli", "run", "--preset", "no-such", "--out", "/nonexistent/x"],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and "unknown preset" in res.stderr
 

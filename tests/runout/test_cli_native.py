@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 
 from api_schemas import StudyRequest
-from runout.cli import (EXIT_BAD_INPUT, EXIT_UNREACHABLE, build_parser, load_request, main, parse_assignment)
-from runout.cli_progress import JobProgress, LineProgress
+from runout.interfaces.cli import (EXIT_BAD_INPUT, EXIT_UNREACHABLE, build_parser, load_request, main, parse_assignment)
+from runout.interfaces.cli_progress import JobProgress, LineProgress
 from runout.pipeline import Progress
 
 from .scenes import tiny
@@ -25,7 +25,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def runout(*args, cwd=None, stdin=None):
-    return subprocess.run([sys.executable, "-m", "runout.cli", *map(str, args)], cwd=cwd or REPO,
+    return subprocess.run([sys.executable, "-m", "runout.interfaces.cli", *map(str, args)], cwd=cwd or REPO,
                           capture_output=True, text=True, timeout=300, input=stdin)
 
 

@@ -1,6 +1,6 @@
 """`runout run` imports matplotlib, the writers and the result's models in a thread from
 the run's first progress event on, not before: the imports and the kernel load before the stepping hold the GIL, and only the
-step loop gives it up (runout.cli_common.preload_once_stepping), and while it
+step loop gives it up (runout.interfaces.cli_common.preload_once_stepping), and while it
 imports the GIL's switch interval is shorter, then restored. In a fresh
 interpreter, since the test process has imported matplotlib long ago."""
 
@@ -12,12 +12,12 @@ import textwrap
 def test_the_plots_import_starts_at_the_first_event_and_events_still_reach_the_caller():
     code = textwrap.dedent("""
         import sys, threading
-        from runout.cli_common import preload_once_stepping
+        from runout.interfaces.cli_common import preload_once_stepping
 
         seen = []
         interval = sys.getswitchinterval()
         progress = preload_once_stepping(seen.append)
-        from runout.cli_common import PRELOADED_MODULES
+        from runout.interfaces.cli_common import PRELOADED_MODULES
         assert not [m for m in (*PRELOADED_MODULES, "matplotlib") if m in sys.modules]
         assert threading.active_count() == 1
         progress("first")
@@ -56,8 +56,8 @@ def test_a_run_imports_what_it_writes_with_only_beside_its_step_loop():
     frame); asked for by name they all import."""
     code = textwrap.dedent("""
         import sys
-        import runout.cli, runout.pipeline, runout.ensemble
-        from runout.cli_common import PRELOADED_MODULES
+        import runout.interfaces.cli, runout.pipeline, runout.ensemble
+        from runout.interfaces.cli_common import PRELOADED_MODULES
         later = [*PRELOADED_MODULES, "api_schemas.study", "runout.study", "matplotlib", "cffi", "h5py"]
         early = [m for m in later if m in sys.modules]
         from api_schemas import RunResult, StudyRequest, StudyResult

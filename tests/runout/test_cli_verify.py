@@ -1,5 +1,5 @@
 """`runout verify`: the Chung & Ooi (2011) suite from the command line, as a script meets it
-(`python -m runout.cli`, as tests/runout/test_cli_native.py runs it): the JSON document, the
+(`python -m runout.interfaces.cli`, as tests/runout/test_cli_native.py runs it): the JSON document, the
 table, the exit status."""
 
 from __future__ import annotations
@@ -10,13 +10,13 @@ import sys
 from pathlib import Path
 
 from engine.verification import chung_ooi
-from runout.cli import EXIT_FAILED, EXIT_OK, main
+from runout.interfaces.cli import EXIT_FAILED, EXIT_OK, main
 
 REPO = Path(__file__).resolve().parents[2]
 
 
 def runout(*args):
-    return subprocess.run([sys.executable, "-m", "runout.cli", *map(str, args)], cwd=REPO,
+    return subprocess.run([sys.executable, "-m", "runout.interfaces.cli", *map(str, args)], cwd=REPO,
                           capture_output=True, text=True, timeout=300)
 
 

@@ -45,7 +45,7 @@ def test_a_run_on_a_cold_kernel_cache_reports_its_compiling(tmp_path):
     env = dict(os.environ, RUNOUT_CACHE_DIR=str(tmp_path / "cache"), RUNOUT_SETTLED_CACHE_DIR="off")
 
     def run(name):
-        subprocess.run([sys.executable, "-m", "runout.cli", "run", str(scene), "--out", str(tmp_path / name),
+        subprocess.run([sys.executable, "-m", "runout.interfaces.cli", "run", str(scene), "--out", str(tmp_path / name),
                         "--quiet"], env=env, check=True, cwd=Path(__file__).resolve().parents[2])
         return json.loads((tmp_path / name / "result.json").read_text())["cost"]
 

@@ -8,7 +8,7 @@ import pytest
 
 from api_schemas import SimulationRequest
 from runout import ensemble
-from runout.cli import main
+from runout.interfaces.cli import main
 from runout.pipeline import FRAMES_FILE, run_request
 
 from .scenes import tiny, without_timings

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from engine.errors import Cancelled
-from runout.cli import main
+from runout.interfaces.cli import main
 from runout.pipeline import run_request
 from api_schemas import SimulationRequest
 

@@ -84,7 +84,7 @@ def test_result_json_says_the_threads_that_ran(tmp_path, monkeypatch):
 def test_runout_run_threads_flag(tmp_path, monkeypatch):
     import json
 
-    from runout.cli import main
+    from runout.interfaces.cli import main
 
     monkeypatch.delenv(cores.THREADS_ENV, raising=False)
     scene = tmp_path / "scene.json"

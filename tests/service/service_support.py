@@ -236,9 +236,9 @@ def service_env(data_dir: Path, **overrides: str) -> dict:
 
 
 def start_cli(args: list[str], env: dict, log_path: Path) -> subprocess.Popen:
-    """`python -m runout.cli ARGS` in its own process group, output to log_path."""
+    """`python -m runout.interfaces.cli ARGS` in its own process group, output to log_path."""
     log = open(log_path, "ab")
-    return subprocess.Popen([sys.executable, "-m", "runout.cli", *args], cwd=REPO, env=env,
+    return subprocess.Popen([sys.executable, "-m", "runout.interfaces.cli", *args], cwd=REPO, env=env,
                             stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
 
 

@@ -93,7 +93,7 @@ def test_the_equipment_presets_are_listed(a):
 def test_the_geometries_cli_verbs_against_a_live_server(server, tmp_path, capsys):
     import json
 
-    from runout.cli_service import main
+    from runout.interfaces.cli_service import main
     from runout.geometries import stl_bytes
 
     key = auth.issue_key(server.app.state.store, "team-cli")

@@ -13,7 +13,7 @@ from service.settings import Settings
 
 
 def runout(*args, data_dir):
-    return subprocess.run([sys.executable, "-m", "runout.cli", *args], cwd=REPO, env=service_env(data_dir),
+    return subprocess.run([sys.executable, "-m", "runout.interfaces.cli", *args], cwd=REPO, env=service_env(data_dir),
                           capture_output=True, text=True, timeout=120)
 
 

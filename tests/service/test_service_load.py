@@ -45,7 +45,7 @@ def test_concurrent_submissions_from_several_tenants(tmp_path):
     try:
         keys = {}
         for tenant in TENANTS:
-            out = subprocess.run([sys.executable, "-m", "runout.cli", "keys", "create", tenant], cwd=REPO,
+            out = subprocess.run([sys.executable, "-m", "runout.interfaces.cli", "keys", "create", tenant], cwd=REPO,
                                  env=service_env(data_dir), capture_output=True, text=True, check=True)
             keys[tenant] = out.stdout.strip().splitlines()[-1]
         clients = {t: RunoutClient(service.url, k) for t, k in keys.items()}

@@ -222,7 +222,7 @@ def test_the_settled_cache_key_ignores_the_card_record():
 
 
 def test_the_cli_verbs_against_a_live_server(server, tmp_path, capsys):
-    from runout.cli_service import main
+    from runout.interfaces.cli_service import main
 
     key = auth.issue_key(server.app.state.store, "team-cli")
     common = ["--url", server.url, "--api-key", key]

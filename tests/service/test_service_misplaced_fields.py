@@ -60,7 +60,7 @@ def test_the_cli_error_line_carries_the_hint(tmp_path):
     body["scene"]["material"]["restitution"] = 0.5
     scene = tmp_path / "scene.json"
     scene.write_text(json.dumps(body))
-    done = subprocess.run([sys.executable, "-m", "runout.cli", "run", str(scene), "--out", str(tmp_path / "out")],
+    done = subprocess.run([sys.executable, "-m", "runout.interfaces.cli", "run", str(scene), "--out", str(tmp_path / "out")],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 2
     assert "scene.material.restitution: Extra inputs are not permitted: restitution belongs in " \

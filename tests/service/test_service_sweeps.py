@@ -157,7 +157,7 @@ def test_a_real_aspect_ratio_sweep_through_the_embedded_workers(embedded, tmp_pa
     from runout.client import verify_webhook_signature
 
     service, client = embedded
-    made = subprocess.run([sys.executable, "-m", "runout.cli", "keys", "webhook-secret", "local"], cwd=REPO,
+    made = subprocess.run([sys.executable, "-m", "runout.interfaces.cli", "keys", "webhook-secret", "local"], cwd=REPO,
                           env=service.env, capture_output=True, text=True, timeout=120)
     assert made.returncode == 0, made.stderr
     secret = made.stdout.strip().splitlines()[-1]

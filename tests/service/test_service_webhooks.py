@@ -266,7 +266,7 @@ def test_runout_serve_delivers_a_signed_webhook_retrying_after_a_500(tmp_path):
             "RUNOUT_WEBHOOK_ALLOWED_HOSTS": '["127.0.0.1"]', "RUNOUT_WEBHOOK_BACKOFF_S": "0.2",
             "RUNOUT_WEBHOOK_POLL_INTERVAL_S": "0.1"}).start()
         try:
-            made = subprocess.run([sys.executable, "-m", "runout.cli", "keys", "webhook-secret", "local"], cwd=REPO,
+            made = subprocess.run([sys.executable, "-m", "runout.interfaces.cli", "keys", "webhook-secret", "local"], cwd=REPO,
                                   env=service.env, capture_output=True, text=True, timeout=120)
             assert made.returncode == 0, made.stderr
             secret = made.stdout.strip().splitlines()[-1]

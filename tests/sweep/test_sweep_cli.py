@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from api_schemas.sweep import SweepResult
-from runout.cli import main
+from runout.interfaces.cli import main
 from tests.cli_support import run_on_spec
 
 from .conftest import TINY

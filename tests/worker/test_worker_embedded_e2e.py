@@ -120,7 +120,7 @@ def test_runout_submit_waits_and_downloads(service, tmp_path):
     scene = tmp_path / "scene.json"
     scene.write_text(json.dumps(tiny_request(seed=11)))
     out = tmp_path / "out"
-    done = subprocess.run([sys.executable, "-m", "runout.cli", "submit", str(scene), "--wait", "--out", str(out),
+    done = subprocess.run([sys.executable, "-m", "runout.interfaces.cli", "submit", str(scene), "--wait", "--out", str(out),
                            "--url", service.url], cwd=REPO, env=service_env(service.data_dir),
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
@@ -131,7 +131,7 @@ def test_runout_submit_waits_and_downloads(service, tmp_path):
     assert (out / "plots" / "runout.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with service.client() as client:
         assert client.get(job_id)["state"] == "succeeded"
-    bad = subprocess.run([sys.executable, "-m", "runout.cli", "submit", "--preset", "nope", "--url", service.url],
+    bad = subprocess.run([sys.executable, "-m", "runout.interfaces.cli", "submit", "--preset", "nope", "--url", service.url],
                          cwd=REPO, env=service_env(service.data_dir), capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "unknown preset" in bad.stderr
 

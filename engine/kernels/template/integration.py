@@ -143,7 +143,7 @@ def drift_range(i0, i1, pos, vel, pos_ref, dt):
             worst = s
     return worst
 
-@njit(cache=True, nogil=True)  # another thread may run meanwhile (runout.cli preloads the plots')
+@njit(cache=True, nogil=True)  # another thread may run meanwhile (runout.interfaces.cli preloads the plots')
 def advance(n_steps, resume_midstep, pos, vel, omg, frc, trq, rad, mass, inv_mass, inv_inertia,
             pos_ref, nb_start, nb_j, pair_i, hist, pflag, scratch_start, scratch_j, scratch_hist,
             scratch_flag, inc_start, slot_of, slot, w_axis, w_pos, w_sign, whist, wflag, wl_start,

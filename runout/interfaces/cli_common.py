@@ -1,7 +1,7 @@
 """What every `runout` verb shares: exit statuses, reading a scene (file, preset, --set),
 the output folder, JSON on stdout, progress while working, bad input as one line.
 
-Imported by runout.cli (local verbs) and runout.cli_service (service verbs), so that the
+Imported by runout.interfaces.cli (local verbs) and runout.interfaces.cli_service (service verbs), so that the
 two import one way: cli -> cli_service -> cli_common.
 """
 
@@ -244,7 +244,7 @@ def print_json(document) -> None:
 def working(args, request):
     """The progress callback for a local run or study (None with --quiet), closed at the end;
     with --json, anything printed meanwhile goes to stderr: stdout is the document alone."""
-    from runout.cli_progress import make_progress
+    from runout.interfaces.cli_progress import make_progress
 
     progress = make_progress(args.quiet, _settling_max(request))
     try:

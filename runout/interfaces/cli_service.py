@@ -1,4 +1,4 @@
-"""The service verbs of `runout`: serve, worker, submit, materials, geometries, keys (registered by runout.cli).
+"""The service verbs of `runout`: serve, worker, submit, materials, geometries, keys (registered by runout.interfaces.cli).
 
 `runout serve` is the embedded default: the API plus local worker processes over one
 SQLite job store, no Redis, no Docker; setting RUNOUT_BROKER_URL switches the queue to
@@ -78,7 +78,7 @@ def _client(args):
 
 
 def _unreachable(url: str, exc: Exception) -> int:
-    from runout.cli_common import EXIT_UNREACHABLE
+    from runout.interfaces.cli_common import EXIT_UNREACHABLE
 
     reason = str(exc) or type(exc).__name__
     print(f"runout: error: cannot reach the service at {url}: {reason} (is `runout serve` running? "
@@ -89,8 +89,8 @@ def _unreachable(url: str, exc: Exception) -> int:
 def cmd_submit(args) -> int:
     import httpx
 
-    from runout.cli_common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, load_request, prepare_out, print_json
-    from runout.cli_progress import JobProgress
+    from runout.interfaces.cli_common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, load_request, prepare_out, print_json
+    from runout.interfaces.cli_progress import JobProgress
     from runout.client import RunoutError
 
     metadata = [(["labels", key], value) for key, value in args.label or ()]
@@ -99,7 +99,7 @@ def cmd_submit(args) -> int:
     request = load_request(args.preset, args.scene, overrides=[*(args.set or ()), *metadata])
     if args.out:
         if not args.wait:
-            from runout.cli_common import fail as _fail
+            from runout.interfaces.cli_common import fail as _fail
 
             _fail("--out needs --wait (the files exist once the job has ended)")
         prepare_out(args.out, create=False)
@@ -165,7 +165,7 @@ def _service_options(*parsers) -> None:
 
 def _show_or_delete(command: str, resource_id: str, get, delete) -> None:
     """`show ID` prints the resource as JSON, `delete ID` deletes it and says so."""
-    from runout.cli_common import print_json
+    from runout.interfaces.cli_common import print_json
 
     if command == "show":
         print_json(get(resource_id))
@@ -179,7 +179,7 @@ def _resource_call(args, act) -> int:
     that manage stored resources (materials, geometries) print them."""
     import httpx
 
-    from runout.cli_common import EXIT_BAD_INPUT, EXIT_FAILED
+    from runout.interfaces.cli_common import EXIT_BAD_INPUT, EXIT_FAILED
     from runout.client import RunoutError
 
     with _client(args) as client:
@@ -196,7 +196,7 @@ def _resource_call(args, act) -> int:
 
 def cmd_materials(args) -> int:
     """`runout materials create FILE|-`, `list`, `show ID`, `delete ID` (service.materials)."""
-    from runout.cli_common import EXIT_BAD_INPUT, EXIT_OK, print_json
+    from runout.interfaces.cli_common import EXIT_BAD_INPUT, EXIT_OK, print_json
 
     def act(client) -> int:
         if args.materials_command == "create":
@@ -228,7 +228,7 @@ def cmd_materials(args) -> int:
 
 def cmd_geometries(args) -> int:
     """`runout geometries create FILE.stl --units U`, `list`, `show ID`, `delete ID` (service.geometries)."""
-    from runout.cli_common import EXIT_BAD_INPUT, EXIT_OK, print_json
+    from runout.interfaces.cli_common import EXIT_BAD_INPUT, EXIT_OK, print_json
 
     def act(client) -> int:
         if args.geometries_command == "create":
@@ -286,8 +286,8 @@ def cmd_keys(args) -> int:
 
 def add_service_commands(subparsers, command=None) -> None:
     """Register serve, worker, submit and keys on runout's sub-command parser (`command(name,
-    help)` makes each sub-parser; runout.cli passes one that adds the exit-status epilog)."""
-    from runout.cli_common import add_scene_arguments, parse_label
+    help)` makes each sub-parser; runout.interfaces.cli passes one that adds the exit-status epilog)."""
+    from runout.interfaces.cli_common import add_scene_arguments, parse_label
 
     if command is None:
         def command(name, help_text, description=None):
@@ -391,7 +391,7 @@ def add_service_commands(subparsers, command=None) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Stand-alone entry (`python -m runout.cli_service`), same verbs as `runout`."""
+    """Stand-alone entry (`python -m runout.interfaces.cli_service`), same verbs as `runout`."""
     parser = argparse.ArgumentParser(prog="runout")
     add_service_commands(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)

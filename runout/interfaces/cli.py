@@ -1,7 +1,7 @@
 """`runout`: the one command-line entry point (run, presets, study, sweep, calibrate, predict, verify, serve, worker, submit, materials, geometries, keys).
 
 Local verbs (run, presets, study, sweep) live here; the service verbs are registered by
-`runout.cli_service`. Bad input is one line (a refused scene: one line per field, naming
+`runout.interfaces.cli_service`. Bad input is one line (a refused scene: one line per field, naming
 it) and exit status 2; see EPILOG for every exit status.
 """
 
@@ -12,8 +12,8 @@ import contextlib
 import os
 import sys
 
-# EXIT_* and the input helpers are also runout.cli's public names (tests and scripts use them)
-from runout.cli_common import (EPILOG, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK,  # noqa: F401
+# EXIT_* and the input helpers are also runout.interfaces.cli's public names (tests and scripts use them)
+from runout.interfaces.cli_common import (EPILOG, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK,  # noqa: F401
                                 EXIT_UNREACHABLE, _fail, add_scene_arguments, exit_quickly, load_request, parse_assignment,
                                 positive_int, preload_once_stepping, prepare_out, print_json, working)
 
@@ -328,7 +328,7 @@ def cmd_predict(args) -> int:
     from api_schemas.calibration import PredictionRequest
     from runout.calibration.local import CALIBRATION_JSON, PREDICTION_JSON, predict_locally
     from runout.calibration.prediction import check_paths, prediction_items, prediction_request
-    from runout.cli_common import describe_validation_error, read_scene_file
+    from runout.interfaces.cli_common import describe_validation_error, read_scene_file
 
     path = Path(args.calibration) / CALIBRATION_JSON
     if not path.is_file():
@@ -529,7 +529,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_verify_command(command)
 
     try:
-        from runout.cli_service import add_service_commands
+        from runout.interfaces.cli_service import add_service_commands
     except ImportError:  # the service extras are part of the package; this is defensive
         add_service_commands = None
     if add_service_commands is not None:
@@ -538,7 +538,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one command; with argv None (the `runout` program, `python -m runout.cli`) the
+    """Run one command; with argv None (the `runout` program, `python -m runout.interfaces.cli`) the
     process then ends at once (cli_common.exit_quickly), else the status is returned."""
     args = build_parser().parse_args(argv)
     try:
