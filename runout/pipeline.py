@@ -38,8 +38,7 @@ from .progress import PROGRESS_INTERVAL_S, Progress, ProgressMeter  # noqa: F401
 __all__ = ["Cancelled", "SimulationFailed", "Progress", "Plan", "plan", "run_request", "warm_up",
            "engine_law", "engine_psd", "particle_count", "scene_laws"]
 
-# Field and particle frames of a CLI run, streamed here before they become result.h5.
-FRAMES_FILE = ".result.frames.h5"
+from .writers.h5frames import FRAMES_FILE  # noqa: E402,F401 (re-exported: where a run's frames stream to)
 
 def warm_up(all_variants: bool = False) -> float:
     """Compile (or load from cache) the seed law's kernels and every observable; seconds spent.

@@ -30,6 +30,10 @@ import numpy as np
 
 from runout.record import FieldSeries, TrajectorySeries
 
+#: Field and particle frames of a run, streamed here before they become result.h5 (hidden,
+#: never an artifact): the column's (runout.pipeline) and a scene kind's (kind_files).
+FRAMES_FILE = ".result.frames.h5"
+
 if TYPE_CHECKING:
     import h5py
 

@@ -49,16 +49,13 @@ import h5py
 import numpy as np
 
 from .atomic import atomic_write, atomic_write_bytes, move_into_place
-from .h5frames import FrameStream, _append, _extendable
+from .h5frames import FRAMES_FILE, FrameStream, _append, _extendable  # noqa: F401 (FRAMES_FILE re-exported)
 from .h5md import _write_h5md_header, set_units
 from .jsonable import dumps_json
 from .result_json import write_result_json
 
 RESULT_H5 = "result.h5"
 RESULT_JSON = "result.json"
-#: The frames' file until it is complete and moved into place as result.h5 (the name of the
-#: column's, runout.pipeline.FRAMES_FILE: hidden, never an artifact)
-FRAMES_FILE = ".result.frames.h5"
 SERIES = {"runout_radius_series_m": ("runout_radius", "m"), "height_series_m": ("height", "m"),
           "discharged_kg": ("discharged_mass", "kg")}
 PARAVIEW_INDEX = "scene.pvd"
