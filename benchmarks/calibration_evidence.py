@@ -13,6 +13,8 @@ exactly as `runout calibrate` does, into OUT/<case>/.
 `one`: mu_r alone, 4 truths x the budgets; `two`: (mu_t, mu_r) with run-out alone, run-out +
 deposit height at the back wall, run-out + final profile; `three`: (mu_t, mu_r, mu_o) with
 run-out + final profile (the cost of a third parameter). A finished case is not run again.
+Joint calibrations (a heap angle plus a column run-out, issue 28 §3) are in
+benchmarks/calibration_joint_evidence.py, which reuses `truth_observables` and `measurements`.
 """
 
 from __future__ import annotations
@@ -60,24 +62,26 @@ TWO_SETS = {"runout": ["runout_m"], "runout+height": ["runout_m", "deposit_heigh
             "runout+profile": ["runout_m", "final_profile"]}
 
 
-def truth_observables(values: dict, seed: int, jobs: int) -> dict:
-    body = with_values(copy.deepcopy(SCENE), values)
+def truth_observables(values: dict, seed: int, jobs: int, scene: dict | None = None) -> dict:
+    """The observables of one run of `scene` (default SCENE) at `values` and `seed`."""
+    body = with_values(copy.deepcopy(SCENE if scene is None else scene), values)
     body["run"]["seed"] = seed
     (outcome,) = run_requests([SimulationRequest.model_validate(body)], jobs)
     return extract(outcome["summary"])
 
 
-def measurements(observed: dict, which: list[str], seed: int) -> list[dict]:
+def measurements(observed: dict, which: list[str], seed: int, sigma: float = SIGMA_M) -> list[dict]:
+    """The observed values plus Gaussian noise of the stated `sigma` (seeded by `seed`)."""
     rng = np.random.default_rng(seed)
     out = []
     for name in which:
         if name == "final_profile":
             heights = profile_at(observed["final_profile"], PROFILE_Y_M)
-            out.append({"observable": name, "y_m": PROFILE_Y_M, "sigma": SIGMA_M,
-                        "height_m": [max(h + SIGMA_M * rng.standard_normal(), 0.0) for h in heights]})
+            out.append({"observable": name, "y_m": PROFILE_Y_M, "sigma": sigma,
+                        "height_m": [max(h + sigma * rng.standard_normal(), 0.0) for h in heights]})
         else:
-            out.append({"observable": name, "value": observed[name] + SIGMA_M * rng.standard_normal(),
-                        "sigma": SIGMA_M})
+            out.append({"observable": name, "value": observed[name] + sigma * rng.standard_normal(),
+                        "sigma": sigma})
     return out
 
 

@@ -1,0 +1,254 @@
+"""Evidence for docs/calibration.md (issue 28 §3): joint calibrations against synthetic truth.
+
+Truths (mu_s, mu_r) are drawn at random (seeded) in the prior box, uniform in each
+parameter's prior scale. For each truth the "lab" makes two measurements, each from one run
+at the truth with a seed the calibration never uses (91000 + case for the column, 92000 +
+case for the heap; the calibrations use seeds from first_seed = 1000 up) plus Gaussian noise
+of the stated sigma (seeded), as benchmarks/calibration_evidence.py does (its
+`truth_observables` and `measurements`):
+
+- the heap's angle of repose (`angle_of_repose_deg`, sigma 0.5 deg) of HEAP, a small lifted
+  cylinder (tests/service/service_support.py `tiny_kind_request("cylinder_lift")` with 800
+  grains in a 30 mm tube on a 0.3 m floor: its 200-grain heap is too thin for an angle);
+- the column's run-out (`runout_m`, sigma 3 mm) of COLUMN, tests/runout/scenes.py `tiny()`
+  (60 grains, a ~ 1.5) run to 0.5 s.
+
+Then per truth, at the same total run budget: (a) `joint`, a calibration on both
+experiments, and (b) `runout`, a calibration on the column's run-out alone (both with
+min_relative_shrink = 0.001, so that each spends its budget rather than stopping on a round
+that moved nothing; the other budget fields at their defaults); each through
+`runout.calibration.local.calibrate_locally` (as `runout calibrate` does) into
+OUT/truthNN/<which>/, recorded in OUT/truthNN/<which>/case.json. A finished case is not run
+again, and an unfinished calibration resumes from its runs.json.
+
+    python benchmarks/calibration_joint_evidence.py run --out OUT [--truths 20] [--budget 48] [--jobs 1]
+    python benchmarks/calibration_joint_evidence.py table --out OUT      # the markdown tables
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from calibration_evidence import MU_R, MU_T, measurements, truth_observables  # noqa: E402
+
+from api_schemas.calibration import CalibrationRequest  # noqa: E402
+from runout.calibration.local import calibrate_locally  # noqa: E402
+from tests.runout.scenes import tiny  # noqa: E402
+from tests.service.service_support import tiny_kind_request  # noqa: E402
+
+MU_S = MU_T
+PARAMETERS = [{"path": MU_S, "min": 0.2, "max": 0.8, "scale": "linear"},
+              {"path": MU_R, "min": 0.05, "max": 0.3, "scale": "log"}]
+TRUTH_DRAW_SEED = 28
+COLUMN_TRUTH_SEED, HEAP_TRUTH_SEED = 91000, 92000
+RUNOUT = ("runout_m", 0.003)  # observable, measurement sigma
+ANGLE = ("angle_of_repose_deg", 0.5)
+MIN_RELATIVE_SHRINK = 0.001
+
+
+def _column() -> dict:
+    body = tiny()  # 60 spheres of 4 mm, 30 mm channel, 30 mm reservoir: a ~ 1.5
+    body["run"]["end_time_s"] = 0.5
+    body["outputs"] = ["runout"]
+    return body
+
+
+def _heap() -> dict:
+    body = tiny_kind_request("cylinder_lift", count=800)  # 800 spheres of 3 mm, a ~ 1.8 (the scene's estimate)
+    body["scene"]["cylinder"].update(radius_m=0.03, floor_radius_m=0.3)
+    return body
+
+
+COLUMN, HEAP = _column(), _heap()
+
+
+def truths(n: int) -> list[dict]:
+    """n truths, uniform in each parameter's prior scale (the first n of one seeded stream)."""
+    rng = np.random.default_rng(TRUTH_DRAW_SEED)
+    out = []
+    for _ in range(n):
+        truth = {}
+        for p in PARAMETERS:
+            u = rng.uniform()
+            truth[p["path"]] = (math.exp(math.log(p["min"]) + u * math.log(p["max"] / p["min"]))
+                                if p["scale"] == "log" else p["min"] + u * (p["max"] - p["min"]))
+        out.append(truth)
+    return out
+
+
+def lab(folder: Path, i: int, truth: dict, jobs: int) -> dict:
+    """The synthetic measurements of truth i (kept in truth.json: made once)."""
+    path = folder / "truth.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    folder.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    column = truth_observables(truth, COLUMN_TRUTH_SEED + i, jobs, scene=COLUMN)
+    heap = truth_observables(truth, HEAP_TRUTH_SEED + i, jobs, scene=HEAP)
+    doc = {"case": i, "truth": truth, "column_seed": COLUMN_TRUTH_SEED + i, "heap_seed": HEAP_TRUTH_SEED + i,
+           "column_observed": {k: v for k, v in column.items() if k != "final_profile"}, "heap_observed": heap,
+           "column": measurements(column, [RUNOUT[0]], COLUMN_TRUTH_SEED + i, sigma=RUNOUT[1]),
+           "heap": (measurements(heap, [ANGLE[0]], HEAP_TRUTH_SEED + i, sigma=ANGLE[1])
+                    if heap.get(ANGLE[0]) is not None else None),
+           "elapsed_s": time.perf_counter() - t0}
+    path.write_text(json.dumps(doc, indent=2))
+    return doc
+
+
+def spec_body(which: str, measured: dict, budget: int) -> dict:
+    column = {"name": "column", "scene": COLUMN, "measurements": measured["column"]}
+    experiments = [{"name": "heap", "scene": HEAP, "measurements": measured["heap"]}, column] \
+        if which == "joint" else [column]
+    return {"experiments": experiments, "parameters": PARAMETERS,
+            "budget": {"max_runs": budget, "min_relative_shrink": MIN_RELATIVE_SHRINK}}
+
+
+def run_case(folder: Path, which: str, measured: dict, budget: int, jobs: int) -> dict:
+    path = folder / "case.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    spec = CalibrationRequest.model_validate(spec_body(which, measured, budget))
+    t0 = time.perf_counter()
+    name = f"{folder.parent.name}/{which}"
+    result = calibrate_locally(spec, folder, jobs, log=lambda t: print(f"[{name}] {t}", file=sys.stderr, flush=True))
+    truth = measured["truth"]
+    params = []
+    for p in result["parameters"]:
+        t = truth[p["path"]]
+        params.append({**{k: p[k] for k in ("path", "estimate", "interval_68", "interval_95")}, "truth": t,
+                       "in_68": p["interval_68"][0] <= t <= p["interval_68"][1],
+                       "in_95": p["interval_95"][0] <= t <= p["interval_95"][1],
+                       "width_68": p["interval_68"][1] - p["interval_68"][0],
+                       "width_95": p["interval_95"][1] - p["interval_95"][0]})
+    case = {"case": measured["case"], "which": which, "truth": truth, "budget": budget, "parameters": params,
+            "runs": result["cost"]["runs"], "failed_runs": result["cost"]["failed_runs"],
+            "cpu_s": result["cost"]["wall_time_s"], "elapsed_s": time.perf_counter() - t0,
+            "runs_per_experiment": {e["name"]: e["runs"] for e in result.get("experiments", [])},
+            "cpu_s_per_experiment": {e["name"]: e["wall_time_s"] for e in result.get("experiments", [])},
+            "rounds": result["rounds"], "stop_reason": result["stop_reason"],
+            "correlation": result["correlation"], "warnings": result["warnings"],
+            "measurements": result["measurements"]}
+    path.write_text(json.dumps(case, indent=2))
+    return case
+
+
+def cmd_run(args) -> None:
+    for i, truth in enumerate(truths(args.truths)):
+        folder = args.out / f"truth{i:02d}"
+        measured = lab(folder, i, truth, args.jobs)
+        if measured["heap"] is None:
+            print(f"[truth{i:02d}] the heap at the truth has no angle of repose: left out", file=sys.stderr)
+            continue
+        for which in ("joint", "runout"):
+            run_case(folder / which, which, measured, args.budget, args.jobs)
+
+
+def _cases(out: Path) -> dict[int, dict[str, dict]]:
+    cases: dict[int, dict[str, dict]] = {}
+    for p in sorted(out.glob("truth*/*/case.json")):
+        c = json.loads(p.read_text())
+        cases.setdefault(c["case"], {})[c["which"]] = c
+    return cases
+
+
+def _param(case: dict, path: str) -> dict:
+    return next(p for p in case["parameters"] if p["path"] == path)
+
+
+def _range(values) -> str:
+    return f"{np.median(values):.0f} ({min(values):.0f}-{max(values):.0f})"
+
+
+def cmd_table(args) -> None:
+    cases = _cases(args.out)
+    both = {i: c for i, c in cases.items() if {"joint", "runout"} <= c.keys()}
+    skipped = [json.loads(p.read_text())["case"] for p in sorted(args.out.glob("truth*/truth.json"))
+               if json.loads(p.read_text())["heap"] is None]
+    n = len(both)
+    print(f"{n} truths with both calibrations" + (f"; left out (no heap angle at the truth): {skipped}"
+                                                   if skipped else "") + ".")
+    print()
+    print("| calibration | truths | mu_s in 95 % | mu_r in 95 % | both in 95 % | mu_s in 68 % | mu_r in 68 % | "
+          "median 95 % width mu_s | median 95 % width mu_r | runs, median (range) | run CPU-s, median (range) | "
+          "elapsed s, median (range) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for which in ("joint", "runout"):
+        rows = [c[which] for c in both.values()]
+        if not rows:
+            continue
+        s = [_param(r, MU_S) for r in rows]
+        m = [_param(r, MU_R) for r in rows]
+        frac = lambda xs, k: f"{sum(x[k] for x in xs)}/{len(xs)} ({sum(x[k] for x in xs) / len(xs):.0%})"
+        in_both = sum(a["in_95"] and b["in_95"] for a, b in zip(s, m))
+        print(f"| {'joint (heap angle + run-out)' if which == 'joint' else 'run-out alone'} | {len(rows)} | "
+              f"{frac(s, 'in_95')} | {frac(m, 'in_95')} | {in_both}/{len(rows)} | {frac(s, 'in_68')} | "
+              f"{frac(m, 'in_68')} | {np.median([x['width_95'] for x in s]):.3f} | "
+              f"{np.median([x['width_95'] for x in m]):.3f} | {_range([r['runs'] for r in rows])} | "
+              f"{_range([r['cpu_s'] for r in rows])} | {_range([r['elapsed_s'] for r in rows])} |")
+    if n:
+        ratio_r = [_param(c["joint"], MU_R)["width_95"] / _param(c["runout"], MU_R)["width_95"] for c in both.values()]
+        ratio_s = [_param(c["joint"], MU_S)["width_95"] / _param(c["runout"], MU_S)["width_95"] for c in both.values()]
+        print()
+        print(f"- 95 % interval width, joint / run-out alone, median over the truths: mu_r "
+              f"{np.median(ratio_r):.2f} (range {min(ratio_r):.2f}-{max(ratio_r):.2f}), mu_s "
+              f"{np.median(ratio_s):.2f} (range {min(ratio_s):.2f}-{max(ratio_s):.2f}).")
+        joint = [c["joint"] for c in both.values()]
+        cover = min(sum(_param(c, p)["in_95"] for c in joint) / n for p in (MU_S, MU_R))
+        print(f"- Targets (issue 28 §3): joint 95 % coverage >= 85 % for each parameter: "
+              f"{'met' if cover >= 0.85 else 'not met'} (lowest {cover:.0%}); mu_r's 95 % interval at most half "
+              f"as wide as from run-out alone (median ratio <= 0.5): "
+              f"{'met' if np.median(ratio_r) <= 0.5 else 'not met'} ({np.median(ratio_r):.2f}).")
+        per_exp = {}
+        for c in joint:
+            for e, k in c["runs_per_experiment"].items():
+                per_exp.setdefault(e, []).append(k)
+        print("- Joint runs per experiment, median (range): " + ", ".join(
+            f"{e} {_range(v)}" for e, v in per_exp.items()) + ".")
+    print()
+    print("| truth | mu_s | mu_r | calibration | mu_s estimate [95 %] | in | mu_r estimate [68 %] [95 %] | in | "
+          "runs | run CPU-s | stop |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for i, c in sorted(cases.items()):
+        for which in ("joint", "runout"):
+            if which not in c:
+                continue
+            r = c[which]
+            s, m = _param(r, MU_S), _param(r, MU_R)
+            yes = lambda x: "yes" if x["in_95"] else "**no**"
+            print(f"| {i} | {s['truth']:.3f} | {m['truth']:.3f} | {which} | {s['estimate']:.3f} "
+                  f"[{s['interval_95'][0]:.3f}, {s['interval_95'][1]:.3f}] | {yes(s)} | {m['estimate']:.3f} "
+                  f"[{m['interval_68'][0]:.3f}, {m['interval_68'][1]:.3f}] [{m['interval_95'][0]:.3f}, "
+                  f"{m['interval_95'][1]:.3f}] | {yes(m)} | {r['runs']} | {r['cpu_s']:.0f} | {r['stop_reason']} |")
+    print()
+    for i, c in sorted(cases.items()):
+        for which, r in sorted(c.items()):
+            for w in r["warnings"]:
+                print(f"- truth {i} {which}: {w}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="what", required=True)
+    run = sub.add_parser("run")
+    run.add_argument("--truths", type=int, default=20)
+    run.add_argument("--budget", type=int, default=48)
+    table = sub.add_parser("table")
+    for p in (run, table):
+        p.add_argument("--out", type=Path, required=True)
+        p.add_argument("--jobs", type=int, default=1)
+    args = parser.parse_args()
+    {"run": cmd_run, "table": cmd_table}[args.what](args)
+
+
+if __name__ == "__main__":
+    main()
