@@ -96,3 +96,21 @@ def exact_marginals(models, measured, noise2, lo=0.0, hi=1.0, n=401):
         cdf = np.cumsum(marginal) / marginal.sum()
         out.append(np.interp([0.025, 0.5, 0.975], cdf, x))
     return out
+
+
+def refusal_of(good: dict):
+    """refused(change): the (loc, msg) of each error that CalibrationRequest gives for `good`
+    changed by change(body) (a deep copy)."""
+    import pytest
+    from pydantic import ValidationError
+
+    from api_schemas.calibration import CalibrationRequest
+
+    def refused(change) -> list[tuple[tuple, str]]:
+        body = copy.deepcopy(good)
+        change(body)
+        with pytest.raises(ValidationError) as info:
+            CalibrationRequest.model_validate(body)
+        return [(tuple(e["loc"]), e["msg"]) for e in info.value.errors(include_url=False)]
+
+    return refused

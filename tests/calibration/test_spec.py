@@ -2,27 +2,19 @@
 
 from __future__ import annotations
 
-import copy
 
-import pytest
-from pydantic import ValidationError
 
 from api_schemas.calibration import CalibrationRequest, PredictionRequest, minimum_runs
 from tests.runout.scenes import tiny
 
-from .models import MU_R
+from .models import refusal_of, MU_R
 
 GOOD = {"scene": tiny(), "parameters": [{"path": MU_R, "min": 0.01, "max": 0.5}],
         "measurements": [{"observable": "runout_m", "value": 0.08, "sigma": 0.004}],
         "budget": {"max_runs": 20}}
 
 
-def refused(change) -> list[tuple[tuple, str]]:
-    body = copy.deepcopy(GOOD)
-    change(body)
-    with pytest.raises(ValidationError) as info:
-        CalibrationRequest.model_validate(body)
-    return [(tuple(e["loc"]), e["msg"]) for e in info.value.errors(include_url=False)]
+refused = refusal_of(GOOD)
 
 
 def test_the_good_spec_is_valid():

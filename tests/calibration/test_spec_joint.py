@@ -6,14 +6,12 @@ import copy
 import sys
 from pathlib import Path
 
-import pytest
-from pydantic import ValidationError
 
 from api_schemas.calibration import CalibrationRequest, kind_observables, minimum_spec_runs
 from api_schemas.request import SimulationRequest
 from tests.runout.scenes import tiny
 
-from .models import MU_R, MU_T, heap_scene
+from .models import refusal_of, MU_R, MU_T, heap_scene
 
 GOOD = {"experiments": [
     {"name": "column", "scene": tiny(), "measurements": [{"observable": "runout_m", "value": 0.08, "sigma": 0.004}]},
@@ -24,12 +22,7 @@ GOOD = {"experiments": [
     "budget": {"max_runs": 60, "max_cpu_s": 3600.0}}
 
 
-def refused(change) -> list[tuple[tuple, str]]:
-    body = copy.deepcopy(GOOD)
-    change(body)
-    with pytest.raises(ValidationError) as info:
-        CalibrationRequest.model_validate(body)
-    return [(tuple(e["loc"]), e["msg"]) for e in info.value.errors(include_url=False)]
+refused = refusal_of(GOOD)
 
 
 def test_a_spec_of_experiments_is_valid():
