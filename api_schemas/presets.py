@@ -90,6 +90,9 @@ SILO_CHUTE = {
     "regions": [{"name": "chute", "low_m": [-0.12, -0.15, -0.6], "high_m": [0.12, 0.85, 0.0], "cells": [1, 10, 1]}],
     "deposit_grid": {"x_m": [-0.2, 0.2], "y_m": [-0.2, 0.2], "cells": [8, 8]},
     "sink_z_m": -0.8,
+    # grains leave the chute's end at about 3 m/s and fly some 0.6 m on before they reach the sink: the
+    # default domain (10 diameters around the walls) would count them lost
+    "domain": {"low_m": [-0.6, -0.6, -0.9], "high_m": [0.6, 2.0, 1.0]},
 }
 #: paper-mono-a1.1-mesh (issue 27): the seed's channel from the shipped STL, its gate a rectangle removed at t = 0
 PAPER_CHANNEL_MESH = {

@@ -18,8 +18,9 @@ class FillSummary(ResultModel):
 
     particle_count: int = Field(ge=1)
     total_mass_kg: float = Field(gt=0.0)
-    height_m: float | None = Field(gt=0.0, description="Top of the highest grain at the trigger, m (null for a "
-                                   "pour: nothing stands in the equipment then).")
+    height_m: float | None = Field(gt=0.0, description="Top of the highest grain at the trigger, m; for equipment "
+                                   "the settled bed's height (that top less the bottom of the lowest grain); null "
+                                   "for a pour (nothing stands in the equipment then).")
     bulk_density_kg_m3: float | None = Field(
         None, gt=0.0, description="Mass of the grains in the fill's core (away from the walls) over its volume, "
         "kg/m^3; null when the fill is too small for the margins.")

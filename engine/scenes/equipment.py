@@ -199,7 +199,8 @@ class Equipment(SceneKind):
             self.fill = {"height_m": None, "top_m": None, "mass_kg": float(sim.mass.sum())}
             return self.fill
         top = float(np.max(sim.pos[:, 2] + sim.rad))
-        self.fill = {"height_m": top - self.fill_region.floor_m, "top_m": top, "mass_kg": float(sim.mass.sum())}
+        bottom = float(np.min(sim.pos[:, 2] - sim.rad))  # the settled bed may lie below the fill's floor (a cone)
+        self.fill = {"height_m": top - bottom, "top_m": top, "mass_kg": float(sim.mass.sum())}
         return self.fill
 
     def release(self, sim: Simulation) -> None:

@@ -100,3 +100,19 @@ def test_a_pour_request_runs_and_reports_its_pour(tmp_path):
     assert result.fill.height_m is None and result.fill.settling.settled
     assert pour["poured_count"] + pour["waiting_count"] == 60 and pour["poured_mass_kg"] > 0.0
     assert result.numerics.settling_steps == 0
+
+
+def test_the_silo_chute_preset_discharges_onto_its_chute_and_loses_nothing(tmp_path):
+    from api_schemas.presets import get_preset
+
+    body = get_preset("silo-chute").as_json()
+    body["scene"]["particles"]["count"] = 300  # the preset's 3000 take minutes: the same equipment, smaller
+    body["run"]["end_time_s"] = 1.2
+    result = KindResult.model_validate(run_request(SimulationRequest.model_validate(body), tmp_path))
+    block = result.equipment
+    assert result.particles_lost == 0 and result.particles_discharged > 0
+    outlet, exit_ = block.planes
+    assert outlet.net_mass_kg > 0.0 and exit_.net_mass_kg > 0.0  # through the outlet, then off the chute's end
+    assert {w.name: w.removed_at_s for w in block.walls}["plug"] == 0.0
+    chute = next(w for w in block.walls if w.name == "chute")
+    assert chute.mean_force_n > 0.0 and chute.triangles == 8
