@@ -107,7 +107,9 @@ DOMAIN_PAD_DIAMETERS = 10.0
 
 class Equipment(SceneKind):
     name = "equipment"
-    lost_means = "the equipment's walls have a gap (grains left the domain), or the time step is too large for the impacts"
+    lost_means = ("the equipment's walls have a gap (grains left the domain), or grains leave an open exit (a chute's "
+                  "end) beyond the default domain before they reach scene.sink_z_m: give scene.domain; or the time "
+                  "step is too large for the impacts")
 
     def __init__(self, walls: list[WallSpec], fill: Footprint | None = None, *, pour: Pour | None = None, planes: list[Plane] = (), regions: list[Region] = (),
                  grid: Grid | None = None, spread: Spread | None = None, sink_z_m: float | None = None,
