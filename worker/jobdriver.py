@@ -357,7 +357,7 @@ def _run_in_tenant_scope(store: JobStore, job: Job, artifacts_dir: Path, worker_
         artifacts.checkpoint_path(artifacts_dir, job.id, job.attempt), checkpoint_interval_s,
         frames_path=artifacts.frames_path(artifacts_dir, job.parent_id, job.attempt) if main_run_of_ensemble else None,
         earlier=artifacts.checkpoints(artifacts_dir, job.id, before=job.attempt))
-    handed_back = requeue = False
+    requeue = False
     with _Lease(store, job, worker_id, lease_s, progress_interval_s, deadline_s, shutdown=shutdown,
                 hand_back_s=hand_back_s, checkpointer=checkpointer) as lease:
         checkpointer.held = lease.held
@@ -394,7 +394,7 @@ def _run_in_tenant_scope(store: JobStore, job: Job, artifacts_dir: Path, worker_
             if not (lease.handing_back and not lease.cancel_requested):
                 finish("cancelled")
                 return "cancelled"
-            handed_back = True  # the checkpoint stays; the job is queued again after the clean-up below
+            # handed back: the checkpoint stays; the job is queued again after the clean-up below
         except SimulationFailed as exc:
             if not lease.held():
                 log.warning("job %s attempt %d lost its lease; stopped (%s)", job.id, job.attempt, exc.reason)
