@@ -138,7 +138,11 @@ def test_the_cpu_budget_is_shared_and_kept():
     spec = joint_spec(experiments, one, max_runs=100, budget={"max_cpu_s": 100.0, "min_relative_shrink": 0.001})
     result = run_calibration(spec, joint_evaluator([angle, angle], {"angle_of_repose_deg": 0.3},
                                                    wall_time_s=[3.0, 3.0])).result
-    assert 72.0 < result["cost"]["wall_time_s"] <= 100.0 and result["cost"]["max_cpu_s"] == 100.0
+    # the budget is counted in the CPU-seconds the runs report (3 s each, injected): round 0 and the
+    # confirmation (24 runs) fit, and no run beyond 100 s
+    runs = result["cost"]["runs"]
+    assert result["cost"]["max_cpu_s"] == 100.0 and result["cost"]["wall_time_s"] == pytest.approx(3.0 * runs)
+    assert 24 < runs <= 100 // 3
     assert result["stop_reason"] == "budget" and result["cost"]["runs"] < 100
 
 

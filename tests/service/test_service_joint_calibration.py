@@ -152,7 +152,7 @@ def test_a_real_joint_calibration_of_a_column_and_a_heap_through_the_embedded_wo
         heap_runs = [r for r in result["runs"] if r["experiment"] == 1]
         assert len(heap_runs) == 10 and all(r["observables"]["runout_radius_m"] > 0 for r in heap_runs)
         assert all(r["observables"]["runout_m"] > 0 for r in result["runs"] if r["experiment"] == 0)
-        assert all(e["mean_wall_time_s"] > 0 for e in result["experiments"])
+        assert [e["runs"] for e in result["experiments"]] == [10, 10]  # each experiment's runs, counted
         estimate = result["parameters"][0]
         assert 0.2 <= estimate["interval_95"][0] <= estimate["estimate"] <= estimate["interval_95"][1] <= 0.8
         assert result["material_card"]["calibration"]["id"] == calibration["id"]
