@@ -35,8 +35,8 @@ from . import disk
 from .deps import SettingsDep, StoreDep, TenantDep
 from .limits import BodySizeLimit
 from .parents import Cursor, Limit
-from .problems import (MAX_REPORTED_ERRORS, MEDIA_TYPE, ProblemException, field_errors, key_reused, too_many_held,
-                       validation_problem)
+from .problems import (MAX_REPORTED_ERRORS, MEDIA_TYPE, ProblemException, field_errors, key_reused, not_owned, owned,
+                       too_many_held, validation_problem)
 from .resources import iso
 from .simulations import (CreatedAfter, CreatedBefore, IdempotencyKey, decode_cursor, encode_cursor, page_links,
                           timestamp)
@@ -75,15 +75,11 @@ def geometry_resource(geometry: Geometry) -> dict:
 
 
 def _not_found(geometry_id: str) -> ProblemException:
-    return ProblemException(404, "Not Found", f"no geometry {geometry_id!r} for this API key", kind="not-found")
+    return not_owned("geometry", geometry_id)
 
 
 def owned_geometry(store: JobStore, geometry_id: str, tenant: str) -> Geometry:
-    canonical = parse_job_id(geometry_id)
-    geometry = store.get_geometry(canonical, tenant) if canonical else None
-    if geometry is None:
-        raise _not_found(geometry_id)
-    return geometry
+    return owned(store.get_geometry, geometry_id, tenant, "geometry")
 
 
 # --- reading the body (a worker thread) --------------------------------------------

@@ -28,25 +28,21 @@ from api_schemas.materials import MaterialCardRequest
 from .deps import SettingsDep, StoreDep, TenantDep
 from .material_refs import MATERIALS, card_resource
 from .parents import Cursor, Limit
-from .problems import ProblemException, key_reused, too_many_held
+from .problems import ProblemException, key_reused, not_owned, owned, too_many_held
 from .simulations import (ERRORS, CreatedAfter, CreatedBefore, IdempotencyKey, LabelQuery, decode_cursor,
                           encode_cursor, label_filters, page_links, timestamp)
-from .store import IdempotencyConflict, JobStore, MaterialCard, TooManyMaterials, parse_job_id
+from .store import IdempotencyConflict, JobStore, MaterialCard, TooManyMaterials
 from .strict import StrictRoute
 
 router = APIRouter(prefix=MATERIALS, tags=["materials"], route_class=StrictRoute)
 
 
 def _not_found(card_id: str) -> ProblemException:
-    return ProblemException(404, "Not Found", f"no material card {card_id!r} for this API key", kind="not-found")
+    return not_owned("material card", card_id)
 
 
 def owned_card(store: JobStore, card_id: str, tenant: str) -> MaterialCard:
-    canonical = parse_job_id(card_id)
-    card = store.get_material(canonical, tenant) if canonical else None
-    if card is None:
-        raise _not_found(card_id)
-    return card
+    return owned(store.get_material, card_id, tenant, "material card")
 
 
 MaterialId = Annotated[str, Path(max_length=36, description="A material card id (UUID4).")]

@@ -55,6 +55,23 @@ def too_many_held(title: str, things: str, held: int, limit: int, error_type: st
                                      "value": held, "limit": limit}])
 
 
+def not_owned(thing: str, record_id: str) -> ProblemException:
+    """The 404 of a tenant's stored record (a card, a geometry) that is not theirs, or not there."""
+    return ProblemException(404, "Not Found", f"no {thing} {record_id!r} for this API key", kind="not-found")
+
+
+def owned(get, record_id: str, tenant: str, thing: str):
+    """The tenant's record by id through get(canonical id, tenant); not_owned for a malformed id,
+    an unknown one and someone else's alike."""
+    from .store import parse_job_id
+
+    canonical = parse_job_id(record_id)
+    record = get(canonical, tenant) if canonical else None
+    if record is None:
+        raise not_owned(thing, record_id)
+    return record
+
+
 def problem_response(request: Request, status: int, title: str, detail: str, *, kind: str | None = None,
                      headers: dict[str, str] | None = None, **extra: Any) -> JSONResponse:
     body = {"type": TYPE_BASE + kind if kind else "about:blank", "title": title, "status": status,
