@@ -143,8 +143,9 @@ def run_kind_request(request: SimulationRequest, out_dir: Path, *, progress: Cal
             def on_chunk(report, phase):
                 meter(done[0] + report.steps, done[1] + report.wall_time_s, report.time_s, phase)
 
+            own_laws = own_wall_laws(request)
             for role, seed, run_plan in runs:
-                outcome = run_scene(scene_for(request.scene, request.run.end_time_s, own_wall_laws(request)),
+                outcome = run_scene(scene_for(request.scene, request.run.end_time_s, own_laws),
                                     grains_of(request, run_plan, seed), protocol_of(request), seed,
                                     on_chunk=on_chunk, should_cancel=should_cancel,
                                     on_sample=frames if role == "main" else None)
@@ -170,19 +171,16 @@ def run_kind_request(request: SimulationRequest, out_dir: Path, *, progress: Cal
     return summary
 
 
-def kind_estimates(block_name: str, main: SceneOutcome, others: list) -> dict | None:
-    """accuracy.estimates of a kind: per numeric observable of its block (runout.sweep.
-    flat_block's names), `seed_spread` the sample standard deviation over the main run and
-    the other seeds' runs, `time_step` |main - the companion run at twice dt|; None with
-    neither."""
+def kind_estimates(main: SceneOutcome, others: list) -> dict | None:
+    """accuracy.estimates of a kind: per numeric observable of its block (api_schemas.
+    result_kinds.flat_block's names), `seed_spread` the sample standard deviation over the
+    main run and the other seeds' runs, `time_step` |main - the companion run at twice dt|;
+    None with neither."""
     from api_schemas.result_kinds import kind_numbers
 
-    def numbers(outcome) -> dict:
-        return kind_numbers(outcome.block)
-
-    main_values = numbers(main)
+    main_values = kind_numbers(main.block)
     estimates = {}
-    seeds = [numbers(o) for role, _, o in others if role == "ensemble"]
+    seeds = [kind_numbers(o.block) for role, _, o in others if role == "ensemble"]
     if seeds:
         runs = [main_values] + seeds
         shared = [k for k in main_values if all(k in r for r in runs)]
@@ -192,7 +190,7 @@ def kind_estimates(block_name: str, main: SceneOutcome, others: list) -> dict | 
             "seeds": len(runs),
             "observables": {k: float(np.std([r[k] for r in runs], ddof=1)) for k in shared},
             "means": {k: float(np.mean([r[k] for r in runs])) for k in shared}}
-    companion = [numbers(o) for role, _, o in others if role == "companion"]
+    companion = [kind_numbers(o.block) for role, _, o in others if role == "companion"]
     if companion:
         shared = [k for k in main_values if k in companion[0]]
         estimates["time_step"] = {
@@ -243,7 +241,7 @@ def kind_summary(request: SimulationRequest, the_plan, outcome: SceneOutcome, *,
     lost_elsewhere = sum(o.particles_lost for o in runs[1:])
     if lost_elsewhere:
         warnings.append(f"the other runs (seeds, companion) lost {lost_elsewhere} grains between them")
-    estimates = kind_estimates(BLOCK_NAMES[kind], outcome, list(others))
+    estimates = kind_estimates(outcome, list(others))
     summary = {
         "schema_version": 1,
         "software": {"name": "runout", "version": software_version()},

@@ -275,8 +275,9 @@ class Equipment(SceneKind):
         room = max(self.pour.radius_m - r_max, 0.0)
         active = np.flatnonzero(~sim.parked)
         near = active[np.abs(sim.pos[active, 2] - (cz - r_max)) < 4.0 * r_max]
-        taken_p = [sim.pos[near]]
-        taken_r = [sim.rad[near]]
+        others_p = np.concatenate([sim.pos[near], np.zeros((batch.size, 3))])  # then each grain placed
+        others_r = np.concatenate([sim.rad[near], np.zeros(batch.size)])
+        used = len(near)
         out = np.zeros((batch.size, 3))
         order = np.full(batch.size, -1)
         n = 0
@@ -286,12 +287,12 @@ class Equipment(SceneKind):
                 rho = room * math.sqrt(self.rng.uniform())
                 phi = self.rng.uniform(0.0, 2.0 * math.pi)
                 p = np.array([cx + rho * math.cos(phi), cy + rho * math.sin(phi), cz - r_max])
-                others_p = np.concatenate(taken_p + [out[:n]]) if n else np.concatenate(taken_p)
-                others_r = np.concatenate(taken_r + [sim.rad[batch[order[:n]]]]) if n else np.concatenate(taken_r)
-                if others_p.size == 0 or np.all(np.sum((others_p - p) ** 2, axis=1) > (others_r + r) ** 2 * 1.0001):
-                    out[n] = p
-                    order[n] = i
+                gap = np.sum((others_p[:used] - p) ** 2, axis=1) > (others_r[:used] + r) ** 2 * 1.0001
+                if gap.all():
+                    out[n], order[n] = p, i
+                    others_p[used], others_r[used] = p, r
                     n += 1
+                    used += 1
                     break
         return out, order
 
