@@ -234,17 +234,6 @@ AnyScene = Annotated[
                   custom_error_message=f"scene.kind must be one of {', '.join(SCENE_KINDS)}")]
 
 
-def column_only(request, where: tuple[str, ...], what: str) -> list[Problem]:
-    """A 422 at `where` + scene.kind for a bench-test scene in a `what` (a study, a sweep, a
-    calibration or a prediction): those run and read the column collapse's observables so far."""
-    if request.is_column:
-        return []
-    return [Problem((*where, "scene", "kind"), "not_for_kind",
-                    f"{'.'.join((*where, 'scene', 'kind'))} = {request.scene_kind!r}: a {what} runs the column "
-                    "collapse so far (its observables are the run-out's); submit the scene as a simulation",
-                    request.scene_kind)]
-
-
 def scene_json_paths(cls, value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
     """A scene's errors at the request's own paths (the kind's tag left out of `loc`:
     `scene.hopper.outlet_diameter_m`, as the JSON reads)."""
