@@ -18,11 +18,11 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal, Union
 
-from pydantic import Field, ValidationError, ValidatorFunctionWrapHandler, field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from . import limits as L
 from .base import RequestModel
-from .errors import Problem, raise_problems, without_union_tag
+from .errors import Problem, json_paths_of, raise_problems
 from .geometry import INLINE_TRIANGLES, INLINE_VERTICES, UNITS_DESCRIPTION, Units
 from .kind_scene import PACKING, VESSEL_SIZE_M, KindSceneBase
 from .scene import ContactLaw
@@ -262,14 +262,7 @@ class EquipmentWall(RequestModel):
                                        "(as scene.contact.walls; the linear law only); null: scene.contact.walls, "
                                        "else the particle law.")
 
-    @field_validator("geometry", mode="wrap")
-    @classmethod
-    def _json_paths(cls, value, handler: ValidatorFunctionWrapHandler):
-        """Errors at the JSON's paths (`geometry.radius_m`, without the union's tag)."""
-        try:
-            return handler(value)
-        except ValidationError as error:
-            raise without_union_tag(error, set(GEOMETRY_TYPES)) from None
+    _geometry_paths = field_validator("geometry", mode="wrap")(json_paths_of(GEOMETRY_TYPES))
 
 
 # --- what the run measures ---------------------------------------------------------------

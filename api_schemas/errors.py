@@ -10,7 +10,7 @@ collecting `Problem`s and raising them together gives each one its exact field p
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 from pydantic import ValidationError
 from pydantic_core import InitErrorDetails, PydanticCustomError
@@ -55,3 +55,17 @@ def without_union_tag(error: ValidationError, tags: set[str]) -> ValidationError
         for e in error.errors(include_url=False)
     ]
     return ValidationError.from_exception_data(error.title, details)
+
+
+def json_paths_of(tags) -> Callable:
+    """A wrap validator for a field holding a discriminated union with these tags: its errors
+    at the JSON's own paths (without_union_tag: `psd.radius_m`, not `psd.table.radius_m`)."""
+    tag_set = set(tags)
+
+    def json_paths(cls, value: Any, handler) -> Any:
+        try:
+            return handler(value)
+        except ValidationError as error:
+            raise without_union_tag(error, tag_set) from None
+
+    return json_paths

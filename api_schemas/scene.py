@@ -20,7 +20,7 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from . import limits as L
 from .base import RequestModel
-from .errors import Problem, raise_problems, without_union_tag
+from .errors import Problem, json_paths_of, raise_problems
 from .psd_moments import (Basis, analytic_table, lognormal_cdf, lognormal_quantile_m, rosin_rammler_cdf,
                           rosin_rammler_quantile_m, sphere_volume_m3, table_number_moment)
 
@@ -340,12 +340,8 @@ PSD_KINDS = ("monodisperse", "table", "lognormal", "rosin_rammler")
 Psd = Annotated[Union[MonodispersePsd, TablePsd, LognormalPsd, RosinRammlerPsd], Field(discriminator="kind")]
 
 
-def psd_json_paths(cls, value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
-    """A PSD's errors at the request's own paths (the union's tag left out of `loc`)."""
-    try:
-        return handler(value)
-    except ValidationError as error:
-        raise without_union_tag(error, set(PSD_KINDS)) from None
+#: A PSD's errors at the request's own paths (the union's tag left out of `loc`).
+psd_json_paths = json_paths_of(PSD_KINDS)
 
 
 class Particles(RequestModel):

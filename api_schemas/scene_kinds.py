@@ -21,11 +21,11 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import Discriminator, Field, Tag, ValidationError, ValidatorFunctionWrapHandler, model_validator
+from pydantic import Discriminator, Field, Tag, model_validator
 
 from . import limits as L
 from .base import RequestModel
-from .errors import Problem, raise_problems, without_union_tag
+from .errors import Problem, json_paths_of, raise_problems
 from .equipment import EquipmentScene
 from .kind_scene import PACKING, VESSEL_SIZE_M
 from .kind_scene import KindSceneBase as _KindScene
@@ -234,10 +234,6 @@ AnyScene = Annotated[
                   custom_error_message=f"scene.kind must be one of {', '.join(SCENE_KINDS)}")]
 
 
-def scene_json_paths(cls, value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
-    """A scene's errors at the request's own paths (the kind's tag left out of `loc`:
-    `scene.hopper.outlet_diameter_m`, as the JSON reads)."""
-    try:
-        return handler(value)
-    except ValidationError as error:
-        raise without_union_tag(error, set(SCENE_KINDS)) from None
+#: A scene's errors at the request's own paths (the kind's tag left out of `loc`:
+#: `scene.hopper.outlet_diameter_m`, as the JSON reads).
+scene_json_paths = json_paths_of(SCENE_KINDS)
