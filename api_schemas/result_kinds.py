@@ -105,14 +105,15 @@ class DrumBlock(ResultModel):
     angle_method: str
     froude_number: float = Field(gt=0.0, description="w^2 R / g.")
     speed_rpm: float = Field(gt=0.0)
-    regime: Literal["slumping", "rolling", "cascading", "cataracting", "centrifuging"] | None = Field(
+    regime: Literal["slipping", "slumping", "rolling", "cascading", "cataracting", "centrifuging"] | None = Field(
         description="Mellmann's form of motion read from the grains' motion over the steady window "
                     "(engine.observables.drum.regime_from_flow).")
     regime_method: str | None = None
     regime_evidence: dict[str, Any] | None = Field(
         None, description="The measurements behind `regime`: quiet_fraction (samples with almost no grain off "
-                          "the solid-body rotation), avalanches, and the medians of the flowing, airborne and "
-                          "near-wall shares and of the surface's bend.")
+                          "the solid-body rotation), avalanches, the medians of the flowing, airborne and "
+                          "near-wall shares and of the surface's bend, and shell_speed_ratio_median (how fast the "
+                          "grains at the shell go with it: 1 carried, near 0 slipping).")
     flowing_layer_thickness_m: float | None = Field(
         None, description="Depth of the flowing layer on the centre line (where the downslope velocity changes "
                           "sign), mean over the steady window, m.")

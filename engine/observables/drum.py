@@ -6,8 +6,9 @@ From snapshots of a drum of inner radius R:
 - `time_average`: mean and standard error of a time series of angles, by block averaging;
 - `flowing_layer_thickness_m`: the depth of the active layer on the drum's centre line;
 - `flowing_fraction`, `surface_curvature_ratio`, `airborne_fraction`,
-  `near_wall_fraction` and `regime_from_flow`: Mellmann's forms of motion (slumping,
-  rolling, cascading, cataracting, centrifuging) from what the grains do.
+  `near_wall_fraction`, `shell_speed_ratio` and `regime_from_flow`: Mellmann's forms of
+  motion (slipping, slumping, rolling, cascading, cataracting, centrifuging) from what the
+  grains do.
 Pure functions of arrays (positions m, radii m, velocities m/s), SI units. Only x and z
 are used: the drum is treated as one cross-section, all y pooled.
 
@@ -392,6 +393,30 @@ def near_wall_fraction(position_m: np.ndarray, radius_m: np.ndarray, centre_xz, 
     return float(np.mean(np.hypot(u, w) >= drum_radius_m - band))
 
 
+def shell_speed_ratio(position_m: np.ndarray, radius_m: np.ndarray, velocity_m_s: np.ndarray, centre_xz,
+                      drum_radius_m: float, omega_rad_s: float, *, band_diameters: float = 0.75) -> float:
+    """How fast the grains at the shell go with it: sum(v . t) / sum(|omega| rho) over the grains
+    whose centres lie within `band_diameters` mean diameters of the shell (those touching it:
+    a centre sits one radius in), t the shell's direction of motion at the grain, rho its
+    distance from the axis.
+
+    1 for a bed carried by its wall (rolling, cascading, cataracting, centrifuging: the grains
+    at the shell turn with it); near 0 for a bed the wall slides under (Mellmann's slipping,
+    a smooth wall); in between while it sticks and slips (surging). NaN when no grain is
+    at the shell or the drum stands still."""
+    u, w = _plane(position_m, centre_xz)
+    vel = np.asarray(velocity_m_s, dtype=np.float64)
+    rho = np.hypot(u, w)
+    band = rho >= drum_radius_m - 2.0 * band_diameters * float(np.mean(radius_m))
+    if not band.any() or omega_rad_s == 0.0:
+        return math.nan
+    # the shell's velocity at (u, w): omega e_y x (u, 0, w) = (omega w, 0, -omega u); its unit
+    # vector times |omega| rho is that velocity over |omega|
+    sign = math.copysign(1.0, omega_rad_s)
+    along = vel[band, 0] * sign * w[band] - vel[band, 2] * sign * u[band]  # (v . t) rho
+    return float(np.sum(along / rho[band]) / (abs(omega_rad_s) * np.sum(rho[band])))
+
+
 @dataclass(frozen=True)
 class RegimeGuess:
     """A regime label and the measurements behind it (see `regime_from_flow`)."""
@@ -408,6 +433,8 @@ class RegimeGuess:
     airborne_fraction_median: float | None
     near_wall_fraction_median: float | None
     method: str
+    #: how fast the grains at the shell go with it (shell_speed_ratio), the window's median
+    shell_speed_ratio_median: float | None = None
 
 
 def regime_from_flow(
@@ -416,24 +443,30 @@ def regime_from_flow(
     curvature: float | None = None,
     airborne=None,
     near_wall=None,
+    shell_speed=None,
     quiet_level: float = 0.02,
     quiet_share: float = 0.2,
     curvature_threshold: float = 0.02,
     airborne_threshold: float = 0.02,
     wall_share: float = 0.9,
+    slip_ratio: float = 0.5,
 ) -> RegimeGuess:
     """The form of motion of Mellmann 2001 (Powder Technol. 118:251) from what the grains do.
 
     Mellmann's forms are kinematic: slumping is a bed lifted with the wall that avalanches
     now and then (the surface flow stops between avalanches), rolling a continuous flow of a
     flat surface layer, cascading the same with a curved (kidney-shaped) surface,
-    cataracting grains thrown into free flight, centrifuging the bed turning with the wall.
+    cataracting grains thrown into free flight, centrifuging the bed turning with the wall,
+    slipping a bed that the wall slides under (a smooth wall: the bed is barely lifted).
     So, per sample of the steady window: the share of grains flowing off the solid-body
     rotation (flowing_fraction), the surface's bend (surface_curvature_ratio), the share of
-    grains touching nothing (airborne_fraction) and of grains at the shell
-    (near_wall_fraction). In this order, the first that applies:
+    grains touching nothing (airborne_fraction), of grains at the shell
+    (near_wall_fraction) and how fast those at the shell go with it (shell_speed_ratio). In
+    this order, the first that applies:
       - centrifuging: the median near-wall share >= `wall_share` and the median flowing
         share below `quiet_level`;
+      - slipping: the grains at the shell go with it at under `slip_ratio` of its speed
+        (median over the window);
       - cataracting: the median airborne share > `airborne_threshold`;
       - slumping: at least `quiet_share` of the samples are quiet (flowing share below
         `quiet_level`) and the flow restarts at least twice (two avalanches seen);
@@ -441,8 +474,8 @@ def regime_from_flow(
       - rolling: continuous flow, a flat surface.
     The thresholds are this module's choices, not Mellmann's numbers; the measurements come
     back with the label. The samples must be closer than an avalanche's duration (the
-    output interval) for the quiet spells of slumping to show; slipping (a bed sliding on
-    a smooth wall) is not told apart.
+    output interval) for the quiet spells of slumping to show. Without `shell_speed`
+    slipping is not told apart (an older caller's label is unchanged).
     """
     f = np.asarray(flowing, dtype=np.float64).ravel()
     f = f[np.isfinite(f)]
@@ -459,10 +492,12 @@ def regime_from_flow(
     quiet = f < quiet_level
     quiet_frac = float(quiet.mean())
     restarts = int(np.count_nonzero(quiet[:-1] & ~quiet[1:]))
-    med_f, med_a, med_w = float(np.median(f)), median(airborne), median(near_wall)
+    med_f, med_a, med_w, med_s = float(np.median(f)), median(airborne), median(near_wall), median(shell_speed)
     med_c = None if curvature is None or not math.isfinite(curvature) else float(curvature)
     if med_w is not None and med_w >= wall_share and med_f < quiet_level:
         regime = "centrifuging"
+    elif med_s is not None and med_s < slip_ratio:
+        regime = "slipping"
     elif med_a is not None and med_a > airborne_threshold:
         regime = "cataracting"
     elif quiet_frac >= quiet_share and restarts >= 2:
@@ -471,10 +506,12 @@ def regime_from_flow(
         regime = "cascading"
     else:
         regime = "rolling"
+    slipping = "" if shell_speed is None else (f"slipping if the grains at the shell go with it at < {slip_ratio:g} "
+                                               f"of its speed; ")
     method = (f"kinematic: grains off the solid-body rotation per sample; centrifuging if >= {wall_share:g} at the "
-              f"shell and < {quiet_level:g} flowing; cataracting if > {airborne_threshold:g} airborne; slumping if "
+              f"shell and < {quiet_level:g} flowing; {slipping}cataracting if > {airborne_threshold:g} airborne; slumping if "
               f">= {quiet_share:g} of samples have < {quiet_level:g} flowing and the flow restarts twice; cascading "
               f"if the window's mean surface bends > {curvature_threshold:g} of its chord; else rolling")
     return RegimeGuess(regime=regime, quiet_fraction=quiet_frac, avalanches=restarts, flowing_fraction_median=med_f,
                        curvature_ratio=med_c, airborne_fraction_median=med_a,
-                       near_wall_fraction_median=med_w, method=method)
+                       near_wall_fraction_median=med_w, method=method, shell_speed_ratio_median=med_s)

@@ -8,7 +8,8 @@ two thirds of the run: the free surface's angle is fitted at each sample there
 error; the drive torque is the mean axial torque the grains exert on the walls over that
 window, with its sign turned (what the motor supplies). The regime is read from the grains'
 motion over that window (engine.observables.drum.regime_from_flow: quiet spells between
-avalanches, a curved surface, grains in flight, a bed held at the shell), beside the
+avalanches, a curved surface, grains in flight, a bed held at the shell, a shell sliding
+under the bed), beside the
 regimes Mellmann (2001) gives for the Froude number (engine.verification.correlations); the
 flowing layer's thickness is its depth on the centre line, averaged over the window.
 """
@@ -105,11 +106,12 @@ class RotatingDrum(SceneKind):
         threshold = 0.2 * math.sqrt(self.gravity_m_s2 * 2.0 * float(rad.mean()))
         flow = samples.get("flow")
         if flow is None:  # the window's first sample
-            flow = samples["flow"] = {"flowing": [], "airborne": [], "near_wall": [], "layer_m": [],
-                                      "profile": drum_obs.MeanSurfaceProfile()}
+            flow = samples["flow"] = {"flowing": [], "airborne": [], "near_wall": [], "shell_speed": [],
+                                      "layer_m": [], "profile": drum_obs.MeanSurfaceProfile()}
         flow["flowing"].append(drum_obs.flowing_fraction(pos, vel, self.centre_xz, self.omega, threshold))
         flow["airborne"].append(drum_obs.airborne_fraction(pos, rad) if rad.size >= 2 else math.nan)
         flow["near_wall"].append(drum_obs.near_wall_fraction(pos, rad, self.centre_xz, self.radius_m))
+        flow["shell_speed"].append(drum_obs.shell_speed_ratio(pos, rad, vel, self.centre_xz, self.radius_m, self.omega))
         layer = math.nan
         if surface is not None:
             flow["profile"].add(surface)
@@ -134,7 +136,8 @@ class RotatingDrum(SceneKind):
         if steady.sum() >= 4 and flow is not None and len(flow["flowing"]) >= 3:
             avg = drum_obs.time_average(angles[steady])
             guess = drum_obs.regime_from_flow(flow["flowing"], curvature=flow["profile"].curvature_ratio(),
-                                              airborne=flow["airborne"], near_wall=flow["near_wall"])
+                                              airborne=flow["airborne"], near_wall=flow["near_wall"],
+                                              shell_speed=flow["shell_speed"])
             layers = np.asarray(flow["layer_m"], dtype=np.float64)
             layer = drum_obs.time_average(layers[np.isfinite(layers)]) if np.isfinite(layers).sum() >= 2 else None
             block.update(dynamic_angle_deg=avg.mean, dynamic_angle_sigma_deg=avg.sigma, regime=guess.regime,
@@ -145,6 +148,7 @@ class RotatingDrum(SceneKind):
                                           "curvature_ratio": guess.curvature_ratio,
                                           "airborne_fraction_median": guess.airborne_fraction_median,
                                           "near_wall_fraction_median": guess.near_wall_fraction_median,
+                                          "shell_speed_ratio_median": guess.shell_speed_ratio_median,
                                           "samples": len(flow["flowing"])},
                          flowing_layer_thickness_m=None if layer is None else layer.mean,
                          flowing_layer_thickness_sigma_m=None if layer is None else layer.sigma)

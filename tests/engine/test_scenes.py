@@ -101,3 +101,18 @@ def test_a_turning_drum_tilts_its_bed_and_takes_a_driving_torque():
     weight = float(out.sim.mass.sum()) * 9.81
     assert drum["torque_n_m"] < weight * 0.04
     assert drum["regime"] in ("slumping", "rolling", "cascading", "cataracting")
+    assert drum["regime_evidence"]["shell_speed_ratio_median"] > 0.5  # the shell carries its bed
+
+
+def test_a_smooth_shell_slides_under_its_bed():
+    """The same drum at 40 rpm (Fr = 0.07) with frictionless walls: the shell slides under a bed
+    that stays at the bottom, nearly flat (Mellmann's slipping), where the rough shell above
+    carries its bed."""
+    omega = 40.0 * 2.0 * np.pi / 60.0
+    kind = RotatingDrum(0.08, 0.03, omega, 9.81, end_time_s=1.0)
+    smooth = Grains(np.full(200, R), RHO, LAW, LAW.frictionless(), DT)
+    out = run_scene(kind, smooth, Protocol(SettlingCriterion(1e-3, 0.05, 0.3), 1.0, 0.01), 1)
+    drum = out.block
+    assert drum["regime"] == "slipping" and out.particles_lost == 0
+    assert abs(drum["regime_evidence"]["shell_speed_ratio_median"]) < 0.1
+    assert drum["dynamic_angle_deg"] < 10.0

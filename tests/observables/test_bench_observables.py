@@ -26,6 +26,7 @@ from engine.observables.drum import (
     free_surface_angle,
     near_wall_fraction,
     regime_from_flow,
+    shell_speed_ratio,
     surface_curvature_ratio,
     time_average,
 )
@@ -380,6 +381,24 @@ def test_flowing_fraction_is_zero_for_a_bed_turning_with_the_drum():
     assert flowing_fraction(pos, rigid, DRUM_C, -omega, 0.01) > 0.99
 
 
+def test_shell_speed_ratio_reads_a_carried_bed_and_a_slipping_one():
+    """1 for a bed turning with the drum (either way round), 0 for one at rest while the
+    shell turns, about a half when the grains at the shell go at half its speed; the grains
+    away from the shell do not count."""
+    pos, rad = drum_bed(30.0, 0.0, n=3000)
+    u, w = pos[:, 0] - DRUM_C[0], pos[:, 2] - DRUM_C[1]
+    for omega in (2.0, -3.0):
+        rigid = np.column_stack([omega * w, np.zeros_like(u), -omega * u])
+        assert shell_speed_ratio(pos, rad, rigid, DRUM_C, DRUM_R, omega) == pytest.approx(1.0)
+        assert shell_speed_ratio(pos, rad, rigid, DRUM_C, DRUM_R, -omega) == pytest.approx(-1.0)
+        at_shell = np.hypot(u, w) >= DRUM_R - 1.5 * GRAIN_R
+        inner_still = np.where(at_shell[:, None], rigid, 0.0)  # only the band moves: still 1
+        assert shell_speed_ratio(pos, rad, inner_still, DRUM_C, DRUM_R, omega) == pytest.approx(1.0)
+        assert shell_speed_ratio(pos, rad, 0.5 * rigid, DRUM_C, DRUM_R, omega) == pytest.approx(0.5)
+    assert shell_speed_ratio(pos, rad, np.zeros_like(pos), DRUM_C, DRUM_R, 2.0) == 0.0
+    assert math.isnan(shell_speed_ratio(pos, rad, np.zeros_like(pos), DRUM_C, DRUM_R, 0.0))
+
+
 def test_near_wall_fraction_of_a_ring_and_a_bed():
     phi = np.linspace(0.0, 2.0 * math.pi, 200, endpoint=False)
     ring = np.column_stack([DRUM_C[0] + (DRUM_R - GRAIN_R) * np.cos(phi), np.zeros_like(phi),
@@ -432,6 +451,13 @@ def test_regime_from_flow_reads_mellmanns_forms():
     assert flying.regime == "cataracting" and flying.airborne_fraction_median == pytest.approx(0.1)
     held = regime_from_flow(np.zeros(400), near_wall=np.full(400, 0.97))
     assert held.regime == "centrifuging"
+    # a shell sliding under the bed: slipping, whatever else the grains do; a carried bed keeps its label
+    slipping = regime_from_flow(avalanching, curvature=0.005, shell_speed=np.full(400, 0.05))
+    assert slipping.regime == "slipping" and slipping.shell_speed_ratio_median == pytest.approx(0.05)
+    assert "slipping if" in slipping.method and "slipping if" not in guess.method
+    assert regime_from_flow(avalanching, curvature=0.005, shell_speed=np.full(400, 0.95)).regime == "slumping"
+    assert regime_from_flow(np.zeros(400), near_wall=np.full(400, 0.97),
+                            shell_speed=np.full(400, 1.0)).regime == "centrifuging"
     # quiet once only (a start-up, no recurring avalanches) is not slumping
     once = np.where(t < 150, 0.0, 0.25)
     assert regime_from_flow(once).regime == "rolling"
