@@ -23,6 +23,13 @@ stage's posterior, unit cube) is widest.
   variance update applied before the next. Where no candidate reduces V_{j* j*} (no
   experiment's surrogate limits it), the score falls back to the mean reduction of the
   surrogate variance over the noise variance at the draws, per CPU-second.
+- **Exploration** (`pick_points`, first): the score above can keep choosing a cheap
+  experiment while another one's surrogate is still guessing where the posterior lies (its
+  variance there comparable to its noise), and the posterior then rests on that guess. So
+  each round first gives one point to every experiment whose surrogate variance, averaged
+  over the draws and its components, exceeds EXPLORE_RATIO of its noise variance
+  (measurement sigma^2 + seed scatter), at the candidate that most reduces it; the greedy
+  score picks the rest.
 - **Sensitivity** (`sensitivity`): sqrt(diag(J_e^T Sigma_e^-1 J_e)) at the estimate: how
   many noise standard deviations the experiment's observables move across a parameter's
   prior range.
@@ -41,6 +48,11 @@ EVAL_DRAWS = 48
 CANDIDATES = 48
 PRIOR_PRECISION = 12.0
 STEP = 1e-3
+#: an experiment whose surrogate variance at the posterior draws, over its noise variance,
+#: exceeds this (its surrogate's sd twice the noise's) gets a point of its own in the round
+#: (module docstring, "Exploration"); after a first round of four points a smooth model's
+#: surrogate sits near 1
+EXPLORE_RATIO = 4.0
 
 NEXT_METHOD = ("linearised (Fisher-information) posterior at 48 posterior draws: one more measurement of each "
                "experiment (a lab repeat, its information added once more) against the width of the widest "
@@ -159,7 +171,16 @@ def pick_points(stage, seeds: list[int], costs: list[float], n_points: int, runs
     widest = _widest(stage)
     prior = PRIOR_PRECISION * np.eye(stage.d)
     picks = []
-    for _ in range(n_points):
+    for e in range(n_exp):  # exploration: a surrogate still guessing where the posterior lies
+        if len(picks) >= n_points or stage.blocks[e].size == 0 or seeds[e] > runs_left \
+                or seeds[e] * costs[e] > cpu_left or surrogate_noise_ratio(setup, e) <= EXPLORE_RATIO:
+            continue
+        k = int(np.argmax(_plain_reduction(setup, e, seeds[e])))
+        picks.append((e, setup.cand[k].copy()))
+        setup.update(e, k, seeds[e])
+        runs_left -= seeds[e]
+        cpu_left -= seeds[e] * costs[e]
+    for _ in range(n_points - len(picks)):
         infos = [setup.info(e) for e in range(n_exp)]
         total = sum(infos) + prior
         base = np.linalg.inv(total)[widest, widest]
@@ -181,8 +202,7 @@ def pick_points(stage, seeds: list[int], costs: list[float], n_points: int, runs
             k = int(np.argmax(gain))
             if gain[k] > best_score:
                 best, best_score = (e, k), float(gain[k])
-            noise = np.diag(fixed)[None, None, :] + var[None]
-            plain = np.mean(red / noise, axis=(1, 2)) / cost
+            plain = _plain_reduction(setup, e, seeds[e], red) / cost
             kf = int(np.argmax(plain))
             if plain[kf] > fallback_score:
                 fallback, fallback_score = (e, kf), float(plain[kf])
@@ -196,6 +216,25 @@ def pick_points(stage, seeds: list[int], costs: list[float], n_points: int, runs
         runs_left -= seeds[e]
         cpu_left -= seeds[e] * costs[e]
     return picks
+
+
+def _plain_reduction(setup, e: int, seeds: int, red: np.ndarray | None = None) -> np.ndarray:
+    """(candidates,) the mean reduction of e's surrogate variance at the draws over the noise
+    variance there (measurement + seed scatter + surrogate), from a point at each candidate."""
+    idx = setup.stage.blocks[e]
+    var = np.stack([setup.var_at_draws(j) for j in idx], axis=1)  # (draws, m)
+    red = setup.reductions(e, seeds) if red is None else red
+    noise = np.diag(setup.stage.measured_cov(idx))[None, None, :] + var[None]
+    return np.mean(red / noise, axis=(1, 2))
+
+
+def surrogate_noise_ratio(setup, e: int) -> float:
+    """e's surrogate variance at the draws over its noise variance (measurement sigma^2 +
+    seed scatter), averaged over the draws and e's components."""
+    idx = setup.stage.blocks[e]
+    var = np.stack([setup.var_at_draws(j) for j in idx], axis=1)
+    noise = np.maximum(np.diag(setup.stage.measured_cov(idx)), 1e-300)
+    return float(np.mean(var / noise[None, :]))
 
 
 def _posterior_var(infos: list[np.ndarray], d: int) -> np.ndarray:

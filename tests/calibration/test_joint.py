@@ -221,3 +221,41 @@ def test_a_joint_calibration_resumes_from_a_partial_round():
     inference._CACHE.clear()
     assert run_calibration(spec, evaluate, runs=runs).result == first
     assert [r["seed"] for r in first["runs"]] == list(range(1000, 1000 + len(first["runs"])))
+
+
+def test_a_surrogate_still_guessing_gets_a_point_however_dear():
+    """Two tests of one angle, the dear one (100 x the CPU-seconds) a rugged function the
+    first round's four points cannot pin down: its surrogate's variance where the posterior
+    lies is above its noise, so the round's first pick goes to it (runout.calibration.joint,
+    "Exploration"); without that rule the per-CPU-second score gives every point to the
+    cheap test, which the smooth model's surrogate already describes."""
+    import runout.calibration.joint as joint
+    from runout.calibration.design import Batch, propose
+    from runout.calibration.inference import fit_stage
+
+    one = [{"path": MU_R, "min": 0.0, "max": 1.0}]
+
+    def smooth(v):
+        return {"angle_of_repose_deg": 25.0 + 12.0 * np.tanh(3.0 * v[MU_R])}
+
+    def rugged(v):
+        return {"angle_of_repose_deg": 25.0 + 12.0 * np.tanh(3.0 * v[MU_R]) + 4.0 * np.sin(25.0 * v[MU_R])}
+
+    experiments = [("cheap", heap_scene(), [("angle_of_repose_deg", smooth({MU_R: 0.35})["angle_of_repose_deg"], 0.3)], {}),
+                   ("dear", heap_scene(), [("angle_of_repose_deg", rugged({MU_R: 0.35})["angle_of_repose_deg"], 0.3)], {})]
+    spec = joint_spec(experiments, one, max_runs=80, budget={"min_relative_shrink": 0.001, "points_per_round": 2})
+    evaluate = joint_evaluator([smooth, rugged], {"angle_of_repose_deg": 0.3}, wall_time_s=[1.0, 100.0])
+    first = propose(spec, [])
+    assert isinstance(first, Batch)
+    runs = evaluate(first.items)
+    stage = fit_stage(spec, runs)
+    setup = joint._Setup(stage)
+    assert joint.surrogate_noise_ratio(setup, 1) > joint.EXPLORE_RATIO > joint.surrogate_noise_ratio(setup, 0)
+    seeds, costs = [2, 2], [1.0, 100.0]
+    picks = joint.pick_points(stage, seeds, costs, 2, 60, 1e9)
+    assert [e for e, _ in picks][0] == 1 and len(picks) == 2
+    explored, joint.EXPLORE_RATIO = joint.EXPLORE_RATIO, float("inf")
+    try:
+        assert [e for e, _ in joint.pick_points(stage, seeds, costs, 2, 60, 1e9)] == [0, 0]
+    finally:
+        joint.EXPLORE_RATIO = explored
