@@ -105,6 +105,16 @@ def thread_speed(particle_count: int) -> tuple[float, float]:
 MESH_WALL_COST = 1.35
 
 
+def run_cost_weights(request) -> list[float]:
+    """Each planned run's cost per particle-step relative to one of ours (runout.plan.planned_runs'
+    order): LAMMPS' runs at runout.engines.lammps.COST_PER_CORE, ours at 1."""
+    from runout.engines.lammps import COST_PER_CORE
+    from runout.plan import planned_runs, request_of_run
+
+    return [COST_PER_CORE if request_of_run(request, kind).run.engine == "lammps" else 1.0
+            for kind, _, _ in planned_runs(request)]
+
+
 def estimate(request, settings: Settings) -> CostEstimate:
     """Particles, steps, bytes and time limits of a validated SimulationRequest.
 
@@ -118,11 +128,11 @@ def estimate(request, settings: Settings) -> CostEstimate:
     run = getattr(request, "run", None)
     lammps = run is not None and (getattr(run, "engine", "runout") == "lammps" or getattr(run, "cross_check", False))
     if lammps:
-        # LAMMPS' collapse per core, no rank speed-up assumed (a cross-check's runs all taken at its cost,
-        # our own among them: the main, the seeds' and the protocol-matched run, runout.plan.CROSS_CHECK_KINDS)
-        from runout.engines.lammps import COST_PER_CORE
-
-        speed, worst_speed = speed / COST_PER_CORE, worst_speed / COST_PER_CORE
+        # LAMMPS' collapse per core, no rank speed-up assumed, for the runs LAMMPS steps; ours at our speed
+        # (a cross-check: LAMMPS steps one of its runs, runout.plan.CROSS_CHECK_KINDS)
+        weights = run_cost_weights(request)
+        mean = sum(weights) / len(weights)
+        speed, worst_speed = speed / mean, worst_speed / mean
     bound_s = settings.fixed_cost_s + p.particle_steps_max / (settings.assumed_particle_steps_per_s * worst_speed)
     expected_s = settings.fixed_cost_s + p.particle_steps_estimate / (settings.calibrated_particle_steps_per_s * speed)
     soft_s = min(settings.max_time_limit_s, max(settings.min_time_limit_s, settings.time_limit_factor * bound_s))

@@ -16,6 +16,8 @@ from api_schemas import SimulationRequest
 from runout.pipeline import planned_runs
 from runout.plan import request_of_run
 
+from .cost import run_cost_weights
+
 RUN_INDEX = "run_index"
 
 
@@ -29,11 +31,13 @@ def run_children(request: SimulationRequest, estimate: dict) -> list[tuple[dict,
     if len(runs) < 2 or not request.is_column:  # a scene kind runs its seeds in its own job
         return None
     share = 1.0 / len(runs)
+    weights = run_cost_weights(request)  # a LAMMPS run costs more per particle-step than ours
     children = []
     for i, (kind, seed, the_plan) in enumerate(runs):
+        time_share = share if len(set(weights)) == 1 else weights[i] / sum(weights)
         cost = {**estimate, "runs": 1, "output_bytes": 0,
                 "particle_steps": estimate["particle_steps"] * share,
-                "estimated_wall_time_s": estimate["estimated_wall_time_s"] * share,
+                "estimated_wall_time_s": estimate["estimated_wall_time_s"] * time_share,
                 "mpi_ranks": estimate.get("mpi_ranks", 0) if request_of_run(request, kind).run.engine == "lammps" else 0,
                 "run": {"index": i, "kind": kind, "seed": seed, "dt_s": the_plan.dt_s}}
         children.append(({RUN_INDEX: i}, cost))

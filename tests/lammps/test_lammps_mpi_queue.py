@@ -87,3 +87,33 @@ def test_of_an_ensemble_only_the_run_on_lammps_goes_to_the_mpi_queue():
         [("main", 0), ("ensemble", 0), ("cross_check", 2), ("protocol_matched", 0)]
     settings = Settings(mpi_queue="lammps-jobs")
     assert [queue_of(settings, cost) for _, cost in children] == ["runout", "runout", "lammps-jobs", "runout"]
+
+
+def test_a_cross_check_is_priced_run_by_run_at_each_engines_cost():
+    """service.cost: a cross-check's estimate takes LAMMPS' cost per particle-step
+    (runout.engines.lammps.COST_PER_CORE) for the one run LAMMPS steps and ours for the
+    others (main, seeds, the protocol-matched run), and its children share the time by it; a
+    run wholly on LAMMPS costs COST_PER_CORE times ours, as before."""
+    from api_schemas import SimulationRequest
+    from runout.engines.lammps import COST_PER_CORE
+    from service.cost import estimate, run_cost_weights
+    from service.families import run_children
+    from service.settings import Settings
+
+    settings = Settings()
+    plain = tiny_request()
+    ours = estimate(SimulationRequest.model_validate(plain), settings)
+    body = tiny_request()
+    body["run"].update(cross_check=True, seeds=[2])
+    checked = SimulationRequest.model_validate(body)
+    assert run_cost_weights(checked) == [1.0, 1.0, COST_PER_CORE, 1.0]
+    cost = estimate(checked, settings)
+    per_run = (ours.estimated_wall_time_s - settings.fixed_cost_s)  # one run of ours, stepping only
+    assert cost.estimated_wall_time_s - settings.fixed_cost_s == pytest.approx(per_run * (3 + COST_PER_CORE), rel=1e-9)
+    children = run_children(checked, cost.as_dict())
+    times = [c["estimated_wall_time_s"] for _, c in children]
+    assert times[2] == pytest.approx(COST_PER_CORE * times[0]) and times[0] == times[1] == times[3]
+    assert sum(times) == pytest.approx(cost.estimated_wall_time_s)
+    lammps = dict(plain, run={**plain["run"], "engine": "lammps"})
+    alone = estimate(SimulationRequest.model_validate(lammps), settings)
+    assert alone.estimated_wall_time_s - settings.fixed_cost_s == pytest.approx(per_run * COST_PER_CORE, rel=1e-12)
