@@ -22,8 +22,16 @@ OUT/truthNN/<which>/, recorded in OUT/truthNN/<which>/case.json. A finished case
 again, and an unfinished calibration resumes from its runs.json.
 
     python benchmarks/calibration_joint_evidence.py run --out OUT [--truths 20] [--budget 48] [--jobs 1]
-        [--lab-repeats R] [--equal-cpu]
+        [--lab-repeats R] [--equal-cpu] [--only I ...] [--joint-only]
     python benchmarks/calibration_joint_evidence.py table --out OUT      # the markdown tables
+    python benchmarks/calibration_joint_evidence.py run --study seed --out OUT --budget 30   # the seed's case
+    python benchmarks/calibration_joint_evidence.py table --study seed --out OUT
+
+`--study seed` is the seed's own case instead (the issue's "0.04-0.19 for a true 0.065 with
+30 runs"): one unknown, mu_r (prior [0.005, 0.3], log), one truth, mu_r = 0.065 with the
+seed's mu_s = 0.5; the column is the preset paper-mono-a1.1 (500 spheres of 2 cm, outputs
+`runout`), the heap the preset heap-lift-a1 in a tube of twenty grain radii (R0 = 0.2 m,
+2943 grains: a about 1; a ten-radii heap is under three grains high). Sigmas as above.
 """
 
 from __future__ import annotations
@@ -74,8 +82,45 @@ def _heap() -> dict:
 COLUMN, HEAP = _column(), _heap()
 
 
+def _seed_column() -> dict:
+    from api_schemas import get_preset
+
+    body = get_preset("paper-mono-a1.1").as_json()
+    body["outputs"] = ["runout"]
+    return body
+
+
+def _seed_heap() -> dict:
+    from api_schemas import get_preset
+
+    body = get_preset("heap-lift-a1").as_json()
+    body["scene"]["cylinder"]["radius_m"] = 0.2
+    body["scene"]["particles"]["count"] = 2943  # a about 1 at twenty radii (docs/scenes.md, "Against Lube")
+    return body
+
+
+#: --study: (column, heap, parameters, fixed truths or None for drawn ones)
+STUDIES = {
+    "tiny": lambda: (COLUMN, HEAP, PARAMETERS, None),
+    "seed": lambda: (_seed_column(), _seed_heap(),
+                     [{"path": MU_R, "min": 0.005, "max": 0.3, "scale": "log"}], [{MU_R: 0.065}]),
+}
+
+
+def use_study(name: str) -> None:
+    """Point the module's scenes, unknowns and truths at study `name` (a script's globals)."""
+    global COLUMN, HEAP, PARAMETERS, FIXED_TRUTHS
+    COLUMN, HEAP, PARAMETERS, FIXED_TRUTHS = STUDIES[name]()
+
+
+FIXED_TRUTHS = None
+
+
 def truths(n: int) -> list[dict]:
-    """n truths, uniform in each parameter's prior scale (the first n of one seeded stream)."""
+    """n truths, uniform in each parameter's prior scale (the first n of one seeded stream);
+    a study's fixed truths instead where it has them."""
+    if FIXED_TRUTHS is not None:
+        return FIXED_TRUTHS[:n]
     rng = np.random.default_rng(TRUTH_DRAW_SEED)
     out = []
     for _ in range(n):
@@ -174,12 +219,16 @@ def run_case(folder: Path, which: str, measured: dict, budget: int, jobs: int, c
 
 def cmd_run(args) -> None:
     for i, truth in enumerate(truths(args.truths)):
+        if args.only and i not in args.only:
+            continue
         folder = args.out / f"truth{i:02d}"
         measured = lab(folder, i, truth, args.jobs, args.lab_repeats)
         if measured["heap"] is None:
             print(f"[truth{i:02d}] the heap at the truth has no angle of repose: left out", file=sys.stderr)
             continue
         joint = run_case(folder / "joint", "joint", measured, args.budget, args.jobs)
+        if args.joint_only:
+            continue
         run_case(folder / "runout", "runout", measured, args.budget, args.jobs)
         if args.equal_cpu:
             run_case(folder / "runout_cpu", "runout_cpu", measured, args.budget, args.jobs, cpu_s=joint["cpu_s"])
@@ -194,7 +243,13 @@ def _cases(out: Path) -> dict[int, dict[str, dict]]:
 
 
 def _param(case: dict, path: str) -> dict:
-    return next(p for p in case["parameters"] if p["path"] == path)
+    """The case's row for `path`; a parameter the study leaves fixed reads as its truth, known."""
+    found = next((p for p in case["parameters"] if p["path"] == path), None)
+    if found is not None:
+        return found
+    t = math.nan
+    return {"path": path, "estimate": t, "truth": t, "interval_68": [t, t], "interval_95": [t, t],
+            "in_68": True, "in_95": True, "width_68": math.nan, "width_95": math.nan}
 
 
 def _range(values) -> str:
@@ -229,7 +284,8 @@ def cmd_table(args) -> None:
               f"{_range([r['cpu_s'] for r in rows])} | {_range([r['elapsed_s'] for r in rows])} |")
     if n:
         ratio_r = [_param(c["joint"], MU_R)["width_95"] / _param(c["runout"], MU_R)["width_95"] for c in both.values()]
-        ratio_s = [_param(c["joint"], MU_S)["width_95"] / _param(c["runout"], MU_S)["width_95"] for c in both.values()]
+        ratio_s = [_param(c["joint"], MU_S)["width_95"] / _param(c["runout"], MU_S)["width_95"] for c in both.values()
+                   if any(p["path"] == MU_S for p in c["joint"]["parameters"])] or [math.nan]
         print()
         print(f"- 95 % interval width, joint / run-out alone, median over the truths: mu_r "
               f"{np.median(ratio_r):.2f} (range {min(ratio_r):.2f}-{max(ratio_r):.2f}), mu_s "
@@ -284,11 +340,16 @@ def main() -> None:
                      help="lab tests each measurement is the mean of (the spec's measurement `repeats`)")
     run.add_argument("--equal-cpu", action="store_true",
                      help="also calibrate on the run-out alone with the joint one's CPU-seconds of runs")
+    run.add_argument("--only", type=int, nargs="*", default=[], help="these truths' indices only")
+    run.add_argument("--joint-only", action="store_true", help="the joint calibration only")
     table = sub.add_parser("table")
     for p in (run, table):
         p.add_argument("--out", type=Path, required=True)
         p.add_argument("--jobs", type=int, default=1)
+        p.add_argument("--study", choices=list(STUDIES), default="tiny",
+                       help="tiny: 20 drawn truths on two small scenes; seed: the seed's own case")
     args = parser.parse_args()
+    use_study(args.study)
     {"run": cmd_run, "table": cmd_table}[args.what](args)
 
 
