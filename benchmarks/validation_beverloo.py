@@ -6,9 +6,14 @@ accepted ranges (C about 0.55-0.65, k about 1.3-2.9; their sources in correlatio
     python benchmarks/validation_beverloo.py                      # D = 0.10, 0.12, 0.14, 0.16 m
     python benchmarks/validation_beverloo.py --outlets 0.1 0.14 --count 2000
     python benchmarks/validation_beverloo.py --json > beverloo.json
+    python benchmarks/validation_beverloo.py --silo-diameter 0.8 --silo-height 0.6 --count 29000 \
+        --end-time 3 --outlets 0.12 0.16                          # a silo 5-7 outlets wide
 
 Each outlet is one run of the preset (3000 seed grains, d = 0.02 m, D/d = 5-8) through
 runout.pipeline.run_request, printed with its rate, sigma, bulk density and cost.
+`--silo-diameter`, `--silo-height` and `--end-time` set scene.hopper.diameter_m,
+scene.hopper.height_m and run.end_time_s (a wide silo holds more than a run needs to
+empty: the rate is read from the 20-80% window of what left by the end time).
 """
 
 from __future__ import annotations
@@ -17,6 +22,8 @@ import argparse
 import json
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
+from functools import partial
 
 import numpy as np
 
@@ -26,28 +33,46 @@ from engine.verification.correlations import BEVERLOO_C_RANGE, BEVERLOO_K_RANGE,
 from runout.pipeline import run_request
 
 
+def one_outlet(args, outlet: float) -> dict:
+    """One run of the preset at this outlet diameter."""
+    body = get_preset("hopper-flat").as_json()
+    body["scene"]["hopper"]["outlet_diameter_m"] = outlet
+    if args.count is not None:
+        body["scene"]["particles"]["count"] = args.count
+    for field, value in (("diameter_m", args.silo_diameter), ("height_m", args.silo_height)):
+        if value is not None:
+            body["scene"]["hopper"][field] = value
+    if args.end_time is not None:
+        body["run"]["end_time_s"] = args.end_time
+    request = SimulationRequest.model_validate(body)
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as out:
+        summary = run_request(request, out, write_files=False)
+    d = summary["discharge"]
+    row = {"outlet_m": outlet, "mass_flow_kg_s": d["mass_flow_kg_s"], "sigma_kg_s": d["mass_flow_sigma_kg_s"],
+           "bulk_density_kg_m3": d["bulk_density_kg_m3"], "wall_s": time.perf_counter() - t0,
+           "steady_window_s": d["steady_window_s"], "discharged_kg": d["discharged_kg"][-1],
+           "fill_mass_kg": d.get("fill_mass_kg"), "particles_lost": summary.get("particles_lost"),
+           "particle_steps": summary["cost"]["particle_steps"]}
+    print(f"D = {outlet:.3f} m: W = {d['mass_flow_kg_s']:.4g} +- {d['mass_flow_sigma_kg_s']:.2g} kg/s, "
+          f"rho_b = {d['bulk_density_kg_m3']:.4g} kg/m^3, window {d['steady_window_s']}, "
+          f"{row['discharged_kg']:.3g} kg of {row['fill_mass_kg']} left, {row['wall_s']:.0f} s, "
+          f"{row['particle_steps']:.3g} particle-steps", flush=True)
+    return row
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--outlets", type=float, nargs="+", default=[0.10, 0.12, 0.14, 0.16])
     p.add_argument("--count", type=int, default=None, help="grains (default: the preset's)")
+    p.add_argument("--silo-diameter", type=float, default=None, help="scene.hopper.diameter_m, m")
+    p.add_argument("--silo-height", type=float, default=None, help="scene.hopper.height_m, m")
+    p.add_argument("--end-time", type=float, default=None, help="run.end_time_s, s")
+    p.add_argument("--jobs", type=int, default=1, help="outlets run at once, one process each")
     p.add_argument("--json", action="store_true")
     args = p.parse_args()
-    rows = []
-    for outlet in args.outlets:
-        body = get_preset("hopper-flat").as_json()
-        body["scene"]["hopper"]["outlet_diameter_m"] = outlet
-        if args.count is not None:
-            body["scene"]["particles"]["count"] = args.count
-        request = SimulationRequest.model_validate(body)
-        t0 = time.perf_counter()
-        with tempfile.TemporaryDirectory() as out:
-            summary = run_request(request, out, write_files=False)
-        d = summary["discharge"]
-        rows.append({"outlet_m": outlet, "mass_flow_kg_s": d["mass_flow_kg_s"], "sigma_kg_s": d["mass_flow_sigma_kg_s"],
-                     "bulk_density_kg_m3": d["bulk_density_kg_m3"], "wall_s": time.perf_counter() - t0,
-                     "particle_steps": summary["cost"]["particle_steps"]})
-        print(f"D = {outlet:.3f} m: W = {d['mass_flow_kg_s']:.4g} +- {d['mass_flow_sigma_kg_s']:.2g} kg/s, "
-              f"rho_b = {d['bulk_density_kg_m3']:.4g} kg/m^3, {rows[-1]['wall_s']:.0f} s", flush=True)
+    with ProcessPoolExecutor(args.jobs) as pool:
+        rows = list(pool.map(partial(one_outlet, args), args.outlets))
     d_grain = 2.0 * get_preset("hopper-flat").scene.particles.psd.radius_m
     rho_b = float(np.mean([r["bulk_density_kg_m3"] for r in rows]))
     fit = fit_beverloo(np.array([r["outlet_m"] for r in rows]), np.array([r["mass_flow_kg_s"] for r in rows]),
