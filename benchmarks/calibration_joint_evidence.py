@@ -28,10 +28,11 @@ again, and an unfinished calibration resumes from its runs.json.
     python benchmarks/calibration_joint_evidence.py table --study seed --out OUT
 
 `--study seed` is the seed's own case instead (the issue's "0.04-0.19 for a true 0.065 with
-30 runs"): one unknown, mu_r (prior [0.005, 0.3], log), one truth, mu_r = 0.065 with the
+30 runs"): one unknown, mu_r (prior [0.02, 0.3], log), one truth, mu_r = 0.065 with the
 seed's mu_s = 0.5; the column is the preset paper-mono-a1.1 (500 spheres of 2 cm, outputs
 `runout`), the heap the preset heap-lift-a1 in a tube of twenty grain radii (R0 = 0.2 m,
-2943 grains: a about 1; a ten-radii heap is under three grains high). Sigmas as above.
+2943 grains: a about 1; a ten-radii heap is under three grains high) on a floor of 1.5 m
+radius. Sigmas as above.
 """
 
 from __future__ import annotations
@@ -94,16 +95,21 @@ def _seed_heap() -> dict:
     from api_schemas import get_preset
 
     body = get_preset("heap-lift-a1").as_json()
-    body["scene"]["cylinder"]["radius_m"] = 0.2
+    body["scene"]["cylinder"].update(radius_m=0.2, floor_radius_m=SEED_FLOOR_M)
     body["scene"]["particles"]["count"] = 2943  # a about 1 at twenty radii (docs/scenes.md, "Against Lube")
     return body
+
+
+#: --study seed: the heap's floor (the default, R0 (1 + 3a) + 10 d = 1.0 m, lost over 5 % of the
+#: grains at mu_r <= 0.02) and mu_r's prior
+SEED_FLOOR_M = 1.5
+SEED_MU_R = {"path": MU_R, "min": 0.02, "max": 0.3, "scale": "log"}
 
 
 #: --study: (column, heap, parameters, fixed truths or None for drawn ones)
 STUDIES = {
     "tiny": lambda: (COLUMN, HEAP, PARAMETERS, None),
-    "seed": lambda: (_seed_column(), _seed_heap(),
-                     [{"path": MU_R, "min": 0.005, "max": 0.3, "scale": "log"}], [{MU_R: 0.065}]),
+    "seed": lambda: (_seed_column(), _seed_heap(), [SEED_MU_R], [{MU_R: 0.065}]),
 }
 
 
