@@ -32,7 +32,8 @@ again, and an unfinished calibration resumes from its runs.json.
 seed's mu_s = 0.5; the column is the preset paper-mono-a1.1 (500 spheres of 2 cm, outputs
 `runout`), the heap the preset heap-lift-a1 in a tube of twenty grain radii (R0 = 0.2 m,
 2943 grains: a about 1; a ten-radii heap is under three grains high) on a floor of 1.5 m
-radius. Sigmas as above.
+radius. Sigmas as above. `--study seed-two`: the same scenes with both unknowns (mu_s's prior
+as above, mu_r's as `seed`) at drawn truths, the issue's evidence on the seed's scenes.
 """
 
 from __future__ import annotations
@@ -110,6 +111,7 @@ SEED_MU_R = {"path": MU_R, "min": 0.02, "max": 0.3, "scale": "log"}
 STUDIES = {
     "tiny": lambda: (COLUMN, HEAP, PARAMETERS, None),
     "seed": lambda: (_seed_column(), _seed_heap(), [SEED_MU_R], [{MU_R: 0.065}]),
+    "seed-two": lambda: (_seed_column(), _seed_heap(), [PARAMETERS[0], SEED_MU_R], None),
 }
 
 
@@ -353,7 +355,8 @@ def main() -> None:
         p.add_argument("--out", type=Path, required=True)
         p.add_argument("--jobs", type=int, default=1)
         p.add_argument("--study", choices=list(STUDIES), default="tiny",
-                       help="tiny: 20 drawn truths on two small scenes; seed: the seed's own case")
+                       help="tiny: 20 drawn truths on two small scenes; seed: the seed's own case (mu_r); "
+                            "seed-two: the seed's scenes, both unknowns, drawn truths")
     args = parser.parse_args()
     use_study(args.study)
     {"run": cmd_run, "table": cmd_table}[args.what](args)
