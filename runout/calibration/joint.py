@@ -25,11 +25,13 @@ stage's posterior, unit cube) is widest.
   surrogate variance over the noise variance at the draws, per CPU-second.
 - **Exploration** (`pick_points`, first): the score above can keep choosing a cheap
   experiment while another one's surrogate is still guessing where the posterior lies (its
-  variance there comparable to its noise), and the posterior then rests on that guess. So
+  variance there well above its noise), and the posterior then rests on that guess. So
   each round first gives one point to every experiment whose surrogate variance, averaged
-  over the draws and its components, exceeds EXPLORE_RATIO of its noise variance
+  over the draws and its components, exceeds EXPLORE_RATIO times its noise variance
   (measurement sigma^2 + seed scatter), at the candidate that most reduces it; the greedy
-  score picks the rest.
+  score picks the rest. It looks only where the posterior is: a surrogate confidently
+  wrong in a corner the posterior has left is not seen (docs/calibration.md, "The misses,
+  with the design's exploration rule").
 - **Sensitivity** (`sensitivity`): sqrt(diag(J_e^T Sigma_e^-1 J_e)) at the estimate: how
   many noise standard deviations the experiment's observables move across a parameter's
   prior range.
