@@ -389,8 +389,12 @@ def near_wall_fraction(position_m: np.ndarray, radius_m: np.ndarray, centre_xz, 
                        *, layers: float = 3.0) -> float:
     """Fraction of grains whose centres lie within `layers` mean diameters of the shell."""
     u, w = _plane(position_m, centre_xz)
-    band = 2.0 * layers * float(np.mean(radius_m))
-    return float(np.mean(np.hypot(u, w) >= drum_radius_m - band))
+    return float(np.mean(_at_shell(np.hypot(u, w), radius_m, drum_radius_m, layers)))
+
+
+def _at_shell(rho: np.ndarray, radius_m: np.ndarray, drum_radius_m: float, diameters: float) -> np.ndarray:
+    """The grains whose centres, rho from the axis, lie within `diameters` mean diameters of the shell."""
+    return rho >= drum_radius_m - 2.0 * diameters * float(np.mean(radius_m))
 
 
 def shell_speed_ratio(position_m: np.ndarray, radius_m: np.ndarray, velocity_m_s: np.ndarray, centre_xz,
@@ -407,11 +411,10 @@ def shell_speed_ratio(position_m: np.ndarray, radius_m: np.ndarray, velocity_m_s
     u, w = _plane(position_m, centre_xz)
     vel = np.asarray(velocity_m_s, dtype=np.float64)
     rho = np.hypot(u, w)
-    band = rho >= drum_radius_m - 2.0 * band_diameters * float(np.mean(radius_m))
+    band = _at_shell(rho, radius_m, drum_radius_m, band_diameters)
     if not band.any() or omega_rad_s == 0.0:
         return math.nan
-    # the shell's velocity at (u, w): omega e_y x (u, 0, w) = (omega w, 0, -omega u); its unit
-    # vector times |omega| rho is that velocity over |omega|
+    # the shell's velocity at (u, w) is omega e_y x (u, 0, w) = omega (w, -u): t rho = sign(omega) (w, -u)
     sign = math.copysign(1.0, omega_rad_s)
     along = vel[band, 0] * sign * w[band] - vel[band, 2] * sign * u[band]  # (v . t) rho
     return float(np.sum(along / rho[band]) / (abs(omega_rad_s) * np.sum(rho[band])))

@@ -173,15 +173,19 @@ def pick_points(stage, seeds: list[int], costs: list[float], n_points: int, runs
     widest = _widest(stage)
     prior = PRIOR_PRECISION * np.eye(stage.d)
     picks = []
-    for e in range(n_exp):  # exploration: a surrogate still guessing where the posterior lies
-        if len(picks) >= n_points or stage.blocks[e].size == 0 or seeds[e] > runs_left \
-                or seeds[e] * costs[e] > cpu_left or surrogate_noise_ratio(setup, e) <= EXPLORE_RATIO:
-            continue
-        k = int(np.argmax(_plain_reduction(setup, e, seeds[e])))
+
+    def take(e: int, k: int) -> None:
+        nonlocal runs_left, cpu_left
         picks.append((e, setup.cand[k].copy()))
         setup.update(e, k, seeds[e])
         runs_left -= seeds[e]
         cpu_left -= seeds[e] * costs[e]
+
+    for e in range(n_exp):  # exploration: a surrogate still guessing where the posterior lies
+        if len(picks) >= n_points or stage.blocks[e].size == 0 or seeds[e] > runs_left \
+                or seeds[e] * costs[e] > cpu_left or surrogate_noise_ratio(setup, e) <= EXPLORE_RATIO:
+            continue
+        take(e, int(np.argmax(_plain_reduction(setup, e, seeds[e]))))
     for _ in range(n_points - len(picks)):
         infos = [setup.info(e) for e in range(n_exp)]
         total = sum(infos) + prior
@@ -212,11 +216,7 @@ def pick_points(stage, seeds: list[int], costs: list[float], n_points: int, runs
             best = fallback
         if best is None:
             break
-        e, k = best
-        picks.append((e, setup.cand[k].copy()))
-        setup.update(e, k, seeds[e])
-        runs_left -= seeds[e]
-        cpu_left -= seeds[e] * costs[e]
+        take(*best)
     return picks
 
 
