@@ -59,6 +59,10 @@ class HeapBlock(ResultModel):
     angle_of_repose_sigma_deg: float | None = Field(description="Its standard error over the sectors, degrees.")
     angle_method: str
     runout_radius_m: float = Field(ge=0.0, description="Radius holding mass_fraction of the mass, m.")
+    edge_radius_m: float | None = Field(None, ge=0.0, description=(
+        "The deposit's edge, m: the outermost reach of the grains linked to the heap's core by gaps under one "
+        "grain diameter; grains that rolled further away do not count. The extent Lube et al. "
+        "2004 measure (engine.observables.heap.edge_radius_m); null in results made before it."))
     final_height_m: float = Field(ge=0.0, description="Top of the highest grain at the end, m.")
     aspect_ratio: float = Field(gt=0.0, description="a = H0 / R0 of the settled column.")
     initial_height_m: float = Field(gt=0.0)

@@ -376,7 +376,8 @@ class SweepKindPoint(ResultModel):
     observables: dict[str, SweepObservable] = Field(description=(
         "Every numeric field of the kind's block (e.g. angle_of_repose_deg, mass_flow_kg_s, "
         "dynamic_angle_deg, torque_n_m), by name; a cylinder_lift's also has normalised_runout, "
-        "(R_inf - R0) / R0 with R_inf its runout_radius_m and R0 the tube's radius."))
+        "(R_inf - R0) / R0 with R_inf its runout_radius_m and R0 the tube's radius, and normalised_edge, "
+        "(R_edge - R0) / R0 with R_edge its edge_radius_m (the deposit's edge, as Lube et al. 2004 measure)."))
     stopped_at_s: float | None = Field(None, ge=0.0, description="When the runs ended, mean over the seeds, s.")
     particles_lost: int = Field(0, ge=0, description="Grains lost over the point's runs, all seeds together.")
     lube_normalised_runout: float | None = Field(
@@ -442,8 +443,9 @@ class SweepResult(ResultModel):
                                  "null otherwise or with fewer than two points.")
     fits: list[SweepFit] = Field(default_factory=list, description="Every fit (one per value of the other "
                                  "parameter in a two-parameter aspect-ratio sweep).")
-    toe_fit: SweepFit | None = Field(None, description="The same law fitted to the toe's normalised run-out "
-                                     "(points' normalised_toe_runout): what the experiments' law compares with.")
+    toe_fit: SweepFit | None = Field(None, description="The same law fitted to the deposit's extent, what the "
+                                     "experiments' law compares with: the channel's toe (points' "
+                                     "normalised_toe_runout), a cylinder_lift's edge (observables.normalised_edge).")
     toe_fits: list[SweepFit] = Field(default_factory=list, description="Every toe fit, as `fits`.")
     reference: str | None = Field(None, description="The experimental law the fit is drawn against "
                                   "(Lube et al. 2005 for the column's channel, Lube et al. 2004 for the lift).")

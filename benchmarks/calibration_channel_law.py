@@ -66,6 +66,16 @@ def predicted(calibration: dict, target: dict, folder: Path, samples: int, jobs:
     return predict_locally(calibration, request, folder, jobs, log=log)
 
 
+def channel_target(aspect_ratio: float) -> dict:
+    """The preset's channel filled to about `aspect_ratio` (the count scaled with H, in a
+    channel 0.9 m high)."""
+    target = get_preset("paper-mono-a1.1").as_json()
+    l0 = target["scene"]["channel"]["reservoir_length_m"]
+    target["scene"]["particles"]["count"] = int(round(aspect_ratio * l0 / H_PER_SPHERE_M))
+    target["scene"]["channel"]["height_m"] = 0.9
+    return target
+
+
 def arguments(description: str, jobs: int) -> argparse.ArgumentParser:
     """The options of a run from this calibration: its folder, runs at a time, its budget
     and the posterior draws of each prediction."""
@@ -85,9 +95,7 @@ def main() -> None:
                "calibration": calibration["parameters"], "confirmation": calibration["confirmation"],
                "cost": calibration["cost"], "targets": {}}
     for name, a in TARGETS.items():
-        target = get_preset("paper-mono-a1.1").as_json()
-        target["scene"]["particles"]["count"] = int(round(a * l0 / H_PER_SPHERE_M))
-        target["scene"]["channel"]["height_m"] = 0.9
+        target = channel_target(a)
         result = predicted(calibration, target, args.out / name, args.samples, args.jobs)
         q = {x["name"]: x for x in result["quantities"]}
         a_got = q["aspect_ratio"]["mean"]

@@ -23,7 +23,9 @@ field of the kind's block (the heap's angle_of_repose_deg, the discharge's mass_
 the drum's dynamic_angle_deg, ...), the first seed's whole block, the particle count and the
 cost (`_kind_point_row`); `headline` names the observable its chart shows (HEADLINES). A
 cylinder-lift aspect-ratio sweep fits (R_inf - R0)/R0 = lambda a^alpha the same way, beside
-Lube et al. (2004)'s axisymmetric law (engine.verification.correlations.lube_runout_ratio).
+Lube et al. (2004)'s axisymmetric law (engine.verification.correlations.lube_runout_ratio),
+and the same law to the heap's edge (`normalised_edge`, in `toe_fit`: the deposit's extent,
+which Lube et al. measure; R_inf at 95 % of the mass falls short of it).
 
 Both are pure (no engine, no files): the service fans the point requests out as child
 jobs and assembles the same sweep.json from their summaries (worker.jobdriver);
@@ -63,11 +65,15 @@ TOE_FIT_MODEL = "(toe - L0)/L0 = lambda a^alpha"
 LUBE_2004 = ("Lube, Huppert, Sparks & Hallworth (2004), J. Fluid Mech. 508, 175, axisymmetric collapses: "
              "(R_inf - R0)/R0 = 1.24 a for a < 1.7, 1.6 a^(1/2) above")
 LIFT_FIT_MODEL = "(R_inf - R0)/R0 = lambda a^alpha"
+#: The same law of a heap's edge (heap.edge_radius_m), the extent Lube et al. 2004 measure.
+EDGE_FIT_MODEL = "(R_edge - R0)/R0 = lambda a^alpha"
 #: The observable a kind's sweep charts (plots/<name>.png); a kind not here charts its block's
 #: first numeric field.
 HEADLINES = {kind: name for kind, name in KIND_HEADLINES.items() if name is not None}
 #: A cylinder lift's derived observable: (R_inf - R0) / R0 of each run.
 NORMALISED_RUNOUT = "normalised_runout"
+#: ... and (R_edge - R0) / R0, its deposit's edge (runs made before the edge have none).
+NORMALISED_EDGE = "normalised_edge"
 # point column -> (spread column, unit, how to read it from one run's result.json)
 OBSERVABLES = {
     "height_m": ("height_seed_spread_m", "m", lambda s: s["column"]["height_m"]),
@@ -208,6 +214,12 @@ def _lift_measured(row: dict) -> tuple[float | None, float | None, float | None]
     return a.get("mean"), y.get("mean"), y.get("seed_spread")
 
 
+def _lift_edge_measured(row: dict) -> tuple[float | None, float | None, float | None]:
+    """(measured a, (R_edge - R0) / R0, its seed spread) of a cylinder lift's point."""
+    a, y = row["observables"].get("aspect_ratio") or {}, row["observables"].get(NORMALISED_EDGE) or {}
+    return a.get("mean"), y.get("mean"), y.get("seed_spread")
+
+
 def _fits(sweep: SweepRequest, rows: list[dict], measured=_column_measured,
           model: str = FIT_MODEL) -> tuple[list[dict], list[str]]:
     """One fit per line of constant other parameter (one line in a 1-D sweep); `measured`
@@ -308,6 +320,9 @@ def _kind_point_row(index: int, values: dict, seeds: list[int], by_seed: dict[in
 
         observables[NORMALISED_RUNOUT] = _observable([
             (b["runout_radius_m"] - b["cylinder_radius_m"]) / b["cylinder_radius_m"] for b in blocks])
+        if all(_is_number(b.get("edge_radius_m")) for b in blocks):
+            observables[NORMALISED_EDGE] = _observable([
+                (b["edge_radius_m"] - b["cylinder_radius_m"]) / b["cylinder_radius_m"] for b in blocks])
         a = observables.get("aspect_ratio", {}).get("mean")
         row["lube_normalised_runout"] = float(lube_runout_ratio(a)) if a is not None and a > 0 else None
     stops = [finite((s.get("numerics") or {}).get("stopped_at_s")) for s in summaries]
@@ -330,12 +345,19 @@ def _assemble_kind(sweep: SweepRequest, grouped: list[dict[int, dict]]) -> dict:
     headline = HEADLINES.get(kind) if HEADLINES.get(kind) in fields else (fields[0] if fields else None)
     fits, fit_warnings = _fits(sweep, rows, _lift_measured, LIFT_FIT_MODEL) if lift else ([], [])
     warnings = (_aspect_warnings(rows, _lift_measured) if lift else []) + fit_warnings
+    edged = lift and any(NORMALISED_EDGE in r["observables"] for r in rows)
+    extent: dict = {}
+    if edged:  # the deposit's extent, as the experiments measure it (a heap's edge; the channel's toe)
+        edge_fits, edge_warnings = _fits(sweep, rows, _lift_edge_measured, EDGE_FIT_MODEL)
+        warnings += [f"edge {w}" for w in edge_warnings if w not in fit_warnings]
+        extent = {"toe_fit": edge_fits[0] if len(edge_fits) == 1 and len(sweep.parameters) == 1 else None,
+                  "toe_fits": edge_fits}
     warnings += [f"point {i}, seed {seed}: {w}" for i, by_seed in enumerate(grouped)
                  for seed, summary in by_seed.items() for w in summary.get("warnings", [])]
     return {"schema_version": 1, "scene_kind": kind, "block": block, "headline": headline,
             "parameters": [{"path": p.path, "values": list(p.values)} for p in sweep.parameters],
             "seeds": seeds, "packing_fraction": sweep.resolved_packing_fraction(), "points": rows,
-            "fit": fits[0] if len(fits) == 1 and len(sweep.parameters) == 1 else None, "fits": fits,
+            "fit": fits[0] if len(fits) == 1 and len(sweep.parameters) == 1 else None, "fits": fits, **extent,
             "reference": LUBE_2004 if sweep.aspect_ratio_swept else None, "plots": [], "warnings": warnings}
 
 

@@ -6,6 +6,8 @@ snapshot (positions in m, radii in m, masses in kg; z up):
 
 - `axisymmetric_profile`: the free surface h(r) in annuli around the axis;
 - `runout_radius_m`: the radius enclosing a mass fraction (95 % by default);
+- `edge_radius_m`: the edge of the deposit, the outermost reach of the grains connected
+  to the heap's core through contacts (the extent Lube et al. 2004 measure);
 - `final_height_m`: the top of the heap;
 - `angle_of_repose`: the flank's slope, fitted in azimuthal sectors, with its scatter;
 - `aspect_ratio`: a = H0 / R0 of the initial column (Lube et al. 2004).
@@ -26,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .runout import mass_quantile
+from .runout import cluster_mask, mass_quantile
 
 
 def _radial(position_m: np.ndarray, centre_xy) -> tuple[np.ndarray, np.ndarray]:
@@ -106,6 +108,32 @@ def runout_radius_m(
     if radius_m is not None:
         r = r + np.asarray(radius_m, dtype=np.float64)
     return mass_quantile(r, mass_kg, fraction)
+
+
+def edge_radius_m(
+    position_m: np.ndarray,
+    radius_m: np.ndarray,
+    centre_xy,
+    contact_tolerance_m: float,
+) -> float:
+    """The deposit's edge: max(r_i + radius_i) over the grains connected through contacts
+    (centre distance <= radius_i + radius_j + `contact_tolerance_m`) to those within one
+    grain radius of the one nearest the axis.
+
+    Why: Lube et al. 2004 (J. Fluid Mech. 508:175) report the deposit's final radius r_inf,
+    its edge, not a mass quantile; single grains that rolled away from the heap lie beyond
+    it, apart from the deposit, and do not move it. A heap's rim is a sparse single layer
+    whose grains need not touch: the cylinder_lift kind takes a tolerance of one diameter
+    (a gap of a grain or more ends the deposit, as at the channel's toe,
+    profiles.deposit_toe_m). For a disc of touching grains of radius R0, the edge is R0.
+    """
+    r, _ = _radial(position_m, centre_xy)
+    rad = np.asarray(radius_m, dtype=np.float64)
+    if r.size == 0:
+        raise ValueError("no particles")
+    seed = r <= r.min() + float(rad.max())
+    reached = cluster_mask(position_m, rad, contact_tolerance_m, seed)
+    return float(np.max((r + rad)[reached]))
 
 
 def final_height_m(

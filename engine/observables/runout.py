@@ -77,14 +77,29 @@ def connected_mask(position_m: np.ndarray, radius_m: np.ndarray, contact_toleran
 
 def _connected_surface(position_m, radius_m, contact_tolerance_m) -> np.ndarray:
     """y + r for the particles of the connected cluster, NaN for the others."""
+    pos = np.ascontiguousarray(position_m, dtype=np.float64)
+    r = np.ascontiguousarray(radius_m, dtype=np.float64)
+    if r.size == 0:
+        raise ValueError("no particles")
+    back = pos[:, 1] - r
+    seed = back <= contact_tolerance_m
+    seed[int(np.argmin(back))] = True
+    return np.where(cluster_mask(pos, r, contact_tolerance_m, seed), pos[:, 1] + r, np.nan)
+
+
+def cluster_mask(position_m: np.ndarray, radius_m: np.ndarray, contact_tolerance_m: float,
+                 seed: np.ndarray) -> np.ndarray:
+    """Boolean mask of the particles connected through contacts (centre distance <= r_i +
+    r_j + `contact_tolerance_m`) to any `seed` particle: the deposit of a scene that seeds it
+    where its deposit is sure to be (the channel's back wall, a heap's axis)."""
     if contact_tolerance_m < 0.0:
         raise ValueError(f"contact_tolerance_m must be >= 0, got {contact_tolerance_m}")
     pos = np.ascontiguousarray(position_m, dtype=np.float64)
     r = np.ascontiguousarray(radius_m, dtype=np.float64)
     if r.size == 0:
         raise ValueError("no particles")
-    reached = _bfs_from_back_wall(pos, r, float(contact_tolerance_m), DENSE_CELLS_PER_PARTICLE)
-    return np.where(reached, pos[:, 1] + r, np.nan)
+    return _bfs_cluster(pos, r, float(contact_tolerance_m), np.ascontiguousarray(seed, dtype=np.bool_),
+                        DENSE_CELLS_PER_PARTICLE)
 
 
 #: Cells a particle up to which the cluster search indexes its cells in a dense table (one
@@ -96,7 +111,9 @@ DENSE_CELLS_PER_PARTICLE = 8
 
 
 @numba.njit(cache=True, nogil=True)  # runs on the observers thread beside the step loop
-def _bfs_from_back_wall(pos, r, tol, dense_cells_per_particle):
+def _bfs_cluster(pos, r, tol, seed, dense_cells_per_particle):
+    """The particles reached from the `seed` ones through contacts (centre distance <=
+    r_i + r_j + tol), breadth first over a cell grid (see connected_front)."""
     n = r.size
     cell = 2.0 * r.max() + tol
     lo = np.empty(3)
@@ -126,12 +143,8 @@ def _bfs_from_back_wall(pos, r, tol, dense_cells_per_particle):
     queue = np.empty(n, dtype=np.int64)
     head = 0
     tail = 0
-    first = 0
     for i in range(n):
-        if pos[i, 1] - r[i] < pos[first, 1] - r[first]:
-            first = i
-    for i in range(n):
-        if i == first or pos[i, 1] - r[i] <= tol:
+        if seed[i]:
             reached[i] = True
             queue[tail] = i
             tail += 1

@@ -26,6 +26,9 @@ from .base import Grains, SceneKind
 
 SEGMENTS = 64
 CENTRE = (0.0, 0.0)
+#: the gap, in largest diameters, that ends the deposit at its edge (the channel toe's: a gap of
+#: a grain ends it; a heap's rim is a sparse single layer that closer contacts would cut short)
+EDGE_GAP_DIAMETERS = 1.0
 
 
 class CylinderLift(SceneKind):
@@ -102,13 +105,15 @@ class CylinderLift(SceneKind):
         d_max = 2.0 * float(sim.rad.max())
         r_centres, h = heap.axisymmetric_profile(pos, rad, CENTRE, d_max)
         keep = np.isfinite(h)
+        edge = heap.edge_radius_m(pos, rad, CENTRE, EDGE_GAP_DIAMETERS * d_max)
         block = {
-            "runout_radius_m": runout, "final_height_m": height, "aspect_ratio": a,
+            "runout_radius_m": runout, "edge_radius_m": edge, "final_height_m": height, "aspect_ratio": a,
             "initial_height_m": fill["height_m"], "cylinder_radius_m": r0,
             "lift_speed_m_s": self.lift_speed_m_s, "mass_fraction": self.mass_fraction,
             "profile": {"r_m": r_centres[keep].tolist(), "h_m": h[keep].tolist(), "bin_width_m": d_max},
             "lube_2004": {"runout_ratio": float(lube_runout_ratio(a)), "final_height_ratio": float(lube_final_height_ratio(a)),
-                          "measured_runout_ratio": (runout - r0) / r0, "measured_final_height_ratio": height / r0,
+                          "measured_runout_ratio": (runout - r0) / r0, "measured_edge_ratio": (edge - r0) / r0,
+                          "measured_final_height_ratio": height / r0,
                           "definition": "(R_inf - R0) / R0 and H_inf / R0 of Lube et al. 2004 (J. Fluid Mech. 508), "
                                         "engine.verification.correlations"},
             "time_s": samples.get("time_s", []), "runout_radius_series_m": samples.get("runout_radius_m", []),

@@ -11,7 +11,8 @@ A bench-test kind's sweep (sweep.json's `scene_kind` set) charts its `headline` 
 (`<headline>.png`: angle_of_repose_deg of a heap, mass_flow_kg_s of a silo, dynamic_angle_deg
 of a drum; runout.sweep.HEADLINES, else the block's first numeric field, else no chart) the
 same way; a cylinder-lift aspect-ratio sweep also gets `normalised_runout.png`:
-(R_inf - R0)/R0 against the measured a = H0 / R0 with the fit and Lube et al. (2004).
+(R_inf - R0)/R0 against the measured a = H0 / R0 with the fit and Lube et al. (2004), and
+the heap's edge (R_edge - R0)/R0 with its own fit, the extent the law measures.
 Built on `matplotlib.figure.Figure` with the Agg canvas, never pyplot (see plots.py).
 """
 
@@ -24,7 +25,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FormatStrFormatter
 
 from api_schemas.sweep import ASPECT_RATIO
-from runout.sweep import NORMALISED_RUNOUT, OBSERVABLES, UNIT_SUFFIXES, lube_2005
+from runout.sweep import NORMALISED_EDGE, NORMALISED_RUNOUT, OBSERVABLES, UNIT_SUFFIXES, lube_2005
 from runout.writers.atomic import atomic_write
 from runout.writers.plots import DPI
 
@@ -132,6 +133,12 @@ def write_normalised_runout_chart(path: Path, result: dict) -> Path:
             y = [p["observables"][NORMALISED_RUNOUT]["mean"] for p in line]
             yerr = [p["observables"][NORMALISED_RUNOUT]["seed_spread"] or 0.0 for p in line]
             x, xerr = _x(line, ASPECT_RATIO)
+            edges = [p for p in line if (p["observables"].get(NORMALISED_EDGE) or {}).get("mean") is not None]
+            if edges:  # the experiments' run-out, the deposit's edge
+                ex, exerr = _x(edges, ASPECT_RATIO)
+                ax.errorbar(ex, [p["observables"][NORMALISED_EDGE]["mean"] for p in edges], xerr=exerr,
+                            yerr=[p["observables"][NORMALISED_EDGE]["seed_spread"] or 0.0 for p in edges],
+                            marker="s", linestyle="none", capsize=3, mfc="none", label=f"edge {label}".strip())
         else:
             y = [p["normalised_runout"] for p in line]
             yerr = [p["normalised_runout_seed_spread"] or 0.0 for p in line]
@@ -147,7 +154,7 @@ def write_normalised_runout_chart(path: Path, result: dict) -> Path:
     for fit in result.get("toe_fits", []):
         at = ", ".join(f"{k} = {v:g}" for k, v in fit["at"].items())
         ax.plot(grid, fit["lambda"] * grid ** fit["alpha"], ":",
-                label=f"toe fit {at}: λ = {fit['lambda']:.3g}, α = {fit['alpha']:.3g}".replace(" :", ":"))
+                label=f"{'edge' if lift else 'toe'} fit {at}: λ = {fit['lambda']:.3g}, α = {fit['alpha']:.3g}".replace(" :", ":"))
     for fit in result["fits"]:
         at = ", ".join(f"{k} = {v:g}" for k, v in fit["at"].items())
         se = ("" if fit["lambda_standard_error"] is None else

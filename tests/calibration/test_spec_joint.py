@@ -114,7 +114,7 @@ def test_every_kind_offers_its_block_by_flat_name():
 
     offered = {kind: kind_observables(SimulationRequest.model_validate(tiny_kind_request(kind)))
                for kind in ("cylinder_lift", "hopper_discharge", "rotating_drum")}
-    assert {"angle_of_repose_deg", "runout_radius_m", "bulk_density_kg_m3"} <= set(offered["cylinder_lift"])
+    assert {"angle_of_repose_deg", "runout_radius_m", "edge_radius_m", "bulk_density_kg_m3"} <= set(offered["cylinder_lift"])
     assert {"mass_flow_kg_s", "time_to_empty_s", "bulk_density_kg_m3"} <= set(offered["hopper_discharge"])
     assert {"dynamic_angle_deg", "torque_n_m"} <= set(offered["rotating_drum"])
     assert "bulk_density_kg_m3" not in offered["rotating_drum"]  # a drum's fill does not measure it

@@ -81,6 +81,11 @@ def test_the_lifted_tube_leaves_a_heap_lower_and_wider_than_the_column(speed):
     heap = out.block
     assert heap["final_height_m"] < heap["initial_height_m"]
     assert heap["runout_radius_m"] > 0.9 * 0.03
+    # the deposit's edge: beyond the tube and the 95 % radius, within the furthest grain's reach
+    reach = float(np.max(np.hypot(out.sim.pos[:, 0], out.sim.pos[:, 1]) + out.sim.rad))
+    assert heap["runout_radius_m"] - float(out.sim.rad.max()) <= heap["edge_radius_m"] <= reach
+    assert heap["edge_radius_m"] > 0.03
+    assert heap["lube_2004"]["measured_edge_ratio"] == pytest.approx((heap["edge_radius_m"] - 0.03) / 0.03)
     assert 0.0 < heap["angle_of_repose_deg"] < 45.0 and heap["angle_of_repose_sigma_deg"] > 0.0
     assert "tube" not in out.sim.mesh.names  # removed at once, or once lifted clear
     assert out.energy_checked is (speed is None)  # a moving wall does work

@@ -34,9 +34,11 @@ from engine.observables.heap import (
     angle_of_repose,
     aspect_ratio,
     axisymmetric_profile,
+    edge_radius_m,
     final_height_m,
     runout_radius_m,
 )
+from engine.observables.runout import cluster_mask
 
 GRAIN_R = 1.0e-3
 CENTRE = (0.4, -0.3)
@@ -118,6 +120,60 @@ def test_runout_radius_weighs_mass_not_count():
     pos = np.array([[1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [3.0, 0.0, 0.0]])
     assert runout_radius_m(pos, np.array([8.0, 1.0, 1.0]), (0.0, 0.0), 0.8) == 1.0
     assert runout_radius_m(pos, np.array([1.0, 1.0, 8.0]), (0.0, 0.0), 0.8) == 3.0
+
+
+def _touching_disc(r0, a):
+    """A hexagonal monolayer of touching grains of radius a whose centres lie within r0 - a of CENTRE."""
+    pts = []
+    n = int(r0 / a) + 2
+    for i in range(-n, n + 1):
+        for j in range(-n, n + 1):
+            x, y = 2 * a * (i + 0.5 * j), 2 * a * j * math.sqrt(3) / 2
+            if math.hypot(x, y) <= r0 - a:
+                pts.append([CENTRE[0] + x, CENTRE[1] + y, a])
+    return np.array(pts)
+
+
+def test_edge_radius_is_the_disc_and_leaves_out_grains_that_rolled_away():
+    a, r0 = 0.005, 0.2
+    disc = _touching_disc(r0, a)
+    reach = float(np.max(np.hypot(disc[:, 0] - CENTRE[0], disc[:, 1] - CENTRE[1]))) + a
+    # single grains and a touching pair that rolled off, three or more diameters clear of the disc
+    strays = np.array([[CENTRE[0] + 0.3, CENTRE[1], a], [CENTRE[0], CENTRE[1] - 0.5, a],
+                       [CENTRE[0] - 0.35, CENTRE[1], a], [CENTRE[0] - 0.35 - 2 * a, CENTRE[1], a]])
+    pos = np.vstack([disc, strays])
+    rad = np.full(len(pos), a)
+    tol = 0.05 * a
+    assert reach == pytest.approx(r0, abs=2 * a)
+    assert edge_radius_m(pos, rad, CENTRE, tol) == pytest.approx(reach, rel=1e-12)
+    assert runout_radius_m(pos, np.ones(len(pos)), CENTRE, 1.0, radius_m=rad) == pytest.approx(0.5 + a)
+    # a chain of touching grains from the rim outwards belongs to the deposit: the edge follows it
+    rim = disc[np.argmax(disc[:, 0])]
+    chain = np.array([[rim[0] + 2 * a * k, rim[1], a] for k in range(1, 6)])
+    pos2 = np.vstack([disc, chain, strays])
+    assert edge_radius_m(pos2, np.full(len(pos2), a), CENTRE, tol) == pytest.approx(
+        math.hypot(chain[-1, 0] - CENTRE[0], chain[-1, 1] - CENTRE[1]) + a, rel=1e-12)
+
+
+def test_cluster_mask_matches_brute_force_connectivity():
+    rng = np.random.default_rng(3)
+    n = 400
+    pos = rng.uniform(0.0, 0.2, (n, 3))
+    rad = rng.uniform(0.004, 0.008, n)
+    tol = 1e-3
+    seed = np.zeros(n, dtype=bool)
+    seed[[0, 17]] = True
+    d = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=2)
+    touch = d <= rad[:, None] + rad[None, :] + tol
+    reached = seed.copy()
+    while True:  # the closure of the seeds under touching, by repeated matrix products
+        grown = reached | touch[reached].any(axis=0)
+        if np.array_equal(grown, reached):
+            break
+        reached = grown
+    got = cluster_mask(pos, rad, tol, seed)
+    assert 0 < got.sum() < n
+    assert np.array_equal(got, reached)
 
 
 def test_final_height_and_aspect_ratio():

@@ -35,7 +35,7 @@ def test_the_plots_import_starts_at_the_first_event_and_events_still_reach_the_c
 
         # told so, it also loads the observables' machine code (before the imports)
         from engine.observables import coarse_grain, profiles, runout
-        kernels = (runout._bfs_from_back_wall, profiles._profile, coarse_grain._deposit)
+        kernels = (runout._bfs_cluster, profiles._profile, coarse_grain._deposit)
         assert [k.signatures for k in kernels] == [[], [], []]
         with_observables = preload_once_stepping(None, True)
         with_observables("event")
@@ -80,7 +80,7 @@ def test_the_kernel_load_leaves_the_observables_to_the_preload_when_told():
         from api_schemas import get_preset
         from engine.observables import coarse_grain, profiles, runout
         from runout.pipeline import _load_kernels
-        kernels = (runout._bfs_from_back_wall, profiles._profile, coarse_grain._deposit)
+        kernels = (runout._bfs_cluster, profiles._profile, coarse_grain._deposit)
         request = get_preset("paper-mono-a1.1")
         _load_kernels(request, observables=False)
         beside = [bool(k.signatures) for k in kernels]

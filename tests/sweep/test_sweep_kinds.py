@@ -17,7 +17,7 @@ import pytest
 from pydantic import ValidationError
 
 from api_schemas.sweep import SweepRequest, SweepResult, count_for_lift_aspect_ratio
-from runout.sweep import HEADLINES, LIFT_FIT_MODEL, LUBE_2004, assemble_sweep, point_requests
+from runout.sweep import EDGE_FIT_MODEL, HEADLINES, LIFT_FIT_MODEL, LUBE_2004, assemble_sweep, point_requests
 from runout.writers.sweep_plot import write_sweep_plots
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "service"))
@@ -83,11 +83,14 @@ def test_a_drums_swept_froude_number_replaces_its_speed():
 # --- the table, from synthetic kind results ---------------------------------------------
 
 
-def heap_result(runout_m: float, a: float, angle: float | None, *, r0: float = 0.03, count: int = 300) -> dict:
-    """The keys of a cylinder_lift result.json a sweep reads (api_schemas.result_kinds)."""
+def heap_result(runout_m: float, a: float, angle: float | None, *, r0: float = 0.03, count: int = 300,
+                edge_m: float | None = None) -> dict:
+    """The keys of a cylinder_lift result.json a sweep reads (api_schemas.result_kinds); a
+    result made before the heap's edge has none (edge_m None)."""
+    edge = {} if edge_m is None else {"edge_radius_m": edge_m}
     return {"scene_kind": "cylinder_lift", "fill": {"particle_count": count},
             "heap": {"angle_of_repose_deg": angle, "angle_of_repose_sigma_deg": 1.0, "angle_method": "sectors",
-                     "runout_radius_m": runout_m, "final_height_m": 0.5 * a * r0, "aspect_ratio": a,
+                     "runout_radius_m": runout_m, **edge, "final_height_m": 0.5 * a * r0, "aspect_ratio": a,
                      "initial_height_m": a * r0, "cylinder_radius_m": r0, "lift_speed_m_s": None,
                      "profile": {"r_m": [0.0], "h_m": [0.01]}, "time_s": [0.0, 0.1]},
             "numerics": {"stopped_at_s": 0.4}, "particles_lost": 1, "drum": None,
@@ -133,6 +136,32 @@ def test_a_lifts_aspect_ratio_sweep_is_fitted_beside_lube():
     assert result["reference"] == LUBE_2004 and result["packing_fraction"] == sweep.resolved_packing_fraction()
     assert [p["particle_count"] for p in result["points"]] == [r.scene.particles.count for _, s, r in
                                                                   point_requests(sweep) if s == 1]
+    assert "toe_fit" not in result and "normalised_edge" not in result["points"][0]["observables"]  # no edges
+
+
+def test_a_lifts_edge_is_fitted_as_the_deposits_extent(tmp_path):
+    """The heap's edge, what Lube et al. 2004 measure, gets its own normalised run-out and fit
+    (toe_fit: the deposit's extent, as the channel's toe) and is drawn beside the 95 % radius."""
+    sweep = kind_sweep("cylinder_lift", [{"path": "aspect_ratio", "values": [0.5, 1.0, 2.0]}], seeds=[1, 2])
+    r0 = 0.03
+    runs = []
+    for i, seed, request in point_requests(sweep):
+        a = sweep.points()[i]["aspect_ratio"]
+        edge = r0 * (1.0 + 1.5 * a**0.6) + (0.0002 if seed == 1 else -0.0002)
+        runs.append((i, seed, heap_result(r0 * (1.0 + 1.1 * a**0.8), a, 30.0, edge_m=edge,
+                                          count=request.scene.particles.count)))
+    result = assemble_sweep(sweep, runs)
+    SweepResult.model_validate(result)
+    edge_fit = result["toe_fit"]
+    assert edge_fit["model"] == EDGE_FIT_MODEL and edge_fit["points"] == 3
+    assert edge_fit["lambda"] == pytest.approx(1.5, rel=1e-3) and edge_fit["alpha"] == pytest.approx(0.6, rel=1e-3)
+    assert result["fit"]["lambda"] == pytest.approx(1.1, rel=1e-3)  # the 95 % radius keeps its own fit
+    point = result["points"][1]
+    assert point["observables"]["normalised_edge"]["mean"] == pytest.approx(1.5)
+    assert point["observables"]["edge_radius_m"]["mean"] == pytest.approx(r0 * 2.5)
+    from runout.writers.sweep_plot import write_normalised_runout_chart
+
+    assert write_normalised_runout_chart(tmp_path / "n.png", result).stat().st_size > 0
 
 
 def test_the_headline_is_charted_and_a_kind_without_one_charts_its_first_number(tmp_path, monkeypatch):
