@@ -18,6 +18,10 @@ engine.verification.correlations.lube_runout_ratio) and predicts the channel:
   law measures), `runout_m` (95 % of the mass) and `toe_m` (the first empty bin).
 
     python benchmarks/calibration_heap_law.py --out OUT [--jobs 1] [--budget 16] [--samples 4]
+    python benchmarks/calibration_heap_law.py --out OUT --check 0.1 0.3 0.6 [--mu-s 1.0]
+
+`--check` runs the heap once (seed 1) at each mu_r given (and `--mu-s`) and prints its block's
+headline observables, the edge's ratio to R0 among them, instead of calibrating.
 
 OUT/calibration (run once, read back after), OUT/<target>/prediction.json, OUT/heap_law.json.
 """
@@ -33,7 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from calibration_channel_law import MU_R, arguments, channel_target, log, predicted  # noqa: E402
-from calibration_published_laws import lift_target  # noqa: E402
+from calibration_published_laws import check, lift_target  # noqa: E402
 
 from api_schemas.calibration import CalibrationRequest  # noqa: E402
 from engine.verification.correlations import lube_runout_ratio  # noqa: E402
@@ -45,6 +49,7 @@ R0_M = 0.2
 #: table: 0.96 at every posterior draw; the confirmation runs report their own)
 A_HEAP = 0.96
 SIGMA_M = 0.01
+MU_S = "scene.contact.tangential.friction"
 PRIOR = {"path": MU_R, "min": 0.02, "max": 0.6, "scale": "log"}
 TARGETS = {"a1.24": 1.244, "a2.4": 2.4, "a3.8": 3.8}
 MEASURES = ("front_m", "runout_m", "toe_m")
@@ -83,7 +88,15 @@ def comparison(result: dict, l0_m: float) -> dict:
 
 
 def main() -> None:
-    args = arguments(__doc__.splitlines()[0], jobs=1).parse_args()
+    parser = arguments(__doc__.splitlines()[0], jobs=1)
+    parser.add_argument("--check", nargs="*", type=float, help="one heap run at each of these mu_r")
+    parser.add_argument("--mu-s", type=float, help="with --check: this mu_s instead of the preset's 0.5")
+    args = parser.parse_args()
+    if args.check:
+        for mu_r in args.check:
+            check(None, {"lift-a1": lift_target(1.0, R0_M)}, args.jobs, mu_r,
+                  {MU_S: args.mu_s} if args.mu_s is not None else None)
+        return
     t0 = time.perf_counter()
     calibration = calibrated(args.out, args.jobs, args.budget)
     summary = {"measured_edge_m": measured_edge_m(), "a_heap": A_HEAP, "prior": PRIOR,

@@ -167,8 +167,10 @@ def laws_plot(path: Path, result: dict, kind: str, references: dict) -> None:
     prediction_plot(path, {**result, "quantities": keep}, references=references)
 
 
-def check(calibration: dict, bodies: dict[str, dict], jobs: int, mu_r: float | None = None) -> None:
-    """One run of each target at the calibrated mu_r (seed 1): does the scene give its observables?"""
+def check(calibration: dict | None, bodies: dict[str, dict], jobs: int, mu_r: float | None = None,
+          values: dict | None = None) -> None:
+    """One run of each target at the calibrated mu_r (seed 1), or at `mu_r` and the other
+    `values` (path -> value) given: does the scene give its observables?"""
     from api_schemas.calibration import PredictionRequest
     from runout.calibration.local import run_requests
     from runout.calibration.prediction import prediction_request
@@ -177,20 +179,21 @@ def check(calibration: dict, bodies: dict[str, dict], jobs: int, mu_r: float | N
     for name, body in bodies.items():
         request = PredictionRequest.model_validate({"scene": body, "posterior_samples": 2, "seeds_per_sample": 1})
         t0 = time.perf_counter()
-        outcome = run_requests([prediction_request(request, {"values": {MU_R: mu_r}, "seed": 1})], jobs)[0]
+        outcome = run_requests([prediction_request(request, {"values": {MU_R: mu_r, **(values or {})}, "seed": 1})],
+                               jobs)[0]
         wall = time.perf_counter() - t0
         if "error" in outcome:
             print(json.dumps({name: {"error": outcome["error"], "wall_s": wall}}))
             continue
         s = outcome["summary"]
         block = s.get("heap") or s.get("discharge") or {}
-        keys = ("runout_radius_m", "final_height_m", "aspect_ratio", "angle_of_repose_deg", "lube_2004",
+        keys = ("runout_radius_m", "edge_radius_m", "final_height_m", "aspect_ratio", "angle_of_repose_deg", "lube_2004",
                 "mass_flow_kg_s", "mass_flow_sigma_kg_s", "bulk_density_kg_m3", "fill_height_m", "fill_mass_kg",
                 "time_to_empty_s", "residual_mass_kg", "flow_pattern", "beverloo", "steady_window_s")
         report = {k: block[k] for k in keys if k in block}
         if "profile" in block and block["profile"]["r_m"]:
             report["profile_edge_m"] = max(block["profile"]["r_m"]) + 0.5 * block["profile"]["bin_width_m"]
-        report.update(count=body["scene"]["particles"]["count"], mu_r=mu_r, wall_s=round(wall, 1),
+        report.update(count=body["scene"]["particles"]["count"], mu_r=mu_r, **(values or {}), wall_s=round(wall, 1),
                       particles_lost=s.get("particles_lost"), simulated_s=(s.get("timing") or {}).get("simulated_s"))
         print(json.dumps({name: report}, default=str), flush=True)
 
