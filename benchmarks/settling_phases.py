@@ -5,6 +5,7 @@ the column's top and the share of the kinetic energy in each quarter of its heig
     python benchmarks/settling_phases.py --packing poured --count 3000
     python benchmarks/settling_phases.py --normal-damping-factor 13       # e 0.92 -> about 0.3 while settling
     python benchmarks/settling_phases.py --stretch 1.0                    # as deposited: no fall
+    python benchmarks/settling_phases.py --redeposit-below 1e-3           # the splash put back by hand
 
 The scene: the seed's spheres and law (paper-mono-a1.1) in a reservoir of `--width-m` x
 `--reservoir-m` (default 0.15 m x 0.3 m, the seed's channel width), filled with `--count`
@@ -15,6 +16,11 @@ chunks: the time, E_kin / (M g d_mean), the top of the highest sphere, the large
 rms speed and the share of sum v^2 held by the spheres in each quarter of the top's height.
 `--normal-damping-factor F` settles under the scene's law with its normal damping times F
 (the walls' too) and releases nothing: what a more dissipative contact changes.
+`--redeposit-below R`: once the kinetic energy of the spheres in contact (with a sphere or
+the floor) is under R M g d_mean, every sphere in flight (no contact) is put back on the
+column geometrically (engine.packing.deposit_onto: dropped at a random place in the
+reservoir and rolled into a pocket of the fixed column, at rest), then the settling goes
+on: what the splash costs.
 """
 
 from __future__ import annotations
@@ -24,6 +30,24 @@ import dataclasses
 import time
 
 import numpy as np
+
+
+#: a sphere within this many radii of another (or of the floor) is not in flight: a sphere
+#: put back lies a gap of 1e-3 r clear of its support until it has settled onto it
+FLIGHT_TOLERANCE = 0.05
+
+
+def in_flight(pos: np.ndarray, rad: np.ndarray) -> np.ndarray:
+    """The spheres near no other sphere and not on the floor (z = 0)."""
+    from scipy.spatial import cKDTree
+
+    tol = FLIGHT_TOLERANCE * float(rad.max())
+    near = np.zeros(len(rad), dtype=bool)
+    pairs = cKDTree(pos).query_pairs(2.0 * float(rad.max()) + tol, output_type="ndarray")
+    d = np.linalg.norm(pos[pairs[:, 0]] - pos[pairs[:, 1]], axis=1)
+    hit = pairs[d < rad[pairs[:, 0]] + rad[pairs[:, 1]] + tol]
+    near[hit[:, 0]] = near[hit[:, 1]] = True
+    return ~near & (pos[:, 2] - rad > tol)
 
 
 def main() -> None:
@@ -39,6 +63,8 @@ def main() -> None:
     ap.add_argument("--stretch", type=float, default=None,
                     help="the deposited heights' stretch (default engine.packing.COLUMN_STRETCH)")
     ap.add_argument("--max-time-s", type=float, default=3.0)
+    ap.add_argument("--redeposit-below", type=float, default=None,
+                    help="put the spheres in flight back once the rest's E_kin / (M g d) is under this")
     args = ap.parse_args()
 
     import engine.column as column
@@ -80,13 +106,32 @@ def main() -> None:
     print(f"N = {sim.pos.shape[0]}, {args.packing} (stretch {args.stretch or 'default'}), dt = {sim.dt_s:.3e} s, normal damping x "
           f"{args.normal_damping_factor:g}")
     t0 = time.perf_counter()
-    chunks, settled = 0, None
+    chunks, settled, redeposited = 0, None, 0
+    rng = np.random.default_rng(args.seed + 1)
+    from engine.packing import deposit_onto
     while sim.time_s < args.max_time_s:
         sim.run(args.chunk)
         chunks += 1
         ratio = sim.kinetic_energy_j() / scale
+        if args.redeposit_below is not None and sim.time_s >= criterion.min_time_s and ratio >= criterion.kinetic_energy_ratio:
+            loose = in_flight(sim.pos, sim.rad)
+            v2 = np.sum(sim.vel ** 2, axis=1)
+            bulk = 0.5 * float(np.sum(sim.mass[~loose] * v2[~loose])) / scale
+            if loose.any() and bulk < args.redeposit_below:
+                idx = np.flatnonzero(loose)
+                new = deposit_onto(sim.pos[~loose], sim.rad[~loose], sim.rad[idx], (0.0, args.width_m),
+                                   (0.0, args.reservoir_m), rng)
+                sim.park(idx, new)
+                sim.unpark(idx, new, np.zeros((idx.size, 3)))
+                redeposited += idx.size
+                print(f"t = {sim.time_s:.3f} s: {idx.size} spheres in flight put back (the rest at "
+                      f"E_kin/(M g d) = {bulk:.2e})", flush=True)
+                ratio = sim.kinetic_energy_j() / scale
         if chunks % args.every == 0:
             z, v2 = sim.pos[:, 2], np.sum(sim.vel ** 2, axis=1)
+            flying = in_flight(sim.pos, sim.rad)
+            print(f"  in flight: {int(flying.sum())} spheres, E_kin/(M g d) of the rest "
+                  f"{0.5 * float(np.sum(sim.mass[~flying] * v2[~flying])) / scale:.2e}")
             top = float(np.max(z + sim.rad))
             edges = top * np.array([0.0, 0.25, 0.5, 0.75, 1.0 + 1e-9])
             share = [float(v2[(z >= a) & (z < b)].sum() / max(v2.sum(), 1e-300)) for a, b in zip(edges, edges[1:])]
@@ -98,7 +143,8 @@ def main() -> None:
             break
     stats = packing_statistics(sim.pos, sim.rad, (0.0, args.width_m), (0.0, args.reservoir_m),
                                normal_stiffness_n_m=getattr(request.scene.contact.normal, "stiffness_n_m", 1.0))
-    print(f"settled at {settled} s after {sim.steps} steps ({time.perf_counter() - t0:.1f} s wall); H = "
+    print(f"settled at {settled} s after {sim.steps} steps ({time.perf_counter() - t0:.1f} s wall), "
+          f"{redeposited} spheres put back; H = "
           f"{column.column_height_m(sim):.4f} m; " + ", ".join(
               f"{k} {v:.4g}" for k, v in stats.as_dict().items() if isinstance(v, float)))
 

@@ -184,7 +184,9 @@ def _roll_direction(normals, k):
 
 
 @njit(cache=True)
-def _deposit(radii, lo, hi, floor, gap, uniforms, disc, nz):
+def _deposit(radii, lo, hi, floor, gap, uniforms, disc, nz, bed):
+    """The first len(bed) spheres are a fixed bed at the places `bed` gives; the others are
+    deposited onto it (and the floor) one at a time."""
     n = radii.shape[0]
     r_max = radii.max() if n else 0.0
     h = 2.0 * r_max + PUSH * gap
@@ -197,7 +199,11 @@ def _deposit(radii, lo, hi, floor, gap, uniforms, disc, nz):
     normals = np.zeros((MAX_CONTACTS, 3))
     u = 0
     n_u = uniforms.shape[0]
-    for i in range(n):
+    n_bed = bed.shape[0]
+    for i in range(n_bed):
+        if not _insert(i, bed[i, 0], bed[i, 1], bed[i, 2], radii[i], pos, head, nxt, top, lo, floor, h, nx, ny, nz):
+            return pos, False
+    for i in range(n_bed, n):
         r = radii[i]
         while True:  # a uniformly random (x, y) in the footprint (and the tube)
             x = lo[0] + r + (hi[0] - lo[0] - 2 * r) * uniforms[u % n_u, 0]
@@ -268,17 +274,25 @@ def _deposit(radii, lo, hi, floor, gap, uniforms, disc, nz):
                 direction = True
             else:
                 step *= 0.5
-        cz = int((z - floor) / h)
-        if cz >= nz:
+        if not _insert(i, x, y, z, r, pos, head, nxt, top, lo, floor, h, nx, ny, nz):
             return pos, False  # the grid is full: the caller retries with a taller one
-        pos[i, 0], pos[i, 1], pos[i, 2] = x, y, z
-        cx = min(nx - 1, max(0, int((x - lo[0]) / h)))
-        cy = min(ny - 1, max(0, int((y - lo[1]) / h)))
-        k = (cx * ny + cy) * nz + cz
-        nxt[i] = head[k]
-        head[k] = i
-        top[cx * ny + cy] = max(top[cx * ny + cy], z + r)
     return pos, True
+
+
+@njit(cache=True, inline="always")
+def _insert(i, x, y, z, r, pos, head, nxt, top, lo, floor, h, nx, ny, nz):
+    """Sphere i at (x, y, z) into the grid and the height map; False if above the grid."""
+    cz = max(0, int((z - floor) / h))
+    if cz >= nz:
+        return False
+    pos[i, 0], pos[i, 1], pos[i, 2] = x, y, z
+    cx = min(nx - 1, max(0, int((x - lo[0]) / h)))
+    cy = min(ny - 1, max(0, int((y - lo[1]) / h)))
+    k = (cx * ny + cy) * nz + cz
+    nxt[i] = head[k]
+    head[k] = i
+    top[cx * ny + cy] = max(top[cx * ny + cy], z + r)
+    return True
 
 
 def deposit_box(
@@ -314,11 +328,47 @@ def deposit_box(
     h = 2.0 * radii.max() + PUSH * gap if n else 1.0
     volume = float(np.sum(4.0 / 3.0 * math.pi * radii**3))
     nz = int(volume / (GRID_SOLID_FRACTION * area) / h) + 4
-    uniforms = rng.random((4 * n + 1024, 2))
-    while True:
-        pos, ok = _deposit(radii, lo, hi, floor_m, gap, uniforms, circle, nz)
-        if ok:
-            break
-        nz = int(1.5 * nz) + 1
+    pos = _deposit_grown(radii, lo, hi, floor_m, gap, rng.random((4 * n + 1024, 2)), circle, nz, np.zeros((0, 3)))
     pos[:, 2] = floor_m + stretch * (pos[:, 2] - floor_m)  # only heights grow: no gap closes
     return in_morton_order(pos, radii, np.array([lo[0], lo[1], floor_m]))
+
+
+def _deposit_grown(radii, lo, hi, floor, gap, uniforms, circle, nz, bed) -> np.ndarray:
+    """_deposit on a grid of nz layers, grown by half until everything fits."""
+    while True:
+        pos, ok = _deposit(radii, lo, hi, floor, gap, uniforms, circle, nz, bed)
+        if ok:
+            return pos
+        nz = int(1.5 * nz) + 1
+
+
+def deposit_onto(
+    bed_position_m: np.ndarray,
+    bed_radius_m: np.ndarray,
+    radius_m: np.ndarray,
+    x_range_m: tuple[float, float],
+    y_range_m: tuple[float, float],
+    rng: np.random.Generator,
+    *,
+    gap_m: float | None = None,
+    floor_m: float = 0.0,
+) -> np.ndarray:
+    """Places for spheres of `radius_m` deposited (drop and roll, as deposit_box) onto a
+    fixed bed of spheres in the box: (len(radius_m), 3), in the given order, each held on
+    the bed, the floor or the walls with a gap of gap_m (default 0.1% of the smallest
+    radius) from everything, the bed included. Why: grains a settling column has thrown
+    into the air can be put back at rest on its surface (benchmarks/settling_phases.py)
+    instead of being stepped through their flight and bounces."""
+    bed = np.ascontiguousarray(bed_position_m, dtype=np.float64).reshape(-1, 3)
+    radii = np.concatenate([np.asarray(bed_radius_m, dtype=np.float64), np.asarray(radius_m, dtype=np.float64)])
+    new = len(radii) - len(bed)
+    gap = 1e-3 * float(np.min(radius_m)) if gap_m is None else gap_m
+    lo = np.array([x_range_m[0], y_range_m[0]])
+    hi = np.array([x_range_m[1], y_range_m[1]])
+    h = 2.0 * radii.max() + PUSH * gap
+    area = (hi[0] - lo[0]) * (hi[1] - lo[1])
+    above = float(bed[:, 2].max() - floor_m) if len(bed) else 0.0
+    volume = float(np.sum(4.0 / 3.0 * math.pi * radii[len(bed):] ** 3))
+    nz = int((above + volume / (GRID_SOLID_FRACTION * area)) / h) + 4
+    pos = _deposit_grown(radii, lo, hi, floor_m, gap, rng.random((4 * new + 1024, 2)), np.zeros(4), nz, bed)
+    return pos[len(bed):].copy()

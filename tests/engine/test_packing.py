@@ -11,7 +11,7 @@ from engine.column import Channel, ColumnScene, SettlingCriterion, build_column,
 from engine.contact_law import seed_table1_law
 from engine.fill import fill_box
 from engine.observables.packing import packing_statistics
-from engine.packing import ACTIVE, deposit_box
+from engine.packing import ACTIVE, deposit_box, deposit_onto
 from engine.timestep import contact_timing
 
 BOX = ((0.0, 0.1), (0.0, 0.08))
@@ -43,30 +43,54 @@ def test_the_same_seed_deposits_the_same_packing():
     assert not np.array_equal(deposit_box(rad, *BOX, rng)[0], runs[0][0])
 
 
-def test_every_deposited_sphere_is_held_by_its_contacts():
-    """Stable under gravity without friction: the upward vertical is a non-negative sum of the
-    normals of its contacts (spheres within the kernel's reach of ACTIVE gaps, walls, floor),
-    the condition the roll stops on. A loose fill (engine.fill) fails it for most spheres."""
-    def unheld(pos, r):
-        gap = 1e-3 * r.min()
-        reach = (ACTIVE + 0.5) * gap
-        d = np.linalg.norm(pos[:, None] - pos[None], axis=-1) - (r[:, None] + r[None])
-        np.fill_diagonal(d, 1.0)
-        count = 0
-        for i in range(len(r)):
-            normals = [(pos[i] - pos[j]) / np.linalg.norm(pos[i] - pos[j]) for j in np.nonzero(d[i] < reach)[0]]
-            x, y, z = pos[i]
-            walls = ((x - r[i], (1, 0, 0)), (0.1 - x - r[i], (-1, 0, 0)), (y - r[i], (0, 1, 0)),
-                     (0.08 - y - r[i], (0, -1, 0)), (z - r[i], (0, 0, 1)))
-            normals += [np.array(n, float) for side, n in walls if side < reach]
-            residual = nnls(np.array(normals).T, np.array([0.0, 0.0, 1.0]))[1] if normals else 1.0
-            count += residual > 1e-6
-        return count
+def unheld(pos, r, of=None):
+    """How many spheres (of the indices `of`; all by default) are not held in BOX: the upward
+    vertical not a non-negative sum of the normals of their contacts (spheres within the
+    kernel's reach of ACTIVE gaps, walls, floor), the condition the roll stops on."""
+    gap = 1e-3 * r.min()
+    reach = (ACTIVE + 0.5) * gap
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1) - (r[:, None] + r[None])
+    np.fill_diagonal(d, 1.0)
+    count = 0
+    for i in range(len(r)) if of is None else of:
+        normals = [(pos[i] - pos[j]) / np.linalg.norm(pos[i] - pos[j]) for j in np.nonzero(d[i] < reach)[0]]
+        x, y, z = pos[i]
+        walls = ((x - r[i], (1, 0, 0)), (0.1 - x - r[i], (-1, 0, 0)), (y - r[i], (0, 1, 0)),
+                 (0.08 - y - r[i], (0, -1, 0)), (z - r[i], (0, 0, 1)))
+        normals += [np.array(n, float) for side, n in walls if side < reach]
+        residual = nnls(np.array(normals).T, np.array([0.0, 0.0, 1.0]))[1] if normals else 1.0
+        count += residual > 1e-6
+    return count
 
+
+def test_every_deposited_sphere_is_held_by_its_contacts():
+    """Stable under gravity without friction (unheld). A loose fill (engine.fill) fails it for
+    most spheres."""
     rng, rad = polydisperse(n=800)
     assert unheld(*deposit_box(rad, *BOX, rng)) <= 2  # 0 here; 0-3 of 800 over seeds 3-5 (a roll out of steps)
     rng, rad = polydisperse(n=800)
     assert unheld(*fill_box(rad, *BOX, rng)) > 400
+
+
+def test_spheres_deposited_onto_a_fixed_bed_rest_on_it_clear_of_everything():
+    """deposit_onto: the bed stays where it is; every new sphere lies in the box, a gap clear of
+    the bed and of the other new ones (brute force over all pairs), held, on top of the bed."""
+    rng, rad = polydisperse(n=500)
+    bed, bed_r = deposit_box(rad[:400], *BOX, rng)
+    new = deposit_onto(bed, bed_r, rad[400:], *BOX, rng)
+    assert new.shape == (100, 3)
+    pos, r = np.vstack([bed, new]), np.concatenate([bed_r, rad[400:]])
+    gap = np.linalg.norm(new[:, None] - pos[None], axis=-1) - (rad[400:, None] + r[None])
+    gap[np.arange(100), 400 + np.arange(100)] = 1.0
+    assert gap.min() >= 1e-3 * rad[400:].min() * (1 - 1e-9)
+    eps = 1e-12
+    assert (new[:, 0] - rad[400:]).min() >= -eps and (new[:, 0] + rad[400:]).max() <= 0.1 + eps
+    assert (new[:, 1] - rad[400:]).min() >= -eps and (new[:, 1] + rad[400:]).max() <= 0.08 + eps
+    assert unheld(pos, r, of=range(400, 500)) <= 1
+    assert np.median(new[:, 2]) > np.median(bed[:, 2])  # they landed on the bed, not in it
+    rng2, _ = polydisperse(n=500)
+    deposit_box(rad[:400], *BOX, rng2)
+    np.testing.assert_array_equal(deposit_onto(bed, bed_r, rad[400:], *BOX, rng2), new)  # seeded
 
 
 def test_a_deposited_monodisperse_box_has_the_random_deposition_solid_fraction():
