@@ -354,7 +354,8 @@ function errorNotes(estimates, key, unit) {
 // a scene kind's figures (issue 27): [block field, label, unit, its own standard error's field]
 const KIND_FIGURES = {
   cylinder_lift: ["heap", [["angle_of_repose_deg", "angle of repose", "°", "angle_of_repose_sigma_deg"],
-    ["runout_radius_m", "run-out radius", "m"], ["final_height_m", "final height", "m"]]],
+    ["runout_radius_m", "run-out radius (95 % of the mass)", "m"], ["edge_radius_m", "deposit's edge", "m"],
+    ["final_height_m", "final height", "m"]]],
   hopper_discharge: ["discharge", [["mass_flow_kg_s", "mass flow", "kg/s", "mass_flow_sigma_kg_s"],
     ["bulk_density_kg_m3", "bulk density", "kg/m³"], ["time_to_empty_s", "time to empty", "s"]]],
   rotating_drum: ["drum", [["dynamic_angle_deg", "dynamic angle of repose", "°", "dynamic_angle_sigma_deg"],
@@ -2037,7 +2038,7 @@ let experimentUid = 0;
 // the observables a kind offers (kind_observables in api_schemas/calibration.py; the API lists them on a refusal)
 const KIND_OBSERVABLES = {
   column_collapse: ["runout_m", "front_m", "toe_m", "deposit_height_at_back_wall_m", "collapse_time_s"],
-  cylinder_lift: ["angle_of_repose_deg", "runout_radius_m", "final_height_m", "bulk_density_kg_m3"],
+  cylinder_lift: ["angle_of_repose_deg", "runout_radius_m", "edge_radius_m", "final_height_m", "bulk_density_kg_m3"],
   hopper_discharge: ["mass_flow_kg_s", "time_to_empty_s", "bulk_density_kg_m3"],
   rotating_drum: ["dynamic_angle_deg", "torque_n_m"],
 };
