@@ -58,7 +58,7 @@ SILO_OUTLETS = 2.5  # D_s / D
 FILL_SILOS = 0.55  # the fill's height over D_s
 BEVERLOO_C, BEVERLOO_K = 0.58, 1.5
 #: What each target's laws.png shows (the quantities the comparison reads).
-COMPARED = {"lift": ("runout_radius_m", "final_height_m", "angle_of_repose_deg", "aspect_ratio"),
+COMPARED = {"lift": ("runout_radius_m", "edge_radius_m", "final_height_m", "angle_of_repose_deg", "aspect_ratio"),
             "hopper": ("mass_flow_kg_s", "bulk_density_kg_m3")}
 
 
@@ -121,10 +121,21 @@ def lift_comparison(result: dict, body: dict) -> dict:
             "runout_ratio": ratio(runout["mean"]), "runout_ratio_95": [ratio(v) for v in runout["interval_95"]],
             "runout_ratio_95_parameters": [ratio(v) for v in runout["interval_95_mean"]],
             "parameter_share": runout["parameter_share"], "law_runout_ratio": float(lube_runout_ratio(a)),
+            **_edge_ratio(q, ratio),
             "final_height_ratio": q["final_height_m"]["mean"] / r0,
             "final_height_ratio_95": [v / r0 for v in q["final_height_m"]["interval_95"]],
             "law_final_height_ratio_unconfirmed": float(lube_final_height_ratio(a)),
             "angle_of_repose_deg": q.get("angle_of_repose_deg"), "quantities": q}
+
+
+def _edge_ratio(q: dict, ratio) -> dict:
+    """(R_edge - R0)/R0 of the deposit's edge, what Lube et al. 2004 measure, and its 95 %
+    interval (none from runs made before the kind reported the edge)."""
+    edge = q.get("edge_radius_m")
+    if edge is None:
+        return {}
+    return {"edge_ratio": ratio(edge["mean"]), "edge_ratio_95": [ratio(v) for v in edge["interval_95"]],
+            "edge_parameter_share": edge["parameter_share"]}
 
 
 def hopper_comparison(result: dict, body: dict) -> dict:
@@ -219,7 +230,9 @@ def main() -> None:
         if name.startswith("lift"):
             row = lift_comparison(result, body)
             r0 = row["cylinder_radius_m"]
-            refs = {"runout_radius_m": (r0 * (1.0 + row["law_runout_ratio"]), None, "Lube 2004 at the mean a")}
+            law_r = r0 * (1.0 + row["law_runout_ratio"])
+            refs = {"runout_radius_m": (law_r, None, "Lube 2004 at the mean a"),
+                    "edge_radius_m": (law_r, None, "Lube 2004 at the mean a (the deposit's edge)")}
             laws_plot(args.out / name / "laws.png", result, "lift", refs)
         else:
             row = hopper_comparison(result, body)
