@@ -342,17 +342,9 @@ def _deposit_grown(radii, lo, hi, floor, gap, uniforms, circle, nz, bed) -> np.n
         nz = int(1.5 * nz) + 1
 
 
-def deposit_onto(
-    bed_position_m: np.ndarray,
-    bed_radius_m: np.ndarray,
-    radius_m: np.ndarray,
-    x_range_m: tuple[float, float],
-    y_range_m: tuple[float, float],
-    rng: np.random.Generator,
-    *,
-    gap_m: float | None = None,
-    floor_m: float = 0.0,
-) -> np.ndarray:
+def deposit_onto(bed_position_m: np.ndarray, bed_radius_m: np.ndarray, radius_m: np.ndarray,
+                 x_range_m: tuple[float, float], y_range_m: tuple[float, float], rng: np.random.Generator,
+                 *, gap_m: float | None = None, floor_m: float = 0.0) -> np.ndarray:
     """Places for spheres of `radius_m` deposited (drop and roll, as deposit_box) onto a
     fixed bed of spheres in the box: (len(radius_m), 3), in the given order, each held on
     the bed, the floor or the walls with a gap of gap_m (default 0.1% of the smallest
