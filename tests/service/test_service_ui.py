@@ -403,6 +403,25 @@ def test_a_cross_checks_second_opinion_is_shown_with_the_codes_share_and_the_pro
 
 
 @pytest.mark.slow
+def test_a_heaps_figures_show_its_edge_and_a_result_from_before_the_edge_shows_none(live, browser):
+    """A cylinder_lift's figures: the 95 % radius and the deposit's edge (what Lube et al. 2004
+    measure) side by side; a result made before the edge existed shows a dash there."""
+    heap = {"angle_of_repose_deg": 21.0, "angle_of_repose_sigma_deg": 0.8, "runout_radius_m": 0.5184,
+            "edge_radius_m": 0.5571, "final_height_m": 0.128}
+    driver = browser
+    driver.get(f"{live.url}/ui")
+    render = "renderFigures(arguments[0])"
+    driver.execute_script(render, {"scene_kind": "cylinder_lift", "heap": heap, "cost": {}, "warnings": []})
+    assert text_of(driver, "[data-figure=edge_radius_m]").startswith("0.557 m"), text_of(driver, "#job-figures")
+    assert "deposit's edge" in text_of(driver, "#job-figures")
+    assert text_of(driver, "[data-figure=runout_radius_m]").startswith("0.518 m")
+    before = {k: v for k, v in heap.items() if k != "edge_radius_m"}
+    driver.execute_script(render, {"scene_kind": "cylinder_lift", "heap": before, "cost": {}, "warnings": []})
+    assert text_of(driver, "[data-figure=edge_radius_m]").startswith("–")
+    assert not severe_console_errors(driver)
+
+
+@pytest.mark.slow
 def test_a_person_cancels_a_running_job_and_a_sweep_from_the_page(service, browser):
     """The opened job's "Cancel this job" and a parent row's "cancel": the run ends
     cancelled (never removed: the page reads the resource again before its DELETE), and the
