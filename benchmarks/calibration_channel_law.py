@@ -41,14 +41,18 @@ def calibrated(out: Path, jobs: int, budget: int = 16) -> dict:
     run once and read back after)."""
     scene = get_preset("paper-mono-a1.1").as_json()
     scene["outputs"] = ["runout"]
-    spec = CalibrationRequest.model_validate({
+    return calibrated_once({
         "scene": scene, "parameters": [{"path": MU_R, "min": 0.005, "max": 0.3, "scale": "log"}],
         "measurements": [{"observable": "runout_m", "value": measured_runout_m(), "sigma": 0.01}],
-        "budget": {"max_runs": budget}})
-    cal_dir = out / "calibration"
-    if (cal_dir / "calibration.json").exists():
-        return json.loads((cal_dir / "calibration.json").read_text())
-    return calibrate_locally(spec, cal_dir, jobs, log=log)
+        "budget": {"max_runs": budget}}, out / "calibration", jobs)
+
+
+def calibrated_once(spec: dict, folder: Path, jobs: int) -> dict:
+    """The calibration of `spec` (a CalibrationRequest body) into folder, run once:
+    folder/calibration.json read back after."""
+    if (folder / "calibration.json").exists():
+        return json.loads((folder / "calibration.json").read_text())
+    return calibrate_locally(CalibrationRequest.model_validate(spec), folder, jobs, log=log)
 
 
 def measured_runout_m() -> float:

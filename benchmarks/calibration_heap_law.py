@@ -36,12 +36,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from calibration_channel_law import MU_R, arguments, channel_target, log, predicted  # noqa: E402
+from calibration_channel_law import MU_R, arguments, calibrated_once, channel_target, predicted  # noqa: E402
 from calibration_published_laws import check, lift_target  # noqa: E402
 
-from api_schemas.calibration import CalibrationRequest  # noqa: E402
 from engine.verification.correlations import lube_runout_ratio  # noqa: E402
-from runout.calibration.local import calibrate_locally  # noqa: E402
 from runout.sweep import lube_2005  # noqa: E402
 
 R0_M = 0.2
@@ -61,15 +59,10 @@ def measured_edge_m() -> float:
 
 def calibrated(out: Path, jobs: int, budget: int) -> dict:
     """mu_r so that the heap's edge meets Lube 2004 at a = A_HEAP (OUT/calibration/calibration.json)."""
-    path = out / "calibration" / "calibration.json"
-    if path.exists():
-        return json.loads(path.read_text())
-    heap = lift_target(1.0, R0_M)
-    spec = CalibrationRequest.model_validate({
-        "scene": heap, "parameters": [PRIOR],
+    return calibrated_once({
+        "scene": lift_target(1.0, R0_M), "parameters": [PRIOR],
         "measurements": [{"observable": "edge_radius_m", "value": measured_edge_m(), "sigma": SIGMA_M}],
-        "budget": {"max_runs": budget}})
-    return calibrate_locally(spec, out / "calibration", jobs, log=log)
+        "budget": {"max_runs": budget}}, out / "calibration", jobs)
 
 
 def comparison(result: dict, l0_m: float) -> dict:

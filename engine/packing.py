@@ -326,11 +326,17 @@ def deposit_box(
     circle = np.array([float(disc[0]), disc[1], disc[2], disc[3]] if disc is not None else [0.0, 0.0, 0.0, 0.0])
     area = math.pi * disc[3] ** 2 if disc is not None else (hi[0] - lo[0]) * (hi[1] - lo[1])
     h = 2.0 * radii.max() + PUSH * gap if n else 1.0
-    volume = float(np.sum(4.0 / 3.0 * math.pi * radii**3))
-    nz = int(volume / (GRID_SOLID_FRACTION * area) / h) + 4
+    nz = _grid_layers(radii, area, h)
     pos = _deposit_grown(radii, lo, hi, floor_m, gap, rng.random((4 * n + 1024, 2)), circle, nz, np.zeros((0, 3)))
     pos[:, 2] = floor_m + stretch * (pos[:, 2] - floor_m)  # only heights grow: no gap closes
     return in_morton_order(pos, radii, np.array([lo[0], lo[1], floor_m]))
+
+
+def _grid_layers(radii: np.ndarray, area_m2: float, h: float, above_m: float = 0.0) -> int:
+    """Layers of the deposition grid (cells h high): the spheres' volume at GRID_SOLID_FRACTION
+    over the footprint, on top of a bed reaching above_m, and four spare."""
+    volume = float(np.sum(4.0 / 3.0 * math.pi * radii**3))
+    return int((above_m + volume / (GRID_SOLID_FRACTION * area_m2)) / h) + 4
 
 
 def _deposit_grown(radii, lo, hi, floor, gap, uniforms, circle, nz, bed) -> np.ndarray:
@@ -359,8 +365,6 @@ def deposit_onto(bed_position_m: np.ndarray, bed_radius_m: np.ndarray, radius_m:
     hi = np.array([x_range_m[1], y_range_m[1]])
     h = 2.0 * radii.max() + PUSH * gap
     area = (hi[0] - lo[0]) * (hi[1] - lo[1])
-    above = float(bed[:, 2].max() - floor_m) if len(bed) else 0.0
-    volume = float(np.sum(4.0 / 3.0 * math.pi * radii[len(bed):] ** 3))
-    nz = int((above + volume / (GRID_SOLID_FRACTION * area)) / h) + 4
+    nz = _grid_layers(radii[len(bed):], area, h, float(bed[:, 2].max() - floor_m) if len(bed) else 0.0)
     pos = _deposit_grown(radii, lo, hi, floor_m, gap, rng.random((4 * new + 1024, 2)), np.zeros(4), nz, bed)
     return pos[len(bed):].copy()

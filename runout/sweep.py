@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Sequence
+from functools import partial
 
 import numpy as np
 
@@ -208,15 +209,10 @@ def _column_toe_measured(row: dict) -> tuple[float | None, float | None, float |
     return row["aspect_ratio"], row["normalised_toe_runout"], row["normalised_toe_runout_seed_spread"]
 
 
-def _lift_measured(row: dict) -> tuple[float | None, float | None, float | None]:
-    """(measured a = H0 / R0, (R_inf - R0) / R0, its seed spread) of a cylinder lift's point."""
-    a, y = row["observables"].get("aspect_ratio") or {}, row["observables"].get(NORMALISED_RUNOUT) or {}
-    return a.get("mean"), y.get("mean"), y.get("seed_spread")
-
-
-def _lift_edge_measured(row: dict) -> tuple[float | None, float | None, float | None]:
-    """(measured a, (R_edge - R0) / R0, its seed spread) of a cylinder lift's point."""
-    a, y = row["observables"].get("aspect_ratio") or {}, row["observables"].get(NORMALISED_EDGE) or {}
+def _lift_measured(row: dict, name: str = NORMALISED_RUNOUT) -> tuple[float | None, float | None, float | None]:
+    """(measured a = H0 / R0, the observable `name` ((R_inf - R0) / R0 by default), its seed
+    spread) of a cylinder lift's point."""
+    a, y = row["observables"].get("aspect_ratio") or {}, row["observables"].get(name) or {}
     return a.get("mean"), y.get("mean"), y.get("seed_spread")
 
 
@@ -318,11 +314,10 @@ def _kind_point_row(index: int, values: dict, seeds: list[int], by_seed: dict[in
     if lift:  # (R_inf - R0) / R0 of each run, and Lube et al. (2004) at the measured a
         from engine.verification.correlations import lube_runout_ratio
 
-        observables[NORMALISED_RUNOUT] = _observable([
-            (b["runout_radius_m"] - b["cylinder_radius_m"]) / b["cylinder_radius_m"] for b in blocks])
-        if all(_is_number(b.get("edge_radius_m")) for b in blocks):
-            observables[NORMALISED_EDGE] = _observable([
-                (b["edge_radius_m"] - b["cylinder_radius_m"]) / b["cylinder_radius_m"] for b in blocks])
+        for name, radius in ((NORMALISED_RUNOUT, "runout_radius_m"), (NORMALISED_EDGE, "edge_radius_m")):
+            if all(_is_number(b.get(radius)) for b in blocks):  # runs from before the edge have none
+                observables[name] = _observable([
+                    (b[radius] - b["cylinder_radius_m"]) / b["cylinder_radius_m"] for b in blocks])
         a = observables.get("aspect_ratio", {}).get("mean")
         row["lube_normalised_runout"] = float(lube_runout_ratio(a)) if a is not None and a > 0 else None
     stops = [finite((s.get("numerics") or {}).get("stopped_at_s")) for s in summaries]
@@ -348,7 +343,7 @@ def _assemble_kind(sweep: SweepRequest, grouped: list[dict[int, dict]]) -> dict:
     edged = lift and any(NORMALISED_EDGE in r["observables"] for r in rows)
     extent: dict = {}
     if edged:  # the deposit's extent, as the experiments measure it (a heap's edge; the channel's toe)
-        edge_fits, edge_warnings = _fits(sweep, rows, _lift_edge_measured, EDGE_FIT_MODEL)
+        edge_fits, edge_warnings = _fits(sweep, rows, partial(_lift_measured, name=NORMALISED_EDGE), EDGE_FIT_MODEL)
         warnings += [f"edge {w}" for w in edge_warnings if w not in fit_warnings]
         extent = {"toe_fit": edge_fits[0] if len(edge_fits) == 1 and len(sweep.parameters) == 1 else None,
                   "toe_fits": edge_fits}

@@ -116,6 +116,17 @@ def write_kind_chart(path: Path, result: dict, key: str) -> Path | None:
     return _save(fig, path)
 
 
+def _extent_points(ax, line: list[dict], read, label: str) -> None:
+    """The deposit's extent as the experiments measure it (the channel's toe, a heap's edge):
+    `read(point)` gives its {"mean", "seed_spread"}; points without it are left out."""
+    points = [p for p in line if read(p).get("mean") is not None]
+    if points:
+        x, xerr = _x(points, ASPECT_RATIO)
+        ax.errorbar(x, [read(p)["mean"] for p in points], xerr=xerr,
+                    yerr=[read(p)["seed_spread"] or 0.0 for p in points], marker="s", linestyle="none",
+                    capsize=3, mfc="none", label=label.strip())
+
+
 def write_normalised_runout_chart(path: Path, result: dict) -> Path:
     """(L - L0)/L0 against the measured a, the fit(s) and Lube et al. (2005), log-log;
     a cylinder lift's (R_inf - R0)/R0 with Lube et al. (2004)."""
@@ -133,22 +144,14 @@ def write_normalised_runout_chart(path: Path, result: dict) -> Path:
             y = [p["observables"][NORMALISED_RUNOUT]["mean"] for p in line]
             yerr = [p["observables"][NORMALISED_RUNOUT]["seed_spread"] or 0.0 for p in line]
             x, xerr = _x(line, ASPECT_RATIO)
-            edges = [p for p in line if (p["observables"].get(NORMALISED_EDGE) or {}).get("mean") is not None]
-            if edges:  # the experiments' run-out, the deposit's edge
-                ex, exerr = _x(edges, ASPECT_RATIO)
-                ax.errorbar(ex, [p["observables"][NORMALISED_EDGE]["mean"] for p in edges], xerr=exerr,
-                            yerr=[p["observables"][NORMALISED_EDGE]["seed_spread"] or 0.0 for p in edges],
-                            marker="s", linestyle="none", capsize=3, mfc="none", label=f"edge {label}".strip())
+            _extent_points(ax, line, lambda p: p["observables"].get(NORMALISED_EDGE) or {}, f"edge {label}")
         else:
             y = [p["normalised_runout"] for p in line]
             yerr = [p["normalised_runout_seed_spread"] or 0.0 for p in line]
             x, xerr = _x(line, ASPECT_RATIO)
-            toes = [p for p in line if p.get("normalised_toe_runout") is not None]
-            if toes:  # the experiments' run-out, the deposit's extent
-                tx, txerr = _x(toes, ASPECT_RATIO)
-                ax.errorbar(tx, [p["normalised_toe_runout"] for p in toes], xerr=txerr,
-                            yerr=[p["normalised_toe_runout_seed_spread"] or 0.0 for p in toes], marker="s",
-                            linestyle="none", capsize=3, mfc="none", label=f"toe {label}".strip())
+            _extent_points(ax, line, lambda p: {"mean": p.get("normalised_toe_runout"),
+                                                "seed_spread": p.get("normalised_toe_runout_seed_spread")},
+                           f"toe {label}")
         ax.errorbar(x, y, xerr=xerr, yerr=yerr, marker="o", linestyle="none", capsize=3,
                     label=(f"runout {label}" if lift else f"L at 95 % of the mass {label}").strip())
     for fit in result.get("toe_fits", []):
