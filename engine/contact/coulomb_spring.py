@@ -24,9 +24,17 @@ def capped_spring(xx, xy, xz, vx, vy, vz, k, g, mu, inv_k, fn_abs):
     fx *= scale
     fy *= scale
     fz *= scale
-    xx = -(fx + g * vx) * inv_k if slip else xx
-    xy = -(fy + g * vy) * inv_k if slip else xy
-    xz = -(fz + g * vz) * inv_k if slip else xz
+    # the reset spring formed whether or not the contact slips, and then selected: formed
+    # inside the select, its load of inv_k (a law's constant) sank into a branch, and under
+    # Haswell's cost model LLVM no longer vectorised the pair loop (Zen 3: pair_forces 27 ->
+    # 50 us a step; docs/benchmarks.md, "Why the kernel is as it is: the reset spring
+    # formed unconditionally")
+    rx = -(fx + g * vx) * inv_k
+    ry = -(fy + g * vy) * inv_k
+    rz = -(fz + g * vz) * inv_k
+    xx = rx if slip else xx
+    xy = ry if slip else xy
+    xz = rz if slip else xz
     return xx, xy, xz, fx, fy, fz
 
 

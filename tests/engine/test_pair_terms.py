@@ -167,42 +167,75 @@ def test_frictionless_law_matches_the_per_pair_loop_with_no_torque():
     assert np.all(sim.trq == 0.0)
 
 
-# LLVM vectorises pair_terms with gathers only where its cost model takes gathers to be
-# fast (Intel since Skylake); for AMD Zen 3 (and Haswell) it keeps the loop scalar.
-# So the check compiles it for Skylake's model (AVX2, so it runs on any AVX2 host), in a
+# LLVM vectorises pair_terms with gathers where its cost model takes gathers to be fast
+# (Intel since Skylake); under Haswell's model (the one the engine compiles for on AMD Zen 3,
+# engine/numba_target.py) the vector body loads the particles lane by lane and inserts them
+# (no vgather), so there the sign is packed arithmetic on 256-bit registers (vsqrtpd on ymm).
+# Each check compiles pair_terms for that model (AVX2, so it runs on any AVX2 host) in a
 # process of its own: numba's target CPU is fixed per process.
-VECTORISING_CPU = "skylake"
 VECTORISE_CHECK = """
-import json
+import json, sys
 import numpy as np
 from numba import njit
 from engine.contact_law import seed_table1_law
+from engine.contact.hertz_mindlin import HertzMindlinLaw
 from engine.kernels import Features, load_variant
-k = load_variant(Features(True, True, True))
+table1 = seed_table1_law()
+hertz = dict(restitution=0.5, sliding_friction=0.5, torsion=table1.torsion)
+laws = {
+    "linear": (Features(True, True, True), table1),
+    "linear_sliding": (Features(True, False, False), table1),
+    "hertz_mindlin": (Features(True, True, True, law="hertz_mindlin"),
+                      HertzMindlinLaw.of_materials(1e7, 0.3, 1e7, 0.3, rolling=table1.rolling, **hertz)),
+    "hertz_mindlin_type_a": (Features(True, False, True, law="hertz_mindlin", rolling_torque=True),
+                             HertzMindlinLaw.of_materials(1e7, 0.3, 1e7, 0.3, rolling_torque_friction=0.05, **hertz)),
+}
+features, law = laws[sys.argv[1]]
+k = load_variant(features)
 kernel = k.pair_terms
 options = {o: v for o, v in kernel.targetoptions.items() if o in ("fastmath", "error_model")}
 fresh = njit(pipeline_class=k.NoAliasCompiler, **options)(kernel.py_func)  # compiled here, not cached
 pos = np.array([[0.0, 0.0, 0.0], [0.019, 0.0, 0.0]])
 terms = np.zeros((k.OUT_ROWS, 1))
+width = k.HISTORY_WIDTH
 fresh(np.uint64(1), np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64), np.zeros(1, dtype=np.int64),
-      np.zeros((1, 9)), pos, np.zeros((2, 3)), np.zeros((2, 3)), np.full(2, 0.01), np.full(2, 8.4e-3),
-      np.zeros((9, 1)), terms, seed_table1_law().constants(), 1e-5)
+      np.zeros((1, width)), pos, np.zeros((2, 3)), np.zeros((2, 3)), np.full(2, 0.01), np.full(2, 8.4e-3),
+      np.zeros((width, 1)), terms, law.constants(), 1e-5)
 asm = next(iter(fresh.inspect_asm().values()))
-print(json.dumps({"gathers": asm.count("vgather"), "force": terms[0, 0]}))
+lines = asm.splitlines()
+print(json.dumps({"gathers": asm.count("vgather"),
+                  "packed_sqrt": sum("vsqrtpd" in line and "ymm" in line for line in lines),
+                  "force": terms[0, 0]}))
 """
+
+
+def vectorise_check(cpu: str, law: str) -> dict:
+    env = dict(os.environ, NUMBA_CPU_NAME=cpu)
+    done = subprocess.run([sys.executable, "-c", VECTORISE_CHECK, law], env=env, cwd=REPO, capture_output=True,
+                          text=True, timeout=600, check=False)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 @pytest.mark.skipif("avx2" not in llvm.get_host_cpu_features().flatten(), reason="needs AVX2 gathers")
 def test_pair_terms_is_vectorised():
     """The conditions the vectoriser needs are easy to break without noticing (a division
     inside a branch, a signed index, a missing noalias): look for the gathers in the code."""
-    env = dict(os.environ, NUMBA_CPU_NAME=VECTORISING_CPU)
-    done = subprocess.run([sys.executable, "-c", VECTORISE_CHECK], env=env, cwd=REPO, capture_output=True,
-                          text=True, timeout=600, check=False)
-    assert done.returncode == 0, done.stderr[-3000:]
-    found = json.loads(done.stdout.strip().splitlines()[-1])
+    found = vectorise_check("skylake", "linear")
     assert found["gathers"] > 0, "pair_terms was not vectorised"
     assert found["force"] == pytest.approx(-20.0)  # k_n x 1 mm of overlap, pushing the first away
+
+
+@pytest.mark.skipif("avx2" not in llvm.get_host_cpu_features().flatten(), reason="needs AVX2")
+@pytest.mark.parametrize("law", ["linear", "linear_sliding", "hertz_mindlin", "hertz_mindlin_type_a"])
+def test_pair_terms_is_vectorised_under_haswells_model_for_every_law_with_friction(law):
+    """Under Haswell's cost model the vector body is only just worth it: a constant of the law
+    loaded inside a select (the Coulomb cap's reset spring) sank into a branch and left every
+    law with friction scalar on AMD Zen 3, 1.4x slower a collapse step, with no test noticing
+    (docs/benchmarks.md, "Why the kernel is as it is: the reset spring formed unconditionally")."""
+    found = vectorise_check("haswell", law)
+    assert found["packed_sqrt"] > 0, f"pair_terms of {law} was not vectorised under Haswell's model"
+    assert found["force"] < 0.0  # the overlap pushes the first sphere away
 
 
 def test_a_pairs_terms_do_not_depend_on_where_it_falls_in_the_chunk():
