@@ -75,14 +75,23 @@ def lab(i: int, truth: dict, repeats: int, scatter: str) -> dict:
     return out
 
 
+def in_prior(u0, u1) -> dict:
+    """The parameters at unit coordinates (u0, u1) of the prior box, each in its own scale
+    (scalars or arrays)."""
+    out = {}
+    for p, u in zip(evidence.PARAMETERS, (u0, u1)):
+        out[p["path"]] = (np.exp(np.log(p["min"]) + np.asarray(u) * np.log(p["max"] / p["min"]))
+                          if p["scale"] == "log" else p["min"] + np.asarray(u) * (p["max"] - p["min"]))
+    return out
+
+
 def exact_posterior(measured: dict, scatter: str, repeats: int, n: int = 241) -> dict:
     """The exact posterior's 16/50/84 and 2.5/97.5 % quantiles of each parameter on a grid
     in the prior's unit cube (uniform prior; the likelihood's variance the lab mean's seed
     scatter / repeats plus sigma^2, the angle's at each grid point's own mu_r)."""
-    (mu_s_p, mu_r_p) = evidence.PARAMETERS
     u = (np.arange(n) + 0.5) / n
-    ms = mu_s_p["min"] + u * (mu_s_p["max"] - mu_s_p["min"])
-    mr = np.exp(math.log(mu_r_p["min"]) + u * math.log(mu_r_p["max"] / mu_r_p["min"]))
+    axes = in_prior(u, u)
+    ms, mr = axes[MU_S], axes[MU_R]
     S, R = np.meshgrid(ms, mr, indexing="ij")
     logp = np.zeros_like(S)
     for name, model, spread in (("column", np.vectorize(runout_m), lambda r: np.full_like(r, RUNOUT_SCATTER_M)),
@@ -116,9 +125,7 @@ def evaluator(spec: CalibrationRequest, scatter: str):
 
 def calibrate(i: int, truth: dict, args, scatter: str) -> dict:
     measured = lab(i, truth, args.lab_repeats, scatter)
-    body = evidence.spec_body("joint", measured, args.budget)
-    body["parameters"] = evidence.PARAMETERS
-    spec = CalibrationRequest.model_validate(body)
+    spec = CalibrationRequest.model_validate(evidence.spec_body("joint", measured, args.budget))
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as folder:
         result = calibrate_locally(spec, Path(folder), 1, evaluate=evaluator(spec, scatter), log=None)
@@ -143,13 +150,10 @@ def exact_check(n: int, scatters: list[str], repeats: int) -> None:
     """The exact posterior's coverage at n truths of another stream than the study's: what
     coverage the study's truths would show by chance alone."""
     rng = np.random.default_rng(EXACT_CHECK_SEED)
-    (mu_s_p, mu_r_p) = evidence.PARAMETERS
     for scatter in scatters:
         hits = {MU_S: [0, 0], MU_R: [0, 0]}
         for i in range(n):
-            u = rng.uniform(size=2)
-            truth = {MU_S: mu_s_p["min"] + u[0] * (mu_s_p["max"] - mu_s_p["min"]),
-                     MU_R: math.exp(math.log(mu_r_p["min"]) + u[1] * math.log(mu_r_p["max"] / mu_r_p["min"]))}
+            truth = {path: float(v) for path, v in in_prior(*rng.uniform(size=2)).items()}
             exact = exact_posterior(lab(EXACT_CHECK_SEED + i, truth, repeats, scatter), scatter, repeats)
             for path, h in hits.items():
                 lo68, _, hi68, lo95, hi95 = exact[path]
