@@ -209,8 +209,17 @@ print(json.dumps({"gathers": asm.count("vgather"),
 """
 
 
-def vectorise_check(cpu: str, law: str) -> dict:
+#: Haswell's instruction set (AVX2, FMA, no AVX-512): the cost model judges a 4-wide body, on
+#: every host; with the host's AVX-512 the 8-wide body is worth it where the 4-wide is not
+#: (57033c0's pair_terms: vector on the Zen 5 host, scalar under these features)
+HASWELL_FEATURES = ("+64bit,+avx,+avx2,+bmi,+bmi2,+cmov,+cx16,+cx8,+f16c,+fma,+fxsr,+lzcnt,+mmx,+movbe,"
+                    "+popcnt,+sahf,+sse,+sse2,+sse3,+sse4.1,+sse4.2,+ssse3,+xsave")
+
+
+def vectorise_check(cpu: str, law: str, features: str | None = None) -> dict:
     env = dict(os.environ, NUMBA_CPU_NAME=cpu)
+    if features is not None:
+        env["NUMBA_CPU_FEATURES"] = features
     done = subprocess.run([sys.executable, "-c", VECTORISE_CHECK, law], env=env, cwd=REPO, capture_output=True,
                           text=True, timeout=600, check=False)
     assert done.returncode == 0, done.stderr[-3000:]
@@ -232,8 +241,9 @@ def test_pair_terms_is_vectorised_under_haswells_model_for_every_law_with_fricti
     """Under Haswell's cost model the vector body is only just worth it: a constant of the law
     loaded inside a select (the Coulomb cap's reset spring) sank into a branch and left every
     law with friction scalar on AMD Zen 3, 1.4x slower a collapse step, with no test noticing
-    (docs/benchmarks.md, "Why the kernel is as it is: the reset spring formed unconditionally")."""
-    found = vectorise_check("haswell", law)
+    (docs/benchmarks.md, "Why the kernel is as it is: the reset spring formed unconditionally").
+    Compiled with Haswell's features too, so that an AVX-512 host judges the same 4-wide body."""
+    found = vectorise_check("haswell", law, HASWELL_FEATURES)
     assert found["packed_sqrt"] > 0, f"pair_terms of {law} was not vectorised under Haswell's model"
     assert found["force"] < 0.0  # the overlap pushes the first sphere away
 
