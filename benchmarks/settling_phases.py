@@ -16,6 +16,10 @@ chunks: the time, E_kin / (M g d_mean), the top of the highest sphere, the large
 rms speed and the share of sum v^2 held by the spheres in each quarter of the top's height.
 `--normal-damping-factor F` settles under the scene's law with its normal damping times F
 (the walls' too) and releases nothing: what a more dissipative contact changes.
+`--threads T` steps with the threaded kernel on T threads (the product's choice from 5e4
+grains). `--drag-after-s S` (measured, not adopted: docs/accuracy.md): from S on, every
+`--chunk` steps, each velocity and spin is scaled by exp(-chunk dt / `--drag-tau-s`), a
+background drag on the lab frame (`--drag-mode up`: only the rising velocities).
 `--redeposit-below R`: once the kinetic energy of the spheres in contact (with a sphere or
 the floor) is under R M g d_mean, every sphere in flight (no contact) is put back on the
 column geometrically (engine.packing.deposit_onto: dropped at a random place in the
@@ -65,6 +69,12 @@ def main() -> None:
     ap.add_argument("--max-time-s", type=float, default=3.0)
     ap.add_argument("--redeposit-below", type=float, default=None,
                     help="put the spheres in flight back once the rest's E_kin / (M g d) is under this")
+    ap.add_argument("--threads", type=int, default=1, help="more than 1: the threaded kernel on that many")
+    ap.add_argument("--drag-after-s", type=float, default=None,
+                    help="from this time on, scale every velocity by exp(-chunk dt / tau) after each chunk")
+    ap.add_argument("--drag-tau-s", type=float, default=0.02)
+    ap.add_argument("--drag-mode", choices=["all", "up"], default="all",
+                    help="all: every velocity and spin; up: only the upward velocities")
     args = ap.parse_args()
 
     import engine.column as column
@@ -87,7 +97,7 @@ def main() -> None:
                                  np.random.default_rng(args.seed))
     law, wall_law = scene_laws(request)
     scene = column.ColumnScene(request_channel(request), radii, request.scene.material.density_kg_m3, law,
-                               the_plan.dt_s, wall_law=wall_law)
+                               the_plan.dt_s, wall_law=wall_law, threads=args.threads, threaded=args.threads > 1)
     if args.stretch is not None:
         from functools import partial
 
@@ -106,12 +116,22 @@ def main() -> None:
     print(f"N = {sim.pos.shape[0]}, {args.packing} (stretch {args.stretch or 'default'}), dt = {sim.dt_s:.3e} s, normal damping x "
           f"{args.normal_damping_factor:g}")
     t0 = time.perf_counter()
-    chunks, settled, redeposited = 0, None, 0
+    chunks, settled, redeposited, stepping = 0, None, 0, 0.0
     rng = np.random.default_rng(args.seed + 1)
     from engine.packing import deposit_onto
     while sim.time_s < args.max_time_s:
+        t_run = time.perf_counter()
         sim.run(args.chunk)
+        stepping += time.perf_counter() - t_run
         chunks += 1
+        if args.drag_after_s is not None and sim.time_s >= args.drag_after_s:
+            factor = float(np.exp(-args.chunk * sim.dt_s / args.drag_tau_s))
+            if args.drag_mode == "all":
+                sim.vel *= factor
+                sim.omg *= factor
+            else:
+                up = sim.vel[:, 2] > 0.0
+                sim.vel[up, 2] *= factor
         ratio = sim.kinetic_energy_j() / scale
         if args.redeposit_below is not None and sim.time_s >= criterion.min_time_s and ratio >= criterion.kinetic_energy_ratio:
             loose = in_flight(sim.pos, sim.rad)
@@ -135,7 +155,9 @@ def main() -> None:
             top = float(np.max(z + sim.rad))
             edges = top * np.array([0.0, 0.25, 0.5, 0.75, 1.0 + 1e-9])
             share = [float(v2[(z >= a) & (z < b)].sum() / max(v2.sum(), 1e-300)) for a, b in zip(edges, edges[1:])]
-            print(f"t = {sim.time_s:.3f} s  E_kin/(M g d) = {ratio:.2e}  top = {top:.3f} m  "
+            print(f"t = {sim.time_s:.3f} s ({time.perf_counter() - t0:.1f} s wall; stepping "
+                  f"{sim.pos.shape[0] * sim.steps / stepping:.3g} particle-steps/s so far)  "
+                  f"E_kin/(M g d) = {ratio:.2e}  top = {top:.3f} m  "
                   f"v_max = {np.sqrt(v2.max()):.3f}  v_rms = {np.sqrt(v2.mean()):.4f} m/s  "
                   f"share of v^2 by quarter (bottom first) = {[round(x, 2) for x in share]}", flush=True)
         if sim.time_s >= criterion.min_time_s and ratio < criterion.kinetic_energy_ratio:
