@@ -156,7 +156,8 @@ def main() -> None:
             edges = top * np.array([0.0, 0.25, 0.5, 0.75, 1.0 + 1e-9])
             share = [float(v2[(z >= a) & (z < b)].sum() / max(v2.sum(), 1e-300)) for a, b in zip(edges, edges[1:])]
             print(f"t = {sim.time_s:.3f} s ({time.perf_counter() - t0:.1f} s wall; stepping "
-                  f"{sim.pos.shape[0] * sim.steps / stepping:.3g} particle-steps/s so far)  "
+                  f"{sim.pos.shape[0] * sim.steps / stepping:.3g} particle-steps/s so far, "
+                  f"{sim.rebuilds} list builds in {sim.steps} steps)  "
                   f"E_kin/(M g d) = {ratio:.2e}  top = {top:.3f} m  "
                   f"v_max = {np.sqrt(v2.max()):.3f}  v_rms = {np.sqrt(v2.mean()):.4f} m/s  "
                   f"share of v^2 by quarter (bottom first) = {[round(x, 2) for x in share]}", flush=True)
