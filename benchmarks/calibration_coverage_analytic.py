@@ -41,25 +41,27 @@ from runout.calibration.local import calibrate_locally  # noqa: E402
 MU_S, MU_R = evidence.MU_S, evidence.MU_R
 RUNOUT_SCATTER_M = 0.004
 WALL_S = {"heap": 30.0, "column": 3.0}  # a run's cost as the design sees it
+EXACT_CHECK_SEED = 12345  # the fresh stream of --exact-check
 
 
-def runout_m(mu_s: float, mu_r: float) -> float:
-    return 0.40 + 0.06 * math.exp(-mu_r / 0.04) + 0.05 * (0.5 - mu_s)
+def runout_m(mu_s, mu_r):
+    """Scalars or arrays."""
+    return 0.40 + 0.06 * np.exp(-mu_r / 0.04) + 0.05 * (0.5 - mu_s)
 
 
-def angle_deg(mu_s: float, mu_r: float) -> float:
-    return 8.0 + 25.0 * mu_s * (1.0 - math.exp(-mu_r / 0.1)) + 6.0 * mu_r / 0.3
+def angle_deg(mu_s, mu_r):
+    return 8.0 + 25.0 * mu_s * (1.0 - np.exp(-mu_r / 0.1)) + 6.0 * mu_r / 0.3
 
 
-def angle_scatter_deg(model: str, mu_r: float) -> float:
+def angle_scatter_deg(model: str, mu_r):
     return 1.5 if model == "homo" else 0.5 + 10.0 * mu_r
 
 
 def observe(name: str, values: dict, rng: np.random.Generator, scatter: str) -> dict:
     mu_s, mu_r = values[MU_S], values[MU_R]
     if name == "heap":
-        return {"angle_of_repose_deg": angle_deg(mu_s, mu_r) + angle_scatter_deg(scatter, mu_r) * rng.standard_normal()}
-    return {"runout_m": runout_m(mu_s, mu_r) + RUNOUT_SCATTER_M * rng.standard_normal()}
+        return {"angle_of_repose_deg": float(angle_deg(mu_s, mu_r) + angle_scatter_deg(scatter, mu_r) * rng.standard_normal())}
+    return {"runout_m": float(runout_m(mu_s, mu_r) + RUNOUT_SCATTER_M * rng.standard_normal())}
 
 
 def lab(i: int, truth: dict, repeats: int, scatter: str) -> dict:
@@ -94,10 +96,9 @@ def exact_posterior(measured: dict, scatter: str, repeats: int, n: int = 241) ->
     ms, mr = axes[MU_S], axes[MU_R]
     S, R = np.meshgrid(ms, mr, indexing="ij")
     logp = np.zeros_like(S)
-    for name, model, spread in (("column", np.vectorize(runout_m), lambda r: np.full_like(r, RUNOUT_SCATTER_M)),
-                                ("heap", np.vectorize(angle_deg), np.vectorize(lambda r: angle_scatter_deg(scatter, r)))):
+    for name, model, spread in (("column", runout_m, RUNOUT_SCATTER_M), ("heap", angle_deg, angle_scatter_deg(scatter, R))):
         (m,) = measured[name]
-        var = spread(R) ** 2 / repeats + m["sigma"] ** 2
+        var = spread ** 2 / repeats + m["sigma"] ** 2
         logp += -0.5 * (m["value"] - model(S, R)) ** 2 / var - 0.5 * np.log(var)
     p = np.exp(logp - logp.max())
     p /= p.sum()
@@ -162,8 +163,6 @@ def exact_check(n: int, scatters: list[str], repeats: int) -> None:
         print(f"[{scatter}] exact posterior at {n} fresh truths: mu_s in 68 % {hits[MU_S][0] / n:.3f}, in 95 % "
               f"{hits[MU_S][1] / n:.3f}; mu_r in 68 % {hits[MU_R][0] / n:.3f}, in 95 % {hits[MU_R][1] / n:.3f}")
 
-
-EXACT_CHECK_SEED = 12345
 
 
 def main(argv=None) -> None:
